@@ -1,0 +1,11 @@
+"""roughcharge.core: the rough-particle contact and triboelectric charging model.
+
+Pure physics (numpy/scipy only, no HTTP, no disk). SI units throughout.
+Reference: Jantač et al., "Triboelectric Charging Model for Particles with Rough
+Surfaces", Advanced Powder Technology (``shared/paper``); corrections in ``PHYSICS.md``.
+"""
+
+MODEL_VERSION = "1.0.0"
+"""Version of the physics model; part of every table's identity."""
+
+__all__ = ["MODEL_VERSION"]

@@ -1,0 +1,1 @@
+"""roughcharge.service: HTTP, storage and command-line adapters around ``core``."""
