@@ -1,0 +1,1 @@
+"""Example clients of the roughcharge service (Python, Yade, pure-numpy DEM, OpenFOAM)."""

@@ -1,0 +1,1110 @@
+"""Python client for the roughcharge service (HTTP v1), sync and async.
+
+The client follows httpx's own shape: one base class, :class:`_BaseClient`, holds everything that
+does not perform I/O (request building, response parsing, the retry policy, the binary batch
+codec), and two thin subclasses, :class:`Client` and :class:`AsyncClient`, send the requests with
+``httpx.Client`` / ``httpx.AsyncClient``. All public methods take keyword-only arguments after the
+table id, and both clients are context managers.
+
+Two ways to get charges per collision:
+
+* **HTTP batches** — :meth:`Client.charge` sends structure-of-arrays batches to
+  ``POST /v1/tables/{id}/charge``; JSON for small batches, the little-endian ``RCQ1``/``RCR1``
+  binary layout (``docs/CONTRACT.md``) above :attr:`_BaseClient.binary_threshold` collisions.
+* **Local mode** — :meth:`Client.local_table` downloads the canonical ``.npz`` table once and
+  returns a :class:`LocalTable` that evaluates ``core.interpolation.charge_collisions``
+  in-process: the very code the server runs, hence the very same numbers, without a request per
+  DEM step.
+
+Every charge follows the condenser rule with relaxation (PHYSICS.md §6; Matsusaka et al. 2010)
+``Δq = σ_q A_r (1 − q/q_∞)`` where ``A_r`` (m²) is the real contact area of the impact
+interpolated from the table, ``σ_q`` (C/m²) the table's calibrated charge density and ``q_∞`` (C)
+the saturation charge.
+
+Copyable single module: this file needs only ``httpx`` and ``numpy``. Local mode additionally
+needs ``interpolation.py`` (the project's dependency-free ``core/interpolation.py``): it is
+imported as ``core.interpolation`` when roughcharge is installed, otherwise from a file named
+``interpolation.py`` next to this one — copy the two files together.
+
+References
+----------
+Jantač, Pelcová, Sklenářová, Drápela, Grosshans, Kosek, "Triboelectric charging model for
+particles with rough surfaces", Advanced Powder Technology.
+Matsusaka, Maruyama, Matsuyama, Ghadiri (2010), "Triboelectric charging of powders: a review",
+Chem. Eng. Sci. 65, 5781.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import importlib
+import importlib.util
+import io
+import json
+import struct
+import sys
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import ModuleType, TracebackType
+from typing import Any, Literal, Self
+
+import httpx
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "APIError",
+    "AsyncClient",
+    "BuildTimeoutError",
+    "Client",
+    "LocalTable",
+    "RoughChargeClientError",
+    "TableBuildError",
+    "TableInfo",
+    "TransportError",
+    "decode_charge_response",
+    "encode_charge_request",
+    "load_interpolation",
+]
+
+__version__ = "0.1.0"
+
+#: Download formats the service offers (``GET /v1/tables/{id}/download?format=...``).
+DownloadFormat = Literal["npz", "json", "csv", "openfoam"]
+#: ``mean`` uses the ensemble-mean real contact area; ``sample`` draws one per collision.
+ChargeMode = Literal["mean", "sample"]
+#: Progress callback ``progress(fraction in [0, 1], status)``.
+ProgressCallback = Callable[[float, str], None]
+
+_REQUEST_MAGIC = b"RCQ1"
+_RESPONSE_MAGIC = b"RCR1"
+_REQUEST_HEADER = struct.Struct("<4sIIIQ")  # magic, n, mode, flags, seed: 24 bytes
+_RESPONSE_HEADER = struct.Struct("<4sIQ")  # magic, n, reserved: 16 bytes
+_MODE_CODES: dict[str, int] = {"mean": 0, "sample": 1}
+_RESULT_KEYS = ("delta_charge_C", "real_contact_area_m2", "charge_after_C")
+_BINARY_TYPE = "application/octet-stream"
+_RETRY_STATUS = frozenset({502, 503, 504})
+_FINAL_STATES = frozenset({"ready", "failed"})
+
+
+# --------------------------------------------------------------------------------------------
+# Errors
+# --------------------------------------------------------------------------------------------
+class RoughChargeClientError(Exception):
+    """Base class of every error raised by this client."""
+
+
+class TransportError(RoughChargeClientError):
+    """The service could not be reached (connection refused, timeout), even after retries."""
+
+
+class APIError(RoughChargeClientError):
+    """The service answered with an error status; carries the server's own message.
+
+    Parameters
+    ----------
+    status : int
+        HTTP status code (e.g. 404, 413, 422, 503).
+    message : str
+        The server's message (``detail``/``message`` of its JSON error body), verbatim.
+    field : str or None
+        The offending request field when the server names one (e.g. ``"radius_m"``).
+    index : int or None
+        The offending element of an array field, when the server names one.
+    body : Any
+        The decoded JSON error body (or the raw text when it is not JSON).
+    """
+
+    def __init__(
+        self,
+        status: int,
+        message: str,
+        *,
+        field: str | None = None,
+        index: int | None = None,
+        body: Any = None,
+    ) -> None:
+        self.status = status
+        self.message = message
+        self.field = field
+        self.index = index
+        self.body = body
+        where = ""
+        if field is not None:
+            where = f" [{field}" + (f"[{index}]" if index is not None else "") + "]"
+        super().__init__(f"HTTP {status}{where}: {message}")
+
+
+class TableBuildError(RoughChargeClientError):
+    """A table build ended in state ``failed``; ``reason`` is the server's explanation."""
+
+    def __init__(self, table_id: str, reason: str) -> None:
+        self.table_id = table_id
+        self.reason = reason
+        super().__init__(f"table {table_id} failed to build: {reason}")
+
+
+class BuildTimeoutError(RoughChargeClientError):
+    """Waiting for a table build exceeded the caller's ``timeout_s``."""
+
+    def __init__(self, info: TableInfo, timeout_s: float) -> None:
+        self.info = info
+        self.timeout_s = timeout_s
+        super().__init__(
+            f"table {info.id} still {info.status} ({info.progress:.0%}) after {timeout_s:g} s"
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# Data
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TableInfo:
+    """State of one table on the server (``GET /v1/tables/{id}``).
+
+    Attributes
+    ----------
+    id : str
+        Content-addressed table identity.
+    status : str
+        ``queued``, ``building``, ``ready`` or ``failed``.
+    progress : float
+        Build progress in [0, 1].
+    data : dict
+        The full JSON document the server returned (spec, achieved Ra/Rq, versions, ...).
+    """
+
+    id: str
+    status: str
+    progress: float
+    data: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def ready(self) -> bool:
+        """True when the table can be queried and downloaded."""
+        return self.status == "ready"
+
+    @property
+    def reason(self) -> str | None:
+        """Failure reason reported by the server (state ``failed``), else None."""
+        for key in ("reason", "error", "detail", "message"):
+            value = self.data.get(key)
+            if isinstance(value, str):
+                return value
+        return None
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> TableInfo:
+        """Build from the server's JSON; raises :class:`RoughChargeClientError` if malformed."""
+        try:
+            table_id = str(data["id"])
+            status = str(data["status"])
+        except (KeyError, TypeError) as exc:
+            raise RoughChargeClientError(f"malformed table status from server: {data!r}") from exc
+        raw_progress = data.get("progress", 1.0 if status == "ready" else 0.0)
+        try:
+            progress = float(raw_progress) if raw_progress is not None else 0.0
+        except (TypeError, ValueError):
+            progress = 0.0
+        return cls(id=table_id, status=status, progress=progress, data=dict(data))
+
+
+@dataclass(frozen=True)
+class _Request:
+    """A request described without I/O (built by :class:`_BaseClient`, sent by a subclass)."""
+
+    method: str
+    path: str
+    json_body: Any = None
+    content: bytes | None = None
+    headers: dict[str, str] = field(default_factory=dict)
+    params: dict[str, str] = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------------------------
+# Binary batch codec (RCQ1 request / RCR1 response, docs/CONTRACT.md)
+# --------------------------------------------------------------------------------------------
+def encode_charge_request(
+    normal_velocity_m_s: NDArray[np.float64],
+    radius_m: NDArray[np.float64],
+    charge_C: NDArray[np.float64] | None,
+    *,
+    mode: str,
+    seed: int,
+) -> bytes:
+    """Pack one batch into the ``RCQ1`` request layout.
+
+    Layout (little-endian): ``char magic[4] = "RCQ1"; uint32 n; uint32 mode (0 mean, 1 sample);
+    uint32 flags (bit 0: charge_C present); uint64 seed;`` then ``float64 normal_velocity_m_s[n];
+    float64 radius_m[n];`` and, if flag bit 0, ``float64 charge_C[n]``.
+
+    Parameters
+    ----------
+    normal_velocity_m_s, radius_m : ndarray of float64, shape (n,)
+        Normal impact velocities (m/s) and particle radii (m).
+    charge_C : ndarray of float64, shape (n,), or None
+        Particle charges before the impacts (C); None means all zero.
+    mode : {"mean", "sample"}
+        Area statistic (see :meth:`Client.charge`).
+    seed : int
+        Seed for ``sample`` mode, 0 ≤ seed < 2**64.
+
+    Returns
+    -------
+    bytes
+        The request body.
+    """
+    n = int(normal_velocity_m_s.shape[0])
+    flags = 1 if charge_C is not None else 0
+    parts = [
+        _REQUEST_HEADER.pack(_REQUEST_MAGIC, n, _MODE_CODES[mode], flags, seed),
+        np.ascontiguousarray(normal_velocity_m_s, dtype="<f8").tobytes(),
+        np.ascontiguousarray(radius_m, dtype="<f8").tobytes(),
+    ]
+    if charge_C is not None:
+        parts.append(np.ascontiguousarray(charge_C, dtype="<f8").tobytes())
+    return b"".join(parts)
+
+
+def decode_charge_response(data: bytes, *, expected_n: int) -> dict[str, NDArray[np.float64]]:
+    """Unpack an ``RCR1`` response into arrays.
+
+    Layout (little-endian): ``char magic[4] = "RCR1"; uint32 n; uint64 reserved;`` then
+    ``float64 delta_charge_C[n]; float64 real_contact_area_m2[n]; float64 charge_after_C[n]``.
+
+    Parameters
+    ----------
+    data : bytes
+        Response body.
+    expected_n : int
+        Number of collisions sent; a mismatch raises :class:`RoughChargeClientError`.
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``delta_charge_C`` (C), ``real_contact_area_m2`` (m²), ``charge_after_C`` (C).
+    """
+    if len(data) < _RESPONSE_HEADER.size:
+        raise RoughChargeClientError(f"binary response too short ({len(data)} bytes)")
+    magic, n, _reserved = _RESPONSE_HEADER.unpack_from(data, 0)
+    if magic != _RESPONSE_MAGIC:
+        raise RoughChargeClientError(f"binary response has magic {magic!r}, expected b'RCR1'")
+    if n != expected_n:
+        raise RoughChargeClientError(f"binary response holds {n} collisions, sent {expected_n}")
+    want = _RESPONSE_HEADER.size + 3 * 8 * n
+    if len(data) != want:
+        raise RoughChargeClientError(f"binary response is {len(data)} bytes, expected {want}")
+    body = np.frombuffer(data, dtype="<f8", offset=_RESPONSE_HEADER.size).reshape(3, n)
+    return {key: body[k].astype(np.float64) for k, key in enumerate(_RESULT_KEYS)}
+
+
+# --------------------------------------------------------------------------------------------
+# Local mode
+# --------------------------------------------------------------------------------------------
+def load_interpolation() -> ModuleType:
+    """Return the dependency-free interpolation module shared with the server.
+
+    Tries ``core.interpolation`` (roughcharge installed), then a file ``interpolation.py`` next to
+    this module (the two files copied together), then a top-level ``interpolation`` module.
+
+    Raises
+    ------
+    RoughChargeClientError
+        When none is available.
+    """
+    try:
+        return importlib.import_module("core.interpolation")
+    except ModuleNotFoundError as exc:
+        if exc.name not in ("core", "core.interpolation"):
+            raise
+    sibling = Path(__file__).with_name("interpolation.py")
+    if sibling.is_file():
+        name = "_roughcharge_interpolation"
+        if name in sys.modules:
+            return sys.modules[name]
+        spec = importlib.util.spec_from_file_location(name, sibling)
+        if spec is not None and spec.loader is not None:
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[name] = module
+            spec.loader.exec_module(module)
+            return module
+    try:
+        return importlib.import_module("interpolation")
+    except ModuleNotFoundError:
+        pass
+    raise RoughChargeClientError(
+        "local mode needs roughcharge's interpolation module: install roughcharge, or copy "
+        "core/interpolation.py next to roughcharge_client.py as interpolation.py"
+    )
+
+
+class LocalTable:
+    """A downloaded table evaluated in-process, with the server's own interpolation code.
+
+    Parameters
+    ----------
+    arrays : mapping of str to ndarray
+        The table's arrays as stored in its canonical ``.npz`` (``velocity_m_s``, ``radius_m``,
+        ``real_contact_area_m2_mean``, ``saturation_charge_C_mean``, ``charge_density_C_m2``, ...).
+    table_id : str or None
+        The table identity, when known.
+
+    Notes
+    -----
+    :meth:`charge` calls ``core.interpolation.charge_collisions`` exactly as the service's
+    ``/charge`` endpoint does, so results are bit-identical to the HTTP answers.
+    """
+
+    def __init__(self, arrays: Mapping[str, NDArray[Any]], *, table_id: str | None = None) -> None:
+        self._interp = load_interpolation()
+        self.arrays: dict[str, NDArray[Any]] = dict(arrays)
+        self.table_id = table_id if table_id is not None else _scalar_str(arrays.get("table_id"))
+        prepare = getattr(self._interp, "prepare_table", None)
+        # If the interpolation module offers a precomputed form, build it once.
+        self._prepared: Any = prepare(self.arrays) if callable(prepare) else self.arrays
+
+    @classmethod
+    def from_npz_bytes(cls, data: bytes, *, table_id: str | None = None) -> LocalTable:
+        """Read a canonical ``.npz`` table (numpy only, no pickles)."""
+        try:
+            with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+                arrays = {key: npz[key] for key in npz.files}
+        except (OSError, ValueError) as exc:
+            raise RoughChargeClientError(f"not a valid .npz table: {exc}") from exc
+        return cls(arrays, table_id=table_id)
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> LocalTable:
+        """Read a canonical ``.npz`` table from disk."""
+        return cls.from_npz_bytes(Path(path).read_bytes())
+
+    @property
+    def velocity_m_s(self) -> NDArray[np.float64]:
+        """Velocity grid of the table (m/s)."""
+        return np.asarray(self.arrays["velocity_m_s"], dtype=np.float64)
+
+    @property
+    def radius_m(self) -> NDArray[np.float64]:
+        """Radius grid of the table (m)."""
+        return np.asarray(self.arrays["radius_m"], dtype=np.float64)
+
+    @property
+    def spec(self) -> dict[str, Any]:
+        """The normalised table spec stored in the file (empty if absent)."""
+        raw = _scalar_str(self.arrays.get("spec_json"))
+        return dict(json.loads(raw)) if raw else {}
+
+    def charge(
+        self,
+        *,
+        normal_velocity_m_s: ArrayLike,
+        radius_m: ArrayLike,
+        charge_C: ArrayLike | None = None,
+        mode: ChargeMode = "mean",
+        seed: int = 0,
+    ) -> dict[str, NDArray[np.float64]]:
+        """Charge transferred by a batch of wall impacts, computed in-process.
+
+        Parameters
+        ----------
+        normal_velocity_m_s : array_like, shape (n,)
+            Normal impact velocity of each collision (m/s), > 0.
+        radius_m : array_like, shape (n,) or scalar
+            Particle (outer, mean-surface) radius (m), > 0.
+        charge_C : array_like, shape (n,), optional
+            Particle charge before the impact (C); default 0.
+        mode : {"mean", "sample"}
+            ``mean``: ensemble-mean real contact area; ``sample``: one draw per collision from the
+            tabulated area quantiles, reproducible for ``seed``.
+        seed : int
+            Seed of ``sample`` mode.
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``delta_charge_C`` (C), ``real_contact_area_m2`` (m²), ``charge_after_C`` (C).
+        """
+        u, r, q = _as_batch(normal_velocity_m_s, radius_m, charge_C)
+        result = self._interp.charge_collisions(
+            self._prepared, normal_velocity_m_s=u, radius_m=r, charge_C=q, mode=mode, seed=seed
+        )
+        return {key: np.asarray(result[key], dtype=np.float64) for key in _RESULT_KEYS}
+
+
+# --------------------------------------------------------------------------------------------
+# Shared client logic
+# --------------------------------------------------------------------------------------------
+class _BaseClient:
+    """Everything except I/O: request building, response parsing, retry policy.
+
+    Parameters
+    ----------
+    base_url : str
+        Root of the service, e.g. ``"http://127.0.0.1:8000"``.
+    api_key : str, optional
+        Sent as ``Authorization: Bearer <key>`` (the service requires it for writes when it is
+        configured with a key).
+    timeout_s : float
+        Per-request timeout (s) of a client this class creates.
+    retries : int
+        Extra attempts after a connection error, a timeout, or a 502/503/504 answer.
+    backoff_s : float
+        First retry delay (s); doubles at each retry (exponential backoff), capped at
+        ``max_backoff_s``. A ``Retry-After`` header (seconds) from the server takes precedence.
+    max_backoff_s : float
+        Upper bound of one retry delay (s).
+    binary_threshold : int
+        Batches with more collisions than this use the binary transport; smaller ones JSON.
+    """
+
+    def __init__(
+        self,
+        *,
+        base_url: str,
+        api_key: str | None = None,
+        timeout_s: float = 30.0,
+        retries: int = 3,
+        backoff_s: float = 0.2,
+        max_backoff_s: float = 5.0,
+        binary_threshold: int = 64,
+    ) -> None:
+        if retries < 0:
+            raise ValueError("retries must be >= 0")
+        if backoff_s < 0 or max_backoff_s < 0:
+            raise ValueError("backoff_s and max_backoff_s must be >= 0")
+        if timeout_s <= 0:
+            raise ValueError("timeout_s must be > 0")
+        if binary_threshold < 0:
+            raise ValueError("binary_threshold must be >= 0")
+        self.base_url = base_url.rstrip("/")
+        self.api_key = api_key
+        self.timeout_s = float(timeout_s)
+        self.retries = int(retries)
+        self.backoff_s = float(backoff_s)
+        self.max_backoff_s = float(max_backoff_s)
+        self.binary_threshold = int(binary_threshold)
+
+    # -- construction ------------------------------------------------------------------------
+    def _default_headers(self) -> dict[str, str]:
+        headers = {"User-Agent": f"roughcharge-client/{__version__}", "Accept": "application/json"}
+        if self.api_key:
+            headers["Authorization"] = f"Bearer {self.api_key}"
+        return headers
+
+    # -- request builders --------------------------------------------------------------------
+    @staticmethod
+    def _req_health() -> _Request:
+        return _Request("GET", "/health")
+
+    @staticmethod
+    def _req_build(spec: Mapping[str, Any]) -> _Request:
+        if not isinstance(spec, Mapping):
+            raise TypeError("spec must be a mapping (the table spec JSON document)")
+        return _Request("POST", "/v1/tables", json_body=dict(spec))
+
+    @staticmethod
+    def _req_status(table_id: str) -> _Request:
+        return _Request("GET", f"/v1/tables/{_check_id(table_id)}")
+
+    @staticmethod
+    def _req_download(table_id: str, fmt: str) -> _Request:
+        if fmt not in ("npz", "json", "csv", "openfoam"):
+            raise ValueError(f"format must be one of npz, json, csv, openfoam; got {fmt!r}")
+        return _Request(
+            "GET",
+            f"/v1/tables/{_check_id(table_id)}/download",
+            params={"format": fmt},
+            headers={"Accept": "*/*"},
+        )
+
+    def _req_charge(
+        self,
+        table_id: str,
+        u: NDArray[np.float64],
+        r: NDArray[np.float64],
+        q: NDArray[np.float64] | None,
+        *,
+        mode: str,
+        seed: int,
+        binary: bool | None,
+    ) -> tuple[_Request, bool]:
+        if mode not in _MODE_CODES:
+            raise ValueError(f"mode must be 'mean' or 'sample', got {mode!r}")
+        if not 0 <= int(seed) < 2**64:
+            raise ValueError("seed must be in [0, 2**64)")
+        use_binary = u.shape[0] > self.binary_threshold if binary is None else bool(binary)
+        path = f"/v1/tables/{_check_id(table_id)}/charge"
+        if use_binary:
+            body = encode_charge_request(u, r, q, mode=mode, seed=int(seed))
+            headers = {"Content-Type": _BINARY_TYPE, "Accept": _BINARY_TYPE}
+            return _Request("POST", path, content=body, headers=headers), True
+        payload: dict[str, Any] = {
+            "normal_velocity_m_s": u.tolist(),
+            "radius_m": r.tolist(),
+            "mode": mode,
+            "seed": int(seed),
+        }
+        if q is not None:
+            payload["charge_C"] = q.tolist()
+        return _Request("POST", path, json_body=payload), False
+
+    # -- response parsing --------------------------------------------------------------------
+    @staticmethod
+    def _raise_for_status(response: httpx.Response) -> None:
+        if response.status_code < 400:
+            return
+        raise _api_error(response)
+
+    @classmethod
+    def _parse_info(cls, response: httpx.Response) -> TableInfo:
+        cls._raise_for_status(response)
+        return TableInfo.from_json(_json(response))
+
+    @classmethod
+    def _parse_charge(
+        cls, response: httpx.Response, *, n: int, binary: bool
+    ) -> dict[str, NDArray[np.float64]]:
+        cls._raise_for_status(response)
+        if binary and response.headers.get("content-type", "").startswith(_BINARY_TYPE):
+            return decode_charge_response(response.content, expected_n=n)
+        data = _json(response)
+        try:
+            out = {key: np.asarray(data[key], dtype=np.float64) for key in _RESULT_KEYS}
+        except (KeyError, TypeError, ValueError) as exc:
+            raise RoughChargeClientError(f"malformed charge response: {exc}") from exc
+        if any(v.shape != (n,) for v in out.values()):
+            raise RoughChargeClientError(f"charge response does not hold {n} collisions")
+        return out
+
+    # -- retry policy ------------------------------------------------------------------------
+    def _retry_delay(self, attempt: int, response: httpx.Response | None) -> float | None:
+        """Delay (s) before attempt ``attempt + 1``, or None when no retry is due.
+
+        ``attempt`` counts from 0. ``response`` is None after a transport error.
+        """
+        if attempt >= self.retries:
+            return None
+        if response is not None and response.status_code not in _RETRY_STATUS:
+            return None
+        delay = min(self.max_backoff_s, self.backoff_s * (2.0**attempt))
+        if response is not None:
+            after = response.headers.get("retry-after")
+            if after is not None:
+                try:
+                    delay = min(self.max_backoff_s, max(0.0, float(after)))
+                except ValueError:
+                    pass
+        return delay
+
+    @staticmethod
+    def _transport_error(request: _Request, exc: httpx.HTTPError, attempts: int) -> TransportError:
+        return TransportError(
+            f"{request.method} {request.path}: {type(exc).__name__}: {exc} "
+            f"(after {attempts} attempt{'s' if attempts != 1 else ''})"
+        )
+
+    @staticmethod
+    def _progress_tick(info: TableInfo, progress: ProgressCallback | None) -> None:
+        if progress is not None:
+            progress(min(1.0, max(0.0, info.progress)), info.status)
+
+    @staticmethod
+    def _check_final(info: TableInfo) -> TableInfo:
+        if info.status == "failed":
+            raise TableBuildError(info.id, info.reason or "no reason given")
+        return info
+
+
+# --------------------------------------------------------------------------------------------
+# Sync client
+# --------------------------------------------------------------------------------------------
+class Client(_BaseClient):
+    """Synchronous client.
+
+    Parameters
+    ----------
+    base_url : str
+        Root of the service, e.g. ``"http://127.0.0.1:8000"`` (ignored for routing when an
+        injected ``http_client`` has its own ``base_url``, but still used in messages).
+    http_client : httpx.Client, optional
+        Injected client (e.g. ``fastapi.testclient.TestClient`` or one with a
+        ``httpx.MockTransport``); it is not closed by :meth:`close`. When omitted, one is
+        created with ``timeout_s``.
+    **options
+        ``api_key``, ``timeout_s``, ``retries``, ``backoff_s``, ``max_backoff_s``,
+        ``binary_threshold`` (see :class:`_BaseClient`).
+
+    Examples
+    --------
+    >>> with Client(base_url="http://127.0.0.1:8000") as rc:  # doctest: +SKIP
+    ...     info = rc.build_table(spec)
+    ...     out = rc.charge(info.id, normal_velocity_m_s=[0.5, 0.9], radius_m=4.5e-4)
+    """
+
+    def __init__(
+        self,
+        *,
+        base_url: str = "http://127.0.0.1:8000",
+        http_client: httpx.Client | None = None,
+        sleep: Callable[[float], None] = time.sleep,
+        **options: Any,
+    ) -> None:
+        super().__init__(base_url=base_url, **options)
+        self._owns_client = http_client is None
+        self._http = (
+            http_client
+            if http_client is not None
+            else httpx.Client(base_url=self.base_url, timeout=self.timeout_s)
+        )
+        self._sleep = sleep
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Close the underlying HTTP client if this object created it."""
+        if self._owns_client:
+            self._http.close()
+
+    def _send(self, request: _Request) -> httpx.Response:
+        headers = {**self._default_headers(), **request.headers}
+        attempt = 0
+        while True:
+            try:
+                response = self._http.request(
+                    request.method,
+                    request.path,
+                    json=request.json_body if request.content is None else None,
+                    content=request.content,
+                    headers=headers,
+                    params=request.params or None,
+                )
+            except (httpx.TransportError, httpx.TimeoutException) as exc:
+                delay = self._retry_delay(attempt, None)
+                if delay is None:
+                    raise self._transport_error(request, exc, attempt + 1) from exc
+            else:
+                delay = self._retry_delay(attempt, response)
+                if delay is None:
+                    return response
+                response.close()
+            self._sleep(delay)
+            attempt += 1
+
+    # -- API ---------------------------------------------------------------------------------
+    def health(self) -> dict[str, Any]:
+        """``GET /health``: the service's health document."""
+        response = self._send(self._req_health())
+        self._raise_for_status(response)
+        return dict(_json(response))
+
+    def build_table(
+        self,
+        spec: Mapping[str, Any],
+        *,
+        wait: bool = True,
+        progress: ProgressCallback | None = None,
+        poll_s: float = 0.25,
+        timeout_s: float | None = None,
+    ) -> TableInfo:
+        """Request a table for ``spec`` (cached tables return at once).
+
+        Parameters
+        ----------
+        spec : mapping
+            The table spec JSON document (particle, wall, roughness, model, grids, surfaces,
+            seed, charging).
+        wait : bool
+            Poll ``GET /v1/tables/{id}`` until the build is ready (or failed).
+        progress : callable, optional
+            ``progress(fraction, status)`` called after each poll.
+        poll_s : float
+            Poll interval (s).
+        timeout_s : float, optional
+            Give up waiting after this long (s): :class:`BuildTimeoutError`.
+
+        Returns
+        -------
+        TableInfo
+            ``ready`` when waited for; otherwise whatever the server answered.
+
+        Raises
+        ------
+        APIError
+            Invalid spec (422, naming the field) or another server error.
+        TableBuildError
+            The build failed on the server.
+        """
+        info = self._parse_info(self._send(self._req_build(spec)))
+        self._progress_tick(info, progress)
+        if not wait:
+            return self._check_final(info)
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while info.status not in _FINAL_STATES:
+            if deadline is not None and time.monotonic() >= deadline:
+                raise BuildTimeoutError(info, float(timeout_s or 0.0))
+            self._sleep(poll_s)
+            info = self.table_status(info.id)
+            self._progress_tick(info, progress)
+        return self._check_final(info)
+
+    def table_status(self, table_id: str) -> TableInfo:
+        """``GET /v1/tables/{id}``: status, progress and metadata (404 → :class:`APIError`)."""
+        return self._parse_info(self._send(self._req_status(table_id)))
+
+    def download(self, table_id: str, *, format: DownloadFormat = "npz") -> bytes:
+        """The table file in ``format`` (npz, json, csv, or an openfoam archive) as bytes."""
+        response = self._send(self._req_download(table_id, format))
+        self._raise_for_status(response)
+        return response.content
+
+    def charge(
+        self,
+        table_id: str,
+        *,
+        normal_velocity_m_s: ArrayLike,
+        radius_m: ArrayLike,
+        charge_C: ArrayLike | None = None,
+        mode: ChargeMode = "mean",
+        seed: int = 0,
+        binary: bool | None = None,
+    ) -> dict[str, NDArray[np.float64]]:
+        """Charge transferred by a batch of wall impacts (``POST /v1/tables/{id}/charge``).
+
+        Parameters
+        ----------
+        table_id : str
+            A ready table.
+        normal_velocity_m_s : array_like, shape (n,)
+            Normal impact velocity of each collision (m/s), > 0.
+        radius_m : array_like, shape (n,) or scalar
+            Particle (outer) radius (m), > 0; a scalar applies to every collision.
+        charge_C : array_like, shape (n,), optional
+            Charge of the particle before the impact (C); default 0.
+        mode : {"mean", "sample"}
+            ``mean``: ensemble-mean real contact area; ``sample``: one draw per collision from
+            the ensemble distribution, reproducible for ``seed``.
+        seed : int
+            Seed of ``sample`` mode.
+        binary : bool, optional
+            Force (True) or forbid (False) the binary transport; by default binary is used
+            above ``binary_threshold`` collisions.
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``delta_charge_C`` (C), ``real_contact_area_m2`` (m²) and ``charge_after_C`` (C).
+        """
+        u, r, q = _as_batch(normal_velocity_m_s, radius_m, charge_C)
+        request, used_binary = self._req_charge(
+            table_id, u, r, q, mode=mode, seed=seed, binary=binary
+        )
+        return self._parse_charge(self._send(request), n=u.shape[0], binary=used_binary)
+
+    def charge_one(
+        self,
+        table_id: str,
+        *,
+        normal_velocity_m_s: float,
+        radius_m: float,
+        charge_C: float = 0.0,
+        mode: ChargeMode = "mean",
+        seed: int = 0,
+    ) -> dict[str, float]:
+        """One collision: ``{"delta_charge_C", "real_contact_area_m2", "charge_after_C"}``."""
+        out = self.charge(
+            table_id,
+            normal_velocity_m_s=[normal_velocity_m_s],
+            radius_m=[radius_m],
+            charge_C=[charge_C],
+            mode=mode,
+            seed=seed,
+            binary=False,
+        )
+        return {key: float(value[0]) for key, value in out.items()}
+
+    def local_table(self, table_id: str) -> LocalTable:
+        """Download the ``.npz`` once and return an in-process :class:`LocalTable`."""
+        return LocalTable.from_npz_bytes(self.download(table_id, format="npz"), table_id=table_id)
+
+
+# --------------------------------------------------------------------------------------------
+# Async client
+# --------------------------------------------------------------------------------------------
+class AsyncClient(_BaseClient):
+    """Asynchronous client; the same API as :class:`Client` with ``await``.
+
+    Parameters
+    ----------
+    base_url : str
+        Root of the service.
+    http_client : httpx.AsyncClient, optional
+        Injected client (e.g. one with ``httpx.ASGITransport(app=...)``); not closed by
+        :meth:`aclose`.
+    **options
+        ``api_key``, ``timeout_s``, ``retries``, ``backoff_s``, ``max_backoff_s``,
+        ``binary_threshold`` (see :class:`_BaseClient`).
+    """
+
+    def __init__(
+        self,
+        *,
+        base_url: str = "http://127.0.0.1:8000",
+        http_client: httpx.AsyncClient | None = None,
+        sleep: Callable[[float], Any] = asyncio.sleep,
+        **options: Any,
+    ) -> None:
+        super().__init__(base_url=base_url, **options)
+        self._owns_client = http_client is None
+        self._http = (
+            http_client
+            if http_client is not None
+            else httpx.AsyncClient(base_url=self.base_url, timeout=self.timeout_s)
+        )
+        self._sleep = sleep
+
+    async def __aenter__(self) -> Self:
+        return self
+
+    async def __aexit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        await self.aclose()
+
+    async def aclose(self) -> None:
+        """Close the underlying HTTP client if this object created it."""
+        if self._owns_client:
+            await self._http.aclose()
+
+    async def _send(self, request: _Request) -> httpx.Response:
+        headers = {**self._default_headers(), **request.headers}
+        attempt = 0
+        while True:
+            try:
+                response = await self._http.request(
+                    request.method,
+                    request.path,
+                    json=request.json_body if request.content is None else None,
+                    content=request.content,
+                    headers=headers,
+                    params=request.params or None,
+                )
+            except (httpx.TransportError, httpx.TimeoutException) as exc:
+                delay = self._retry_delay(attempt, None)
+                if delay is None:
+                    raise self._transport_error(request, exc, attempt + 1) from exc
+            else:
+                delay = self._retry_delay(attempt, response)
+                if delay is None:
+                    return response
+                await response.aclose()
+            await self._sleep(delay)
+            attempt += 1
+
+    async def health(self) -> dict[str, Any]:
+        """``GET /health``: the service's health document."""
+        response = await self._send(self._req_health())
+        self._raise_for_status(response)
+        return dict(_json(response))
+
+    async def build_table(
+        self,
+        spec: Mapping[str, Any],
+        *,
+        wait: bool = True,
+        progress: ProgressCallback | None = None,
+        poll_s: float = 0.25,
+        timeout_s: float | None = None,
+    ) -> TableInfo:
+        """Request a table for ``spec``; see :meth:`Client.build_table`."""
+        info = self._parse_info(await self._send(self._req_build(spec)))
+        self._progress_tick(info, progress)
+        if not wait:
+            return self._check_final(info)
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while info.status not in _FINAL_STATES:
+            if deadline is not None and time.monotonic() >= deadline:
+                raise BuildTimeoutError(info, float(timeout_s or 0.0))
+            await self._sleep(poll_s)
+            info = await self.table_status(info.id)
+            self._progress_tick(info, progress)
+        return self._check_final(info)
+
+    async def table_status(self, table_id: str) -> TableInfo:
+        """``GET /v1/tables/{id}``; see :meth:`Client.table_status`."""
+        return self._parse_info(await self._send(self._req_status(table_id)))
+
+    async def download(
+        self,
+        table_id: str,
+        *,
+        format: DownloadFormat = "npz",
+    ) -> bytes:
+        """The table file in ``format``; see :meth:`Client.download`."""
+        response = await self._send(self._req_download(table_id, format))
+        self._raise_for_status(response)
+        return response.content
+
+    async def charge(
+        self,
+        table_id: str,
+        *,
+        normal_velocity_m_s: ArrayLike,
+        radius_m: ArrayLike,
+        charge_C: ArrayLike | None = None,
+        mode: ChargeMode = "mean",
+        seed: int = 0,
+        binary: bool | None = None,
+    ) -> dict[str, NDArray[np.float64]]:
+        """Batched charge query; see :meth:`Client.charge`."""
+        u, r, q = _as_batch(normal_velocity_m_s, radius_m, charge_C)
+        request, used_binary = self._req_charge(
+            table_id, u, r, q, mode=mode, seed=seed, binary=binary
+        )
+        return self._parse_charge(await self._send(request), n=u.shape[0], binary=used_binary)
+
+    async def charge_one(
+        self,
+        table_id: str,
+        *,
+        normal_velocity_m_s: float,
+        radius_m: float,
+        charge_C: float = 0.0,
+        mode: ChargeMode = "mean",
+        seed: int = 0,
+    ) -> dict[str, float]:
+        """One collision; see :meth:`Client.charge_one`."""
+        out = await self.charge(
+            table_id,
+            normal_velocity_m_s=[normal_velocity_m_s],
+            radius_m=[radius_m],
+            charge_C=[charge_C],
+            mode=mode,
+            seed=seed,
+            binary=False,
+        )
+        return {key: float(value[0]) for key, value in out.items()}
+
+    async def local_table(self, table_id: str) -> LocalTable:
+        """Download the ``.npz`` once and return an in-process :class:`LocalTable`."""
+        data = await self.download(table_id, format="npz")
+        return LocalTable.from_npz_bytes(data, table_id=table_id)
+
+
+# --------------------------------------------------------------------------------------------
+# Helpers
+# --------------------------------------------------------------------------------------------
+def _check_id(table_id: str) -> str:
+    if not isinstance(table_id, str) or not table_id or "/" in table_id:
+        raise ValueError(f"invalid table id {table_id!r}")
+    return table_id
+
+
+def _scalar_str(value: Any) -> str | None:
+    if value is None:
+        return None
+    arr = np.asarray(value)
+    if arr.shape != ():
+        return None
+    item = arr.item()
+    return item.decode() if isinstance(item, bytes) else str(item)
+
+
+def _as_batch(
+    normal_velocity_m_s: ArrayLike, radius_m: ArrayLike, charge_C: ArrayLike | None
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64] | None]:
+    """Coerce a batch to contiguous float64 arrays of one length (radius may be a scalar)."""
+    u = np.ascontiguousarray(normal_velocity_m_s, dtype=np.float64).reshape(-1)
+    r_in = np.asarray(radius_m, dtype=np.float64)
+    r = np.full(u.shape, float(r_in)) if r_in.ndim == 0 else np.ascontiguousarray(r_in).reshape(-1)
+    if r.shape != u.shape:
+        raise ValueError(f"radius_m has {r.shape[0]} values, normal_velocity_m_s {u.shape[0]}")
+    q: NDArray[np.float64] | None = None
+    if charge_C is not None:
+        q_in = np.asarray(charge_C, dtype=np.float64)
+        q = np.full(u.shape, float(q_in)) if q_in.ndim == 0 else np.ascontiguousarray(q_in)
+        q = q.reshape(-1)
+        if q.shape != u.shape:
+            raise ValueError(f"charge_C has {q.shape[0]} values, normal_velocity_m_s {u.shape[0]}")
+    return u, r, q
+
+
+def _json(response: httpx.Response) -> Any:
+    try:
+        return response.json()
+    except ValueError as exc:
+        raise RoughChargeClientError(
+            f"expected JSON from {response.request.method} {response.request.url.path}, got "
+            f"{response.headers.get('content-type', '?')}: {response.text[:200]!r}"
+        ) from exc
+
+
+def _api_error(response: httpx.Response) -> APIError:
+    """Map an error response to :class:`APIError`, keeping the server's message verbatim.
+
+    Understands ``{"detail": "..."}``, FastAPI's ``{"detail": [{"loc": [...], "msg": ...}]}``,
+    ``{"error": {...}}`` / ``{"message": ..., "field": ..., "index": ...}`` bodies.
+    """
+    try:
+        body: Any = response.json()
+    except ValueError:
+        text = response.text.strip()
+        return APIError(response.status_code, text or response.reason_phrase, body=text)
+    message, fld, index = _describe(body)
+    if not message:
+        message = response.reason_phrase or "error"
+    return APIError(response.status_code, message, field=fld, index=index, body=body)
+
+
+def _describe(body: Any) -> tuple[str, str | None, int | None]:
+    if isinstance(body, str):
+        return body, None, None
+    if isinstance(body, list):
+        parts = [_describe(item) for item in body]
+        message = "; ".join(p[0] for p in parts if p[0])
+        first = next((p for p in parts if p[1] is not None), (None, None, None))
+        return message, first[1], first[2]
+    if not isinstance(body, dict):
+        return json.dumps(body), None, None
+    fld = body.get("field") if isinstance(body.get("field"), str) else None
+    index = body.get("index") if isinstance(body.get("index"), int) else None
+    if fld is None and isinstance(body.get("loc"), list):
+        fld, index = _from_loc(body["loc"])
+    for key in ("error", "detail", "errors"):
+        if key in body and not isinstance(body[key], str | int | float | type(None)):
+            message, inner_field, inner_index = _describe(body[key])
+            if isinstance(body.get("message"), str):
+                message = body["message"]
+            return message, fld or inner_field, index if index is not None else inner_index
+    for key in ("message", "detail", "msg", "error"):
+        if isinstance(body.get(key), str):
+            return body[key], fld, index
+    return json.dumps(body), fld, index
+
+
+def _from_loc(loc: Sequence[Any]) -> tuple[str | None, int | None]:
+    parts = [p for p in loc if p not in ("body", "query", "path")]
+    index = next((p for p in reversed(parts) if isinstance(p, int)), None)
+    names = [str(p) for p in parts if not isinstance(p, int)]
+    return (".".join(names) or None), index
+
+
+def iter_batches(n: int, size: int) -> Iterator[slice]:
+    """Slices covering ``range(n)`` in chunks of at most ``size`` (e.g. for the batch limit)."""
+    if size <= 0:
+        raise ValueError("size must be > 0")
+    for start in range(0, n, size):
+        yield slice(start, min(n, start + size))
