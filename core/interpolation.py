@@ -1,0 +1,545 @@
+"""Log-log interpolation of roughcharge lookup tables and the per-collision charge rule.
+
+This module depends on **numpy only** and imports nothing from the project, so that it can
+be copied as a single file into a client (DEM/CFD coupling code, the Python client's local
+mode). The service uses exactly this implementation too.
+
+Tables are sampled on a grid of particle radius r (m, axis 0) × normal impact velocity u
+(m/s, axis 1). Interpolation is bilinear in (ln r, ln u):
+
+* on ln|f| in every grid cell whose four corner values are all non-zero and of one sign
+  (the sign is kept), i.e. a local power law ``f ∝ r^a u^b`` — contact areas and charges of
+  Hertz-like contacts are power laws, so this is exact for them;
+* linear in f (still over ln r, ln u) in every cell where a corner is zero or the signs
+  differ.
+
+Both variants reproduce the nodes exactly and are monotone along each axis between nodes
+whose values are monotone along that axis (bilinear weights are non-negative and
+``exp`` is increasing).
+
+Out-of-range policy (``out_of_range``):
+
+``"clamp"`` (default)
+    queries outside the grid are moved to the nearest grid edge (the table's edge value is
+    returned); ``flags=True`` reports which queries were clamped.
+``"error"``
+    raise :class:`InterpolationInputError` naming the field and the first offending index.
+``"extrapolate"``
+    continue the edge cell's local power law (log-log linear) beyond the grid.
+
+The charge rule is the repeated-impact condenser model of Matsusaka et al. (2010) as used
+by Jantač et al. (PHYSICS.md §6): ``Δq = σ_q A_r (1 − q/q_∞)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "OUT_OF_RANGE_POLICIES",
+    "InterpolationInputError",
+    "TableInterpolator",
+    "charge_collisions",
+]
+
+OUT_OF_RANGE_POLICIES = ("clamp", "error", "extrapolate")
+"""Accepted values of ``out_of_range``."""
+
+_CHUNK = 1 << 15
+"""Queries are processed in chunks of this many elements so temporaries stay in cache."""
+
+FloatArray = NDArray[np.float64]
+
+
+class InterpolationInputError(ValueError):
+    """A query value is invalid (non-positive, non-finite, out of range under ``"error"``).
+
+    Parameters
+    ----------
+    field : str
+        Name of the offending input, e.g. ``"normal_velocity_m_s"``.
+    message : str
+        What is wrong.
+    index : int, optional
+        Flat index of the first offending element.
+    """
+
+    def __init__(self, field: str, message: str, index: int | None = None) -> None:
+        self.field = field
+        self.index = index
+        where = field if index is None else f"{field}[{index}]"
+        self.message = f"{where}: {message}"
+        super().__init__(self.message)
+
+
+def _check_axis(name: str, values: ArrayLike) -> FloatArray:
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.ndim != 1 or arr.size < 1:
+        raise InterpolationInputError(name, "must be a non-empty 1-D array")
+    bad = ~(np.isfinite(arr) & (arr > 0))
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise InterpolationInputError(name, f"must be finite and > 0, got {arr[i]}", i)
+    if arr.size > 1 and not np.all(np.diff(arr) > 0):
+        i = int(np.argmax(~(np.diff(arr) > 0))) + 1
+        raise InterpolationInputError(name, "must be strictly ascending", i)
+    return arr
+
+
+def _flat(values: ArrayLike) -> FloatArray:
+    """Contiguous float64 1-D view (or copy) of a query array."""
+    return np.ascontiguousarray(values, dtype=np.float64).reshape(-1)
+
+
+def _check_chunk(name: str, chunk: FloatArray, offset: int) -> None:
+    """Raise naming ``name`` and the global index unless every element is finite and > 0."""
+    ok = chunk > 0
+    ok &= chunk < np.inf
+    if not ok.all():
+        i = int(np.argmin(ok))
+        raise InterpolationInputError(
+            name, f"must be finite and > 0, got {chunk[i]}", offset + i
+        )
+
+
+def _reindexed(exc: InterpolationInputError, offset: int) -> InterpolationInputError:
+    """The same error with its index shifted by a chunk offset."""
+    msg = exc.message.split(": ", 1)[1] if ": " in exc.message else exc.message
+    return InterpolationInputError(exc.field, msg, (exc.index or 0) + offset)
+
+
+class _Axis:
+    """One grid axis (ascending nodes) with fast cell location in log space.
+
+    Log-uniform axes (``geomspace`` grids) locate cells arithmetically. Other axes use a
+    uniform look-up table over ln(x) whose bins are narrower than the narrowest cell, so
+    each bin holds at most one node and one comparison corrects the guess; this avoids
+    the branch-heavy ``searchsorted`` on unsorted queries.
+    """
+
+    _MAX_LUT = 1 << 20
+
+    def __init__(self, name: str, nodes: FloatArray) -> None:
+        self.name = name
+        self.nodes = nodes
+        self.log_nodes = np.log(nodes)
+        self.n = int(nodes.size)
+        self.lo = float(self.log_nodes[0])
+        self.hi = float(self.log_nodes[-1])
+        self.uniform = False
+        self.lut: NDArray[np.intp] | None = None
+        if self.n < 2:
+            return
+        steps = np.diff(self.log_nodes)
+        self.inv_width = 1.0 / steps
+        self.uniform = bool(np.allclose(steps, steps[0], rtol=1e-9, atol=0.0))
+        self.inv_step = float(1.0 / steps[0])
+        if not self.uniform:
+            n_bins = int(np.ceil((self.hi - self.lo) / float(steps.min()))) + 1
+            if n_bins <= self._MAX_LUT:
+                self.inv_bin = (n_bins - 1) / (self.hi - self.lo)
+                starts = self.lo + np.arange(n_bins) / self.inv_bin
+                lut = np.searchsorted(self.log_nodes, starts, side="right") - 1
+                self.lut = np.clip(lut, 0, self.n - 2).astype(np.intp)
+                self.n_bins = n_bins
+
+    def locate(
+        self, values: FloatArray, policy: str, out_of_range: NDArray[np.bool_] | None
+    ) -> tuple[NDArray[np.intp], FloatArray]:
+        """Cell index i (0 … n-2) and fractional position t in cell i (t in [0, 1] inside).
+
+        For ``n == 1`` the axis is degenerate: i = 0 and t = 0 everywhere.
+        """
+        logv = np.log(values)
+        if out_of_range is not None or policy == "error":
+            outside = logv < self.lo
+            outside |= logv > self.hi
+            if policy == "error" and outside.any():
+                k = int(np.argmax(outside))
+                raise InterpolationInputError(
+                    self.name,
+                    f"{values[k]} is outside the table range "
+                    f"[{self.nodes[0]}, {self.nodes[-1]}]",
+                    k,
+                )
+            if out_of_range is not None:
+                out_of_range |= outside
+        if self.n == 1:
+            return np.zeros(values.shape, dtype=np.intp), np.zeros(values.shape)
+        if policy != "extrapolate":
+            np.clip(logv, self.lo, self.hi, out=logv)
+        if self.uniform:
+            pos = logv
+            pos -= self.lo
+            pos *= self.inv_step
+            cellf = np.floor(pos)
+            np.minimum(cellf, self.n - 2, out=cellf)
+            if policy == "extrapolate":
+                np.maximum(cellf, 0.0, out=cellf)
+            pos -= cellf
+            return cellf.astype(np.intp), pos
+        if self.lut is not None:
+            b = logv - self.lo
+            b *= self.inv_bin
+            np.clip(b, 0.0, self.n_bins - 1, out=b)
+            idx = self.lut[b.astype(np.intp)]
+            step_up = logv >= self.log_nodes[idx + 1]
+            step_up &= idx < self.n - 2
+            idx += step_up
+        else:
+            idx = np.searchsorted(self.log_nodes, logv, side="right") - 1
+            np.clip(idx, 0, self.n - 2, out=idx)
+        t = logv - self.log_nodes[idx]
+        t *= self.inv_width[idx]
+        return idx, t
+
+
+def _cell_coefficients(values: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Per-cell bilinear coefficients of a (R, V) field.
+
+    Returns ``coef`` of shape (4, n_cells) such that inside cell (i, j) with fractional
+    positions (s, t) the interpolant is ``g = c0 + c1 s + c2 t + c3 s t`` and ``mode`` of
+    shape (n_cells,): +1 / -1 where g is ln|f| with that sign, 0 where g is f itself.
+    Degenerate axes (one node) are padded so that every query still finds a cell.
+    """
+    f = np.asarray(values, dtype=np.float64)
+    if f.shape[0] == 1:
+        f = np.concatenate([f, f], axis=0)
+    if f.shape[1] == 1:
+        f = np.concatenate([f, f], axis=1)
+    f00, f10 = f[:-1, :-1], f[1:, :-1]
+    f01, f11 = f[:-1, 1:], f[1:, 1:]
+    corners = np.stack([f00, f10, f01, f11])
+    positive = np.all(corners > 0, axis=0)
+    negative = np.all(corners < 0, axis=0)
+    logmode = positive | negative
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = np.where(logmode, np.log(np.abs(np.where(logmode, corners, 1.0))), corners)
+    g00, g10, g01, g11 = g
+    coef = np.stack([g00, g10 - g00, g01 - g00, g11 - g10 - g01 + g00])
+    mode = np.where(positive, 1.0, np.where(negative, -1.0, 0.0))
+    return np.ascontiguousarray(coef.reshape(4, -1)), mode.reshape(-1).copy()
+
+
+class TableInterpolator:
+    """Bilinear interpolation in (ln r, ln u) of fields tabulated over (radius, velocity).
+
+    Parameters
+    ----------
+    radius_m : array_like, shape (R,)
+        Strictly ascending particle radii (m), the table's axis 0.
+    velocity_m_s : array_like, shape (V,)
+        Strictly ascending normal impact velocities (m/s), the table's axis 1.
+    fields : mapping of str to array_like of shape (R, V)
+        The tabulated quantities (SI units as named, e.g. ``real_contact_area_m2_mean``).
+        Non-finite values are not allowed.
+    out_of_range : {"clamp", "error", "extrapolate"}
+        Policy for queries outside the grid (see the module docstring).
+
+    Notes
+    -----
+    Per-cell coefficients are precomputed, so one query costs a few vector passes:
+    two logarithms, the cell lookup (arithmetic on log-uniform axes, ``searchsorted``
+    otherwise), one gather, a bilinear polynomial and one ``exp``.
+    """
+
+    def __init__(
+        self,
+        radius_m: ArrayLike,
+        velocity_m_s: ArrayLike,
+        fields: Mapping[str, ArrayLike],
+        out_of_range: str = "clamp",
+    ) -> None:
+        if out_of_range not in OUT_OF_RANGE_POLICIES:
+            raise InterpolationInputError(
+                "out_of_range", f"must be one of {OUT_OF_RANGE_POLICIES}, got {out_of_range!r}"
+            )
+        self.out_of_range = out_of_range
+        self.radius = _Axis("radius_m", _check_axis("radius_m", radius_m))
+        self.velocity = _Axis("normal_velocity_m_s", _check_axis("velocity_m_s", velocity_m_s))
+        self._n_v_cells = max(self.velocity.n - 1, 1)
+        self._coef: dict[str, FloatArray] = {}
+        self._mode: dict[str, FloatArray] = {}
+        self._all_same: dict[str, float | None] = {}
+        shape = (self.radius.n, self.velocity.n)
+        for name, values in fields.items():
+            arr = np.asarray(values, dtype=np.float64)
+            if arr.shape != shape:
+                raise InterpolationInputError(
+                    name, f"must have shape {shape} (radius, velocity), got {arr.shape}"
+                )
+            if not np.all(np.isfinite(arr)):
+                i = int(np.argmax(~np.isfinite(arr.reshape(-1))))
+                raise InterpolationInputError(name, "table values must be finite", i)
+            coef, mode = _cell_coefficients(arr)
+            self._coef[name] = coef
+            self._mode[name] = mode
+            m0 = float(mode[0])
+            self._all_same[name] = m0 if np.all(mode == m0) else None
+
+    @property
+    def fields(self) -> tuple[str, ...]:
+        """Names of the interpolated fields."""
+        return tuple(self._coef)
+
+    def _locate(
+        self, r: FloatArray, u: FloatArray, flags: NDArray[np.bool_] | None
+    ) -> tuple[NDArray[np.intp], FloatArray, FloatArray]:
+        ir, s = self.radius.locate(r, self.out_of_range, flags)
+        iu, t = self.velocity.locate(u, self.out_of_range, flags)
+        cell = ir * self._n_v_cells
+        cell += iu
+        return cell, s, t
+
+    def _evaluate(
+        self, name: str, cell: NDArray[np.intp], s: FloatArray, t: FloatArray, out: FloatArray
+    ) -> None:
+        c0, c1, c2, c3 = self._coef[name]
+        # g = c0 + c1 s + t (c2 + c3 s), one 1-D gather per coefficient (fast path of take)
+        tmp = c3[cell]
+        tmp *= s
+        tmp += c2[cell]
+        tmp *= t
+        np.take(c1, cell, out=out)
+        out *= s
+        out += tmp
+        out += c0[cell]
+        same = self._all_same[name]
+        if same is not None:
+            if same != 0.0:
+                np.exp(out, out=out)
+                if same < 0:
+                    np.negative(out, out=out)
+            return
+        mode = self._mode[name][cell]
+        logcells = mode != 0
+        out[logcells] = mode[logcells] * np.exp(out[logcells])
+
+    def _chunks(
+        self, r: FloatArray, u: FloatArray, flags: NDArray[np.bool_] | None
+    ) -> Iterator[tuple[int, int, NDArray[np.intp], FloatArray, FloatArray]]:
+        """Validated, located chunks ``(a, b, cell, s, t)`` of flat query arrays."""
+        for a in range(0, r.size, _CHUNK):
+            b = min(a + _CHUNK, r.size)
+            rc, uc = r[a:b], u[a:b]
+            _check_chunk("radius_m", rc, a)
+            _check_chunk("normal_velocity_m_s", uc, a)
+            try:
+                cell, s, t = self._locate(rc, uc, None if flags is None else flags[a:b])
+            except InterpolationInputError as exc:
+                raise _reindexed(exc, a) from None
+            yield a, b, cell, s, t
+
+    def __call__(
+        self,
+        radius_m: ArrayLike,
+        normal_velocity_m_s: ArrayLike,
+        names: tuple[str, ...] | list[str] | None = None,
+        *,
+        flags: bool = False,
+    ) -> dict[str, FloatArray]:
+        """Interpolate fields at query points.
+
+        Parameters
+        ----------
+        radius_m, normal_velocity_m_s : array_like
+            Query radii (m) and normal impact velocities (m/s), broadcast together;
+            every element must be finite and > 0.
+        names : sequence of str, optional
+            Fields to evaluate (default all).
+        flags : bool
+            Also return ``"out_of_range"``: True where a query lay outside the grid.
+
+        Returns
+        -------
+        dict of str to ndarray
+            One float64 array per field, in the broadcast shape of the inputs.
+
+        Raises
+        ------
+        InterpolationInputError
+            Naming the field and index of the first invalid query.
+        """
+        r_in, u_in = np.broadcast_arrays(
+            np.asarray(radius_m, dtype=np.float64), np.asarray(normal_velocity_m_s, np.float64)
+        )
+        shape = r_in.shape
+        r, u = _flat(r_in), _flat(u_in)
+        wanted = self.fields if names is None else tuple(names)
+        for name in wanted:
+            if name not in self._coef:
+                raise InterpolationInputError("names", f"unknown field {name!r}")
+        result = {name: np.empty(r.size) for name in wanted}
+        flag_arr = np.zeros(r.size, dtype=bool) if flags else None
+        for a, b, cell, s, t in self._chunks(r, u, flag_arr):
+            for name in wanted:
+                self._evaluate(name, cell, s, t, result[name][a:b])
+        out = {name: v.reshape(shape) for name, v in result.items()}
+        if flag_arr is not None:
+            out["out_of_range"] = flag_arr.reshape(shape)
+        return out
+
+
+def _quantile_interpolator(
+    table_arrays: Mapping[str, Any], radius: FloatArray, velocity: FloatArray, policy: str
+) -> tuple[TableInterpolator, FloatArray]:
+    """Interpolator over the real-contact-area quantile nodes, and their levels."""
+    needed = ("real_contact_area_m2_quantiles", "quantile_levels")
+    if any(key not in table_arrays for key in needed):
+        raise InterpolationInputError(
+            "mode", "'sample' needs real_contact_area_m2_quantiles and quantile_levels in the table"
+        )
+    levels = np.asarray(table_arrays["quantile_levels"], dtype=np.float64).reshape(-1)
+    quant = np.asarray(table_arrays["real_contact_area_m2_quantiles"], dtype=np.float64)
+    if levels.size < 2 or not np.all(np.diff(levels) > 0):
+        raise InterpolationInputError("quantile_levels", "need >= 2 strictly ascending levels")
+    if quant.ndim != 3 or quant.shape[-1] != levels.size:
+        raise InterpolationInputError(
+            "real_contact_area_m2_quantiles", "must be (R, V, Q) with Q = len(quantile_levels)"
+        )
+    fields = {f"q{k}": quant[:, :, k] for k in range(levels.size)}
+    return TableInterpolator(radius, velocity, fields, out_of_range=policy), levels
+
+
+def charge_collisions(
+    table_arrays: Mapping[str, Any],
+    *,
+    normal_velocity_m_s: ArrayLike,
+    radius_m: ArrayLike,
+    charge_C: ArrayLike | None = None,
+    mode: str = "mean",
+    seed: int = 0,
+    out_of_range: str = "clamp",
+    flags: bool = False,
+) -> dict[str, FloatArray]:
+    """Charge transferred in wall collisions, from a lookup table.
+
+    Δq = σ_q A_r (1 − q/q_∞) (Matsusaka et al. 2010; Jantač et al. §2.4, PHYSICS.md §6),
+    with σ_q the table's ``charge_density_C_m2`` (C/m²), A_r the real contact area (m²)
+    and q_∞ the interpolated ``saturation_charge_C_mean`` (C). Where q_∞ = 0 the factor
+    (1 − q/q_∞) is taken as 1.
+
+    Parameters
+    ----------
+    table_arrays : mapping
+        Arrays of a roughcharge table (``radius_m``, ``velocity_m_s``,
+        ``real_contact_area_m2_mean``, ``saturation_charge_C_mean``,
+        ``charge_density_C_m2``; for ``mode="sample"`` also
+        ``real_contact_area_m2_quantiles`` and ``quantile_levels``).
+    normal_velocity_m_s : array_like
+        Normal component of the impact velocity (m/s), > 0.
+    radius_m : array_like
+        Particle (outer, mean-surface) radius (m), > 0; broadcast with the velocity.
+    charge_C : array_like, optional
+        Particle charge before the impact (C); default uncharged.
+    mode : {"mean", "sample"}
+        ``"mean"``: the ensemble-mean real contact area. ``"sample"``: one area per
+        collision drawn from the table's quantile function (piecewise linear between the
+        tabulated ``quantile_levels``, clamped to the extreme levels) with one uniform
+        number per collision from ``numpy.random.default_rng(seed)``; reproducible.
+    seed : int
+        Seed of the sampler (``mode="sample"`` only).
+    out_of_range : {"clamp", "error", "extrapolate"}
+        Policy outside the table's grid (module docstring).
+    flags : bool
+        Also return ``"out_of_range"`` (bool per collision).
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``delta_charge_C``, ``real_contact_area_m2`` (m²) and ``charge_after_C``
+        (= charge_C + delta_charge_C), float64, in the broadcast input shape.
+
+    Raises
+    ------
+    InterpolationInputError
+        Naming the field and index of the first invalid element.
+    """
+    if mode not in ("mean", "sample"):
+        raise InterpolationInputError("mode", f"must be 'mean' or 'sample', got {mode!r}")
+    if out_of_range not in OUT_OF_RANGE_POLICIES:
+        raise InterpolationInputError(
+            "out_of_range", f"must be one of {OUT_OF_RANGE_POLICIES}, got {out_of_range!r}"
+        )
+    for key in ("radius_m", "velocity_m_s", "real_contact_area_m2_mean", "charge_density_C_m2"):
+        if key not in table_arrays:
+            raise InterpolationInputError("table", f"missing array {key!r}")
+    u_in, r_in = np.broadcast_arrays(
+        np.asarray(normal_velocity_m_s, dtype=np.float64), np.asarray(radius_m, np.float64)
+    )
+    shape = u_in.shape
+    u, r = _flat(u_in), _flat(r_in)
+    n = u.size
+    q0: FloatArray | None = None
+    if charge_C is not None:
+        q_arr = np.asarray(charge_C, dtype=np.float64)
+        try:
+            q0 = _flat(np.broadcast_to(q_arr, shape))
+        except ValueError:
+            raise InterpolationInputError(
+                "charge_C", f"shape {q_arr.shape} does not match the velocities' {shape}"
+            ) from None
+        bad = ~np.isfinite(q0)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise InterpolationInputError("charge_C", f"must be finite, got {q0[i]}", i)
+    sigma = float(np.asarray(table_arrays["charge_density_C_m2"]))
+    radius = np.asarray(table_arrays["radius_m"], dtype=np.float64)
+    velocity = np.asarray(table_arrays["velocity_m_s"], dtype=np.float64)
+    fields: dict[str, Any] = {"A": table_arrays["real_contact_area_m2_mean"]}
+    if q0 is not None:
+        if "saturation_charge_C_mean" not in table_arrays:
+            raise InterpolationInputError("table", "missing array 'saturation_charge_C_mean'")
+        fields["Q"] = table_arrays["saturation_charge_C_mean"]
+    interp = TableInterpolator(radius, velocity, fields, out_of_range=out_of_range)
+    sampler: TableInterpolator | None = None
+    if mode == "sample":
+        sampler, levels = _quantile_interpolator(table_arrays, radius, velocity, out_of_range)
+        uniform = np.random.default_rng(seed).random(n)
+        # piecewise-linear inverse CDF between the tabulated levels, clamped to the extremes
+        level_pos = np.interp(uniform, levels, np.arange(levels.size, dtype=np.float64))
+        n_levels = levels.size
+    area = np.empty(n)
+    dq = np.empty(n)
+    after = np.empty(n)
+    flag_arr = np.zeros(n, dtype=bool) if flags else None
+    q_sat = np.empty(min(n, _CHUNK)) if q0 is not None else None
+    for a, b, cell, s, t in interp._chunks(r, u, flag_arr):
+        area_c = area[a:b]
+        if sampler is None:
+            interp._evaluate("A", cell, s, t, area_c)
+        else:
+            pos = level_pos[a:b]
+            j = np.minimum(pos.astype(np.intp), n_levels - 2)
+            w = pos - j
+            nodes = np.empty((n_levels, b - a))
+            for k in range(n_levels):
+                sampler._evaluate(f"q{k}", cell, s, t, nodes[k])
+            col = np.arange(b - a)
+            lo = nodes[j, col]
+            area_c[:] = lo + w * (nodes[j + 1, col] - lo)
+        dq_c = np.multiply(area_c, sigma, out=dq[a:b])
+        if q0 is not None and q_sat is not None:
+            qs = q_sat[: b - a]
+            interp._evaluate("Q", cell, s, t, qs)
+            q_c = q0[a:b]
+            factor = np.ones(b - a)
+            nonzero = qs != 0
+            np.divide(q_c, qs, out=factor, where=nonzero)
+            np.subtract(1.0, factor, out=factor, where=nonzero)
+            dq_c *= factor
+            np.add(q_c, dq_c, out=after[a:b])
+        else:
+            after[a:b] = dq_c
+    out = {
+        "delta_charge_C": dq.reshape(shape),
+        "real_contact_area_m2": area.reshape(shape),
+        "charge_after_C": after.reshape(shape),
+    }
+    if flag_arr is not None:
+        out["out_of_range"] = flag_arr.reshape(shape)
+    return out
