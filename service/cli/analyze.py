@@ -1,0 +1,99 @@
+"""``roughcharge analyze FILE``: topography descriptors of a measured profile or height map.
+
+Prints one JSON object (keys ``ra_m, rq_m, rms_slope, psd, asperities``, ... as
+:func:`service.topography_io.descriptors_to_json`); arrays are summarised unless ``--full``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from core.exceptions import ParameterError
+from core.topography import DETREND_MODES, WINDOWS
+from service.cli import UsageError
+from service.topography_io import FORMATS, analyze_file
+
+_OPTION_OF = {
+    "file": "FILE",
+    "spacing_m": "--spacing-m",
+    "unit": "--unit",
+    "fmt": "--format",
+    "band": "--band",
+    "detrend": "--detrend",
+    "window": "--window",
+    "x_m": "FILE (x_m column)",
+    "z_m": "FILE (z_m)",
+    "heights_m": "FILE (heights)",
+}
+
+
+def register(sub: Any) -> None:
+    """Add the ``analyze`` subparser to ``sub`` (an argparse subparsers action)."""
+    p: argparse.ArgumentParser = sub.add_parser(
+        "analyze",
+        help="Ra, Rq, slopes, PSD fit and asperity statistics of a profile or height map",
+        description=__doc__.splitlines()[0] if __doc__ else None,
+    )
+    p.add_argument("file", metavar="FILE", help="CSV profile (x_m,z_m or z_m) or instrument file")
+    p.add_argument(
+        "--spacing-m",
+        type=float,
+        default=None,
+        metavar="DX",
+        help="grid spacing in m (one-column CSV, or files without a pixel size)",
+    )
+    p.add_argument("--name", default="", help="name of the resulting roughness")
+    p.add_argument(
+        "--unit", default=None, help="length unit of the numbers in a file that states none (um)"
+    )
+    p.add_argument(
+        "--format",
+        dest="fmt",
+        choices=FORMATS,
+        default="auto",
+        help="auto: .csv/.tsv are CSV profiles, anything else SurfaceTopography",
+    )
+    p.add_argument(
+        "--detrend",
+        choices=DETREND_MODES,
+        default="mean",
+        help="polynomial removed first (default: mean)",
+    )
+    p.add_argument(
+        "--window", choices=WINDOWS, default="hann", help="PSD window (none only for periodic data)"
+    )
+    p.add_argument(
+        "--band",
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=("QMIN", "QMAX"),
+        help="PSD fit band in rad/m (default 4*2pi/L .. pi/(2 dx))",
+    )
+    p.add_argument("--full", action="store_true", help="print the arrays in full")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Analyse ``args.file`` and print one JSON object on stdout; exit status 0."""
+    try:
+        result = analyze_file(
+            args.file,
+            args.spacing_m,
+            name=args.name,
+            unit=args.unit,
+            fmt=args.fmt,
+            band=tuple(args.band) if args.band is not None else None,
+            detrend=args.detrend,
+            window=args.window,
+            full=args.full,
+        )
+    except ParameterError as exc:
+        option = _OPTION_OF.get(exc.parameter, exc.parameter)
+        raise UsageError(f"argument {option}: {exc.message}") from None
+    json.dump(result, sys.stdout, indent=2, allow_nan=False)
+    sys.stdout.write("\n")
+    return 0
