@@ -1,0 +1,621 @@
+# ruff: noqa: F821
+"""Yade DEM model of the paper's shaker experiment, charged through the roughcharge service.
+
+Run headless with Yade 2023.02a (Debian 12 ``apt-get install yade``)::
+
+    yade -n -x clients/yade/shaker.py --service http://127.0.0.1:8000 --out shaker_out
+    yade -n -x clients/yade/shaker.py --short --out shaker_short     # CI: 30 particles, 2 s
+
+What it models (Jantač et al., §3.1 "Comparison with shaker experiments"): a grounded
+stainless-steel box holding PE spheres of 0.8–1 mm diameter (density 970 kg/m³), shaken
+vertically and harmonically, z_box(t) = A cos(2π f t), with settable amplitude A (m) and
+frequency f (Hz). Every *new* particle–wall contact is an impact. Its normal impact velocity is
+taken from the body velocities *before* the contact force acted: a PyRunner placed between the
+InteractionLoop and the NewtonIntegrator inspects, every step, the wall interactions with
+``i.iterMadeReal == O.iter`` and computes ``u_n = −(v_particle − v_wall)·n̂`` with ``n̂`` the
+contact normal (``i.geom.normal``) oriented from the wall toward the particle. At that point
+of the step the velocities are still those of the previous step: the new contact force has not
+been integrated yet.
+
+Impacts are collected and sent to ``POST /v1/tables/{id}/charge`` as one binary batch (the
+``RCQ1``/``RCR1`` layout of docs/CONTRACT.md) every ``--batch-steps`` steps, together with each
+particle's current charge (``charge_C``); the service answers ``Δq = σ_q A_r (1 − q/q_∞)``
+(PHYSICS.md §6), so each particle's charge relaxes toward its saturation charge. A particle with
+several impacts in one batch is sent in successive rounds (its k-th impact in round k), so the
+charge before every impact is exact. The walls are grounded: only particle charges are tracked.
+Particle–particle collisions (PE on PE) do not charge.
+
+Mechanics: a linear visco-elastic contact (Yade ``ViscElMat``) with contact time ``--contact-time``
+and restitution ``--restitution``: DEM needs a far softer contact than PE's 500 MPa to run with
+a practical time step; this changes the contact duration, not the rebound velocities that
+drive the charging. The charge model itself (Hertz + roughness) lives in the service's table.
+
+Impacts slower than the table's lowest velocity (default spec: 0.05 m/s) are not charged: they
+are the contact chatter of particles resting on the floor, also invisible to the experiment's
+camera. Their number is reported. Faster impacts than the table's highest velocity are clamped
+by the service (reported as well).
+
+Outputs in ``--out``:
+
+* ``charges.csv`` — ``time_s,particle,radius_m,charge_C``: every particle's charge over time.
+* ``impacts.csv`` — the impact log: ``request,seed,iter,time_s,particle,wall,radius_m,
+  normal_velocity_m_s,charge_before_C,delta_charge_C,charge_after_C,real_contact_area_m2``
+  (``request`` numbers the HTTP batches; replaying a request's rows against the service
+  reproduces its answers).
+* ``summary.json`` — settings, table id, impact statistics (mean/std normal impact velocity),
+  final charges and the *stationary* charge: the charge at which the recorded impacts charge a
+  particle no further, ``q* = Σ σA_i / Σ (σA_i / q_∞,i)`` per particle, obtained from two
+  service queries over all recorded impacts (at q = 0 and at q = q_ref; Δq is linear in q).
+  This is the saturation charge the experiment measures after long shaking.
+
+Runs under Debian's ``/usr/bin/python3`` inside Yade: it uses only the standard library
+(``urllib.request`` for HTTP) and numpy (python3-numpy, installed with yade); not httpx.
+Plot with ``clients/yade/plot.py`` (venv, matplotlib); sweep settings with
+``clients/yade/sweep.py``.
+
+References
+----------
+Jantač et al., "Triboelectric charging model for particles with rough surfaces", Advanced Powder
+Technology, §3.1. Matsusaka et al. (2010), Chem. Eng. Sci. 65, 5781 (condenser model).
+Šmilauer et al., Yade documentation, 3rd ed. (2021), doi:10.5281/zenodo.5705394.
+"""
+
+import argparse
+import csv
+import io
+import json
+import math
+import os
+import struct
+import sys
+import time
+import urllib.error
+import urllib.request
+
+import numpy as np
+from yade import pack, utils  # type: ignore[import-not-found]
+
+GRAVITY_M_S2 = 9.81
+PE_DENSITY_KG_M3 = 970.0  # paper §3.1
+STEEL_DENSITY_KG_M3 = 8000.0  # AISI 304
+
+#: Table spec used when neither --table-id nor --spec is given (the paper's PE on steel).
+DEFAULT_SPEC = {
+    "particle": {"material": "PE"},
+    "wall": {"material": "stainless-steel"},
+    "roughness": {"preset": "pe-nascent"},
+    "model": "persson",
+    "velocity_m_s": {"min": 0.05, "max": 5.0, "n": 32},
+    "radius_m": {"min": 3.5e-4, "max": 5.5e-4, "n": 5},
+    "surfaces": 500,
+    "seed": 0,
+    "charging": {
+        "reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4, "saturation_charge_C": -1.0e-11}
+    },
+}
+
+_REQ = struct.Struct("<4sIIIQ")
+_RESP = struct.Struct("<4sIQ")
+
+
+class ServiceError(Exception):
+    """The service answered with an error or could not be reached."""
+
+
+# ---------------------------------------------------------------------------------------------
+# HTTP (standard library only)
+# ---------------------------------------------------------------------------------------------
+class Service:
+    """Minimal roughcharge HTTP client on urllib: retries with backoff on connection errors/503."""
+
+    def __init__(self, base_url, api_key=None, timeout_s=60.0, retries=4, backoff_s=0.2):
+        self.base_url = base_url.rstrip("/")
+        self.api_key = api_key
+        self.timeout_s = timeout_s
+        self.retries = retries
+        self.backoff_s = backoff_s
+        self.requests = 0
+
+    def _open(self, method, path, body=None, content_type=None, accept="application/json"):
+        headers = {"Accept": accept, "User-Agent": "roughcharge-yade-shaker"}
+        if content_type:
+            headers["Content-Type"] = content_type
+        if self.api_key:
+            headers["Authorization"] = "Bearer " + self.api_key
+        attempt = 0
+        while True:
+            req = urllib.request.Request(
+                self.base_url + path, data=body, method=method, headers=headers
+            )
+            try:
+                with urllib.request.urlopen(req, timeout=self.timeout_s) as resp:
+                    self.requests += 1
+                    return resp.status, resp.headers.get("Content-Type", ""), resp.read()
+            except urllib.error.HTTPError as exc:
+                payload = exc.read()
+                if exc.code == 503 and attempt < self.retries:
+                    pass
+                else:
+                    raise ServiceError(
+                        f"{method} {path} -> HTTP {exc.code}: {_message(payload)}"
+                    ) from None
+            except (urllib.error.URLError, OSError) as exc:
+                if attempt >= self.retries:
+                    raise ServiceError(
+                        f"{method} {path}: cannot reach {self.base_url} ({exc})"
+                    ) from None
+            time.sleep(min(5.0, self.backoff_s * 2**attempt))
+            attempt += 1
+
+    def json(self, method, path, doc=None):
+        body = None if doc is None else json.dumps(doc).encode()
+        status, _ctype, data = self._open(
+            method, path, body, "application/json" if body is not None else None
+        )
+        return status, json.loads(data.decode())
+
+    def table(self, spec, poll_s=0.25, timeout_s=900.0):
+        """POST the spec and wait until the table is ready; returns its status document."""
+        _status, info = self.json("POST", "/v1/tables", spec)
+        deadline = time.monotonic() + timeout_s
+        while info.get("status") not in ("ready", "failed"):
+            if time.monotonic() > deadline:
+                raise ServiceError(
+                    "table {} not ready after {:g} s".format(info.get("id"), timeout_s)
+                )
+            time.sleep(poll_s)
+            _status, info = self.json("GET", "/v1/tables/" + info["id"])
+        if info["status"] == "failed":
+            raise ServiceError("table {} failed: {}".format(info["id"], info.get("reason")))
+        return info
+
+    def download_npz(self, table_id):
+        _s, _c, data = self._open("GET", f"/v1/tables/{table_id}/download?format=npz", accept="*/*")
+        with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+            return {key: npz[key] for key in npz.files}
+
+    def charge(self, table_id, u, r, q, mode="mean", seed=0):
+        """One binary batch: returns (delta_charge_C, real_contact_area_m2, charge_after_C)."""
+        n = len(u)
+        flags = 0 if q is None else 1
+        parts = [
+            _REQ.pack(b"RCQ1", n, 0 if mode == "mean" else 1, flags, seed),
+            np.ascontiguousarray(u, dtype="<f8").tobytes(),
+            np.ascontiguousarray(r, dtype="<f8").tobytes(),
+        ]
+        if q is not None:
+            parts.append(np.ascontiguousarray(q, dtype="<f8").tobytes())
+        _s, ctype, data = self._open(
+            "POST",
+            f"/v1/tables/{table_id}/charge",
+            b"".join(parts),
+            "application/octet-stream",
+            accept="application/octet-stream",
+        )
+        if not ctype.startswith("application/octet-stream"):
+            raise ServiceError(f"expected a binary RCR1 answer, got {ctype}")
+        magic, m, _reserved = _RESP.unpack_from(data, 0)
+        if magic != b"RCR1" or m != n or len(data) != _RESP.size + 24 * n:
+            raise ServiceError(f"malformed RCR1 answer ({len(data)} bytes for {n} collisions)")
+        out = np.frombuffer(data, dtype="<f8", offset=_RESP.size).reshape(3, n)
+        return out[0].copy(), out[1].copy(), out[2].copy()
+
+
+def _message(payload):
+    try:
+        doc = json.loads(payload.decode())
+    except (ValueError, UnicodeDecodeError):
+        return payload[:300].decode("utf-8", "replace")
+    if isinstance(doc, dict):
+        for key in ("message", "detail", "error"):
+            if key in doc:
+                return json.dumps(doc[key]) if not isinstance(doc[key], str) else doc[key]
+    return json.dumps(doc)
+
+
+# ---------------------------------------------------------------------------------------------
+# Command line
+# ---------------------------------------------------------------------------------------------
+def parse_args(argv):
+    p = argparse.ArgumentParser(
+        prog="yade -n -x shaker.py",
+        description="Yade model of the paper's shaker experiment, charged by roughcharge.",
+    )
+    p.add_argument("--service", default=os.environ.get("ROUGHCHARGE_URL", "http://127.0.0.1:8000"))
+    p.add_argument("--api-key", default=os.environ.get("ROUGHCHARGE_API_KEY"))
+    p.add_argument("--table-id", help="use this ready table instead of building one")
+    p.add_argument("--spec", help="table spec JSON file (default: PE on stainless steel)")
+    p.add_argument("--surfaces", type=int, help="override the spec's ensemble size")
+    p.add_argument("--particles", type=int, default=300)
+    p.add_argument("--d-min-m", type=float, default=0.8e-3, help="smallest diameter (m)")
+    p.add_argument("--d-max-m", type=float, default=1.0e-3, help="largest diameter (m)")
+    p.add_argument(
+        "--box-m",
+        type=float,
+        nargs=3,
+        default=[0.02, 0.02, 0.01],
+        metavar=("LX", "LY", "LZ"),
+        help="inner box size (m); closed lid at LZ",
+    )
+    p.add_argument("--amplitude-m", type=float, default=1.5e-3, help="shaking amplitude A (m)")
+    p.add_argument("--frequency-hz", type=float, default=30.0, help="shaking frequency f (Hz)")
+    p.add_argument("--duration-s", type=float, default=10.0, help="simulated time (s)")
+    p.add_argument("--contact-time-s", type=float, default=2e-4, help="DEM contact duration (s)")
+    p.add_argument("--restitution", type=float, default=0.8, help="normal restitution (-)")
+    p.add_argument("--friction", type=float, default=0.3, help="Coulomb friction coefficient")
+    p.add_argument("--steps-per-contact", type=int, default=16, help="dt = contact time / this")
+    p.add_argument("--batch-steps", type=int, default=400, help="send impacts every N steps")
+    p.add_argument("--snapshot-s", type=float, default=0.05, help="charge output interval (s)")
+    p.add_argument("--mode", choices=("mean", "sample"), default="mean")
+    p.add_argument("--seed", type=int, default=0, help="packing and sampling seed")
+    p.add_argument(
+        "--short", action="store_true", help="CI mode: 30 particles, 2 s, 60-surface table"
+    )
+    p.add_argument("--out", default="shaker_out", help="output directory")
+    args = p.parse_args(argv)
+    if args.short:
+        args.particles = min(args.particles, 30)
+        args.duration_s = min(args.duration_s, 2.0)
+        if args.surfaces is None:
+            args.surfaces = 60
+    for name in ("particles", "steps_per_contact", "batch_steps"):
+        if getattr(args, name) <= 0:
+            p.error("--{} must be > 0".format(name.replace("_", "-")))
+    for name in (
+        "d_min_m",
+        "d_max_m",
+        "amplitude_m",
+        "frequency_hz",
+        "duration_s",
+        "contact_time_s",
+        "snapshot_s",
+    ):
+        value = getattr(args, name)
+        if not (value > 0 and math.isfinite(value)):
+            p.error("--{} must be finite and > 0".format(name.replace("_", "-")))
+    if args.d_min_m > args.d_max_m:
+        p.error("--d-min-m must not exceed --d-max-m")
+    if not 0 < args.restitution <= 1:
+        p.error("--restitution must be in (0, 1]")
+    if min(args.box_m) <= 2 * args.d_max_m:
+        p.error("--box-m: every side must exceed two particle diameters")
+    return args
+
+
+# ---------------------------------------------------------------------------------------------
+# The simulation
+# ---------------------------------------------------------------------------------------------
+class Shaker:
+    """Builds the Yade scene, detects wall impacts and charges particles through the service."""
+
+    def __init__(self, args, service, table_id, table_arrays):
+        self.args = args
+        self.service = service
+        self.table_id = table_id
+        v = np.asarray(table_arrays["velocity_m_s"], dtype=float)
+        self.v_min, self.v_max = float(v[0]), float(v[-1])
+        self.pending = []  # (iter, time, particle, wall, u_n)
+        self.n_slow = 0
+        self.n_fast = 0
+        self.request = 0
+        self.flushes = 0
+        os.makedirs(args.out, exist_ok=True)
+        self._impacts = open(os.path.join(args.out, "impacts.csv"), "w", newline="")
+        self._charges = open(os.path.join(args.out, "charges.csv"), "w", newline="")
+        self.impact_csv = csv.writer(self._impacts)
+        self.charge_csv = csv.writer(self._charges)
+        self.impact_csv.writerow(
+            [
+                "request",
+                "seed",
+                "iter",
+                "time_s",
+                "particle",
+                "wall",
+                "radius_m",
+                "normal_velocity_m_s",
+                "charge_before_C",
+                "delta_charge_C",
+                "charge_after_C",
+                "real_contact_area_m2",
+            ]
+        )
+        self.charge_csv.writerow(["time_s", "particle", "radius_m", "charge_C"])
+        self.log_u = []
+        self.log_r = []
+        self.log_p = []
+        self._build_scene()
+
+    # -- scene ---------------------------------------------------------------------------------
+    def _build_scene(self):
+        a = self.args
+        friction_angle = math.atan(a.friction)
+        pe = O.materials.append(
+            ViscElMat(
+                en=a.restitution,
+                et=a.restitution,
+                tc=a.contact_time_s,
+                frictionAngle=friction_angle,
+                density=PE_DENSITY_KG_M3,
+                label="PE",
+            )
+        )
+        steel = O.materials.append(
+            ViscElMat(
+                en=a.restitution,
+                et=a.restitution,
+                tc=a.contact_time_s,
+                frictionAngle=friction_angle,
+                density=STEEL_DENSITY_KG_M3,
+                label="steel",
+            )
+        )
+        lx, ly, lz = a.box_m
+        t = max(a.d_max_m, 1e-3)  # wall half-thickness
+        walls = {
+            "floor": ((lx / 2, ly / 2, -t), (lx / 2 + t, ly / 2 + t, t)),
+            "lid": ((lx / 2, ly / 2, lz + t), (lx / 2 + t, ly / 2 + t, t)),
+            "x-": ((-t, ly / 2, lz / 2), (t, ly / 2 + t, lz / 2 + t)),
+            "x+": ((lx + t, ly / 2, lz / 2), (t, ly / 2 + t, lz / 2 + t)),
+            "y-": ((lx / 2, -t, lz / 2), (lx / 2 + t, t, lz / 2 + t)),
+            "y+": ((lx / 2, ly + t, lz / 2), (lx / 2 + t, t, lz / 2 + t)),
+        }
+        self.wall_name = {}
+        for name, (center, extents) in walls.items():
+            wid = O.bodies.append(utils.box(center, extents, fixed=True, material=steel))
+            self.wall_name[wid] = name
+        self.wall_ids = list(self.wall_name)
+        r_mean = 0.25 * (a.d_min_m + a.d_max_m)
+        fuzz = (a.d_max_m - a.d_min_m) / (a.d_max_m + a.d_min_m)
+        sp = pack.SpherePack()
+        margin = 1e-5
+        n = sp.makeCloud(
+            (margin,) * 3,
+            (lx - margin, ly - margin, lz - margin),
+            rMean=r_mean,
+            rRelFuzz=fuzz,
+            num=a.particles,
+            seed=a.seed + 1,
+        )
+        if n < a.particles:
+            raise SystemExit(
+                f"shaker: only {n} of {a.particles} particles fit the box; enlarge --box-m"
+            )
+        self.sphere_ids = [O.bodies.append(utils.sphere(c, r, material=pe)) for c, r in sp]
+        self.index = {bid: k for k, bid in enumerate(self.sphere_ids)}
+        self.radius = np.array([O.bodies[b].shape.radius for b in self.sphere_ids])
+        self.charge = np.zeros(len(self.sphere_ids))
+
+        O.dt = a.contact_time_s / a.steps_per_contact
+        self.snapshot_every = max(1, round(a.snapshot_s / (a.batch_steps * O.dt)))
+        O.engines = [
+            ForceResetter(),
+            InsertionSortCollider([Bo1_Sphere_Aabb(), Bo1_Box_Aabb()]),
+            InteractionLoop(
+                [Ig2_Sphere_Sphere_ScGeom(), Ig2_Box_Sphere_ScGeom()],
+                [Ip2_ViscElMat_ViscElMat_ViscElPhys()],
+                [Law2_ScGeom_ViscElPhys_Basic()],
+            ),
+            # Before NewtonIntegrator: velocities are still those before the new contact forces.
+            PyRunner(command="shaker.detect()", iterPeriod=1, label="detector"),
+            HarmonicMotionEngine(
+                A=(0, 0, a.amplitude_m),
+                f=(0, 0, a.frequency_hz),
+                fi=(0, 0, 0),
+                ids=self.wall_ids,
+                label="shaking",
+            ),
+            NewtonIntegrator(gravity=(0, 0, -GRAVITY_M_S2), damping=0.0),
+            PyRunner(command="shaker.flush()", iterPeriod=a.batch_steps, label="flusher"),
+        ]
+
+    # -- every step ----------------------------------------------------------------------------
+    def detect(self):
+        """Record each particle–wall contact made real in this step as an impact."""
+        it = O.iter
+        for wid in self.wall_ids:
+            wall_vel = O.bodies[wid].state.vel
+            for i in O.interactions.withBody(wid):
+                if i.iterMadeReal != it:
+                    continue
+                pid = i.id2 if i.id1 == wid else i.id1
+                if pid not in self.index:
+                    continue
+                body = O.bodies[pid]
+                normal = i.geom.normal
+                # orient the normal from the wall toward the particle centre
+                if normal.dot(body.state.pos - i.geom.contactPoint) < 0:
+                    normal = -normal
+                u_n = -(body.state.vel - wall_vel).dot(normal)
+                if u_n <= 0.0:
+                    continue  # touching while separating: no impact
+                self.pending.append((it, O.time, pid, wid, u_n))
+
+    # -- every batch ---------------------------------------------------------------------------
+    def flush(self, final=False):
+        """Send the pending impacts (in rounds, so repeated impacts see the updated charge)."""
+        a = self.args
+        todo = []
+        for item in self.pending:
+            u_n = item[4]
+            if u_n < self.v_min:
+                self.n_slow += 1
+                continue
+            if u_n > self.v_max:
+                self.n_fast += 1
+            todo.append(item)
+        self.pending = []
+        rounds = []
+        seen = {}
+        for item in todo:
+            k = seen.get(item[2], 0)
+            seen[item[2]] = k + 1
+            if k == len(rounds):
+                rounds.append([])
+            rounds[k].append(item)
+        for batch in rounds:
+            idx = np.array([self.index[item[2]] for item in batch])
+            u = np.array([item[4] for item in batch])
+            r = self.radius[idx]
+            q = self.charge[idx]
+            seed = a.seed + self.request
+            dq, area, after = self.service.charge(self.table_id, u, r, q, mode=a.mode, seed=seed)
+            self.charge[idx] = after
+            for j, item in enumerate(batch):
+                self.impact_csv.writerow(
+                    [
+                        self.request,
+                        seed,
+                        item[0],
+                        repr(item[1]),
+                        int(idx[j]),
+                        self.wall_name[item[3]],
+                        repr(float(r[j])),
+                        repr(float(u[j])),
+                        repr(float(q[j])),
+                        repr(float(dq[j])),
+                        repr(float(after[j])),
+                        repr(float(area[j])),
+                    ]
+                )
+            self.log_u.extend(u.tolist())
+            self.log_r.extend(r.tolist())
+            self.log_p.extend(idx.tolist())
+            self.request += 1
+        if final or self.flushes % self.snapshot_every == 0:
+            self.snapshot()
+        self.flushes += 1
+
+    def snapshot(self):
+        t = repr(O.time)
+        for k in range(len(self.sphere_ids)):
+            self.charge_csv.writerow(
+                [t, k, repr(float(self.radius[k])), repr(float(self.charge[k]))]
+            )
+
+    # -- end -------------------------------------------------------------------------------------
+    def stationary_charge(self, q_ref=-1.0e-12, chunk=100000):
+        """Per-particle charge at which the recorded impacts charge no further (service answers).
+
+        Δq_i(q) = σA_i (1 − q/q_∞,i) is linear in q, so two queries give, per impact, σA_i
+        (at q = 0) and σA_i/q_∞,i (from q = q_ref); the fixed point of their sum over a
+        particle's impacts is q* = Σ σA_i / Σ (σA_i/q_∞,i).
+        """
+        n = len(self.log_u)
+        n_p = len(self.sphere_ids)
+        if n == 0:
+            return np.full(n_p, np.nan)
+        u = np.array(self.log_u)
+        r = np.array(self.log_r)
+        p = np.array(self.log_p, dtype=int)
+        d0 = np.empty(n)
+        d1 = np.empty(n)
+        for a in range(0, n, chunk):
+            b = min(n, a + chunk)
+            d0[a:b] = self.service.charge(self.table_id, u[a:b], r[a:b], np.zeros(b - a))[0]
+            d1[a:b] = self.service.charge(self.table_id, u[a:b], r[a:b], np.full(b - a, q_ref))[0]
+        s0 = np.bincount(p, weights=d0, minlength=n_p)
+        s1 = np.bincount(p, weights=(d0 - d1) / q_ref, minlength=n_p)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(s1 != 0, s0 / s1, np.nan)
+
+    def finish(self, wall_s):
+        self.flush(final=True)
+        self._impacts.close()
+        self._charges.close()
+        a = self.args
+        u = np.array(self.log_u)
+        q_star = self.stationary_charge()
+        counts = {}
+        for name in self.wall_name.values():
+            counts[name] = 0
+        with open(os.path.join(a.out, "impacts.csv")) as fh:
+            for row in csv.DictReader(fh):
+                counts[row["wall"]] += 1
+        summary = {
+            "settings": {k: v for k, v in vars(a).items() if k not in ("api_key",)},
+            "table_id": self.table_id,
+            "table_velocity_range_m_s": [self.v_min, self.v_max],
+            "particles": len(self.sphere_ids),
+            "mean_radius_m": float(self.radius.mean()),
+            "dt_s": O.dt,
+            "steps": O.iter,
+            "simulated_s": O.time,
+            "wall_s": wall_s,
+            "requests": self.request,
+            "impacts": int(u.size),
+            "impacts_per_wall": counts,
+            "impacts_below_table_min": self.n_slow,
+            "impacts_above_table_max": self.n_fast,
+            "mean_impact_velocity_m_s": float(u.mean()) if u.size else None,
+            "std_impact_velocity_m_s": float(u.std()) if u.size else None,
+            "peak_box_velocity_m_s": 2 * math.pi * a.frequency_hz * a.amplitude_m,
+            "box_acceleration_g": (2 * math.pi * a.frequency_hz) ** 2
+            * a.amplitude_m
+            / GRAVITY_M_S2,
+            "final_mean_charge_C": float(self.charge.mean()),
+            "final_charge_C": self.charge.tolist(),
+            "stationary_charge_C": [None if not math.isfinite(x) else x for x in q_star],
+            "mean_stationary_charge_C": float(np.nanmean(q_star))
+            if np.isfinite(q_star).any()
+            else None,
+        }
+        with open(os.path.join(a.out, "summary.json"), "w") as fh:
+            json.dump(summary, fh, indent=1)
+        return summary
+
+
+def main(argv):
+    args = parse_args(argv)
+    service = Service(args.service, api_key=args.api_key)
+    try:
+        if args.table_id:
+            table_id = args.table_id
+            info = service.json("GET", "/v1/tables/" + table_id)[1]
+            if info.get("status") != "ready":
+                raise ServiceError("table {} is {}, not ready".format(table_id, info.get("status")))
+        else:
+            if args.spec:
+                with open(args.spec) as fh:
+                    spec = json.load(fh)
+            else:
+                spec = json.loads(json.dumps(DEFAULT_SPEC))
+            if args.surfaces is not None:
+                spec["surfaces"] = args.surfaces
+            t0 = time.time()
+            table_id = service.table(spec)["id"]
+            print(f"shaker: table {table_id} ready ({time.time() - t0:.1f} s)", flush=True)
+        arrays = service.download_npz(table_id)
+        global shaker
+        shaker = Shaker(args, service, table_id, arrays)
+        steps = math.ceil(args.duration_s / O.dt)
+        print(
+            f"shaker: {len(shaker.sphere_ids)} particles, dt = {O.dt:.3g} s, {steps} steps, "
+            f"A = {args.amplitude_m:g} m, f = {args.frequency_hz:g} Hz",
+            flush=True,
+        )
+        shaker.snapshot()  # t = 0: all particles uncharged
+        t0 = time.time()
+        O.run(steps, True)
+        summary = shaker.finish(time.time() - t0)
+    except ServiceError as exc:
+        print(f"shaker: error: {exc}", file=sys.stderr, flush=True)
+        return 2
+    nan = float("nan")
+    print(
+        f"shaker: {summary['impacts']} impacts ({summary['impacts_below_table_min']} below "
+        f"{shaker.v_min:.3g} m/s not charged), "
+        f"mean u_n = {summary['mean_impact_velocity_m_s'] or nan:.3f} m/s, "
+        f"mean charge {summary['final_mean_charge_C']:.4g} C, "
+        f"stationary {summary['mean_stationary_charge_C'] or nan:.4g} C, "
+        f"wall time {summary['wall_s']:.1f} s",
+        flush=True,
+    )
+    return 0
+
+
+shaker = None
+if __name__ == "__main__":
+    status = main(sys.argv[1:])
+    sys.stdout.flush()
+    os._exit(status)  # leave Yade's interpreter at once (no interactive shell with -x)
