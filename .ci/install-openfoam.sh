@@ -1,0 +1,126 @@
+#!/usr/bin/env bash
+# Install Debian 12's OpenFOAM v1912 and build the roughcharge cloud function object against it.
+#
+# Debian ships the solvers and libraries (`openfoam`, `libopenfoam`) but neither headers nor wmake.
+# Both come from Debian's *source* package `openfoam`, fetched with `apt-get source` through a
+# deb-src entry that only this script's apt calls see (its own sources list, lists dir and
+# parts dir), so the system's apt configuration is never touched. Only `wmake` and the
+# `lnInclude` header directories of the libraries the function object includes are prepared;
+# nothing of OpenFOAM itself is compiled. The prepared tree is cached in $CACHE with a stamp
+# file, so re-runs take seconds. Finally `wmake libso` compiles clients/openfoam/src into
+# clients/openfoam/platforms/lib/libroughChargeFunctionObject.so against /usr/lib.
+#
+# Idempotent; run as root on Debian 12. Prints the time of each step.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+REPO="$(pwd)"
+
+OF_VERSION="1912.200626-1"
+CACHE="${ROUGHCHARGE_OPENFOAM_CACHE:-/var/cache/roughcharge/openfoam-v1912}"
+SRC="$CACHE/src"
+STAMP="$CACHE/prepared.stamp"
+# Libraries whose headers the function object (and the lagrangian/intermediate templates it
+# instantiates) include. Changing this list invalidates the cache.
+LNINCLUDE_LIBS=(
+    OpenFOAM
+    OSspecific/POSIX
+    finiteVolume
+    fileFormats
+    surfMesh
+    meshTools
+    dynamicMesh
+    dynamicFvMesh
+    lagrangian/basic
+    lagrangian/distributionModels
+    lagrangian/intermediate
+    transportModels/compressible
+    thermophysicalModels/specie
+    thermophysicalModels/basic
+    thermophysicalModels/reactionThermo
+    thermophysicalModels/radiation
+    thermophysicalModels/thermophysicalProperties
+    thermophysicalModels/SLGThermo
+    regionModels/regionModel
+    regionModels/surfaceFilmModels
+)
+STAMP_CONTENT="openfoam=$OF_VERSION libs=${LNINCLUDE_LIBS[*]} layout=2"
+
+t_total=$(date +%s)
+step() { # step NAME START
+    echo "[install-openfoam] $1: $(( $(date +%s) - $2 )) s"
+}
+
+# --- 1. binary packages -------------------------------------------------------------------------
+t=$(date +%s)
+PKGS=(openfoam openfoam-examples g++ make flex dpkg-dev libcurl4-openssl-dev xz-utils bzip2)
+missing=()
+for p in "${PKGS[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ "${#missing[@]}" -gt 0 ]; then
+    export DEBIAN_FRONTEND=noninteractive
+    apt-get update -qq
+    apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+fi
+step "apt-get install (${#missing[@]} missing: ${missing[*]:-none})" "$t"
+
+# --- 2. source tree: wmake + lnInclude (cached) --------------------------------------------------
+t=$(date +%s)
+if [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$STAMP_CONTENT" ] && [ -x "$SRC/wmake/wmake" ]; then
+    step "source tree cached at $SRC" "$t"
+else
+    rm -rf "$CACHE"
+    mkdir -p "$CACHE/apt/lists/partial" "$CACHE/apt/sources.list.d" "$CACHE/download"
+    echo "deb-src [signed-by=/usr/share/keyrings/debian-archive-keyring.gpg] http://deb.debian.org/debian bookworm main" \
+        > "$CACHE/apt/sources.list"
+    APT_SRC_OPTS=(
+        -o "Dir::Etc::SourceList=$CACHE/apt/sources.list"
+        -o "Dir::Etc::SourceParts=$CACHE/apt/sources.list.d"
+        -o "Dir::State::Lists=$CACHE/apt/lists"
+        -o "APT::Sandbox::User=root"
+    )
+    apt-get "${APT_SRC_OPTS[@]}" update -qq
+    (cd "$CACHE/download" && apt-get "${APT_SRC_OPTS[@]}" source -qq --download-only "openfoam=$OF_VERSION")
+    step "apt-get source openfoam=$OF_VERSION" "$t"
+
+    t=$(date +%s)
+    # dpkg-source applies Debian's patch (hardening flags in the wmake rules), exactly as the
+    # packaged libraries were built.
+    dpkg-source -x "$CACHE/download/openfoam_${OF_VERSION}.dsc" "$SRC" >/dev/null
+    rm -rf "$SRC/tutorials" "$SRC/applications" "$SRC/doc" "$SRC/modules" "$CACHE/download" \
+        "$CACHE/apt/lists"
+    step "dpkg-source -x (unpack + Debian patches)" "$t"
+
+    t=$(date +%s)
+    (
+        # shellcheck source=/dev/null
+        OPENFOAM_SRC="$SRC" . "$REPO/clients/openfoam/wmake-env.sh"
+        "$WM_DIR/src/Allmake" >/dev/null
+    )
+    step "build wmake" "$t"
+
+    t=$(date +%s)
+    (
+        # shellcheck source=/dev/null
+        OPENFOAM_SRC="$SRC" . "$REPO/clients/openfoam/wmake-env.sh"
+        for lib in "${LNINCLUDE_LIBS[@]}"; do
+            wmakeLnInclude -silent "$FOAM_SRC/$lib" >/dev/null &
+        done
+        wait
+    )
+    step "wmakeLnInclude (${#LNINCLUDE_LIBS[@]} libraries)" "$t"
+    echo "$STAMP_CONTENT" > "$STAMP"
+fi
+
+# --- 3. the function object -----------------------------------------------------------------------
+t=$(date +%s)
+(
+    # shellcheck source=/dev/null
+    OPENFOAM_SRC="$SRC" . "$REPO/clients/openfoam/wmake-env.sh"
+    cd "$REPO/clients/openfoam/src"
+    wmake -s libso >/dev/null
+    test -f "$FOAM_USER_LIBBIN/libroughChargeFunctionObject.so"
+    echo "[install-openfoam] built $FOAM_USER_LIBBIN/libroughChargeFunctionObject.so"
+)
+step "wmake libso roughChargeFunctionObject" "$t"
+step "total" "$t_total"
