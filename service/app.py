@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import AsyncIterator, Awaitable, Callable, MutableMapping
+from collections.abc import AsyncIterator, Awaitable, Callable, MutableMapping, Sequence
 from contextlib import asynccontextmanager
 from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, RedirectResponse
+from pydantic import ValidationError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from core.exceptions import ParameterError, RoughChargeError, UnknownNameError
@@ -147,6 +148,10 @@ def _install_error_handlers(app: FastAPI) -> None:
         return JSONResponse(status_code=422, content=error_body(message, field, index,
                                                                 errors=errors))
 
+    @app.exception_handler(ValidationError)
+    async def model_validation_error(request: Request, exc: ValidationError) -> JSONResponse:
+        return await validation_error(request, RequestValidationError(exc.errors()))
+
     @app.exception_handler(ParameterError)
     async def parameter_error(request: Request, exc: ParameterError) -> JSONResponse:
         return JSONResponse(status_code=422,
@@ -180,7 +185,7 @@ def _install_error_handlers(app: FastAPI) -> None:
             f"internal error ({type(exc).__name__}); this is a bug, please report it"))
 
 
-def _field_index(loc: list[str]) -> tuple[str | None, int | None]:
+def _field_index(loc: Sequence[str]) -> tuple[str | None, int | None]:
     """Split a pydantic location into a dotted field path and a trailing array index."""
     parts = list(loc)
     index = None

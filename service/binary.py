@@ -123,7 +123,8 @@ def pack_request(
     if charge_C is not None:
         q = np.ascontiguousarray(charge_C, dtype=_F8).reshape(-1)
         if q.shape != u.shape:
-            raise ParameterError("charge_C", f"must have the length of normal_velocity_m_s ({u.size})")
+            raise ParameterError("charge_C",
+                             f"must have the length of normal_velocity_m_s ({u.size})")
         parts.append(q.tobytes())
         flags |= FLAG_CHARGE
     head = REQUEST_HEADER.pack(REQUEST_MAGIC, u.size, MODES.index(mode), flags, int(seed))
@@ -148,7 +149,9 @@ def unpack_request(body: bytes, *, max_batch: int | None = None) -> ChargeBatch:
     """
     if len(body) < REQUEST_HEADER.size:
         raise ParameterError(
-            "body", f"binary request needs a {REQUEST_HEADER.size}-byte RCQ1 header, got {len(body)} bytes"
+            "body",
+            f"binary request needs a {REQUEST_HEADER.size}-byte RCQ1 header, "
+            f"got {len(body)} bytes",
         )
     magic, n, mode, flags, seed = REQUEST_HEADER.unpack_from(body, 0)
     if magic != REQUEST_MAGIC:
@@ -176,7 +179,9 @@ def unpack_request(body: bytes, *, max_batch: int | None = None) -> ChargeBatch:
 
 
 def pack_response(
-    delta_charge_C: npt.ArrayLike, real_contact_area_m2: npt.ArrayLike, charge_after_C: npt.ArrayLike
+    delta_charge_C: npt.ArrayLike,
+    real_contact_area_m2: npt.ArrayLike,
+    charge_after_C: npt.ArrayLike,
 ) -> bytes:
     """Encode the answers as an RCR1 response."""
     arrays = [np.ascontiguousarray(a, dtype=_F8).reshape(-1)
@@ -193,7 +198,8 @@ def pack_response(
 
 
 def unpack_response(body: bytes) -> dict[str, FloatArray]:
-    """Decode an RCR1 response into ``delta_charge_C``, ``real_contact_area_m2``, ``charge_after_C``.
+    """Decode an RCR1 response into ``delta_charge_C``, ``real_contact_area_m2``,
+    ``charge_after_C``.
 
     Raises
     ------

@@ -89,8 +89,6 @@ class ServiceState:
         """The :class:`service.spec.Registry` of user-defined materials and presets (cached)."""
         with self._registry_lock:
             if self._registry is None:
-                from service.registry_io import load_registry
-
                 self._registry = load_registry(self.store)
             return self._registry
 
@@ -107,6 +105,32 @@ class ServiceState:
             if table is not None:
                 self.tables.put(table_id, table)
         return table
+
+
+def load_registry(store: Any) -> Any:
+    """The :class:`service.spec.Registry` of the materials and presets persisted in ``store``.
+
+    Entries that no longer validate (e.g. written by another version) are skipped with a
+    warning rather than breaking every spec.
+    """
+    import logging
+
+    from core.exceptions import RoughChargeError
+    from service.spec import Registry
+
+    registry = Registry()
+    for kind, add in (("materials", registry.add_material),
+                      ("roughness", registry.add_roughness)):
+        for name in store.list_json(kind):
+            data = store.get_json(kind, name)
+            if not isinstance(data, dict):
+                continue
+            try:
+                add(name, data)
+            except (RoughChargeError, TypeError, ValueError) as exc:
+                logging.getLogger("roughcharge.service").warning(
+                    "skipping stored %s %r: %s", kind, name, exc)
+    return registry
 
 
 def get_state(request: Request) -> ServiceState:

@@ -281,7 +281,8 @@ class BuildManager:
         return job
 
     def close(self) -> None:
-        """Stop accepting builds, abort running ones at their next progress report, stop the pool."""
+        """Stop accepting builds, abort running ones at their next progress report; stop
+        the pool."""
         self._closed.set()
         self._threads.shutdown(wait=False, cancel_futures=True)
         with self._pool_lock:

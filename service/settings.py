@@ -55,9 +55,10 @@ class Settings(BaseSettings):
         Most collisions in one charge request (422 above).
     charge_wait_s : float
         How long ``POST /v1/charge`` waits for a table build before answering 202.
-    max_surfaces, max_grid_n, max_cells : int, optional
+    max_surfaces, max_n, max_cells, max_surface_cells : int, optional
         Override the table-spec limits of :class:`service.spec.SpecLimits` (ensemble size,
-        points per grid axis, grid cells); ``None`` keeps that class's defaults.
+        points per grid axis, grid cells, surfaces × cells); ``None`` keeps that class's
+        defaults.
     table_cache : int
         Number of loaded tables kept in memory for queries.
     dask_scheduler : str, optional
@@ -82,8 +83,9 @@ class Settings(BaseSettings):
     max_batch: int = Field(default=2_000_000, ge=1)
     charge_wait_s: float = Field(default=10.0, ge=0.0, le=3600.0)
     max_surfaces: int | None = Field(default=None, ge=1)
-    max_grid_n: int | None = Field(default=None, ge=2)
+    max_n: int | None = Field(default=None, ge=1)
     max_cells: int | None = Field(default=None, ge=1)
+    max_surface_cells: int | None = Field(default=None, ge=1)
     table_cache: int = Field(default=16, ge=1)
     dask_scheduler: str | None = None
     enable_echo: bool = False
@@ -99,7 +101,7 @@ class Settings(BaseSettings):
     def spec_limit_overrides(self) -> dict[str, int]:
         """The spec limits set in these settings (field name → value), ``None`` ones left out."""
         out: dict[str, int] = {}
-        for name in ("max_surfaces", "max_grid_n", "max_cells"):
+        for name in ("max_surfaces", "max_n", "max_cells", "max_surface_cells"):
             value = getattr(self, name)
             if value is not None:
                 out[name] = int(value)

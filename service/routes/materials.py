@@ -28,11 +28,9 @@ class MaterialIn(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     name: str = Field(pattern=NAME_PATTERN, description="identifier used in table specs")
-    youngs_modulus_Pa: float | None = Field(
-        description="Young's modulus E (Pa); null for a rigid body")
+    youngs_modulus_Pa: float = Field(description="Young's modulus E (Pa), > 0")
     poisson_ratio: float = Field(description="Poisson's ratio, -1 < ν < 0.5")
-    density_kg_m3: float | None = Field(
-        description="density (kg/m³); null (infinite) only for a rigid body")
+    density_kg_m3: float = Field(description="density (kg/m³), > 0")
     source: str = Field(default="", max_length=2000, description="where the numbers come from")
 
 
@@ -63,37 +61,10 @@ def material_to_json(m: Material, *, builtin: bool) -> dict[str, Any]:
     }
 
 
-def material_from_json(data: dict[str, Any]) -> Material:
-    """Material from its stored/posted JSON (null → inf); validated by :class:`Material`.
-
-    Raises
-    ------
-    core.exceptions.ParameterError
-        Naming the unphysical field.
-    """
-    e = data.get("youngs_modulus_Pa")
-    rho = data.get("density_kg_m3")
-    return Material(
-        name=str(data["name"]),
-        youngs_modulus_Pa=math.inf if e is None else float(e),
-        poisson_ratio=float(data["poisson_ratio"]),
-        density_kg_m3=math.inf if rho is None else float(rho),
-        source=str(data.get("source", "")),
-    )
-
-
 def user_materials(state: Any) -> dict[str, Material]:
-    """User-defined materials persisted in the store, by name (unreadable entries skipped)."""
-    out: dict[str, Material] = {}
-    for name in state.store.list_json("materials"):
-        data = state.store.get_json("materials", name)
-        if not isinstance(data, dict):
-            continue
-        try:
-            out[name] = material_from_json(data)
-        except (KeyError, TypeError, ValueError):
-            continue
-    return out
+    """User-defined materials (persisted in the store), by name."""
+    table: dict[str, Material] = state.registry().material_table()
+    return table
 
 
 @router.get("", summary="List materials", response_model=list[MaterialOut])
@@ -125,12 +96,14 @@ def get_material(name: str, state: StateDep) -> dict[str, Any]:
                         422: {"description": "invalid value (field named)"}})
 def post_material(body: MaterialIn, state: StateDep, _auth: WriteAuth) -> dict[str, Any]:
     """Validate and persist a user-defined material (replaces one of the same name)."""
+    from service.spec import Registry
+
     if body.name in BUILTIN_MATERIALS or body.name in ALIASES:
         raise HTTPException(409, detail={"detail": f"{body.name!r} is a built-in material",
                                          "field": "name"})
-    material = material_from_json(body.model_dump())
-    doc = material_to_json(material, builtin=False)
-    doc.pop("builtin")
+    doc = body.model_dump(exclude={"name"})
+    doc["source"] = doc["source"] or "user-defined"
+    material = Registry().add_material(body.name, doc)
     state.store.put_json("materials", material.name, doc)
     state.invalidate_registry()
     return material_to_json(material, builtin=False)

@@ -9,7 +9,6 @@ table specs (``{"roughness": {"preset": name}}``).
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, File, Form, HTTPException, UploadFile
@@ -17,7 +16,7 @@ from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, ConfigDict, Field
 
 from core.exceptions import ParameterError
-from core.roughness import BUILTIN_ROUGHNESS, AsperityStatistics, PowerSpectrum, Roughness
+from core.roughness import BUILTIN_ROUGHNESS, Roughness
 from service.deps import StateDep, WriteAuth
 from service.routes.materials import NAME_PATTERN
 
@@ -34,7 +33,6 @@ class PsdIn(BaseModel):
     q_max_m_inv: float = Field(description="upper end of the fitted band (rad/m)")
     micro_q_min_m_inv: float | None = Field(default=None, description="q_l of Persson (rad/m)")
     magnification: float | None = Field(default=None, description="ξ of Persson")
-    reported_k: float | None = Field(default=None, description="printed prefactor (unused)")
 
 
 class AsperitiesIn(BaseModel):
@@ -50,93 +48,66 @@ class AsperitiesIn(BaseModel):
 
 
 class RoughnessIn(BaseModel):
-    """Roughness descriptors of a named preset (SI units)."""
+    """Roughness descriptors of a named preset (SI units; the inline form of a table spec)."""
 
     model_config = ConfigDict(extra="forbid")
 
     name: str = Field(pattern=NAME_PATTERN)
     ra_m: float = Field(description="average roughness Ra (m)")
     rq_m: float = Field(description="rms roughness Rq (m), > Ra")
-    shape: Literal["hemisphere", "spheroid"] = "hemisphere"
-    coverage: float = Field(default=0.5, description="fraction covered by asperities")
-    aspect_ratio: float = Field(default=1.0, description="spheroid height/base radius")
+    shape: Literal["hemisphere", "spheroid"] | None = None
+    coverage: float | None = Field(default=None, description="fraction covered by asperities")
+    aspect_ratio: float | None = Field(default=None, description="spheroid height/base radius")
     rms_slope: float | None = Field(default=None, description="micro rms gradient h'_rms")
     psd: PsdIn | None = None
     asperities: AsperitiesIn | None = None
-    notes: str = Field(default="", max_length=4000)
 
 
 def roughness_to_json(r: Roughness) -> dict[str, Any]:
-    """JSON form of a :class:`core.roughness.Roughness` (tuples become lists)."""
-    doc = dataclasses.asdict(r)
-    asp = doc.get("asperities")
-    if asp is not None:
-        asp["widths_m"] = list(asp["widths_m"])
-        if asp.get("heights_m") is not None:
-            asp["heights_m"] = list(asp["heights_m"])
+    """A :class:`core.roughness.Roughness` in the inline form of a table spec."""
+    doc: dict[str, Any] = {
+        "ra_m": r.ra_m, "rq_m": r.rq_m, "shape": r.shape, "coverage": r.coverage,
+        "aspect_ratio": r.aspect_ratio, "rms_slope": r.rms_slope, "psd": None,
+        "asperities": None,
+    }
+    if r.psd is not None:
+        doc["psd"] = {"hurst": r.psd.hurst, "q_min_m_inv": r.psd.q_min_m_inv,
+                      "q_max_m_inv": r.psd.q_max_m_inv,
+                      "micro_q_min_m_inv": r.psd.micro_q_min_m_inv,
+                      "magnification": r.psd.magnification}
+    if r.asperities is not None:
+        a = r.asperities
+        doc["asperities"] = {"widths_m": list(a.widths_m),
+                             "heights_m": None if a.heights_m is None else list(a.heights_m),
+                             "number_density_m2": a.number_density_m2}
     return doc
 
 
-def roughness_from_json(data: dict[str, Any], name: str | None = None) -> Roughness:
-    """:class:`core.roughness.Roughness` from its JSON form (validated by the core).
-
-    Raises
-    ------
-    core.exceptions.ParameterError
-        Naming the invalid descriptor.
-    """
-    d = dict(data)
-    psd = d.pop("psd", None)
-    asp = d.pop("asperities", None)
-    d.pop("builtin", None)
-    if name is not None:
-        d["name"] = name
-    return Roughness(
-        **d,
-        psd=PowerSpectrum(**psd) if psd is not None else None,
-        asperities=AsperityStatistics(
-            widths_m=tuple(asp["widths_m"]),
-            heights_m=tuple(asp["heights_m"]) if asp.get("heights_m") is not None else None,
-            number_density_m2=asp.get("number_density_m2"),
-        ) if asp is not None else None,
-    )
+def _listing(name: str, doc: dict[str, Any], builtin: bool, notes: str = "") -> dict[str, Any]:
+    return {"name": name, **doc, "builtin": builtin, "notes": notes}
 
 
-def user_roughness(state: Any) -> dict[str, Roughness]:
-    """User-defined presets persisted in the store, by name (unreadable entries skipped)."""
-    out: dict[str, Roughness] = {}
-    for name in state.store.list_json("roughness"):
-        data = state.store.get_json("roughness", name)
-        if not isinstance(data, dict):
-            continue
-        try:
-            out[name] = roughness_from_json(data, name)
-        except (KeyError, TypeError, ValueError):
-            continue
-    return out
+def _store_preset(state: Any, name: str, data: dict[str, Any]) -> dict[str, Any]:
+    """Validate (:meth:`service.spec.Registry.add_roughness`) and persist a preset."""
+    from service.spec import Registry
 
-
-def _listing(r: Roughness, builtin: bool) -> dict[str, Any]:
-    doc = roughness_to_json(r)
-    doc["builtin"] = builtin
-    return doc
-
-
-def _store_preset(state: Any, roughness: Roughness) -> dict[str, Any]:
-    if roughness.name in BUILTIN_ROUGHNESS:
-        raise HTTPException(409, detail={"detail": f"{roughness.name!r} is a built-in preset",
+    if name in BUILTIN_ROUGHNESS:
+        raise HTTPException(409, detail={"detail": f"{name!r} is a built-in preset",
                                          "field": "name"})
-    doc = roughness_to_json(roughness)
-    state.store.put_json("roughness", roughness.name, doc)
+    clean = {k: v for k, v in data.items() if v is not None}
+    roughness = Registry().add_roughness(name, clean)
+    state.store.put_json("roughness", name, clean)
     state.invalidate_registry()
-    return _listing(roughness, False)
+    return _listing(name, roughness_to_json(roughness), False)
 
 
 @router.get("", summary="List roughness presets")
 def list_roughness(state: StateDep) -> list[dict[str, Any]]:
-    """Built-in presets (``pe-nascent``), then user-defined ones."""
-    out = [_listing(r, True) for r in BUILTIN_ROUGHNESS.values()]
-    out += [_listing(r, False) for r in user_roughness(state).values()]
+    """Built-in presets (``pe-nascent``), then user-defined ones (inline spec form)."""
+    out = [_listing(r.name, roughness_to_json(r), True, r.notes)
+           for r in BUILTIN_ROUGHNESS.values()]
+    for name, r in state.registry().roughness_table().items():
+        out.append(_listing(name, roughness_to_json(r), False))
     return out
 
 
@@ -145,10 +116,11 @@ def list_roughness(state: StateDep) -> list[dict[str, Any]]:
 def get_roughness(name: str, state: StateDep) -> dict[str, Any]:
     """A built-in or user-defined preset."""
     if name in BUILTIN_ROUGHNESS:
-        return _listing(BUILTIN_ROUGHNESS[name], True)
-    user = user_roughness(state)
+        r = BUILTIN_ROUGHNESS[name]
+        return _listing(name, roughness_to_json(r), True, r.notes)
+    user = state.registry().roughness_table()
     if name in user:
-        return _listing(user[name], False)
+        return _listing(name, roughness_to_json(user[name]), False)
     known = sorted([*BUILTIN_ROUGHNESS, *user])
     raise HTTPException(404, detail={"detail": f"unknown roughness preset {name!r}; known: "
                                      f"{', '.join(known)}", "field": "name", "known": known})
@@ -160,8 +132,8 @@ def get_roughness(name: str, state: StateDep) -> dict[str, Any]:
                         422: {"description": "invalid descriptor (field named)"}})
 def post_roughness(body: RoughnessIn, state: StateDep, _auth: WriteAuth) -> dict[str, Any]:
     """Validate descriptors (Rq > Ra, coverage, PSD band, ...) and persist them as a preset."""
-    roughness = roughness_from_json(body.model_dump())
-    return _store_preset(state, roughness)
+    data = body.model_dump(exclude={"name"})
+    return _store_preset(state, body.name, data)
 
 
 @router.post("/analyze", summary="Analyse an uploaded profile or instrument file",
@@ -189,18 +161,21 @@ async def analyze(
         raise ParameterError("file", "the uploaded file is empty")
     filename = file.filename or "upload.csv"
     result: dict[str, Any] = await run_in_threadpool(
-        topography_io.analyze_bytes, data, filename, spacing_m)
+        lambda: topography_io.analyze_bytes(data, filename, spacing_m, name=name or "",
+                                            full=name is not None))
     if name is not None:
-        roughness = await run_in_threadpool(_descriptors_to_roughness, data, filename,
-                                            spacing_m, name)
-        result["preset"] = _store_preset(state, roughness)
+        rough = result.get("roughness")
+        if rough is None:
+            raise ParameterError("file", "cannot make a roughness preset from this topography: "
+                                 + str(result.get("roughness_error", "unknown reason")))
+        asp = result["asperities"]
+        preset = {k: rough.get(k) for k in ("ra_m", "rq_m", "shape", "rms_slope", "psd")}
+        preset["asperities"] = {"widths_m": asp.pop("widths_m"),
+                                "heights_m": asp.pop("heights_m"),
+                                "number_density_m2": asp.get("number_density_m2")}
+        for key in ("centres_m", "valley_widths_m", "valley_depths_m"):
+            asp.pop(key, None)
+        result["psd"].pop("q_m_inv", None)
+        result["psd"].pop("spectrum", None)
+        result["preset"] = _store_preset(state, name, preset)
     return result
-
-
-def _descriptors_to_roughness(data: bytes, filename: str, spacing_m: float | None,
-                              name: str) -> Roughness:
-    from service import topography_io
-
-    descriptors = topography_io.descriptors_from_bytes(data, filename, spacing_m)
-    roughness: Roughness = descriptors.to_roughness(name)
-    return roughness

@@ -1,0 +1,65 @@
+"""``roughcharge serve``: run the REST service (uvicorn, one HTTP process).
+
+Defaults are embedded (loopback ``127.0.0.1:8000``, store ``./store``, built-in materials
+and the ``pe-nascent`` preset); environment variables ``ROUGHCHARGE_*`` (see
+:mod:`service.settings`) and these flags override them. A non-loopback ``--host`` needs an
+API key (``ROUGHCHARGE_API_KEY`` or ``--api-key-env VAR``) or ``--insecure``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from typing import Any
+
+from service.cli import UsageError
+
+
+def register(sub: Any) -> None:
+    """Add the ``serve`` subcommand."""
+    p = sub.add_parser("serve", help="run the REST service (uvicorn)",
+                       description=__doc__.splitlines()[0] if __doc__ else None)
+    p.add_argument("--host", help="interface to bind (default 127.0.0.1)")
+    p.add_argument("--port", type=int, help="TCP port (default 8000)")
+    p.add_argument("--store", help="table store directory (default ./store)")
+    p.add_argument("--workers", type=int, help="build processes (default: CPU count)")
+    p.add_argument("--api-key-env", metavar="VAR",
+                   help="read the API key from environment variable VAR")
+    p.add_argument("--insecure", action="store_true", default=None,
+                   help="allow a non-loopback bind without an API key")
+    p.add_argument("--log-level", choices=("critical", "error", "warning", "info", "debug"),
+                   help="uvicorn log level (default info)")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Start uvicorn on the configured host and port; returns when the server stops."""
+    import uvicorn
+
+    from service.app import create_app
+    from service.settings import check_bind_security, get_settings
+
+    overrides: dict[str, Any] = {
+        "host": args.host, "port": args.port, "store": args.store, "workers": args.workers,
+        "insecure": args.insecure, "log_level": args.log_level,
+    }
+    if args.port is not None and not 0 <= args.port <= 65535:
+        raise UsageError(f"--port: must be in 0..65535, got {args.port}")
+    if args.workers is not None and args.workers < 0:
+        raise UsageError(f"--workers: must be >= 0, got {args.workers}")
+    if args.api_key_env:
+        key = os.environ.get(args.api_key_env)
+        if not key:
+            raise UsageError(f"--api-key-env: environment variable {args.api_key_env} is not set")
+        overrides["api_key"] = key
+    settings = get_settings(**overrides)
+    check_bind_security(settings)
+    try:
+        settings.store.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"--store: cannot create {str(settings.store)!r}: {exc.strerror}"
+                         ) from None
+    app = create_app(settings)
+    uvicorn.run(app, host=settings.host, port=settings.port, log_level=settings.log_level,
+                access_log=False, loop="auto", http="auto", timeout_graceful_shutdown=5)
+    return 0

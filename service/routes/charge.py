@@ -1,0 +1,305 @@
+"""Per-collision charge queries.
+
+``POST /v1/tables/{id}/charge``
+    A batch of collisions as structure of arrays, JSON or the binary RCQ1/RCR1 format of
+    :mod:`service.binary` (``Content-Type: application/octet-stream``). The answer is
+    :func:`core.interpolation.charge_collisions` on the stored table (log-log
+    interpolation, out-of-range queries clamped to the grid edge).
+``POST /v1/charge``
+    Convenience: a spec (or a table id) inline with a small batch. When the table is not
+    built yet it is built first (this is a write: the API key is needed when configured)
+    and the request waits up to ``wait_s`` (at most the ``charge_wait_s`` setting) before
+    answering ``202`` with the table id.
+
+Invalid collisions (NaN, ≤ 0 velocity or radius, non-finite charge, arrays of different
+lengths, a batch over ``max_batch``) are answered 422 naming the field and the index.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from typing import Any, Literal
+
+import numpy as np
+from fastapi import APIRouter, HTTPException, Request, Response
+from fastapi.concurrency import run_in_threadpool
+from pydantic import BaseModel, ConfigDict, Field
+
+from core.exceptions import ParameterError
+from core.interpolation import InterpolationInputError, charge_collisions
+from service import binary
+from service.deps import ServiceState, StateDep, bearer_token, check_write_key
+from service.spec import TableSpec
+
+router = APIRouter(tags=["charge"])
+
+ID_RE = re.compile(r"^[0-9a-f]{8,64}$")
+_THREAD_THRESHOLD = 20_000
+"""Batches larger than this are computed in a worker thread, off the event loop."""
+RESULT_KEYS = ("delta_charge_C", "real_contact_area_m2", "charge_after_C")
+
+
+class ChargeRequest(BaseModel):
+    """A batch of wall collisions (structure of arrays, SI units)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    normal_velocity_m_s: list[float] = Field(
+        description="normal impact velocity of each collision (m/s), > 0")
+    radius_m: list[float] = Field(description="particle (outer) radius of each collision (m), > 0")
+    charge_C: list[float] | None = Field(
+        default=None, description="charge before the impact (C); default 0")
+    mode: Literal["mean", "sample"] = Field(
+        default="mean", description="mean table answer, or a draw from the ensemble")
+    seed: int = Field(default=0, ge=0, lt=2**64, description="seed of mode 'sample'")
+
+
+class ChargeResponse(BaseModel):
+    """Answers, one per collision."""
+
+    delta_charge_C: list[float] = Field(description="charge gained in the impact (C)")
+    real_contact_area_m2: list[float] = Field(description="real contact area (m²)")
+    charge_after_C: list[float] = Field(description="charge after the impact (C)")
+
+
+class InlineChargeRequest(ChargeRequest):
+    """A small batch with its table given inline (``spec``) or by ``table_id``."""
+
+    spec: TableSpec | None = Field(default=None, description="table spec (as POST /v1/tables)")
+    table_id: str | None = Field(default=None, description="id of a table already built")
+    wait_s: float | None = Field(default=None, ge=0,
+                                 description="wait this long for a build (capped by the server)")
+
+
+def _schema(model: type[BaseModel]) -> dict[str, Any]:
+    return model.model_json_schema(ref_template="#/components/schemas/{model}")
+
+
+_BINARY_DOC = ("RCQ1 request / RCR1 response, little-endian; layout in service/binary.py and "
+               "README 'Binary batch format'")
+
+
+# ---------------------------------------------------------------------------------------
+# parsing
+# ---------------------------------------------------------------------------------------
+
+
+def _float_array(name: str, value: Any) -> np.ndarray:
+    """A 1-D float64 array from a JSON number or list of numbers (bad entries named)."""
+    if isinstance(value, bool) or value is None:
+        raise ParameterError(name, "must be a list of numbers")
+    if isinstance(value, int | float):
+        return np.array([float(value)])
+    if not isinstance(value, list):
+        raise ParameterError(name, "must be a list of numbers")
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        arr = None
+    if arr is None or arr.ndim != 1:
+        for i, x in enumerate(value):
+            if x is not None and (isinstance(x, bool) or not isinstance(x, int | float)):
+                raise ParameterError(name, f"must be a number, got {x!r}", i)
+        try:
+            arr = np.array([np.nan if x is None else float(x) for x in value])
+        except OverflowError:
+            raise ParameterError(name, "number too large") from None
+    return arr
+
+
+def parse_json_batch(doc: Any, max_batch: int) -> binary.ChargeBatch:
+    """Decode a JSON charge request (already ``json.loads``-ed) into a batch.
+
+    Raises
+    ------
+    core.exceptions.ParameterError
+        Naming the field (and the index of a bad element).
+    """
+    if not isinstance(doc, dict):
+        raise ParameterError("body", "must be a JSON object")
+    if "normal_velocity_m_s" not in doc:
+        raise ParameterError("normal_velocity_m_s", "field required")
+    if "radius_m" not in doc:
+        raise ParameterError("radius_m", "field required")
+    u = _float_array("normal_velocity_m_s", doc["normal_velocity_m_s"])
+    r = _float_array("radius_m", doc["radius_m"])
+    if u.size == 0:
+        raise ParameterError("normal_velocity_m_s", "must not be empty")
+    if u.size > max_batch:
+        raise ParameterError("normal_velocity_m_s",
+                             f"batch of {u.size} collisions exceeds the limit of {max_batch}")
+    if r.size != u.size:
+        raise ParameterError("radius_m",
+                             f"has {r.size} values, normal_velocity_m_s has {u.size}")
+    q = None
+    if doc.get("charge_C") is not None:
+        q = _float_array("charge_C", doc["charge_C"])
+        if q.size != u.size:
+            raise ParameterError("charge_C",
+                                 f"has {q.size} values, normal_velocity_m_s has {u.size}")
+    mode = doc.get("mode", "mean")
+    if mode not in binary.MODES:
+        raise ParameterError("mode", f"must be 'mean' or 'sample', got {mode!r}")
+    seed = doc.get("seed", 0)
+    if seed is None:
+        seed = 0
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64:
+        raise ParameterError("seed", f"must be an integer in [0, 2**64), got {seed!r}")
+    return binary.ChargeBatch(u, r, q, str(mode), int(seed))
+
+
+def compute(table: Any, batch: binary.ChargeBatch) -> dict[str, np.ndarray]:
+    """:func:`core.interpolation.charge_collisions` on ``table`` (errors → ParameterError)."""
+    try:
+        return charge_collisions(
+            table.arrays,
+            normal_velocity_m_s=batch.normal_velocity_m_s,
+            radius_m=batch.radius_m,
+            charge_C=batch.charge_C,
+            mode=batch.mode,
+            seed=batch.seed,
+        )
+    except InterpolationInputError as exc:
+        message = exc.message.split(": ", 1)[-1]
+        raise ParameterError(exc.field, message, exc.index) from None
+
+
+async def answer(state: ServiceState, table: Any, batch: binary.ChargeBatch
+                 ) -> dict[str, np.ndarray]:
+    """Compute a batch (in a thread when it is large) and count it in the metrics."""
+    if batch.n > _THREAD_THRESHOLD:
+        out = await run_in_threadpool(compute, table, batch)
+    else:
+        out = compute(table, batch)
+    state.metrics.collisions_answered(batch.mode, batch.n)
+    return out
+
+
+def json_response(out: dict[str, np.ndarray], extra: dict[str, Any] | None = None,
+                  status_code: int = 200) -> Response:
+    """Serialise answers as JSON (strictly finite numbers)."""
+    doc: dict[str, Any] = dict(extra or {})
+    for key in RESULT_KEYS:
+        doc[key] = out[key].tolist()
+    body = json.dumps(doc, allow_nan=False, separators=(",", ":"))
+    return Response(body, status_code=status_code, media_type="application/json")
+
+
+# ---------------------------------------------------------------------------------------
+# table lookup
+# ---------------------------------------------------------------------------------------
+
+
+def not_found(table_id: str) -> HTTPException:
+    """404 for an unknown table id."""
+    return HTTPException(404, detail={"detail": f"unknown table id {table_id!r}", "field": "id"})
+
+
+async def ready_table(state: ServiceState, table_id: str) -> Any:
+    """The ready table ``table_id``; 404 unknown, 409 still building or failed."""
+    if not ID_RE.match(table_id):
+        raise not_found(table_id)
+    table = state.tables.get(table_id)
+    if table is None:
+        table = await run_in_threadpool(state.load_table, table_id)
+    if table is not None:
+        return table
+    job = state.builds.get(table_id)
+    if job is not None and job.status != "ready":
+        raise HTTPException(409, detail={
+            "detail": f"table {table_id} is {job.status}"
+                      + (f": {job.error}" if job.error else ""),
+            "id": table_id, "status": job.status, "progress": job.progress,
+        })
+    raise not_found(table_id)
+
+
+# ---------------------------------------------------------------------------------------
+# routes
+# ---------------------------------------------------------------------------------------
+
+
+@router.post(
+    "/v1/tables/{table_id}/charge",
+    summary="Charge of a batch of collisions (JSON or binary)",
+    response_model=ChargeResponse,
+    openapi_extra={"requestBody": {"required": True, "content": {
+        "application/json": {"schema": _schema(ChargeRequest)},
+        "application/octet-stream": {"schema": {"type": "string", "format": "binary",
+                                                "description": _BINARY_DOC}},
+    }}},
+    responses={200: {"content": {"application/octet-stream": {
+                   "schema": {"type": "string", "format": "binary", "description": _BINARY_DOC}}}},
+               404: {"description": "unknown table id"},
+               409: {"description": "table not built yet"},
+               413: {"description": "body too large"},
+               422: {"description": "invalid collision (field and index named)"}},
+)
+async def table_charge(table_id: str, request: Request, state: StateDep) -> Response:
+    """Δq = σ_q A_r (1 − q/q_∞) for each collision, A_r and q_∞ interpolated from the table
+    (``mean``) or A_r drawn from its ensemble distribution (``sample``, reproducible for a
+    seed). Binary in (``application/octet-stream``) gives binary out."""
+    table = await ready_table(state, table_id)
+    body = await request.body()
+    ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if ctype == "application/octet-stream":
+        batch = binary.unpack_request(body, max_batch=state.settings.max_batch)
+        out = await answer(state, table, batch)
+        payload = binary.pack_response(*(out[k] for k in RESULT_KEYS))
+        return Response(payload, media_type="application/octet-stream")
+    if ctype not in ("application/json", "") and not ctype.endswith("+json"):
+        raise HTTPException(415, detail={"detail": f"unsupported content type {ctype!r}: "
+                                         "use application/json or application/octet-stream",
+                                         "field": "content-type"})
+    try:
+        doc = json.loads(body)
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise ParameterError("body", f"invalid JSON: {exc}") from None
+    batch = parse_json_batch(doc, state.settings.max_batch)
+    return json_response(await answer(state, table, batch))
+
+
+@router.post(
+    "/v1/charge",
+    summary="Charge of a few collisions, table given inline",
+    response_model=ChargeResponse,
+    responses={202: {"description": "table still building: poll Location"},
+               401: {"description": "a build is needed and the API key is missing"},
+               404: {"description": "unknown table id"},
+               422: {"description": "invalid spec or collision (field named)"}},
+)
+async def inline_charge(body: InlineChargeRequest, request: Request, state: StateDep
+                        ) -> Response:
+    """Like ``POST /v1/tables/{id}/charge`` with the spec (or id) in the body; builds the
+    table first when needed, waiting up to ``wait_s`` (≤ the server's ``charge_wait_s``)."""
+    from service.routes.tables import submit_spec
+
+    if (body.spec is None) == (body.table_id is None):
+        raise ParameterError("spec", "give exactly one of 'spec' and 'table_id'")
+    batch = parse_json_batch(body.model_dump(include=set(ChargeRequest.model_fields)),
+                             state.settings.max_batch)
+    if body.table_id is not None:
+        table = await ready_table(state, body.table_id)
+        out = await answer(state, table, batch)
+        return json_response(out, {"table_id": body.table_id})
+    doc, _ready = await submit_spec(state, body.spec, authorize=lambda: check_write_key(
+        state, bearer_token(request)))
+    table_id = doc["id"]
+    wait = state.settings.charge_wait_s if body.wait_s is None else min(
+        body.wait_s, state.settings.charge_wait_s)
+    if doc["status"] != "ready" and wait > 0:
+        await run_in_threadpool(state.builds.wait, table_id, wait)
+    job = state.builds.get(table_id)
+    if job is not None and job.status == "failed":
+        raise ParameterError("spec", f"table build failed: {job.error}")
+    table = state.tables.get(table_id) or await run_in_threadpool(state.load_table, table_id)
+    if table is None:
+        status = job.status if job is not None else "queued"
+        progress = job.progress if job is not None else 0.0
+        content = json.dumps({"id": table_id, "status": status, "progress": progress,
+                              "location": f"/v1/tables/{table_id}"})
+        return Response(content, status_code=202, media_type="application/json",
+                        headers={"Location": f"/v1/tables/{table_id}"})
+    out = await answer(state, table, batch)
+    return json_response(out, {"table_id": table_id})
