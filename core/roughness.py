@@ -143,7 +143,11 @@ class Roughness:
     asperities : AsperityStatistics, optional
         Measured sizes; without them sizes are Gaussian, calibrated from Ra/Rq.
     coverage : float, optional
-        Target fraction of the surface covered by asperity footprints (default 0.5).
+        Fraction of the surface covered by asperity footprints. Default None: calibrated so that
+        the layer's Ra/Rq matches the target at the size spread ``size_cv``.
+    size_cv : float, optional
+        Coefficient of variation of Gaussian asperity sizes (default 0.3; calibrated from Ra/Rq
+        when ``coverage`` is given instead).
     aspect_ratio : float
         Height/base-radius a/b of spheroids when no measured heights are given.
     rms_slope : float, optional
@@ -158,7 +162,8 @@ class Roughness:
     name: str = ""
     shape: str = "hemisphere"
     asperities: AsperityStatistics | None = None
-    coverage: float = 0.5
+    coverage: float | None = None
+    size_cv: float | None = None
     aspect_ratio: float = 1.0
     rms_slope: float | None = None
     psd: PowerSpectrum | None = None
@@ -171,7 +176,10 @@ class Roughness:
             raise ParameterError("rq_m", f"must be > ra_m ({self.ra_m}), got {self.rq_m}")
         if self.shape not in SHAPES:
             raise ParameterError("shape", f"must be one of {SHAPES}, got {self.shape!r}")
-        check_range("coverage", self.coverage, 0.05, 0.7)
+        if self.coverage is not None:
+            check_range("coverage", self.coverage, 0.05, 0.7)
+        if self.size_cv is not None:
+            check_range("size_cv", self.size_cv, 0.0, 0.8)
         check_range("aspect_ratio", self.aspect_ratio, 0.05, 20.0)
         if self.rms_slope is not None:
             check_range("rms_slope", self.rms_slope, 0.0, 10.0, low_inclusive=False)
@@ -199,7 +207,6 @@ PE_NASCENT = Roughness(
     rq_m=2.1e-6,
     name="pe-nascent",
     shape="hemisphere",
-    coverage=0.5,
     psd=PowerSpectrum(
         hurst=1.13,
         q_min_m_inv=2 * math.pi / 500e-6,

@@ -1,0 +1,441 @@
+"""Ensemble statistics over reconstructed surfaces on a (radius × velocity) grid (PHYSICS.md §7).
+
+One ensemble = ``surfaces`` independent reconstructions (surface k from ``default_rng([seed,
+k])``), each wrapped on a core for every particle radius and hit at every velocity. The paper
+uses 2000 surfaces for the shaker and 500 for the plates and reports mean ± std; every tabulated
+value here carries its ensemble statistics.
+
+Batches: :func:`simulate_batch` computes surfaces [start, stop) and :func:`reduce_batches`
+combines batches in surface order, so any split (one process, a pool, a Dask cluster) gives
+bit-identical tables: per-surface arithmetic never mixes surfaces and every sum runs in a fixed
+sequential order.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import hertz
+from .charging import (
+    DEFAULT_CALIBRATION,
+    ChargingCalibration,
+    breakdown_limit_C,
+    calibrate_charge_density,
+)
+from .contact import MODELS, micro_model, wrap_on_core
+from .exceptions import ParameterError, UnknownNameError
+from .impact import impact_state
+from .materials import Material, effective_modulus_Pa
+from .reconstruction import calibrate_size_model, cap_radius_for, reconstruct
+from .roughness import Roughness
+
+FloatArray = NDArray[np.float64]
+ProgressFn = Callable[[float, str], None]
+MapFn = Callable[[Callable[[tuple[int, int]], "BatchResult"], list[tuple[int, int]]],
+                 Sequence["BatchResult"]]
+
+QUANTILE_LEVELS = np.linspace(0.0, 1.0, 21)
+"""Levels of the stored quantile function of the real contact area."""
+
+CHUNK_SURFACES = 200
+"""Surfaces reconstructed at once inside a batch (bounds memory, not results)."""
+
+
+@dataclass(frozen=True)
+class EnsembleSpec:
+    """Everything that determines an ensemble table (resolved materials and roughness).
+
+    Parameters
+    ----------
+    particle, wall : Material
+    roughness : Roughness or None
+        None only for ``model="smooth"``.
+    model : {"smooth", "macro", "pastewka", "persson"}
+    velocity_m_s, radius_m : sequence of float
+        Strictly ascending grids (m/s, m); radius is the DEM (mean-surface) radius.
+    surfaces : int
+        Ensemble size (ignored for ``smooth``).
+    seed : int
+    charging : ChargingCalibration
+    """
+
+    particle: Material
+    wall: Material
+    roughness: Roughness | None
+    model: str
+    velocity_m_s: tuple[float, ...]
+    radius_m: tuple[float, ...]
+    surfaces: int = 2000
+    seed: int = 0
+    charging: ChargingCalibration = field(default=DEFAULT_CALIBRATION)
+
+    def __post_init__(self) -> None:
+        if self.model not in MODELS:
+            raise UnknownNameError("contact model", self.model, MODELS)
+        if self.model != "smooth" and self.roughness is None:
+            raise ParameterError("roughness", f"model {self.model!r} needs roughness")
+        for name in ("velocity_m_s", "radius_m"):
+            grid = np.asarray(getattr(self, name), dtype=float)
+            if grid.ndim != 1 or grid.size < 1:
+                raise ParameterError(name, "must be a non-empty list")
+            if not np.all(np.isfinite(grid)) or np.any(grid <= 0):
+                i = int(np.argmax(~np.isfinite(grid) | (grid <= 0)))
+                raise ParameterError(name, f"must be finite and > 0, got {grid[i]}", i)
+            if np.any(np.diff(grid) <= 0):
+                i = int(np.argmax(np.diff(grid) <= 0)) + 1
+                raise ParameterError(name, "must be strictly ascending", i)
+        if int(self.surfaces) < 1:
+            raise ParameterError("surfaces", f"must be >= 1, got {self.surfaces}")
+        if int(self.seed) < 0:
+            raise ParameterError("seed", f"must be >= 0, got {self.seed}")
+        if self.particle.rigid:
+            raise ParameterError("particle", "a rigid particle has no contact area")
+        effective_modulus_Pa(self.particle, self.wall)
+
+    @property
+    def e_star_Pa(self) -> float:
+        """Effective modulus of the pair (Pa)."""
+        return effective_modulus_Pa(self.particle, self.wall)
+
+    @property
+    def n_surfaces(self) -> int:
+        """Surfaces actually simulated (1 closed-form 'surface' for smooth)."""
+        return 1 if self.model == "smooth" else int(self.surfaces)
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Per-surface results of surfaces [start, stop): arrays (n, n_radius, n_velocity).
+
+    ``reference_ratio`` is A_r/A_app at the calibration point (n,) (NaN if not needed).
+    """
+
+    start: int
+    stop: int
+    arrays: dict[str, FloatArray]
+    reference_ratio: FloatArray
+    achieved_ra_m: FloatArray
+    achieved_rq_m: FloatArray
+
+
+def _calibration_point(spec: EnsembleSpec) -> tuple[float, float] | None:
+    c = spec.charging
+    if not c.is_reference:
+        return None
+    return float(c.reference_radius_m), float(c.reference_velocity_m_s)  # type: ignore[arg-type]
+
+
+def cap_radius_m(spec: EnsembleSpec) -> float:
+    """Seeded cap radius (m) so that no cap edge touches at the largest radius and velocity."""
+    assert spec.roughness is not None
+    model = calibrate_size_model(spec.roughness)
+    a_max = model.a_max_m
+    radii = list(spec.radius_m)
+    vels = list(spec.velocity_m_s)
+    ref = _calibration_point(spec)
+    if ref is not None:
+        radii.append(ref[0])
+        vels.append(ref[1])
+    r_max, u_max = max(radii), max(vels)
+    if r_max <= 4 * a_max:
+        raise ParameterError("radius_m", f"{r_max} m is too small for the roughness (a_max "
+                                         f"{a_max:.3g} m)")
+    core = r_max - a_max
+    m = float(hertz.mass_kg(r_max, spec.particle.density_kg_m3))
+    p_bound = float(hertz.max_compression_m(m, u_max, core, spec.e_star_Pa))
+    return max(cap_radius_for(core, p_bound, a_max), 3.0 * model.b_bounds_m[1])
+
+
+_KEYS = ("real_area_m2", "macro_area_m2", "apparent_area_m2", "max_compression_m",
+         "max_force_N", "contact_time_s", "n_flattened")
+
+
+def simulate_batch(
+    spec: EnsembleSpec, start: int, stop: int, progress: ProgressFn | None = None
+) -> BatchResult:
+    """Simulate surfaces [start, stop) of the ensemble on every (radius, velocity) cell.
+
+    Parameters
+    ----------
+    spec : EnsembleSpec
+    start, stop : int
+        Surface index range (0 ≤ start < stop ≤ spec.surfaces).
+    progress : callable, optional
+        ``progress(fraction_of_this_batch, message)``.
+    """
+    if spec.model == "smooth":
+        raise ParameterError("model", "smooth tables are closed-form; use build_ensemble")
+    if not 0 <= start < stop <= spec.surfaces:
+        raise ParameterError("start", f"batch [{start}, {stop}) outside [0, {spec.surfaces})")
+    assert spec.roughness is not None
+    cap = cap_radius_m(spec)
+    micro = micro_model(spec.model, spec.roughness)
+    e_star = spec.e_star_Pa
+    radii = np.asarray(spec.radius_m)
+    vels = np.asarray(spec.velocity_m_s)
+    n = stop - start
+    arrays = {k: np.zeros((n, radii.size, vels.size)) for k in _KEYS}
+    ref_ratio = np.full(n, np.nan)
+    ra = np.zeros(n)
+    rq = np.zeros(n)
+    ref = _calibration_point(spec)
+    chunks = list(range(start, stop, CHUNK_SURFACES))
+    for ci, c0 in enumerate(chunks):
+        c1 = min(c0 + CHUNK_SURFACES, stop)
+        surf = reconstruct(spec.roughness, cap_radius_m=cap, surfaces=c1 - c0, seed=spec.seed,
+                           first_index=c0)
+        sl = slice(c0 - start, c1 - start)
+        ra[sl] = surf.achieved_ra_m
+        rq[sl] = surf.achieved_rq_m
+        for ir, r in enumerate(radii):
+            geom = wrap_on_core(surf, float(r))
+            m = float(hertz.mass_kg(r, spec.particle.density_kg_m3))
+            res = impact_state(geom, m, vels, e_star, micro)
+            for k in _KEYS:
+                arrays[k][sl, ir, :] = res[k]
+            if progress is not None:
+                progress((ci + (ir + 1) / (radii.size + 1)) / len(chunks),
+                         f"surfaces {c0}-{c1 - 1}: radius {r:.3g} m")
+        if ref is not None:
+            geom = wrap_on_core(surf, ref[0])
+            m = float(hertz.mass_kg(ref[0], spec.particle.density_kg_m3))
+            res = impact_state(geom, m, np.array([ref[1]]), e_star, micro, with_time=False)
+            ref_ratio[sl] = res["real_area_m2"][:, 0] / res["apparent_area_m2"][:, 0]
+        if progress is not None:
+            progress((ci + 1) / len(chunks), f"surfaces {c0}-{c1 - 1} done")
+    return BatchResult(start, stop, arrays, ref_ratio, ra, rq)
+
+
+def _smooth_arrays(spec: EnsembleSpec) -> dict[str, FloatArray]:
+    r = np.asarray(spec.radius_m)[:, None]
+    u = np.asarray(spec.velocity_m_s)[None, :]
+    m = hertz.mass_kg(r, spec.particle.density_kg_m3)
+    e = spec.e_star_Pa
+    delta = hertz.max_compression_m(m, u, r, e)
+    area = hertz.contact_area_m2(delta, r)
+    ones = np.ones((1, r.shape[0], u.shape[1]))
+    return {
+        "real_area_m2": area[None] * ones,
+        "macro_area_m2": area[None] * ones,
+        "apparent_area_m2": area[None] * ones,
+        "max_compression_m": delta[None] * ones,
+        "max_force_N": hertz.force_N(delta, r, e)[None] * ones,
+        "contact_time_s": hertz.contact_time_s(m, u, r, e)[None] * ones,
+        "n_flattened": np.zeros_like(ones),
+    }
+
+
+def reduce_batches(spec: EnsembleSpec, results: Sequence[BatchResult]) -> dict[str, FloatArray]:
+    """Combine batch results (any order, must tile [0, surfaces)) into the table arrays.
+
+    Returns
+    -------
+    dict of ndarray
+        The keys of ``docs/CONTRACT.md``: grids, ``real_contact_area_m2_mean|_std|_q05|_q50|
+        _q95``, ``real_contact_area_m2_quantiles`` (R, V, Q) with ``quantile_levels``,
+        ``macro_contact_area_m2_mean``, ``apparent_contact_area_m2_mean``,
+        ``max_compression_m_mean``, ``max_force_N_mean``, ``contact_time_s_mean``,
+        ``impact_charge_C_mean|_std``, ``saturation_charge_C_mean|_std``,
+        ``smooth_contact_area_m2``, ``flattened_asperities_mean``, ``charge_density_C_m2``,
+        ``reference_area_ratio_mean``, ``achieved_ra_m``, ``achieved_rq_m``.
+    """
+    radii = np.asarray(spec.radius_m, dtype=float)
+    vels = np.asarray(spec.velocity_m_s, dtype=float)
+    if spec.model == "smooth":
+        arrays = _smooth_arrays(spec)
+        ref_ratio = np.ones(1)
+        ra = np.zeros(0)
+        rq = np.zeros(0)
+    else:
+        ordered = sorted(results, key=lambda b: b.start)
+        pos = 0
+        for b in ordered:
+            if b.start != pos:
+                raise ParameterError("batches", f"missing surfaces [{pos}, {b.start})")
+            pos = b.stop
+        if pos != spec.surfaces:
+            raise ParameterError("batches", f"missing surfaces [{pos}, {spec.surfaces})")
+        arrays = {k: np.concatenate([b.arrays[k] for b in ordered]) for k in _KEYS}
+        ref_ratio = np.concatenate([b.reference_ratio for b in ordered])
+        ra = np.concatenate([b.achieved_ra_m for b in ordered])
+        rq = np.concatenate([b.achieved_rq_m for b in ordered])
+
+    cal = spec.charging
+    if cal.is_reference:
+        sigma = calibrate_charge_density(
+            float(cal.reference_saturation_charge_C),  # type: ignore[arg-type]
+            float(cal.reference_radius_m),  # type: ignore[arg-type]
+            float(np.mean(ref_ratio)),
+        )
+    else:
+        sigma = float(cal.charge_density_C_m2)  # type: ignore[arg-type]
+
+    area = arrays["real_area_m2"]
+    ddof = 1 if area.shape[0] > 1 else 0
+    r3 = radii[None, :, None]
+    sat = sigma * 4.0 * math.pi * r3**2 * area / arrays["apparent_area_m2"]
+    cap = breakdown_limit_C(r3)
+    limited = np.abs(sat) > cap
+    sat = np.clip(sat, -cap, cap)
+    dq = sigma * area
+    quant = np.quantile(area, QUANTILE_LEVELS, axis=0)  # (Q, R, V)
+    m = hertz.mass_kg(radii[:, None], spec.particle.density_kg_m3)
+    smooth_area = hertz.contact_area_m2(
+        hertz.max_compression_m(m, vels[None, :], radii[:, None], spec.e_star_Pa), radii[:, None])
+
+    def mean(x: FloatArray) -> FloatArray:
+        return np.asarray(np.mean(x, axis=0))
+
+    def std(x: FloatArray) -> FloatArray:
+        return np.asarray(np.std(x, axis=0, ddof=ddof))
+
+    out: dict[str, FloatArray] = {
+        "velocity_m_s": vels,
+        "radius_m": radii,
+        "real_contact_area_m2_mean": mean(area),
+        "real_contact_area_m2_std": std(area),
+        "real_contact_area_m2_q05": np.asarray(np.quantile(area, 0.05, axis=0)),
+        "real_contact_area_m2_q50": np.asarray(np.quantile(area, 0.5, axis=0)),
+        "real_contact_area_m2_q95": np.asarray(np.quantile(area, 0.95, axis=0)),
+        "real_contact_area_m2_quantiles": np.ascontiguousarray(np.moveaxis(quant, 0, -1)),
+        "quantile_levels": QUANTILE_LEVELS.copy(),
+        "macro_contact_area_m2_mean": mean(arrays["macro_area_m2"]),
+        "apparent_contact_area_m2_mean": mean(arrays["apparent_area_m2"]),
+        "max_compression_m_mean": mean(arrays["max_compression_m"]),
+        "max_compression_m_std": std(arrays["max_compression_m"]),
+        "max_force_N_mean": mean(arrays["max_force_N"]),
+        "contact_time_s_mean": mean(arrays["contact_time_s"]),
+        "impact_charge_C_mean": mean(dq),
+        "impact_charge_C_std": std(dq),
+        "saturation_charge_C_mean": mean(sat),
+        "saturation_charge_C_std": std(sat),
+        "breakdown_limited_fraction": mean(limited.astype(float)),
+        "flattened_asperities_mean": mean(arrays["n_flattened"]),
+        "smooth_contact_area_m2": np.asarray(smooth_area),
+        "charge_density_C_m2": np.asarray(sigma),
+        "reference_area_ratio_mean": np.asarray(float(np.mean(ref_ratio))),
+        "achieved_ra_m": ra,
+        "achieved_rq_m": rq,
+    }
+    return out
+
+
+def default_batches(spec: EnsembleSpec, batch_size: int | None = None) -> list[tuple[int, int]]:
+    """Surface ranges [start, stop) covering the ensemble."""
+    size = CHUNK_SURFACES if batch_size is None else max(1, int(batch_size))
+    return [(s, min(s + size, spec.surfaces)) for s in range(0, spec.surfaces, size)]
+
+
+class _BatchRunner:
+    """Picklable callable ``(start, stop) -> BatchResult`` for process pools and Dask."""
+
+    def __init__(self, spec: EnsembleSpec) -> None:
+        self.spec = spec
+
+    def __call__(self, bounds: tuple[int, int]) -> BatchResult:
+        return simulate_batch(self.spec, bounds[0], bounds[1])
+
+
+def batch_runner(spec: EnsembleSpec) -> Callable[[tuple[int, int]], BatchResult]:
+    """A picklable function computing one surface batch of ``spec``."""
+    return _BatchRunner(spec)
+
+
+def build_ensemble(
+    spec: EnsembleSpec,
+    *,
+    progress: ProgressFn | None = None,
+    map_batches: MapFn | None = None,
+    batch_size: int | None = None,
+) -> dict[str, FloatArray]:
+    """Build the table arrays of an ensemble.
+
+    Parameters
+    ----------
+    spec : EnsembleSpec
+    progress : callable, optional
+        ``progress(fraction, message)`` with fraction in [0, 1].
+    map_batches : callable, optional
+        ``map_batches(fn, batches) -> results`` to run batches elsewhere (process pool, Dask);
+        default: in this process, in order, with progress per batch.
+    batch_size : int, optional
+        Surfaces per batch (default :data:`CHUNK_SURFACES`).
+    """
+    if spec.model == "smooth":
+        if progress is not None:
+            progress(1.0, "closed form")
+        return reduce_batches(spec, [])
+    batches = default_batches(spec, batch_size)
+    runner = batch_runner(spec)
+    results: Sequence[BatchResult]
+    if map_batches is None:
+        done: list[BatchResult] = []
+        for i, (a, b) in enumerate(batches):
+            def sub(frac: float, msg: str, i: int = i) -> None:
+                if progress is not None:
+                    progress((i + frac) / len(batches), msg)
+            done.append(simulate_batch(spec, a, b, progress=sub if progress else None))
+        results = done
+    else:
+        results = map_batches(runner, batches)
+    out = reduce_batches(spec, results)
+    if progress is not None:
+        progress(1.0, "done")
+    return out
+
+
+def single_impact(
+    spec: EnsembleSpec, *, integrator: str = "energy"
+) -> dict[str, Any]:
+    """Per-surface results of one (radius, velocity) impact — the ``roughcharge impact`` CLI.
+
+    ``spec`` must have one radius and one velocity. ``integrator`` is ``energy`` (the fast solve)
+    or ``leapfrog`` (the reference integration of Newton's law; compression and contact time
+    from the trajectory, areas and force at its maximum).
+    """
+    from .contact import contact_state
+    from .impact import leapfrog_impact
+
+    if len(spec.radius_m) != 1 or len(spec.velocity_m_s) != 1:
+        raise ParameterError("radius_m", "single_impact needs exactly one radius and velocity")
+    if integrator not in ("energy", "leapfrog"):
+        raise ParameterError("integrator", f"must be 'energy' or 'leapfrog', got {integrator!r}")
+    r = spec.radius_m[0]
+    u = spec.velocity_m_s[0]
+    m = float(hertz.mass_kg(r, spec.particle.density_kg_m3))
+    e = spec.e_star_Pa
+    if spec.model == "smooth":
+        d = float(hertz.max_compression_m(m, u, r, e))
+        a = float(hertz.contact_area_m2(d, r))
+        res = {
+            "max_compression_m": np.array([d]),
+            "contact_time_s": np.array([float(hertz.contact_time_s(m, u, r, e))]),
+            "real_area_m2": np.array([a]),
+            "apparent_area_m2": np.array([a]),
+            "max_force_N": np.array([float(hertz.force_N(d, r, e))]),
+        }
+        return {"per_surface": res, "mass_kg": m, "e_star_Pa": e}
+    assert spec.roughness is not None
+    surf = reconstruct(spec.roughness, cap_radius_m=cap_radius_m(spec), surfaces=spec.surfaces,
+                       seed=spec.seed)
+    geom = wrap_on_core(surf, r)
+    micro = micro_model(spec.model, spec.roughness)
+    out = impact_state(geom, m, np.array([u]), e, micro)
+    res = {k: v[:, 0] for k, v in out.items()}
+    if integrator == "leapfrog":
+        lf = leapfrog_impact(geom, m, u, e)
+        n_rows = geom.lowest_m.shape[0]
+        st = contact_state(geom, lf["plane_max_m"], e, micro, n_rows=n_rows)
+        res.update(
+            max_compression_m=lf["max_compression_m"], contact_time_s=lf["contact_time_s"],
+            real_area_m2=st["real_area_m2"], apparent_area_m2=st["apparent_area_m2"],
+            macro_area_m2=st["macro_area_m2"], max_force_N=st["force_N"])
+    return {"per_surface": res, "mass_kg": m, "e_star_Pa": e,
+            "achieved_ra_m": surf.achieved_ra_m, "achieved_rq_m": surf.achieved_rq_m,
+            "roughness": Roughness.__name__}

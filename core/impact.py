@@ -1,0 +1,222 @@
+"""Normal impact of a rough particle on a flat wall (paper §2.3, PHYSICS.md §5).
+
+The impact is elastic, so the maximum plane position p_max follows from the energy balance
+½ m u² = W(p_max) with W the elastic energy of the core and all asperities. W is a sum of
+shifted Hertz terms c_i (p - l_i)_+^(5/2); g(p) = W(p)^(2/5) is the ℓ_(5/2) norm of the
+convex functions c_i^(2/5) (p - l_i)_+, hence convex and increasing, and Newton's method on
+g from an upper bound converges monotonically (exactly in one step for a single Hertz term).
+The leapfrog (velocity-Verlet) integration of m p'' = -F(p) used by the paper is kept as the
+reference (:func:`leapfrog_impact`).
+
+Quantities reported per impact: maximum compression (approach of the particle after first
+touch, p_max - p_first), maximum force F(p_max), real and apparent contact area at p_max, and
+the contact time t_c = 2 ∫ dp / v(p) with v² = u² - 2 W(p)/m.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .contact import ContactGeometry, MicroModel, contact_state, load_sums
+
+FloatArray = NDArray[np.float64]
+
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(12)
+_S_NODES = 0.5 * (_GL_NODES + 1.0)
+_S_WEIGHTS = 0.5 * _GL_WEIGHTS
+
+
+def solve_max_plane(
+    geom: ContactGeometry,
+    kinetic_energy_J: float,
+    e_star_Pa: float,
+    *,
+    rtol: float = 1e-12,
+    max_iter: int = 60,
+) -> FloatArray:
+    """Plane position p_max (m) where the stored elastic energy equals the kinetic energy.
+
+    Solves W(p) = ½ m u² per surface by Newton on W^(2/5) from the upper bound
+    min_j [l_j + (E/c_j)^(2/5)] (every single term alone would stop the particle there).
+    Each surface stops iterating on its own convergence, so results do not depend on which
+    surfaces share a batch.
+
+    Parameters
+    ----------
+    geom : ContactGeometry
+    kinetic_energy_J : float
+        ½ m u² (J).
+    e_star_Pa : float
+        Effective modulus (Pa).
+
+    Returns
+    -------
+    ndarray (n_surfaces,)
+    """
+    n_s = geom.core_radius_m.shape[0]
+    head = min(geom.lowest_m.shape[0], 64)
+    k = 8.0 / 15.0 * e_star_Pa
+    if head:
+        bound = geom.lowest_m[:head] + (
+            kinetic_energy_J / (k * np.sqrt(np.maximum(geom.tip_radius_m[:head], 1e-300)))
+        ) ** 0.4
+        p = np.min(bound, axis=0)
+    else:
+        p = np.full(n_s, np.inf)
+    if not geom.flat:
+        p = np.minimum(p, (kinetic_energy_J / (k * np.sqrt(geom.core_radius_m))) ** 0.4)
+    first = geom.first_contact_m()
+    todo = np.arange(n_s)
+    for _ in range(max_iter):
+        if todo.size == 0:
+            break
+        pt = p[todo]
+        n_rows = int(np.max(np.sum(geom.lowest_m[:, todo] < pt[None, :], axis=0))) if (
+            geom.lowest_m.shape[0]) else 0
+        w, f = load_sums(geom, pt, e_star_Pa, n_rows=n_rows, columns=todo)
+        step = 2.5 * w * (1.0 - (kinetic_energy_J / w) ** 0.4) / f
+        p_new = pt - step
+        scale = np.maximum(pt - first[todo], 1e-300)
+        done = np.abs(step) <= rtol * scale
+        p[todo] = p_new
+        todo = todo[~done]
+    return p
+
+
+def contact_time_s(
+    geom: ContactGeometry,
+    plane_max_m: FloatArray,
+    mass_kg: float,
+    velocity_m_s: float,
+    e_star_Pa: float,
+) -> FloatArray:
+    """Contact time t_c = 2 ∫_{p_first}^{p_max} dp / √(u² - 2W(p)/m) (s), per surface.
+
+    Substituting p = p_max - (p_max - p_first) s² removes the inverse-square-root singularity
+    at the turning point; 12-point Gauss-Legendre in s.
+    """
+    first = geom.first_contact_m()
+    span = plane_max_m - first
+    n_rows = int(np.max(np.sum(geom.lowest_m < plane_max_m[None, :], axis=0))) if (
+        geom.lowest_m.shape[0]) else 0
+    total = np.zeros_like(plane_max_m)
+    u2 = velocity_m_s**2
+    for s, wgt in zip(_S_NODES, _S_WEIGHTS, strict=True):
+        p = plane_max_m - span * s * s
+        w, _ = load_sums(geom, p, e_star_Pa, n_rows=n_rows)
+        v = np.sqrt(np.maximum(u2 - 2.0 * w / mass_kg, 1e-300))
+        total += wgt * s / v
+    return np.asarray(4.0 * span * total)
+
+
+def impact_state(
+    geom: ContactGeometry,
+    mass_kg: float,
+    velocity_m_s: FloatArray,
+    e_star_Pa: float,
+    micro: MicroModel,
+    *,
+    with_time: bool = True,
+) -> dict[str, FloatArray]:
+    """Impact results for every surface of ``geom`` at each velocity (energy solve).
+
+    Returns
+    -------
+    dict of ndarray (n_surfaces, n_velocities)
+        ``real_area_m2``, ``macro_area_m2``, ``apparent_area_m2``, ``max_compression_m``,
+        ``max_force_N``, ``contact_time_s`` (if ``with_time``), ``plane_max_m``,
+        ``n_flattened``.
+    """
+    n_s = geom.core_radius_m.shape[0]
+    keys = ("real_area_m2", "macro_area_m2", "apparent_area_m2", "max_compression_m",
+            "max_force_N", "contact_time_s", "plane_max_m", "n_flattened")
+    out = {key: np.zeros((n_s, len(velocity_m_s))) for key in keys}
+    first = geom.first_contact_m()
+    for j, u in enumerate(np.asarray(velocity_m_s, dtype=float)):
+        ek = 0.5 * mass_kg * u * u
+        p = solve_max_plane(geom, ek, e_star_Pa)
+        n_rows = int(np.max(np.sum(geom.lowest_m < p[None, :], axis=0))) if (
+            geom.lowest_m.shape[0]) else 0
+        st = contact_state(geom, p, e_star_Pa, micro, n_rows=n_rows)
+        out["real_area_m2"][:, j] = st["real_area_m2"]
+        out["macro_area_m2"][:, j] = st["macro_area_m2"]
+        out["apparent_area_m2"][:, j] = st["apparent_area_m2"]
+        out["max_force_N"][:, j] = st["force_N"]
+        out["n_flattened"][:, j] = st["n_flattened"]
+        out["plane_max_m"][:, j] = p
+        out["max_compression_m"][:, j] = p - first
+        if with_time:
+            out["contact_time_s"][:, j] = contact_time_s(geom, p, mass_kg, float(u), e_star_Pa)
+    return out
+
+
+def leapfrog_impact(
+    geom: ContactGeometry,
+    mass_kg: float,
+    velocity_m_s: float,
+    e_star_Pa: float,
+    *,
+    steps_per_contact: int = 4000,
+) -> dict[str, FloatArray]:
+    """Reference: integrate m p'' = -F(p) with the leapfrog (kick-drift-kick) scheme (paper §2.3).
+
+    The particle touches at p_first with velocity u toward the wall. The time step is the Hertz
+    contact time of the core (or of the first asperity on a flat core) divided by
+    ``steps_per_contact``. The maximum is refined by a parabola through the three samples around
+    the turning point; the contact ends when p falls back below p_first (linear interpolation).
+
+    Returns
+    -------
+    dict of ndarray (n_surfaces,)
+        ``plane_max_m``, ``max_compression_m``, ``contact_time_s``, ``steps``.
+    """
+    n_s = geom.core_radius_m.shape[0]
+    first = geom.first_contact_m()
+    r_ref = geom.tip_radius_m[0] if geom.flat else geom.core_radius_m
+    t_est = 2.868 * (mass_kg**2 / (r_ref * e_star_Pa**2 * velocity_m_s)) ** 0.2
+    dt = float(np.min(t_est)) / steps_per_contact
+    k_bound = 8.0 / 15.0 * e_star_Pa
+    ek = 0.5 * mass_kg * velocity_m_s**2
+    p_bound = np.max(first + (ek / (k_bound * np.sqrt(np.max(geom.tip_radius_m[:1]) if geom.flat
+                                                     else geom.core_radius_m))) ** 0.4)
+    n_rows = int(np.max(np.sum(geom.lowest_m < p_bound, axis=0))) if geom.lowest_m.shape[0] else 0
+    p = first.copy()
+    v = np.full(n_s, float(velocity_m_s))
+    _, f = load_sums(geom, p, e_star_Pa, n_rows=n_rows)
+    acc = -f / mass_kg
+    p_hist = [p.copy(), p.copy()]
+    pmax = np.full(n_s, -np.inf)
+    t_end = np.full(n_s, np.nan)
+    active = np.ones(n_s, dtype=bool)
+    step = 0
+    max_steps = 50 * steps_per_contact
+    while active.any() and step < max_steps:
+        v_half = v + 0.5 * dt * acc
+        p_new = p + dt * v_half
+        _, f = load_sums(geom, p_new, e_star_Pa, n_rows=n_rows)
+        acc = -f / mass_kg
+        v = v_half + 0.5 * dt * acc
+        step += 1
+        # turning point: p_hist[-1] is a local maximum sample
+        p0, p1 = p_hist[-2], p_hist[-1]
+        turn = active & (p1 >= p0) & (p1 > p_new) & ~np.isfinite(pmax)
+        if turn.any():
+            denom = p0 - 2 * p1 + p_new
+            with np.errstate(invalid="ignore", divide="ignore"):
+                peak = p1 - 0.125 * (p_new - p0) ** 2 / np.where(denom != 0, denom, -1e-300)
+            pmax = np.where(turn, peak, pmax)
+        out_now = active & (p_new < first) & np.isfinite(pmax)
+        if out_now.any():
+            frac = (p - first) / (p - p_new)
+            t_end = np.where(out_now, (step - 1 + frac) * dt, t_end)
+            active &= ~out_now
+        p_hist = [p_hist[-1], p_new.copy()]
+        p = p_new
+    return {
+        "plane_max_m": pmax,
+        "max_compression_m": pmax - first,
+        "contact_time_s": t_end,
+        "steps": np.full(n_s, float(step)),
+    }
+
