@@ -361,9 +361,6 @@ class LocalTable:
         self._interp = load_interpolation()
         self.arrays: dict[str, NDArray[Any]] = dict(arrays)
         self.table_id = table_id if table_id is not None else _scalar_str(arrays.get("table_id"))
-        prepare = getattr(self._interp, "prepare_table", None)
-        # If the interpolation module offers a precomputed form, build it once.
-        self._prepared: Any = prepare(self.arrays) if callable(prepare) else self.arrays
 
     @classmethod
     def from_npz_bytes(cls, data: bytes, *, table_id: str | None = None) -> LocalTable:
@@ -395,6 +392,21 @@ class LocalTable:
         """The normalised table spec stored in the file (empty if absent)."""
         raw = _scalar_str(self.arrays.get("spec_json"))
         return dict(json.loads(raw)) if raw else {}
+
+    def interpolate(
+        self, name: str, *, radius_m: ArrayLike, normal_velocity_m_s: ArrayLike
+    ) -> NDArray[np.float64]:
+        """Interpolate one tabulated quantity (e.g. ``saturation_charge_C_mean``, C).
+
+        Uses the interpolation module's ``TableInterpolator`` (log-log bilinear, clamped at the
+        grid edges), the one the server uses.
+        """
+        if name not in self.arrays:
+            raise RoughChargeClientError(f"table has no array {name!r}")
+        interp = self._interp.TableInterpolator(
+            self.radius_m, self.velocity_m_s, {name: self.arrays[name]}
+        )
+        return np.asarray(interp(radius_m, normal_velocity_m_s)[name], dtype=np.float64)
 
     def charge(
         self,
@@ -428,7 +440,7 @@ class LocalTable:
         """
         u, r, q = _as_batch(normal_velocity_m_s, radius_m, charge_C)
         result = self._interp.charge_collisions(
-            self._prepared, normal_velocity_m_s=u, radius_m=r, charge_C=q, mode=mode, seed=seed
+            self.arrays, normal_velocity_m_s=u, radius_m=r, charge_C=q, mode=mode, seed=seed
         )
         return {key: np.asarray(result[key], dtype=np.float64) for key in _RESULT_KEYS}
 

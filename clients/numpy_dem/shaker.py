@@ -1,0 +1,341 @@
+"""A tiny pure-numpy DEM of the shaker experiment, for users without Yade.
+
+The same physics and client calls as ``clients/yade/shaker.py``, in a few dozen lines of
+numpy: PE spheres (0.8–1 mm diameter, 970 kg/m³) in a closed stainless-steel box shaken
+vertically, z_box(t) = A (cos 2π f t − 1); linear spring–dashpot wall contacts with a set
+contact time and restitution; gravity; symplectic Euler time stepping. Particle–particle
+collisions are left out (PE on PE does not charge; the gas is dilute): this is a teaching
+example, not a granular-physics code.
+
+Each step, a particle whose overlap with a wall was zero in the previous step and is positive
+now has a new impact; its normal impact velocity is the particle–wall relative velocity of the
+previous step, before the contact force acted. Impacts are batched and sent every
+``batch_steps`` steps through the roughcharge Python client (HTTP, or in-process with
+``--local``), with the particle's current charge; the answer ``Δq = σ_q A_r (1 − q/q_∞)``
+(PHYSICS.md §6) is added to the particle.
+
+Usage (service running)::
+
+    .venv/bin/python -m clients.numpy_dem.shaker --service http://127.0.0.1:8000 --out out
+    .venv/bin/python -m clients.numpy_dem.shaker --local ...   # download once, no HTTP per batch
+
+References
+----------
+Jantač et al., "Triboelectric charging model for particles with rough surfaces", Advanced Powder
+Technology, §3.1; Cundall & Strack (1979), Géotechnique 29, 47 (the DEM).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from clients.python.roughcharge_client import Client, RoughChargeClientError
+
+GRAVITY_M_S2 = 9.81
+PE_DENSITY_KG_M3 = 970.0
+
+#: Same default table as the Yade example: PE on stainless steel, the paper's roughness.
+DEFAULT_SPEC: dict[str, Any] = {
+    "particle": {"material": "PE"},
+    "wall": {"material": "stainless-steel"},
+    "roughness": {"preset": "pe-nascent"},
+    "model": "persson",
+    "velocity_m_s": {"min": 0.05, "max": 5.0, "n": 32},
+    "radius_m": {"min": 3.5e-4, "max": 5.5e-4, "n": 5},
+    "surfaces": 500,
+    "seed": 0,
+    "charging": {
+        "reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4, "saturation_charge_C": -1.0e-11}
+    },
+}
+
+FloatArray = NDArray[np.float64]
+#: ``charge(u, r, q) -> {"delta_charge_C", "real_contact_area_m2", "charge_after_C"}``.
+ChargeFunction = Callable[[FloatArray, FloatArray, FloatArray], dict[str, FloatArray]]
+
+
+@dataclass
+class ShakerSettings:
+    """Settings of a run (SI units)."""
+
+    particles: int = 50
+    d_min_m: float = 0.8e-3
+    d_max_m: float = 1.0e-3
+    box_m: tuple[float, float, float] = (0.02, 0.02, 0.01)
+    amplitude_m: float = 1.5e-3
+    frequency_hz: float = 30.0
+    duration_s: float = 2.0
+    contact_time_s: float = 2e-4
+    restitution: float = 0.8
+    steps_per_contact: int = 16
+    batch_steps: int = 400
+    snapshot_s: float = 0.05
+    min_velocity_m_s: float = 0.05
+    seed: int = 0
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first bad setting."""
+        for name in ("particles", "steps_per_contact", "batch_steps"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"{name} must be > 0")
+        for name in (
+            "d_min_m",
+            "d_max_m",
+            "amplitude_m",
+            "frequency_hz",
+            "duration_s",
+            "contact_time_s",
+            "snapshot_s",
+            "min_velocity_m_s",
+        ):
+            value = getattr(self, name)
+            if not (value > 0 and math.isfinite(value)):
+                raise ValueError(f"{name} must be finite and > 0")
+        if self.d_min_m > self.d_max_m:
+            raise ValueError("d_min_m must not exceed d_max_m")
+        if not 0 < self.restitution <= 1:
+            raise ValueError("restitution must be in (0, 1]")
+        if min(self.box_m) <= 2 * self.d_max_m:
+            raise ValueError("box_m: every side must exceed two particle diameters")
+
+
+@dataclass
+class ShakerResult:
+    """What a run produced: charges over time and the impact log."""
+
+    radius_m: FloatArray
+    charge_C: FloatArray
+    times_s: list[float] = field(default_factory=list)
+    charge_history_C: list[FloatArray] = field(default_factory=list)
+    impacts: list[dict[str, float]] = field(default_factory=list)
+    impacts_below_min: int = 0
+
+    @property
+    def mean_impact_velocity_m_s(self) -> float:
+        """Mean normal impact velocity of the charged impacts (m/s)."""
+        if not self.impacts:
+            return float("nan")
+        return float(np.mean([i["normal_velocity_m_s"] for i in self.impacts]))
+
+
+def simulate(settings: ShakerSettings, charge: ChargeFunction) -> ShakerResult:
+    """Run the shaker and charge every wall impact through ``charge``.
+
+    Parameters
+    ----------
+    settings : ShakerSettings
+        Geometry, shaking (amplitude A in m, frequency f in Hz), contact and batching settings.
+    charge : callable
+        ``charge(u_n (m/s), radius (m), charge before (C))`` → dict with ``delta_charge_C``,
+        ``real_contact_area_m2``, ``charge_after_C`` (e.g. a bound ``Client.charge``).
+
+    Returns
+    -------
+    ShakerResult
+    """
+    settings.validate()
+    s = settings
+    rng = np.random.default_rng(s.seed)
+    n = s.particles
+    box = np.asarray(s.box_m, dtype=np.float64)
+    radius = rng.uniform(s.d_min_m / 2, s.d_max_m / 2, n)
+    mass = PE_DENSITY_KG_M3 * 4.0 / 3.0 * math.pi * radius**3
+    pos = radius[:, None] + rng.random((n, 3)) * (box - 2 * radius[:, None])
+    vel = np.zeros((n, 3))
+    # linear spring-dashpot per particle from contact time and restitution (wall = infinite mass)
+    ln_e = math.log(s.restitution)
+    k_n = mass * (math.pi**2 + ln_e**2) / s.contact_time_s**2
+    c_n = -2.0 * mass * ln_e / s.contact_time_s
+    dt = s.contact_time_s / s.steps_per_contact
+    omega = 2 * math.pi * s.frequency_hz
+    steps = math.ceil(s.duration_s / dt)
+    snapshot_every = max(1, round(s.snapshot_s / (s.batch_steps * dt)))
+    result = ShakerResult(radius_m=radius, charge_C=np.zeros(n))
+    result.times_s.append(0.0)
+    result.charge_history_C.append(result.charge_C.copy())
+    # six walls: axis, side (0 = low, 1 = high)
+    walls = [(a, side) for a in range(3) for side in (0, 1)]
+    in_contact = np.zeros((n, len(walls)), dtype=bool)
+    pending: list[tuple[int, float, int, float]] = []  # step, time, particle, u_n
+    flushes = 0
+    for step in range(steps):
+        t = step * dt
+        z_box = s.amplitude_m * (math.cos(omega * t) - 1.0)
+        v_box = np.array([0.0, 0.0, -s.amplitude_m * omega * math.sin(omega * t)])
+        force = np.zeros((n, 3))
+        force[:, 2] -= mass * GRAVITY_M_S2
+        rel_vel = vel - v_box
+        for w, (axis, side) in enumerate(walls):
+            offset = z_box if axis == 2 else 0.0
+            lo, hi = offset, offset + box[axis]
+            overlap = radius - (pos[:, axis] - lo) if side == 0 else pos[:, axis] + radius - hi
+            touching = overlap > 0
+            # inward normal of the wall (toward the particles)
+            normal_sign = 1.0 if side == 0 else -1.0
+            v_n = rel_vel[:, axis] * normal_sign  # > 0: moving away from the wall
+            new = touching & ~in_contact[:, w]
+            for p in np.flatnonzero(new):
+                u_n = -float(v_n[p])  # pre-contact-force relative normal velocity
+                if u_n > 0:
+                    pending.append((step, t, int(p), u_n))
+            f = np.where(touching, k_n * overlap - c_n * v_n, 0.0)
+            force[:, axis] += normal_sign * np.maximum(f, 0.0)
+            in_contact[:, w] = touching
+        vel += force / mass[:, None] * dt
+        pos += vel * dt
+        if (step + 1) % s.batch_steps == 0 or step == steps - 1:
+            _flush(pending, result, charge, s.min_velocity_m_s)
+            pending = []
+            flushes += 1
+            if flushes % snapshot_every == 0 or step == steps - 1:
+                result.times_s.append((step + 1) * dt)
+                result.charge_history_C.append(result.charge_C.copy())
+    return result
+
+
+def _flush(
+    pending: list[tuple[int, float, int, float]],
+    result: ShakerResult,
+    charge: ChargeFunction,
+    min_velocity_m_s: float,
+) -> None:
+    """Charge the pending impacts; a particle's k-th impact of the batch goes in round k."""
+    rounds: list[list[tuple[int, float, int, float]]] = []
+    seen: dict[int, int] = {}
+    for item in pending:
+        if item[3] < min_velocity_m_s:
+            result.impacts_below_min += 1
+            continue
+        k = seen.get(item[2], 0)
+        seen[item[2]] = k + 1
+        if k == len(rounds):
+            rounds.append([])
+        rounds[k].append(item)
+    for batch in rounds:
+        idx = np.array([item[2] for item in batch])
+        u = np.array([item[3] for item in batch])
+        r = result.radius_m[idx]
+        q = result.charge_C[idx]
+        out = charge(u, r, q)
+        result.charge_C[idx] = out["charge_after_C"]
+        for j, item in enumerate(batch):
+            result.impacts.append(
+                {
+                    "step": item[0],
+                    "time_s": item[1],
+                    "particle": item[2],
+                    "radius_m": float(r[j]),
+                    "normal_velocity_m_s": float(u[j]),
+                    "charge_before_C": float(q[j]),
+                    "delta_charge_C": float(out["delta_charge_C"][j]),
+                    "charge_after_C": float(out["charge_after_C"][j]),
+                }
+            )
+
+
+def write_outputs(result: ShakerResult, out: Path, info: dict[str, Any]) -> None:
+    """``charges.csv``, ``impacts.csv`` and ``summary.json`` in the Yade example's layout."""
+    out.mkdir(parents=True, exist_ok=True)
+    with (out / "charges.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["time_s", "particle", "radius_m", "charge_C"])
+        for t, qs in zip(result.times_s, result.charge_history_C, strict=True):
+            for p, q in enumerate(qs):
+                w.writerow([repr(t), p, repr(float(result.radius_m[p])), repr(float(q))])
+    with (out / "impacts.csv").open("w", newline="") as fh:
+        fields = [
+            "step",
+            "time_s",
+            "particle",
+            "radius_m",
+            "normal_velocity_m_s",
+            "charge_before_C",
+            "delta_charge_C",
+            "charge_after_C",
+        ]
+        dw = csv.DictWriter(fh, fieldnames=fields)
+        dw.writeheader()
+        dw.writerows(result.impacts)
+    summary = {
+        **info,
+        "particles": int(result.radius_m.size),
+        "mean_radius_m": float(result.radius_m.mean()),
+        "impacts": len(result.impacts),
+        "impacts_below_table_min": result.impacts_below_min,
+        "mean_impact_velocity_m_s": result.mean_impact_velocity_m_s,
+        "final_mean_charge_C": float(result.charge_C.mean()),
+        "final_charge_C": result.charge_C.tolist(),
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line (exit 2 with one line on bad input or service errors)."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    p.add_argument("--service", default="http://127.0.0.1:8000")
+    p.add_argument("--api-key", default=None)
+    p.add_argument("--spec", type=Path, help="table spec JSON (default: PE on stainless steel)")
+    p.add_argument(
+        "--local", action="store_true", help="download the table once and interpolate in-process"
+    )
+    p.add_argument("--particles", type=int, default=50)
+    p.add_argument("--duration-s", type=float, default=2.0)
+    p.add_argument("--amplitude-m", type=float, default=1.5e-3)
+    p.add_argument("--frequency-hz", type=float, default=30.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=Path("numpy_dem_out"))
+    args = p.parse_args(argv)
+    settings = ShakerSettings(
+        particles=args.particles,
+        duration_s=args.duration_s,
+        amplitude_m=args.amplitude_m,
+        frequency_hz=args.frequency_hz,
+        seed=args.seed,
+    )
+    spec = json.loads(args.spec.read_text()) if args.spec else DEFAULT_SPEC
+    try:
+        settings.validate()
+        with Client(base_url=args.service, api_key=args.api_key) as rc:
+            info = rc.build_table(spec)
+            table = rc.local_table(info.id)  # one download: grid range (and --local mode)
+            settings.min_velocity_m_s = float(table.velocity_m_s[0])
+
+            def charge(u: FloatArray, r: FloatArray, q: FloatArray) -> dict[str, FloatArray]:
+                if args.local:
+                    return table.charge(normal_velocity_m_s=u, radius_m=r, charge_C=q)
+                return rc.charge(info.id, normal_velocity_m_s=u, radius_m=r, charge_C=q)
+
+            result = simulate(settings, charge)
+    except (ValueError, RoughChargeClientError) as exc:
+        print(f"numpy_dem: error: {exc}", file=sys.stderr)
+        return 2
+    write_outputs(
+        result,
+        args.out,
+        {
+            "table_id": info.id,
+            "settings": vars(args)
+            | {"out": str(args.out), "spec": str(args.spec) if args.spec else None},
+        },
+    )
+    print(
+        f"numpy_dem: {len(result.impacts)} impacts, mean u_n = "
+        f"{result.mean_impact_velocity_m_s:.3f} m/s, mean charge "
+        f"{result.charge_C.mean():.4g} C -> {args.out}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
