@@ -56,7 +56,8 @@ class ChargingCalibration:
                self.reference_saturation_charge_C)
         if self.charge_density_C_m2 is not None:
             if any(v is not None for v in ref):
-                raise ParameterError("charging", "give charge_density_C_m2 or a reference, not both")
+                raise ParameterError(
+                    "charging", "give charge_density_C_m2 or a reference, not both")
             if not math.isfinite(self.charge_density_C_m2) or self.charge_density_C_m2 == 0:
                 raise ParameterError("charging.charge_density_C_m2", "must be finite and non-zero")
             return
@@ -147,7 +148,10 @@ def calibrate_charge_density(
 
 
 def charge_after_impacts(
-    n_impacts: ArrayLike, impact_charge_uncharged_C: float, saturation_C: float, charge0_C: float = 0
+    n_impacts: ArrayLike,
+    impact_charge_uncharged_C: float,
+    saturation_C: float,
+    charge0_C: float = 0.0,
 ) -> FloatArray:
     """Charge after n identical impacts with relaxation toward saturation (C).
 

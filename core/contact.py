@@ -264,6 +264,10 @@ def _colsum(x: FloatArray) -> FloatArray:
     """Sum over axis 0 in a fixed sequential order (batch-split independent)."""
     if x.shape[0] == 0:
         return np.zeros(x.shape[1:])
+    if x.ndim == 2 and x.shape[1] > 1:
+        # an outer-axis reduction of a C-ordered array accumulates row after row
+        return np.asarray(np.add.reduce(np.ascontiguousarray(x), axis=0))
+    # one column would be reduced pairwise: accumulate explicitly to keep the same order
     return np.asarray(np.cumsum(x, axis=0)[-1])
 
 

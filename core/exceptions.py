@@ -1,4 +1,4 @@
-"""One exception hierarchy for roughcharge (in the style of SurfaceTopography's ``Exceptions.py``)."""
+"""One exception hierarchy for roughcharge (style of SurfaceTopography's ``Exceptions.py``)."""
 
 from __future__ import annotations
 

@@ -22,9 +22,22 @@ from .contact import ContactGeometry, MicroModel, contact_state, load_sums
 
 FloatArray = NDArray[np.float64]
 
-_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(12)
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
 _S_NODES = 0.5 * (_GL_NODES + 1.0)
 _S_WEIGHTS = 0.5 * _GL_WEIGHTS
+
+
+def _rows_below(geom: ContactGeometry, plane_m: FloatArray) -> int:
+    """Number of leading rows (sorted by l) with l < plane position in at least one column."""
+    low = geom.lowest_m
+    if low.shape[0] == 0:
+        return 0
+    n = low.shape[0]
+    k = 16
+    while k < n and np.any(low[k - 1] < plane_m):
+        k *= 2
+    k = min(k, n)
+    return int(np.max(np.sum(low[:k] < plane_m[None, :], axis=0)))
 
 
 def solve_max_plane(
@@ -34,6 +47,7 @@ def solve_max_plane(
     *,
     rtol: float = 1e-12,
     max_iter: int = 60,
+    upper_m: FloatArray | None = None,
 ) -> FloatArray:
     """Plane position p_max (m) where the stored elastic energy equals the kinetic energy.
 
@@ -49,6 +63,9 @@ def solve_max_plane(
         ½ m u² (J).
     e_star_Pa : float
         Effective modulus (Pa).
+    upper_m : ndarray, optional
+        A known upper bound of the root per surface (e.g. from a lower velocity, see
+        :func:`impact_state`); the tighter of it and the single-term bound is used.
 
     Returns
     -------
@@ -66,14 +83,16 @@ def solve_max_plane(
         p = np.full(n_s, np.inf)
     if not geom.flat:
         p = np.minimum(p, (kinetic_energy_J / (k * np.sqrt(geom.core_radius_m))) ** 0.4)
+    if upper_m is not None:
+        p = np.minimum(p, upper_m)
     first = geom.first_contact_m()
     todo = np.arange(n_s)
+    # p only decreases (monotone Newton from above): the rows touching at the start bound all
+    n_rows = _rows_below(geom, p)
     for _ in range(max_iter):
         if todo.size == 0:
             break
         pt = p[todo]
-        n_rows = int(np.max(np.sum(geom.lowest_m[:, todo] < pt[None, :], axis=0))) if (
-            geom.lowest_m.shape[0]) else 0
         w, f = load_sums(geom, pt, e_star_Pa, n_rows=n_rows, columns=todo)
         step = 2.5 * w * (1.0 - (kinetic_energy_J / w) ** 0.4) / f
         p_new = pt - step
@@ -81,7 +100,7 @@ def solve_max_plane(
         done = np.abs(step) <= rtol * scale
         p[todo] = p_new
         todo = todo[~done]
-    return p
+    return np.asarray(p, dtype=float)
 
 
 def contact_time_s(
@@ -94,12 +113,11 @@ def contact_time_s(
     """Contact time t_c = 2 ∫_{p_first}^{p_max} dp / √(u² - 2W(p)/m) (s), per surface.
 
     Substituting p = p_max - (p_max - p_first) s² removes the inverse-square-root singularity
-    at the turning point; 12-point Gauss-Legendre in s.
+    at the turning point; 8-point Gauss-Legendre in s.
     """
     first = geom.first_contact_m()
     span = plane_max_m - first
-    n_rows = int(np.max(np.sum(geom.lowest_m < plane_max_m[None, :], axis=0))) if (
-        geom.lowest_m.shape[0]) else 0
+    n_rows = _rows_below(geom, plane_max_m)
     total = np.zeros_like(plane_max_m)
     u2 = velocity_m_s**2
     for s, wgt in zip(_S_NODES, _S_WEIGHTS, strict=True):
@@ -133,11 +151,18 @@ def impact_state(
             "max_force_N", "contact_time_s", "plane_max_m", "n_flattened")
     out = {key: np.zeros((n_s, len(velocity_m_s))) for key in keys}
     first = geom.first_contact_m()
+    p_prev: FloatArray | None = None
+    e_prev = 0.0
     for j, u in enumerate(np.asarray(velocity_m_s, dtype=float)):
         ek = 0.5 * mass_kg * u * u
-        p = solve_max_plane(geom, ek, e_star_Pa)
-        n_rows = int(np.max(np.sum(geom.lowest_m < p[None, :], axis=0))) if (
-            geom.lowest_m.shape[0]) else 0
+        upper = None
+        if p_prev is not None and ek > e_prev:
+            # W^(2/5) is convex with W(first) = 0: the chord through the previous root,
+            # extended, lies below it, so this is an upper bound of the new root.
+            upper = first + (p_prev - first) * (ek / e_prev) ** 0.4
+        p = solve_max_plane(geom, ek, e_star_Pa, upper_m=upper)
+        p_prev, e_prev = p, ek
+        n_rows = _rows_below(geom, p)
         st = contact_state(geom, p, e_star_Pa, micro, n_rows=n_rows)
         out["real_area_m2"][:, j] = st["real_area_m2"]
         out["macro_area_m2"][:, j] = st["macro_area_m2"]

@@ -116,7 +116,7 @@ class SizeModel:
         return b, a
 
     def moments(self, n: int = 4001) -> tuple[float, float, float]:
-        """E[π b²], E[2π a b²/3], E[π a² b²/2] of one asperity (quadrature over the distribution)."""
+        """E[π b²], E[2π a b²/3], E[π a² b²/2] of one asperity (quadrature over the sizes)."""
         u = (np.arange(n) + 0.5) / n
         b, a = self.sample(u, u)
         return (
@@ -175,8 +175,6 @@ def _predicted_ratio(model: SizeModel) -> tuple[float, float]:
     rq = math.sqrt(max(n * sq - mean**2, 0.0))
     u = (np.arange(4001) + 0.5) / 4001
     b, a = model.sample(u, u)
-    _, ra_unit, _ = layer_moments(b, a, 1.0)  # not used directly: recompute with density below
-    del ra_unit
     b2 = b * b
     m = mean
     above = 2 * math.pi * a * b2 / 3 - math.pi * b2 * m + 2 * math.pi * b2 * m**3 / (3 * a**2)
@@ -224,11 +222,12 @@ def calibrate_size_model(roughness: Roughness) -> SizeModel:
         lo, hi = 0.02, 0.7
         if not rq_at(lo) <= roughness.rq_m <= rq_at(hi):
             # sizes measured at another scale: keep the target coverage and rescale
-            sm = SizeModel("empirical", float(np.mean(widths)) / 2, 0.0, aspect,
-                           roughness.coverage, widths, heights)
+            cov0 = 0.5 if roughness.coverage is None else roughness.coverage
+            sm = SizeModel("empirical", float(np.mean(widths)) / 2, 0.0, aspect, cov0, widths,
+                           heights)
             scale = roughness.rq_m / _predicted_ratio(sm)[1]
-            return SizeModel("empirical", sm.mean_m * scale, 0.0, aspect, roughness.coverage,
-                             widths, heights, scale)
+            return SizeModel("empirical", sm.mean_m * scale, 0.0, aspect, cov0, widths, heights,
+                             scale)
         for _ in range(60):
             mid = 0.5 * (lo + hi)
             if rq_at(mid) < roughness.rq_m:
@@ -268,9 +267,8 @@ def calibrate_size_model(roughness: Roughness) -> SizeModel:
         # fixed spread, coverage on the rising branch (sparse → denser layers raise Ra/Rq)
         preferred = 0.3 if roughness.size_cv is None else roughness.size_cv
         grid = np.linspace(0.05, 0.7, 27)
-        candidates = [preferred] + sorted(
-            {round(float(c), 3) for c in np.linspace(0.0, 0.8, 17)}, key=lambda c: abs(c - preferred)
-        )
+        others = {round(float(c), 3) for c in np.linspace(0.0, 0.8, 17)}
+        candidates = [preferred, *sorted(others, key=lambda c: abs(c - preferred))]
         for cv in candidates:
             if roughness.size_cv is not None and cv != preferred:
                 break
@@ -280,7 +278,9 @@ def calibrate_size_model(roughness: Roughness) -> SizeModel:
                 hi_i = int(np.argmax(vals[: peak + 1] >= target))
                 lo_c = float(grid[max(hi_i - 1, 0)])
                 hi_c = float(grid[hi_i])
-                cov = lo_c if lo_c == hi_c else bisect(lambda c: ratio(cv, c) - target, lo_c, hi_c)
+                cv_now = cv
+                cov = lo_c if lo_c == hi_c else bisect(
+                    lambda c, cv_now=cv_now: ratio(cv_now, c) - target, lo_c, hi_c)
                 break
         else:
             raise ReconstructionError(
@@ -364,7 +364,7 @@ def reconstruct(
     seed: int,
     first_index: int = 0,
     tries: int = 8,
-    block: int = 32,
+    block: int = 16,
 ) -> SurfaceSet:
     """Reconstruct ``surfaces`` rough patterns on a disk of radius ``cap_radius_m`` (paper §2.2).
 
@@ -396,15 +396,15 @@ def reconstruct(
         raise ParameterError("seed", f"must be >= 0, got {seed}")
     check_range("tries", tries, 1, 1000)
     model = calibrate_size_model(roughness)
-    b_lo, b_hi = model.b_bounds_m
+    _, b_hi = model.b_bounds_m
     if cap_radius_m <= 2 * b_hi:
         raise ParameterError(
             "cap_radius_m", f"must exceed twice the largest asperity ({2 * b_hi:.3g} m)"
         )
     area = math.pi * cap_radius_m**2
     fp_mean = model.moments()[0]
-    n_max = int(math.ceil(1.25 * model.coverage * area / fp_mean + 6 * math.sqrt(
-        model.coverage * area / fp_mean) + 8))
+    n_max = math.ceil(1.25 * model.coverage * area / fp_mean + 6 * math.sqrt(
+        model.coverage * area / fp_mean) + 8)
     S = int(surfaces)
 
     # --- random numbers, one independent stream per surface ------------------------------
@@ -433,8 +433,8 @@ def reconstruct(
 
     # --- placement with a cell grid (cell ≥ largest diameter: 3×3 neighbourhood suffices) ----
     cell = 2.0 * b_hi
-    g = int(math.ceil(2.0 * cap_radius_m / cell)) + 2  # one padding ring
-    slots = 8  # a full cell rejects the dart (conservative: never an overlap)
+    g = math.ceil(2.0 * cap_radius_m / cell) + 2  # one padding ring
+    slots = 4  # a full cell rejects the dart (conservative: never an overlap)
     # occupants of every cell: (x, y, b) per slot, flattened over (surface, cell) for fast takes
     grid = np.zeros((S * g * g, slots, 3))
     grid[:, :, 0:2] = np.inf
@@ -472,23 +472,27 @@ def reconstruct(
             # dense (S, block, block) comparison over the darts that passed the grid check
             if free.any():
                 nbk = k1 - k0
-                fx = np.full((S, nbk), np.nan)
-                fy = np.full((S, nbk), np.nan)
-                fr = np.zeros((S, nbk))
-                fc = np.full((S, nbk), -1, dtype=np.int64)
-                fs, fk = ss[free], kk[free]
-                fx[fs, fk] = cx[free]
-                fy[fs, fk] = cy[free]
-                fr[fs, fk] = rad[free]
-                fc[fs, fk] = c_id[free]
+                idx_free = np.nonzero(free)[0]
+                fs_all = ss[idx_free]
+                rows, inv = np.unique(fs_all, return_inverse=True)
+                nr = rows.size
+                fk = kk[idx_free]
+                fx = np.full((nr, nbk), np.nan)
+                fy = np.full((nr, nbk), np.nan)
+                fr = np.zeros((nr, nbk))
+                fc = np.full((nr, nbk), -1, dtype=np.int64)
+                fx[inv, fk] = cx[idx_free]
+                fy[inv, fk] = cy[idx_free]
+                fr[inv, fk] = rad[idx_free]
+                fc[inv, fk] = c_id[idx_free]
                 earlier = np.tri(nbk, k=-1, dtype=bool)[None, :, :]
                 dx = fx[:, :, None] - fx[:, None, :]
                 dy = fy[:, :, None] - fy[:, None, :]
-                hit = (dx * dx + dy * dy < (fr[:, :, None] + fr[:, None, :]) ** 2) & earlier
+                rr = fr[:, :, None] + fr[:, None, :]
+                hit = (dx * dx + dy * dy < rr * rr) & earlier
                 same = (fc[:, :, None] == fc[:, None, :]) & (fc[:, :, None] >= 0) & earlier
-                cnt = gcount[fs, c_id[free]] + same[fs, fk].sum(axis=1)
-                lose = hit[fs, fk].any(axis=1) | (cnt >= slots)
-                idx_free = np.nonzero(free)[0]
+                cnt = gcount[fs_all, c_id[idx_free]] + same[inv, fk].sum(axis=1)
+                lose = hit[inv, fk].any(axis=1) | (cnt >= slots)
                 free[idx_free[lose]] = False
             acc = np.nonzero(free)[0]
             if acc.size:

@@ -152,8 +152,9 @@ class PowerSpectrumFit:
     def hurst_if_read_as_2d(self) -> float:
         """H obtained by reading ``fit_exponent`` as -2(H+1), whatever the spectrum is.
 
-        For a 1D profile spectrum this is H + ½: fitting the paper's S(w) = k w^(-2(H+1))
-        to profile spectra gives this value (a possible origin of the paper's H = 1.13).
+        For a 1D profile spectrum this is H − ½: what fitting the paper's 2D form
+        S(w) = k w^(-2(H+1)) to a profile spectrum would report. Kept to compare with
+        sources whose convention is unknown; for maps it equals ``hurst``.
         """
         return -0.5 * self.fit_exponent - 1.0
 
