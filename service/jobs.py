@@ -26,6 +26,7 @@ parent and exit when it disappears (``kill -9`` of the server leaves no orphans 
 
 from __future__ import annotations
 
+import functools
 import logging
 import multiprocessing
 import os
@@ -34,6 +35,7 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures import TimeoutError as FuturesTimeout
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -101,8 +103,15 @@ class Job:
         return out
 
 
-def _watch_parent(parent_pid: int) -> None:
-    """Pool-worker initializer: exit as soon as the process that started us is gone."""
+def _watch_parent(server_pid: int) -> None:
+    """Pool-worker initializer: exit as soon as our parent is gone.
+
+    The parent is the server itself (``spawn``) or its fork server, which exits with the
+    server (``forkserver``); either way a re-parented worker exits.
+    """
+    parent_pid = os.getppid()
+    if server_pid == parent_pid or parent_pid == 1:
+        parent_pid = server_pid
 
     def watch() -> None:
         while True:
@@ -171,17 +180,44 @@ class BuildManager:
                 )
             return self._pool
 
-    def map_batches(self, fn: Callable[..., Any], batches: Sequence[Any]) -> list[Any]:
-        """Map surface batches: external mapper, the process pool, or inline (workers=0)."""
+    def map_batches(self, fn: Callable[..., Any], batches: Sequence[Any],
+                    job: Job | None = None) -> list[Any]:
+        """Map surface batches: external mapper, the process pool, or inline (workers=0).
+
+        With ``job``, its progress advances as batches complete (the reduction after the
+        last batch is the remaining 5 %).
+        """
         if self._closed.is_set():
             raise BuildCancelled("service shutting down")
         if self._external_map is not None:
             return self._external_map(fn, batches)
+        n = max(1, len(batches))
+        results: list[Any] = []
         if self.workers <= 0 or len(batches) <= 1:
-            return [_call(fn, b) for b in batches]
+            for i, b in enumerate(batches):
+                if self._closed.is_set():
+                    raise BuildCancelled("service shutting down")
+                results.append(fn(b))
+                if job is not None:
+                    job.progress = max(job.progress, 0.95 * (i + 1) / n)
+            return results
         pool = self._get_pool()
-        futures = [pool.submit(_call, fn, b) for b in batches]
-        return [f.result() for f in futures]
+        futures = [pool.submit(fn, b) for b in batches]
+        try:
+            for i, f in enumerate(futures):
+                while True:
+                    try:
+                        results.append(f.result(timeout=0.2))
+                        break
+                    except FuturesTimeout:
+                        if self._closed.is_set():
+                            raise BuildCancelled("service shutting down") from None
+                if job is not None:
+                    job.progress = max(job.progress, 0.95 * (i + 1) / n)
+        finally:
+            for f in futures:
+                f.cancel()
+        return results
 
     # -- jobs --------------------------------------------------------------------------
 
@@ -256,7 +292,8 @@ class BuildManager:
                 else:
                     job.status = "building"
                     job.started = time.time()
-                    table = build(self._progress(job), self.map_batches)
+                    table = build(self._progress(job),
+                                  functools.partial(self.map_batches, job=job))
                     self.store.put(table)
                     job.build_seconds = time.perf_counter() - t0
             job.progress = 1.0
@@ -289,10 +326,3 @@ class BuildManager:
             if self._pool is not None:
                 self._pool.shutdown(wait=False, cancel_futures=True)
                 self._pool = None
-
-
-def _call(fn: Callable[..., Any], batch: Any) -> Any:
-    """Apply ``fn`` to one batch: a ``(start, stop)`` tuple is spread into two arguments."""
-    if isinstance(batch, tuple):
-        return fn(*batch)
-    return fn(batch)

@@ -184,7 +184,7 @@ def test_build_manager_single_flight_progress_and_failure() -> None:
         calls.append("x")
         progress(0.25, "a quarter")
         release.wait(10)
-        squares = map_batches(lambda a, b: a * b, [(2, 3), (4, 5)])
+        squares = map_batches(lambda ab: ab[0] * ab[1], [(2, 3), (4, 5)])
         return {"id": "aaaa0000", "squares": squares}
 
     job1, created1 = manager.submit("aaaa0000", build)
@@ -215,8 +215,8 @@ def test_build_manager_single_flight_progress_and_failure() -> None:
     manager.close()
 
 
-def _mul(a: int, b: int) -> int:
-    return a * b
+def _mul(ab: tuple[int, int]) -> int:
+    return ab[0] * ab[1]
 
 
 def test_build_manager_process_pool_maps_batches() -> None:
