@@ -245,3 +245,57 @@ def leapfrog_impact(
         "steps": np.full(n_s, float(step)),
     }
 
+
+
+def solve_plane_for_load(
+    geom: ContactGeometry, load_N: float, e_star_Pa: float, *, rtol: float = 1e-12,
+    max_iter: int = 80,
+) -> FloatArray:
+    """Plane position (m) at which the total contact force equals ``load_N`` (static contact).
+
+    Used for the plate experiments of paper §3.2 (constant normal load, mechanical
+    equilibrium). F^(2/3) is the ℓ_(3/2) norm of the convex functions (c_i (p - l_i)_+), hence
+    convex: Newton from the single-term upper bound converges monotonically.
+
+    Parameters
+    ----------
+    geom : ContactGeometry
+        Usually a flat core (:func:`core.contact.wrap_on_core` with ``None``).
+    load_N : float
+        Normal load (N), > 0.
+    e_star_Pa : float
+        Effective modulus (Pa).
+    """
+    if not load_N > 0:
+        raise ValueError(f"load_N must be > 0, got {load_N}")
+    k = 4.0 / 3.0 * e_star_Pa
+    head = min(geom.lowest_m.shape[0], 64)
+    p = np.full(geom.core_radius_m.shape[0], np.inf)
+    if head:
+        p = np.min(geom.lowest_m[:head] + (load_N / (k * np.sqrt(
+            np.maximum(geom.tip_radius_m[:head], 1e-300)))) ** (2.0 / 3.0), axis=0)
+    if not geom.flat:
+        p = np.minimum(p, (load_N / (k * np.sqrt(geom.core_radius_m))) ** (2.0 / 3.0))
+    first = geom.first_contact_m()
+    n_rows = _rows_below(geom, p)
+    todo = np.arange(p.size)
+    low_all = geom.lowest_m[:n_rows]
+    tip_all = geom.tip_radius_m[:n_rows]
+    for _ in range(max_iter):
+        if todo.size == 0:
+            break
+        pt = p[todo]
+        d = np.maximum(pt[None, :] - low_all[:, todo], 0.0)
+        c = e_star_Pa * np.sqrt(tip_all[:, todo])
+        f = (4.0 / 3.0) * np.sum(c * d * np.sqrt(d), axis=0)
+        df = 2.0 * np.sum(c * np.sqrt(d), axis=0)
+        if not geom.flat:
+            dp = np.maximum(pt, 0.0)
+            cc = e_star_Pa * np.sqrt(geom.core_radius_m[todo])
+            f = f + (4.0 / 3.0) * cc * dp * np.sqrt(dp)
+            df = df + 2.0 * cc * np.sqrt(dp)
+        step = 1.5 * f * (1.0 - (load_N / f) ** (2.0 / 3.0)) / df
+        p[todo] = pt - step
+        done = np.abs(step) <= rtol * np.maximum(pt - first[todo], 1e-300)
+        todo = todo[~done]
+    return np.asarray(p, dtype=float)

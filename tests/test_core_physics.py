@@ -214,3 +214,20 @@ def test_breakdown_guardrail():
     with pytest.raises(ValueError, match="air-breakdown"):
         ChargingCalibration(reference_velocity_m_s=1, reference_radius_m=r,
                             reference_saturation_charge_C=-2 * limit)
+
+
+def test_static_load_solve_on_flat_plate():
+    from core.contact import contact_state
+    from core.impact import solve_plane_for_load
+
+    surf = reconstruct(PE_NASCENT, cap_radius_m=150e-6, surfaces=4, seed=0)
+    geom = wrap_on_core(surf, None)
+    e = effective_modulus_Pa(PE, get_material("glass"))
+    loads = [1e-3, 1e-2, 1e-1]
+    areas = []
+    for load in loads:
+        p = solve_plane_for_load(geom, load, e)
+        st = contact_state(geom, p, e, micro_model("macro", PE_NASCENT))
+        np.testing.assert_allclose(st["force_N"], load, rtol=1e-9)
+        areas.append(st["real_area_m2"])
+    assert np.all(np.diff(np.array(areas), axis=0) > 0)
