@@ -1,0 +1,225 @@
+"""The Yade shaker example against the real service (``roughcharge serve`` on loopback).
+
+Needs the ``yade`` executable (Debian 12: ``.ci/install-yade.sh``). Skipped when it is absent,
+except in CI (``CI`` set), where its absence is a failure.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from numpy.testing import assert_array_equal
+
+from clients.python.roughcharge_client import Client
+
+ROOT = Path(__file__).resolve().parent.parent
+SHAKER = ROOT / "clients" / "yade" / "shaker.py"
+YADE = shutil.which("yade")
+
+pytestmark = pytest.mark.yade
+
+
+def _require_yade() -> str:
+    if YADE is None:
+        if os.environ.get("CI"):
+            pytest.fail("yade is not installed (CI must run .ci/install-yade.sh)")
+        pytest.skip("yade is not installed")
+    return YADE
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _serve_command(port: int, store: Path) -> list[str]:
+    script = Path(sys.executable).with_name("roughcharge")
+    args = [
+        "serve",
+        "--host",
+        "127.0.0.1",
+        "--port",
+        str(port),
+        "--store",
+        str(store),
+        "--workers",
+        "1",
+        "--log-level",
+        "warning",
+    ]
+    if script.exists():
+        return [str(script), *args]
+    return [
+        sys.executable,
+        "-c",
+        "import sys; from service.cli import main; sys.exit(main())",
+        *args,
+    ]
+
+
+@pytest.fixture(scope="module")
+def service_url(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    """A real ``roughcharge serve`` process on a free loopback port."""
+    _require_yade()
+    store = tmp_path_factory.mktemp("yade-store")
+    port = _free_port()
+    log = (store / "serve.log").open("w")
+    proc = subprocess.Popen(
+        _serve_command(port, store), cwd=ROOT, stdout=log, stderr=subprocess.STDOUT
+    )
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 60
+        with Client(base_url=url, retries=0, timeout_s=5) as rc:
+            while True:
+                try:
+                    rc.health()
+                    break
+                except Exception:
+                    if proc.poll() is not None or time.monotonic() > deadline:
+                        log.flush()
+                        pytest.fail(
+                            "service did not start:\n" + (store / "serve.log").read_text()[-2000:]
+                        )
+                    time.sleep(0.2)
+        yield url
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        log.close()
+
+
+@pytest.fixture(scope="module")
+def short_run(service_url: str, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """``yade -n -x shaker.py --short`` against the service; returns the output directory."""
+    out = tmp_path_factory.mktemp("shaker") / "out"
+    cmd = [
+        _require_yade(),
+        "-n",
+        "-x",
+        str(SHAKER),
+        "--short",
+        "--service",
+        service_url,
+        "--out",
+        str(out),
+    ]
+    proc = subprocess.run(cmd, cwd=out.parent, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "shaker: " in proc.stdout
+    return out
+
+
+def _read_impacts(out: Path) -> list[dict[str, str]]:
+    with (out / "impacts.csv").open() as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_short_run_outputs(short_run: Path) -> None:
+    summary: dict[str, Any] = json.loads((short_run / "summary.json").read_text())
+    assert summary["particles"] == 30
+    assert summary["simulated_s"] == pytest.approx(2.0, abs=1e-3)
+    assert summary["impacts"] > 300  # every particle hits the box many times in 2 s
+    assert len(summary["final_charge_C"]) == 30
+    # PE spheres of 0.8-1 mm diameter
+    impacts = _read_impacts(short_run)
+    r = np.array([float(row["radius_m"]) for row in impacts])
+    assert np.all((r >= 0.4e-3 - 1e-12) & (r <= 0.5e-3 + 1e-12))
+    u = np.array([float(row["normal_velocity_m_s"]) for row in impacts])
+    lo = summary["table_velocity_range_m_s"][0]
+    assert np.all(u >= lo) and np.all(u > 0)
+    assert 0.05 < summary["mean_impact_velocity_m_s"] < 3.0
+    walls = summary["impacts_per_wall"]
+    assert walls["floor"] > 0 and sum(walls.values()) == summary["impacts"]
+
+
+def test_charges_negative_and_growing(short_run: Path) -> None:
+    data = np.loadtxt(short_run / "charges.csv", delimiter=",", skiprows=1)
+    times = np.unique(data[:, 0])
+    assert times[0] == 0.0 and times.size > 10
+    mean = np.array([data[data[:, 0] == t, 3].mean() for t in times])
+    assert mean[0] == 0.0
+    final = data[data[:, 0] == times[-1], 3]
+    assert np.all(final < 0), "every particle hit a wall and charged negatively"
+    assert np.all(data[:, 3] <= 0)
+    # |mean charge| grows: compare averages over successive quarters of the run
+    quarters = [
+        mean[(times > times[-1] * k / 4) & (times <= times[-1] * (k + 1) / 4)].mean()
+        for k in range(4)
+    ]
+    assert all(np.diff(quarters) < 0), quarters
+
+
+def test_charges_equal_service_answers(short_run: Path, service_url: str) -> None:
+    """Replaying the impact log against the service reproduces every recorded charge."""
+    impacts = _read_impacts(short_run)
+    summary = json.loads((short_run / "summary.json").read_text())
+    by_request: dict[int, list[dict[str, str]]] = defaultdict(list)
+    for row in impacts:
+        by_request[int(row["request"])].append(row)
+    assert sorted(by_request) == list(range(summary["requests"]))
+
+    def col(rows: list[dict[str, str]], name: str) -> np.ndarray:
+        return np.array([float(row[name]) for row in rows])
+
+    with Client(base_url=service_url) as rc:
+        table_id = summary["table_id"]
+        for request, rows in by_request.items():
+            answer = rc.charge(
+                table_id,
+                normal_velocity_m_s=col(rows, "normal_velocity_m_s"),
+                radius_m=col(rows, "radius_m"),
+                charge_C=col(rows, "charge_before_C"),
+                mode="mean",
+                seed=int(rows[0]["seed"]),
+            )
+            assert_array_equal(answer["delta_charge_C"], col(rows, "delta_charge_C"), str(request))
+            assert_array_equal(answer["charge_after_C"], col(rows, "charge_after_C"))
+            assert_array_equal(answer["real_contact_area_m2"], col(rows, "real_contact_area_m2"))
+    # the charge before each impact is the charge after the particle's previous impact
+    last: dict[int, float] = defaultdict(float)
+    for row in impacts:
+        p = int(row["particle"])
+        assert float(row["charge_before_C"]) == last[p]
+        last[p] = float(row["charge_after_C"])
+    final = summary["final_charge_C"]
+    for p, q in last.items():
+        assert final[p] == q
+    assert summary["mean_stationary_charge_C"] < 0
+
+
+def test_unreachable_service_exits_2(tmp_path: Path) -> None:
+    yade = _require_yade()
+    cmd = [
+        yade,
+        "-n",
+        "-x",
+        str(SHAKER),
+        "--short",
+        "--service",
+        f"http://127.0.0.1:{_free_port()}",
+        "--out",
+        str(tmp_path / "out"),
+    ]
+    proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("shaker: error:")]
+    assert len(errors) == 1 and "cannot reach" in errors[0]
