@@ -487,7 +487,7 @@ def charge_collisions(
         if bad.any():
             i = int(np.argmax(bad))
             raise InterpolationInputError("charge_C", f"must be finite, got {q0[i]}", i)
-    sigma = float(np.asarray(table_arrays["charge_density_C_m2"]))
+    sigma = float(np.asarray(table_arrays["charge_density_C_m2"], dtype=np.float64).reshape(-1)[0])
     radius = np.asarray(table_arrays["radius_m"], dtype=np.float64)
     velocity = np.asarray(table_arrays["velocity_m_s"], dtype=np.float64)
     fields: dict[str, Any] = {"A": table_arrays["real_contact_area_m2_mean"]}

@@ -33,7 +33,6 @@ The same document is accepted by ``roughcharge build-table`` and by ``POST /v1/t
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from dataclasses import dataclass, field
@@ -52,7 +51,7 @@ from pydantic import (
 
 from core import MODEL_VERSION
 from core.exceptions import ParameterError, UnknownNameError
-from core.materials import BUILTIN_MATERIALS, Material, get_material
+from core.materials import ALIASES, BUILTIN_MATERIALS, Material, get_material
 from core.roughness import (
     BUILTIN_ROUGHNESS,
     AsperityStatistics,
@@ -60,6 +59,7 @@ from core.roughness import (
     Roughness,
     get_roughness,
 )
+from service.tablefile import identity_hash
 
 __all__ = [
     "MODELS",
@@ -248,8 +248,8 @@ class TableSpec(BaseModel):
             wall=wall,
             roughness=roughness,
             model=self.model,
-            velocity_m_s=grid_values(self.velocity_m_s),
-            radius_m=grid_values(self.radius_m),
+            velocity_m_s=tuple(float(v) for v in grid_values(self.velocity_m_s)),
+            radius_m=tuple(float(v) for v in grid_values(self.radius_m)),
             surfaces=self.surfaces,
             seed=self.seed,
             charging=charging,
@@ -307,7 +307,7 @@ class Registry:
 
     def add_material(self, name: str, data: dict[str, Any]) -> Material:
         """Validate and register a material; returns it. Raises ParameterError."""
-        if name in BUILTIN_MATERIALS:
+        if name in BUILTIN_MATERIALS or name in ALIASES:
             raise ParameterError("name", f"{name!r} is a built-in material")
         mat = material_from_dict(name, data)
         self.materials[name] = dict(data)
@@ -594,8 +594,16 @@ def validate_spec(
             raise ParameterError(
                 "charging.reference.saturation_charge_C", "must be finite and non-zero"
             )
-    elif ch.charge_density_C_m2 is not None and not math.isfinite(ch.charge_density_C_m2):
-        raise ParameterError("charging.charge_density_C_m2", "must be finite")
+    elif ch.charge_density_C_m2 is not None and not (
+        math.isfinite(ch.charge_density_C_m2) and ch.charge_density_C_m2 != 0
+    ):
+        raise ParameterError("charging.charge_density_C_m2", "must be finite and non-zero")
+    # the core's own checks (calibration bounds, roughness vs. the smallest radius, ...)
+    from core.ensemble import cap_radius_m
+
+    ensemble = spec.to_ensemble_spec(reg)
+    if spec.model != "smooth":
+        cap_radius_m(ensemble)
     return spec
 
 
@@ -711,8 +719,7 @@ def spec_labels(spec: TableSpec) -> dict[str, str]:
 
 def table_id(spec: TableSpec, registry: Registry | None = None) -> str:
     """Table identity: first 32 hex digits of sha256(normalised spec JSON + model version)."""
-    payload = normalized_spec_json(spec, registry) + "\nmodel_version=" + MODEL_VERSION
-    return hashlib.sha256(payload.encode("utf-8")).hexdigest()[:32]
+    return identity_hash(normalized_spec_json(spec, registry), MODEL_VERSION)
 
 
 def load_spec_file(text: str, limits: SpecLimits | None = None,

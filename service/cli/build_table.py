@@ -1,0 +1,131 @@
+"""``roughcharge build-table SPEC.json -o OUT.npz``: build one lookup table (issue 3).
+
+Progress goes to stderr as a bar. With ``--store DIR`` the table is cached there (content
+addressed: a table already in the store is not rebuilt) and its id is printed on stdout.
+A bad spec exits with status 2 and one line naming the field.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any, TextIO
+
+from service.cli import UsageError
+
+
+class ProgressBar:
+    """A one-line progress bar on a stream (redrawn in place on a terminal).
+
+    Off a terminal it prints one line per 10 % step so logs stay readable.
+    """
+
+    def __init__(self, stream: TextIO | None = None, width: int = 30) -> None:
+        self.stream = stream or sys.stderr
+        self.width = width
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.t0 = time.perf_counter()
+        self.last_step = -1
+        self.fraction = 0.0
+
+    def __call__(self, fraction: float, message: str = "") -> None:
+        """Report ``fraction`` (0…1) done, with a message."""
+        f = min(1.0, max(self.fraction, float(fraction)))
+        self.fraction = f
+        filled = round(f * self.width)
+        bar = "#" * filled + "-" * (self.width - filled)
+        text = f"[{bar}] {100 * f:5.1f}% {time.perf_counter() - self.t0:6.1f}s {message}"
+        if self.tty:
+            self.stream.write("\r" + text[:120].ljust(120))
+            self.stream.flush()
+        else:
+            step = int(f * 10)
+            if step > self.last_step:
+                self.last_step = step
+                self.stream.write(text + "\n")
+                self.stream.flush()
+
+    def close(self) -> None:
+        """End the bar's line."""
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def register(sub: Any) -> None:
+    """Add the ``build-table`` subcommand."""
+    p = sub.add_parser(
+        "build-table",
+        help="build a lookup table from a spec JSON",
+        description="Build the (radius x velocity) ensemble table of SPEC.json.",
+    )
+    p.add_argument("spec", metavar="SPEC.json", help="table spec (see service/spec.py)")
+    p.add_argument("-o", "--output", metavar="OUT.npz", help="write the table file here")
+    p.add_argument("--store", metavar="DIR", help="cache the table in this store; prints its id")
+    p.add_argument("--workers", type=int, default=None,
+                   help="worker processes (default: all cores)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def _read_spec(path: str) -> Any:
+    import json
+
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except OSError as exc:
+        raise UsageError(f"{path}: cannot read spec: {exc.strerror or exc}") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise UsageError(f"{path}: not valid JSON: {exc.msg} (line {exc.lineno})") from None
+
+
+def run(args: argparse.Namespace) -> int:
+    """Validate, build (or fetch from the store) and write the table."""
+    from service.builder import build_table
+    from service.spec import Registry, normalized_spec_json, table_id, validate_spec
+    from service.store import atomic_write_bytes, open_store
+    from service.tablefile import table_to_npz_bytes
+
+    if args.output is None and args.store is None:
+        raise UsageError("give -o OUT.npz or --store DIR")
+    if args.workers is not None and args.workers < 1:
+        raise UsageError(f"--workers: must be >= 1, got {args.workers}")
+    store = open_store(args.store) if args.store else None
+    registry = Registry()
+    if store is not None:
+        from service.deps import load_registry
+
+        registry = load_registry(store)
+    spec = validate_spec(_read_spec(args.spec), registry=registry)
+    tid = table_id(spec, registry)
+    bar = None if args.quiet else ProgressBar()
+
+    def build() -> Any:
+        table = build_table(spec, registry, progress=bar, workers=args.workers)
+        if bar is not None:
+            bar.close()
+        return table
+
+    try:
+        if store is not None:
+            table, built = store.get_or_build(tid, build)
+            if not built and bar is not None:
+                print(f"table {tid} found in the store", file=sys.stderr)
+        else:
+            table = build()
+    except KeyboardInterrupt:
+        if bar is not None:
+            bar.close()
+        raise
+    assert table.spec_json == normalized_spec_json(spec, registry)
+    if args.output:
+        atomic_write_bytes(args.output, table_to_npz_bytes(table))
+        if bar is not None:
+            print(f"wrote {args.output} (table {tid})", file=sys.stderr)
+    if store is not None:
+        print(tid)
+    return 0

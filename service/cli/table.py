@@ -1,0 +1,114 @@
+"""``roughcharge table show|export``: inspect and convert table files (issue 3).
+
+* ``roughcharge table show OUT.npz [--json]``: identity, axes, quantities (ranges, units).
+* ``roughcharge table export OUT.npz --format json|csv|openfoam -o PATH``: JSON and CSV to a
+  file; OpenFOAM to a directory of ``interpolation2DTable`` files (x = radius_m,
+  y = normal velocity) plus ``tableInfo``, or with ``--archive tar.gz|zip`` to one archive.
+
+Every read verifies the checksum; a corrupt file exits with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from service.cli import UsageError
+
+
+def register(sub: Any) -> None:
+    """Add the ``table`` subcommand with ``show`` and ``export``."""
+    p = sub.add_parser("table", help="show or export a table file")
+    actions = p.add_subparsers(dest="table_command", required=True, parser_class=type(p))
+    show = actions.add_parser("show", help="summary of a table file")
+    show.add_argument("file", metavar="TABLE.npz")
+    show.add_argument("--json", action="store_true", help="print the summary as JSON")
+    show.set_defaults(func=run)
+    export = actions.add_parser("export", help="convert a table file")
+    export.add_argument("file", metavar="TABLE.npz")
+    export.add_argument("--format", required=True, choices=("json", "csv", "openfoam"))
+    export.add_argument("-o", "--output", required=True, metavar="PATH",
+                        help="output file (json, csv, openfoam --archive) or directory")
+    export.add_argument("--archive", choices=("tar.gz", "zip"),
+                        help="openfoam: write one archive instead of a directory")
+    export.set_defaults(func=run)
+
+
+def _load(path: str) -> Any:
+    from service.tablefile import table_from_npz_bytes
+
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise UsageError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    return table_from_npz_bytes(data)
+
+
+def _fmt(v: float | None) -> str:
+    return "-" if v is None else f"{v:.4g}"
+
+
+def _show(table: Any, as_json: bool) -> None:
+    summary = table.summary()
+    if as_json:
+        print(json.dumps(summary, indent=1, sort_keys=True))
+        return
+    labels = summary["labels"]
+    ax = summary["axes"]
+    lines = [
+        f"table      {summary['table_id']}",
+        f"model      {summary['model']}  "
+        f"(model version {summary['versions'].get('model_version')})",
+        f"particle   {labels.get('particle', '?')}   wall {labels.get('wall', '?')}   "
+        f"roughness {labels.get('roughness') or '-'}",
+        f"surfaces   {summary['surfaces']}   seed {summary['seed']}",
+        f"radius_m   {ax['radius_m']['min']:.4g} … {ax['radius_m']['max']:.4g} "
+        f"({ax['radius_m']['n']} points, axis 0)",
+        f"velocity   {ax['velocity_m_s']['min']:.4g} … {ax['velocity_m_s']['max']:.4g} m/s "
+        f"({ax['velocity_m_s']['n']} points, axis 1)",
+    ]
+    if "charge_density_C_m2" in summary:
+        lines.append(f"sigma_q    {summary['charge_density_C_m2']:.4g} C/m^2")
+    for key in ("achieved_ra_m", "achieved_rq_m"):
+        if key in summary:
+            s = summary[key]
+            lines.append(
+                f"{key[9:11]} (m)     {s['mean']:.4g} ± {s['std']:.2g} over {s['n']} surfaces"
+            )
+    lines.append(f"checksum   {summary['checksum']}")
+    lines.append("quantities (radius x velocity):")
+    width = max(len(k) for k in summary["quantities"]) if summary["quantities"] else 10
+    for key, q in summary["quantities"].items():
+        lines.append(f"  {key.ljust(width)}  [{q['unit']}]  {_fmt(q['min'])} … {_fmt(q['max'])}")
+    print("\n".join(lines))
+
+
+def run(args: argparse.Namespace) -> int:
+    """Dispatch ``show`` / ``export``."""
+    from service import tablefile
+    from service.store import atomic_write_bytes
+
+    table = _load(args.file)
+    if args.table_command == "show":
+        _show(table, args.json)
+        return 0
+    out = Path(args.output)
+    if args.archive and args.format != "openfoam":
+        raise UsageError("--archive: only with --format openfoam")
+    if args.format == "json":
+        atomic_write_bytes(out, tablefile.export_json(table))
+    elif args.format == "csv":
+        atomic_write_bytes(out, tablefile.export_csv(table))
+    elif args.archive:
+        atomic_write_bytes(out, tablefile.export_openfoam_archive(table, args.archive))
+    else:
+        if out.exists() and not out.is_dir():
+            raise UsageError(f"-o: {out} exists and is not a directory")
+        files = tablefile.export_openfoam(table)
+        for name, data in sorted(files.items()):
+            atomic_write_bytes(out / name, data)
+        print(f"wrote {len(files)} files to {out}/", file=sys.stderr)
+    return 0
