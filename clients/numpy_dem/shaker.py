@@ -120,6 +120,7 @@ class ShakerResult:
     charge_history_C: list[FloatArray] = field(default_factory=list)
     impacts: list[dict[str, float]] = field(default_factory=list)
     impacts_below_min: int = 0
+    initial_position_m: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
 
     @property
     def mean_impact_velocity_m_s(self) -> float:
@@ -161,7 +162,7 @@ def simulate(settings: ShakerSettings, charge: ChargeFunction) -> ShakerResult:
     omega = 2 * math.pi * s.frequency_hz
     steps = math.ceil(s.duration_s / dt)
     snapshot_every = max(1, round(s.snapshot_s / (s.batch_steps * dt)))
-    result = ShakerResult(radius_m=radius, charge_C=np.zeros(n))
+    result = ShakerResult(radius_m=radius, charge_C=np.zeros(n), initial_position_m=pos.copy())
     result.times_s.append(0.0)
     result.charge_history_C.append(result.charge_C.copy())
     # six walls: axis, side (0 = low, 1 = high)
