@@ -49,29 +49,29 @@ SPEC: dict[str, Any] = {
 
 
 @pytest.fixture(scope="module")
-def app_and_table(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Any, str]]:
-    """The app on a temporary store with one small table built through the client."""
+def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Any, TestClient, str]]:
+    """The app on a temporary store (one TestClient: one lifespan) with one small table."""
     store = tmp_path_factory.mktemp("client-store")
     app = create_app(get_settings(store=store, workers=0))
     progress: list[tuple[float, str]] = []
-    with TestClient(app) as tc, Client(http_client=tc, backoff_s=0.0) as rc:
+    with TestClient(app) as tc:
+        rc = Client(http_client=tc, backoff_s=0.0)
         info = rc.build_table(SPEC, progress=lambda f, s: progress.append((f, s)), poll_s=0.02)
         assert info.ready and info.progress == 1.0
         assert progress and progress[-1] == (1.0, "ready")
         assert all(0.0 <= f <= 1.0 for f, _ in progress)
-        yield app, info.id
+        yield app, tc, info.id
 
 
 @pytest.fixture()
-def client(app_and_table: tuple[Any, str]) -> Iterator[Client]:
-    app, _ = app_and_table
-    with TestClient(app) as tc, Client(http_client=tc, backoff_s=0.0) as rc:
+def client(service: tuple[Any, TestClient, str]) -> Iterator[Client]:
+    with Client(http_client=service[1], backoff_s=0.0) as rc:
         yield rc
 
 
 @pytest.fixture()
-def table_id(app_and_table: tuple[Any, str]) -> str:
-    return app_and_table[1]
+def table_id(service: tuple[Any, TestClient, str]) -> str:
+    return service[2]
 
 
 def _batch(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -95,10 +95,9 @@ def test_cached_build_returns_ready_at_once(client: Client, table_id: str) -> No
     assert status.data["spec"]["model"] == "persson"
 
 
-def test_build_without_waiting_then_poll(app_and_table: tuple[Any, str]) -> None:
-    app, _ = app_and_table
+def test_build_without_waiting_then_poll(client: Client) -> None:
     spec = {**SPEC, "seed": 11, "surfaces": 12}
-    with TestClient(app) as tc, Client(http_client=tc) as rc:
+    with client as rc:
         first = rc.build_table(spec, wait=False)
         assert first.status in ("queued", "building", "ready")
         done = rc.build_table(spec, poll_s=0.02, timeout_s=120)
@@ -131,24 +130,29 @@ def test_json_and_binary_transport_agree(client: Client, table_id: str) -> None:
     for key in ("delta_charge_C", "real_contact_area_m2", "charge_after_C"):
         assert_array_equal(big[key], forced_json[key])
         assert_array_equal(big[key][:40], small[key])
-    assert np.all(big["delta_charge_C"] < 0)  # PE on steel charges negatively
+    uncharged = client.charge(table_id, normal_velocity_m_s=u, radius_m=r)
+    assert np.all(uncharged["delta_charge_C"] < 0)  # PE on steel charges negatively
+    assert_array_equal(uncharged["charge_after_C"], uncharged["delta_charge_C"])
     assert_array_equal(big["charge_after_C"], q + big["delta_charge_C"])
 
 
-def test_transport_choice_follows_threshold(app_and_table: tuple[Any, str]) -> None:
-    app, tid = app_and_table
+def test_transport_choice_follows_threshold(service: tuple[Any, TestClient, str]) -> None:
+    _, tc, tid = service
     seen: list[str] = []
 
     def hook(request: httpx.Request) -> None:
         if request.url.path.endswith("/charge"):
             seen.append(request.headers["content-type"])
 
-    with TestClient(app) as tc:
-        tc.event_hooks["request"] = [hook]
+    saved = tc.event_hooks["request"]
+    tc.event_hooks["request"] = [hook]
+    try:
         rc = Client(http_client=tc, binary_threshold=64)
         u, r, _ = _batch(65)
         rc.charge(tid, normal_velocity_m_s=u[:64], radius_m=r[:64])
         rc.charge(tid, normal_velocity_m_s=u, radius_m=r)
+    finally:
+        tc.event_hooks["request"] = saved
     assert seen == ["application/json", "application/octet-stream"]
 
 
@@ -257,8 +261,8 @@ def test_api_errors_carry_server_message(client: Client, table_id: str) -> None:
 # ------------------------------------------------------------------------------------------
 # async client (httpx.ASGITransport)
 # ------------------------------------------------------------------------------------------
-def test_async_client_matches_sync(client: Client, app_and_table: tuple[Any, str]) -> None:
-    app, tid = app_and_table
+def test_async_client_matches_sync(client: Client, service: tuple[Any, TestClient, str]) -> None:
+    app, _, tid = service
     u, r, q = _batch(300, seed=4)
     sync = client.charge(tid, normal_velocity_m_s=u, radius_m=r, charge_C=q)
 
