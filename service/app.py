@@ -39,10 +39,6 @@ Send = Callable[[Message], Awaitable[None]]
 ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 
 
-class BodyTooLarge(Exception):
-    """The request body exceeds ``max_body_bytes``."""
-
-
 def error_body(message: str, field: str | None = None, index: int | None = None,
                **extra: Any) -> dict[str, Any]:
     """The JSON error document of every error response."""
@@ -96,32 +92,40 @@ class ServiceMiddleware:
                     "body"))
                 self._observe(scope, 413, t0)
                 return
-        received = 0
-        started = False
+        if length is None and scope.get("method") in ("POST", "PUT", "PATCH"):
+            # no Content-Length (chunked): read up to the limit here, then replay
+            chunks: list[bytes] = []
+            size = 0
+            more = True
+            while more:
+                message = await receive()
+                if message["type"] != "http.request":
+                    break
+                chunk = message.get("body", b"")
+                size += len(chunk)
+                if size > limit:
+                    await _send_json(send, 413, error_body(
+                        f"request body exceeds the limit of {limit} bytes", "body"))
+                    self._observe(scope, 413, t0)
+                    return
+                chunks.append(chunk)
+                more = bool(message.get("more_body", False))
+            buffered = [{"type": "http.request", "body": b"".join(chunks), "more_body": False}]
 
-        async def limited_receive() -> Message:
-            nonlocal received
-            message = await receive()
-            if message["type"] == "http.request":
-                received += len(message.get("body", b""))
-                if received > limit:
-                    raise BodyTooLarge()
-            return message
+            async def replay() -> Message:
+                if buffered:
+                    return buffered.pop()
+                return await receive()
+
+            receive = replay
 
         async def tracking_send(message: Message) -> None:
-            nonlocal started
             if message["type"] == "http.response.start":
-                started = True
                 status_holder[0] = int(message["status"])
             await send(message)
 
         try:
-            await self.app(scope, limited_receive, tracking_send)
-        except BodyTooLarge:
-            if not started:
-                status_holder[0] = 413
-                await _send_json(send, 413, error_body(
-                    f"request body exceeds the limit of {limit} bytes", "body"))
+            await self.app(scope, receive, tracking_send)
         finally:
             self._observe(scope, status_holder[0], t0)
 

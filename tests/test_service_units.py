@@ -135,7 +135,8 @@ def test_metrics_exposition_format() -> None:
     text = m.render()
     lines = text.splitlines()
     assert 'roughcharge_http_requests_total{method="GET",route="/health",status="200"} 2' in lines
-    assert 'roughcharge_http_requests_total{method="POST",route="/v1/tables",status="422"} 1' in lines
+    assert ('roughcharge_http_requests_total{method="POST",route="/v1/tables",status="422"} 1'
+            in lines)
     assert 'roughcharge_http_request_duration_seconds_bucket{route="/health",le="0.001"} 1' in lines
     assert 'roughcharge_http_request_duration_seconds_bucket{route="/health",le="+Inf"} 2' in lines
     assert 'roughcharge_http_request_duration_seconds_count{route="/health"} 2' in lines

@@ -172,8 +172,20 @@ async def answer(state: ServiceState, table: Any, batch: binary.ChargeBatch
         out = await run_in_threadpool(compute, table, batch)
     else:
         out = compute(table, batch)
+    _check_finite(out, batch)
     state.metrics.collisions_answered(batch.mode, batch.n)
     return out
+
+
+def _check_finite(out: dict[str, np.ndarray], batch: binary.ChargeBatch) -> None:
+    """422 when an answer overflows (e.g. a charge of 1e308 C), naming the collision."""
+    for key in RESULT_KEYS:
+        finite = np.isfinite(out[key])
+        if not finite.all():
+            i = int(np.argmin(finite))
+            field = "charge_C" if batch.charge_C is not None else "normal_velocity_m_s"
+            raise ParameterError(field, f"the charge rule overflows for this collision "
+                                 f"({key} is not finite); physical charges are far smaller", i)
 
 
 def json_response(out: dict[str, np.ndarray], extra: dict[str, Any] | None = None,

@@ -95,11 +95,15 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-def _build_callable(spec: Any, registry: Any) -> Callable[..., Any]:
+def _build_callable(state: ServiceState, spec: Any, registry: Any) -> Callable[..., Any]:
     from service.builder import build_table
 
+    workers = max(1, state.settings.workers)
+    limits = state.limits
+
     def build(progress: Callable[[float, str], None], map_batches: Any) -> Any:
-        return build_table(spec, registry, progress=progress, map_batches=map_batches)
+        return build_table(spec, registry, progress=progress, map_batches=map_batches,
+                           workers=workers, limits=limits)
 
     return build
 
@@ -129,7 +133,7 @@ async def submit_spec(state: ServiceState, data: Any, *, authorize: Callable[[],
     job = state.builds.get(tid)
     if job is None or job.status not in ("queued", "building"):
         authorize()
-    job, created = state.builds.submit(tid, _build_callable(spec, registry))
+    job, created = state.builds.submit(tid, _build_callable(state, spec, registry))
     if job.status == "ready":
         state.metrics.cache(hit=True)
         table = await run_in_threadpool(state.load_table, tid)
