@@ -222,6 +222,11 @@ def create_app(settings: Settings | None = None, *,
     settings = settings or get_settings()
     metrics = Metrics()
     store = TableStore(settings.store)
+    dask_mapper = None
+    if map_batches is None and settings.dask_scheduler:  # issue 8: builds on a Dask cluster
+        from service.distributed import dask_map_batches
+
+        map_batches = dask_mapper = dask_map_batches(settings.dask_scheduler)
     builds = BuildManager(store, workers=settings.workers, metrics=metrics,
                           map_batches=map_batches)
     metrics.queue_length = builds.queue_length
@@ -234,6 +239,8 @@ def create_app(settings: Settings | None = None, *,
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         yield
         builds.close()
+        if dask_mapper is not None:
+            dask_mapper.close()
 
     from core import MODEL_VERSION
 

@@ -190,6 +190,9 @@ class BuildManager:
         if self._closed.is_set():
             raise BuildCancelled("service shutting down")
         if self._external_map is not None:
+            if job is not None and getattr(self._external_map, "reports_progress", False):
+                return self._external_map(fn, batches,  # type: ignore[call-arg]
+                                          progress=self._batch_progress(job))
             return self._external_map(fn, batches)
         n = max(1, len(batches))
         results: list[Any] = []
@@ -270,6 +273,16 @@ class BuildManager:
         fut: Future[None] = self._threads.submit(self._run, job, build)
         fut.add_done_callback(lambda f: f.exception())  # errors are recorded on the job
         return job, True
+
+    def _batch_progress(self, job: Job) -> Callable[[float, str], None]:
+        """Progress of an external mapper's batches (0..0.95 of the job; cancels on close)."""
+        def progress(fraction: float, message: str = "") -> None:
+            if self._closed.is_set():
+                raise BuildCancelled("service shutting down")
+            job.progress = max(job.progress, 0.95 * min(1.0, float(fraction)))
+            job.message = str(message)
+
+        return progress
 
     def _progress(self, job: Job) -> Callable[[float, str], None]:
         def progress(fraction: float, message: str = "") -> None:
