@@ -171,6 +171,8 @@ class ContactGeometry:
         l_i, lowest point above the core pole (m), ascending along axis 0.
     tip_radius_m : ndarray
         Hertz radius (r for hemispheres, b²/a for spheroids) (m).
+    sqrt_tip_m : ndarray
+        √tip_radius_m (√m), cached for the force sums.
     base_radius_m, height_m : ndarray
         b and a (m).
     rho_m : ndarray
@@ -184,6 +186,7 @@ class ContactGeometry:
 
     lowest_m: FloatArray
     tip_radius_m: FloatArray
+    sqrt_tip_m: FloatArray
     base_radius_m: FloatArray
     height_m: FloatArray
     rho_m: FloatArray
@@ -203,7 +206,9 @@ class ContactGeometry:
         return np.asarray(first if self.flat else np.minimum(first, 0.0))
 
 
-def wrap_on_core(surfaces: SurfaceSet, dem_radius_m: float | None) -> ContactGeometry:
+def wrap_on_core(
+    surfaces: SurfaceSet, dem_radius_m: float | None, max_plane_m: float | None = None
+) -> ContactGeometry:
     """Place a batch of reconstructed patterns on a spherical core (or a flat plane).
 
     Parameters
@@ -213,6 +218,9 @@ def wrap_on_core(surfaces: SurfaceSet, dem_radius_m: float | None) -> ContactGeo
     dem_radius_m : float or None
         Mean-surface particle radius R (m); the core radius is R - h̄ per surface. ``None`` gives
         a flat core (plate experiments).
+    max_plane_m : float, optional
+        Largest plane position the caller will use; asperities that cannot be reached by then
+        are left out (speed only: they would contribute exact zeros).
 
     Returns
     -------
@@ -222,6 +230,13 @@ def wrap_on_core(surfaces: SurfaceSet, dem_radius_m: float | None) -> ContactGeo
     a = surfaces.height_m
     rho = np.hypot(surfaces.x_m, surfaces.y_m)
     valid = surfaces.valid
+    if max_plane_m is not None and dem_radius_m is not None and b.shape[0]:
+        core_min = float(np.min(dem_radius_m - surfaces.mean_height_m))
+        need = max_plane_m + float(np.max(a))
+        reach_rho = core_min * math.acos(max(-1.0, 1.0 - need / core_min)) if (
+            need < 2 * core_min) else math.inf
+        rows = int(np.max(np.sum(np.where(valid, rho, np.inf) <= reach_rho, axis=0)))
+        b, a, rho, valid = b[:rows], a[:rows], rho[:rows], valid[:rows]
     if dem_radius_m is None:
         core = np.full(surfaces.n_surfaces, np.inf)
         low = np.where(valid, -a, np.inf)
@@ -237,7 +252,7 @@ def wrap_on_core(surfaces: SurfaceSet, dem_radius_m: float | None) -> ContactGeo
         support = np.sqrt(a * a * ct * ct + b * b * st * st)
         low = np.where(valid & reach, core[None, :] * (1.0 - ct) - support, np.inf)
         dem = float(dem_radius_m)
-    order = np.argsort(low, axis=0, kind="stable")
+    order = np.argsort(low, axis=0)
     low = np.take_along_axis(low, order, axis=0)
     keep = int(np.max(np.sum(np.isfinite(low), axis=0))) if low.size else 0
     take = order[:keep]
@@ -251,6 +266,7 @@ def wrap_on_core(surfaces: SurfaceSet, dem_radius_m: float | None) -> ContactGeo
     return ContactGeometry(
         lowest_m=np.ascontiguousarray(low[:keep]),
         tip_radius_m=np.ascontiguousarray(np.where(fin, tip, 0.0)),
+        sqrt_tip_m=np.ascontiguousarray(np.sqrt(np.where(fin, tip, 0.0))),
         base_radius_m=np.ascontiguousarray(np.where(fin, bs, 0.0)),
         height_m=np.ascontiguousarray(np.where(fin, as_, 0.0)),
         rho_m=np.ascontiguousarray(np.where(fin, np.take_along_axis(rho, take, axis=0), 0.0)),
@@ -292,16 +308,16 @@ def load_sums(
     """
     n = geom.lowest_m.shape[0] if n_rows is None else n_rows
     low = geom.lowest_m[:n]
-    tip = geom.tip_radius_m[:n]
+    sq = geom.sqrt_tip_m[:n]
     core = geom.core_radius_m
-    if columns is not None:
+    if columns is not None and columns.size < core.size:
         low = low[:, columns]
-        tip = tip[:, columns]
+        sq = sq[:, columns]
         core = core[columns]
     d = np.maximum(plane_m[None, :] - low, 0.0)
-    cd = (e_star_Pa * np.sqrt(tip)) * (d * np.sqrt(d))  # E* √R δ^1.5
-    f = (4.0 / 3.0) * _colsum(cd)
-    w = (8.0 / 15.0) * _colsum(cd * d)
+    cd = sq * (d * np.sqrt(d))  # √R δ^1.5
+    f = (4.0 / 3.0 * e_star_Pa) * _colsum(cd)
+    w = (8.0 / 15.0 * e_star_Pa) * _colsum(cd * d)
     if not geom.flat:
         dp = np.maximum(plane_m, 0.0)
         cc = e_star_Pa * np.sqrt(core) * dp * np.sqrt(dp)

@@ -152,6 +152,13 @@ def cap_radius_m(spec: EnsembleSpec) -> float:
     return max(cap_radius_for(core, p_bound, a_max), 3.0 * model.b_bounds_m[1])
 
 
+def _plane_bound(spec: EnsembleSpec, radius_m: float, mass_kg: float, velocity_m_s: float) -> float:
+    """Upper bound of the plane position at this radius and velocity: the core alone (m)."""
+    assert spec.roughness is not None
+    a_max = calibrate_size_model(spec.roughness).a_max_m
+    return float(hertz.max_compression_m(mass_kg, velocity_m_s, radius_m - a_max, spec.e_star_Pa))
+
+
 _KEYS = ("real_area_m2", "macro_area_m2", "apparent_area_m2", "max_compression_m",
          "max_force_N", "contact_time_s", "n_flattened")
 
@@ -194,8 +201,9 @@ def simulate_batch(
         ra[sl] = surf.achieved_ra_m
         rq[sl] = surf.achieved_rq_m
         for ir, r in enumerate(radii):
-            geom = wrap_on_core(surf, float(r))
             m = float(hertz.mass_kg(r, spec.particle.density_kg_m3))
+            geom = wrap_on_core(surf, float(r), max_plane_m=_plane_bound(spec, float(r), m,
+                                                                          float(vels[-1])))
             res = impact_state(geom, m, vels, e_star, micro)
             for k in _KEYS:
                 arrays[k][sl, ir, :] = res[k]
@@ -203,8 +211,8 @@ def simulate_batch(
                 progress((ci + (ir + 1) / (radii.size + 1)) / len(chunks),
                          f"surfaces {c0}-{c1 - 1}: radius {r:.3g} m")
         if ref is not None:
-            geom = wrap_on_core(surf, ref[0])
             m = float(hertz.mass_kg(ref[0], spec.particle.density_kg_m3))
+            geom = wrap_on_core(surf, ref[0], max_plane_m=_plane_bound(spec, ref[0], m, ref[1]))
             res = impact_state(geom, m, np.array([ref[1]]), e_star, micro, with_time=False)
             ref_ratio[sl] = res["real_area_m2"][:, 0] / res["apparent_area_m2"][:, 0]
         if progress is not None:

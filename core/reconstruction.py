@@ -310,7 +310,8 @@ class SurfaceSet:
     valid : ndarray of bool
         Placed asperities.
     order : ndarray of int
-        Seeding order (0 = placed first, the largest).
+        Seeding order (0 = placed first, the largest; -1 for padding). Rows are sorted by
+        distance from the pole, padding last.
     cap_radius_m : float
         Radius of the seeded disk (m).
     mean_height_m, achieved_ra_m, achieved_rq_m, coverage : ndarray (n_surfaces,)
@@ -410,12 +411,12 @@ def reconstruct(
     # --- random numbers, one independent stream per surface ------------------------------
     u_size = np.empty((S, n_max))
     u_pair = np.empty((S, n_max))
-    darts = np.empty((S, tries, n_max, 2))
+    darts = np.empty((S, tries, n_max, 2), dtype=np.float32)
     for j in range(S):
         rng = np.random.default_rng([int(seed), first_index + j])
         u_size[j] = rng.random(n_max)
         u_pair[j] = rng.random(n_max)
-        darts[j] = rng.random((tries, n_max, 2))
+        darts[j] = rng.random((tries, n_max, 2), dtype=np.float32)
 
     b, a = model.sample(u_size, u_pair)
     # sample until the footprints cover the target fraction (in draw order)
@@ -436,9 +437,9 @@ def reconstruct(
     g = math.ceil(2.0 * cap_radius_m / cell) + 2  # one padding ring
     slots = 4  # a full cell rejects the dart (conservative: never an overlap)
     # occupants of every cell: (x, y, b) per slot, flattened over (surface, cell) for fast takes
-    grid = np.zeros((S * g * g, slots, 3))
-    grid[:, :, 0:2] = np.inf
-    gcount = np.zeros((S, g * g), dtype=np.int64)
+    grid = np.zeros((S * g * g, 3, slots))
+    grid[:, 0:2, :] = np.inf
+    gcount = np.zeros(S * g * g, dtype=np.int64)  # flat (surface, cell)
     px = np.zeros((S, n_max))
     py = np.zeros((S, n_max))
     placed = np.zeros((S, n_max), dtype=bool)
@@ -453,7 +454,7 @@ def reconstruct(
                 break
             ss, kk = np.nonzero(pending)
             rad = bb[ss, kk]
-            uu = darts[ss, t, k0 + kk]
+            uu = darts[ss, t, k0 + kk].astype(np.float64)
             rho = (cap_radius_m - rad) * np.sqrt(uu[:, 0])
             phi = 2.0 * math.pi * uu[:, 1]
             cx = rho * np.cos(phi)
@@ -461,13 +462,14 @@ def reconstruct(
             ix = ((cx + cap_radius_m) / cell).astype(np.int64) + 1
             iy = ((cy + cap_radius_m) / cell).astype(np.int64) + 1
             c_id = iy * g + ix
-            neigh = (ss * (g * g) + c_id)[:, None] + nb[None, :]  # (n, 9)
-            occ = grid.take(neigh.reshape(-1), axis=0).reshape(neigh.shape[0], 9 * slots, 3)
-            ddx = occ[:, :, 0] - cx[:, None]
-            ddy = occ[:, :, 1] - cy[:, None]
-            reach = occ[:, :, 2] + rad[:, None]
-            free = ~np.any(ddx * ddx + ddy * ddy < reach * reach, axis=1)
-            free &= gcount[ss, c_id] < slots
+            flat = ss * (g * g) + c_id
+            neigh = flat[:, None] + nb[None, :]  # (n, 9)
+            occ = grid.take(neigh.reshape(-1), axis=0).reshape(neigh.shape[0], 9, 3, slots)
+            ddx = occ[:, :, 0, :] - cx[:, None, None]
+            ddy = occ[:, :, 1, :] - cy[:, None, None]
+            reach = occ[:, :, 2, :] + rad[:, None, None]
+            free = ~np.any((ddx * ddx + ddy * ddy < reach * reach).reshape(-1, 9 * slots), axis=1)
+            free &= gcount[flat] < slots
             # conflicts among this step's darts: a larger (earlier-ranked) passing dart wins;
             # dense (S, block, block) comparison over the darts that passed the grid check
             if free.any():
@@ -491,7 +493,7 @@ def reconstruct(
                 rr = fr[:, :, None] + fr[:, None, :]
                 hit = (dx * dx + dy * dy < rr * rr) & earlier
                 same = (fc[:, :, None] == fc[:, None, :]) & (fc[:, :, None] >= 0) & earlier
-                cnt = gcount[fs_all, c_id[idx_free]] + same[inv, fk].sum(axis=1)
+                cnt = gcount[flat[idx_free]] + same[inv, fk].sum(axis=1)
                 lose = hit[inv, fk].any(axis=1) | (cnt >= slots)
                 free[idx_free[lose]] = False
             acc = np.nonzero(free)[0]
@@ -505,12 +507,12 @@ def reconstruct(
                 within = np.arange(ks.size) - first
                 slot = np.empty_like(within)
                 slot[order] = within
-                slot = gcount[sa, ca] + slot
-                row = sa * (g * g) + ca
-                grid[row, slot, 0] = cx[acc]
-                grid[row, slot, 1] = cy[acc]
-                grid[row, slot, 2] = rad[acc]
-                np.add.at(gcount, (sa, ca), 1)
+                row = flat[acc]
+                slot = gcount[row] + slot
+                grid[row, 0, slot] = cx[acc]
+                grid[row, 1, slot] = cy[acc]
+                grid[row, 2, slot] = rad[acc]
+                np.add.at(gcount, row, 1)
                 px[sa, k0 + ka] = cx[acc]
                 py[sa, k0 + ka] = cy[acc]
                 placed[sa, k0 + ka] = True
@@ -522,7 +524,13 @@ def reconstruct(
     py = np.where(placed, py, 0.0)
     mean_h, ra, rq = layer_moments(b, a, area, axis=1)
     coverage = np.sum(math.pi * b * b, axis=1) / area
-    order = np.where(placed, np.cumsum(placed, axis=1) - 1, -1)
+    seeded = np.where(placed, np.cumsum(placed, axis=1) - 1, -1)
+    # rows sorted by distance from the pole (padding last): callers slice the reachable rows
+    dist = np.where(placed, np.hypot(px, py), np.inf)
+    by_dist = np.argsort(dist, axis=1, kind="stable")
+    px, py, b, a, placed, seeded = (np.take_along_axis(v, by_dist, axis=1)
+                                    for v in (px, py, b, a, placed, seeded))
+    order = seeded
     return SurfaceSet(
         x_m=np.ascontiguousarray(px.T),
         y_m=np.ascontiguousarray(py.T),
