@@ -190,7 +190,7 @@ class DaskMapBatches:
         total = len(futures)
         try:
             done = 0
-            for fut in distributed.as_completed(futures):
+            for fut in distributed.as_completed(futures, loop=client.loop):
                 if fut.status == "error":
                     fut.result()  # raises the batch's own exception
                 done += 1

@@ -67,6 +67,10 @@ def register(sub: Any) -> None:
     p.add_argument("--workers", type=int, default=None,
                    help="worker processes (default: all cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--dask-scheduler", metavar="ADDRESS", default=None,
+                   help="run the surface batches on this Dask scheduler, e.g. "
+                        "tcp://scheduler:8786 (default: env ROUGHCHARGE_DASK_SCHEDULER, "
+                        "else the local process pool)")
     p.set_defaults(func=run)
 
 
@@ -81,6 +85,22 @@ def _read_spec(path: str) -> Any:
         return json.loads(text)
     except json.JSONDecodeError as exc:
         raise UsageError(f"{path}: not valid JSON: {exc.msg} (line {exc.lineno})") from None
+
+
+def _dask_mapper(args: argparse.Namespace, bar: Any) -> Any:
+    """The Dask mapper of ``--dask-scheduler`` (or ``ROUGHCHARGE_DASK_SCHEDULER``), if any
+    (it connects on first use: a table found in the store needs no cluster)."""
+    import os
+
+    address = getattr(args, "dask_scheduler", None)
+    flag = "--dask-scheduler"
+    if address is None and os.environ.get("ROUGHCHARGE_DASK_SCHEDULER"):
+        address, flag = os.environ["ROUGHCHARGE_DASK_SCHEDULER"], "ROUGHCHARGE_DASK_SCHEDULER"
+    if address is None:
+        return None
+    from service.distributed import check_scheduler_address, dask_map_batches
+
+    return dask_map_batches(check_scheduler_address(address, flag), progress=bar)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -103,9 +123,13 @@ def run(args: argparse.Namespace) -> int:
     spec = validate_spec(_read_spec(args.spec), registry=registry)
     tid = table_id(spec, registry)
     bar = None if args.quiet else ProgressBar()
+    mapper = _dask_mapper(args, bar)
 
     def build() -> Any:
-        table = build_table(spec, registry, progress=bar, workers=args.workers)
+        workers = args.workers
+        if mapper is not None and workers is None:
+            workers = mapper.total_threads()  # batch size: about 4 batches per Dask thread
+        table = build_table(spec, registry, progress=bar, workers=workers, map_batches=mapper)
         if bar is not None:
             bar.close()
         return table
@@ -121,6 +145,9 @@ def run(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
         raise
+    finally:
+        if mapper is not None:
+            mapper.close()
     assert table.spec_json == normalized_spec_json(spec, registry)
     if args.output:
         atomic_write_bytes(args.output, table_to_npz_bytes(table))

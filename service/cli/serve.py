@@ -27,6 +27,9 @@ def register(sub: Any) -> None:
                    help="read the API key from environment variable VAR")
     p.add_argument("--insecure", action="store_true", default=None,
                    help="allow a non-loopback bind without an API key")
+    p.add_argument("--dask-scheduler", metavar="ADDRESS",
+                   help="build tables on this Dask scheduler, e.g. tcp://scheduler:8786 "
+                        "(env ROUGHCHARGE_DASK_SCHEDULER; default: local process pool)")
     p.add_argument("--log-level", choices=("critical", "error", "warning", "info", "debug"),
                    help="uvicorn log level (default info)")
     p.set_defaults(func=run)
@@ -43,6 +46,11 @@ def run(args: argparse.Namespace) -> int:
         "host": args.host, "port": args.port, "store": args.store, "workers": args.workers,
         "insecure": args.insecure, "log_level": args.log_level,
     }
+    if args.dask_scheduler is not None:
+        from service.distributed import check_scheduler_address
+
+        overrides["dask_scheduler"] = check_scheduler_address(args.dask_scheduler,
+                                                              "--dask-scheduler")
     if args.port is not None and not 0 <= args.port <= 65535:
         raise UsageError(f"--port: must be in 0..65535, got {args.port}")
     if args.workers is not None and args.workers < 0:
