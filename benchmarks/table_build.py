@@ -1,0 +1,195 @@
+"""Table builder speed: the paper case against a leapfrog-based reference (issue 3).
+
+Run::
+
+    .venv/bin/python benchmarks/table_build.py
+
+1. Builds the paper table — PE on a rigid wall, preset ``pe-nascent``, model ``persson``,
+   2000 surfaces, 40 velocities (0.05–5 m/s) × 8 radii (0.2–1 mm) — with
+   :func:`service.builder.build_table` on all cores, twice: cold (worker pool started inside
+   the timing) and warm. Peak memory is the resident set (``getrusage`` maxrss) of this
+   process and of the largest worker.
+2. Reference on a subset in the same run: the same first ``--subset-surfaces`` surfaces
+   (identical reconstructions: surface k is seeded by ``[seed, k]``) on a grid of
+   ``--subset-radii`` × ``--subset-velocities`` cells, with the maximum compression found
+   by integrating Newton's law with :func:`core.impact.leapfrog_impact` (the paper's scheme)
+   and the areas evaluated there (:func:`core.contact.contact_state`), in one process.
+   Only the leapfrog and the area evaluation are timed (not the reconstruction), which
+   favours the reference.
+3. Prints build seconds, peak memory, the speed-up per surface-cell (reference seconds per
+   surface-cell ÷ builder seconds per surface-cell, builder on all cores, reference on one)
+   and the largest relative difference of the mean real contact area over the subset between
+   the builder's energy solve and the leapfrog reference, each next to the issue's goal.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+PAPER_SPEC: dict[str, Any] = {
+    "particle": {"material": "PE"},
+    "wall": {"material": "rigid"},
+    "roughness": {"preset": "pe-nascent"},
+    "model": "persson",
+    "velocity_m_s": {"min": 0.05, "max": 5.0, "n": 40},
+    "radius_m": {"min": 2e-4, "max": 1e-3, "n": 8},
+    "surfaces": 2000,
+    "seed": 0,
+    "charging": {"reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4,
+                               "saturation_charge_C": -1.0e-11}},
+}
+
+
+def _maxrss_bytes(who: int) -> int:
+    return int(resource.getrusage(who).ru_maxrss) * 1024  # Linux reports KiB
+
+
+def _cpu_seconds(who: int) -> float:
+    ru = resource.getrusage(who)
+    return float(ru.ru_utime + ru.ru_stime)
+
+
+def build_paper_table(spec: dict[str, Any], workers: int) -> tuple[float, float, float, Any]:
+    """(cold seconds, warm seconds, CPU seconds per build, table) of two builds of ``spec``.
+
+    The pool is shut down afterwards so that the workers' CPU time and peak RSS are
+    accounted (``getrusage(RUSAGE_CHILDREN)`` covers reaped children only).
+    """
+    from service.builder import build_table, shutdown_pool
+
+    shutdown_pool()
+    cpu0 = _cpu_seconds(resource.RUSAGE_SELF) + _cpu_seconds(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    table = build_table(spec, workers=workers)
+    cold = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    again = build_table(spec, workers=workers)
+    warm = time.perf_counter() - t0
+    shutdown_pool()
+    cpu1 = _cpu_seconds(resource.RUSAGE_SELF) + _cpu_seconds(resource.RUSAGE_CHILDREN)
+    if again.checksum != table.checksum:
+        raise SystemExit("non-deterministic build: checksums differ between two runs")
+    return cold, warm, (cpu1 - cpu0) / 2, table
+
+
+def leapfrog_reference(
+    spec: dict[str, Any], n_surfaces: int, radius_idx: list[int], velocity_idx: list[int]
+) -> dict[str, Any]:
+    """Mean real contact area on a subset by leapfrog and by the builder's energy solve."""
+    from core import hertz
+    from core.contact import contact_state, micro_model, wrap_on_core
+    from core.ensemble import cap_radius_m, simulate_batch
+    from core.impact import leapfrog_impact
+    from core.reconstruction import reconstruct
+    from service.spec import validate_spec
+
+    ens = validate_spec(spec).to_ensemble_spec()
+    assert ens.roughness is not None
+    fast = simulate_batch(ens, 0, n_surfaces).arrays["real_area_m2"]  # (S, R, V)
+    surf = reconstruct(ens.roughness, cap_radius_m=cap_radius_m(ens), surfaces=n_surfaces,
+                       seed=ens.seed, first_index=0)
+    micro = micro_model(ens.model, ens.roughness)
+    e_star = ens.e_star_Pa
+    seconds = 0.0
+    worst = (0.0, 0, 0)
+    rows = []
+    for ir in radius_idx:
+        r = ens.radius_m[ir]
+        geom = wrap_on_core(surf, float(r))
+        m = float(hertz.mass_kg(r, ens.particle.density_kg_m3))
+        for iv in velocity_idx:
+            u = ens.velocity_m_s[iv]
+            t0 = time.perf_counter()
+            lf = leapfrog_impact(geom, m, float(u), e_star)
+            st = contact_state(geom, lf["plane_max_m"], e_star, micro,
+                               n_rows=geom.lowest_m.shape[0])
+            seconds += time.perf_counter() - t0
+            ref_mean = float(np.mean(st["real_area_m2"]))
+            fast_mean = float(np.mean(fast[:, ir, iv]))
+            rel = abs(fast_mean - ref_mean) / abs(ref_mean)
+            rows.append((float(r), float(u), fast_mean, ref_mean, rel))
+            if rel >= worst[0]:
+                worst = (rel, ir, iv)
+    cells = len(radius_idx) * len(velocity_idx)
+    return {
+        "seconds": seconds,
+        "surface_cells": n_surfaces * cells,
+        "max_rel_diff": worst[0],
+        "worst_cell": (float(ens.radius_m[worst[1]]), float(ens.velocity_m_s[worst[2]])),
+        "rows": rows,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark and print its lines."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    p.add_argument("--surfaces", type=int, default=2000)
+    p.add_argument("--subset-surfaces", type=int, default=20)
+    p.add_argument("--subset-radii", default="0,3,7", help="radius indices of the subset")
+    p.add_argument("--subset-velocities", default="0,13,26,39",
+                   help="velocity indices of the subset")
+    p.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
+    args = p.parse_args(argv)
+    spec = {**PAPER_SPEC, "surfaces": args.surfaces}
+
+    load_before = os.getloadavg()[0]
+    cold, warm, cpu, table = build_paper_table(spec, args.workers)
+    rss_self = _maxrss_bytes(resource.RUSAGE_SELF)
+    rss_child = _maxrss_bytes(resource.RUSAGE_CHILDREN)
+    peak_total = rss_self + args.workers * rss_child
+    n_r, n_v = table.arrays["real_contact_area_m2_mean"].shape
+    build_cells = args.surfaces * n_r * n_v
+
+    ref = leapfrog_reference(
+        spec, args.subset_surfaces,
+        [int(i) for i in args.subset_radii.split(",")],
+        [int(i) for i in args.subset_velocities.split(",")],
+    )
+    per_cell_build = cold / build_cells
+    per_cell_ref = ref["seconds"] / ref["surface_cells"]
+    speedup = per_cell_ref / per_cell_build
+
+    gib = 1024.0**3
+    print(f"case: PE / rigid, pe-nascent, persson, {args.surfaces} surfaces x {n_v} velocities "
+          f"x {n_r} radii, {args.workers} worker processes on {os.cpu_count()} cores")
+    print(f"table id: {table.table_id}  checksum {table.checksum[:16]}")
+    print(f"build seconds (cold, pool start included): {cold:.2f} s   (goal <= 3 s)")
+    print(f"build seconds (warm pool): {warm:.2f} s;  CPU seconds per build, all processes: "
+          f"{cpu:.2f} s;  1-min load average before/after: {load_before:.2f}/"
+          f"{os.getloadavg()[0]:.2f}")
+    print(f"peak memory: main process {rss_self / gib:.2f} GiB, largest worker "
+          f"{rss_child / gib:.2f} GiB, bound main + {args.workers} x worker "
+          f"{peak_total / gib:.2f} GiB   (goal < 2 GiB)")
+    print(f"leapfrog reference: {ref['surface_cells']} surface-cells in {ref['seconds']:.2f} s "
+          f"(1 process; {per_cell_ref * 1e3:.3f} ms per surface-cell) vs builder "
+          f"{per_cell_build * 1e6:.3f} us per surface-cell")
+    print(f"speed-up over the leapfrog reference per surface-cell: {speedup:.0f}x   "
+          "(goal >= 300x)")
+    r_w, u_w = ref["worst_cell"]
+    print(f"max relative difference of mean real contact area (subset): "
+          f"{100 * ref['max_rel_diff']:.3f} %  at r = {r_w:.3g} m, u = {u_w:.3g} m/s   "
+          "(goal <= 0.5 %)")
+    if args.json:
+        Path(args.json).write_text(json.dumps({
+            "build_seconds_cold": cold, "build_seconds_warm": warm, "cpu_seconds": cpu,
+            "peak_rss_main_bytes": rss_self, "peak_rss_worker_bytes": rss_child,
+            "speedup": speedup, "max_rel_diff": ref["max_rel_diff"],
+            "reference_rows": ref["rows"], "table_id": table.table_id,
+        }, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
