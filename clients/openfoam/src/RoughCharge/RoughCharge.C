@@ -34,11 +34,31 @@ Foam::label Foam::RoughCharge<CloudType>::applyToPatch
 template<class CloudType>
 void Foam::RoughCharge<CloudType>::initialise()
 {
-    const Time& runTime = this->owner().mesh().time();
-
     if (serviceMode_)
     {
         client_.reset(new roughCharge::Client(serviceUrl_, timeout_));
+        try
+        {
+            initialiseService();
+        }
+        catch (const std::exception& err)
+        {
+            FatalErrorInFunction
+                << "roughCharge: " << err.what() << exit(FatalError);
+        }
+    }
+    else
+    {
+        initialiseTable();
+    }
+}
+
+
+template<class CloudType>
+void Foam::RoughCharge<CloudType>::initialiseService()
+{
+    const Time& runTime = this->owner().mesh().time();
+    {
         client_->checkHealth();
 
         fileName spec(tableId_);
@@ -73,7 +93,13 @@ void Foam::RoughCharge<CloudType>::initialise()
         Info<< "roughCharge: service " << serviceUrl_.c_str()
             << ", table " << tableId_.c_str() << " ready" << endl;
     }
-    else
+}
+
+
+template<class CloudType>
+void Foam::RoughCharge<CloudType>::initialiseTable()
+{
+    const Time& runTime = this->owner().mesh().time();
     {
         fileName dir(tableId_);
         dir.expand();
@@ -135,104 +161,234 @@ void Foam::RoughCharge<CloudType>::makeFiles()
 
 
 template<class CloudType>
-void Foam::RoughCharge<CloudType>::chargeImpacts()
+std::unique_ptr<typename Foam::RoughCharge<CloudType>::stepBatch>
+Foam::RoughCharge<CloudType>::makeBatch()
 {
-    const label n = impacts_.size();
-    if (n == 0)
-    {
-        return;
-    }
+    std::unique_ptr<stepBatch> b(new stepBatch);
+    b->time = this->owner().mesh().time().value();
+    b->impacts.swap(impacts_);
+    impacts_.clear();
 
-    // Round of each impact: k-th impact of the same parcel in this step
-    HashTable<label, labelPair, Hash<labelPair>> seen(2*n);
-    std::vector<label> round(n);
-    label nRounds = 0;
+    const label n = b->impacts.size();
+    b->round.resize(n);
+    b->qBefore.assign(n, 0);
+    b->dq.assign(n, 0);
+    b->area.assign(n, 0);
+    b->qAfter.assign(n, 0);
+
+    // Round of each impact: the k-th impact of the same parcel in this step
+    std::unordered_map<uint64_t, label> seen(2*n + 1);
     for (label k = 0; k < n; ++k)
     {
-        const labelPair key(impacts_[k].origProc, impacts_[k].origId);
-        const label r = seen.lookup(key, 0);
-        round[k] = r;
-        seen.set(key, r + 1);
-        nRounds = max(nRounds, r + 1);
+        const label r =
+            seen[parcelKey(b->impacts[k].origProc, b->impacts[k].origId)]++;
+        b->round[k] = r;
+        b->nRounds = max(b->nRounds, r + 1);
     }
+    return b;
+}
 
-    std::vector<double> qBefore(n), dq(n), area(n), qAfter(n);
-    std::vector<label> members;
-    std::vector<double> u, rad, q, bdq, barea, bafter;
-    const label timeIndex = this->owner().mesh().time().timeIndex();
 
-    for (label rd = 0; rd < nRounds; ++rd)
+template<class CloudType>
+void Foam::RoughCharge<CloudType>::prepareRound
+(
+    stepBatch& b,
+    const label rd
+) const
+{
+    b.members.clear();
+    for (label k = 0; k < label(b.impacts.size()); ++k)
     {
-        members.clear();
-        for (label k = 0; k < n; ++k)
+        if (b.round[k] == rd)
         {
-            if (round[k] == rd)
-            {
-                members.push_back(k);
-            }
+            b.members.push_back(k);
         }
-        const label m = members.size();
-        u.resize(m); rad.resize(m); q.resize(m);
-        bdq.resize(m); barea.resize(m); bafter.resize(m);
-        for (label j = 0; j < m; ++j)
-        {
-            const impact& imp = impacts_[members[j]];
-            u[j] = imp.un;
-            rad[j] = 0.5*imp.d;
-            q[j] = charge_.lookup(labelPair(imp.origProc, imp.origId), 0.0);
-        }
+    }
+    const label m = b.members.size();
+    b.u.resize(m); b.r.resize(m); b.q.resize(m);
+    b.bdq.resize(m); b.barea.resize(m); b.bafter.resize(m);
+    for (label j = 0; j < m; ++j)
+    {
+        const impact& imp = b.impacts[b.members[j]];
+        b.u[j] = imp.un;
+        b.r[j] = 0.5*imp.d;
+        b.q[j] = chargeOf(imp.origProc, imp.origId);
+    }
+}
 
-        if (serviceMode_)
+
+template<class CloudType>
+uint64_t Foam::RoughCharge<CloudType>::requestSeed(const label rd) const
+{
+    const label timeIndex = this->owner().mesh().time().timeIndex();
+    return seed_ + 1000u*static_cast<uint64_t>(timeIndex) + static_cast<uint64_t>(rd);
+}
+
+
+template<class CloudType>
+void Foam::RoughCharge<CloudType>::chargeRound(stepBatch& b, const label rd)
+{
+    const label m = b.members.size();
+    if (serviceMode_)
+    {
+        try
         {
-            const uint64_t seed =
-                seed_ + static_cast<uint64_t>(timeIndex)*1000u + rd;
             client_->charge
             (
-                tableId_, sampling_, seed, m, u.data(), rad.data(), q.data(),
-                bdq.data(), barea.data(), bafter.data()
-            );
-            ++nBatches_;
-        }
-        else
-        {
-            table_->charge
-            (
-                m, u.data(), rad.data(), q.data(),
-                bdq.data(), barea.data(), bafter.data()
+                tableId_, sampling_, requestSeed(rd), m, b.u.data(),
+                b.r.data(), b.q.data(), b.bdq.data(), b.barea.data(),
+                b.bafter.data()
             );
         }
-
-        for (label j = 0; j < m; ++j)
+        catch (const std::exception& err)
         {
-            const label k = members[j];
-            const impact& imp = impacts_[k];
-            qBefore[k] = q[j];
-            dq[k] = bdq[j];
-            area[k] = barea[j];
-            qAfter[k] = bafter[j];
-            charge_.set(labelPair(imp.origProc, imp.origId), bafter[j]);
-
-            const scalar wallDq = -imp.nParticle*bdq[j];
-            QPtr_->boundaryFieldRef()[imp.patchi][imp.facei] += wallDq;
-            wallCharge_ += wallDq;
+            FatalErrorInFunction
+                << "roughCharge: " << err.what() << exit(FatalError);
         }
+        ++nBatches_;
     }
+    else
+    {
+        table_->charge
+        (
+            m, b.u.data(), b.r.data(), b.q.data(),
+            b.bdq.data(), b.barea.data(), b.bafter.data()
+        );
+    }
+}
 
-    if (impactsFile_.valid())
+
+template<class CloudType>
+void Foam::RoughCharge<CloudType>::launchRound(stepBatch& b, const label rd)
+{
+    roughCharge::Client* client = client_.get();
+    stepBatch* batch = &b;
+    const std::string id = tableId_;
+    const uint32_t sampling = sampling_;
+    const uint64_t seed = requestSeed(rd);
+
+    b.future = std::async
+    (
+        std::launch::async,
+        [client, batch, id, sampling, seed]() -> std::string
+        {
+            try
+            {
+                client->charge
+                (
+                    id, sampling, seed, batch->members.size(),
+                    batch->u.data(), batch->r.data(), batch->q.data(),
+                    batch->bdq.data(), batch->barea.data(),
+                    batch->bafter.data()
+                );
+            }
+            catch (const std::exception& err)
+            {
+                return std::string(err.what());
+            }
+            return std::string();
+        }
+    );
+    ++nBatches_;
+}
+
+
+template<class CloudType>
+void Foam::RoughCharge<CloudType>::applyRound(stepBatch& b)
+{
+    volScalarField::Boundary& Qb = QPtr_->boundaryFieldRef();
+    for (label j = 0; j < label(b.members.size()); ++j)
+    {
+        const label k = b.members[j];
+        const impact& imp = b.impacts[k];
+        b.qBefore[k] = b.q[j];
+        b.dq[k] = b.bdq[j];
+        b.area[k] = b.barea[j];
+        b.qAfter[k] = b.bafter[j];
+        charge_[parcelKey(imp.origProc, imp.origId)] = b.bafter[j];
+
+        const scalar wallDq = -imp.nParticle*b.bdq[j];
+        Qb[imp.patchi][imp.facei] += wallDq;
+        wallCharge_ += wallDq;
+    }
+    b.members.clear();
+}
+
+
+template<class CloudType>
+void Foam::RoughCharge<CloudType>::finishStep(const stepBatch& b)
+{
+    const label n = b.impacts.size();
+
+    if (impactsFile_.valid() && n > 0)
     {
         OFstream& os = impactsFile_();
-        const scalar t = this->owner().mesh().time().value();
         const polyBoundaryMesh& pbm = this->owner().mesh().boundaryMesh();
         for (label k = 0; k < n; ++k)
         {
-            const impact& imp = impacts_[k];
-            os  << t << ' ' << imp.origProc << ' ' << imp.origId << ' '
+            const impact& imp = b.impacts[k];
+            os  << b.time << ' ' << imp.origProc << ' ' << imp.origId << ' '
                 << pbm[imp.patchi].name() << ' ' << imp.facei << ' '
                 << imp.un << ' ' << imp.d << ' ' << imp.nParticle << ' '
-                << qBefore[k] << ' ' << dq[k] << ' ' << area[k] << ' '
-                << qAfter[k] << nl;
+                << b.qBefore[k] << ' ' << b.dq[k] << ' ' << b.area[k] << ' '
+                << b.qAfter[k] << nl;
         }
     }
+
+    // Statistics over the parcels now in the cloud
+    scalar total = 0;
+    scalar nPart = 0;
+    label nCharged = 0;
+    for (const parcelType& p : this->owner())
+    {
+        const scalar q = parcelCharge(p);
+        total += p.nParticle()*q;
+        nPart += p.nParticle();
+        if (q != 0)
+        {
+            ++nCharged;
+        }
+    }
+    const label nImpacts = returnReduce(n, sumOp<label>());
+    nImpactsTotal_ += nImpacts;
+    reduce(total, sumOp<scalar>());
+    reduce(nPart, sumOp<scalar>());
+    reduce(nCharged, sumOp<label>());
+    const label nParcels =
+        returnReduce(label(this->owner().nParcels()), sumOp<label>());
+    const label nBatches = returnReduce(nBatches_, sumOp<label>());
+    const scalar wallCharge = returnReduce(wallCharge_, sumOp<scalar>());
+
+    if (statsFile_.valid())
+    {
+        statsFile_()
+            << b.time << ' ' << nImpacts << ' ' << nImpactsTotal_ << ' '
+            << nBatches << ' ' << nParcels << ' ' << nCharged << ' '
+            << total << ' ' << (nPart > 0 ? total/nPart : 0.0) << ' '
+            << wallCharge << nl;
+    }
+}
+
+
+template<class CloudType>
+void Foam::RoughCharge<CloudType>::collect()
+{
+    if (!pending_)
+    {
+        return;
+    }
+    std::unique_ptr<stepBatch> b(std::move(pending_));
+    if (b->future.valid())
+    {
+        const std::string err = b->future.get();
+        if (!err.empty())
+        {
+            FatalErrorInFunction
+                << "roughCharge: " << err.c_str() << exit(FatalError);
+        }
+        applyRound(*b);
+    }
+    finishStep(*b);
 }
 
 
@@ -275,12 +431,17 @@ Foam::RoughCharge<CloudType>::RoughCharge
     ),
     sampling_(0),
     seed_(0),
+    asynchronous_
+    (
+        this->coeffDict().template lookupOrDefault<bool>("asynchronous", true)
+    ),
     writeImpacts_
     (
         this->coeffDict().template lookupOrDefault<bool>("writeImpacts", true)
     ),
-    charge_(1024),
+    charge_(),
     impacts_(),
+    pending_(),
     QPtr_(nullptr),
     nImpactsTotal_(0),
     nBatches_(0),
@@ -404,9 +565,11 @@ Foam::RoughCharge<CloudType>::RoughCharge
     buildTimeout_(rc.buildTimeout_),
     sampling_(rc.sampling_),
     seed_(rc.seed_),
+    asynchronous_(false),
     writeImpacts_(false),
     charge_(rc.charge_),
     impacts_(),
+    pending_(),
     QPtr_(nullptr),
     nImpactsTotal_(0),
     nBatches_(0),
@@ -435,6 +598,23 @@ Foam::RoughCharge<CloudType>::RoughCharge
 template<class CloudType>
 Foam::RoughCharge<CloudType>::~RoughCharge()
 {
+    if (pending_)
+    {
+        // Normally collected at the last step; finish a step left in flight
+        std::unique_ptr<stepBatch> b(std::move(pending_));
+        if (b->future.valid())
+        {
+            const std::string err = b->future.get();
+            if (err.empty())
+            {
+                applyRound(*b);
+            }
+            else
+            {
+                WarningInFunction << "roughCharge: " << err.c_str() << endl;
+            }
+        }
+    }
     if (statsFile_.valid())
     {
         Info<< "roughCharge: " << nImpactsTotal_ << " impacts charged in "
@@ -452,7 +632,7 @@ Foam::scalar Foam::RoughCharge<CloudType>::parcelCharge
     const parcelType& p
 ) const
 {
-    return charge_.lookup(labelPair(p.origProc(), p.origId()), 0.0);
+    return chargeOf(p.origProc(), p.origId());
 }
 
 
@@ -490,7 +670,7 @@ void Foam::RoughCharge<CloudType>::postPatch
     imp.un = un;
     imp.d = p.d();
     imp.nParticle = p.nParticle();
-    impacts_.append(imp);
+    impacts_.push_back(imp);
 }
 
 
@@ -498,41 +678,45 @@ template<class CloudType>
 void Foam::RoughCharge<CloudType>::postEvolve()
 {
     const auto start = std::chrono::steady_clock::now();
+    const Time& runTime = this->owner().mesh().time();
 
-    const label nLocal = impacts_.size();
-    chargeImpacts();
-    impacts_.clear();
+    // The previous step's answers first: this step's impacts need them
+    collect();
 
-    // Statistics over the parcels now in the cloud
-    scalar total = 0;
-    scalar nPart = 0;
-    label nCharged = 0;
-    for (const parcelType& p : this->owner())
+    std::unique_ptr<stepBatch> b(makeBatch());
+
+    // Overlap with the next step unless the results are needed now (write
+    // time: Qcharge; last step). The decision is the same on every processor.
+    const bool moreSteps =
+        runTime.value() < runTime.endTime().value() - 0.5*runTime.deltaTValue();
+    const bool overlap =
+        serviceMode_ && asynchronous_ && moreSteps && !runTime.writeTime();
+
+    for (label rd = 0; rd < b->nRounds; ++rd)
     {
-        const scalar q = parcelCharge(p);
-        total += p.nParticle()*q;
-        nPart += p.nParticle();
-        if (q != 0)
+        prepareRound(*b, rd);
+        if (overlap && rd == b->nRounds - 1)
         {
-            ++nCharged;
+            launchRound(*b, rd);
+        }
+        else
+        {
+            chargeRound(*b, rd);
+            applyRound(*b);
         }
     }
-    const label nImpacts = returnReduce(nLocal, sumOp<label>());
-    nImpactsTotal_ += nImpacts;
-    reduce(total, sumOp<scalar>());
-    reduce(nPart, sumOp<scalar>());
-    reduce(nCharged, sumOp<label>());
-    const label nParcels = returnReduce(this->owner().nParcels(), sumOp<label>());
-    const label nBatches = returnReduce(nBatches_, sumOp<label>());
-    const scalar wallCharge = returnReduce(wallCharge_, sumOp<scalar>());
 
-    if (statsFile_.valid())
+    if (overlap)
     {
-        statsFile_()
-            << this->owner().mesh().time().value() << ' ' << nImpacts << ' '
-            << nImpactsTotal_ << ' ' << nBatches << ' ' << nParcels << ' '
-            << nCharged << ' ' << total << ' '
-            << (nPart > 0 ? total/nPart : 0.0) << ' ' << wallCharge << endl;
+        pending_ = std::move(b);
+    }
+    else
+    {
+        finishStep(*b);
+        if (statsFile_.valid())
+        {
+            statsFile_().flush();
+        }
     }
 
     chargingSeconds_ += std::chrono::duration<double>

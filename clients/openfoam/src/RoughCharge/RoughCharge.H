@@ -32,8 +32,12 @@ Description
                         (no network), identical numbers;
         a parcel that hits several times within one step is charged in
         successive rounds (round k holds the k-th impacts), so the rule is
-        applied sequentially;
-      - keeps the charge of every parcel (HashTable keyed by
+        applied sequentially; with `asynchronous true;` (default) the step's
+        request runs on a worker thread while the solver computes the next
+        step, and is collected before that step's impacts are charged (so
+        every impact still sees its parcel's up-to-date charge); at write
+        times and at the last step the request is waited for at once;
+      - keeps the charge of every parcel (hash table keyed by
         (origProc, origId)), writes per-step statistics and every impact
         record to postProcessing, and accumulates the per-wall-face charge
         field <cloud>Qcharge (C): the charge left on each wall face,
@@ -57,6 +61,7 @@ Usage
             buildTimeout 600;                 // s, waiting for a table build
             sampling    mean;                 // mean | sample (service only)
             seed        0;                    // sample mode: seed + time index
+            asynchronous true;                // overlap requests with the next step
             writeImpacts true;                // impacts.dat with every impact
         }
     }
@@ -77,7 +82,6 @@ SourceFiles
 #define RoughCharge_H
 
 #include "CloudFunctionObject.H"
-#include "DynamicList.H"
 #include "HashTable.H"
 #include "OFstream.H"
 #include "labelPair.H"
@@ -86,7 +90,10 @@ SourceFiles
 #include "roughChargeClient.H"
 #include "roughChargeTable.H"
 
+#include <future>
+#include <unordered_map>
 #include <memory>
+#include <vector>
 
 namespace Foam
 {
@@ -104,7 +111,9 @@ class RoughCharge
 
         typedef typename CloudType::parcelType parcelType;
 
-        typedef HashTable<scalar, labelPair, Hash<labelPair>> chargeTable;
+        //- Parcel charges keyed by (origProc << 32 | origId): an identity
+        //  hash keeps the per-step statistics loop over all parcels cheap
+        typedef std::unordered_map<uint64_t, double> chargeTable;
 
         //- One recorded impact
         struct impact
@@ -116,6 +125,23 @@ class RoughCharge
             scalar un;
             scalar d;
             scalar nParticle;
+        };
+
+        //- The impacts of one time step and their charging state
+        struct stepBatch
+        {
+            scalar time = 0;
+            std::vector<impact> impacts;
+            std::vector<label> round;
+            label nRounds = 0;
+            std::vector<double> qBefore, dq, area, qAfter;
+
+            // The round being charged: members and SoA arrays
+            std::vector<label> members;
+            std::vector<double> u, r, q, bdq, barea, bafter;
+
+            //- Asynchronous request: empty string or the error message
+            std::future<std::string> future;
         };
 
         //- Patches to charge on
@@ -142,6 +168,9 @@ class RoughCharge
         //- Base seed of sample mode
         uint64_t seed_;
 
+        //- Overlap the service request of a step with the next step
+        bool asynchronous_;
+
         //- Write every impact record
         bool writeImpacts_;
 
@@ -154,8 +183,11 @@ class RoughCharge
         //- Charge per parcel (C), keyed by (origProc, origId)
         chargeTable charge_;
 
-        //- Impacts of the current time step
-        DynamicList<impact> impacts_;
+        //- Impacts recorded in the current time step
+        std::vector<impact> impacts_;
+
+        //- The previous step's batch while its request is in flight
+        std::unique_ptr<stepBatch> pending_;
 
         //- Wall charge field (C per face)
         autoPtr<volScalarField> QPtr_;
@@ -176,14 +208,56 @@ class RoughCharge
         //- Local patch index or -1
         label applyToPatch(const label globalPatchi) const;
 
-        //- Connect / load the table (first use)
+        //- Connect / load the table (construction)
         void initialise();
+
+        //- Service mode: health check, table request or status check
+        void initialiseService();
+
+        //- Table mode: read the exported table files
+        void initialiseTable();
 
         //- Open the output files
         void makeFiles();
 
-        //- Charge the current impacts
-        void chargeImpacts();
+        //- The current impacts as a batch, with their rounds
+        std::unique_ptr<stepBatch> makeBatch();
+
+        //- Fill the SoA arrays of round rd (charges before from charge_)
+        void prepareRound(stepBatch& b, const label rd) const;
+
+        //- Charge the prepared round now (service or table)
+        void chargeRound(stepBatch& b, const label rd);
+
+        //- Start the prepared round's service request on a worker thread
+        void launchRound(stepBatch& b, const label rd);
+
+        //- Store the prepared round's answers (parcel charges, Qcharge)
+        void applyRound(stepBatch& b);
+
+        //- Write the step's impact records and statistics
+        void finishStep(const stepBatch& b);
+
+        //- Wait for the request in flight (if any) and finish its step
+        void collect();
+
+        //- Key of parcel (origProc, origId) in charge_
+        static uint64_t parcelKey(const label origProc, const label origId)
+        {
+            return
+                (static_cast<uint64_t>(static_cast<uint32_t>(origProc)) << 32)
+              | static_cast<uint64_t>(static_cast<uint32_t>(origId));
+        }
+
+        //- Charge of parcel (origProc, origId), 0 if never charged
+        double chargeOf(const label origProc, const label origId) const
+        {
+            const auto it = charge_.find(parcelKey(origProc, origId));
+            return it == charge_.end() ? 0.0 : it->second;
+        }
+
+        //- Seed of the sample-mode request of round rd of this step
+        uint64_t requestSeed(const label rd) const;
 
 
 protected:

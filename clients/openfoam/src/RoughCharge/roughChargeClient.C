@@ -13,6 +13,7 @@
 #include <chrono>
 #include <cstring>
 #include <fstream>
+#include <stdexcept>
 #include <sstream>
 #include <thread>
 
@@ -110,14 +111,13 @@ long Foam::roughCharge::Client::perform
     ++nRequests_;
     if (rc != CURLE_OK)
     {
-        FatalErrorInFunction
-            << "roughCharge: cannot reach the roughcharge service: "
-            << method << " " << url << " failed: "
-            << (errbuf[0] ? errbuf : curl_easy_strerror(rc)) << nl
-            << "    Is `roughcharge serve` running at " << baseUrl_
-            << " (dictionary entry serviceUrl)? "
-            << "Or use `mode table;` with a downloaded table."
-            << exit(FatalError);
+        std::ostringstream msg;
+        msg << "cannot reach the roughcharge service: " << method << " " << url
+            << " failed: " << (errbuf[0] ? errbuf : curl_easy_strerror(rc))
+            << ".\n    Is `roughcharge serve` running at " << baseUrl_
+            << " (dictionary entry serviceUrl)? Or use `mode table;` with a"
+            << " downloaded table.";
+        throw std::runtime_error(msg.str());
     }
     long status = 0;
     curl_easy_getinfo(curl, CURLINFO_RESPONSE_CODE, &status);
@@ -137,12 +137,10 @@ void Foam::roughCharge::Client::httpError
     {
         msg = msg.substr(0, 2000) + "...";
     }
-    FatalErrorInFunction
-        << "roughCharge: " << what << " failed: " << baseUrl_ << path
-        << " answered HTTP " << status << nl
-        << "    " << msg.c_str()
-        << exit(FatalError);
-    std::abort();  // not reached
+    std::ostringstream os;
+    os  << what << " failed: " << baseUrl_ << path << " answered HTTP "
+        << status << "\n    " << msg;
+    throw std::runtime_error(os.str());
 }
 
 
@@ -278,12 +276,12 @@ std::string Foam::roughCharge::Client::tableStatus(const std::string& id)
     const long status = perform("GET", path, nullptr, 0, nullptr);
     if (status == 404)
     {
-        FatalErrorInFunction
-            << "roughCharge: table '" << id.c_str() << "' is missing on the "
-            << "service " << baseUrl_.c_str() << " (HTTP 404)." << nl
-            << "    Create it with POST /v1/tables (or give `table` a spec "
-            << "JSON file instead of an id)."
-            << exit(FatalError);
+        throw std::runtime_error
+        (
+            "table '" + id + "' is missing on the service " + baseUrl_
+          + " (HTTP 404).\n    Create it with POST /v1/tables (or give `table`"
+            " a spec JSON file instead of an id)."
+        );
     }
     if (status != 200 && status != 202)
     {
@@ -293,9 +291,10 @@ std::string Foam::roughCharge::Client::tableStatus(const std::string& id)
     const std::string state = jsonString(json, "status");
     if (state == "failed")
     {
-        FatalErrorInFunction
-            << "roughCharge: the service failed to build table '" << id.c_str()
-            << "': " << json.c_str() << exit(FatalError);
+        throw std::runtime_error
+        (
+            "the service failed to build table '" + id + "': " + json
+        );
     }
     return state;
 }
@@ -322,10 +321,10 @@ void Foam::roughCharge::Client::waitReady
         ).count();
         if (elapsed > buildTimeout)
         {
-            FatalErrorInFunction
-                << "roughCharge: table '" << id.c_str() << "' is still '"
-                << state.c_str() << "' after " << buildTimeout
-                << " s (entry buildTimeout)" << exit(FatalError);
+            std::ostringstream os;
+            os  << "table '" << id << "' is still '" << state << "' after "
+                << buildTimeout << " s (entry buildTimeout)";
+            throw std::runtime_error(os.str());
         }
         std::this_thread::sleep_for(std::chrono::duration<double>(wait));
         wait = std::min(2*wait, 1.0);
@@ -342,9 +341,10 @@ std::string Foam::roughCharge::Client::requestTable
     std::ifstream in(specFile.c_str(), std::ios::binary);
     if (!in)
     {
-        FatalErrorInFunction
-            << "roughCharge: cannot read table spec file " << specFile
-            << exit(FatalError);
+        throw std::runtime_error
+        (
+            "cannot read table spec file " + std::string(specFile)
+        );
     }
     std::stringstream ss;
     ss << in.rdbuf();
@@ -362,9 +362,10 @@ std::string Foam::roughCharge::Client::requestTable
     const std::string id = jsonString(json, "id");
     if (id.empty())
     {
-        FatalErrorInFunction
-            << "roughCharge: POST /v1/tables answered without a table id: "
-            << json.c_str() << exit(FatalError);
+        throw std::runtime_error
+        (
+            "POST /v1/tables answered without a table id: " + json
+        );
     }
     if (jsonString(json, "status") != "ready")
     {
@@ -422,19 +423,19 @@ void Foam::roughCharge::Client::charge
      || std::memcmp(body_.data(), "RCR1", 4) != 0
     )
     {
-        FatalErrorInFunction
-            << "roughCharge: " << baseUrl_.c_str() << path.c_str()
-            << " answered " << label(body_.size()) << " bytes, expected an RCR1 "
-            << "response of " << label(16 + 3*bytes) << " bytes"
-            << exit(FatalError);
+        std::ostringstream os;
+        os  << baseUrl_ << path << " answered " << body_.size()
+            << " bytes, expected an RCR1 response of " << (16 + 3*bytes)
+            << " bytes";
+        throw std::runtime_error(os.str());
     }
     uint32_t nBack;
     std::memcpy(&nBack, body_.data() + 4, 4);
     if (nBack != n32)
     {
-        FatalErrorInFunction
-            << "roughCharge: RCR1 response for " << label(nBack)
-            << " impacts, sent " << label(n) << exit(FatalError);
+        std::ostringstream os;
+        os  << "RCR1 response for " << nBack << " impacts, sent " << n;
+        throw std::runtime_error(os.str());
     }
     const char* b = body_.data() + 16;
     std::memcpy(dq, b, bytes);

@@ -18,8 +18,10 @@ Description
 
     One curl handle is kept for the whole run (HTTP keep-alive); the
     "Expect: 100-continue" handshake is switched off. Every failure (service
-    unreachable, HTTP error, malformed answer) is a FatalError that names the
-    URL and quotes the service's JSON error message.
+    unreachable, HTTP error, malformed answer) throws std::runtime_error with
+    a message that names the URL and quotes the service's JSON error message;
+    the function object turns it into a FatalError on the main thread (charge
+    batches may run on a worker thread, where FatalError must not be raised).
 
 SourceFiles
     roughChargeClient.C
@@ -62,7 +64,7 @@ class Client
         const char* contentType
     );
 
-    //- FatalError for a non-2xx answer
+    //- Throw std::runtime_error for a non-2xx answer
     [[noreturn]] void httpError
     (
         const std::string& what,
@@ -86,10 +88,10 @@ public:
     //- Number of HTTP requests made so far
     long nRequests() const { return nRequests_; }
 
-    //- Check GET /health (FatalError if the service cannot be reached)
+    //- Check GET /health (throws if the service cannot be reached)
     void checkHealth();
 
-    //- Status of table id ("ready", "building", ...); FatalError on 404
+    //- Status of table id ("ready", "building", ...); throws on 404/failed
     std::string tableStatus(const std::string& id);
 
     //- POST a spec JSON file to /v1/tables, wait until ready (at most

@@ -309,9 +309,9 @@ Foam::roughCharge::Table::Table(const fileName& dir)
                 << exit(FatalIOError);
         }
         sigma_ = info.get<scalar>("charge_density_C_m2");
-        if (info.found("table_id"))
+        if (info.found("tableId"))
         {
-            tableId_ = word::validate(info.get<string>("table_id"));
+            tableId_ = word::validate(info.get<string>("tableId"));
         }
     }
 

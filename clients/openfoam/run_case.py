@@ -1,0 +1,386 @@
+#!/usr/bin/env python3
+"""Run the OpenFOAM hopper case with the roughCharge cloud function object.
+
+The driver starts nothing but OpenFOAM: it expects a running roughcharge service
+(``roughcharge serve``) and talks to it over HTTP only.
+
+1. Gets the table: ``POST /v1/tables`` with ``case/roughchargeSpec.json`` (or ``--spec``),
+   polling ``GET /v1/tables/{id}`` until it is ready; or uses ``--table-id``.
+2. For ``--mode table`` downloads ``GET /v1/tables/{id}/download?format=openfoam`` and unpacks
+   the interpolation2DTable files into ``<workdir>/roughchargeTable`` (no network during the
+   run).
+3. Copies ``case/`` to ``--workdir``, writes ``constant/roughChargeFunctions`` for the mode
+   (``none`` = no function object, the baseline), optionally re-seeds the parcel positions
+   (``--spacing``), runs ``blockMesh`` and ``icoUncoupledKinematicParcelFoam``.
+4. Prints one JSON object: table id, mode, solver wall and execution times, output files.
+
+Environment: Debian 12's ``openfoam`` package (``WM_PROJECT_DIR`` defaults to
+``/usr/share/openfoam``) and ``libroughChargeFunctionObject.so`` in
+``clients/openfoam/platforms/lib`` (built by ``.ci/install-openfoam.sh``) or in
+``$ROUGHCHARGE_OPENFOAM_LIB``.
+
+Example::
+
+    roughcharge serve --port 8000 &
+    python3 clients/openfoam/run_case.py --service-url http://127.0.0.1:8000 \
+        --mode service --workdir /tmp/hopper
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tarfile
+import time
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+HERE = Path(__file__).resolve().parent
+CASE = HERE / "case"
+LIB_NAME = "libroughChargeFunctionObject.so"
+SOLVER = "icoUncoupledKinematicParcelFoam"
+CLOUD = "kinematicCloud"
+FUNCTION_NAME = "roughCharge1"
+MODES = ("service", "table", "none")
+DEFAULT_SPACING_M = 0.01
+
+IMPACT_COLUMNS = (
+    "time", "origProc", "origId", "patch", "face", "u_n_m_s", "d_m", "nParticle",
+    "q_before_C", "dq_C", "area_m2", "q_after_C",
+)
+STATS_COLUMNS = (
+    "time", "nImpacts", "nImpactsTotal", "nRequests", "nParcels", "nCharged",
+    "totalCharge_C", "meanCharge_C", "wallCharge_C",
+)
+
+
+class CaseError(RuntimeError):
+    """The case could not be prepared or run (message says which step and why)."""
+
+
+def library_dir() -> Path:
+    """Directory holding ``libroughChargeFunctionObject.so``."""
+    env = os.environ.get("ROUGHCHARGE_OPENFOAM_LIB")
+    return Path(env) if env else HERE / "platforms" / "lib"
+
+
+def openfoam_available() -> bool:
+    """True when the solver, blockMesh and the compiled function object are present."""
+    return (
+        shutil.which(SOLVER) is not None
+        and shutil.which("blockMesh") is not None
+        and (library_dir() / LIB_NAME).is_file()
+    )
+
+
+# --------------------------------------------------------------------------- service (HTTP)
+
+
+def _error_text(resp: httpx.Response) -> str:
+    try:
+        return json.dumps(resp.json())
+    except ValueError:
+        return resp.text[:500]
+
+
+def request_table(
+    client: httpx.Client, spec: dict[str, Any], *, build_timeout_s: float = 600.0
+) -> str:
+    """POST the spec to ``/v1/tables`` and wait until the table is ready; returns its id."""
+    resp = client.post("/v1/tables", json=spec)
+    if resp.status_code not in (200, 202):
+        raise CaseError(f"POST /v1/tables answered {resp.status_code}: {_error_text(resp)}")
+    doc = resp.json()
+    table_id = str(doc["id"])
+    deadline = time.monotonic() + build_timeout_s
+    wait = 0.05
+    while doc.get("status") != "ready":
+        if doc.get("status") == "failed":
+            raise CaseError(f"table {table_id} failed to build: {doc.get('message', doc)}")
+        if time.monotonic() > deadline:
+            raise CaseError(f"table {table_id} not ready after {build_timeout_s} s")
+        time.sleep(wait)
+        wait = min(2 * wait, 0.5)
+        resp = client.get(f"/v1/tables/{table_id}")
+        if resp.status_code not in (200, 202):
+            raise CaseError(
+                f"GET /v1/tables/{table_id} answered {resp.status_code}: {_error_text(resp)}"
+            )
+        doc = resp.json()
+    return table_id
+
+
+def download_openfoam_table(client: httpx.Client, table_id: str, dest: Path) -> Path:
+    """Download the table's OpenFOAM export and unpack its files (flat) into ``dest``."""
+    resp = client.get(f"/v1/tables/{table_id}/download", params={"format": "openfoam"})
+    if resp.status_code != 200:
+        raise CaseError(
+            f"download of table {table_id} (format=openfoam) answered {resp.status_code}: "
+            f"{_error_text(resp)}"
+        )
+    data = resp.content
+    dest.mkdir(parents=True, exist_ok=True)
+    files: dict[str, bytes] = {}
+    if data[:2] == b"PK":
+        with zipfile.ZipFile(io.BytesIO(data)) as zf:
+            for info in zf.infolist():
+                if not info.is_dir():
+                    files[Path(info.filename).name] = zf.read(info)
+    elif data[:2] == b"\x1f\x8b":
+        with tarfile.open(fileobj=io.BytesIO(data), mode="r:gz") as tf:
+            for member in tf.getmembers():
+                if member.isfile():
+                    fh = tf.extractfile(member)
+                    if fh is not None:
+                        files[Path(member.name).name] = fh.read()
+    else:
+        raise CaseError("the openfoam download is neither a zip nor a tar.gz archive")
+    for name, payload in files.items():
+        if not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
+            raise CaseError(f"unexpected file name {name!r} in the openfoam archive")
+        (dest / name).write_bytes(payload)
+    for needed in ("tableInfo", "real_contact_area_m2_mean", "saturation_charge_C_mean"):
+        if needed not in files:
+            raise CaseError(f"the openfoam archive lacks {needed!r}")
+    return dest
+
+
+# --------------------------------------------------------------------------- case set-up
+
+
+def function_object_entries(
+    mode: str, *, service_url: str, table: str, timeout_s: float, write_impacts: bool,
+    asynchronous: bool = True,
+) -> str:
+    """Text of ``constant/roughChargeFunctions`` (the cloudFunctions entries) for a mode."""
+    if mode == "none":
+        return "// baseline: no roughCharge function object\n"
+    lines = [
+        f"{FUNCTION_NAME}",
+        "{",
+        "    type        roughCharge;",
+        "    patches     (walls);",
+        f"    mode        {mode};",
+    ]
+    if mode == "service":
+        lines.append(f'    serviceUrl  "{service_url}";')
+    lines += [
+        f'    table       "{table}";',
+        f"    timeout     {timeout_s:g};",
+        f"    asynchronous {'true' if asynchronous else 'false'};",
+        f"    writeImpacts {'true' if write_impacts else 'false'};",
+        "}",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def hopper_positions(spacing_m: float) -> list[tuple[float, float, float]]:
+    """Staggered grid of initial parcel positions (m) filling the hopper's upper part.
+
+    ``spacing_m = 0.01`` reproduces the committed ``constant/kinematicCloudPositions``
+    (1007 parcels); smaller spacings give denser clouds (benchmarks).
+    """
+    pts: list[tuple[float, float, float]] = []
+    nx = round(0.27 / spacing_m)
+    ny = round(0.38 / spacing_m)
+    for j in range(ny):
+        for i in range(nx):
+            x = 0.02 + spacing_m * i + (0.5 * spacing_m if j % 2 else 0.0)
+            y = 0.12 + spacing_m * j
+            if x < 0.285 and y < 0.495:
+                pts.append((x, y, 0.0031))
+    return pts
+
+
+def write_positions(case: Path, spacing_m: float) -> int:
+    """Rewrite ``constant/kinematicCloudPositions`` for ``spacing_m``; returns the count."""
+    path = case / "constant" / "kinematicCloudPositions"
+    text = path.read_text()
+    head = text[: text.index("// Staggered grid")]
+    pts = hopper_positions(spacing_m)
+    body = "".join(f"({x:.5f} {y:.5f} {z:.5f})\n" for x, y, z in pts)
+    path.write_text(
+        head + f"// Staggered grid of initial parcel positions in the hopper (m), "
+        f"spacing {spacing_m:g} m\n\n{len(pts)}\n(\n{body})\n"
+    )
+    return len(pts)
+
+
+def set_control(case: Path, key: str, value: str) -> None:
+    """Set a top-level ``key value;`` entry of ``system/controlDict``."""
+    path = case / "system" / "controlDict"
+    text, n = re.subn(rf"(?m)^{key}\s+[^;]*;", f"{key} {value};", path.read_text())
+    if n != 1:
+        raise CaseError(f"system/controlDict has no single entry {key!r}")
+    path.write_text(text)
+
+
+def openfoam_env() -> dict[str, str]:
+    """Environment for Debian's OpenFOAM binaries with the function object library."""
+    env = dict(os.environ)
+    env.setdefault("WM_PROJECT_DIR", "/usr/share/openfoam")
+    lib = str(library_dir())
+    env["LD_LIBRARY_PATH"] = lib + (":" + env["LD_LIBRARY_PATH"] if env.get("LD_LIBRARY_PATH")
+                                    else "")
+    return env
+
+
+def _run(cmd: list[str], case: Path, log: Path, timeout_s: float) -> float:
+    start = time.perf_counter()
+    with log.open("wb") as fh:
+        try:
+            proc = subprocess.run(cmd, cwd=case, env=openfoam_env(), stdout=fh,
+                                  stderr=subprocess.STDOUT, timeout=timeout_s, check=False)
+        except subprocess.TimeoutExpired as exc:
+            raise CaseError(f"{cmd[0]} ran longer than {timeout_s} s (log {log})") from exc
+    wall = time.perf_counter() - start
+    if proc.returncode != 0:
+        tail = log.read_text(errors="replace").strip().splitlines()[-25:]
+        raise CaseError(f"{cmd[0]} failed with exit status {proc.returncode} (log {log}):\n"
+                        + "\n".join(tail))
+    return wall
+
+
+def output_dir(case: Path) -> Path:
+    """The function object's postProcessing directory (start time 0)."""
+    return case / "postProcessing" / "lagrangian" / CLOUD / FUNCTION_NAME / "0"
+
+
+def read_impacts(case: Path) -> dict[str, list[Any]]:
+    """Columns of ``impacts.dat`` (patch names as str, the rest as float)."""
+    cols: dict[str, list[Any]] = {c: [] for c in IMPACT_COLUMNS}
+    with (output_dir(case) / "impacts.dat").open() as fh:
+        for line in fh:
+            if line.startswith("#") or not line.strip():
+                continue
+            parts = line.split()
+            for name, val in zip(IMPACT_COLUMNS, parts, strict=True):
+                cols[name].append(val if name == "patch" else float(val))
+    return cols
+
+
+def read_stats(case: Path) -> dict[str, list[float]]:
+    """Columns of ``charge.dat`` (per-time-step statistics)."""
+    cols: dict[str, list[float]] = {c: [] for c in STATS_COLUMNS}
+    with (output_dir(case) / "charge.dat").open() as fh:
+        for line in fh:
+            if line.startswith("#") or not line.strip():
+                continue
+            for name, val in zip(STATS_COLUMNS, line.split(), strict=True):
+                cols[name].append(float(val))
+    return cols
+
+
+def run_case(
+    workdir: Path,
+    *,
+    mode: str,
+    service_url: str,
+    table_id: str | None = None,
+    spec_path: Path | None = None,
+    spacing_m: float | None = None,
+    end_time_s: float | None = None,
+    write_impacts: bool = True,
+    asynchronous: bool = True,
+    timeout_s: float = 10.0,
+    solver_timeout_s: float = 900.0,
+) -> dict[str, Any]:
+    """Prepare and run the case in ``workdir`` (replaced); returns a summary dict."""
+    if mode not in MODES:
+        raise CaseError(f"mode must be one of {MODES}, got {mode!r}")
+    if not openfoam_available():
+        raise CaseError(f"OpenFOAM ({SOLVER}, blockMesh) or {library_dir() / LIB_NAME} is "
+                        "missing: run .ci/install-openfoam.sh")
+    workdir = workdir.resolve()
+    if workdir.exists():
+        shutil.rmtree(workdir)
+    shutil.copytree(CASE, workdir, ignore=shutil.ignore_patterns(
+        "postProcessing", "log.*", "polyMesh", "[1-9]*", "0.[0-9]*", "roughchargeTable"))
+
+    if mode != "none" and table_id is None:
+        spec = json.loads((spec_path or CASE / "roughchargeSpec.json").read_text())
+        with httpx.Client(base_url=service_url, timeout=timeout_s) as client:
+            table_id = request_table(client, spec)
+    table_entry = table_id or ""
+    if mode == "table":
+        assert table_id is not None
+        with httpx.Client(base_url=service_url, timeout=timeout_s) as client:
+            download_openfoam_table(client, table_id, workdir / "roughchargeTable")
+        table_entry = "roughchargeTable"
+
+    (workdir / "constant" / "roughChargeFunctions").write_text(function_object_entries(
+        mode, service_url=service_url, table=table_entry, timeout_s=timeout_s,
+        write_impacts=write_impacts, asynchronous=asynchronous))
+    n_parcels = write_positions(workdir, spacing_m) if spacing_m is not None else None
+    if end_time_s is not None:
+        set_control(workdir, "endTime", repr(float(end_time_s)))
+
+    _run(["blockMesh"], workdir, workdir / "log.blockMesh", 120)
+    wall = _run([SOLVER], workdir, workdir / f"log.{SOLVER}", solver_timeout_s)
+    log = (workdir / f"log.{SOLVER}").read_text(errors="replace")
+    exec_times = re.findall(r"ExecutionTime = ([0-9.eE+-]+) s", log)
+    summary: dict[str, Any] = {
+        "mode": mode,
+        "table_id": table_id,
+        "workdir": str(workdir),
+        "solver_wall_s": wall,
+        "execution_time_s": float(exec_times[-1]) if exec_times else None,
+        "n_parcels": n_parcels,
+    }
+    charging = re.search(r"roughCharge: (\d+) impacts charged in (\d+) service batches, "
+                         r"([0-9.eE+-]+) s wall time in charging", log)
+    if charging:
+        summary["n_impacts"] = int(charging.group(1))
+        summary["n_requests"] = int(charging.group(2))
+        summary["charging_wall_s"] = float(charging.group(3))
+    if mode != "none":
+        summary["impacts_file"] = str(output_dir(workdir) / "impacts.dat")
+        summary["stats_file"] = str(output_dir(workdir) / "charge.dat")
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line (see the module docstring); exit 2 with one line on bad input."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    p.add_argument("--service-url", default="http://127.0.0.1:8000",
+                   help="roughcharge service base URL (default %(default)s)")
+    p.add_argument("--mode", choices=MODES, default="service")
+    p.add_argument("--table-id", help="use this table instead of POSTing the spec")
+    p.add_argument("--spec", type=Path, help="table spec JSON (default case/roughchargeSpec.json)")
+    p.add_argument("--workdir", type=Path, required=True, help="run directory (replaced)")
+    p.add_argument("--spacing", type=float, help="initial parcel spacing (m), default 0.01")
+    p.add_argument("--end-time", type=float, help="endTime (s), default 0.6")
+    p.add_argument("--no-impacts", action="store_true", help="do not write impacts.dat")
+    p.add_argument("--synchronous", action="store_true",
+                   help="wait for each step's service answer (asynchronous false)")
+    p.add_argument("--timeout", type=float, default=10.0, help="HTTP timeout (s)")
+    args = p.parse_args(argv)
+    if args.spacing is not None and not 0.002 <= args.spacing <= 0.05:
+        print("run_case: error: --spacing must be in [0.002, 0.05] m", file=sys.stderr)
+        return 2
+    try:
+        summary = run_case(
+            args.workdir, mode=args.mode, service_url=args.service_url,
+            table_id=args.table_id, spec_path=args.spec, spacing_m=args.spacing,
+            end_time_s=args.end_time, write_impacts=not args.no_impacts,
+            asynchronous=not args.synchronous, timeout_s=args.timeout,
+        )
+    except (CaseError, httpx.HTTPError, OSError, ValueError) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"run_case: error: {first}", file=sys.stderr)
+        return 2
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
