@@ -118,7 +118,7 @@ t=$(date +%s)
     # shellcheck source=/dev/null
     OPENFOAM_SRC="$SRC" . "$REPO/clients/openfoam/wmake-env.sh"
     cd "$REPO/clients/openfoam/src"
-    wmake -s libso >/dev/null
+    wmake -s -j libso >/dev/null
     test -f "$FOAM_USER_LIBBIN/libroughChargeFunctionObject.so"
     echo "[install-openfoam] built $FOAM_USER_LIBBIN/libroughChargeFunctionObject.so"
 )
