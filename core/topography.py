@@ -471,7 +471,7 @@ def persson_c0_from_profile_fit(prefactor_1d: float, hurst: float) -> float:
     Parameters
     ----------
     prefactor_1d : float
-        K of the 1D fit (m^(2-2H) · (rad/m)^... i.e. SI with q in rad/m).
+        K (m^(2-2H)) of the 1D fit C1D(q) = K q^-(1+2H), C1D in m³ and q in rad/m.
     hurst : float
         H from the 1D exponent, > -½.
 
