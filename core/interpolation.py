@@ -529,10 +529,18 @@ def charge_collisions(
             q_c = q0[a:b]
             factor = np.ones(b - a)
             nonzero = qs != 0
-            np.divide(q_c, qs, out=factor, where=nonzero)
-            np.subtract(1.0, factor, out=factor, where=nonzero)
-            dq_c *= factor
-            np.add(q_c, dq_c, out=after[a:b])
+            with np.errstate(over="ignore", invalid="ignore"):
+                np.divide(q_c, qs, out=factor, where=nonzero)
+                np.subtract(1.0, factor, out=factor, where=nonzero)
+                dq_c *= factor
+                np.add(q_c, dq_c, out=after[a:b])
+            bad = ~np.isfinite(after[a:b])
+            if bad.any():
+                k = int(np.argmax(bad))
+                raise InterpolationInputError(
+                    "charge_C", f"{q_c[k]} C overflows the charge rule (|q/q_inf| too large)",
+                    a + k,
+                )
         else:
             after[a:b] = dq_c
     out = {

@@ -220,6 +220,10 @@ def test_charge_input_errors() -> None:
         charge_collisions(table, normal_velocity_m_s=[1.0], radius_m=[5e-4], charge_C=[np.inf])
     assert info.value.field == "charge_C"
     with pytest.raises(InterpolationInputError) as info:
+        charge_collisions(table, normal_velocity_m_s=[1.0, 1.0], radius_m=[5e-4, 5e-4],
+                          charge_C=[0.0, 1e308])
+    assert (info.value.field, info.value.index) == ("charge_C", 1)
+    with pytest.raises(InterpolationInputError) as info:
         charge_collisions(table, normal_velocity_m_s=[1.0], radius_m=[5e-4], mode="median")
     assert info.value.field == "mode"
     no_q = {k: v for k, v in table.items() if k != "quantile_levels"}
