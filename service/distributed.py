@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import re
 import threading
+import uuid
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -88,8 +89,8 @@ class DaskMapBatches:
 
     Notes
     -----
-    Tasks are submitted with ``pure=False`` (every build runs, nothing is reused from a
-    previous computation by key) and gathered in submission order. On the first failed
+    Every call submits fresh tasks (keys ``roughcharge-batch-<uuid>-<i>``: nothing is
+    reused from an earlier computation) and gathers them in submission order. On the first failed
     batch the remaining tasks are cancelled and the batch's exception is raised.
     """
 
@@ -186,7 +187,9 @@ class DaskMapBatches:
         report = progress if progress is not None else self.progress
         distributed = _import_distributed()
         client = self.client
-        futures = client.map(fn, items, pure=False)
+        run_id = uuid.uuid4().hex
+        keys = [f"roughcharge-batch-{run_id}-{i}" for i in range(len(items))]
+        futures = client.map(fn, items, key=keys)
         total = len(futures)
         try:
             done = 0
