@@ -667,7 +667,8 @@ def normalized_spec(spec: TableSpec, registry: Registry | None = None) -> dict[s
 
     Materials and roughness are inlined (names dropped: two specs naming different but
     identical materials are the same table), grids expanded to explicit lists, floats as
-    Python floats (``inf`` → ``None``). The roughness is ``None`` for model ``"smooth"``.
+    Python floats (``inf`` → ``None``). For model ``"smooth"`` the roughness is ``None`` and
+    surfaces/seed are 1/0: they do not change a closed-form table.
     """
     reg = registry or Registry()
     rough = None
@@ -692,8 +693,9 @@ def normalized_spec(spec: TableSpec, registry: Registry | None = None) -> dict[s
         "model": spec.model,
         "velocity_m_s": [_num(v) for v in grid_values(spec.velocity_m_s)],
         "radius_m": [_num(v) for v in grid_values(spec.radius_m)],
-        "surfaces": int(spec.surfaces),
-        "seed": int(spec.seed),
+        # a smooth table is closed-form: ensemble size and seed do not change it
+        "surfaces": 1 if spec.model == "smooth" else int(spec.surfaces),
+        "seed": 0 if spec.model == "smooth" else int(spec.seed),
         "charging": charging,
     }
 

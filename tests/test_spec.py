@@ -102,8 +102,11 @@ def test_identity_includes_the_model_version(monkeypatch: pytest.MonkeyPatch) ->
 def test_smooth_needs_no_roughness_and_ignores_it() -> None:
     smooth = _with(lambda d: (d.pop("roughness"), d.update(model="smooth")))
     with_rough = _with(lambda d: d.update(model="smooth"))
+    reseeded = _with(lambda d: d.update(model="smooth", seed=5, surfaces=10))
     assert table_id(validate_spec(smooth)) == table_id(validate_spec(with_rough))
-    assert normalized_spec(validate_spec(smooth))["roughness"] is None
+    assert table_id(validate_spec(smooth)) == table_id(validate_spec(reseeded))
+    norm = normalized_spec(validate_spec(smooth))
+    assert norm["roughness"] is None and (norm["surfaces"], norm["seed"]) == (1, 0)
 
 
 BAD: list[tuple[Callable[[dict[str, Any]], Any], str, str]] = [
