@@ -1,0 +1,315 @@
+"""OpenFOAM v1912 example: the roughCharge cloud function object in the hopper case.
+
+Starts the real service (``roughcharge serve`` on a free loopback port), runs
+``clients/openfoam/case`` with ``icoUncoupledKinematicParcelFoam`` in service mode (binary
+batches over HTTP) and in table mode (the downloaded OpenFOAM export, no network), and checks
+the recorded impacts against the service queried again from Python.
+
+Needs Debian's ``openfoam`` package and ``libroughChargeFunctionObject.so`` (built by
+``.ci/install-openfoam.sh``): skipped without them, except in CI (``CI`` set), where the
+install step is supposed to have built them and their absence is a failure.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import re
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import httpx
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+RUN_CASE = ROOT / "clients" / "openfoam" / "run_case.py"
+
+
+def _load_run_case() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("roughcharge_openfoam_run_case", RUN_CASE)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+rc = _load_run_case()
+
+
+def _require_openfoam() -> None:
+    if rc.openfoam_available():
+        return
+    why = (f"OpenFOAM ({rc.SOLVER}, blockMesh) or {rc.library_dir() / rc.LIB_NAME} missing; "
+           "run .ci/install-openfoam.sh")
+    if os.environ.get("CI"):
+        pytest.fail(f"CI: {why}")
+    pytest.skip(why)
+
+
+# --------------------------------------------------------------------------- no OpenFOAM needed
+
+
+def test_committed_positions_match_generator() -> None:
+    """The committed parcel positions are what run_case.py generates for spacing 0.01 m."""
+    text = (rc.CASE / "constant" / "kinematicCloudPositions").read_text()
+    body = text[text.index("(\n(") + 2:]
+    rows = re.findall(r"\(([-0-9.e]+) ([-0-9.e]+) ([-0-9.e]+)\)", body)
+    committed = np.array(rows, dtype=float)
+    generated = np.array(rc.hopper_positions(0.01))
+    assert committed.shape == generated.shape == (1007, 3)
+    np.testing.assert_allclose(committed, generated, atol=5e-6)
+    # every parcel starts inside the hopper's upper (rectangular) part
+    assert committed[:, 0].min() > 0 and committed[:, 0].max() < 0.3
+    assert committed[:, 1].min() > 0.078 and committed[:, 1].max() < 0.5
+
+
+def test_function_object_entries() -> None:
+    """The dictionary text for each mode names the entries an OpenFOAM user expects."""
+    service = rc.function_object_entries("service", service_url="http://127.0.0.1:9",
+                                         table="abc", timeout_s=3, write_impacts=True)
+    for entry in ("type        roughCharge;", "patches     (walls);", "mode        service;",
+                  'serviceUrl  "http://127.0.0.1:9";', 'table       "abc";', "timeout     3;"):
+        assert entry in service
+    table = rc.function_object_entries("table", service_url="x", table="dir", timeout_s=1,
+                                       write_impacts=False)
+    assert "mode        table;" in table and "serviceUrl" not in table
+    assert "writeImpacts false;" in table
+    assert "roughCharge" not in rc.function_object_entries(
+        "none", service_url="x", table="", timeout_s=1, write_impacts=True).replace(
+        "no roughCharge function object", "")
+
+
+def test_bad_mode_rejected(tmp_path: Path) -> None:
+    with pytest.raises(rc.CaseError, match="mode must be one of"):
+        rc.run_case(tmp_path / "x", mode="magic", service_url="http://127.0.0.1:9")
+
+
+# --------------------------------------------------------------------------- with OpenFOAM
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+@pytest.fixture(scope="module")
+def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    """The real ``roughcharge serve`` on a free loopback port; yields its base URL."""
+    _require_openfoam()
+    store = tmp_path_factory.mktemp("store")
+    port = _free_port()
+    log = (tmp_path_factory.mktemp("serve") / "serve.log").open("wb")
+    script = Path(sys.executable).parent / "roughcharge"
+    inline = "import sys; from service.cli import main; sys.exit(main())"
+    launcher = [str(script)] if script.exists() else [sys.executable, "-c", inline]
+    proc = subprocess.Popen(
+        [*launcher, "serve", "--host", "127.0.0.1", "--port", str(port), "--store", str(store),
+         "--workers", "1"],
+        cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
+    )
+    url = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            if proc.poll() is not None:
+                raise RuntimeError(f"roughcharge serve exited with {proc.returncode}")
+            try:
+                if httpx.get(url + "/health", timeout=1).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            if time.monotonic() > deadline:
+                raise RuntimeError("roughcharge serve did not answer /health within 60 s")
+            time.sleep(0.2)
+        yield url
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        log.close()
+
+
+@pytest.fixture(scope="module")
+def runs(service: str, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """The case run in service mode and in table mode against one table."""
+    base = tmp_path_factory.mktemp("openfoam")
+    svc = rc.run_case(base / "service", mode="service", service_url=service)
+    tab = rc.run_case(base / "table", mode="table", service_url=service,
+                      table_id=svc["table_id"])
+    return {"url": service, "service": svc, "table": tab,
+            "service_case": Path(svc["workdir"]), "table_case": Path(tab["workdir"])}
+
+
+def _impacts(case: Path) -> dict[str, np.ndarray]:
+    cols = rc.read_impacts(case)
+    return {k: (np.array(v) if k == "patch" else np.asarray(v, dtype=float))
+            for k, v in cols.items()}
+
+
+@pytest.mark.openfoam
+def test_impacts_recorded(runs: dict[str, Any]) -> None:
+    imp = _impacts(runs["service_case"])
+    stats = rc.read_stats(runs["service_case"])
+    n = imp["time"].size
+    assert n > 500, f"only {n} wall impacts recorded"
+    assert runs["service"]["n_impacts"] == n
+    assert set(imp["patch"].tolist()) == {"walls"}
+    assert np.all(imp["u_n_m_s"] > 0)
+    assert np.all((imp["d_m"] >= 0.0008) & (imp["d_m"] <= 0.001))
+    # incoming velocities: free fall from >= 4 cm above the walls gives > 0.5 m/s somewhere
+    assert imp["u_n_m_s"].max() > 0.5
+    # one statistics row per time step, consistent with the impact records
+    assert len(stats["time"]) == 600
+    assert stats["nImpactsTotal"][-1] == n
+    assert sum(stats["nImpacts"]) == n
+    # one request per step with impacts (a parcel hitting twice in a step adds a round)
+    steps_with_impacts = np.unique(imp["time"]).size
+    assert steps_with_impacts <= runs["service"]["n_requests"] <= steps_with_impacts + 20
+
+
+@pytest.mark.openfoam
+def test_charges_negative_and_relaxing(runs: dict[str, Any]) -> None:
+    """PE on steel charges negatively; every impact adds charge of one sign."""
+    imp = _impacts(runs["service_case"])
+    assert np.all(imp["dq_C"] < 0)
+    assert np.all(imp["area_m2"] > 0)
+    np.testing.assert_allclose(imp["q_after_C"], imp["q_before_C"] + imp["dq_C"], rtol=1e-12)
+    stats = rc.read_stats(runs["service_case"])
+    assert stats["totalCharge_C"][-1] < 0 and stats["meanCharge_C"][-1] < 0
+    # closed hopper: the walls hold exactly the opposite charge
+    np.testing.assert_allclose(stats["wallCharge_C"][-1], -stats["totalCharge_C"][-1],
+                               rtol=1e-9)
+    # each impact starts from the charge the parcel's previous impact left
+    last: dict[tuple[int, int], float] = {}
+    repeated = 0
+    for proc, pid, q0, q1 in zip(imp["origProc"], imp["origId"], imp["q_before_C"],
+                                 imp["q_after_C"], strict=True):
+        key = (int(proc), int(pid))
+        assert q0 == last.get(key, 0.0)
+        repeated += key in last
+        last[key] = q1
+    assert repeated > 100, "too few repeated impacts to test the relaxation"
+    # the magnitude of a parcel's charge grows with every impact
+    mag = np.abs(imp["q_after_C"])
+    for (proc, pid) in list(last)[:50]:
+        sel = (imp["origProc"] == proc) & (imp["origId"] == pid)
+        assert np.all(np.diff(mag[sel]) > 0)
+
+
+@pytest.mark.openfoam
+def test_wall_charge_field(runs: dict[str, Any]) -> None:
+    """kinematicCloudQcharge on the walls sums to the wall charge (written at 8 digits)."""
+    case = runs["service_case"]
+    text = (case / "0.6" / "kinematicCloudQcharge").read_text()
+    walls = text[text.index("walls"):]
+    m = re.search(r"nonuniform List<scalar>\s*(\d+)\s*\(([^)]*)\)", walls)
+    assert m is not None
+    values = np.array(m.group(2).split(), dtype=float)
+    assert values.size == int(m.group(1))
+    imp = _impacts(case)
+    expected = -np.sum(imp["nParticle"] * imp["dq_C"])
+    assert np.all(values >= 0)
+    np.testing.assert_allclose(values.sum(), expected, rtol=1e-6)
+    # the charge sits on the faces that were hit
+    hit = np.unique(imp["face"].astype(int))
+    assert np.all(values[hit] > 0)
+    assert np.count_nonzero(values) == hit.size
+
+
+@pytest.mark.openfoam
+def test_service_requery_matches(runs: dict[str, Any]) -> None:
+    """The service, queried again from Python (JSON), returns the recorded Δq to 1e-9."""
+    imp = _impacts(runs["service_case"])
+    body = {"normal_velocity_m_s": imp["u_n_m_s"].tolist(),
+            "radius_m": (0.5 * imp["d_m"]).tolist(),
+            "charge_C": imp["q_before_C"].tolist(), "mode": "mean"}
+    table_id = runs["service"]["table_id"]
+    resp = httpx.post(f"{runs['url']}/v1/tables/{table_id}/charge", json=body, timeout=60)
+    assert resp.status_code == 200, resp.text
+    out = resp.json()
+    np.testing.assert_allclose(out["delta_charge_C"], imp["dq_C"], rtol=1e-9, atol=0)
+    np.testing.assert_allclose(out["real_contact_area_m2"], imp["area_m2"], rtol=1e-9, atol=0)
+    np.testing.assert_allclose(out["charge_after_C"], imp["q_after_C"], rtol=1e-9, atol=0)
+
+
+@pytest.mark.openfoam
+def test_table_mode_equals_service_mode(runs: dict[str, Any]) -> None:
+    svc = _impacts(runs["service_case"])
+    tab = _impacts(runs["table_case"])
+    assert runs["table"]["n_requests"] == 0
+    assert tab["time"].size == svc["time"].size
+    for key in ("time", "origProc", "origId", "face", "u_n_m_s", "d_m", "nParticle"):
+        np.testing.assert_array_equal(tab[key], svc[key], err_msg=key)
+    for key in ("q_before_C", "dq_C", "area_m2", "q_after_C"):
+        np.testing.assert_allclose(tab[key], svc[key], rtol=1e-9, atol=0, err_msg=key)
+    s_stats, t_stats = rc.read_stats(runs["service_case"]), rc.read_stats(runs["table_case"])
+    np.testing.assert_allclose(t_stats["totalCharge_C"], s_stats["totalCharge_C"], rtol=1e-9)
+
+
+@pytest.mark.openfoam
+def test_table_download_is_the_service_table(runs: dict[str, Any]) -> None:
+    """The exported tableInfo carries the service's σ_q and table id."""
+    info = (runs["table_case"] / "roughchargeTable" / "tableInfo").read_text()
+    assert runs["service"]["table_id"] in info
+    sigma = float(re.search(r"charge_density_C_m2\s+([-0-9.eE+]+);", info).group(1))  # type: ignore[union-attr]
+    doc = httpx.get(f"{runs['url']}/v1/tables/{runs['service']['table_id']}", timeout=10).json()
+    assert json.dumps(doc)  # a JSON document
+    assert sigma < 0  # PE on steel
+
+
+# --------------------------------------------------------------------------- FatalError paths
+
+
+@pytest.mark.openfoam
+def test_service_unreachable_is_fatal(service: str, tmp_path: Path) -> None:
+    dead = f"http://127.0.0.1:{_free_port()}"
+    with pytest.raises(rc.CaseError) as err:
+        rc.run_case(tmp_path / "c", mode="service", service_url=dead, table_id="0" * 32,
+                    end_time_s=0.002, timeout_s=2)
+    assert "cannot reach the roughcharge service" in str(err.value)
+    assert "FOAM FATAL ERROR" in str(err.value)
+
+
+@pytest.mark.openfoam
+def test_unknown_table_id_is_fatal(service: str, tmp_path: Path) -> None:
+    with pytest.raises(rc.CaseError) as err:
+        rc.run_case(tmp_path / "c", mode="service", service_url=service, table_id="f" * 32,
+                    end_time_s=0.002)
+    assert "is missing on the service" in str(err.value)
+    assert "FOAM FATAL ERROR" in str(err.value)
+
+
+@pytest.mark.openfoam
+def test_missing_table_files_are_fatal(runs: dict[str, Any], tmp_path: Path) -> None:
+    """mode table with a table directory lacking a quantity file: FatalError naming it."""
+    case = tmp_path / "c"
+    original = rc.download_openfoam_table
+
+    def broken_download(client: httpx.Client, table_id: str, dest: Path) -> Path:
+        out: Path = original(client, table_id, dest)
+        (out / "saturation_charge_C_mean").unlink()
+        return out
+
+    rc.download_openfoam_table = broken_download  # type: ignore[attr-defined]
+    try:
+        with pytest.raises(rc.CaseError) as err:
+            rc.run_case(case, mode="table", service_url=runs["url"],
+                        table_id=runs["service"]["table_id"], end_time_s=0.002)
+    finally:
+        rc.download_openfoam_table = original  # type: ignore[attr-defined]
+    assert "saturation_charge_C_mean" in str(err.value)
+    assert "is missing or unreadable" in str(err.value)
