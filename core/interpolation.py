@@ -225,6 +225,37 @@ def _cell_coefficients(values: FloatArray) -> tuple[FloatArray, FloatArray]:
     return np.ascontiguousarray(coef.reshape(4, -1)), mode.reshape(-1).copy()
 
 
+def _evaluate_cells(
+    coef: FloatArray,
+    mode: FloatArray,
+    same: float | None,
+    cell: NDArray[np.intp],
+    s: FloatArray,
+    t: FloatArray,
+    out: FloatArray,
+) -> None:
+    """Bilinear polynomial of cells ``cell`` at (s, t) into ``out``, then exp where log-mode."""
+    c0, c1, c2, c3 = coef
+    # g = c0 + c1 s + t (c2 + c3 s), one 1-D gather per coefficient (fast path of take)
+    tmp = c3[cell]
+    tmp *= s
+    tmp += c2[cell]
+    tmp *= t
+    np.take(c1, cell, out=out)
+    out *= s
+    out += tmp
+    out += c0[cell]
+    if same is not None:
+        if same != 0.0:
+            np.exp(out, out=out)
+            if same < 0:
+                np.negative(out, out=out)
+        return
+    m = mode[cell]
+    logcells = m != 0
+    out[logcells] = m[logcells] * np.exp(out[logcells])
+
+
 class TableInterpolator:
     """Bilinear interpolation in (ln r, ln u) of fields tabulated over (radius, velocity).
 
@@ -298,26 +329,8 @@ class TableInterpolator:
     def _evaluate(
         self, name: str, cell: NDArray[np.intp], s: FloatArray, t: FloatArray, out: FloatArray
     ) -> None:
-        c0, c1, c2, c3 = self._coef[name]
-        # g = c0 + c1 s + t (c2 + c3 s), one 1-D gather per coefficient (fast path of take)
-        tmp = c3[cell]
-        tmp *= s
-        tmp += c2[cell]
-        tmp *= t
-        np.take(c1, cell, out=out)
-        out *= s
-        out += tmp
-        out += c0[cell]
-        same = self._all_same[name]
-        if same is not None:
-            if same != 0.0:
-                np.exp(out, out=out)
-                if same < 0:
-                    np.negative(out, out=out)
-            return
-        mode = self._mode[name][cell]
-        logcells = mode != 0
-        out[logcells] = mode[logcells] * np.exp(out[logcells])
+        _evaluate_cells(self._coef[name], self._mode[name], self._all_same[name], cell, s, t,
+                        out)
 
     def _chunks(
         self, r: FloatArray, u: FloatArray, flags: NDArray[np.bool_] | None
@@ -384,25 +397,48 @@ class TableInterpolator:
         return out
 
 
-def _quantile_interpolator(
-    table_arrays: Mapping[str, Any], radius: FloatArray, velocity: FloatArray, policy: str
-) -> tuple[TableInterpolator, FloatArray]:
-    """Interpolator over the real-contact-area quantile nodes, and their levels."""
-    needed = ("real_contact_area_m2_quantiles", "quantile_levels")
-    if any(key not in table_arrays for key in needed):
-        raise InterpolationInputError(
-            "mode", "'sample' needs real_contact_area_m2_quantiles and quantile_levels in the table"
+class _QuantileStack:
+    """Per-cell coefficients of every quantile node, stacked: entry k·n_cells + cell."""
+
+    def __init__(
+        self, table_arrays: Mapping[str, Any], radius: FloatArray, velocity: FloatArray,
+        policy: str,
+    ) -> None:
+        needed = ("real_contact_area_m2_quantiles", "quantile_levels")
+        if any(key not in table_arrays for key in needed):
+            raise InterpolationInputError(
+                "mode",
+                "'sample' needs real_contact_area_m2_quantiles and quantile_levels in the table",
+            )
+        levels = np.asarray(table_arrays["quantile_levels"], dtype=np.float64).reshape(-1)
+        quant = np.asarray(table_arrays["real_contact_area_m2_quantiles"], dtype=np.float64)
+        if levels.size < 2 or not np.all(np.diff(levels) > 0):
+            raise InterpolationInputError("quantile_levels", "need >= 2 strictly ascending levels")
+        if quant.ndim != 3 or quant.shape[-1] != levels.size:
+            raise InterpolationInputError(
+                "real_contact_area_m2_quantiles",
+                "must be (R, V, Q) with Q = len(quantile_levels)",
+            )
+        fields = {f"q{k}": quant[:, :, k] for k in range(levels.size)}
+        interp = TableInterpolator(radius, velocity, fields, out_of_range=policy)
+        self.levels = levels
+        self.n_cells = interp._coef["q0"].shape[1]
+        self.coef = np.ascontiguousarray(
+            np.concatenate([interp._coef[f"q{k}"] for k in range(levels.size)], axis=1)
         )
-    levels = np.asarray(table_arrays["quantile_levels"], dtype=np.float64).reshape(-1)
-    quant = np.asarray(table_arrays["real_contact_area_m2_quantiles"], dtype=np.float64)
-    if levels.size < 2 or not np.all(np.diff(levels) > 0):
-        raise InterpolationInputError("quantile_levels", "need >= 2 strictly ascending levels")
-    if quant.ndim != 3 or quant.shape[-1] != levels.size:
-        raise InterpolationInputError(
-            "real_contact_area_m2_quantiles", "must be (R, V, Q) with Q = len(quantile_levels)"
-        )
-    fields = {f"q{k}": quant[:, :, k] for k in range(levels.size)}
-    return TableInterpolator(radius, velocity, fields, out_of_range=policy), levels
+        self.mode = np.concatenate([interp._mode[f"q{k}"] for k in range(levels.size)])
+        m0 = float(self.mode[0])
+        self.same: float | None = m0 if np.all(self.mode == m0) else None
+
+    def node(
+        self, k: NDArray[np.intp], cell: NDArray[np.intp], s: FloatArray, t: FloatArray
+    ) -> FloatArray:
+        """Quantile node k (per query) interpolated at the queries' (s, t) in ``cell``."""
+        idx = k * self.n_cells
+        idx += cell
+        out = np.empty(cell.size)
+        _evaluate_cells(self.coef, self.mode, self.same, idx, s, t, out)
+        return out
 
 
 def charge_collisions(
@@ -496,9 +532,10 @@ def charge_collisions(
             raise InterpolationInputError("table", "missing array 'saturation_charge_C_mean'")
         fields["Q"] = table_arrays["saturation_charge_C_mean"]
     interp = TableInterpolator(radius, velocity, fields, out_of_range=out_of_range)
-    sampler: TableInterpolator | None = None
+    sampler: _QuantileStack | None = None
     if mode == "sample":
-        sampler, levels = _quantile_interpolator(table_arrays, radius, velocity, out_of_range)
+        sampler = _QuantileStack(table_arrays, radius, velocity, out_of_range)
+        levels = sampler.levels
         uniform = np.random.default_rng(seed).random(n)
         # piecewise-linear inverse CDF between the tabulated levels, clamped to the extremes
         level_pos = np.interp(uniform, levels, np.arange(levels.size, dtype=np.float64))
@@ -516,12 +553,11 @@ def charge_collisions(
             pos = level_pos[a:b]
             j = np.minimum(pos.astype(np.intp), n_levels - 2)
             w = pos - j
-            nodes = np.empty((n_levels, b - a))
-            for k in range(n_levels):
-                sampler._evaluate(f"q{k}", cell, s, t, nodes[k])
-            col = np.arange(b - a)
-            lo = nodes[j, col]
-            area_c[:] = lo + w * (nodes[j + 1, col] - lo)
+            lo = sampler.node(j, cell, s, t)
+            hi = sampler.node(j + 1, cell, s, t)
+            hi -= lo
+            hi *= w
+            np.add(lo, hi, out=area_c)
         dq_c = np.multiply(area_c, sigma, out=dq[a:b])
         if q0 is not None and q_sat is not None:
             qs = q_sat[: b - a]
