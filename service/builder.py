@@ -41,8 +41,7 @@ __all__ = ["build_table", "pool_map_batches", "shutdown_pool", "table_versions"]
 ProgressFn = Callable[[float, str], None]
 MapBatches = Callable[[Callable[[tuple[int, int]], Any], list[tuple[int, int]]], Sequence[Any]]
 
-_POOL: ProcessPoolExecutor | None = None
-_POOL_WORKERS = 0
+_POOLS: dict[tuple[int, str], ProcessPoolExecutor] = {}
 _POOL_LOCK = threading.Lock()
 
 
@@ -56,33 +55,41 @@ def table_versions() -> dict[str, str]:
             "roughcharge": package}
 
 
+def _start_method() -> str:
+    methods = multiprocessing.get_all_start_methods()
+    if "fork" in methods and threading.active_count() == 1:
+        return "fork"  # single-threaded (a CLI): fork is safe and fastest
+    if "forkserver" in methods:
+        return "forkserver"
+    return "spawn"
+
+
 def _get_pool(workers: int) -> ProcessPoolExecutor:
-    global _POOL, _POOL_WORKERS
+    """The shared pool of ``workers`` processes (one per start method; never torn down
+    under a running build: a different size or method gets its own pool)."""
+    method = _start_method()
     with _POOL_LOCK:
-        if _POOL is None or _POOL_WORKERS != workers:
-            if _POOL is not None:
-                _POOL.shutdown(wait=False, cancel_futures=True)
-            methods = multiprocessing.get_all_start_methods()
-            ctx: Any
-            if "fork" in methods and threading.active_count() == 1:
-                ctx = multiprocessing.get_context("fork")  # single-threaded: fork is safe
-            elif "forkserver" in methods:
-                ctx = multiprocessing.get_context("forkserver")
+        pool = _POOLS.get((workers, method))
+        if pool is None:
+            # a fork pool replaces dead workers by forking again, unsafe once threads exist:
+            # retire fork pools (their running tasks finish) whenever a new pool is made
+            for key in [k for k in _POOLS if k[1] == "fork"]:
+                _POOLS.pop(key).shutdown(wait=False)
+            ctx = multiprocessing.get_context(method)
+            if method == "forkserver":
                 ctx.set_forkserver_preload(["core.ensemble"])
-            else:
-                ctx = multiprocessing.get_context("spawn")
-            _POOL = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
-            _POOL_WORKERS = workers
-        return _POOL
+            pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+            _POOLS[(workers, method)] = pool
+        return pool
 
 
 def shutdown_pool() -> None:
     """Stop the builder's worker processes (they are restarted on the next build)."""
-    global _POOL, _POOL_WORKERS
     with _POOL_LOCK:
-        if _POOL is not None:
-            _POOL.shutdown(wait=True, cancel_futures=True)
-        _POOL, _POOL_WORKERS = None, 0
+        pools = list(_POOLS.values())
+        _POOLS.clear()
+    for pool in pools:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 atexit.register(shutdown_pool)
