@@ -9,7 +9,9 @@ order.
 The pool is created on first use and kept for later builds: ``fork`` when the process is
 single-threaded (a CLI), else ``forkserver`` with ``core.ensemble`` preloaded (safe inside a
 multi-threaded server; new workers start in milliseconds). :func:`shutdown_pool` stops it.
-Callers may pass their own ``map_batches`` (e.g. a Dask client's map) instead.
+Callers may pass their own ``map_batches`` (e.g. a Dask client's map) instead. As with any
+``forkserver``/``spawn`` program, a script that builds from several threads needs the
+``if __name__ == "__main__":`` guard (workers import the main module).
 """
 
 from __future__ import annotations

@@ -258,6 +258,31 @@ def test_rebuild_is_byte_identical_for_any_worker_count() -> None:
     assert table.arrays["real_contact_area_m2_mean"].shape == (3, 4)
 
 
+def test_builds_from_threads_use_a_thread_safe_pool() -> None:
+    """Two threads (as in the service) build at once: forkserver pool, identical bytes."""
+    import threading
+
+    from service.builder import build_table
+
+    expected = table_to_npz_bytes(build_table(SMALL, workers=1))
+    results: dict[int, bytes] = {}
+    errors: list[BaseException] = []
+
+    def run(k: int) -> None:
+        try:
+            results[k] = table_to_npz_bytes(build_table(SMALL, workers=2, batch_size=9))
+        except BaseException as exc:  # reported by the assertion below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=run, args=(k,)) for k in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors, errors
+    assert results == {0: expected, 1: expected}
+
+
 def _hertz(radius: np.ndarray, velocity: np.ndarray, e: float, nu: float, rho: float
            ) -> dict[str, np.ndarray]:
     """Independent closed form (PHYSICS.md §5; Johnson 1985 §11.4), rigid wall."""
