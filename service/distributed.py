@@ -33,8 +33,6 @@ ProgressFn = Callable[[float, str], None]
 
 _ADDRESS = re.compile(r"^(?:(?:tcp|tls|ws|wss|ucx|inproc)://)?[^\s/]+(?::\d{1,5})?$")
 
-CONNECT_TIMEOUT_S = 30.0
-"""Default time allowed to reach the scheduler (s)."""
 
 
 def _import_distributed() -> Any:
@@ -84,8 +82,12 @@ class DaskMapBatches:
     progress : callable, optional
         Default ``progress(fraction, message)`` reported as batches finish, with fraction
         in [0, 0.99] (the caller reports 1.0 after the reduction).
-    connect_timeout_s : float
-        Time allowed to reach the scheduler (s).
+    connect_timeout_s : float, optional
+        Time allowed to reach the scheduler (s); default: Dask's
+        ``distributed.comm.timeouts.connect`` (30 s; environment
+        ``DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT``).
+    parameter : str
+        Name of the setting or flag reported in errors (default ``dask_scheduler``).
 
     Notes
     -----
@@ -102,23 +104,25 @@ class DaskMapBatches:
         address_or_client: Any,
         *,
         progress: ProgressFn | None = None,
-        connect_timeout_s: float = CONNECT_TIMEOUT_S,
+        connect_timeout_s: float | None = None,
+        parameter: str = "dask_scheduler",
     ) -> None:
+        self.parameter = parameter
         if isinstance(address_or_client, str):
-            self.address: str | None = check_scheduler_address(address_or_client)
+            self.address: str | None = check_scheduler_address(address_or_client, parameter)
             self._client: Any = None
             self._owned = True
         else:
             if not hasattr(address_or_client, "map") or not hasattr(address_or_client, "gather"):
                 raise ParameterError(
-                    "dask_scheduler", "expected a scheduler address or a distributed.Client"
+                    parameter, "expected a scheduler address or a distributed.Client"
                 )
             self.address = getattr(getattr(address_or_client, "scheduler", None), "address",
                                    None)
             self._client = address_or_client
             self._owned = False
         self.progress = progress
-        self.connect_timeout_s = float(connect_timeout_s)
+        self.connect_timeout_s = None if connect_timeout_s is None else float(connect_timeout_s)
         self._lock = threading.Lock()
 
     def __repr__(self) -> str:
@@ -133,18 +137,19 @@ class DaskMapBatches:
         core.exceptions.MissingExtraError
             Without the ``distributed`` extra.
         core.exceptions.ParameterError
-            For ``dask_scheduler`` when the scheduler cannot be reached in time.
+            For :attr:`parameter` when the scheduler cannot be reached in time.
         """
         with self._lock:
             if self._client is None:
                 distributed = _import_distributed()
+                options: dict[str, Any] = {"set_as_default": False}
+                if self.connect_timeout_s is not None:
+                    options["timeout"] = self.connect_timeout_s
                 try:
-                    self._client = distributed.Client(
-                        self.address, timeout=self.connect_timeout_s, set_as_default=False
-                    )
+                    self._client = distributed.Client(self.address, **options)
                 except (OSError, TimeoutError, ValueError) as exc:
                     raise ParameterError(
-                        "dask_scheduler",
+                        self.parameter,
                         f"cannot reach the Dask scheduler {self.address}: "
                         f"{type(exc).__name__}: {exc}",
                     ) from None
@@ -217,7 +222,8 @@ def dask_map_batches(
     address_or_client: Any,
     *,
     progress: ProgressFn | None = None,
-    connect_timeout_s: float = CONNECT_TIMEOUT_S,
+    connect_timeout_s: float | None = None,
+    parameter: str = "dask_scheduler",
 ) -> DaskMapBatches:
     """A ``map_batches`` for :func:`core.ensemble.build_ensemble` that runs on Dask.
 
@@ -227,8 +233,10 @@ def dask_map_batches(
         Scheduler address (``tcp://host:8786``) or a connected client.
     progress : callable, optional
         ``progress(fraction, message)`` as batches complete.
-    connect_timeout_s : float
-        Time allowed to reach the scheduler (s).
+    connect_timeout_s : float, optional
+        Time allowed to reach the scheduler (s); default: Dask's configured connect timeout.
+    parameter : str
+        Name of the setting or flag reported in errors.
 
     Returns
     -------
@@ -250,5 +258,6 @@ def dask_map_batches(
     """
     _import_distributed()
     return DaskMapBatches(
-        address_or_client, progress=progress, connect_timeout_s=connect_timeout_s
+        address_or_client, progress=progress, connect_timeout_s=connect_timeout_s,
+        parameter=parameter,
     )

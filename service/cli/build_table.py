@@ -100,7 +100,8 @@ def _dask_mapper(args: argparse.Namespace, bar: Any) -> Any:
         return None
     from service.distributed import check_scheduler_address, dask_map_batches
 
-    return dask_map_batches(check_scheduler_address(address, flag), progress=bar)
+    return dask_map_batches(check_scheduler_address(address, flag), progress=bar,
+                            parameter=flag)
 
 
 def run(args: argparse.Namespace) -> int:
