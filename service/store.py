@@ -135,22 +135,34 @@ class TableStore:
         if not self.valid_id(table_id):
             return None
         path = self.path(table_id)
-        try:
-            data = path.read_bytes()
-        except FileNotFoundError:
-            return None
-        try:
-            table = table_from_npz_bytes(data)
-            if table.table_id != table_id:
-                raise TableCorruptError(
-                    f"file {path.name} holds table {table.table_id}, not {table_id}"
-                )
-        except TableCorruptError as exc:
-            self._quarantine(path, str(exc))
-            return None
-        return table
+        for _attempt in range(3):
+            try:
+                with open(path, "rb") as fh:
+                    inode = os.fstat(fh.fileno()).st_ino
+                    data = fh.read()
+            except FileNotFoundError:
+                return None
+            try:
+                table = table_from_npz_bytes(data)
+                if table.table_id != table_id:
+                    raise TableCorruptError(
+                        f"file {path.name} holds table {table.table_id}, not {table_id}"
+                    )
+            except TableCorruptError as exc:
+                if self._quarantine(path, str(exc), inode):
+                    return None
+                continue  # replaced by a writer meanwhile: read the new file
+            return table
+        return None
 
-    def _quarantine(self, path: Path, reason: str) -> None:
+    def _quarantine(self, path: Path, reason: str, inode: int | None = None) -> bool:
+        """Move a corrupt file aside; False if ``path`` is no longer the file that was read."""
+        if inode is not None:
+            try:
+                if os.stat(path).st_ino != inode:
+                    return False
+            except FileNotFoundError:
+                return True
         for n in range(1, 10_000):
             target = path.with_name(f"{path.name}.corrupt-{n}")
             if target.exists():
@@ -158,12 +170,13 @@ class TableStore:
             try:
                 os.rename(path, target)
             except FileNotFoundError:
-                return  # another reader moved it first
+                return True  # another reader moved it first
             except OSError as exc:
                 log.error("cannot move corrupt table %s aside: %s", path, exc)
-                return
+                return True
             log.warning("corrupt table file %s moved to %s: %s", path.name, target.name, reason)
-            return
+            return True
+        return True
 
     def put(self, table: Table) -> Path:
         """Store a table atomically; a valid file of the same id is left untouched.

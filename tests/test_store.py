@@ -68,6 +68,31 @@ def test_corrupt_file_is_moved_aside_and_rebuilt(tmp_path: Path,
     assert (tmp_path / f"{table.table_id}.npz.corrupt-2").exists()
 
 
+def test_file_replaced_while_reading_is_not_quarantined(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A reader that saw a corrupt file must not move aside the good one a writer put there."""
+    import service.store as store_module
+    from service.tablefile import TableCorruptError, table_from_npz_bytes
+
+    store = TableStore(tmp_path)
+    table = _fake_table()
+    path = tmp_path / f"{table.table_id}.npz"
+    path.write_bytes(b"corrupt")
+    calls = []
+
+    def racing_parse(data: bytes) -> Table:
+        calls.append(data)
+        if len(calls) == 1:  # a writer replaces the file right after our read
+            atomic_write_bytes(path, table_to_npz_bytes(table))
+            raise TableCorruptError("simulated: read the old corrupt bytes")
+        return table_from_npz_bytes(data)
+
+    monkeypatch.setattr(store_module, "table_from_npz_bytes", racing_parse)
+    got = store.get(table.table_id)
+    assert got is not None and got.checksum == table.checksum
+    assert path.is_file() and not list(tmp_path.glob("*.corrupt-*"))
+
+
 def test_file_holding_another_table_is_corrupt(tmp_path: Path) -> None:
     store = TableStore(tmp_path)
     a, b = _fake_table(0), _fake_table(1)
