@@ -1,0 +1,251 @@
+"""Several builders on one store directory (issue 8: replicas sharing a volume).
+
+Two real processes build the same table into one store at the same moment while a third
+process keeps reading the table's file: the store's ``build_lock`` (``flock``) lets exactly
+one of them build, the other waits and serves the finished file, the reader never sees a
+partial or invalid table (atomic rename), and the final file is checksum-valid and
+identical to a local build. The same holds for two ``roughcharge serve`` replicas on one
+store. A control run with a naive (non-atomic) writer shows that the reader does catch
+partial files.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+from service.builder import build_table
+from service.spec import table_id, validate_spec
+from service.store import TableStore
+from service.tablefile import TableCorruptError, table_from_npz_bytes, table_to_npz_bytes
+
+SPEC: dict[str, Any] = {
+    "particle": {"material": "PE"},
+    "wall": {"material": "stainless-steel"},
+    "roughness": {"preset": "pe-nascent"},
+    "model": "persson",
+    "velocity_m_s": {"min": 0.1, "max": 3.0, "n": 8},
+    "radius_m": {"min": 2e-4, "max": 8e-4, "n": 4},
+    "surfaces": 100,
+    "seed": 5,
+    "charging": {"reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4,
+                               "saturation_charge_C": -1.0e-11}},
+}
+TID = table_id(validate_spec(SPEC))
+CTX = multiprocessing.get_context("spawn")
+
+
+# -------------------------------------------------------------------- child processes
+
+
+def _builder(root: str, barrier: Any, out: Any) -> None:
+    """Build SPEC into the store at ``root`` through ``get_or_build`` after the barrier."""
+    store = TableStore(root)
+    spans: list[tuple[float, float]] = []
+
+    def build() -> Any:
+        t0 = time.time()
+        table = build_table(SPEC, workers=1)
+        spans.append((t0, time.time()))
+        return table
+
+    barrier.wait(timeout=60)
+    table, built = store.get_or_build(TID, build)
+    out.put({"pid": os.getpid(), "built": built, "spans": spans,
+             "bytes": table_to_npz_bytes(table)})
+
+
+def _reader(path: str, stop: Any, out: Any) -> None:
+    """Read ``path`` as fast as possible; count valid and invalid views of the file."""
+    valid = invalid = 0
+    errors: list[str] = []
+    while not stop.is_set():
+        try:
+            data = Path(path).read_bytes()
+        except FileNotFoundError:
+            continue
+        try:
+            table = table_from_npz_bytes(data)
+            if table.table_id != Path(path).stem:
+                raise TableCorruptError("wrong id")
+            valid += 1
+        except TableCorruptError as exc:
+            invalid += 1
+            if len(errors) < 3:
+                errors.append(str(exc))
+    out.put({"valid": valid, "invalid": invalid, "errors": errors})
+
+
+def _naive_writer(path: str, data: bytes, go: Any) -> None:
+    """Control: write in place, in chunks (what the store must never do)."""
+    go.wait(timeout=60)
+    with open(path, "wb") as fh:
+        step = max(1, len(data) // 20)
+        for i in range(0, len(data), step):
+            fh.write(data[i:i + step])
+            fh.flush()
+            time.sleep(0.01)
+
+
+@contextlib.contextmanager
+def reading(path: Path) -> Iterator[dict[str, Any]]:
+    """A reader process on ``path`` for the duration of the block; yields its report."""
+    stop, out = CTX.Event(), CTX.Queue()
+    proc = CTX.Process(target=_reader, args=(str(path), stop, out))
+    proc.start()
+    report: dict[str, Any] = {}
+    try:
+        time.sleep(0.3)  # let it start polling
+        yield report
+    finally:
+        time.sleep(0.3)  # and keep reading the final file a moment
+        stop.set()
+        report.update(out.get(timeout=60))
+        proc.join(timeout=30)
+
+
+# ------------------------------------------------------------------------------ tests
+
+
+@pytest.fixture(scope="module")
+def local_bytes() -> bytes:
+    return table_to_npz_bytes(build_table(SPEC, workers=1))
+
+
+def test_reader_detects_partial_files(tmp_path: Path, local_bytes: bytes) -> None:
+    """The control: without atomic writes the reader sees partial tables."""
+    target = tmp_path / f"{TID}.npz"
+    go = CTX.Event()
+    writer = CTX.Process(target=_naive_writer, args=(str(target), local_bytes, go))
+    writer.start()
+    with reading(target) as report:
+        go.set()
+        writer.join(timeout=60)
+    assert writer.exitcode == 0
+    assert report["invalid"] > 0, report
+    assert report["valid"] > 0, report  # ... and the complete file once written
+
+
+def test_two_processes_build_one_table_once(tmp_path: Path, local_bytes: bytes) -> None:
+    root = tmp_path / "store"
+    TableStore(root)
+    barrier, out = CTX.Barrier(2), CTX.Queue()
+    procs = [CTX.Process(target=_builder, args=(str(root), barrier, out)) for _ in range(2)]
+    with reading(root / f"{TID}.npz") as report:
+        for p in procs:
+            p.start()
+        results = [out.get(timeout=300) for _ in procs]
+        for p in procs:
+            p.join(timeout=60)
+    assert [p.exitcode for p in procs] == [0, 0]
+    assert sorted(r["built"] for r in results) == [False, True], results
+    assert len({r["pid"] for r in results}) == 2
+    # the waiting process got the builder's table, identical to a local build
+    assert results[0]["bytes"] == results[1]["bytes"] == local_bytes
+    final = (root / f"{TID}.npz").read_bytes()
+    assert final == local_bytes
+    table_from_npz_bytes(final).verify()
+    assert report["invalid"] == 0, report
+    assert report["valid"] > 0, report
+    leftovers = sorted(p.name for p in root.iterdir() if p.is_file())
+    assert leftovers == [f"{TID}.npz"], leftovers  # no temporary or quarantined files
+    assert (root / "locks" / f"{TID}.lock").exists()
+
+
+# ------------------------------------------------------------------------- replicas
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.mark.slow
+def test_two_service_replicas_share_one_store(tmp_path: Path, local_bytes: bytes) -> None:
+    store = tmp_path / "store"
+    exe = Path(sys.executable).parent / "roughcharge"
+    ports = [_free_port(), _free_port()]
+    env = {k: v for k, v in os.environ.items() if not k.startswith("ROUGHCHARGE_")}
+    procs = []
+    logs = []
+    with contextlib.ExitStack() as stack:
+        for i, port in enumerate(ports):
+            log = stack.enter_context((tmp_path / f"replica{i}.log").open("wb"))
+            logs.append(tmp_path / f"replica{i}.log")
+            proc = subprocess.Popen(
+                [str(exe), "serve", "--host", "127.0.0.1", "--port", str(port),
+                 "--store", str(store), "--workers", "1", "--log-level", "warning"],
+                env=env, stdout=log, stderr=subprocess.STDOUT)
+            stack.callback(_stop, proc)
+            procs.append(proc)
+        for port, proc, log_path in zip(ports, procs, logs, strict=True):
+            _wait_health(port, proc, log_path)
+        with reading(store / f"{TID}.npz") as report:
+            answers: list[httpx.Response] = []
+            threads = [threading.Thread(target=lambda p=p: answers.append(
+                httpx.post(f"http://127.0.0.1:{p}/v1/tables", json=SPEC, timeout=30)))
+                for p in ports]
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join()
+            assert sorted(r.status_code for r in answers) == [202, 202], [r.text for r in answers]
+            assert {r.json()["id"] for r in answers} == {TID}
+            docs = {}
+            both_building = False
+            deadline = time.monotonic() + 180
+            while len(docs) < 2:
+                now = {p: httpx.get(f"http://127.0.0.1:{p}/v1/tables/{TID}", timeout=10).json()
+                       for p in ports}
+                if all(d["status"] == "building" for d in now.values()):
+                    both_building = True
+                for p, d in now.items():
+                    assert d["status"] != "failed", d
+                    if d["status"] == "ready":
+                        docs[p] = d
+                assert time.monotonic() < deadline, now
+                time.sleep(0.05)
+            bodies = [httpx.get(f"http://127.0.0.1:{p}/v1/tables/{TID}/download",
+                                params={"format": "npz"}, timeout=30).content for p in ports]
+    assert not both_building  # the flock let one replica build; the other waited (queued)
+    built = [d["build_seconds"] is not None for d in docs.values()]
+    assert sorted(built) == [False, True], docs
+    assert bodies[0] == bodies[1] == local_bytes
+    assert report["invalid"] == 0 and report["valid"] > 0, report
+    assert sorted(p.name for p in store.iterdir() if p.is_file()) == [f"{TID}.npz"]
+
+
+def _stop(proc: subprocess.Popen[bytes]) -> None:
+    proc.terminate()
+    try:
+        proc.wait(timeout=15)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(timeout=15)
+
+
+def _wait_health(port: int, proc: subprocess.Popen[bytes], log: Path) -> None:
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            pytest.fail(f"replica exited with {proc.returncode}: {log.read_text()[-2000:]}")
+        try:
+            if httpx.get(f"http://127.0.0.1:{port}/health", timeout=2).status_code == 200:
+                return
+        except httpx.TransportError:
+            pass
+        time.sleep(0.2)
+    pytest.fail(f"replica on port {port} did not start: {log.read_text()[-2000:]}")
