@@ -223,3 +223,61 @@ def test_unreachable_service_exits_2(tmp_path: Path) -> None:
     assert proc.returncode == 2
     errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("shaker: error:")]
     assert len(errors) == 1 and "cannot reach" in errors[0]
+
+
+def test_bad_option_exits_2(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [_require_yade(), "-n", "-x", str(SHAKER), "--particles", "0"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2
+    assert "--particles must be > 0" in proc.stderr
+
+
+def test_sample_mode_replays_with_its_seeds(service_url: str, tmp_path: Path) -> None:
+    """``--mode sample``: each batch's draws are reproducible from its logged seed."""
+    out = tmp_path / "sample"
+    cmd = [
+        _require_yade(),
+        "-n",
+        "-x",
+        str(SHAKER),
+        "--short",
+        "--particles",
+        "10",
+        "--duration-s",
+        "0.5",
+        "--mode",
+        "sample",
+        "--seed",
+        "7",
+        "--service",
+        service_url,
+        "--out",
+        str(out),
+    ]
+    proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    by_request: dict[int, list[dict[str, str]]] = defaultdict(list)
+    for row in _read_impacts(out):
+        by_request[int(row["request"])].append(row)
+    assert by_request
+    with Client(base_url=service_url) as rc:
+        for request, rows in by_request.items():
+            assert int(rows[0]["seed"]) == 7 + request
+            answer = rc.charge(
+                summary["table_id"],
+                normal_velocity_m_s=[float(x["normal_velocity_m_s"]) for x in rows],
+                radius_m=[float(x["radius_m"]) for x in rows],
+                charge_C=[float(x["charge_before_C"]) for x in rows],
+                mode="sample",
+                seed=int(rows[0]["seed"]),
+            )
+            assert_array_equal(
+                answer["real_contact_area_m2"], [float(x["real_contact_area_m2"]) for x in rows]
+            )
+            assert_array_equal(answer["charge_after_C"], [float(x["charge_after_C"]) for x in rows])

@@ -295,6 +295,7 @@ class Shaker:
         v = np.asarray(table_arrays["velocity_m_s"], dtype=float)
         self.v_min, self.v_max = float(v[0]), float(v[-1])
         self.pending = []  # (iter, time, particle, wall, u_n)
+        self.error = None  # a ServiceError raised during O.run
         self.n_slow = 0
         self.n_fast = 0
         self.request = 0
@@ -406,7 +407,7 @@ class Shaker:
                 label="shaking",
             ),
             NewtonIntegrator(gravity=(0, 0, -GRAVITY_M_S2), damping=0.0),
-            PyRunner(command="shaker.flush()", iterPeriod=a.batch_steps, label="flusher"),
+            PyRunner(command="shaker.guarded_flush()", iterPeriod=a.batch_steps, label="flusher"),
         ]
 
     # -- every step ----------------------------------------------------------------------------
@@ -432,6 +433,14 @@ class Shaker:
                 self.pending.append((it, O.time, pid, wid, u_n))
 
     # -- every batch ---------------------------------------------------------------------------
+    def guarded_flush(self):
+        """Flush from the PyRunner; a service error pauses the run instead of raising in Yade."""
+        try:
+            self.flush()
+        except ServiceError as exc:
+            self.error = exc
+            O.pause()
+
     def flush(self, final=False):
         """Send the pending impacts (in rounds, so repeated impacts see the updated charge)."""
         a = self.args
@@ -597,6 +606,8 @@ def main(argv):
         shaker.snapshot()  # t = 0: all particles uncharged
         t0 = time.time()
         O.run(steps, True)
+        if shaker.error is not None:
+            raise shaker.error
         summary = shaker.finish(time.time() - t0)
     except ServiceError as exc:
         print(f"shaker: error: {exc}", file=sys.stderr, flush=True)
