@@ -104,7 +104,7 @@ else
         # shellcheck source=/dev/null
         OPENFOAM_SRC="$SRC" . "$REPO/clients/openfoam/wmake-env.sh"
         for lib in "${LNINCLUDE_LIBS[@]}"; do
-            wmakeLnInclude -silent "$FOAM_SRC/$lib" >/dev/null &
+            wmakeLnInclude -silent "$FOAM_SRC/$lib" >/dev/null 2>&1 &
         done
         wait
     )
@@ -112,15 +112,29 @@ else
     echo "$STAMP_CONTENT" > "$STAMP"
 fi
 
-# --- 3. the function object -----------------------------------------------------------------------
+# --- 3. the function object (cached by source hash) ------------------------------------------------
 t=$(date +%s)
-(
-    # shellcheck source=/dev/null
-    OPENFOAM_SRC="$SRC" . "$REPO/clients/openfoam/wmake-env.sh"
-    cd "$REPO/clients/openfoam/src"
-    wmake -s -j libso >/dev/null
-    test -f "$FOAM_USER_LIBBIN/libroughChargeFunctionObject.so"
-    echo "[install-openfoam] built $FOAM_USER_LIBBIN/libroughChargeFunctionObject.so"
-)
-step "wmake libso roughChargeFunctionObject" "$t"
+FO_DIR="$REPO/clients/openfoam"
+FO_LIB="$FO_DIR/platforms/lib/libroughChargeFunctionObject.so"
+FO_HASH=$(cd "$FO_DIR" && { find src -type f -not -path 'src/Make/linux64*' -not -path 'src/lnInclude/*' \
+              | LC_ALL=C sort | xargs sha256sum; sha256sum wmake-env.sh; echo "$STAMP_CONTENT"; } \
+          | sha256sum | cut -c1-16)
+FO_CACHED="$CACHE/function-object/$FO_HASH/libroughChargeFunctionObject.so"
+if [ -f "$FO_CACHED" ]; then
+    mkdir -p "$(dirname "$FO_LIB")"
+    cp -f "$FO_CACHED" "$FO_LIB"
+    step "function object from cache ($FO_HASH)" "$t"
+else
+    (
+        # shellcheck source=/dev/null
+        OPENFOAM_SRC="$SRC" . "$FO_DIR/wmake-env.sh"
+        cd "$FO_DIR/src"
+        wmake -s -j libso >/dev/null 2>&1 || wmake libso   # on failure: rerun verbosely
+    )
+    test -f "$FO_LIB"
+    mkdir -p "$(dirname "$FO_CACHED")"
+    cp -f "$FO_LIB" "$FO_CACHED.tmp" && mv -f "$FO_CACHED.tmp" "$FO_CACHED"
+    step "wmake libso roughChargeFunctionObject ($FO_HASH)" "$t"
+fi
+echo "[install-openfoam] library: $FO_LIB"
 step "total" "$t_total"
