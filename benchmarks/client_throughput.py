@@ -18,8 +18,10 @@ Prints collisions/s for each path and the local/HTTP ratios.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import platform
+import signal
 import socket
 import subprocess
 import sys
@@ -95,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
             "--log-level",
             "warning",
         ]
-        server = subprocess.Popen(cmd, cwd=ROOT)
+        server = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True)
         try:
             url = f"http://127.0.0.1:{port}"
             with Client(base_url=url, timeout_s=300, retries=8, backoff_s=0.25) as rc:
@@ -152,8 +154,12 @@ def main(argv: list[str] | None = None) -> int:
                     ],
                 )
         finally:
-            server.terminate()
+            # the whole group: the server and its build pool's forkserver
+            os.killpg(server.pid, signal.SIGTERM)
             server.wait(timeout=15)
+            time.sleep(0.5)
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(server.pid, signal.SIGKILL)
 
     rate_local = n / t_local
     rate_local_q = n / t_local_q
