@@ -7,15 +7,18 @@ mode). The service uses exactly this implementation too.
 Tables are sampled on a grid of particle radius r (m, axis 0) × normal impact velocity u
 (m/s, axis 1). Interpolation is bilinear in (ln r, ln u):
 
-* on ln|f| in every grid cell whose four corner values are all non-zero and of one sign
-  (the sign is kept), i.e. a local power law ``f ∝ r^a u^b`` — contact areas and charges of
-  Hertz-like contacts are power laws, so this is exact for them;
-* linear in f (still over ln r, ln u) in every cell where a corner is zero or the signs
-  differ.
+* on ln|f| when every value of the field is non-zero and of one sign (the sign is kept):
+  a local power law ``f ∝ r^a u^b`` per cell — contact areas and charges of Hertz-like
+  contacts are power laws, so this is exact for them;
+* linear in f (still over ln r, ln u) for a field with a zero or with both signs anywhere
+  (counts and fractions such as ``flattened_asperities_mean``). The choice is made per
+  field, not per cell: mixing the two across a shared cell edge would make the interpolant
+  jump there (geometric vs. arithmetic mean along the edge). A cell with a zero corner is
+  therefore always linear.
 
-Both variants reproduce the nodes exactly and are monotone along each axis between nodes
-whose values are monotone along that axis (bilinear weights are non-negative and
-``exp`` is increasing).
+Both variants are continuous, reproduce the nodes exactly (up to round-off) and are
+monotone along each axis between nodes whose values are monotone along that axis
+(bilinear weights are non-negative and ``exp`` is increasing).
 
 Out-of-range policy (``out_of_range``):
 
@@ -203,7 +206,8 @@ def _cell_coefficients(values: FloatArray) -> tuple[FloatArray, FloatArray]:
 
     Returns ``coef`` of shape (4, n_cells) such that inside cell (i, j) with fractional
     positions (s, t) the interpolant is ``g = c0 + c1 s + c2 t + c3 s t`` and ``mode`` of
-    shape (n_cells,): +1 / -1 where g is ln|f| with that sign, 0 where g is f itself.
+    shape (n_cells,): +1 / -1 where g is ln|f| with that sign, 0 where g is f itself
+    (the same in every cell of a field).
     Degenerate axes (one node) are padded so that every query still finds a cell.
     """
     f = np.asarray(values, dtype=np.float64)
@@ -214,15 +218,13 @@ def _cell_coefficients(values: FloatArray) -> tuple[FloatArray, FloatArray]:
     f00, f10 = f[:-1, :-1], f[1:, :-1]
     f01, f11 = f[:-1, 1:], f[1:, 1:]
     corners = np.stack([f00, f10, f01, f11])
-    positive = np.all(corners > 0, axis=0)
-    negative = np.all(corners < 0, axis=0)
-    logmode = positive | negative
-    with np.errstate(divide="ignore", invalid="ignore"):
-        g = np.where(logmode, np.log(np.abs(np.where(logmode, corners, 1.0))), corners)
+    # one rule per field (see the module docstring): continuity across cell edges
+    sign = 1.0 if bool(np.all(f > 0)) else (-1.0 if bool(np.all(f < 0)) else 0.0)
+    g = np.log(np.abs(corners)) if sign != 0.0 else corners
     g00, g10, g01, g11 = g
     coef = np.stack([g00, g10 - g00, g01 - g00, g11 - g10 - g01 + g00])
-    mode = np.where(positive, 1.0, np.where(negative, -1.0, 0.0))
-    return np.ascontiguousarray(coef.reshape(4, -1)), mode.reshape(-1).copy()
+    mode = np.full(coef[0].size, sign)
+    return np.ascontiguousarray(coef.reshape(4, -1)), mode
 
 
 def _evaluate_cells(
@@ -236,15 +238,16 @@ def _evaluate_cells(
 ) -> None:
     """Bilinear polynomial of cells ``cell`` at (s, t) into ``out``, then exp where log-mode."""
     c0, c1, c2, c3 = coef
-    # g = c0 + c1 s + t (c2 + c3 s), one 1-D gather per coefficient (fast path of take)
+    # g = ((c3 s + c2) t + c0) + c1 s: one 1-D gather per coefficient (fast path of take);
+    # this exact operation order is shared with the OpenFOAM client (roughChargeTable.C)
     tmp = c3[cell]
     tmp *= s
     tmp += c2[cell]
     tmp *= t
+    tmp += c0[cell]
     np.take(c1, cell, out=out)
     out *= s
     out += tmp
-    out += c0[cell]
     if same is not None:
         if same != 0.0:
             np.exp(out, out=out)

@@ -104,6 +104,20 @@ def test_cells_with_zero_are_linear_and_bounded() -> None:
     assert vals.min() >= 0.0 and vals.max() <= 4.0
 
 
+def test_continuous_across_cells_when_the_field_has_zeros() -> None:
+    """A zero in one cell must not make the interpolant jump at its neighbours' edges."""
+    r, u = R_UNI, U_UNI
+    rr, uu = np.meshgrid(r, u, indexing="ij")
+    f = _power_law(rr, uu)
+    f[0, 0] = 0.0  # e.g. no contact at the smallest radius and velocity
+    interp = TableInterpolator(r, u, {"f": f})
+    fine = np.geomspace(u[0], u[-1], 200001)
+    for r0 in (r[0], np.sqrt(r[0] * r[1]), r[1], np.sqrt(r[2] * r[3])):
+        line = interp(np.full_like(fine, r0), fine)["f"]
+        steps = np.abs(np.diff(line))
+        assert steps.max() < 1e-4 * np.ptp(line), r0  # the per-cell rule jumped 7.6e-4
+
+
 def test_out_of_range_policies() -> None:
     rr, uu = np.meshgrid(R_UNI, U_UNI, indexing="ij")
     f = _power_law(rr, uu)
