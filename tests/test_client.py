@@ -114,8 +114,9 @@ def test_downloads_every_format(client: Client, table_id: str) -> None:
     csv_text = client.download(table_id, format="csv").decode()
     assert csv_text.splitlines()[0].startswith("radius_m,velocity_m_s")
     assert len(csv_text.splitlines()) == 1 + 10 * 3
-    archive = client.download(table_id, format="openfoam")
-    assert archive[:2] in (b"PK", b"\x1f\x8b")
+    assert client.download(table_id, format="openfoam")[:2] == b"PK"  # zip by default
+    tgz = client.download(table_id, format="openfoam", archive="tar.gz")
+    assert tgz[:2] == b"\x1f\x8b"
     with pytest.raises(ValueError, match="format"):
         client.download(table_id, format="xlsx")  # type: ignore[arg-type]
 

@@ -521,13 +521,18 @@ class _BaseClient:
         return _Request("GET", f"/v1/tables/{_check_id(table_id)}")
 
     @staticmethod
-    def _req_download(table_id: str, fmt: str) -> _Request:
+    def _req_download(table_id: str, fmt: str, archive: str) -> _Request:
         if fmt not in ("npz", "json", "csv", "openfoam"):
             raise ValueError(f"format must be one of npz, json, csv, openfoam; got {fmt!r}")
+        if archive not in ("zip", "tar.gz"):
+            raise ValueError(f"archive must be 'zip' or 'tar.gz', got {archive!r}")
+        params = {"format": fmt}
+        if fmt == "openfoam":
+            params["archive"] = archive
         return _Request(
             "GET",
             f"/v1/tables/{_check_id(table_id)}/download",
-            params={"format": fmt},
+            params=params,
             headers={"Accept": "*/*"},
         )
 
@@ -774,9 +779,26 @@ class Client(_BaseClient):
         """``GET /v1/tables/{id}``: status, progress and metadata (404 → :class:`APIError`)."""
         return self._parse_info(self._send(self._req_status(table_id)))
 
-    def download(self, table_id: str, *, format: DownloadFormat = "npz") -> bytes:
-        """The table file in ``format`` (npz, json, csv, or an openfoam archive) as bytes."""
-        response = self._send(self._req_download(table_id, format))
+    def download(
+        self,
+        table_id: str,
+        *,
+        format: DownloadFormat = "npz",
+        archive: Literal["zip", "tar.gz"] = "zip",
+    ) -> bytes:
+        """The table file as bytes.
+
+        Parameters
+        ----------
+        table_id : str
+            A ready table.
+        format : {"npz", "json", "csv", "openfoam"}
+            ``npz`` is the canonical file (what :meth:`local_table` reads); ``openfoam`` is an
+            archive of ``interpolation2DTable`` files (x = radius_m, y = normal velocity).
+        archive : {"zip", "tar.gz"}
+            Archive type of ``format="openfoam"``.
+        """
+        response = self._send(self._req_download(table_id, format, archive))
         self._raise_for_status(response)
         return response.content
 
@@ -964,9 +986,10 @@ class AsyncClient(_BaseClient):
         table_id: str,
         *,
         format: DownloadFormat = "npz",
+        archive: Literal["zip", "tar.gz"] = "zip",
     ) -> bytes:
-        """The table file in ``format``; see :meth:`Client.download`."""
-        response = await self._send(self._req_download(table_id, format))
+        """The table file; see :meth:`Client.download`."""
+        response = await self._send(self._req_download(table_id, format, archive))
         self._raise_for_status(response)
         return response.content
 
