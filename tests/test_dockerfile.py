@@ -296,7 +296,7 @@ def _hadolint() -> str | None:
     return str(exe) if exe.exists() else shutil.which("hadolint")
 
 
-def test_hadolint_clean() -> None:
+def test_hadolint_clean(tmp_path: Path) -> None:
     exe = _hadolint()
     if exe is None:
         if IN_CI:
@@ -308,12 +308,12 @@ def test_hadolint_clean() -> None:
     # ... and it does report problems: a root, unpinned, cache-keeping variant fails.
     bad = DOCKERFILE.read_text().replace("USER 10001:10001", "USER root").replace(
         "RUN pip install --no-deps .", "RUN pip install --no-deps . && pip install requests")
-    bad_file = ROOT / ".pytest_cache" / "Dockerfile.bad"
-    bad_file.parent.mkdir(exist_ok=True)
+    bad_file = tmp_path / "Dockerfile"
     bad_file.write_text(bad)
     result = subprocess.run([exe, "--no-color", str(bad_file)], capture_output=True, text=True,
                             timeout=60)
-    assert result.returncode != 0 and "DL3013" in result.stdout, result.stdout
+    assert result.returncode != 0, result.stdout
+    assert "DL3013" in result.stdout and "DL3002" in result.stdout, result.stdout
 
 
 # ---------------------------------------------------------------------------------------------
