@@ -652,6 +652,9 @@ class Client(_BaseClient):
     **options
         ``api_key``, ``timeout_s``, ``retries``, ``backoff_s``, ``max_backoff_s``,
         ``binary_threshold`` (see :class:`_BaseClient`).
+    sleep : callable, optional
+        ``sleep(seconds)`` used between retries and polls (default :func:`time.sleep`; tests
+        inject a recorder).
 
     Examples
     --------
@@ -888,6 +891,8 @@ class AsyncClient(_BaseClient):
     **options
         ``api_key``, ``timeout_s``, ``retries``, ``backoff_s``, ``max_backoff_s``,
         ``binary_threshold`` (see :class:`_BaseClient`).
+    sleep : async callable, optional
+        ``await sleep(seconds)`` between retries and polls (default :func:`asyncio.sleep`).
     """
 
     def __init__(
