@@ -32,7 +32,8 @@ class _Progress:
     def __call__(self, frac: float, msg: str) -> None:
         now = time.perf_counter() - self.t0
         stage = msg.split(":")[0]
-        if now - self.last < 0.5 and stage == self.last_msg and frac < 1.0:
+        routine = msg.endswith("surface batches")
+        if routine and now - self.last < 0.5 and stage == self.last_msg and frac < 1.0:
             return
         self.last, self.last_msg = now, stage
         print(f"[{now:6.1f} s {100 * frac:5.1f} %] {msg}", file=sys.stderr, flush=True)

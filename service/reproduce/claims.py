@@ -78,18 +78,23 @@ def area_ratio_claim(imp: ImpactStudy) -> Claim:
     hi = max(v[1] for v in rng.values())
     holds = lo <= 3.0 * 2 and lo >= 3.0 / 2 and hi >= 1000.0 / 2 and hi <= 1000.0 * 2
     meas = "; ".join(f"{m} {a:.3g}–{b:.3g}" for m, (a, b) in rng.items())
+    micro = {m: float(np.min(imp.area_mean_m2[m] / imp.area_mean_m2["macro"]))
+             for m in ("pastewka", "persson")}
     return Claim(
         "area_ratio", "Ignoring roughness overestimates the real contact area (smooth/rough "
         "area ratio over 0.05–5 m/s, r = 400 µm, PE on steel)", "3–1000", meas, holds,
         "both ends within a factor 2 of the paper's (1.5–6 and 500–2000)",
-        "The largest ratio is at the lowest velocity, where only a few asperities touch. Our "
+        "The largest ratio is at the lowest velocity, where only a few asperities touch. The "
         "micro-roughness slope h'_rms ≈ 0.03 (C0 calibrated from Rq = 2.1 µm over "
-        "2π/500 µm … π/691 nm with H = 1.13, micro band from 2π/10 µm) makes the "
-        "Pastewka/Persson corrections A_r/A_c ≈ 1 at these pressures, so all three rough "
-        "models give almost the macro area. A ratio of 1000 needs A_r/A_c ~ 0.01, i.e. a "
-        "micro slope ~ 30× larger than the paper's PSD implies under our convention (the "
-        "paper's k = 28.9 has no stated convention and is unused); not tuned.",
-        {m: {"min": a, "max": b} for m, (a, b) in rng.items()})
+        "2π/500 µm … π/691 nm with H = 1.13, micro band from 2π/10 µm) is small against the "
+        "asperities' mean pressure / E*, so the Pastewka/Persson factors stay near 1: over "
+        "0.05–5 m/s the smallest pastewka/macro area ratio is "
+        f"{micro['pastewka']:.4g} and persson/macro {micro['persson']:.4g}. A smooth/rough "
+        "ratio of 1000 would need A_r/A_c ~ 0.01-0.1 from the micro-roughness, i.e. a far "
+        "larger micro slope than the paper's PSD gives under our convention (the paper's "
+        "k = 28.9 has no stated convention and is unused). Not tuned.",
+        {**{m: {"min": a, "max": b} for m, (a, b) in rng.items()},
+         "micro_over_macro_min": micro})
 
 
 def smooth_error_claim(imp: ImpactStudy) -> Claim:
@@ -113,8 +118,10 @@ def smooth_error_claim(imp: ImpactStudy) -> Claim:
         "; ".join(parts), ok,
         "error = |1 − q∞(u)/q∞(0.91)| (the difference between the line and the prediction in "
         "the figure's normalised units); holds within ±50 % of each paper value",
-        "Relative to the rough prediction instead (|q∞(0.91)/q∞(u) − 1|) the errors are larger "
-        "(see values). Our q∞ ∝ A_r/A_app with A_app the disk enclosing every contact patch "
+        "Relative to the rough prediction instead (|q∞(0.91)/q∞(u) − 1|) the macro errors are "
+        f"{100 * vals['macro']['error_rel_model_0.5']:.0f} % at 0.5 and "
+        f"{100 * vals['macro']['error_rel_model_0.25']:.0f} % at 0.25 m/s. Our q∞ ∝ A_r/A_app "
+        "with A_app the disk enclosing every contact patch "
         "(core/charging.py); the paper does not define A_app, and the velocity dependence of "
         "q∞ follows from that choice.", vals)
 
@@ -188,7 +195,8 @@ def models_agree_claim(imp: ImpactStudy) -> Claim:
         "area_ratio).", {"max_relative_spread": spread})
 
 
-def plate_claim(ps: PlateStudy, scale_check: tuple[float, float] | None) -> Claim:
+def plate_claim(ps: PlateStudy, scale_check: tuple[float, float] | None,
+                disks: list[tuple[float, float]] | None = None) -> Claim:
     """§3.2: the macro model on a flat reproduces the plate experiments of Wang et al. (2019)."""
     end = {m: float(ps.normalised_mean[i, -1]) for i, m in enumerate(ps.materials)}
     meas = ", ".join(f"{m} {v:.3g}" for m, v in end.items())
@@ -206,6 +214,11 @@ def plate_claim(ps: PlateStudy, scale_check: tuple[float, float] | None) -> Clai
         note += (f" Scale check: Rq 0.18 µm on the 40 µm disk gives A_r/A = {scale_check[0]:.6g},"
                  f" Rq 2 µm on a disk scaled by 2/0.18 gives {scale_check[1]:.6g}.")
         vals["scale_check"] = list(scale_check)
+    if disks:
+        note += (" Same pressure, PE, σ∞(2 µm)/σ∞(0.18 µm) vs disk radius: "
+                 + ", ".join(f"{d * 1e6:.0f} µm → {r:.3g}" for d, r in disks)
+                 + " (→ 1 for a large loaded area).")
+        vals["disk_sensitivity"] = [list(x) for x in disks]
     return Claim(
         "plates", "Plane charging (§3.2): the macro model on a flat reproduces the saturation "
         "charge densities of PE/PTFE/nylon/aluminium against glass vs Rq (normalised at "

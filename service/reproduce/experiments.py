@@ -516,3 +516,22 @@ def plate_scale_check(surfaces: int, seed: int) -> tuple[float, float]:
     hi = PlateBatch(sweep_roughness(2.0e-6), PLATE_DISK_RADIUS_M * scale, PLATE_PRESSURE_PA,
                     ("PE",), seed)((0, surfaces))
     return float(np.mean(lo)), float(np.mean(hi))
+
+
+def plate_disk_sensitivity(
+    surfaces: int, seed: int, disks_m: Sequence[float] = (40e-6, 80e-6, 160e-6),
+) -> list[tuple[float, float]]:
+    """σ∞(Rq = 2 µm) / σ∞(Rq = 0.18 µm) for PE on glass at several seeded-disk radii.
+
+    The plate trend of the macro model is a finite-size effect (see :func:`plate_scale_check`);
+    this shows how it depends on the (unknown) loaded area at the same nominal pressure.
+    Returns ``[(disk_radius_m, ratio), ...]``.
+    """
+    out = []
+    for disk in disks_m:
+        lo = PlateBatch(sweep_roughness(PLATE_RQ_M[0]), disk, PLATE_PRESSURE_PA, ("PE",),
+                        seed)((0, surfaces))
+        hi = PlateBatch(sweep_roughness(2.0e-6), disk, PLATE_PRESSURE_PA, ("PE",),
+                        seed)((0, surfaces))
+        out.append((float(disk), float(np.mean(hi) / np.mean(lo))))
+    return out

@@ -97,6 +97,8 @@ def plate_charging(ps: PlateStudy, path: Path) -> Path:
                     marker="o", capsize=3, label=f"{m} / glass")
     ax.axhline(1.0, color="k", lw=0.8, ls=":")
     ax.set_xscale("log")
+    ax.set_xticks(rq, [f"{v:.3g}" for v in rq])
+    ax.minorticks_off()
     ax.set(xlabel="Rq (µm)", ylabel="σ∞(Rq) / σ∞(0.18 µm)",
            title=(f"Plates, macro model, {ps.pressure_Pa / 1e3:.3g} kPa on a "
                   f"{ps.disk_radius_m * 1e6:.0f} µm disk, {ps.surfaces} surfaces"))

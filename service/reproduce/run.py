@@ -26,7 +26,7 @@ ProgressFn = Callable[[float, str], None]
 DEFAULT_SURFACES = {"shaker": 2000, "sweep": 500, "plates": 500}
 
 #: Share of the total run time of each stage (progress reporting only).
-_STAGES = (("impact", 0.12), ("sweep", 0.6), ("plates", 0.25), ("maps", 0.03))
+_STAGES = (("impact", 0.12), ("sweep", 0.5), ("plates", 0.23), ("maps", 0.15))
 
 
 @dataclass(frozen=True)
@@ -108,11 +108,15 @@ def reproduce(
     ps = ex.plate_study(sizes["plates"], seed, pool=pool,
                         batch_size=min(50, batch(sizes["plates"])),
                         progress=_stage(progress, "plates"))
-    scale = ex.plate_scale_check(min(sizes["plates"], 20), seed)
-    maps = ex.surface_maps(seed)
     maps_progress = _stage(progress, "maps")
+    n_check = min(sizes["plates"], 20)
     if maps_progress is not None:
-        maps_progress(0.0, "figures")
+        maps_progress(0.0, f"plates: scale check and disk-size sensitivity ({n_check} surfaces)")
+    scale = ex.plate_scale_check(n_check, seed)
+    disks = ex.plate_disk_sensitivity(n_check, seed)
+    maps = ex.surface_maps(seed)
+    if maps_progress is not None:
+        maps_progress(0.5, "figures")
     figs = {
         "impact_area": fg.impact_area(imp, out / "fig1_impact_area.png"),
         "saturation_charge": fg.saturation_charge(imp, out / "fig2_saturation_charge.png"),
@@ -126,7 +130,7 @@ def reproduce(
         cl.smooth_error_claim(imp),
         *cl.roughness_trend_claims(rs),
         cl.models_agree_claim(imp),
-        cl.plate_claim(ps, scale),
+        cl.plate_claim(ps, scale, disks),
         cl.reconstruction_claim(imp, PE_NASCENT.ra_m, PE_NASCENT.rq_m),
     ]
     elapsed = time.perf_counter() - t0
