@@ -299,3 +299,40 @@ def test_sample_mode_replays_with_its_seeds(service_url: str, tmp_path: Path) ->
                 answer["real_contact_area_m2"], [float(x["real_contact_area_m2"]) for x in rows]
             )
             assert_array_equal(answer["charge_after_C"], [float(x["charge_after_C"]) for x in rows])
+
+
+def test_drop_impact_velocity_is_taken_before_the_contact_force(
+    service_url: str, tmp_path: Path
+) -> None:
+    """One sphere falling in a box that barely moves: u_n = sqrt(2 g h), then e·u_n."""
+    out = tmp_path / "drop"
+    cmd = [
+        _require_yade(),
+        "-n",
+        "-x",
+        str(SHAKER),
+        "--short",
+        "--particles",
+        "1",
+        "--amplitude-m",
+        "1e-12",
+        "--duration-s",
+        "0.25",
+        "--restitution",
+        "0.8",
+        "--service",
+        service_url,
+        "--out",
+        str(out),
+    ]
+    proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    summary = json.loads((out / "summary.json").read_text())
+    floor = [row for row in _read_impacts(out) if row["wall"] == "floor"]
+    assert len(floor) >= 3
+    z0 = summary["initial_position_m"][0][2]
+    r = float(floor[0]["radius_m"])
+    u = [float(row["normal_velocity_m_s"]) for row in floor]
+    assert u[0] == pytest.approx(np.sqrt(2 * 9.81 * (z0 - r)), rel=0.01)
+    assert u[1] / u[0] == pytest.approx(0.8, rel=0.02)
+    assert u[2] / u[1] == pytest.approx(0.8, rel=0.02)

@@ -8,7 +8,7 @@ Run headless with Yade 2023.02a (Debian 12 ``apt-get install yade``)::
 
 What it models (Jantač et al., §3.1 "Comparison with shaker experiments"): a grounded
 stainless-steel box holding PE spheres of 0.8–1 mm diameter (density 970 kg/m³), shaken
-vertically and harmonically, z_box(t) = A cos(2π f t), with settable amplitude A (m) and
+vertically and harmonically, z_box(t) = A (cos 2π f t − 1), with settable amplitude A (m) and
 frequency f (Hz). Every *new* particle–wall contact is an impact. Its normal impact velocity is
 taken from the body velocities *before* the contact force acted: a PyRunner placed between the
 InteractionLoop and the NewtonIntegrator inspects, every step, the wall interactions with
@@ -385,6 +385,7 @@ class Shaker:
         self.sphere_ids = [O.bodies.append(utils.sphere(c, r, material=pe)) for c, r in sp]
         self.index = {bid: k for k, bid in enumerate(self.sphere_ids)}
         self.radius = np.array([O.bodies[b].shape.radius for b in self.sphere_ids])
+        self.initial_position = [list(O.bodies[b].state.pos) for b in self.sphere_ids]
         self.charge = np.zeros(len(self.sphere_ids))
 
         O.dt = a.contact_time_s / a.steps_per_contact
@@ -547,6 +548,7 @@ class Shaker:
             "table_velocity_range_m_s": [self.v_min, self.v_max],
             "particles": len(self.sphere_ids),
             "mean_radius_m": float(self.radius.mean()),
+            "initial_position_m": self.initial_position,
             "dt_s": O.dt,
             "steps": O.iter,
             "simulated_s": O.time,
