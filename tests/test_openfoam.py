@@ -150,8 +150,11 @@ def runs(service: str, tmp_path_factory: pytest.TempPathFactory) -> dict[str, An
     svc = rc.run_case(base / "service", mode="service", service_url=service)
     tab = rc.run_case(base / "table", mode="table", service_url=service,
                       table_id=svc["table_id"])
-    return {"url": service, "service": svc, "table": tab,
-            "service_case": Path(svc["workdir"]), "table_case": Path(tab["workdir"])}
+    sync = rc.run_case(base / "sync", mode="service", service_url=service,
+                       table_id=svc["table_id"], asynchronous=False)
+    return {"url": service, "service": svc, "table": tab, "sync": sync,
+            "service_case": Path(svc["workdir"]), "table_case": Path(tab["workdir"]),
+            "sync_case": Path(sync["workdir"])}
 
 
 def _impacts(case: Path) -> dict[str, np.ndarray]:
@@ -176,9 +179,10 @@ def test_impacts_recorded(runs: dict[str, Any]) -> None:
     assert len(stats["time"]) == 600
     assert stats["nImpactsTotal"][-1] == n
     assert sum(stats["nImpacts"]) == n
-    # one request per step with impacts (a parcel hitting twice in a step adds a round)
+    # asynchronous (default): at most one request per step with impacts (+ repeat rounds);
+    # fewer when the service is slower than a solver step (steps are coalesced)
     steps_with_impacts = np.unique(imp["time"]).size
-    assert steps_with_impacts <= runs["service"]["n_requests"] <= steps_with_impacts + 20
+    assert 1 <= runs["service"]["n_requests"] <= steps_with_impacts + 20
 
 
 @pytest.mark.openfoam
@@ -258,6 +262,24 @@ def test_table_mode_equals_service_mode(runs: dict[str, Any]) -> None:
         np.testing.assert_allclose(tab[key], svc[key], rtol=1e-9, atol=0, err_msg=key)
     s_stats, t_stats = rc.read_stats(runs["service_case"]), rc.read_stats(runs["table_case"])
     np.testing.assert_allclose(t_stats["totalCharge_C"], s_stats["totalCharge_C"], rtol=1e-9)
+
+
+@pytest.mark.openfoam
+def test_synchronous_mode_one_batch_per_step(runs: dict[str, Any]) -> None:
+    """asynchronous false: one request per step with impacts (plus repeat rounds), and the
+    same impact records (byte for byte) and statistics as the asynchronous run."""
+    imp = _impacts(runs["sync_case"])
+    steps_with_impacts = np.unique(imp["time"]).size
+    assert steps_with_impacts <= runs["sync"]["n_requests"] <= steps_with_impacts + 20
+    out = "postProcessing/lagrangian/kinematicCloud/roughCharge1/0/"
+    assert ((runs["sync_case"] / out / "impacts.dat").read_bytes()
+            == (runs["service_case"] / out / "impacts.dat").read_bytes())
+    s_stats, a_stats = rc.read_stats(runs["sync_case"]), rc.read_stats(runs["service_case"])
+    for key in ("time", "nImpacts", "nImpactsTotal", "nParcels", "nCharged"):
+        assert s_stats[key] == a_stats[key], key
+    # charges of coalesced steps are summed in another order: equal to rounding
+    for key in ("totalCharge_C", "meanCharge_C", "wallCharge_C"):
+        np.testing.assert_allclose(s_stats[key], a_stats[key], rtol=1e-12, atol=0, err_msg=key)
 
 
 @pytest.mark.openfoam

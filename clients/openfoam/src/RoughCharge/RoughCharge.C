@@ -161,83 +161,53 @@ void Foam::RoughCharge<CloudType>::makeFiles()
 
 
 template<class CloudType>
-std::unique_ptr<typename Foam::RoughCharge<CloudType>::stepBatch>
-Foam::RoughCharge<CloudType>::makeBatch()
+std::unique_ptr<typename Foam::RoughCharge<CloudType>::batch>
+Foam::RoughCharge<CloudType>::takeBatch()
 {
-    std::unique_ptr<stepBatch> b(new stepBatch);
-    b->time = this->owner().mesh().time().value();
-    b->impacts.swap(impacts_);
-    impacts_.clear();
-
-    const label n = b->impacts.size();
-    b->round.resize(n);
-    b->qBefore.assign(n, 0);
-    b->dq.assign(n, 0);
-    b->area.assign(n, 0);
-    b->qAfter.assign(n, 0);
-
-    // Round of each impact: the k-th impact of the same parcel in this step
-    std::unordered_map<uint64_t, label> seen(2*n + 1);
-    for (label k = 0; k < n; ++k)
+    std::unique_ptr<batch> b(new batch);
+    std::unordered_map<uint64_t, bool> seen(2*waiting_.size() + 1);
+    while (!waiting_.empty())
     {
-        const label r =
-            seen[parcelKey(b->impacts[k].origProc, b->impacts[k].origId)]++;
-        b->round[k] = r;
-        b->nRounds = max(b->nRounds, r + 1);
+        const impact& imp = waiting_.front();
+        if (!seen.emplace(parcelKey(imp.origProc, imp.origId), true).second)
+        {
+            break;  // a second impact of this parcel: next batch
+        }
+        b->impacts.push_back(imp);
+        waiting_.pop_front();
+    }
+
+    const label m = b->impacts.size();
+    b->u.resize(m); b->r.resize(m); b->q.resize(m);
+    b->dq.resize(m); b->area.resize(m); b->qAfter.resize(m);
+    for (label j = 0; j < m; ++j)
+    {
+        const impact& imp = b->impacts[j];
+        b->u[j] = imp.un;
+        b->r[j] = 0.5*imp.d;
+        b->q[j] = chargeOf(imp.origProc, imp.origId);
     }
     return b;
 }
 
 
 template<class CloudType>
-void Foam::RoughCharge<CloudType>::prepareRound
-(
-    stepBatch& b,
-    const label rd
-) const
+void Foam::RoughCharge<CloudType>::chargeNow(batch& b)
 {
-    b.members.clear();
-    for (label k = 0; k < label(b.impacts.size()); ++k)
+    const label m = b.impacts.size();
+    if (m == 0)
     {
-        if (b.round[k] == rd)
-        {
-            b.members.push_back(k);
-        }
+        return;
     }
-    const label m = b.members.size();
-    b.u.resize(m); b.r.resize(m); b.q.resize(m);
-    b.bdq.resize(m); b.barea.resize(m); b.bafter.resize(m);
-    for (label j = 0; j < m; ++j)
-    {
-        const impact& imp = b.impacts[b.members[j]];
-        b.u[j] = imp.un;
-        b.r[j] = 0.5*imp.d;
-        b.q[j] = chargeOf(imp.origProc, imp.origId);
-    }
-}
-
-
-template<class CloudType>
-uint64_t Foam::RoughCharge<CloudType>::requestSeed(const label rd) const
-{
-    const label timeIndex = this->owner().mesh().time().timeIndex();
-    return seed_ + 1000u*static_cast<uint64_t>(timeIndex) + static_cast<uint64_t>(rd);
-}
-
-
-template<class CloudType>
-void Foam::RoughCharge<CloudType>::chargeRound(stepBatch& b, const label rd)
-{
-    const label m = b.members.size();
     if (serviceMode_)
     {
         try
         {
             client_->charge
             (
-                tableId_, sampling_, requestSeed(rd), m, b.u.data(),
-                b.r.data(), b.q.data(), b.bdq.data(), b.barea.data(),
-                b.bafter.data()
+                tableId_, sampling_, seed_ + static_cast<uint64_t>(nRequests_),
+                m, b.u.data(), b.r.data(), b.q.data(), b.dq.data(),
+                b.area.data(), b.qAfter.data()
             );
         }
         catch (const std::exception& err)
@@ -245,41 +215,44 @@ void Foam::RoughCharge<CloudType>::chargeRound(stepBatch& b, const label rd)
             FatalErrorInFunction
                 << "roughCharge: " << err.what() << exit(FatalError);
         }
-        ++nBatches_;
+        ++nRequests_;
     }
     else
     {
         table_->charge
         (
             m, b.u.data(), b.r.data(), b.q.data(),
-            b.bdq.data(), b.barea.data(), b.bafter.data()
+            b.dq.data(), b.area.data(), b.qAfter.data()
         );
     }
 }
 
 
 template<class CloudType>
-void Foam::RoughCharge<CloudType>::launchRound(stepBatch& b, const label rd)
+void Foam::RoughCharge<CloudType>::launch(batch& b)
 {
+    if (b.impacts.empty())
+    {
+        return;
+    }
     roughCharge::Client* client = client_.get();
-    stepBatch* batch = &b;
+    batch* bp = &b;
     const std::string id = tableId_;
     const uint32_t sampling = sampling_;
-    const uint64_t seed = requestSeed(rd);
+    const uint64_t seed = seed_ + static_cast<uint64_t>(nRequests_);
 
     b.future = std::async
     (
         std::launch::async,
-        [client, batch, id, sampling, seed]() -> std::string
+        [client, bp, id, sampling, seed]() -> std::string
         {
             try
             {
                 client->charge
                 (
-                    id, sampling, seed, batch->members.size(),
-                    batch->u.data(), batch->r.data(), batch->q.data(),
-                    batch->bdq.data(), batch->barea.data(),
-                    batch->bafter.data()
+                    id, sampling, seed, bp->impacts.size(), bp->u.data(),
+                    bp->r.data(), bp->q.data(), bp->dq.data(),
+                    bp->area.data(), bp->qAfter.data()
                 );
             }
             catch (const std::exception& err)
@@ -289,95 +262,55 @@ void Foam::RoughCharge<CloudType>::launchRound(stepBatch& b, const label rd)
             return std::string();
         }
     );
-    ++nBatches_;
+    ++nRequests_;
 }
 
 
 template<class CloudType>
-void Foam::RoughCharge<CloudType>::applyRound(stepBatch& b)
+void Foam::RoughCharge<CloudType>::apply(batch& b)
 {
     volScalarField::Boundary& Qb = QPtr_->boundaryFieldRef();
-    for (label j = 0; j < label(b.members.size()); ++j)
+    const polyBoundaryMesh& pbm = this->owner().mesh().boundaryMesh();
+    OFstream* os = impactsFile_.valid() ? &impactsFile_() : nullptr;
+
+    double cumDq = prefixDq_.back();
+    int64_t cumFirst = prefixFirst_.back();
+
+    for (label j = 0; j < label(b.impacts.size()); ++j)
     {
-        const label k = b.members[j];
-        const impact& imp = b.impacts[k];
-        b.qBefore[k] = b.q[j];
-        b.dq[k] = b.bdq[j];
-        b.area[k] = b.barea[j];
-        b.qAfter[k] = b.bafter[j];
-        charge_[parcelKey(imp.origProc, imp.origId)] = b.bafter[j];
+        const impact& imp = b.impacts[j];
+        charge_[parcelKey(imp.origProc, imp.origId)] = b.qAfter[j];
 
-        const scalar wallDq = -imp.nParticle*b.bdq[j];
-        Qb[imp.patchi][imp.facei] += wallDq;
-        wallCharge_ += wallDq;
-    }
-    b.members.clear();
-}
+        const scalar parcelDq = imp.nParticle*b.dq[j];
+        Qb[imp.patchi][imp.facei] -= parcelDq;
+        wallCharge_ -= parcelDq;
 
+        cumDq += parcelDq;
+        cumFirst += (b.q[j] == 0 && b.qAfter[j] != 0) ? 1 : 0;
+        prefixDq_.push_back(cumDq);
+        prefixFirst_.push_back(cumFirst);
 
-template<class CloudType>
-void Foam::RoughCharge<CloudType>::finishStep(const stepBatch& b)
-{
-    const label n = b.impacts.size();
-
-    if (impactsFile_.valid() && n > 0)
-    {
-        OFstream& os = impactsFile_();
-        const polyBoundaryMesh& pbm = this->owner().mesh().boundaryMesh();
-        for (label k = 0; k < n; ++k)
+        if (os)
         {
-            const impact& imp = b.impacts[k];
-            os  << b.time << ' ' << imp.origProc << ' ' << imp.origId << ' '
+            *os << imp.time << ' ' << imp.origProc << ' ' << imp.origId << ' '
                 << pbm[imp.patchi].name() << ' ' << imp.facei << ' '
                 << imp.un << ' ' << imp.d << ' ' << imp.nParticle << ' '
-                << b.qBefore[k] << ' ' << b.dq[k] << ' ' << b.area[k] << ' '
-                << b.qAfter[k] << nl;
+                << b.q[j] << ' ' << b.dq[j] << ' ' << b.area[j] << ' '
+                << b.qAfter[j] << nl;
         }
     }
-
-    // Statistics over the parcels now in the cloud
-    scalar total = 0;
-    scalar nPart = 0;
-    label nCharged = 0;
-    for (const parcelType& p : this->owner())
-    {
-        const scalar q = parcelCharge(p);
-        total += p.nParticle()*q;
-        nPart += p.nParticle();
-        if (q != 0)
-        {
-            ++nCharged;
-        }
-    }
-    const label nImpacts = returnReduce(n, sumOp<label>());
-    nImpactsTotal_ += nImpacts;
-    reduce(total, sumOp<scalar>());
-    reduce(nPart, sumOp<scalar>());
-    reduce(nCharged, sumOp<label>());
-    const label nParcels =
-        returnReduce(label(this->owner().nParcels()), sumOp<label>());
-    const label nBatches = returnReduce(nBatches_, sumOp<label>());
-    const scalar wallCharge = returnReduce(wallCharge_, sumOp<scalar>());
-
-    if (statsFile_.valid())
-    {
-        statsFile_()
-            << b.time << ' ' << nImpacts << ' ' << nImpactsTotal_ << ' '
-            << nBatches << ' ' << nParcels << ' ' << nCharged << ' '
-            << total << ' ' << (nPart > 0 ? total/nPart : 0.0) << ' '
-            << wallCharge << nl;
-    }
+    seqApplied_ += b.impacts.size();
 }
 
 
 template<class CloudType>
 void Foam::RoughCharge<CloudType>::collect()
 {
-    if (!pending_)
+    if (!inflight_)
     {
         return;
     }
-    std::unique_ptr<stepBatch> b(std::move(pending_));
+    std::unique_ptr<batch> b(std::move(inflight_));
     if (b->future.valid())
     {
         const std::string err = b->future.get();
@@ -386,9 +319,83 @@ void Foam::RoughCharge<CloudType>::collect()
             FatalErrorInFunction
                 << "roughCharge: " << err.c_str() << exit(FatalError);
         }
-        applyRound(*b);
     }
-    finishStep(*b);
+    apply(*b);
+}
+
+
+template<class CloudType>
+double Foam::RoughCharge<CloudType>::prefixDq(const int64_t seq) const
+{
+    return prefixDq_[seq - prefixBase_];
+}
+
+
+template<class CloudType>
+int64_t Foam::RoughCharge<CloudType>::prefixFirst(const int64_t seq) const
+{
+    return prefixFirst_[seq - prefixBase_];
+}
+
+
+template<class CloudType>
+void Foam::RoughCharge<CloudType>::writeCompleteSteps()
+{
+    // Steps whose impacts are all charged (the same count on every processor)
+    label nComplete = 0;
+    for (const stepRecord& s : steps_)
+    {
+        if (s.seqEnd > seqApplied_)
+        {
+            break;
+        }
+        ++nComplete;
+    }
+    reduce(nComplete, minOp<label>());
+
+    for (label i = 0; i < nComplete; ++i)
+    {
+        const stepRecord& s = steps_.front();
+
+        // Charges of the impacts that were still being charged at the step
+        scalar total =
+            s.knownCharge + prefixDq(s.seqEnd) - prefixDq(s.seqApplied);
+        label nCharged = s.nKnownCharged
+          + label(prefixFirst(s.seqEnd) - prefixFirst(s.seqApplied));
+        scalar nPart = s.nParticles;
+        label nImpacts = s.nImpacts;
+        label nParcels = s.nParcels;
+        label nRequests = s.nRequests;
+        scalar wallCharge = -prefixDq(s.seqEnd);
+
+        reduce(total, sumOp<scalar>());
+        reduce(nCharged, sumOp<label>());
+        reduce(nPart, sumOp<scalar>());
+        reduce(nImpacts, sumOp<label>());
+        reduce(nParcels, sumOp<label>());
+        reduce(nRequests, sumOp<label>());
+        reduce(wallCharge, sumOp<scalar>());
+        nImpactsTotal_ += nImpacts;
+
+        if (statsFile_.valid())
+        {
+            statsFile_()
+                << s.time << ' ' << nImpacts << ' ' << nImpactsTotal_ << ' '
+                << nRequests << ' ' << nParcels << ' ' << nCharged << ' '
+                << total << ' ' << (nPart > 0 ? total/nPart : 0.0) << ' '
+                << wallCharge << nl;
+        }
+        steps_.pop_front();
+    }
+
+    // Drop cumulative values no remaining step needs
+    const int64_t keepFrom = steps_.empty() ? seqApplied_ : steps_.front().seqApplied;
+    while (prefixBase_ < keepFrom && prefixDq_.size() > 1)
+    {
+        prefixDq_.pop_front();
+        prefixFirst_.pop_front();
+        ++prefixBase_;
+    }
 }
 
 
@@ -440,11 +447,18 @@ Foam::RoughCharge<CloudType>::RoughCharge
         this->coeffDict().template lookupOrDefault<bool>("writeImpacts", true)
     ),
     charge_(),
-    impacts_(),
-    pending_(),
+    waiting_(),
+    inflight_(),
+    seqNext_(0),
+    seqApplied_(0),
+    seqStepStart_(0),
+    prefixDq_(1, 0.0),
+    prefixFirst_(1, 0),
+    prefixBase_(0),
+    steps_(),
     QPtr_(nullptr),
     nImpactsTotal_(0),
-    nBatches_(0),
+    nRequests_(0),
     wallCharge_(0),
     chargingSeconds_(0)
 {
@@ -505,6 +519,11 @@ Foam::RoughCharge<CloudType>::RoughCharge
             << "roughCharge: seed must be >= 0" << exit(FatalIOError);
     }
     seed_ = static_cast<uint64_t>(seed);
+    if (sampling_ == 1)
+    {
+        // Reproducible draws need batches that do not depend on timing
+        asynchronous_ = false;
+    }
 
     const wordList allPatchNames(owner.mesh().boundaryMesh().names());
     const wordReList patchNames(cd.lookup("patches"));
@@ -568,11 +587,18 @@ Foam::RoughCharge<CloudType>::RoughCharge
     asynchronous_(false),
     writeImpacts_(false),
     charge_(rc.charge_),
-    impacts_(),
-    pending_(),
+    waiting_(),
+    inflight_(),
+    seqNext_(0),
+    seqApplied_(0),
+    seqStepStart_(0),
+    prefixDq_(1, 0.0),
+    prefixFirst_(1, 0),
+    prefixBase_(0),
+    steps_(),
     QPtr_(nullptr),
     nImpactsTotal_(0),
-    nBatches_(0),
+    nRequests_(0),
     wallCharge_(0),
     chargingSeconds_(0)
 {
@@ -598,27 +624,20 @@ Foam::RoughCharge<CloudType>::RoughCharge
 template<class CloudType>
 Foam::RoughCharge<CloudType>::~RoughCharge()
 {
-    if (pending_)
+    // Normally everything is charged at the last step; never leave a
+    // request running on a worker thread
+    if (inflight_ && inflight_->future.valid())
     {
-        // Normally collected at the last step; finish a step left in flight
-        std::unique_ptr<stepBatch> b(std::move(pending_));
-        if (b->future.valid())
+        const std::string err = inflight_->future.get();
+        if (!err.empty())
         {
-            const std::string err = b->future.get();
-            if (err.empty())
-            {
-                applyRound(*b);
-            }
-            else
-            {
-                WarningInFunction << "roughCharge: " << err.c_str() << endl;
-            }
+            WarningInFunction << "roughCharge: " << err.c_str() << endl;
         }
     }
     if (statsFile_.valid())
     {
         Info<< "roughCharge: " << nImpactsTotal_ << " impacts charged in "
-            << nBatches_ << " service batches, "
+            << nRequests_ << " service batches, "
             << chargingSeconds_ << " s wall time in charging" << endl;
     }
 }
@@ -663,6 +682,7 @@ void Foam::RoughCharge<CloudType>::postPatch
     }
 
     impact imp;
+    imp.time = this->owner().mesh().time().value();
     imp.origProc = p.origProc();
     imp.origId = p.origId();
     imp.patchi = patchi;
@@ -670,7 +690,8 @@ void Foam::RoughCharge<CloudType>::postPatch
     imp.un = un;
     imp.d = p.d();
     imp.nParticle = p.nParticle();
-    impacts_.push_back(imp);
+    waiting_.push_back(imp);
+    ++seqNext_;
 }
 
 
@@ -680,43 +701,73 @@ void Foam::RoughCharge<CloudType>::postEvolve()
     const auto start = std::chrono::steady_clock::now();
     const Time& runTime = this->owner().mesh().time();
 
-    // The previous step's answers first: this step's impacts need them
-    collect();
+    // What is known at the end of this step
+    {
+        stepRecord rec;
+        rec.time = runTime.value();
+        rec.seqEnd = seqNext_;
+        rec.seqApplied = seqApplied_;
+        rec.nImpacts = label(seqNext_ - seqStepStart_);
+        rec.knownCharge = 0;
+        rec.nParticles = 0;
+        rec.nKnownCharged = 0;
+        for (const parcelType& p : this->owner())
+        {
+            const scalar q = chargeOf(p.origProc(), p.origId());
+            rec.knownCharge += p.nParticle()*q;
+            rec.nParticles += p.nParticle();
+            rec.nKnownCharged += (q != 0);
+        }
+        rec.nParcels = this->owner().nParcels();
+        rec.nRequests = 0;  // set below, once this step's batch is sent
+        steps_.push_back(rec);
+        seqStepStart_ = seqNext_;
+    }
 
-    std::unique_ptr<stepBatch> b(makeBatch());
-
-    // Overlap with the next step unless the results are needed now (write
-    // time: Qcharge; last step). The decision is the same on every processor.
+    // Charge everything now at write times (Qcharge), at the last step and
+    // whenever requests are not overlapped
     const bool moreSteps =
         runTime.value() < runTime.endTime().value() - 0.5*runTime.deltaTValue();
     const bool overlap =
         serviceMode_ && asynchronous_ && moreSteps && !runTime.writeTime();
 
-    for (label rd = 0; rd < b->nRounds; ++rd)
+    if (inflight_)
     {
-        prepareRound(*b, rd);
-        if (overlap && rd == b->nRounds - 1)
+        bool ready =
+            !overlap
+         || !inflight_->future.valid()
+         || inflight_->future.wait_for(std::chrono::seconds(0))
+            == std::future_status::ready;
+        reduce(ready, andOp<bool>());
+        if (ready)
         {
-            launchRound(*b, rd);
-        }
-        else
-        {
-            chargeRound(*b, rd);
-            applyRound(*b);
+            collect();
         }
     }
 
-    if (overlap)
+    if (!inflight_)
     {
-        pending_ = std::move(b);
-    }
-    else
-    {
-        finishStep(*b);
-        if (statsFile_.valid())
+        if (!overlap)
         {
-            statsFile_().flush();
+            while (!waiting_.empty())
+            {
+                std::unique_ptr<batch> b(takeBatch());
+                chargeNow(*b);
+                apply(*b);
+            }
         }
+        else if (returnReduce(!waiting_.empty(), orOp<bool>()))
+        {
+            inflight_ = takeBatch();
+            launch(*inflight_);
+        }
+    }
+    steps_.back().nRequests = nRequests_;
+
+    writeCompleteSteps();
+    if (!overlap && statsFile_.valid())
+    {
+        statsFile_().flush();
     }
 
     chargingSeconds_ += std::chrono::duration<double>

@@ -32,11 +32,15 @@ Description
                         (no network), identical numbers;
         a parcel that hits several times within one step is charged in
         successive rounds (round k holds the k-th impacts), so the rule is
-        applied sequentially; with `asynchronous true;` (default) the step's
-        request runs on a worker thread while the solver computes the next
-        step, and is collected before that step's impacts are charged (so
-        every impact still sees its parcel's up-to-date charge); at write
-        times and at the last step the request is waited for at once;
+        applied sequentially (a batch never holds two impacts of one parcel);
+        with `asynchronous true;` (default, mean sampling) the request runs
+        on a worker thread while the solver goes on: each step checks without
+        waiting whether the answer is in, applies it, and sends every impact
+        recorded meanwhile as the next batch (one request in flight at a
+        time, so a slow service coalesces steps instead of stalling the
+        solver). Every impact still starts from its parcel's up-to-date
+        charge, so the numbers equal the synchronous mode's; at write times
+        and at the last step everything is charged before going on;
       - keeps the charge of every parcel (hash table keyed by
         (origProc, origId)), writes per-step statistics and every impact
         record to postProcessing, and accumulates the per-wall-face charge
@@ -70,6 +74,9 @@ Usage
     Output (postProcessing/lagrangian/<cloud>/<name>/<startTime>/):
       charge.dat   time nImpacts nImpactsTotal nRequests nParcels nCharged
                    totalCharge_C meanCharge_C wallCharge_C
+                   (one row per time step, over the parcels in the cloud at
+                   the end of the step; rows of coalesced steps are written
+                   when their answers are in)
       impacts.dat  time origProc origId patch face u_n_m_s d_m nParticle
                    q_before_C dq_C area_m2 q_after_C
 
@@ -90,6 +97,7 @@ SourceFiles
 #include "roughChargeClient.H"
 #include "roughChargeTable.H"
 
+#include <deque>
 #include <future>
 #include <unordered_map>
 #include <memory>
@@ -118,6 +126,7 @@ class RoughCharge
         //- One recorded impact
         struct impact
         {
+            scalar time;
             label origProc;
             label origId;
             label patchi;
@@ -127,21 +136,29 @@ class RoughCharge
             scalar nParticle;
         };
 
-        //- The impacts of one time step and their charging state
-        struct stepBatch
+        //- A batch of impacts charged together (one request)
+        struct batch
         {
-            scalar time = 0;
             std::vector<impact> impacts;
-            std::vector<label> round;
-            label nRounds = 0;
-            std::vector<double> qBefore, dq, area, qAfter;
-
-            // The round being charged: members and SoA arrays
-            std::vector<label> members;
-            std::vector<double> u, r, q, bdq, barea, bafter;
+            std::vector<double> u, r, q, dq, area, qAfter;
 
             //- Asynchronous request: empty string or the error message
             std::future<std::string> future;
+        };
+
+        //- What is known of a time step when it ends; its statistics row is
+        //  written once all impacts up to it (seq < seqEnd) are charged
+        struct stepRecord
+        {
+            scalar time;
+            int64_t seqEnd;         //!< impacts with seq < seqEnd: steps <= this
+            int64_t seqApplied;     //!< impacts with seq < seqApplied were charged
+            label nImpacts;
+            scalar knownCharge;     //!< sum nParticle q over the cloud (charged)
+            scalar nParticles;
+            label nParcels;
+            label nKnownCharged;
+            label nRequests;
         };
 
         //- Patches to charge on
@@ -168,7 +185,7 @@ class RoughCharge
         //- Base seed of sample mode
         uint64_t seed_;
 
-        //- Overlap the service request of a step with the next step
+        //- Overlap service requests with the solver (mean sampling only)
         bool asynchronous_;
 
         //- Write every impact record
@@ -183,11 +200,26 @@ class RoughCharge
         //- Charge per parcel (C), keyed by (origProc, origId)
         chargeTable charge_;
 
-        //- Impacts recorded in the current time step
-        std::vector<impact> impacts_;
+        //- Impacts recorded but not yet sent, in order of occurrence
+        std::deque<impact> waiting_;
 
-        //- The previous step's batch while its request is in flight
-        std::unique_ptr<stepBatch> pending_;
+        //- The request in flight (asynchronous mode; may hold no impacts)
+        std::unique_ptr<batch> inflight_;
+
+        //- Sequence number of the next impact / impacts charged so far
+        int64_t seqNext_;
+        int64_t seqApplied_;
+        int64_t seqStepStart_;
+
+        //- Cumulative sum of nParticle dq, and count of first charges, over
+        //  the impacts with seq < k, for k = prefixBase_ ... seqApplied_
+        //  (element k - prefixBase_)
+        std::deque<double> prefixDq_;
+        std::deque<int64_t> prefixFirst_;
+        int64_t prefixBase_;
+
+        //- Steps whose statistics are not yet written
+        std::deque<stepRecord> steps_;
 
         //- Wall charge field (C per face)
         autoPtr<volScalarField> QPtr_;
@@ -198,7 +230,7 @@ class RoughCharge
 
         //- Totals
         label nImpactsTotal_;
-        label nBatches_;
+        label nRequests_;
         scalar wallCharge_;
         scalar chargingSeconds_;
 
@@ -220,26 +252,28 @@ class RoughCharge
         //- Open the output files
         void makeFiles();
 
-        //- The current impacts as a batch, with their rounds
-        std::unique_ptr<stepBatch> makeBatch();
+        //- Move the longest run of waiting impacts without a repeated
+        //  parcel into a new batch, with its charges before
+        std::unique_ptr<batch> takeBatch();
 
-        //- Fill the SoA arrays of round rd (charges before from charge_)
-        void prepareRound(stepBatch& b, const label rd) const;
+        //- Charge a batch now (service or table)
+        void chargeNow(batch& b);
 
-        //- Charge the prepared round now (service or table)
-        void chargeRound(stepBatch& b, const label rd);
+        //- Start a batch's service request on a worker thread
+        void launch(batch& b);
 
-        //- Start the prepared round's service request on a worker thread
-        void launchRound(stepBatch& b, const label rd);
+        //- Store a charged batch: parcel charges, Qcharge, impact records
+        void apply(batch& b);
 
-        //- Store the prepared round's answers (parcel charges, Qcharge)
-        void applyRound(stepBatch& b);
-
-        //- Write the step's impact records and statistics
-        void finishStep(const stepBatch& b);
-
-        //- Wait for the request in flight (if any) and finish its step
+        //- Wait for the request in flight and apply it
         void collect();
+
+        //- Write the statistics rows of the steps that are complete
+        void writeCompleteSteps();
+
+        //- Cumulative values over the impacts with seq < k
+        double prefixDq(const int64_t seq) const;
+        int64_t prefixFirst(const int64_t seq) const;
 
         //- Key of parcel (origProc, origId) in charge_
         static uint64_t parcelKey(const label origProc, const label origId)
@@ -255,9 +289,6 @@ class RoughCharge
             const auto it = charge_.find(parcelKey(origProc, origId));
             return it == charge_.end() ? 0.0 : it->second;
         }
-
-        //- Seed of the sample-mode request of round rd of this step
-        uint64_t requestSeed(const label rd) const;
 
 
 protected:
