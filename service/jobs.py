@@ -103,20 +103,35 @@ class Job:
         return out
 
 
-def _watch_parent(server_pid: int) -> None:
-    """Pool-worker initializer: exit as soon as our parent is gone.
+def _process_alive(pid: int) -> bool:
+    """True while ``pid`` runs (a zombie, killed but not yet reaped, counts as gone)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return True
 
-    The parent is the server itself (``spawn``) or its fork server, which exits with the
-    server (``forkserver``); either way a re-parented worker exits.
+
+def _watch_parent(server_pid: int) -> None:
+    """Pool-worker initializer: exit as soon as the server process is gone.
+
+    Watching ``getppid()`` is not enough: under ``forkserver`` the parent is the fork
+    server, which itself only exits once every worker has (the workers hold its "alive"
+    pipe), so after a ``kill -9`` of the server both would wait on each other forever.
+    The worker therefore polls the server's pid directly (and its own parent).
     """
     parent_pid = os.getppid()
-    if server_pid == parent_pid or parent_pid == 1:
-        parent_pid = server_pid
 
     def watch() -> None:
         while True:
             time.sleep(0.5)
-            if os.getppid() != parent_pid:
+            if os.getppid() != parent_pid or not _process_alive(server_pid):
                 os._exit(0)
 
     threading.Thread(target=watch, name="roughcharge-parent-watch", daemon=True).start()

@@ -188,18 +188,20 @@ def test_load_50_concurrent_clients_zero_failures(server: Server,
 
 
 def _children(pid: int) -> list[int]:
-    """Descendant pids of ``pid`` (Linux /proc)."""
+    """Descendant pids of ``pid`` (Linux /proc, from every process's parent pid)."""
+    parents: dict[int, list[int]] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        parents.setdefault(int(fields[1]), []).append(int(stat.parent.name))
     out: list[int] = []
     stack = [pid]
     while stack:
-        parent = stack.pop()
-        try:
-            kids = Path(f"/proc/{parent}/task/{parent}/children").read_text().split()
-        except OSError:
-            continue
-        for k in kids:
-            out.append(int(k))
-            stack.append(int(k))
+        for kid in parents.get(stack.pop(), []):
+            out.append(kid)
+            stack.append(kid)
     return out
 
 
