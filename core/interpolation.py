@@ -45,6 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 __all__ = [
     "OUT_OF_RANGE_POLICIES",
     "InterpolationInputError",
+    "PreparedTable",
     "TableInterpolator",
     "charge_collisions",
 ]
@@ -444,6 +445,58 @@ class _QuantileStack:
         return out
 
 
+class PreparedTable(Mapping[str, Any]):
+    """Read-only table arrays whose interpolators are built once and reused.
+
+    Pass it to :func:`charge_collisions` instead of the plain mapping when the same table
+    answers many small batches (a service answering one collision per request): the
+    per-cell coefficients are then computed on the first call only. The answers are
+    identical to those for the plain mapping. The arrays must not change afterwards.
+
+    Parameters
+    ----------
+    table_arrays : mapping
+        Arrays of a roughcharge table (as for :func:`charge_collisions`).
+    """
+
+    def __init__(self, table_arrays: Mapping[str, Any]) -> None:
+        self._arrays = dict(table_arrays)
+        self._interpolators: dict[tuple[Any, ...], TableInterpolator] = {}
+        self._stacks: dict[str, _QuantileStack] = {}
+
+    def __getitem__(self, key: str) -> Any:
+        return self._arrays[key]
+
+    def __iter__(self) -> Any:
+        return iter(self._arrays)
+
+    def __len__(self) -> int:
+        return len(self._arrays)
+
+    def _axes(self) -> tuple[FloatArray, FloatArray]:
+        return (np.asarray(self._arrays["radius_m"], dtype=np.float64),
+                np.asarray(self._arrays["velocity_m_s"], dtype=np.float64))
+
+    def interpolator(self, fields: Mapping[str, Any], out_of_range: str) -> TableInterpolator:
+        """The cached :class:`TableInterpolator` of ``fields`` (alias → array) and policy."""
+        key = (tuple((k, id(v)) for k, v in fields.items()), out_of_range)
+        interp = self._interpolators.get(key)
+        if interp is None:
+            radius, velocity = self._axes()
+            interp = TableInterpolator(radius, velocity, fields, out_of_range=out_of_range)
+            self._interpolators[key] = interp
+        return interp
+
+    def quantile_stack(self, out_of_range: str) -> _QuantileStack:
+        """The cached quantile coefficients of ``mode="sample"``."""
+        stack = self._stacks.get(out_of_range)
+        if stack is None:
+            radius, velocity = self._axes()
+            stack = _QuantileStack(self._arrays, radius, velocity, out_of_range)
+            self._stacks[out_of_range] = stack
+        return stack
+
+
 def charge_collisions(
     table_arrays: Mapping[str, Any],
     *,
@@ -534,10 +587,16 @@ def charge_collisions(
         if "saturation_charge_C_mean" not in table_arrays:
             raise InterpolationInputError("table", "missing array 'saturation_charge_C_mean'")
         fields["Q"] = table_arrays["saturation_charge_C_mean"]
-    interp = TableInterpolator(radius, velocity, fields, out_of_range=out_of_range)
+    if isinstance(table_arrays, PreparedTable):
+        interp = table_arrays.interpolator(fields, out_of_range)
+    else:
+        interp = TableInterpolator(radius, velocity, fields, out_of_range=out_of_range)
     sampler: _QuantileStack | None = None
     if mode == "sample":
-        sampler = _QuantileStack(table_arrays, radius, velocity, out_of_range)
+        if isinstance(table_arrays, PreparedTable):
+            sampler = table_arrays.quantile_stack(out_of_range)
+        else:
+            sampler = _QuantileStack(table_arrays, radius, velocity, out_of_range)
         levels = sampler.levels
         uniform = np.random.default_rng(seed).random(n)
         # piecewise-linear inverse CDF between the tabulated levels, clamped to the extremes
