@@ -97,6 +97,17 @@ class ServiceState:
         with self._registry_lock:
             self._registry = None
 
+    def prepared(self, table: Any) -> Any:
+        """:class:`core.interpolation.PreparedTable` of a loaded table (cached by id)."""
+        from core.interpolation import PreparedTable
+
+        key = ("prepared", table.table_id)
+        prepared = self.exports.get(key)
+        if prepared is None:
+            prepared = PreparedTable(table.arrays)
+            self.exports.put(key, prepared)
+        return prepared
+
     def load_table(self, table_id: str) -> Any:
         """The ready table ``table_id`` (memory cache, then the checksum-verified store) or None."""
         table = self.tables.get(table_id)

@@ -149,11 +149,12 @@ def parse_json_batch(doc: Any, max_batch: int) -> binary.ChargeBatch:
     return binary.ChargeBatch(u, r, q, str(mode), int(seed))
 
 
-def compute(table: Any, batch: binary.ChargeBatch) -> dict[str, np.ndarray]:
-    """:func:`core.interpolation.charge_collisions` on ``table`` (errors → ParameterError)."""
+def compute(arrays: Any, batch: binary.ChargeBatch) -> dict[str, np.ndarray]:
+    """:func:`core.interpolation.charge_collisions` on a table's arrays (errors →
+    ParameterError)."""
     try:
         return charge_collisions(
-            table.arrays,
+            arrays,
             normal_velocity_m_s=batch.normal_velocity_m_s,
             radius_m=batch.radius_m,
             charge_C=batch.charge_C,
@@ -168,10 +169,11 @@ def compute(table: Any, batch: binary.ChargeBatch) -> dict[str, np.ndarray]:
 async def answer(state: ServiceState, table: Any, batch: binary.ChargeBatch
                  ) -> dict[str, np.ndarray]:
     """Compute a batch (in a thread when it is large) and count it in the metrics."""
+    arrays = state.prepared(table)
     if batch.n > _THREAD_THRESHOLD:
-        out = await run_in_threadpool(compute, table, batch)
+        out = await run_in_threadpool(compute, arrays, batch)
     else:
-        out = compute(table, batch)
+        out = compute(arrays, batch)
     _check_finite(out, batch)
     state.metrics.collisions_answered(batch.mode, batch.n)
     return out
