@@ -57,9 +57,26 @@ def table_versions() -> dict[str, str]:
             "roughcharge": package}
 
 
+def _foreign_threads() -> int:
+    """Threads other than the main one and process pools' own helpers.
+
+    A ``ProcessPoolExecutor`` runs a manager thread and a queue feeder thread; they are part
+    of how a fork-based pool normally works (Python's default on Linux) and must not make a
+    CLI look multi-threaded, else every build after the first would start a new pool.
+    """
+    n = 0
+    for t in threading.enumerate():
+        if t is threading.main_thread() or t.name == "QueueFeederThread":
+            continue
+        if type(t).__name__ == "_ExecutorManagerThread":
+            continue
+        n += 1
+    return n
+
+
 def _start_method() -> str:
     methods = multiprocessing.get_all_start_methods()
-    if "fork" in methods and threading.active_count() == 1:
+    if "fork" in methods and _foreign_threads() == 0:
         return "fork"  # single-threaded (a CLI): fork is safe and fastest
     if "forkserver" in methods:
         return "forkserver"
