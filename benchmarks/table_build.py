@@ -15,7 +15,9 @@ Run::
    by integrating Newton's law with :func:`core.impact.leapfrog_impact` (the paper's scheme)
    and the areas evaluated there (:func:`core.contact.contact_state`), in one process.
    Only the leapfrog and the area evaluation are timed (not the reconstruction), which
-   favours the reference.
+   favours the reference. The leapfrog is vectorised over surfaces like the builder, so its
+   cost per surface-cell falls with the batch width: the default subset uses one full
+   builder batch (200 surfaces) to compare like with like.
 3. Prints build seconds, peak memory, the speed-up per surface-cell (reference seconds per
    surface-cell ÷ builder seconds per surface-cell, builder on all cores, reference on one)
    and the largest relative difference of the mean real contact area over the subset between
@@ -136,7 +138,10 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--surfaces", type=int, default=2000)
-    p.add_argument("--subset-surfaces", type=int, default=20)
+    p.add_argument("--subset-surfaces", type=int, default=200,
+                   help="surfaces of the reference (default: one builder batch; the leapfrog is "
+                        "vectorised over surfaces, so fewer make it slower per surface-cell "
+                        "and the speed-up look larger)")
     p.add_argument("--subset-radii", default="0,3,7", help="radius indices of the subset")
     p.add_argument("--subset-velocities", default="0,13,26,39",
                    help="velocity indices of the subset")
