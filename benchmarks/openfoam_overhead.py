@@ -15,10 +15,11 @@ builds the case's table, then runs ``clients/openfoam/case`` (icoUncoupledKinema
 - ``service-sync``: the same, waiting for each answer (``asynchronous false``).
 
 For each parcel density (``--spacing``: initial parcel spacing in m; 0.01 is the committed
-case with 1007 parcels, 0.003 gives 11063) it prints the median solver wall time, the median
-``ExecutionTime`` (CPU s of the solver process), the function object's own wall time
-(``charging``, measured inside it), and the overhead relative to ``none`` measured in the same
-run (goal ≤ 5 %). ``impacts.dat`` is not written (``writeImpacts false``): the benchmark
+case with 1007 parcels, 0.003 gives 11063) it prints the median and the minimum solver wall
+time, the median ``ExecutionTime`` (CPU s of the solver process, all threads), each relative to
+``none`` measured in the same run, and the wall time the solver spent inside the function
+object's ``postEvolve`` (measured inside it, so robust against load from other processes);
+goal ≤ 5 %. ``impacts.dat`` is not written (``writeImpacts false``): the benchmark
 measures charging, not text output.
 
 Needs Debian's openfoam and the compiled library (``.ci/install-openfoam.sh``). Timings on a
@@ -135,21 +136,28 @@ def main(argv: list[str] | None = None) -> int:
                     results[mode].append(_run_mode(rc, tmp, mode, url, table_id, spacing))
             n_parcels = results["none"][0]["n_parcels"]
             base_wall = statistics.median(r["solver_wall_s"] for r in results["none"])
+            base_min = min(r["solver_wall_s"] for r in results["none"])
             base_cpu = statistics.median(r["execution_time_s"] for r in results["none"])
             print(f"spacing {spacing:g} m: {n_parcels} parcels, "
                   f"{results['table'][0].get('n_impacts')} wall impacts")
             for mode in MODES:
                 rows = results[mode]
                 wall = statistics.median(r["solver_wall_s"] for r in rows)
+                wmin = min(r["solver_wall_s"] for r in rows)
                 cpu = statistics.median(r["execution_time_s"] for r in rows)
-                line = (f"  {mode:<13s} wall {wall:7.3f} s ({100 * (wall / base_wall - 1):+6.1f} %)"
-                        f"  cpu {cpu:7.2f} s ({100 * (cpu / base_cpu - 1):+6.1f} %)")
+                d_med = 100 * (wall / base_wall - 1)
+                d_min = 100 * (wmin / base_min - 1)
+                line = (f"  {mode:<13s} wall median {wall:7.3f} s ({d_med:+6.1f} %)"
+                        f" min {wmin:7.3f} s ({d_min:+6.1f} %)"
+                        f"  cpu {cpu:6.2f} s ({100 * (cpu / base_cpu - 1):+6.1f} %)")
                 if mode != "none":
                     charging = statistics.median(r["charging_wall_s"] for r in rows)
-                    line += (f"  charging {charging:6.3f} s = {100 * charging / wall:4.1f} % of "
-                             f"wall, {rows[0]['n_requests']} requests")
+                    line += (f"  in roughCharge {charging:6.3f} s = {100 * charging / wall:4.1f} %"
+                             f" of wall, {rows[0]['n_requests']} requests")
                 print(line, flush=True)
-        print("# goal: overhead <= 5 % of the solver time (wall, same run)")
+        print("# 'in roughCharge': wall time the solver's thread spent in the function object's "
+              "postEvolve (measured inside it; robust against machine load)")
+        print("# goal: overhead <= 5 % of the solver time")
     finally:
         proc.terminate()
         try:
