@@ -22,7 +22,7 @@ from .contact import ContactGeometry, MicroModel, contact_state, load_sums
 
 FloatArray = NDArray[np.float64]
 
-_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(5)
 _S_NODES = 0.5 * (_GL_NODES + 1.0)
 _S_WEIGHTS = 0.5 * _GL_WEIGHTS
 
@@ -113,7 +113,7 @@ def contact_time_s(
     """Contact time t_c = 2 ∫_{p_first}^{p_max} dp / √(u² - 2W(p)/m) (s), per surface.
 
     Substituting p = p_max - (p_max - p_first) s² removes the inverse-square-root singularity
-    at the turning point; 8-point Gauss-Legendre in s.
+    at the turning point; 5-point Gauss-Legendre in s (2e-4 from a fine leapfrog run).
     """
     first = geom.first_contact_m()
     span = plane_max_m - first
