@@ -178,23 +178,39 @@ def unpack_request(body: bytes, *, max_batch: int | None = None) -> ChargeBatch:
     return ChargeBatch(u, r, q, MODES[mode], int(seed))
 
 
+def pack_response_buffer(
+    delta_charge_C: npt.ArrayLike,
+    real_contact_area_m2: npt.ArrayLike,
+    charge_after_C: npt.ArrayLike,
+) -> memoryview:
+    """Encode the answers as an RCR1 response into one fresh buffer (no further copy).
+
+    Raises
+    ------
+    core.exceptions.ParameterError
+        Arrays of different lengths.
+    """
+    arrays = [np.asarray(a, dtype=_F8).reshape(-1)
+              for a in (delta_charge_C, real_contact_area_m2, charge_after_C)]
+    n = arrays[0].size
+    if any(a.size != n for a in arrays):
+        raise ParameterError("response", "arrays must have equal lengths")
+    words = RESPONSE_HEADER.size // 8
+    buf = np.empty(words + 3 * n, dtype=_F8)
+    raw = buf.view(np.uint8)
+    RESPONSE_HEADER.pack_into(raw.data, 0, RESPONSE_MAGIC, n, 0)
+    for i, a in enumerate(arrays):
+        buf[words + i * n:words + (i + 1) * n] = a
+    return raw.data
+
+
 def pack_response(
     delta_charge_C: npt.ArrayLike,
     real_contact_area_m2: npt.ArrayLike,
     charge_after_C: npt.ArrayLike,
 ) -> bytes:
-    """Encode the answers as an RCR1 response."""
-    arrays = [np.ascontiguousarray(a, dtype=_F8).reshape(-1)
-              for a in (delta_charge_C, real_contact_area_m2, charge_after_C)]
-    n = arrays[0].size
-    if any(a.size != n for a in arrays):
-        raise ParameterError("response", "arrays must have equal lengths")
-    out = bytearray(RESPONSE_HEADER.size + 24 * n)
-    RESPONSE_HEADER.pack_into(out, 0, RESPONSE_MAGIC, n, 0)
-    view = np.frombuffer(out, dtype=_F8, offset=RESPONSE_HEADER.size)
-    for i, a in enumerate(arrays):
-        view[i * n:(i + 1) * n] = a
-    return bytes(out)
+    """Encode the answers as RCR1 response bytes (see :func:`pack_response_buffer`)."""
+    return pack_response_buffer(delta_charge_C, real_contact_area_m2, charge_after_C).tobytes()
 
 
 def unpack_response(body: bytes) -> dict[str, FloatArray]:

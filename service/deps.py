@@ -144,8 +144,8 @@ def load_registry(store: Any) -> Any:
     return registry
 
 
-def get_state(request: Request) -> ServiceState:
-    """The :class:`ServiceState` of the app serving ``request``."""
+async def get_state(request: Request) -> ServiceState:
+    """The :class:`ServiceState` of the app serving ``request`` (async: no thread hop)."""
     state: ServiceState = request.app.state.rc
     return state
 
@@ -155,7 +155,7 @@ StateDep = Annotated[ServiceState, Depends(get_state)]
 _bearer = HTTPBearer(auto_error=False, description="API key (only when the service has one)")
 
 
-def require_write_key(
+async def require_write_key(
     state: StateDep,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
 ) -> None:

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from service.routes import charge, echo, health, materials, metrics, roughness, tables
 
-ALL = (health, metrics, materials, roughness, tables, charge)
-"""Routers always mounted (``echo`` only when ``enable_echo`` is set)."""
+ALL = (charge, tables, health, metrics, materials, roughness)
+"""Routers always mounted, hottest first (routes are matched in order); ``echo`` only when
+``enable_echo`` is set."""
 
 __all__ = ["ALL", "charge", "echo", "health", "materials", "metrics", "roughness", "tables"]

@@ -250,17 +250,18 @@ async def ready_table(state: ServiceState, table_id: str) -> Any:
                413: {"description": "body too large"},
                422: {"description": "invalid collision (field and index named)"}},
 )
-async def table_charge(table_id: str, request: Request, state: StateDep) -> Response:
+async def table_charge(table_id: str, request: Request) -> Response:
     """Δq = σ_q A_r (1 − q/q_∞) for each collision, A_r and q_∞ interpolated from the table
     (``mean``) or A_r drawn from its ensemble distribution (``sample``, reproducible for a
     seed). Binary in (``application/octet-stream``) gives binary out."""
+    state: ServiceState = request.app.state.rc  # the hot path: no dependency to solve
     table = await ready_table(state, table_id)
     body = await request.body()
     ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
     if ctype == "application/octet-stream":
         batch = binary.unpack_request(body, max_batch=state.settings.max_batch)
         out = await answer(state, table, batch)
-        payload = binary.pack_response(*(out[k] for k in RESULT_KEYS))
+        payload = binary.pack_response_buffer(*(out[k] for k in RESULT_KEYS))
         return Response(payload, media_type="application/octet-stream")
     if ctype not in ("application/json", "") and not ctype.endswith("+json"):
         raise HTTPException(415, detail={"detail": f"unsupported content type {ctype!r}: "
