@@ -15,7 +15,6 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 REPO="$(pwd)"
 
-OF_VERSION="1912.200626-1"
 CACHE="${ROUGHCHARGE_OPENFOAM_CACHE:-/var/cache/roughcharge/openfoam-v1912}"
 SRC="$CACHE/src"
 STAMP="$CACHE/prepared.stamp"
@@ -43,7 +42,6 @@ LNINCLUDE_LIBS=(
     regionModels/regionModel
     regionModels/surfaceFilmModels
 )
-STAMP_CONTENT="openfoam=$OF_VERSION libs=${LNINCLUDE_LIBS[*]} layout=2"
 
 t_total=$(date +%s)
 step() { # step NAME START
@@ -52,7 +50,8 @@ step() { # step NAME START
 
 # --- 1. binary packages -------------------------------------------------------------------------
 t=$(date +%s)
-PKGS=(openfoam openfoam-examples g++ make flex dpkg-dev libcurl4-openssl-dev xz-utils bzip2)
+PKGS=(openfoam openfoam-examples g++ make flex dpkg-dev libcurl4-openssl-dev xz-utils bzip2
+      debian-archive-keyring)
 missing=()
 for p in "${PKGS[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -63,6 +62,16 @@ if [ "${#missing[@]}" -gt 0 ]; then
     apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
 step "apt-get install (${#missing[@]} missing: ${missing[*]:-none})" "$t"
+
+# The source package version the installed binaries were built from (binNMUs such as
+# 1912.200626-1+b1 share the source 1912.200626-1): headers always match the libraries.
+OF_VERSION="$(dpkg-query -W -f='${source:Version}' openfoam)"
+case "$OF_VERSION" in
+    1912.*) ;;
+    *) echo "[install-openfoam] error: expected OpenFOAM v1912 (Debian 12), found openfoam $OF_VERSION" >&2
+       exit 1 ;;
+esac
+STAMP_CONTENT="openfoam=$OF_VERSION libs=${LNINCLUDE_LIBS[*]} layout=2"
 
 # --- 2. source tree: wmake + lnInclude (cached) --------------------------------------------------
 t=$(date +%s)
