@@ -415,6 +415,55 @@ def test_sample_mode_is_reproducible_per_seed(client: TestClient, table_id: str)
     assert a == b and a != c and len(set(a)) > 1
 
 
+def test_concurrent_small_queries_are_merged_exactly(client: TestClient, table_id: str,
+                                                     table_arrays: dict[str, Any],
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """Concurrent single-collision requests share one interpolation call (Coalescer), yet
+    each answer equals its own offline call and a bad request gets its own 422."""
+    import asyncio
+
+    import httpx
+
+    import service.routes.charge as charge_routes
+
+    sizes: list[int] = []
+    real = charge_routes.compute
+
+    def counting(arrays: Any, batch: Any) -> Any:
+        sizes.append(batch.n)
+        return real(arrays, batch)
+
+    monkeypatch.setattr(charge_routes, "compute", counting)
+    u, r, q = _queries(40, seed=9)
+    bodies: list[dict[str, Any]] = []
+    for i in range(40):
+        body: dict[str, Any] = {"normal_velocity_m_s": [u[i]], "radius_m": [r[i]]}
+        if i % 2:
+            body["charge_C"] = [q[i]]
+        bodies.append(body)
+    bodies[7] = {"normal_velocity_m_s": [-1.0], "radius_m": [r[7]], "charge_C": [q[7]]}
+
+    async def run() -> list[httpx.Response]:
+        transport = httpx.ASGITransport(app=client.app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
+            return await asyncio.gather(*(c.post(f"/v1/tables/{table_id}/charge", json=b)
+                                          for b in bodies))
+
+    responses = asyncio.run(run())
+    assert len(sizes) < len(bodies) and max(sizes) > 1  # merged
+    for i, resp in enumerate(responses):
+        if i == 7:
+            assert resp.status_code == 422
+            assert (resp.json()["field"], resp.json()["index"]) == ("normal_velocity_m_s", 0)
+            continue
+        assert resp.status_code == 200, resp.text
+        want = charge_collisions(table_arrays, normal_velocity_m_s=u[i:i + 1],
+                                 radius_m=r[i:i + 1],
+                                 charge_C=q[i:i + 1] if i % 2 else None)
+        for key, value in want.items():
+            assert resp.json()[key] == value.tolist(), (i, key)
+
+
 @pytest.mark.parametrize(
     ("body", "field", "index"),
     [

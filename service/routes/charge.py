@@ -17,6 +17,7 @@ lengths, a batch over ``max_batch``) are answered 422 naming the field and the i
 
 from __future__ import annotations
 
+import asyncio
 import json
 import re
 from typing import Any, Literal
@@ -166,14 +167,97 @@ def compute(arrays: Any, batch: binary.ChargeBatch) -> dict[str, np.ndarray]:
         raise ParameterError(exc.field, message, exc.index) from None
 
 
+class Coalescer:
+    """Merges the small ``mean``-mode batches of one table that arrive in the same turn of the
+    event loop into one :func:`~core.interpolation.charge_collisions` call.
+
+    Many concurrent clients sending one collision each then cost one interpolation call per
+    loop turn instead of one per request. ``mean`` mode is elementwise, so every request
+    gets exactly the numbers of its own call; batches with and without ``charge_C`` are
+    merged separately (so that even the sign of a zero is kept), and if the merged call
+    raises (an invalid element somewhere) every request is computed on its own, so each
+    gets its own error or answer.
+    """
+
+    MAX_COLLISIONS = 64
+    """Requests up to this many collisions are merged; larger ones run directly."""
+
+    def __init__(self, arrays: Any) -> None:
+        self.arrays = arrays
+        self.pending: list[tuple[binary.ChargeBatch, asyncio.Future[dict[str, np.ndarray]]]] = []
+
+    def submit(self, batch: binary.ChargeBatch) -> asyncio.Future[dict[str, np.ndarray]]:
+        """Queue ``batch``; the future resolves after this loop turn."""
+        loop = asyncio.get_running_loop()
+        fut: asyncio.Future[dict[str, np.ndarray]] = loop.create_future()
+        if not self.pending:
+            loop.call_soon(self._flush)
+        self.pending.append((batch, fut))
+        return fut
+
+    def _flush(self) -> None:
+        items, self.pending = self.pending, []
+        groups: dict[bool, list[tuple[binary.ChargeBatch, Any]]] = {}
+        for item in items:
+            groups.setdefault(item[0].charge_C is not None, []).append(item)
+        for with_q, group in groups.items():
+            if len(group) == 1:
+                self._one(*group[0])
+                continue
+            merged = binary.ChargeBatch(
+                np.concatenate([b.normal_velocity_m_s for b, _ in group]),
+                np.concatenate([b.radius_m for b, _ in group]),
+                np.concatenate([b.charge_C for b, _ in group  # type: ignore[misc]
+                                ]) if with_q else None,
+                "mean", 0)
+            try:
+                out = compute(self.arrays, merged)
+            except ParameterError:
+                for batch, fut in group:
+                    self._one(batch, fut)
+                continue
+            except Exception as exc:  # unexpected: every waiting request sees it
+                for _, fut in group:
+                    if not fut.done():
+                        fut.set_exception(exc)
+                continue
+            start = 0
+            for batch, fut in group:
+                stop = start + batch.n
+                if not fut.done():
+                    fut.set_result({k: out[k][start:stop] for k in RESULT_KEYS})
+                start = stop
+
+    def _one(self, batch: binary.ChargeBatch, fut: asyncio.Future[dict[str, np.ndarray]]
+             ) -> None:
+        if fut.done():
+            return
+        try:
+            fut.set_result(compute(self.arrays, batch))
+        except Exception as exc:
+            fut.set_exception(exc)
+
+
+def _coalescer(state: ServiceState, table: Any) -> Coalescer:
+    key = ("coalescer", table.table_id)
+    found = state.exports.get(key)
+    if found is None:
+        found = Coalescer(state.prepared(table))
+        state.exports.put(key, found)
+    coalescer: Coalescer = found
+    return coalescer
+
+
 async def answer(state: ServiceState, table: Any, batch: binary.ChargeBatch
                  ) -> dict[str, np.ndarray]:
-    """Compute a batch (in a thread when it is large) and count it in the metrics."""
-    arrays = state.prepared(table)
-    if batch.n > _THREAD_THRESHOLD:
-        out = await run_in_threadpool(compute, arrays, batch)
+    """Compute a batch (merged with concurrent small ones, or in a thread when it is large)
+    and count it in the metrics."""
+    if batch.mode == "mean" and batch.n <= Coalescer.MAX_COLLISIONS:
+        out = await _coalescer(state, table).submit(batch)
+    elif batch.n > _THREAD_THRESHOLD:
+        out = await run_in_threadpool(compute, state.prepared(table), batch)
     else:
-        out = compute(arrays, batch)
+        out = compute(state.prepared(table), batch)
     _check_finite(out, batch)
     state.metrics.collisions_answered(batch.mode, batch.n)
     return out
