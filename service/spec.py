@@ -213,15 +213,21 @@ class TableSpec(BaseModel):
 
     model_config = _STRICT
 
-    particle: MaterialSpec
-    wall: MaterialSpec
-    roughness: RoughnessSpec | None = None
-    model: Literal["smooth", "macro", "pastewka", "persson"]
-    velocity_m_s: Grid
-    radius_m: Grid
+    particle: MaterialSpec = Field(description="particle material (name or inline)")
+    wall: MaterialSpec = Field(description="wall material (name or inline)")
+    roughness: RoughnessSpec | None = Field(
+        None, description="particle roughness (preset or inline); not needed for 'smooth'")
+    model: Literal["smooth", "macro", "pastewka", "persson"] = Field(
+        description="contact model: smooth Hertz, macro-asperities, or with the Pastewka & "
+                    "Robbins / Persson micro-roughness correction")
+    velocity_m_s: Grid = Field(
+        description="normal impact velocities (m/s): {min, max, n} log-spaced or a list")
+    radius_m: Grid = Field(
+        description="particle (outer, mean-surface) radii (m): {min, max, n} or a list")
     surfaces: int = Field(2000, description="number of reconstructed surfaces per cell")
     seed: int = Field(0, description="seed of the reconstruction ensemble")
-    charging: ChargingSpec
+    charging: ChargingSpec = Field(
+        description="charge density σ_q (C/m²) or a reference experiment to calibrate it")
 
     def to_ensemble_spec(self, registry: Registry | None = None) -> Any:
         """The core's :class:`core.ensemble.EnsembleSpec` for this (validated) spec."""
