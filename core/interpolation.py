@@ -277,9 +277,10 @@ class TableInterpolator:
 
     Notes
     -----
-    Per-cell coefficients are precomputed, so one query costs a few vector passes:
-    two logarithms, the cell lookup (arithmetic on log-uniform axes, ``searchsorted``
-    otherwise), one gather, a bilinear polynomial and one ``exp``.
+    Per-cell coefficients are precomputed, so one query costs a few vector passes over
+    cache-sized chunks: two logarithms, the cell lookup (arithmetic on log-uniform axes, a
+    uniform look-up table in ln x otherwise), four 1-D gathers, the bilinear polynomial and
+    one ``exp``.
     """
 
     def __init__(
