@@ -406,6 +406,26 @@ def test_binary_charge_equals_offline_interpolation(client: TestClient, table_id
             assert np.array_equal(got[key], value), key
 
 
+def test_large_binary_batch_is_exact_and_names_the_bad_index(client: TestClient, table_id: str,
+                                                         table_arrays: dict[str, Any]) -> None:
+    n = 300_000  # several interpolation chunks, computed in a worker thread
+    u, r, q = _queries(n, seed=21)
+    hdr = {"content-type": "application/octet-stream"}
+    with make_client(client.app.state.rc.settings.store, max_batch=n) as big:  # type: ignore[attr-defined]
+        resp = big.post(f"/v1/tables/{table_id}/charge", headers=hdr,
+                        content=binary.pack_request(u, r, q))
+        assert resp.status_code == 200
+        got = binary.unpack_response(resp.content)
+        want = charge_collisions(table_arrays, normal_velocity_m_s=u, radius_m=r, charge_C=q)
+        for key, value in want.items():
+            assert np.array_equal(got[key], value), key
+        r[250_123] = np.nan
+        resp = big.post(f"/v1/tables/{table_id}/charge", headers=hdr,
+                        content=binary.pack_request(u, r, q))
+        assert resp.status_code == 422
+        assert (resp.json()["field"], resp.json()["index"]) == ("radius_m", 250_123)
+
+
 def test_sample_mode_is_reproducible_per_seed(client: TestClient, table_id: str) -> None:
     body = {"normal_velocity_m_s": [1.0] * 30, "radius_m": [4e-4] * 30, "mode": "sample"}
     path = f"/v1/tables/{table_id}/charge"
