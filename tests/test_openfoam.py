@@ -293,6 +293,42 @@ def test_table_download_is_the_service_table(runs: dict[str, Any]) -> None:
     assert sigma < 0  # PE on steel
 
 
+@pytest.mark.openfoam
+def test_restart_keeps_parcel_charges(runs: dict[str, Any], tmp_path: Path) -> None:
+    """Charges written at a write time are read back when the run restarts from it."""
+    first = rc.run_case(tmp_path / "r", mode="table", service_url=runs["url"],
+                        table_id=runs["service"]["table_id"], end_time_s=0.4)
+    case = Path(first["workdir"])
+    charges_file = case / "0.4" / "uniform" / "lagrangian" / "kinematicCloud" / (
+        "roughCharge1ParcelCharges")
+    assert charges_file.is_file()
+    before = _impacts(case)
+    last: dict[tuple[int, int], float] = {}
+    for proc, pid, q1 in zip(before["origProc"], before["origId"], before["q_after_C"],
+                             strict=True):
+        last[(int(proc), int(pid))] = q1
+    rc.set_control(case, "startFrom", "latestTime")
+    rc.set_control(case, "endTime", "0.6")
+    rc.run_openfoam([rc.SOLVER], case, case / "log.restart", 300)
+    after = {k: np.asarray(v) for k, v in rc.read_impacts(case, start="0.4").items()}
+    assert after["time"].size > 100 and after["time"].min() > 0.4
+    seen: set[tuple[int, int]] = set()
+    carried = 0
+    for proc, pid, q0 in zip(after["origProc"], after["origId"], after["q_before_C"],
+                             strict=True):
+        key = (int(float(proc)), int(float(pid)))
+        if key not in seen:
+            assert float(q0) == last.get(key, 0.0), key
+            carried += key in last
+            seen.add(key)
+    assert carried > 50
+    # the wall charge continues from the Qcharge field written at 0.4 (8 digits)
+    wall_first = rc.read_stats(case)["wallCharge_C"][-1]
+    wall_end = rc.read_stats(case, start="0.4")["wallCharge_C"][-1]
+    np.testing.assert_allclose(wall_end, wall_first - np.sum(after["dq_C"].astype(float)),
+                               rtol=1e-6)
+
+
 # --------------------------------------------------------------------------- FatalError paths
 
 

@@ -234,6 +234,11 @@ def openfoam_env() -> dict[str, str]:
     return env
 
 
+def run_openfoam(cmd: list[str], case: Path, log: Path, timeout_s: float) -> float:
+    """Run an OpenFOAM command in ``case`` (log to ``log``); returns its wall time (s)."""
+    return _run(cmd, case, log, timeout_s)
+
+
 def _run(cmd: list[str], case: Path, log: Path, timeout_s: float) -> float:
     start = time.perf_counter()
     with log.open("wb") as fh:
@@ -250,15 +255,15 @@ def _run(cmd: list[str], case: Path, log: Path, timeout_s: float) -> float:
     return wall
 
 
-def output_dir(case: Path) -> Path:
-    """The function object's postProcessing directory (start time 0)."""
-    return case / "postProcessing" / "lagrangian" / CLOUD / FUNCTION_NAME / "0"
+def output_dir(case: Path, start: str = "0") -> Path:
+    """The function object's postProcessing directory of a run started at ``start``."""
+    return case / "postProcessing" / "lagrangian" / CLOUD / FUNCTION_NAME / start
 
 
-def read_impacts(case: Path) -> dict[str, list[Any]]:
+def read_impacts(case: Path, start: str = "0") -> dict[str, list[Any]]:
     """Columns of ``impacts.dat`` (patch names as str, the rest as float)."""
     cols: dict[str, list[Any]] = {c: [] for c in IMPACT_COLUMNS}
-    with (output_dir(case) / "impacts.dat").open() as fh:
+    with (output_dir(case, start) / "impacts.dat").open() as fh:
         for line in fh:
             if line.startswith("#") or not line.strip():
                 continue
@@ -268,10 +273,10 @@ def read_impacts(case: Path) -> dict[str, list[Any]]:
     return cols
 
 
-def read_stats(case: Path) -> dict[str, list[float]]:
+def read_stats(case: Path, start: str = "0") -> dict[str, list[float]]:
     """Columns of ``charge.dat`` (per-time-step statistics)."""
     cols: dict[str, list[float]] = {c: [] for c in STATS_COLUMNS}
-    with (output_dir(case) / "charge.dat").open() as fh:
+    with (output_dir(case, start) / "charge.dat").open() as fh:
         for line in fh:
             if line.startswith("#") or not line.strip():
                 continue

@@ -4,11 +4,13 @@
 
 #include "RoughCharge.H"
 
+#include "IFstream.H"
 #include "OSspecific.H"
 #include "Pstream.H"
 #include "stringListOps.H"
 #include "wordRes.H"
 
+#include <algorithm>
 #include <chrono>
 #include <vector>
 
@@ -366,7 +368,7 @@ void Foam::RoughCharge<CloudType>::writeCompleteSteps()
         label nImpacts = s.nImpacts;
         label nParcels = s.nParcels;
         label nRequests = s.nRequests;
-        scalar wallCharge = -prefixDq(s.seqEnd);
+        scalar wallCharge = wallCharge0_ - prefixDq(s.seqEnd);
 
         reduce(total, sumOp<scalar>());
         reduce(nCharged, sumOp<label>());
@@ -413,6 +415,65 @@ void Foam::RoughCharge<CloudType>::write()
         FatalErrorInFunction
             << "roughCharge: Qcharge field not valid" << abort(FatalError);
     }
+
+    // Parcel charges, for restarts: (origProc origId charge_C) per line
+    const fileName path(chargesFile(this->owner().mesh().time().timeName()));
+    mkDir(path.path());
+    OFstream os(path);
+    os.precision(17);
+    os  << "// roughCharge parcel charges (C): origProc origId charge" << nl
+        << label(charge_.size()) << nl << '(' << nl;
+    std::vector<uint64_t> keys;
+    keys.reserve(charge_.size());
+    for (const auto& kv : charge_)
+    {
+        keys.push_back(kv.first);
+    }
+    std::sort(keys.begin(), keys.end());
+    for (const uint64_t key : keys)
+    {
+        os  << '(' << label(static_cast<int32_t>(key >> 32)) << ' '
+            << label(static_cast<int32_t>(key & 0xffffffffu)) << ' '
+            << charge_.at(key) << ')' << nl;
+    }
+    os  << ')' << nl;
+}
+
+
+template<class CloudType>
+Foam::fileName Foam::RoughCharge<CloudType>::chargesFile
+(
+    const word& timeName
+) const
+{
+    return
+        this->owner().mesh().time().path()/timeName/"uniform"/"lagrangian"
+       /this->owner().name()/(this->modelName() + "ParcelCharges");
+}
+
+
+template<class CloudType>
+void Foam::RoughCharge<CloudType>::readCharges()
+{
+    const fileName path(chargesFile(this->owner().mesh().time().timeName()));
+    if (!isFile(path))
+    {
+        return;
+    }
+    IFstream is(path);
+    const label n = readLabel(is);
+    is.readBegin("roughChargeParcelCharges");
+    for (label i = 0; i < n; ++i)
+    {
+        is.readBegin("charge");
+        const label proc = readLabel(is);
+        const label id = readLabel(is);
+        const scalar q = readScalar(is);
+        is.readEnd("charge");
+        charge_[parcelKey(proc, id)] = q;
+    }
+    is.readEnd("roughChargeParcelCharges");
+    Info<< "roughCharge: read " << n << " parcel charges from " << path << endl;
 }
 
 
@@ -459,6 +520,7 @@ Foam::RoughCharge<CloudType>::RoughCharge
     QPtr_(nullptr),
     nImpactsTotal_(0),
     nRequests_(0),
+    wallCharge0_(0),
     wallCharge_(0),
     chargingSeconds_(0)
 {
@@ -564,7 +626,15 @@ Foam::RoughCharge<CloudType>::RoughCharge
         )
     );
 
+    // Charge already on the walls (Qcharge read back on a restart)
+    forAll(patchIDs_, i)
+    {
+        wallCharge0_ += sum(QPtr_->boundaryField()[patchIDs_[i]]);
+    }
+    wallCharge_ = wallCharge0_;
+
     initialise();
+    readCharges();
     makeFiles();
 }
 
@@ -599,7 +669,8 @@ Foam::RoughCharge<CloudType>::RoughCharge
     QPtr_(nullptr),
     nImpactsTotal_(0),
     nRequests_(0),
-    wallCharge_(0),
+    wallCharge0_(rc.wallCharge0_),
+    wallCharge_(rc.wallCharge_),
     chargingSeconds_(0)
 {
     // A copy (e.g. a cloned cloud) charges with the same table but writes

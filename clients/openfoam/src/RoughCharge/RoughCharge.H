@@ -45,7 +45,9 @@ Description
         (origProc, origId)), writes per-step statistics and every impact
         record to postProcessing, and accumulates the per-wall-face charge
         field <cloud>Qcharge (C): the charge left on each wall face,
-        -sum(nParticle dq) (charge conservation).
+        -sum(nParticle dq) (charge conservation). At write times the parcel
+        charges go to <time>/uniform/lagrangian/<cloud>/<name>ParcelCharges
+        and are read back when a run starts from that time (restarts).
 
 Usage
     In constant/<cloud>Properties, with libs ("libroughChargeFunctionObject.so")
@@ -231,6 +233,7 @@ class RoughCharge
         //- Totals
         label nImpactsTotal_;
         label nRequests_;
+        scalar wallCharge0_;
         scalar wallCharge_;
         scalar chargingSeconds_;
 
@@ -268,6 +271,12 @@ class RoughCharge
         //- Wait for the request in flight and apply it
         void collect();
 
+        //- Parcel charges file of a time directory (restarts)
+        fileName chargesFile(const word& timeName) const;
+
+        //- Read the parcel charges of the start time, if written
+        void readCharges();
+
         //- Write the statistics rows of the steps that are complete
         void writeCompleteSteps();
 
@@ -293,7 +302,7 @@ class RoughCharge
 
 protected:
 
-        //- Write the Qcharge field
+        //- Write the Qcharge field and the parcel charges
         virtual void write();
 
 
