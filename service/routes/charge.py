@@ -207,8 +207,8 @@ class Coalescer:
             merged = binary.ChargeBatch(
                 np.concatenate([b.normal_velocity_m_s for b, _ in group]),
                 np.concatenate([b.radius_m for b, _ in group]),
-                np.concatenate([b.charge_C for b, _ in group  # type: ignore[misc]
-                                ]) if with_q else None,
+                np.concatenate([b.charge_C for b, _ in group if b.charge_C is not None])
+                if with_q else None,
                 "mean", 0)
             try:
                 out = compute(self.arrays, merged)
