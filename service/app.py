@@ -237,6 +237,9 @@ def create_app(settings: Settings | None = None, *,
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        removed = store.clean_temporary()  # leftovers of writers that crashed (> 1 h old)
+        if removed:
+            log.info("removed %d stale temporary files from the store", removed)
         yield
         builds.close()
         if dask_mapper is not None:
