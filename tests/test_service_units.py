@@ -226,3 +226,18 @@ def test_build_manager_process_pool_maps_batches() -> None:
         assert manager.map_batches(_mul, [(1, 2), (3, 4), (5, 6)]) == [2, 12, 30]
     finally:
         manager.close()
+
+
+def test_serve_cli_port_in_use_is_one_line(capsys: pytest.CaptureFixture[str],
+                                           tmp_path: Path) -> None:
+    import socket
+
+    from service.cli import main
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        assert main(["serve", "--port", str(port), "--store", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--port" in err[0] and str(port) in err[0]

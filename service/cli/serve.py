@@ -35,6 +35,23 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
+def _check_port_free(host: str, port: int) -> None:
+    """Raise :class:`UsageError` naming ``--port`` when ``host:port`` cannot be bound."""
+    import socket
+
+    try:
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
+    except socket.gaierror as exc:
+        raise UsageError(f"--host: cannot resolve {host!r}: {exc.strerror}") from None
+    family, kind, proto, _, address = infos[0]
+    with socket.socket(family, kind, proto) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind(address)
+        except OSError as exc:
+            raise UsageError(f"--port: cannot bind {host}:{port}: {exc.strerror}") from None
+
+
 def run(args: argparse.Namespace) -> int:
     """Start uvicorn on the configured host and port; returns when the server stops."""
     import uvicorn
@@ -67,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise UsageError(f"--store: cannot create {str(settings.store)!r}: {exc.strerror}"
                          ) from None
+    _check_port_free(settings.host, settings.port)
     app = create_app(settings)
     uvicorn.run(app, host=settings.host, port=settings.port, log_level=settings.log_level,
                 access_log=False, loop="auto", http="auto", timeout_graceful_shutdown=5)
