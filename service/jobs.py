@@ -36,6 +36,7 @@ import time
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
 from concurrent.futures import TimeoutError as FuturesTimeout
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -51,6 +52,10 @@ STATES = ("queued", "building", "ready", "failed")
 
 class BuildCancelled(Exception):
     """Raised inside a build when the manager shuts down."""
+
+
+class BuildWorkerDied(RuntimeError):
+    """A pool worker died during a build (the build fails; the pool is replaced)."""
 
 
 @dataclass
@@ -220,7 +225,11 @@ class BuildManager:
                     job.progress = max(job.progress, 0.95 * (i + 1) / n)
             return results
         pool = self._get_pool()
-        futures = [pool.submit(fn, b) for b in batches]
+        try:
+            futures = [pool.submit(fn, b) for b in batches]
+        except BrokenProcessPool:
+            self._discard_pool(pool)
+            raise BuildWorkerDied("the build pool was broken; try again") from None
         try:
             for i, f in enumerate(futures):
                 while True:
@@ -230,12 +239,24 @@ class BuildManager:
                     except FuturesTimeout:
                         if self._closed.is_set():
                             raise BuildCancelled("service shutting down") from None
+                    except BrokenProcessPool:
+                        self._discard_pool(pool)
+                        raise BuildWorkerDied(
+                            "a build worker process died (killed or out of memory); the pool "
+                            "was restarted, request the table again") from None
                 if job is not None:
                     job.progress = max(job.progress, 0.95 * (i + 1) / n)
         finally:
             for f in futures:
                 f.cancel()
         return results
+
+    def _discard_pool(self, pool: ProcessPoolExecutor) -> None:
+        """Forget a broken pool so that the next build starts a fresh one."""
+        with self._pool_lock:
+            if self._pool is pool:
+                self._pool = None
+        pool.shutdown(wait=False, cancel_futures=True)
 
     # -- jobs --------------------------------------------------------------------------
 

@@ -241,3 +241,23 @@ def test_serve_cli_port_in_use_is_one_line(capsys: pytest.CaptureFixture[str],
         assert main(["serve", "--port", str(port), "--store", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--port" in err[0] and str(port) in err[0]
+
+
+def _die_on_two(x: int) -> int:
+    import os as _os
+
+    if x == 2:
+        _os._exit(1)  # a worker killed mid-build (OOM killer, kill -9)
+    return x
+
+
+def test_dead_build_worker_fails_the_build_and_the_pool_is_replaced() -> None:
+    from service.jobs import BuildWorkerDied
+
+    manager = BuildManager(_FakeStore(), workers=2)
+    try:
+        with pytest.raises(BuildWorkerDied, match="worker process died"):
+            manager.map_batches(_die_on_two, [1, 2, 3, 4])
+        assert manager.map_batches(_die_on_two, [1, 3, 4]) == [1, 3, 4]  # fresh pool
+    finally:
+        manager.close()
