@@ -695,15 +695,28 @@ Foam::RoughCharge<CloudType>::RoughCharge
 template<class CloudType>
 Foam::RoughCharge<CloudType>::~RoughCharge()
 {
-    // Normally everything is charged at the last step; never leave a
-    // request running on a worker thread
+    // Normally everything is charged at the last step (endTime). A run
+    // stopped otherwise (stopAt writeNow, ...) may end with a request in
+    // flight: wait for it (never leave the worker thread running) and record
+    // its impacts; impacts not yet sent and their statistics rows are lost.
     if (inflight_ && inflight_->future.valid())
     {
         const std::string err = inflight_->future.get();
-        if (!err.empty())
+        if (err.empty())
+        {
+            apply(*inflight_);
+        }
+        else
         {
             WarningInFunction << "roughCharge: " << err.c_str() << endl;
         }
+    }
+    if (!waiting_.empty() || !steps_.empty())
+    {
+        WarningInFunction
+            << "roughCharge: the run ended before endTime; "
+            << label(waiting_.size()) << " impacts were not charged and "
+            << label(steps_.size()) << " statistics rows not written" << endl;
     }
     if (statsFile_.valid())
     {
