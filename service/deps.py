@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hmac
 import threading
+import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Annotated, Any
@@ -50,6 +51,10 @@ class LRU:
             self._data.pop(key, None)
 
 
+REGISTRY_TTL_S = 2.0
+"""Seconds a loaded registry is reused before the store is read again."""
+
+
 @dataclass
 class ServiceState:
     """Everything the routes share within one app.
@@ -84,12 +89,19 @@ class ServiceState:
     specs: dict[str, str] = field(default_factory=dict)
     _registry: Any = None
     _registry_lock: threading.Lock = field(default_factory=threading.Lock)
+    _registry_loaded: float = 0.0
 
     def registry(self) -> Any:
-        """The :class:`service.spec.Registry` of user-defined materials and presets (cached)."""
+        """The :class:`service.spec.Registry` of user-defined materials and presets.
+
+        Cached for ``REGISTRY_TTL_S`` so that entries posted to another replica sharing the
+        store are seen within that time; a POST to this process invalidates it at once.
+        """
         with self._registry_lock:
-            if self._registry is None:
+            now = time.monotonic()
+            if self._registry is None or now - self._registry_loaded > REGISTRY_TTL_S:
                 self._registry = load_registry(self.store)
+                self._registry_loaded = now
             return self._registry
 
     def invalidate_registry(self) -> None:

@@ -156,6 +156,21 @@ def test_post_material_persists_and_is_usable(client: TestClient, store: Path) -
         assert r.status_code in (200, 202), r.text
 
 
+def test_replicas_on_one_store_see_each_others_materials(tmp_path: Path,
+                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    import service.deps
+
+    monkeypatch.setattr(service.deps, "REGISTRY_TTL_S", 0.0)
+    with make_client(tmp_path) as a, make_client(tmp_path) as b:
+        assert b.get("/v1/materials/shared-mat").status_code == 404  # b has loaded its registry
+        body = {"name": "shared-mat", "youngs_modulus_Pa": 2e9, "poisson_ratio": 0.35,
+                "density_kg_m3": 1200.0}
+        assert a.post("/v1/materials", json=body).status_code == 201
+        assert b.get("/v1/materials/shared-mat").status_code == 200
+        r = b.post("/v1/tables", json=spec(particle={"material": "shared-mat"}, surfaces=5))
+        assert r.status_code in (200, 202), r.text
+
+
 @pytest.mark.parametrize(
     ("change", "field"),
     [
