@@ -251,6 +251,16 @@ class BuildManager:
                 f.cancel()
         return results
 
+    def _record(self, job: Job) -> None:
+        """Keep the build's duration next to the table (the table file itself is
+        deterministic, so it cannot hold a timing); best effort."""
+        try:
+            self.store.put_json("builds", job.id, {
+                "build_seconds": job.build_seconds, "started": job.started,
+                "finished": time.time()})
+        except Exception as exc:  # a metadata write must not fail the build
+            log.warning("could not record build metadata of %s: %s", job.id, exc)
+
     def _discard_pool(self, pool: ProcessPoolExecutor) -> None:
         """Forget a broken pool so that the next build starts a fresh one."""
         with self._pool_lock:
@@ -345,6 +355,7 @@ class BuildManager:
                                   functools.partial(self.map_batches, job=job))
                     self.store.put(table)
                     job.build_seconds = time.perf_counter() - t0
+                    self._record(job)
             job.progress = 1.0
             job.status = "ready"
             if self.metrics is not None:

@@ -277,6 +277,9 @@ def test_table_status_metadata_and_cache_hit(client: TestClient, table_id: str) 
     assert r.status_code == 200 and r.json()["status"] == "ready" and r.json()["id"] == table_id
     ids = [t["id"] for t in client.get("/v1/tables").json()]
     assert table_id in ids
+    with make_client(client.app.state.rc.settings.store) as restarted:  # type: ignore[attr-defined]
+        again = restarted.get(f"/v1/tables/{table_id}").json()
+        assert again["status"] == "ready" and again["build_seconds"] == doc["build_seconds"]
 
 
 def test_equivalent_specs_share_an_id(client: TestClient, table_id: str) -> None:

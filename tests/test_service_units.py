@@ -169,6 +169,9 @@ class _FakeStore:
     def put(self, table: Any) -> None:
         self.tables[table["id"]] = table
 
+    def put_json(self, kind: str, name: str, obj: Any) -> None:
+        self.tables[f"{kind}/{name}"] = obj
+
     @contextmanager
     def build_lock(self, table_id: str) -> Any:
         with self.lock:

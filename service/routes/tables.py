@@ -65,7 +65,10 @@ def table_document(state: ServiceState, table_id: str, table: Any | None = None
                 doc.setdefault(key, value)
         if job is not None and job.build_seconds is not None:
             doc["build_seconds"] = job.build_seconds
-        doc.setdefault("build_seconds", None)
+        else:
+            record = state.store.get_json("builds", table_id)
+            doc["build_seconds"] = (record.get("build_seconds")
+                                    if isinstance(record, dict) else None)
     elif job is not None:
         doc.update({"status": job.status, "progress": job.progress, "message": job.message,
                     "build_seconds": job.build_seconds})
