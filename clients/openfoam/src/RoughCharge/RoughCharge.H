@@ -31,8 +31,8 @@ Description
           mode table:   local interpolation of the table's OpenFOAM export
                         (no network), identical numbers;
         a parcel that hits several times within one step is charged in
-        successive rounds (round k holds the k-th impacts), so the rule is
-        applied sequentially (a batch never holds two impacts of one parcel);
+        successive batches, so the rule is applied sequentially (a batch
+        never holds two impacts of one parcel);
         with `asynchronous true;` (default, mean sampling) the request runs
         on a worker thread while the solver goes on: each step checks without
         waiting whether the answer is in, applies it, and sends every impact
@@ -66,8 +66,9 @@ Usage
             timeout     10;                   // s, per HTTP request
             buildTimeout 600;                 // s, waiting for a table build
             sampling    mean;                 // mean | sample (service only)
-            seed        0;                    // sample mode: seed + time index
-            asynchronous true;                // overlap requests with the next step
+            seed        0;                    // sample mode: seed + request number
+                                              // (sample mode is always synchronous)
+            asynchronous true;                // overlap requests with the solver
             writeImpacts true;                // impacts.dat with every impact
         }
     }
