@@ -628,6 +628,10 @@ def test_inline_charge_builds_waits_and_answers(tmp_path: Path) -> None:
                                            "radius_m": [3e-4]})
         assert by_id.status_code == 200
         assert by_id.json()["delta_charge_C"][0] == doc["delta_charge_C"][0]
+        one = c.post("/v1/charge", json={"table_id": tid, "normal_velocity_m_s": 0.5,
+                                         "radius_m": 3e-4, "charge_C": 0.0})
+        assert one.status_code == 200
+        assert one.json()["delta_charge_C"] == [doc["delta_charge_C"][0]]
         r = c.post("/v1/charge", json={"normal_velocity_m_s": [0.5], "radius_m": [3e-4]})
         assert r.status_code == 422 and r.json()["field"] == "spec"
         r = c.post("/v1/charge", json={"table_id": "0" * 32, "normal_velocity_m_s": [0.5],

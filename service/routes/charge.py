@@ -65,8 +65,15 @@ class ChargeResponse(BaseModel):
 
 
 class InlineChargeRequest(ChargeRequest):
-    """A small batch with its table given inline (``spec``) or by ``table_id``."""
+    """A small batch (or one collision: plain numbers) with its table given inline
+    (``spec``) or by ``table_id``."""
 
+    normal_velocity_m_s: list[float] | float = Field(  # type: ignore[assignment]
+        description="normal impact velocity (m/s), > 0: one number or a list")
+    radius_m: list[float] | float = Field(  # type: ignore[assignment]
+        description="particle (outer) radius (m), > 0: one number or a list")
+    charge_C: list[float] | float | None = Field(  # type: ignore[assignment]
+        default=None, description="charge before the impact (C); default 0")
     spec: TableSpec | None = Field(default=None, description="table spec (as POST /v1/tables)")
     table_id: str | None = Field(default=None, description="id of a table already built")
     wait_s: float | None = Field(default=None, ge=0,
