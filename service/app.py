@@ -6,8 +6,9 @@ download, per-collision charge), ``/v1/charge`` (inline convenience). See README
 
 Errors are always JSON ``{"detail": message, "field": name, "index": i}`` (field and index
 when known): 401 missing/wrong API key on writes, 404 unknown names and ids, 409 a table
-not ready yet, 413 body too large, 422 invalid input. An unexpected error is answered
-with a JSON 500 (and logged) instead of a bare connection reset.
+not ready yet, 413 body too large, 415 a charge body neither JSON nor octet-stream, 422
+invalid input, 503 shutting down. An unexpected error is answered with a JSON 500 (and
+logged) instead of a bare connection reset.
 """
 
 from __future__ import annotations
