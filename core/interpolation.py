@@ -150,15 +150,26 @@ class _Axis:
                 lut = np.searchsorted(self.log_nodes, starts, side="right") - 1
                 self.lut = np.clip(lut, 0, self.n - 2).astype(np.intp)
                 self.n_bins = n_bins
+                # upper boundary of cell i; +inf for the last cell (never step past it)
+                self.next_guard = np.append(self.log_nodes[1:-1], np.inf)
 
     def locate(
-        self, values: FloatArray, policy: str, out_of_range: NDArray[np.bool_] | None
+        self,
+        values: FloatArray,
+        policy: str,
+        out_of_range: NDArray[np.bool_] | None,
+        work: _AxisWork | None = None,
     ) -> tuple[NDArray[np.intp], FloatArray]:
         """Cell index i (0 … n-2) and fractional position t in cell i (t in [0, 1] inside).
 
-        For ``n == 1`` the axis is degenerate: i = 0 and t = 0 everywhere.
+        For ``n == 1`` the axis is degenerate: i = 0 and t = 0 everywhere. The results are
+        views into ``work`` (fresh arrays without it): reusing buffers avoids the page
+        faults of fresh allocations, which dominate otherwise.
         """
-        logv = np.log(values)
+        m = values.size
+        w = work if work is not None else _AxisWork(m)
+        pos, cellf, idx = w.pos[:m], w.cellf[:m], w.idx[:m]
+        logv = np.log(values, out=pos)
         if out_of_range is not None or policy == "error":
             outside = logv < self.lo
             outside |= logv > self.hi
@@ -173,33 +184,60 @@ class _Axis:
             if out_of_range is not None:
                 out_of_range |= outside
         if self.n == 1:
-            return np.zeros(values.shape, dtype=np.intp), np.zeros(values.shape)
+            idx[:] = 0
+            pos[:] = 0.0
+            return idx, pos
         if policy != "extrapolate":
             np.clip(logv, self.lo, self.hi, out=logv)
         if self.uniform:
-            pos = logv
             pos -= self.lo
             pos *= self.inv_step
-            cellf = np.floor(pos)
+            np.floor(pos, out=cellf)
             np.minimum(cellf, self.n - 2, out=cellf)
             if policy == "extrapolate":
                 np.maximum(cellf, 0.0, out=cellf)
             pos -= cellf
-            return cellf.astype(np.intp), pos
+            idx[:] = cellf  # exact: small non-negative integers
+            return idx, pos
         if self.lut is not None:
-            b = logv - self.lo
-            b *= self.inv_bin
-            np.clip(b, 0.0, self.n_bins - 1, out=b)
-            idx = self.lut[b.astype(np.intp)]
-            step_up = logv >= self.log_nodes[idx + 1]
-            step_up &= idx < self.n - 2
+            np.subtract(logv, self.lo, out=cellf)
+            cellf *= self.inv_bin
+            np.clip(cellf, 0.0, self.n_bins - 1, out=cellf)
+            bins = w.bins[:m]
+            bins[:] = cellf
+            np.take(self.lut, bins, out=idx, mode="clip")
+            np.take(self.next_guard, idx, out=cellf, mode="clip")
+            step_up = np.greater_equal(logv, cellf, out=w.flag[:m])
             idx += step_up
         else:
-            idx = np.searchsorted(self.log_nodes, logv, side="right") - 1
+            idx[:] = np.searchsorted(self.log_nodes, logv, side="right") - 1
             np.clip(idx, 0, self.n - 2, out=idx)
-        t = logv - self.log_nodes[idx]
-        t *= self.inv_width[idx]
-        return idx, t
+        np.take(self.log_nodes, idx, out=cellf, mode="clip")
+        logv -= cellf
+        np.take(self.inv_width, idx, out=cellf, mode="clip")
+        logv *= cellf
+        return idx, logv
+
+
+class _AxisWork:
+    """Reusable buffers of one axis for one chunk of queries."""
+
+    def __init__(self, n: int) -> None:
+        self.pos = np.empty(n)
+        self.cellf = np.empty(n)
+        self.idx = np.empty(n, dtype=np.intp)
+        self.bins = np.empty(n, dtype=np.intp)
+        self.flag = np.empty(n, dtype=bool)
+
+
+class _Work:
+    """Buffers for locating and evaluating one chunk (radius axis, velocity axis, cells)."""
+
+    def __init__(self, n: int) -> None:
+        self.r = _AxisWork(n)
+        self.u = _AxisWork(n)
+        self.cell = np.empty(n, dtype=np.intp)
+        self.tmp = np.empty(n)
 
 
 def _cell_coefficients(values: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -236,17 +274,24 @@ def _evaluate_cells(
     s: FloatArray,
     t: FloatArray,
     out: FloatArray,
+    tmp: FloatArray | None = None,
 ) -> None:
-    """Bilinear polynomial of cells ``cell`` at (s, t) into ``out``, then exp where log-mode."""
+    """Bilinear polynomial of cells ``cell`` at (s, t) into ``out``, then exp where log-mode.
+
+    ``tmp`` is a scratch buffer of the same length (allocated if not given).
+    """
     c0, c1, c2, c3 = coef
-    # g = ((c3 s + c2) t + c0) + c1 s: one 1-D gather per coefficient (fast path of take);
+    tmp = np.empty(cell.size) if tmp is None else tmp[: cell.size]
+    # g = ((c3 s + c2) t + c0) + c1 s: one 1-D gather per coefficient into reused buffers;
     # this exact operation order is shared with the OpenFOAM client (roughChargeTable.C)
-    tmp = c3[cell]
+    np.take(c3, cell, out=tmp, mode="clip")
     tmp *= s
-    tmp += c2[cell]
+    np.take(c2, cell, out=out, mode="clip")
+    tmp += out
     tmp *= t
-    tmp += c0[cell]
-    np.take(c1, cell, out=out)
+    np.take(c0, cell, out=out, mode="clip")
+    tmp += out
+    np.take(c1, cell, out=out, mode="clip")
     out *= s
     out += tmp
     if same is not None:
@@ -323,34 +368,49 @@ class TableInterpolator:
         return tuple(self._coef)
 
     def _locate(
-        self, r: FloatArray, u: FloatArray, flags: NDArray[np.bool_] | None
+        self,
+        r: FloatArray,
+        u: FloatArray,
+        flags: NDArray[np.bool_] | None,
+        work: _Work | None = None,
     ) -> tuple[NDArray[np.intp], FloatArray, FloatArray]:
-        ir, s = self.radius.locate(r, self.out_of_range, flags)
-        iu, t = self.velocity.locate(u, self.out_of_range, flags)
-        cell = ir * self._n_v_cells
+        w = work if work is not None else _Work(r.size)
+        ir, s = self.radius.locate(r, self.out_of_range, flags, w.r)
+        iu, t = self.velocity.locate(u, self.out_of_range, flags, w.u)
+        cell = np.multiply(ir, self._n_v_cells, out=w.cell[: r.size])
         cell += iu
         return cell, s, t
 
     def _evaluate(
-        self, name: str, cell: NDArray[np.intp], s: FloatArray, t: FloatArray, out: FloatArray
+        self,
+        name: str,
+        cell: NDArray[np.intp],
+        s: FloatArray,
+        t: FloatArray,
+        out: FloatArray,
+        tmp: FloatArray | None = None,
     ) -> None:
         _evaluate_cells(self._coef[name], self._mode[name], self._all_same[name], cell, s, t,
-                        out)
+                        out, tmp)
 
     def _chunks(
         self, r: FloatArray, u: FloatArray, flags: NDArray[np.bool_] | None
-    ) -> Iterator[tuple[int, int, NDArray[np.intp], FloatArray, FloatArray]]:
-        """Validated, located chunks ``(a, b, cell, s, t)`` of flat query arrays."""
+    ) -> Iterator[tuple[int, int, NDArray[np.intp], FloatArray, FloatArray, FloatArray]]:
+        """Validated, located chunks ``(a, b, cell, s, t, tmp)`` of flat query arrays.
+
+        ``cell``, ``s``, ``t`` and the scratch buffer ``tmp`` are reused between chunks.
+        """
+        work = _Work(min(r.size, _CHUNK))
         for a in range(0, r.size, _CHUNK):
             b = min(a + _CHUNK, r.size)
             rc, uc = r[a:b], u[a:b]
             _check_chunk("radius_m", rc, a)
             _check_chunk("normal_velocity_m_s", uc, a)
             try:
-                cell, s, t = self._locate(rc, uc, None if flags is None else flags[a:b])
+                cell, s, t = self._locate(rc, uc, None if flags is None else flags[a:b], work)
             except InterpolationInputError as exc:
                 raise _reindexed(exc, a) from None
-            yield a, b, cell, s, t
+            yield a, b, cell, s, t, work.tmp[: b - a]
 
     def __call__(
         self,
@@ -393,9 +453,9 @@ class TableInterpolator:
                 raise InterpolationInputError("names", f"unknown field {name!r}")
         result = {name: np.empty(r.size) for name in wanted}
         flag_arr = np.zeros(r.size, dtype=bool) if flags else None
-        for a, b, cell, s, t in self._chunks(r, u, flag_arr):
+        for a, b, cell, s, t, tmp in self._chunks(r, u, flag_arr):
             for name in wanted:
-                self._evaluate(name, cell, s, t, result[name][a:b])
+                self._evaluate(name, cell, s, t, result[name][a:b], tmp)
         out = {name: v.reshape(shape) for name, v in result.items()}
         if flag_arr is not None:
             out["out_of_range"] = flag_arr.reshape(shape)
@@ -608,10 +668,10 @@ def charge_collisions(
     after = np.empty(n)
     flag_arr = np.zeros(n, dtype=bool) if flags else None
     q_sat = np.empty(min(n, _CHUNK)) if q0 is not None else None
-    for a, b, cell, s, t in interp._chunks(r, u, flag_arr):
+    for a, b, cell, s, t, tmp in interp._chunks(r, u, flag_arr):
         area_c = area[a:b]
         if sampler is None:
-            interp._evaluate("A", cell, s, t, area_c)
+            interp._evaluate("A", cell, s, t, area_c, tmp)
         else:
             pos = level_pos[a:b]
             j = np.minimum(pos.astype(np.intp), n_levels - 2)
@@ -624,7 +684,7 @@ def charge_collisions(
         dq_c = np.multiply(area_c, sigma, out=dq[a:b])
         if q0 is not None and q_sat is not None:
             qs = q_sat[: b - a]
-            interp._evaluate("Q", cell, s, t, qs)
+            interp._evaluate("Q", cell, s, t, qs, tmp)
             q_c = q0[a:b]
             factor = np.ones(b - a)
             nonzero = qs != 0
