@@ -118,21 +118,21 @@ def test_continuous_across_cells_when_the_field_has_zeros() -> None:
         assert steps.max() < 1e-4 * np.ptp(line), r0  # the per-cell rule jumped 7.6e-4
 
 
-def test_out_of_range_policies() -> None:
-    rr, uu = np.meshgrid(R_UNI, U_UNI, indexing="ij")
+@pytest.mark.parametrize(("r", "u"), [(R_UNI, U_UNI), (R_IRR, U_IRR)], ids=["uniform", "irregular"])
+def test_out_of_range_policies(r: np.ndarray, u: np.ndarray) -> None:
+    rr, uu = np.meshgrid(r, u, indexing="ij")
     f = _power_law(rr, uu)
-    q_r = np.array([1e-4, 5e-4, 2e-3])
+    q_r = np.array([5e-5, 5e-4, 2e-3])
     q_u = np.array([1.0, 10.0, 0.01])
-    clamp = TableInterpolator(R_UNI, U_UNI, {"f": f})(q_r, q_u, flags=True)
+    clamp = TableInterpolator(r, u, {"f": f})(q_r, q_u, flags=True)
     np.testing.assert_allclose(
-        clamp["f"],
-        _power_law(np.clip(q_r, R_UNI[0], R_UNI[-1]), np.clip(q_u, U_UNI[0], U_UNI[-1])),
+        clamp["f"], _power_law(np.clip(q_r, r[0], r[-1]), np.clip(q_u, u[0], u[-1])),
         rtol=1e-12,
     )
     assert clamp["out_of_range"].tolist() == [True, True, True]
-    extra = TableInterpolator(R_UNI, U_UNI, {"f": f}, out_of_range="extrapolate")(q_r, q_u)
+    extra = TableInterpolator(r, u, {"f": f}, out_of_range="extrapolate")(q_r, q_u)
     np.testing.assert_allclose(extra["f"], _power_law(q_r, q_u), rtol=1e-10)
-    strict = TableInterpolator(R_UNI, U_UNI, {"f": f}, out_of_range="error")
+    strict = TableInterpolator(r, u, {"f": f}, out_of_range="error")
     with pytest.raises(InterpolationInputError) as info:
         strict(np.array([5e-4, 5e-4]), np.array([1.0, 6.0]))
     assert info.value.field == "normal_velocity_m_s" and info.value.index == 1
