@@ -215,23 +215,28 @@ def _alive(pid: int) -> bool:
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses /proc")
 def test_kill_9_mid_build_leaves_nothing_and_rebuilds(tmp_path: Path) -> None:
-    big = copy.deepcopy(SPEC)
-    big.update(surfaces=600, model="persson", velocity_m_s={"min": 0.05, "max": 5.0, "n": 20},
-               radius_m={"min": 2e-4, "max": 1e-3, "n": 6}, seed=9)
     store = tmp_path / "store"
     srv = Server(store, "--workers", "2")
     try:
         with httpx.Client(base_url=srv.url, timeout=30) as c:
-            r = c.post("/v1/tables", json=big)
-            assert r.status_code == 202
-            tid = r.json()["id"]
-            deadline = time.time() + 60
-            while time.time() < deadline:
-                doc = c.get(f"/v1/tables/{tid}").json()
-                if doc["status"] == "building" and doc["progress"] > 0:
+            # a build that takes a few seconds here; bigger ones on a faster machine
+            for surfaces in (600, 2000, 5000):
+                big = copy.deepcopy(SPEC)
+                big.update(surfaces=surfaces, model="persson", seed=9,
+                           velocity_m_s={"min": 0.05, "max": 5.0, "n": 20},
+                           radius_m={"min": 2e-4, "max": 1e-3, "n": 6})
+                r = c.post("/v1/tables", json=big)
+                assert r.status_code == 202
+                tid = r.json()["id"]
+                deadline = time.time() + 60
+                while time.time() < deadline:
+                    doc = c.get(f"/v1/tables/{tid}").json()
+                    if doc["status"] != "queued" and (doc["status"] != "building"
+                                                      or doc["progress"] > 0):
+                        break
+                    time.sleep(0.05)
+                if doc["status"] == "building":
                     break
-                assert doc["status"] != "ready", "build finished before the kill: make it bigger"
-                time.sleep(0.05)
             assert doc["status"] == "building", doc
         descendants = _children(srv.proc.pid)
         os.kill(srv.proc.pid, signal.SIGKILL)
