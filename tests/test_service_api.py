@@ -341,6 +341,26 @@ def test_build_failure_is_reported_and_retryable(tmp_path: Path,
         assert wait_ready(c, tid)["status"] == "ready"
 
 
+def test_corrupt_stored_table_is_never_served_and_rebuilds(tmp_path: Path) -> None:
+    with make_client(tmp_path) as c:
+        tid = c.post("/v1/tables", json=spec(surfaces=5)).json()["id"]
+        assert wait_ready(c, tid)["status"] == "ready"
+    path = tmp_path / f"{tid}.npz"
+    data = bytearray(path.read_bytes())
+    info = zipfile.ZipFile(io.BytesIO(bytes(data))).getinfo("real_contact_area_m2_mean.npy")
+    start = info.header_offset + 30 + len(info.filename.encode()) + len(info.extra)
+    data[start + info.file_size - 1] ^= 0x01  # one bit of the last stored value (bit rot)
+    path.write_bytes(bytes(data))
+    with make_client(tmp_path) as c:  # fresh process: nothing cached in memory
+        assert c.get(f"/v1/tables/{tid}").status_code == 404
+        assert c.get(f"/v1/tables/{tid}/download").status_code == 404
+        assert list(tmp_path.glob(f"{tid}.npz.corrupt-*"))  # set aside by the store
+        r = c.post("/v1/tables", json=spec(surfaces=5))
+        assert r.status_code == 202 and r.json()["id"] == tid
+        assert wait_ready(c, tid)["status"] == "ready"
+        table_from_npz_bytes(c.get(f"/v1/tables/{tid}/download").content)
+
+
 # --------------------------------------------------------------------------- downloads
 
 

@@ -193,9 +193,7 @@ async def get_table(table_id: str, state: StateDep) -> dict[str, Any]:
     if job is not None and job.status in ("queued", "building", "failed"):
         return table_document(state, table_id)
     table = await run_in_threadpool(state.load_table, table_id)
-    if table is None:
-        if job is not None:
-            return table_document(state, table_id)
+    if table is None:  # unknown, or its file vanished / failed its checksum (set aside)
         raise not_found(table_id)
     return table_document(state, table_id, table)
 
