@@ -13,6 +13,7 @@ install step is supposed to have built them and their absence is a failure.
 from __future__ import annotations
 
 import importlib.util
+import io
 import json
 import os
 import re
@@ -262,6 +263,36 @@ def test_table_mode_equals_service_mode(runs: dict[str, Any]) -> None:
         np.testing.assert_allclose(tab[key], svc[key], rtol=1e-9, atol=0, err_msg=key)
     s_stats, t_stats = rc.read_stats(runs["service_case"]), rc.read_stats(runs["table_case"])
     np.testing.assert_allclose(t_stats["totalCharge_C"], s_stats["totalCharge_C"], rtol=1e-9)
+
+
+@pytest.mark.openfoam
+def test_table_mode_nonuniform_grid_matches_python(runs: dict[str, Any], tmp_path: Path) -> None:
+    """On an explicit, non-log-uniform grid (and with clamping at its edges) the C++ table
+    interpolation equals core.interpolation.charge_collisions on the downloaded table."""
+    from core.interpolation import charge_collisions
+
+    spec = json.loads((rc.CASE / "roughchargeSpec.json").read_text())
+    spec["velocity_m_s"] = [0.05, 0.08, 0.2, 0.3, 0.7, 1.0, 1.8, 2.2]
+    spec["radius_m"] = [4.1e-4, 4.4e-4, 4.8e-4, 4.9e-4]
+    spec["surfaces"] = 40
+    spec_path = tmp_path / "spec.json"
+    spec_path.write_text(json.dumps(spec))
+    out = rc.run_case(tmp_path / "c", mode="table", service_url=runs["url"],
+                      spec_path=spec_path)
+    imp = _impacts(Path(out["workdir"]))
+    resp = httpx.get(f"{runs['url']}/v1/tables/{out['table_id']}/download",
+                     params={"format": "npz"}, timeout=30)
+    assert resp.status_code == 200
+    with np.load(io.BytesIO(resp.content)) as npz:
+        arrays = {k: npz[k] for k in npz.files}
+    u, r = imp["u_n_m_s"], 0.5 * imp["d_m"]
+    # the runs cover both clamped edges of both axes and the inside
+    assert u.min() < 0.05 < 2.2 < u.max()
+    assert r.min() < 4.1e-4 and r.max() > 4.9e-4
+    ref = charge_collisions(arrays, normal_velocity_m_s=u, radius_m=r,
+                            charge_C=imp["q_before_C"])
+    np.testing.assert_allclose(imp["dq_C"], ref["delta_charge_C"], rtol=1e-9, atol=0)
+    np.testing.assert_allclose(imp["area_m2"], ref["real_contact_area_m2"], rtol=1e-9, atol=0)
 
 
 @pytest.mark.openfoam

@@ -73,6 +73,11 @@ Foam::roughCharge::Axis::Axis(const std::vector<double>& nodes, const word& name
             }
         }
         invStep_ = 1.0/step0;
+        invWidth_.resize(n_ - 1);
+        for (long k = 0; k + 1 < n_; ++k)
+        {
+            invWidth_[k] = 1.0/(logNodes_[k+1] - logNodes_[k]);
+        }
     }
 }
 
@@ -106,9 +111,8 @@ void Foam::roughCharge::Axis::locate(double v, long& idx, double& t) const
       - logNodes_.begin()
     ) - 1;
     idx = std::min(std::max(idx, 0L), n_ - 2);
-    const double x0 = logNodes_[idx];
-    t = logv - x0;
-    t /= logNodes_[idx + 1] - x0;
+    t = logv - logNodes_[idx];
+    t *= invWidth_[idx];
 }
 
 
@@ -133,30 +137,34 @@ Foam::roughCharge::Field::Field
     coef_.resize(4*nCells);
     mode_.resize(nCells);
 
+    // One rule per field (continuity across cell edges): ln|f| when every
+    // value is non-zero and of one sign, f itself otherwise
+    bool positive = true;
+    bool negative = true;
+    for (const double x : values)
+    {
+        positive = positive && (x > 0);
+        negative = negative && (x < 0);
+    }
+    const double sign = positive ? 1.0 : (negative ? -1.0 : 0.0);
+
     long cell = 0;
     for (long i = 0; i < pR - 1; ++i)
     {
         for (long j = 0; j < pV - 1; ++j, ++cell)
         {
             const double c[4] = {f(i, j), f(i+1, j), f(i, j+1), f(i+1, j+1)};
-            bool positive = true;
-            bool negative = true;
-            for (const double x : c)
-            {
-                positive = positive && (x > 0);
-                negative = negative && (x < 0);
-            }
             double g[4];
             for (int k = 0; k < 4; ++k)
             {
-                g[k] = (positive || negative) ? std::log(std::fabs(c[k])) : c[k];
+                g[k] = (sign != 0) ? std::log(std::fabs(c[k])) : c[k];
             }
             // corners: g00 = g[0], g10 = g[1], g01 = g[2], g11 = g[3]
             coef_[4*cell + 0] = g[0];
             coef_[4*cell + 1] = g[1] - g[0];
             coef_[4*cell + 2] = g[2] - g[0];
             coef_[4*cell + 3] = g[3] - g[1] - g[2] + g[0];
-            mode_[cell] = positive ? 1.0 : (negative ? -1.0 : 0.0);
+            mode_[cell] = sign;
         }
     }
 }
@@ -165,8 +173,8 @@ Foam::roughCharge::Field::Field
 double Foam::roughCharge::Field::evaluate(long cell, double s, double t) const
 {
     const double* c = &coef_[4*cell];
-    // Same operation order as TableInterpolator._evaluate:
-    // g = c3 s; g += c2; g *= t; g += c0; g += c1 s
+    // Same operation order as core.interpolation._evaluate_cells:
+    // g = ((c3 s + c2) t + c0) + c1 s
     double g = c[3]*s;
     g += c[2];
     g *= t;
@@ -365,6 +373,13 @@ void Foam::roughCharge::Table::charge
         dq[k] = d;
         area[k] = a;
         qAfter[k] = q[k] + d;
+        if (!std::isfinite(qAfter[k]))
+        {
+            FatalErrorInFunction
+                << "roughCharge: impact " << k << ": charge " << q[k]
+                << " C overflows the charge rule (|q/q_inf| too large)"
+                << exit(FatalError);
+        }
     }
 }
 

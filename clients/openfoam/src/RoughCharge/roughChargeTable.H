@@ -14,13 +14,15 @@ Description
     Interpolation and the charge rule mirror core/interpolation.py exactly
     (same formulas, same order of floating-point operations):
 
-      - bilinear in (ln r, ln u); in each grid cell whose four corner values
-        are non-zero and of one sign, on ln|f| (sign kept), i.e. a local
-        power law; linear in f in cells with a zero corner or mixed signs;
+      - bilinear in (ln r, ln u); on ln|f| (sign kept) when every value of
+        the quantity is non-zero and of one sign, i.e. a local power law per
+        cell; linear in f for a quantity with a zero or both signs anywhere
+        (the rule is chosen per quantity, so the interpolant is continuous);
       - out-of-range queries are clamped to the grid edge (the service's
         default policy "clamp");
       - log-uniform axes (steps equal to 1e-9 relative) are located by
-        arithmetic, others by binary search;
+        arithmetic, others by binary search (t = (ln x - ln x_i)/(ln x_i+1 -
+        ln x_i) through the cell's precomputed inverse width);
       - dq = sigma_q A_r (1 - q/q_inf) (Matsusaka et al. 2010; Jantac et al.,
         PHYSICS.md section 6), A_r = real_contact_area_m2_mean,
         q_inf = saturation_charge_C_mean, sigma_q = charge_density_C_m2.
@@ -54,6 +56,7 @@ class Axis
 {
     std::vector<double> nodes_;
     std::vector<double> logNodes_;
+    std::vector<double> invWidth_;
     long n_;
     double lo_;
     double hi_;
