@@ -464,6 +464,30 @@ def test_large_binary_batch_is_exact_and_names_the_bad_index(client: TestClient,
         assert (resp.json()["field"], resp.json()["index"]) == ("radius_m", 250_123)
 
 
+def test_prepared_table_is_safe_to_share_between_threads(table_arrays: dict[str, Any]) -> None:
+    """The service shares one PreparedTable per table between the event loop and worker
+    threads (large batches): concurrent calls must not disturb each other."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from core.interpolation import PreparedTable
+
+    prepared = PreparedTable(table_arrays)
+    jobs = [(_queries(70_000, seed=k), "sample" if k % 2 else "mean") for k in range(8)]
+
+    def run(job: Any) -> dict[str, np.ndarray]:
+        (u, r, q), mode = job
+        return charge_collisions(prepared, normal_velocity_m_s=u, radius_m=r, charge_C=q,
+                                 mode=mode, seed=3)
+
+    with ThreadPoolExecutor(4) as pool:
+        results = list(pool.map(run, jobs))
+    for ((u, r, q), mode), got in zip(jobs, results, strict=True):
+        want = charge_collisions(table_arrays, normal_velocity_m_s=u, radius_m=r, charge_C=q,
+                                 mode=mode, seed=3)
+        for key, value in want.items():
+            assert np.array_equal(got[key], value), (mode, key)
+
+
 def test_sample_mode_is_reproducible_per_seed(client: TestClient, table_id: str) -> None:
     body = {"normal_velocity_m_s": [1.0] * 30, "radius_m": [4e-4] * 30, "mode": "sample"}
     path = f"/v1/tables/{table_id}/charge"
