@@ -221,8 +221,10 @@ def test_two_service_replicas_share_one_store(tmp_path: Path, local_bytes: bytes
             bodies = [httpx.get(f"http://127.0.0.1:{p}/v1/tables/{TID}/download",
                                 params={"format": "npz"}, timeout=30).content for p in ports]
     assert not both_building  # the flock let one replica build; the other waited (queued)
-    built = [d["build_seconds"] is not None for d in docs.values()]
-    assert sorted(built) == [False, True], docs
+    # one replica built it; the other found it in the shared store after the lock
+    waited = [d.get("message") == "built by another process" for d in docs.values()]
+    assert sorted(waited) == [False, True], docs
+    assert all(d["build_seconds"] is not None for d in docs.values())
     assert bodies[0] == bodies[1] == local_bytes
     assert report["invalid"] == 0 and report["valid"] > 0, report
     assert sorted(p.name for p in store.iterdir() if p.is_file()) == [f"{TID}.npz"]

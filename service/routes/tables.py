@@ -63,6 +63,8 @@ def table_document(state: ServiceState, table_id: str, table: Any | None = None
         if isinstance(summary, dict):
             for key, value in summary.items():
                 doc.setdefault(key, value)
+        if job is not None:
+            doc["message"] = job.message  # e.g. "built by another process" (shared store)
         if job is not None and job.build_seconds is not None:
             doc["build_seconds"] = job.build_seconds
         else:
