@@ -54,6 +54,7 @@ FloatArray = NDArray[np.float64]
 #: Gaussian sizes are truncated to mean × (1 ± TRUNCATION × cv), and never below this fraction
 #: of the mean (an asperity must have a finite size).
 TRUNCATION = 2.5
+_F32_MARGIN = np.float32(1.0 + 1e-4)
 MIN_SIZE_FRACTION = 0.1
 
 
@@ -437,8 +438,12 @@ def reconstruct(
     g = math.ceil(2.0 * cap_radius_m / cell) + 2  # one padding ring
     slots = 4  # a full cell rejects the dart (conservative: never an overlap)
     # occupants of every cell: (x, y, b) per slot, flattened over (surface, cell) for fast takes
-    grid = np.zeros((S * g * g, 3, slots))
-    grid[:, 0:2, :] = np.inf
+    # float32 halves the memory traffic of the neighbour checks; the checks then use a relative
+    # safety margin of 1e-4 on the contact distance (float32 rounding of positions ≤ 3e-11 m),
+    # so a placement accepted here never overlaps in exact arithmetic.
+    grid_x = np.full((S * g * g, slots), np.inf, dtype=np.float32)
+    grid_y = np.full((S * g * g, slots), np.inf, dtype=np.float32)
+    grid_b = np.zeros((S * g * g, slots), dtype=np.float32)
     gcount = np.zeros(S * g * g, dtype=np.int64)  # flat (surface, cell)
     px = np.zeros((S, n_max))
     py = np.zeros((S, n_max))
@@ -464,11 +469,15 @@ def reconstruct(
             c_id = iy * g + ix
             flat = ss * (g * g) + c_id
             neigh = flat[:, None] + nb[None, :]  # (n, 9)
-            occ = grid.take(neigh.reshape(-1), axis=0).reshape(neigh.shape[0], 9, 3, slots)
-            ddx = occ[:, :, 0, :] - cx[:, None, None]
-            ddy = occ[:, :, 1, :] - cy[:, None, None]
-            reach = occ[:, :, 2, :] + rad[:, None, None]
-            free = ~np.any((ddx * ddx + ddy * ddy < reach * reach).reshape(-1, 9 * slots), axis=1)
+            cell_ids = neigh.reshape(-1)
+            n_c = neigh.shape[0]
+            ddx = grid_x.take(cell_ids, axis=0).reshape(n_c, 9 * slots)
+            ddx -= cx.astype(np.float32)[:, None]
+            ddy = grid_y.take(cell_ids, axis=0).reshape(n_c, 9 * slots)
+            ddy -= cy.astype(np.float32)[:, None]
+            reach = grid_b.take(cell_ids, axis=0).reshape(n_c, 9 * slots)
+            reach += rad.astype(np.float32)[:, None]
+            free = ~np.any(ddx * ddx + ddy * ddy < reach * reach * _F32_MARGIN, axis=1)
             free &= gcount[flat] < slots
             # conflicts among this step's darts: a larger (earlier-ranked) passing dart wins;
             # dense (S, block, block) comparison over the darts that passed the grid check
@@ -479,39 +488,36 @@ def reconstruct(
                 rows, inv = np.unique(fs_all, return_inverse=True)
                 nr = rows.size
                 fk = kk[idx_free]
-                fx = np.full((nr, nbk), np.nan)
-                fy = np.full((nr, nbk), np.nan)
-                fr = np.zeros((nr, nbk))
-                fc = np.full((nr, nbk), -1, dtype=np.int64)
+                fx = np.full((nr, nbk), np.nan, dtype=np.float32)
+                fy = np.full((nr, nbk), np.nan, dtype=np.float32)
+                fr = np.zeros((nr, nbk), dtype=np.float32)
                 fx[inv, fk] = cx[idx_free]
                 fy[inv, fk] = cy[idx_free]
                 fr[inv, fk] = rad[idx_free]
-                fc[inv, fk] = c_id[idx_free]
                 earlier = np.tri(nbk, k=-1, dtype=bool)[None, :, :]
                 dx = fx[:, :, None] - fx[:, None, :]
                 dy = fy[:, :, None] - fy[:, None, :]
                 rr = fr[:, :, None] + fr[:, None, :]
-                hit = (dx * dx + dy * dy < rr * rr) & earlier
-                same = (fc[:, :, None] == fc[:, None, :]) & (fc[:, :, None] >= 0) & earlier
-                cnt = gcount[flat[idx_free]] + same[inv, fk].sum(axis=1)
-                lose = hit[inv, fk].any(axis=1) | (cnt >= slots)
+                hit = (dx * dx + dy * dy < rr * rr * _F32_MARGIN) & earlier
+                lose = hit[inv, fk].any(axis=1)
                 free[idx_free[lose]] = False
             acc = np.nonzero(free)[0]
             if acc.size:
-                sa, ka, ca = ss[acc], kk[acc], c_id[acc]
-                # slot index = current count + order among same-cell acceptances
-                key = sa * (g * g) + ca
-                order = np.argsort(key, kind="stable")
-                ks = key[order]
-                first = np.searchsorted(ks, ks, side="left")
-                within = np.arange(ks.size) - first
-                slot = np.empty_like(within)
-                slot[order] = within
+                # slot index = current count + order among same-cell acceptances; a dart that
+                # would overflow its cell is rejected (conservative) and retries
                 row = flat[acc]
-                slot = gcount[row] + slot
-                grid[row, 0, slot] = cx[acc]
-                grid[row, 1, slot] = cy[acc]
-                grid[row, 2, slot] = rad[acc]
+                order = np.argsort(row, kind="stable")
+                ks = row[order]
+                first = np.searchsorted(ks, ks, side="left")
+                within = np.empty_like(first)
+                within[order] = np.arange(ks.size) - first
+                slot = gcount[row] + within
+                fits = slot < slots
+                acc, row, slot = acc[fits], row[fits], slot[fits]
+                sa, ka = ss[acc], kk[acc]
+                grid_x[row, slot] = cx[acc]
+                grid_y[row, slot] = cy[acc]
+                grid_b[row, slot] = rad[acc]
                 np.add.at(gcount, row, 1)
                 px[sa, k0 + ka] = cx[acc]
                 py[sa, k0 + ka] = cy[acc]
