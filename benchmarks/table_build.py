@@ -7,8 +7,9 @@ Run::
 1. Builds the paper table — PE on a rigid wall, preset ``pe-nascent``, model ``persson``,
    2000 surfaces, 40 velocities (0.05–5 m/s) × 8 radii (0.2–1 mm) — with
    :func:`service.builder.build_table` on all cores: once cold (worker pool started inside
-   the timing), then ``--repeat`` times warm; every build must give the same checksum. Peak memory is the resident set (``getrusage`` maxrss) of this
-   process and of the largest worker.
+   the timing), then ``--repeat`` times warm; every build must give the same checksum.
+   Peak memory is the resident set (``getrusage`` maxrss) of this process and of the
+   largest worker.
 2. Reference on a subset in the same run: the same first ``--subset-surfaces`` surfaces
    (identical reconstructions: surface k is seeded by ``[seed, k]``) on a grid of
    ``--subset-radii`` × ``--subset-velocities`` cells, with the maximum compression found
