@@ -35,18 +35,9 @@ from typing import Any
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-PAPER_SPEC: dict[str, Any] = {
-    "particle": {"material": "PE"},
-    "wall": {"material": "stainless-steel"},
-    "roughness": {"preset": "pe-nascent"},
-    "model": "persson",
-    "velocity_m_s": {"min": 0.05, "max": 5.0, "n": 40},
-    "radius_m": {"min": 2e-4, "max": 1e-3, "n": 8},
-    "surfaces": 2000,
-    "seed": 0,
-    "charging": {"reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4,
-                               "saturation_charge_C": -1.0e-11}},
-}
+from service.spec import PAPER_CASE_SPEC  # noqa: E402
+
+PAPER_SPEC: dict[str, Any] = {**PAPER_CASE_SPEC, "wall": {"material": "stainless-steel"}}
 
 
 def _spec(surfaces: int, n_velocity: int = 40, n_radius: int = 8) -> dict[str, Any]:

@@ -42,18 +42,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-PAPER_SPEC: dict[str, Any] = {
-    "particle": {"material": "PE"},
-    "wall": {"material": "rigid"},
-    "roughness": {"preset": "pe-nascent"},
-    "model": "persson",
-    "velocity_m_s": {"min": 0.05, "max": 5.0, "n": 40},
-    "radius_m": {"min": 2e-4, "max": 1e-3, "n": 8},
-    "surfaces": 2000,
-    "seed": 0,
-    "charging": {"reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4,
-                               "saturation_charge_C": -1.0e-11}},
-}
+from service.spec import PAPER_CASE_SPEC
+
+PAPER_SPEC: dict[str, Any] = dict(PAPER_CASE_SPEC)
 
 
 def _maxrss_bytes(who: int) -> int:

@@ -91,6 +91,21 @@ _STRICT = ConfigDict(extra="forbid", frozen=True)
 # ---------------------------------------------------------------------------
 
 
+
+PAPER_CASE_SPEC: dict[str, Any] = {
+    "particle": {"material": "PE"},
+    "wall": {"material": "rigid"},
+    "roughness": {"preset": "pe-nascent"},
+    "model": "persson",
+    "velocity_m_s": {"min": 0.05, "max": 5.0, "n": 40},
+    "radius_m": {"min": 2e-4, "max": 1e-3, "n": 8},
+    "surfaces": 2000,
+    "seed": 0,
+    "charging": {"reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4,
+                               "saturation_charge_C": -1.0e-11}},
+}
+"""The issue's example spec: the paper's shaker case (PE, pe-nascent, 2000 surfaces, 40 × 8)."""
+
 class MaterialSpec(BaseModel):
     """A particle or wall material: a name, or inline elastic constants (SI)."""
 

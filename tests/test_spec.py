@@ -13,6 +13,7 @@ import pytest
 from core import MODEL_VERSION
 from core.exceptions import ParameterError
 from service.spec import (
+    PAPER_CASE_SPEC,
     Registry,
     SpecLimits,
     TableSpec,
@@ -22,18 +23,7 @@ from service.spec import (
     validate_spec,
 )
 
-PAPER: dict[str, Any] = {
-    "particle": {"material": "PE"},
-    "wall": {"material": "rigid"},
-    "roughness": {"preset": "pe-nascent"},
-    "model": "persson",
-    "velocity_m_s": {"min": 0.05, "max": 5.0, "n": 40},
-    "radius_m": {"min": 2e-4, "max": 1e-3, "n": 8},
-    "surfaces": 2000,
-    "seed": 0,
-    "charging": {"reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4,
-                               "saturation_charge_C": -1.0e-11}},
-}
+PAPER: dict[str, Any] = dict(PAPER_CASE_SPEC)
 
 
 def _with(mutate: Callable[[dict[str, Any]], Any]) -> dict[str, Any]:
