@@ -1,0 +1,44 @@
+"""Regression guard: the physics of a small reference ensemble is pinned to MODEL_VERSION.
+
+Table ids hash the normalised spec and ``core.MODEL_VERSION`` only, so a store would keep
+serving old tables after a change of the physics. This test fails when the numbers of a
+small seeded ensemble change while MODEL_VERSION does not: bump the version (and update
+the reference values below) with every change of results.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from core import MODEL_VERSION
+from core.ensemble import EnsembleSpec, build_ensemble
+from core.materials import get_material
+from core.roughness import PE_NASCENT
+
+REFERENCE = {
+    "1.0.0": {
+        "real_contact_area_m2_mean": [[2.535856017e-11, 3.6059111685e-10, 1.67485225615e-09],
+                                      [9.762062125e-11, 1.77155314771e-09, 1.034053810953e-08]],
+        "max_compression_m_mean": [[7.6783082410274e-07, 3.27998391388808e-06,
+                                    6.22159500310397e-06],
+                                   [1.53139462614717e-06, 5.11730126897617e-06,
+                                    9.21371880450028e-06]],
+        "saturation_charge_C_mean": [[-9.417769e-13, -3.33665338e-12, -8.0621442e-12],
+                                     [-4.79176268e-12, -2.147936927e-11, -6.931009724e-11]],
+        "contact_time_s_mean": [[2.228217183052038e-05, 9.77367148057279e-06,
+                                 5.47494008194362e-06],
+                                [4.275367011235876e-05, 1.47326112724781e-05,
+                                 8.02975151345443e-06]],
+        "charge_density_C_m2": -5.191190376053587e-05,
+    },
+}
+
+
+def test_reference_ensemble_matches_model_version():
+    assert MODEL_VERSION in REFERENCE, f"add reference values for MODEL_VERSION {MODEL_VERSION}"
+    spec = EnsembleSpec(get_material("PE"), get_material("stainless-steel"), PE_NASCENT,
+                        "persson", (0.1, 0.91, 3.0), (3e-4, 6e-4), surfaces=6, seed=42)
+    out = build_ensemble(spec)
+    for key, expected in REFERENCE[MODEL_VERSION].items():
+        # values are pinned, not bits: a different BLAS/libm may move the last digits
+        np.testing.assert_allclose(out[key], expected, rtol=1e-8, err_msg=key)
