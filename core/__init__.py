@@ -6,6 +6,10 @@ Surfaces", Advanced Powder Technology (``shared/paper``); corrections in ``PHYSI
 """
 
 MODEL_VERSION = "1.0.0"
-"""Version of the physics model; part of every table's identity."""
+"""Version of the physics model; part of every table's identity.
+
+Bump it with every change that alters computed results (``tests/test_model_version.py``
+pins a reference ensemble to it), so that stores never serve tables of older physics.
+"""
 
 __all__ = ["MODEL_VERSION"]
