@@ -38,7 +38,7 @@ The same as C structs (x86-64 and AArch64 are little-endian; the headers have no
     /* response: rcr1_header, double dq[n], double area[n], double q_after[n]        */
 
 Errors are never binary: a bad request is answered with a JSON 422/413/404 body
-(docs/CONTRACT.md).
+(service/CONTRACT.md).
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ Two ways to get charges per collision:
 
 * **HTTP batches** — :meth:`Client.charge` sends structure-of-arrays batches to
   ``POST /v1/tables/{id}/charge``; JSON for small batches, the little-endian ``RCQ1``/``RCR1``
-  binary layout (``docs/CONTRACT.md``) above :attr:`_BaseClient.binary_threshold` collisions.
+  binary layout (``service/CONTRACT.md``) above :attr:`_BaseClient.binary_threshold` collisions.
 * **Local mode** — :meth:`Client.local_table` downloads the canonical ``.npz`` table once and
   returns a :class:`LocalTable` that evaluates ``core.interpolation.charge_collisions``
   in-process: the very code the server runs, hence the very same numbers, without a request per
@@ -224,7 +224,7 @@ class _Request:
 
 
 # --------------------------------------------------------------------------------------------
-# Binary batch codec (RCQ1 request / RCR1 response, docs/CONTRACT.md)
+# Binary batch codec (RCQ1 request / RCR1 response, service/CONTRACT.md)
 # --------------------------------------------------------------------------------------------
 def encode_charge_request(
     normal_velocity_m_s: NDArray[np.float64],
