@@ -44,6 +44,14 @@ from service.metrics import Metrics
 
 log = logging.getLogger("roughcharge.jobs")
 
+
+def _log_progress(job: Job, progress: float) -> None:
+    """Set a job's progress and log each 10 % step (the terminal side of build progress)."""
+    before = int(job.progress * 10)
+    job.progress = progress
+    if int(progress * 10) > before:
+        log.info("table %s: %3.0f %% %s", job.id, 100 * progress, job.message)
+
 MapBatches = Callable[[Callable[..., Any], Sequence[Any]], list[Any]]
 """``map_batches(fn, batches) -> results`` as :func:`core.ensemble.build_ensemble` expects."""
 
@@ -222,7 +230,7 @@ class BuildManager:
                     raise BuildCancelled("service shutting down")
                 results.append(fn(b))
                 if job is not None:
-                    job.progress = max(job.progress, 0.95 * (i + 1) / n)
+                    _log_progress(job, max(job.progress, 0.95 * (i + 1) / n))
             return results
         pool = self._get_pool()
         try:
@@ -245,7 +253,7 @@ class BuildManager:
                             "a build worker process died (killed or out of memory); the pool "
                             "was restarted, request the table again") from None
                 if job is not None:
-                    job.progress = max(job.progress, 0.95 * (i + 1) / n)
+                    _log_progress(job, max(job.progress, 0.95 * (i + 1) / n))
         finally:
             for f in futures:
                 f.cancel()
@@ -325,7 +333,7 @@ class BuildManager:
         def progress(fraction: float, message: str = "") -> None:
             if self._closed.is_set():
                 raise BuildCancelled("service shutting down")
-            job.progress = max(job.progress, 0.95 * min(1.0, float(fraction)))
+            _log_progress(job, max(job.progress, 0.95 * min(1.0, float(fraction))))
             job.message = str(message)
 
         return progress
@@ -334,7 +342,7 @@ class BuildManager:
         def progress(fraction: float, message: str = "") -> None:
             if self._closed.is_set():
                 raise BuildCancelled("service shutting down")
-            job.progress = min(1.0, max(job.progress, float(fraction)))
+            _log_progress(job, min(1.0, max(job.progress, float(fraction))))
             job.message = str(message)
 
         return progress
@@ -351,11 +359,13 @@ class BuildManager:
                 else:
                     job.status = "building"
                     job.started = time.time()
+                    log.info("building table %s", job.id)
                     table = build(self._progress(job),
                                   functools.partial(self.map_batches, job=job))
                     self.store.put(table)
                     job.build_seconds = time.perf_counter() - t0
                     self._record(job)
+                    log.info("table %s ready: built in %.1f s", job.id, job.build_seconds)
             job.progress = 1.0
             job.status = "ready"
             if self.metrics is not None:

@@ -9,6 +9,7 @@ API key (``ROUGHCHARGE_API_KEY`` or ``--api-key-env VAR``) or ``--insecure``.
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 from typing import Any
 
@@ -85,7 +86,19 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--store: cannot create {str(settings.store)!r}: {exc.strerror}"
                          ) from None
     _check_port_free(settings.host, settings.port)
+    _configure_logging(settings.log_level)
     app = create_app(settings)
     uvicorn.run(app, host=settings.host, port=settings.port, log_level=settings.log_level,
                 access_log=False, loop="auto", http="auto", timeout_graceful_shutdown=5)
     return 0
+
+
+def _configure_logging(level: str) -> None:
+    """Send the service's own log records (build progress, store events) to stderr."""
+    logger = logging.getLogger("roughcharge")
+    if not logger.handlers:
+        handler = logging.StreamHandler()
+        handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s: %(message)s"))
+        logger.addHandler(handler)
+    logger.setLevel(level.upper())
+    logger.propagate = False
