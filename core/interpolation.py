@@ -53,7 +53,7 @@ __all__ = [
 OUT_OF_RANGE_POLICIES = ("clamp", "error", "extrapolate")
 """Accepted values of ``out_of_range``."""
 
-_CHUNK = 1 << 15
+_CHUNK = 1 << 14
 """Queries are processed in chunks of this many elements so temporaries stay in cache."""
 
 FloatArray = NDArray[np.float64]
@@ -101,6 +101,8 @@ def _flat(values: ArrayLike) -> FloatArray:
 
 def _check_chunk(name: str, chunk: FloatArray, offset: int) -> None:
     """Raise naming ``name`` and the global index unless every element is finite and > 0."""
+    if chunk.size and chunk.min() > 0 and chunk.max() < np.inf:  # NaN fails both tests
+        return
     ok = chunk > 0
     ok &= chunk < np.inf
     if not ok.all():
