@@ -326,6 +326,19 @@ def load_sums(
     return w, f
 
 
+def elastic_energy_J(
+    geom: ContactGeometry, plane_m: FloatArray, e_star_Pa: float, n_rows: int | None = None
+) -> FloatArray:
+    """Elastic energy W (J) alone at plane positions ``plane_m`` (see :func:`load_sums`)."""
+    n = geom.lowest_m.shape[0] if n_rows is None else n_rows
+    d = np.maximum(plane_m[None, :] - geom.lowest_m[:n], 0.0)
+    w = (8.0 / 15.0 * e_star_Pa) * _colsum(geom.sqrt_tip_m[:n] * (d * d * np.sqrt(d)))
+    if not geom.flat:
+        dp = np.maximum(plane_m, 0.0)
+        w = w + (8.0 / 15.0) * e_star_Pa * np.sqrt(geom.core_radius_m) * dp * dp * np.sqrt(dp)
+    return np.asarray(w)
+
+
 def contact_state(
     geom: ContactGeometry,
     plane_m: FloatArray,
@@ -372,7 +385,7 @@ def contact_state(
     d = np.maximum(plane_m[None, :] - low, 0.0)
     touching = d > 0
     force = (4.0 / 3.0) * e_star_Pa * np.sqrt(tip) * d * np.sqrt(d)
-    energy = (8.0 / 15.0) * e_star_Pa * np.sqrt(tip) * d * d * np.sqrt(d)
+    energy = 0.4 * force * d  # 8/15 E* √R δ^(5/2)
     if geom.shape == "hemisphere":
         area = math.pi * tip * d
     else:

@@ -18,11 +18,11 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from .contact import ContactGeometry, MicroModel, contact_state, load_sums
+from .contact import ContactGeometry, MicroModel, contact_state, elastic_energy_J, load_sums
 
 FloatArray = NDArray[np.float64]
 
-_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(5)
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(4)
 _S_NODES = 0.5 * (_GL_NODES + 1.0)
 _S_WEIGHTS = 0.5 * _GL_WEIGHTS
 
@@ -113,7 +113,7 @@ def contact_time_s(
     """Contact time t_c = 2 ∫_{p_first}^{p_max} dp / √(u² - 2W(p)/m) (s), per surface.
 
     Substituting p = p_max - (p_max - p_first) s² removes the inverse-square-root singularity
-    at the turning point; 5-point Gauss-Legendre in s (2e-4 from a fine leapfrog run).
+    at the turning point; 4-point Gauss-Legendre in s (within 6e-4 of a fine leapfrog run).
     """
     first = geom.first_contact_m()
     span = plane_max_m - first
@@ -122,7 +122,7 @@ def contact_time_s(
     u2 = velocity_m_s**2
     for s, wgt in zip(_S_NODES, _S_WEIGHTS, strict=True):
         p = plane_max_m - span * s * s
-        w, _ = load_sums(geom, p, e_star_Pa, n_rows=n_rows)
+        w = elastic_energy_J(geom, p, e_star_Pa, n_rows=n_rows)
         v = np.sqrt(np.maximum(u2 - 2.0 * w / mass_kg, 1e-300))
         total += wgt * s / v
     return np.asarray(4.0 * span * total)
