@@ -146,6 +146,14 @@ def short_run(service_url: str, tmp_path_factory: pytest.TempPathFactory) -> Pat
     return out
 
 
+def _run_shaker(cmd: list[str], cwd: Path, out: Path) -> dict[str, Any]:
+    """Run one shaker command that must succeed; return its summary.json."""
+    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    summary: dict[str, Any] = json.loads((out / "summary.json").read_text())
+    return summary
+
+
 def _read_impacts(out: Path) -> list[dict[str, str]]:
     with (out / "impacts.csv").open() as fh:
         return list(csv.DictReader(fh))
@@ -277,9 +285,7 @@ def test_sample_mode_replays_with_its_seeds(service_url: str, tmp_path: Path) ->
         "--out",
         str(out),
     ]
-    proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
-    summary = json.loads((out / "summary.json").read_text())
+    summary = _run_shaker(cmd, tmp_path, out)
     by_request: dict[int, list[dict[str, str]]] = defaultdict(list)
     for row in _read_impacts(out):
         by_request[int(row["request"])].append(row)
@@ -325,9 +331,7 @@ def test_drop_impact_velocity_is_taken_before_the_contact_force(
         "--out",
         str(out),
     ]
-    proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
-    summary = json.loads((out / "summary.json").read_text())
+    summary = _run_shaker(cmd, tmp_path, out)
     floor = [row for row in _read_impacts(out) if row["wall"] == "floor"]
     assert len(floor) >= 3
     z0 = summary["initial_position_m"][0][2]
