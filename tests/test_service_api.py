@@ -7,7 +7,6 @@ import copy
 import io
 import json
 import tarfile
-import time
 import zipfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -22,6 +21,7 @@ from service import binary
 from service.app import create_app
 from service.settings import Settings
 from service.tablefile import table_from_npz_bytes
+from tests.helpers import wait_ready
 
 SPEC: dict[str, Any] = {
     "particle": {"material": "PE"},
@@ -51,14 +51,6 @@ def make_client(store: Path, **settings: Any) -> TestClient:
     return TestClient(app, raise_server_exceptions=False)
 
 
-def wait_ready(client: TestClient, table_id: str, timeout_s: float = 120.0) -> dict[str, Any]:
-    deadline = time.time() + timeout_s
-    while time.time() < deadline:
-        doc: dict[str, Any] = client.get(f"/v1/tables/{table_id}").json()
-        if doc["status"] in ("ready", "failed"):
-            return doc
-        time.sleep(0.05)
-    raise AssertionError(f"table {table_id} not ready after {timeout_s} s")
 
 
 @pytest.fixture(scope="module")

@@ -23,6 +23,7 @@ from core.interpolation import charge_collisions
 from service import binary
 from service.store import TableStore
 from service.tablefile import table_from_npz_bytes
+from tests.helpers import wait_ready
 
 SPEC: dict[str, Any] = {
     "particle": {"material": "PE"},
@@ -92,14 +93,6 @@ class Server:
             self.proc.stdout.close()
 
 
-def wait_ready(client: httpx.Client, table_id: str, timeout_s: float = 120.0) -> dict[str, Any]:
-    deadline = time.time() + timeout_s
-    while time.time() < deadline:
-        doc: dict[str, Any] = client.get(f"/v1/tables/{table_id}").json()
-        if doc["status"] in ("ready", "failed"):
-            return doc
-        time.sleep(0.1)
-    raise AssertionError(f"table {table_id} not ready after {timeout_s} s")
 
 
 @pytest.fixture(scope="module")
