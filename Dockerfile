@@ -40,7 +40,7 @@ RUN groupadd --system --gid 10001 roughcharge \
     && mkdir -p /var/lib/roughcharge/store \
     && chown -R roughcharge:roughcharge /var/lib/roughcharge
 COPY --from=builder /opt/venv /opt/venv
-# Settings are environment variables (service/settings.py); ROUGHCHARGE_API_KEY must be given
+# Settings are environment variables (service/api/settings.py); ROUGHCHARGE_API_KEY must be given
 # at run time (docker run -e / compose env_file): the service refuses to start without it.
 ENV PATH=/opt/venv/bin:$PATH \
     PYTHONUNBUFFERED=1 \

@@ -6,7 +6,8 @@ One command (starts a real ``roughcharge serve`` on a free loopback port, tempor
 
 Measured side by side in one run on the same machine, best of ``--repeat`` runs each:
 
-* local mode (:class:`LocalTable`: the npz downloaded once, ``core.interpolation`` in-process),
+* local mode (:class:`LocalTable`: the npz downloaded once, ``roughcharge.core.interpolation``
+in-process),
   ``mean`` mode, without and with ``charge_C`` (goal ≥ 5·10⁷ collisions/s);
 * HTTP binary batch (``RCQ1``/``RCR1``) of ``--n-http`` collisions through the real server;
 * HTTP JSON batch of 64 collisions (the client's JSON/binary threshold);
@@ -35,7 +36,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from clients.python.roughcharge_client import Client  # noqa: E402
+from roughcharge.clients.python.roughcharge_client import Client  # noqa: E402
 
 SPEC = {
     "particle": {"material": "PE"},

@@ -8,9 +8,11 @@ The paper's shaker case (PE on stainless steel, roughness ``pe-nascent``, Persso
 2000 surfaces, 40 velocities × 8 radii; PHYSICS.md §7) is built twice, side by side on the
 same machine:
 
-* **local**: :func:`service.builder.build_table` on its process pool of ``--workers``
+* **local**: :func:`roughcharge.service.pipeline.builder.build_table` on its process pool of
+``--workers``
   processes (what ``roughcharge build-table`` does without a scheduler);
-* **dask**: the same batches mapped by :func:`service.distributed.dask_map_batches` onto a
+* **dask**: the same batches mapped by
+:func:`roughcharge.service.pipeline.distributed.dask_map_batches` onto a
   ``LocalCluster(n_workers=--workers, threads_per_worker=1, processes=True)`` started here
   (or onto ``--scheduler ADDR``, an existing cluster).
 
@@ -35,7 +37,7 @@ from typing import Any
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from service.spec import PAPER_CASE_SPEC  # noqa: E402
+from roughcharge.service.pipeline.spec import PAPER_CASE_SPEC  # noqa: E402
 
 PAPER_SPEC: dict[str, Any] = {**PAPER_CASE_SPEC, "wall": {"material": "stainless-steel"}}
 
@@ -50,36 +52,55 @@ def _spec(surfaces: int, n_velocity: int = 40, n_radius: int = 8) -> dict[str, A
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--workers", type=int, default=2,
-                        help="processes of the local pool and of the LocalCluster (default 2)")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=2,
+        help="processes of the local pool and of the LocalCluster (default 2)",
+    )
     parser.add_argument("--surfaces", type=int, default=2000, help="ensemble size (paper: 2000)")
-    parser.add_argument("--batch-size", type=int, default=None,
-                        help="surfaces per batch (default: the builder's, ~4 batches/worker)")
-    parser.add_argument("--repeat", type=int, default=1,
-                        help="builds of each kind, interleaved; best one reported (default 1)")
-    parser.add_argument("--scheduler", default=None,
-                        help="use this Dask scheduler instead of starting a LocalCluster")
+    parser.add_argument(
+        "--batch-size",
+        type=int,
+        default=None,
+        help="surfaces per batch (default: the builder's, ~4 batches/worker)",
+    )
+    parser.add_argument(
+        "--repeat",
+        type=int,
+        default=1,
+        help="builds of each kind, interleaved; best one reported (default 1)",
+    )
+    parser.add_argument(
+        "--scheduler",
+        default=None,
+        help="use this Dask scheduler instead of starting a LocalCluster",
+    )
     args = parser.parse_args()
 
     from distributed import Client, LocalCluster
-
-    from service.builder import build_table, default_batch_size, shutdown_pool
-    from service.distributed import dask_map_batches
-    from service.tablefile import table_to_npz_bytes
+    from roughcharge.service.pipeline.builder import build_table, default_batch_size, shutdown_pool
+    from roughcharge.service.pipeline.distributed import dask_map_batches
+    from roughcharge.service.pipeline.tablefile import table_to_npz_bytes
 
     spec = _spec(args.surfaces)
     size = args.batch_size or default_batch_size(args.surfaces, args.workers)
     warm = _spec(2 * args.workers, 2, 2)
-    print(f"# paper case: PE / stainless-steel, pe-nascent, persson, {args.surfaces} surfaces, "
-          f"40 velocities x 8 radii; batch size {size}; workers {args.workers}")
-    print(f"# machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
-          f"Python {platform.python_version()}")
+    print(
+        f"# paper case: PE / stainless-steel, pe-nascent, persson, {args.surfaces} surfaces, "
+        f"40 velocities x 8 radii; batch size {size}; workers {args.workers}"
+    )
+    print(
+        f"# machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
+        f"Python {platform.python_version()}"
+    )
 
     t0 = time.perf_counter()
     cluster = None
     if args.scheduler is None:
-        cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+        cluster = LocalCluster(
+            n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=None
+        )
         client = Client(cluster, set_as_default=False)
         where = f"LocalCluster ({args.workers} workers x 1 thread)"
     else:
@@ -107,10 +128,13 @@ def main() -> int:
         if cluster is not None:
             cluster.close()
     t_local, t_dask = min(local_times), min(dask_times)
-    print(f"local process pool ({args.workers} processes): {t_local:8.2f} s (best of "
-          f"{args.repeat})")
-    print(f"dask {where}: {t_dask:8.2f} s (best of {args.repeat}; cluster start "
-          f"{t_start:.2f} s, not included)")
+    print(
+        f"local process pool ({args.workers} processes): {t_local:8.2f} s (best of {args.repeat})"
+    )
+    print(
+        f"dask {where}: {t_dask:8.2f} s (best of {args.repeat}; cluster start "
+        f"{t_start:.2f} s, not included)"
+    )
     print(f"ratio dask/local: {t_dask / t_local:.3f}")
     identical = table_to_npz_bytes(local) == table_to_npz_bytes(remote)
     print(f"identical table files: {identical} (table {local.table_id})")

@@ -51,7 +51,8 @@ MODES = ("none", "table", "service", "service-sync")
 
 def _load_run_case() -> ModuleType:
     spec = importlib.util.spec_from_file_location(
-        "roughcharge_openfoam_run_case", ROOT / "clients" / "openfoam" / "run_case.py")
+        "roughcharge_openfoam_run_case", ROOT / "clients" / "openfoam" / "run_case.py"
+    )
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = module
@@ -69,12 +70,26 @@ def _free_port() -> int:
 def _start_service(store: Path) -> tuple[subprocess.Popen[bytes], str]:
     port = _free_port()
     script = Path(sys.executable).parent / "roughcharge"
-    inline = "import sys; from service.cli import main; sys.exit(main())"
+    inline = "import sys; from roughcharge.service.cli import main; sys.exit(main())"
     launcher = [str(script)] if script.exists() else [sys.executable, "-c", inline]
     proc = subprocess.Popen(
-        [*launcher, "serve", "--host", "127.0.0.1", "--port", str(port), "--store", str(store),
-         "--workers", "1", "--log-level", "warning"],
-        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        [
+            *launcher,
+            "serve",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--store",
+            str(store),
+            "--workers",
+            "1",
+            "--log-level",
+            "warning",
+        ],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
     )
     url = f"http://127.0.0.1:{port}"
     deadline = time.monotonic() + 60
@@ -92,12 +107,19 @@ def _start_service(store: Path) -> tuple[subprocess.Popen[bytes], str]:
         time.sleep(0.2)
 
 
-def _run_mode(rc: ModuleType, work: Path, mode: str, url: str, table_id: str,
-              spacing: float) -> dict[str, Any]:
+def _run_mode(
+    rc: ModuleType, work: Path, mode: str, url: str, table_id: str, spacing: float
+) -> dict[str, Any]:
     base_mode = "service" if mode.startswith("service") else mode
     summary: dict[str, Any] = rc.run_case(
-        work / f"{mode}-{spacing:g}", mode=base_mode, service_url=url, table_id=table_id,
-        spacing_m=spacing, write_impacts=False, asynchronous=(mode != "service-sync"))
+        work / f"{mode}-{spacing:g}",
+        mode=base_mode,
+        service_url=url,
+        table_id=table_id,
+        spacing_m=spacing,
+        write_impacts=False,
+        asynchronous=(mode != "service-sync"),
+    )
     return summary
 
 
@@ -105,16 +127,24 @@ def main(argv: list[str] | None = None) -> int:
     """Run the benchmark and print one line per mode and density."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     p.add_argument("--repeats", type=int, default=3, help="runs per mode (default 3)")
-    p.add_argument("--spacing", type=float, nargs="+", default=[0.01, 0.003],
-                   help="initial parcel spacings in m (default 0.01 0.003)")
+    p.add_argument(
+        "--spacing",
+        type=float,
+        nargs="+",
+        default=[0.01, 0.003],
+        help="initial parcel spacings in m (default 0.01 0.003)",
+    )
     args = p.parse_args(argv)
     if args.repeats < 1:
         print("openfoam_overhead: error: --repeats must be >= 1", file=sys.stderr)
         return 2
     rc = _load_run_case()
     if not rc.openfoam_available():
-        print("openfoam_overhead: error: OpenFOAM or the compiled function object is missing "
-              "(run .ci/install-openfoam.sh)", file=sys.stderr)
+        print(
+            "openfoam_overhead: error: OpenFOAM or the compiled function object is missing "
+            "(run .ci/install-openfoam.sh)",
+            file=sys.stderr,
+        )
         return 2
 
     tmp = Path(tempfile.mkdtemp(prefix="rc-openfoam-bench-"))
@@ -125,10 +155,14 @@ def main(argv: list[str] | None = None) -> int:
             t0 = time.perf_counter()
             table_id = rc.request_table(client, spec)
             build_s = time.perf_counter() - t0
-        print(f"# roughcharge OpenFOAM overhead benchmark: {os.cpu_count()} CPUs, load average "
-              f"{os.getloadavg()[0]:.2f} at start; table {table_id} ready in {build_s:.2f} s")
-        print(f"# solver icoUncoupledKinematicParcelFoam, hopper, 600 steps; medians of "
-              f"{args.repeats} interleaved runs per mode")
+        print(
+            f"# roughcharge OpenFOAM overhead benchmark: {os.cpu_count()} CPUs, load average "
+            f"{os.getloadavg()[0]:.2f} at start; table {table_id} ready in {build_s:.2f} s"
+        )
+        print(
+            f"# solver icoUncoupledKinematicParcelFoam, hopper, 600 steps; medians of "
+            f"{args.repeats} interleaved runs per mode"
+        )
         for spacing in args.spacing:
             results: dict[str, list[dict[str, Any]]] = {m: [] for m in MODES}
             for _ in range(args.repeats):
@@ -138,8 +172,10 @@ def main(argv: list[str] | None = None) -> int:
             base_wall = statistics.median(r["solver_wall_s"] for r in results["none"])
             base_min = min(r["solver_wall_s"] for r in results["none"])
             base_cpu = statistics.median(r["execution_time_s"] for r in results["none"])
-            print(f"spacing {spacing:g} m: {n_parcels} parcels, "
-                  f"{results['table'][0].get('n_impacts')} wall impacts")
+            print(
+                f"spacing {spacing:g} m: {n_parcels} parcels, "
+                f"{results['table'][0].get('n_impacts')} wall impacts"
+            )
             for mode in MODES:
                 rows = results[mode]
                 wall = statistics.median(r["solver_wall_s"] for r in rows)
@@ -147,16 +183,22 @@ def main(argv: list[str] | None = None) -> int:
                 cpu = statistics.median(r["execution_time_s"] for r in rows)
                 d_med = 100 * (wall / base_wall - 1)
                 d_min = 100 * (wmin / base_min - 1)
-                line = (f"  {mode:<13s} wall median {wall:7.3f} s ({d_med:+6.1f} %)"
-                        f" min {wmin:7.3f} s ({d_min:+6.1f} %)"
-                        f"  cpu {cpu:6.2f} s ({100 * (cpu / base_cpu - 1):+6.1f} %)")
+                line = (
+                    f"  {mode:<13s} wall median {wall:7.3f} s ({d_med:+6.1f} %)"
+                    f" min {wmin:7.3f} s ({d_min:+6.1f} %)"
+                    f"  cpu {cpu:6.2f} s ({100 * (cpu / base_cpu - 1):+6.1f} %)"
+                )
                 if mode != "none":
                     charging = statistics.median(r["charging_wall_s"] for r in rows)
-                    line += (f"  in roughCharge {charging:6.3f} s = {100 * charging / wall:4.1f} %"
-                             f" of wall, {rows[0]['n_requests']} requests")
+                    line += (
+                        f"  in roughCharge {charging:6.3f} s = {100 * charging / wall:4.1f} %"
+                        f" of wall, {rows[0]['n_requests']} requests"
+                    )
                 print(line, flush=True)
-        print("# 'in roughCharge': wall time the solver's thread spent in the function object's "
-              "postEvolve (measured inside it; robust against machine load)")
+        print(
+            "# 'in roughCharge': wall time the solver's thread spent in the function object's "
+            "postEvolve (measured inside it; robust against machine load)"
+        )
         print("# goal: overhead <= 5 % of the solver time")
     finally:
         proc.terminate()

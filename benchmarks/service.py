@@ -54,8 +54,9 @@ SPEC: dict[str, Any] = {
     "radius_m": {"min": 2e-4, "max": 1e-3, "n": 8},
     "surfaces": 200,
     "seed": 0,
-    "charging": {"reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4,
-                               "saturation_charge_C": -1.0e-11}},
+    "charging": {
+        "reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4, "saturation_charge_C": -1.0e-11}
+    },
 }
 
 
@@ -68,10 +69,26 @@ def free_port() -> int:
 
 def start_server(store: Path, port: int) -> subprocess.Popen[bytes]:
     script = Path(sys.executable).parent / "roughcharge"
-    cmd = ([str(script)] if script.exists() else
-           [sys.executable, "-c", "import sys; from service.cli import main; sys.exit(main())"])
-    cmd += ["serve", "--host", "127.0.0.1", "--port", str(port), "--store", str(store),
-            "--log-level", "warning"]
+    cmd = (
+        [str(script)]
+        if script.exists()
+        else [
+            sys.executable,
+            "-c",
+            "import sys; from roughcharge.service.cli import main; sys.exit(main())",
+        ]
+    )
+    cmd += [
+        "serve",
+        "--host",
+        "127.0.0.1",
+        "--port",
+        str(port),
+        "--store",
+        str(store),
+        "--log-level",
+        "warning",
+    ]
     env = {**os.environ, "ROUGHCHARGE_ENABLE_ECHO": "1"}
     env.pop("ROUGHCHARGE_API_KEY", None)
     proc = subprocess.Popen(cmd, env=env, cwd=ROOT)
@@ -89,8 +106,13 @@ def start_server(store: Path, port: int) -> subprocess.Popen[bytes]:
     raise SystemExit("server did not start")
 
 
-def request(conn: http.client.HTTPConnection, method: str, path: str, body: bytes | None = None,
-            headers: dict[str, str] | None = None) -> tuple[int, bytes, dict[str, str]]:
+def request(
+    conn: http.client.HTTPConnection,
+    method: str,
+    path: str,
+    body: bytes | None = None,
+    headers: dict[str, str] | None = None,
+) -> tuple[int, bytes, dict[str, str]]:
     conn.request(method, path, body=body, headers=headers or {})
     resp = conn.getresponse()
     data = resp.read()
@@ -98,8 +120,9 @@ def request(conn: http.client.HTTPConnection, method: str, path: str, body: byte
 
 
 def build_table(conn: http.client.HTTPConnection) -> str:
-    status, data, _ = request(conn, "POST", "/v1/tables", json.dumps(SPEC).encode(),
-                              {"Content-Type": "application/json"})
+    status, data, _ = request(
+        conn, "POST", "/v1/tables", json.dumps(SPEC).encode(), {"Content-Type": "application/json"}
+    )
     if status not in (200, 202):
         raise SystemExit(f"POST /v1/tables: {status} {data[:200]!r}")
     tid: str = json.loads(data)["id"]
@@ -132,14 +155,17 @@ def bench_batch(conn: http.client.HTTPConnection, tid: str, n: int, repeat: int)
         t_echo.append(time.perf_counter() - t0)
         assert status == 200 and echo == body
     tq, te = statistics.median(t_query), statistics.median(t_echo)
-    return (f"binary batch of {n:.0e} collisions ({len(body) / 1e6:.1f} MB in, "
-            f"{(16 + 24 * n) / 1e6:.1f} MB out), median of {repeat}: query {tq * 1e3:.0f} ms "
-            f"= {n / tq:.3g} collisions/s; raw echo of the same bytes {te * 1e3:.0f} ms; "
-            f"query/echo throughput {te / tq:.0%} (goal >= 50%)")
+    return (
+        f"binary batch of {n:.0e} collisions ({len(body) / 1e6:.1f} MB in, "
+        f"{(16 + 24 * n) / 1e6:.1f} MB out), median of {repeat}: query {tq * 1e3:.0f} ms "
+        f"= {n / tq:.3g} collisions/s; raw echo of the same bytes {te * 1e3:.0f} ms; "
+        f"query/echo throughput {te / tq:.0%} (goal >= 50%)"
+    )
 
 
-async def _load(port: int, raw: bytes, clients: int, seconds: float,
-                warmup: float = 0.5) -> tuple[int, list[float], int]:
+async def _load(
+    port: int, raw: bytes, clients: int, seconds: float, warmup: float = 0.5
+) -> tuple[int, list[float], int]:
     latencies: list[float] = []
     errors = 0
     start = time.perf_counter()
@@ -177,12 +203,15 @@ async def _load(port: int, raw: bytes, clients: int, seconds: float,
 def load(port: int, raw: bytes, clients: int, seconds: float) -> str:
     n, lat, errors = asyncio.run(_load(port, raw, clients, seconds))
     arr = np.array(lat) * 1e3
-    return (f"{n / seconds:.0f} req/s, p50 {np.percentile(arr, 50):.2f} ms, "
-            f"p99 {np.percentile(arr, 99):.2f} ms, {errors} errors")
+    return (
+        f"{n / seconds:.0f} req/s, p50 {np.percentile(arr, 50):.2f} ms, "
+        f"p99 {np.percentile(arr, 99):.2f} ms, {errors} errors"
+    )
 
 
-def raw_request(method: str, path: str, body: bytes = b"", ctype: str = "application/json"
-                ) -> bytes:
+def raw_request(
+    method: str, path: str, body: bytes = b"", ctype: str = "application/json"
+) -> bytes:
     head = f"{method} {path} HTTP/1.1\r\nHost: 127.0.0.1\r\n"
     if body:
         head += f"Content-Type: {ctype}\r\nContent-Length: {len(body)}\r\n"
@@ -207,9 +236,11 @@ def bench_download(conn: http.client.HTTPConnection, tid: str, repeat: int = 20)
         status, _, _ = request(conn, "GET", path, headers={"If-None-Match": etag})
         t304.append(time.perf_counter() - t0)
         assert status == 304
-    return (f"download cached table (npz, {len(data) / 1e3:.0f} kB): first {first * 1e3:.1f} ms, "
-            f"then median {statistics.median(times) * 1e3:.2f} ms; "
-            f"304 revalidation median {statistics.median(t304) * 1e3:.2f} ms")
+    return (
+        f"download cached table (npz, {len(data) / 1e3:.0f} kB): first {first * 1e3:.1f} ms, "
+        f"then median {statistics.median(times) * 1e3:.2f} ms; "
+        f"304 revalidation median {statistics.median(t304) * 1e3:.2f} ms"
+    )
 
 
 def main() -> None:
@@ -226,20 +257,27 @@ def main() -> None:
             conn = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
             t0 = time.perf_counter()
             tid = build_table(conn)
-            print(f"# service benchmark: uvicorn, 1 HTTP worker, loopback, "
-                  f"{os.cpu_count()} cores, Python {platform.python_version()}; table {tid} "
-                  f"(40 x 8 grid, {SPEC['surfaces']} surfaces) built in "
-                  f"{time.perf_counter() - t0:.1f} s")
+            print(
+                f"# service benchmark: uvicorn, 1 HTTP worker, loopback, "
+                f"{os.cpu_count()} cores, Python {platform.python_version()}; table {tid} "
+                f"(40 x 8 grid, {SPEC['surfaces']} surfaces) built in "
+                f"{time.perf_counter() - t0:.1f} s"
+            )
             print(bench_batch(conn, tid, args.n_batch, args.repeat))
-            single = json.dumps({"normal_velocity_m_s": [0.91], "radius_m": [4.5e-4],
-                                 "charge_C": [-2e-12]}).encode()
+            single = json.dumps(
+                {"normal_velocity_m_s": [0.91], "radius_m": [4.5e-4], "charge_C": [-2e-12]}
+            ).encode()
             q_raw = raw_request("POST", f"/v1/tables/{tid}/charge", single)
             h_raw = raw_request("GET", "/health")
-            print(f"single-collision JSON charge, {args.clients} concurrent clients: "
-                  f"{load(port, q_raw, args.clients, args.seconds)} "
-                  f"(goal >= 2000 req/s, p99 <= 5 ms)")
-            print(f"trivial GET /health, same clients:              "
-                  f"{load(port, h_raw, args.clients, args.seconds)}")
+            print(
+                f"single-collision JSON charge, {args.clients} concurrent clients: "
+                f"{load(port, q_raw, args.clients, args.seconds)} "
+                f"(goal >= 2000 req/s, p99 <= 5 ms)"
+            )
+            print(
+                f"trivial GET /health, same clients:              "
+                f"{load(port, h_raw, args.clients, args.seconds)}"
+            )
             conn.close()  # idle past the keep-alive timeout during the load runs
             conn = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
             print(bench_download(conn, tid))

@@ -6,15 +6,17 @@ Run::
 
 1. Builds the paper table — PE on a rigid wall, preset ``pe-nascent``, model ``persson``,
    2000 surfaces, 40 velocities (0.05–5 m/s) × 8 radii (0.2–1 mm) — with
-   :func:`service.builder.build_table` on all cores: once cold (worker pool started inside
+   :func:`roughcharge.service.pipeline.builder.build_table` on all cores: once cold (worker pool
+   started inside
    the timing), then ``--repeat`` times warm; every build must give the same checksum.
    Peak memory is the resident set (``getrusage`` maxrss) of this process and of the
    largest worker.
 2. Reference on a subset in the same run: the same first ``--subset-surfaces`` surfaces
    (identical reconstructions: surface k is seeded by ``[seed, k]``) on a grid of
    ``--subset-radii`` × ``--subset-velocities`` cells, with the maximum compression found
-   by integrating Newton's law with :func:`core.impact.leapfrog_impact` (the paper's scheme)
-   and the areas evaluated there (:func:`core.contact.contact_state`), in one process.
+   by integrating Newton's law with :func:`roughcharge.core.impact.leapfrog_impact` (the paper's
+   scheme)
+   and the areas evaluated there (:func:`roughcharge.core.contact.contact_state`), in one process.
    Only the leapfrog and the area evaluation are timed (not the reconstruction), which
    favours the reference. The leapfrog is vectorised over surfaces like the builder, so its
    cost per surface-cell falls with the batch width: the default subset uses one full
@@ -42,7 +44,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from service.spec import PAPER_CASE_SPEC
+from roughcharge.service.pipeline.spec import PAPER_CASE_SPEC
 
 PAPER_SPEC: dict[str, Any] = dict(PAPER_CASE_SPEC)
 
@@ -64,7 +66,7 @@ def build_paper_table(
     The pool is shut down afterwards so that the workers' CPU time and peak RSS are
     accounted (``getrusage(RUSAGE_CHILDREN)`` covers reaped children only).
     """
-    from service.builder import build_table, shutdown_pool
+    from roughcharge.service.pipeline.builder import build_table, shutdown_pool
 
     shutdown_pool()
     cpu0 = _cpu_seconds(resource.RUSAGE_SELF) + _cpu_seconds(resource.RUSAGE_CHILDREN)
@@ -87,18 +89,23 @@ def leapfrog_reference(
     spec: dict[str, Any], n_surfaces: int, radius_idx: list[int], velocity_idx: list[int]
 ) -> dict[str, Any]:
     """Mean real contact area on a subset by leapfrog and by the builder's energy solve."""
-    from core import hertz
-    from core.contact import contact_state, micro_model, wrap_on_core
-    from core.ensemble import cap_radius_m, simulate_batch
-    from core.impact import leapfrog_impact
-    from core.reconstruction import reconstruct
-    from service.spec import validate_spec
+    from roughcharge.core import hertz
+    from roughcharge.core.contact import contact_state, micro_model, wrap_on_core
+    from roughcharge.core.ensemble import cap_radius_m, simulate_batch
+    from roughcharge.core.impact import leapfrog_impact
+    from roughcharge.core.reconstruction import reconstruct
+    from roughcharge.service.pipeline.spec import to_ensemble_spec, validate_spec
 
-    ens = validate_spec(spec).to_ensemble_spec()
+    ens = to_ensemble_spec(validate_spec(spec))
     assert ens.roughness is not None
     fast = simulate_batch(ens, 0, n_surfaces).arrays["real_area_m2"]  # (S, R, V)
-    surf = reconstruct(ens.roughness, cap_radius_m=cap_radius_m(ens), surfaces=n_surfaces,
-                       seed=ens.seed, first_index=0)
+    surf = reconstruct(
+        ens.roughness,
+        cap_radius_m=cap_radius_m(ens),
+        surfaces=n_surfaces,
+        seed=ens.seed,
+        first_index=0,
+    )
     micro = micro_model(ens.model, ens.roughness)
     e_star = ens.e_star_Pa
     seconds = 0.0
@@ -112,8 +119,9 @@ def leapfrog_reference(
             u = ens.velocity_m_s[iv]
             t0 = time.perf_counter()
             lf = leapfrog_impact(geom, m, float(u), e_star)
-            st = contact_state(geom, lf["plane_max_m"], e_star, micro,
-                               n_rows=geom.lowest_m.shape[0])
+            st = contact_state(
+                geom, lf["plane_max_m"], e_star, micro, n_rows=geom.lowest_m.shape[0]
+            )
             seconds += time.perf_counter() - t0
             ref_mean = float(np.mean(st["real_area_m2"]))
             fast_mean = float(np.mean(fast[:, ir, iv]))
@@ -136,15 +144,24 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--surfaces", type=int, default=2000)
-    p.add_argument("--subset-surfaces", type=int, default=200,
-                   help="surfaces of the reference (default: one builder batch; the leapfrog is "
-                        "vectorised over surfaces, so fewer make it slower per surface-cell "
-                        "and the speed-up look larger)")
+    p.add_argument(
+        "--subset-surfaces",
+        type=int,
+        default=200,
+        help="surfaces of the reference (default: one builder batch; the leapfrog is "
+        "vectorised over surfaces, so fewer make it slower per surface-cell "
+        "and the speed-up look larger)",
+    )
     p.add_argument("--subset-radii", default="0,3,7", help="radius indices of the subset")
-    p.add_argument("--subset-velocities", default="0,13,26,39",
-                   help="velocity indices of the subset")
-    p.add_argument("--repeat", type=int, default=3,
-                   help="warm builds after the cold one (the best is reported)")
+    p.add_argument(
+        "--subset-velocities", default="0,13,26,39", help="velocity indices of the subset"
+    )
+    p.add_argument(
+        "--repeat",
+        type=int,
+        default=3,
+        help="warm builds after the cold one (the best is reported)",
+    )
     p.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
     args = p.parse_args(argv)
     spec = {**PAPER_SPEC, "surfaces": args.surfaces}
@@ -159,7 +176,8 @@ def main(argv: list[str] | None = None) -> int:
     build_cells = args.surfaces * n_r * n_v
 
     ref = leapfrog_reference(
-        spec, args.subset_surfaces,
+        spec,
+        args.subset_surfaces,
         [int(i) for i in args.subset_radii.split(",")],
         [int(i) for i in args.subset_velocities.split(",")],
     )
@@ -168,34 +186,55 @@ def main(argv: list[str] | None = None) -> int:
     speedup = per_cell_ref / per_cell_build
 
     gib = 1024.0**3
-    print(f"case: PE / rigid, pe-nascent, persson, {args.surfaces} surfaces x {n_v} velocities "
-          f"x {n_r} radii, {args.workers} worker processes on {os.cpu_count()} cores")
+    print(
+        f"case: PE / rigid, pe-nascent, persson, {args.surfaces} surfaces x {n_v} velocities "
+        f"x {n_r} radii, {args.workers} worker processes on {os.cpu_count()} cores"
+    )
     print(f"table id: {table.table_id}  checksum {table.checksum[:16]}")
     print(f"build seconds (cold, pool start included): {cold:.2f} s")
-    print(f"build seconds (warm pool, best of {len(warm_all)}): {warm:.2f} s   (goal <= 3 s; "
-          f"all: {', '.join(f'{w:.2f}' for w in warm_all)})")
-    print(f"CPU seconds per build, all processes: {cpu:.2f} s;  1-min load average "
-          f"before/after: {load_before:.2f}/{os.getloadavg()[0]:.2f} (other jobs share the "
-          "cores)")
-    print(f"peak memory: main process {rss_self / gib:.2f} GiB, largest worker "
-          f"{rss_child / gib:.2f} GiB, bound main + {args.workers} x worker "
-          f"{peak_total / gib:.2f} GiB   (goal < 2 GiB)")
-    print(f"leapfrog reference: {ref['surface_cells']} surface-cells in {ref['seconds']:.2f} s "
-          f"(1 process; {per_cell_ref * 1e3:.3f} ms per surface-cell) vs builder "
-          f"{per_cell_build * 1e6:.3f} us per surface-cell")
-    print(f"speed-up over the leapfrog reference per surface-cell: {speedup:.0f}x   "
-          "(goal >= 300x)")
+    print(
+        f"build seconds (warm pool, best of {len(warm_all)}): {warm:.2f} s   (goal <= 3 s; "
+        f"all: {', '.join(f'{w:.2f}' for w in warm_all)})"
+    )
+    print(
+        f"CPU seconds per build, all processes: {cpu:.2f} s;  1-min load average "
+        f"before/after: {load_before:.2f}/{os.getloadavg()[0]:.2f} (other jobs share the "
+        "cores)"
+    )
+    print(
+        f"peak memory: main process {rss_self / gib:.2f} GiB, largest worker "
+        f"{rss_child / gib:.2f} GiB, bound main + {args.workers} x worker "
+        f"{peak_total / gib:.2f} GiB   (goal < 2 GiB)"
+    )
+    print(
+        f"leapfrog reference: {ref['surface_cells']} surface-cells in {ref['seconds']:.2f} s "
+        f"(1 process; {per_cell_ref * 1e3:.3f} ms per surface-cell) vs builder "
+        f"{per_cell_build * 1e6:.3f} us per surface-cell"
+    )
+    print(f"speed-up over the leapfrog reference per surface-cell: {speedup:.0f}x   (goal >= 300x)")
     r_w, u_w = ref["worst_cell"]
-    print(f"max relative difference of mean real contact area (subset): "
-          f"{100 * ref['max_rel_diff']:.2e} %  at r = {r_w:.3g} m, u = {u_w:.3g} m/s   "
-          "(goal <= 0.5 %)")
+    print(
+        f"max relative difference of mean real contact area (subset): "
+        f"{100 * ref['max_rel_diff']:.2e} %  at r = {r_w:.3g} m, u = {u_w:.3g} m/s   "
+        "(goal <= 0.5 %)"
+    )
     if args.json:
-        Path(args.json).write_text(json.dumps({
-            "build_seconds_cold": cold, "build_seconds_warm": warm_all, "cpu_seconds": cpu,
-            "peak_rss_main_bytes": rss_self, "peak_rss_worker_bytes": rss_child,
-            "speedup": speedup, "max_rel_diff": ref["max_rel_diff"],
-            "reference_rows": ref["rows"], "table_id": table.table_id,
-        }, indent=1))
+        Path(args.json).write_text(
+            json.dumps(
+                {
+                    "build_seconds_cold": cold,
+                    "build_seconds_warm": warm_all,
+                    "cpu_seconds": cpu,
+                    "peak_rss_main_bytes": rss_self,
+                    "peak_rss_worker_bytes": rss_child,
+                    "speedup": speedup,
+                    "max_rel_diff": ref["max_rel_diff"],
+                    "reference_rows": ref["rows"],
+                    "table_id": table.table_id,
+                },
+                indent=1,
+            )
+        )
     return 0
 
 

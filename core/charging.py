@@ -5,7 +5,8 @@
 - Saturation charge: q_∞ = σ_q A_r,tot with A_r,tot = 4π R² · A_r / A_app, the real contact
   area extrapolated to the whole particle surface. **Apparent area** A_app: the disk, centred on
   the contact axis, that encloses every contact patch of the impact (π ρ_out², see
-  :func:`core.contact.contact_state`); for a smooth sphere A_app = A_r = π r δ, so a smooth
+  :func:`roughcharge.core.contact.contact_state`); for a smooth sphere A_app = A_r = π r δ, so a
+  smooth
   particle's q_∞ = σ_q 4π R² does not depend on velocity (the paper's horizontal line).
 - Calibration: one reference experiment (u_ref, r_ref, q_∞,ref) fixes σ_q so that the ensemble
   mean of q_∞ at the reference equals the measurement.
@@ -52,29 +53,36 @@ class ChargingCalibration:
     reference_saturation_charge_C: float | None = None
 
     def __post_init__(self) -> None:
-        ref = (self.reference_velocity_m_s, self.reference_radius_m,
-               self.reference_saturation_charge_C)
+        ref = (
+            self.reference_velocity_m_s,
+            self.reference_radius_m,
+            self.reference_saturation_charge_C,
+        )
         if self.charge_density_C_m2 is not None:
             if any(v is not None for v in ref):
                 raise ParameterError(
-                    "charging", "give charge_density_C_m2 or a reference, not both")
+                    "charging", "give charge_density_C_m2 or a reference, not both"
+                )
             if not math.isfinite(self.charge_density_C_m2) or self.charge_density_C_m2 == 0:
                 raise ParameterError("charging.charge_density_C_m2", "must be finite and non-zero")
             return
         if any(v is None for v in ref):
             raise ParameterError(
-                "charging.reference", "needs velocity_m_s, radius_m and saturation_charge_C")
+                "charging.reference", "needs velocity_m_s, radius_m and saturation_charge_C"
+            )
         check_positive("charging.reference.velocity_m_s", self.reference_velocity_m_s)
         check_positive("charging.reference.radius_m", self.reference_radius_m)
         q = float(self.reference_saturation_charge_C)  # type: ignore[arg-type]
         if not math.isfinite(q) or q == 0:
-            raise ParameterError("charging.reference.saturation_charge_C",
-                                 "must be finite and non-zero")
+            raise ParameterError(
+                "charging.reference.saturation_charge_C", "must be finite and non-zero"
+            )
         limit = breakdown_limit_C(float(self.reference_radius_m))  # type: ignore[arg-type]
         if abs(q) > limit:
             raise ParameterError(
                 "charging.reference.saturation_charge_C",
-                f"|q| = {abs(q):.3g} C exceeds the air-breakdown limit {limit:.3g} C")
+                f"|q| = {abs(q):.3g} C exceeds the air-breakdown limit {limit:.3g} C",
+            )
 
     @property
     def is_reference(self) -> bool:
@@ -142,9 +150,7 @@ def calibrate_charge_density(
 ) -> float:
     """σ_q (C/m²) such that σ_q 4π r_ref² ⟨A_r/A_app⟩_ref = q_∞,ref (paper eq. totCondenser)."""
     check_positive("mean_area_ratio", mean_area_ratio)
-    return reference_saturation_charge_C / (
-        4.0 * math.pi * reference_radius_m**2 * mean_area_ratio
-    )
+    return reference_saturation_charge_C / (4.0 * math.pi * reference_radius_m**2 * mean_area_ratio)
 
 
 def charge_after_impacts(
@@ -159,6 +165,6 @@ def charge_after_impacts(
     """
     n = np.asarray(n_impacts, dtype=float)
     return np.asarray(
-        saturation_C - (saturation_C - charge0_C) * (1.0 - impact_charge_uncharged_C / saturation_C)
-        ** n
+        saturation_C
+        - (saturation_C - charge0_C) * (1.0 - impact_charge_uncharged_C / saturation_C) ** n
     )

@@ -146,9 +146,7 @@ def micro_model(name: str, roughness: Roughness | None) -> MicroModel:
     if name == "pastewka":
         slope = roughness.micro_rms_slope()
         if slope is None:
-            raise ParameterError(
-                "roughness.rms_slope", "model 'pastewka' needs rms_slope or a psd"
-            )
+            raise ParameterError("roughness.rms_slope", "model 'pastewka' needs rms_slope or a psd")
         return MicroModel(name, rms_slope=slope)
     if roughness.psd is not None and roughness.rms_slope is None:
         c0 = psd_amplitude_from_rq(roughness.psd, roughness.rq_m)
@@ -201,8 +199,9 @@ class ContactGeometry:
 
     def first_contact_m(self) -> FloatArray:
         """Plane position of the first touch per surface (m)."""
-        first = self.lowest_m[0] if self.lowest_m.shape[0] else np.full_like(self.core_radius_m,
-                                                                              np.inf)
+        first = (
+            self.lowest_m[0] if self.lowest_m.shape[0] else np.full_like(self.core_radius_m, np.inf)
+        )
         return np.asarray(first if self.flat else np.minimum(first, 0.0))
 
 
@@ -214,7 +213,7 @@ def wrap_on_core(
     Parameters
     ----------
     surfaces : SurfaceSet
-        Patterns from :func:`core.reconstruction.reconstruct`.
+        Patterns from :func:`roughcharge.core.reconstruction.reconstruct`.
     dem_radius_m : float or None
         Mean-surface particle radius R (m); the core radius is R - h̄ per surface. ``None`` gives
         a flat core (plate experiments).
@@ -233,8 +232,11 @@ def wrap_on_core(
     if max_plane_m is not None and dem_radius_m is not None and b.shape[0]:
         core_min = float(np.min(dem_radius_m - surfaces.mean_height_m))
         need = max_plane_m + float(np.max(a))
-        reach_rho = core_min * math.acos(max(-1.0, 1.0 - need / core_min)) if (
-            need < 2 * core_min) else math.inf
+        reach_rho = (
+            core_min * math.acos(max(-1.0, 1.0 - need / core_min))
+            if (need < 2 * core_min)
+            else math.inf
+        )
         rows = int(np.max(np.sum(np.where(valid, rho, np.inf) <= reach_rho, axis=0)))
         b, a, rho, valid = b[:rows], a[:rows], rho[:rows], valid[:rows]
     if dem_radius_m is None:
@@ -288,7 +290,10 @@ def _colsum(x: FloatArray) -> FloatArray:
 
 
 def load_sums(
-    geom: ContactGeometry, plane_m: FloatArray, e_star_Pa: float, n_rows: int | None = None,
+    geom: ContactGeometry,
+    plane_m: FloatArray,
+    e_star_Pa: float,
+    n_rows: int | None = None,
     columns: NDArray[np.intp] | None = None,
 ) -> tuple[FloatArray, FloatArray]:
     """Elastic energy W (J) and force F (N) at plane positions ``plane_m`` (one per column).
@@ -395,8 +400,7 @@ def contact_state(
     ratio = np.where(touching, micro.ratio(pressure, e_star_Pa), 0.0)
     real = ratio * area
     patch = np.sqrt(area / math.pi)
-    rho_out = np.max(np.where(touching, rho + patch, 0.0), axis=0) if n else np.zeros_like(
-        plane_m)
+    rho_out = np.max(np.where(touching, rho + patch, 0.0), axis=0) if n else np.zeros_like(plane_m)
     out: dict[str, FloatArray] = {
         "force_N": _colsum(force),
         "energy_J": _colsum(energy),
@@ -420,6 +424,5 @@ def contact_state(
         rho_out = np.maximum(rho_out, np.sqrt(ap / math.pi))
     out["apparent_area_m2"] = math.pi * rho_out**2
     if per_asperity:
-        out.update(delta_m=d, asperity_force_N=force, asperity_macro_area_m2=area,
-                   area_ratio=ratio)
+        out.update(delta_m=d, asperity_force_N=force, asperity_macro_area_m2=area, area_ratio=ratio)
     return out

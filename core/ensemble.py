@@ -37,8 +37,9 @@ from .roughness import Roughness
 
 FloatArray = NDArray[np.float64]
 ProgressFn = Callable[[float, str], None]
-MapFn = Callable[[Callable[[tuple[int, int]], "BatchResult"], list[tuple[int, int]]],
-                 Sequence["BatchResult"]]
+MapFn = Callable[
+    [Callable[[tuple[int, int]], "BatchResult"], list[tuple[int, int]]], Sequence["BatchResult"]
+]
 
 QUANTILE_LEVELS = np.linspace(0.0, 1.0, 21)
 """Levels of the stored quantile function of the real contact area."""
@@ -144,8 +145,9 @@ def cap_radius_m(spec: EnsembleSpec) -> float:
         vels.append(ref[1])
     r_max, u_max = max(radii), max(vels)
     if r_max <= 4 * a_max:
-        raise ParameterError("radius_m", f"{r_max} m is too small for the roughness (a_max "
-                                         f"{a_max:.3g} m)")
+        raise ParameterError(
+            "radius_m", f"{r_max} m is too small for the roughness (a_max {a_max:.3g} m)"
+        )
     core = r_max - a_max
     m = float(hertz.mass_kg(r_max, spec.particle.density_kg_m3))
     p_bound = float(hertz.max_compression_m(m, u_max, core, spec.e_star_Pa))
@@ -159,8 +161,15 @@ def _plane_bound(spec: EnsembleSpec, radius_m: float, mass_kg: float, velocity_m
     return float(hertz.max_compression_m(mass_kg, velocity_m_s, radius_m - a_max, spec.e_star_Pa))
 
 
-_KEYS = ("real_area_m2", "macro_area_m2", "apparent_area_m2", "max_compression_m",
-         "max_force_N", "contact_time_s", "n_flattened")
+_KEYS = (
+    "real_area_m2",
+    "macro_area_m2",
+    "apparent_area_m2",
+    "max_compression_m",
+    "max_force_N",
+    "contact_time_s",
+    "n_flattened",
+)
 
 
 def simulate_batch(
@@ -195,21 +204,25 @@ def simulate_batch(
     chunks = list(range(start, stop, CHUNK_SURFACES))
     for ci, c0 in enumerate(chunks):
         c1 = min(c0 + CHUNK_SURFACES, stop)
-        surf = reconstruct(spec.roughness, cap_radius_m=cap, surfaces=c1 - c0, seed=spec.seed,
-                           first_index=c0)
+        surf = reconstruct(
+            spec.roughness, cap_radius_m=cap, surfaces=c1 - c0, seed=spec.seed, first_index=c0
+        )
         sl = slice(c0 - start, c1 - start)
         ra[sl] = surf.achieved_ra_m
         rq[sl] = surf.achieved_rq_m
         for ir, r in enumerate(radii):
             m = float(hertz.mass_kg(r, spec.particle.density_kg_m3))
-            geom = wrap_on_core(surf, float(r), max_plane_m=_plane_bound(spec, float(r), m,
-                                                                          float(vels[-1])))
+            geom = wrap_on_core(
+                surf, float(r), max_plane_m=_plane_bound(spec, float(r), m, float(vels[-1]))
+            )
             res = impact_state(geom, m, vels, e_star, micro)
             for k in _KEYS:
                 arrays[k][sl, ir, :] = res[k]
             if progress is not None:
-                progress((ci + (ir + 1) / (radii.size + 1)) / len(chunks),
-                         f"surfaces {c0}-{c1 - 1}: radius {r:.3g} m")
+                progress(
+                    (ci + (ir + 1) / (radii.size + 1)) / len(chunks),
+                    f"surfaces {c0}-{c1 - 1}: radius {r:.3g} m",
+                )
         if ref is not None:
             m = float(hertz.mass_kg(ref[0], spec.particle.density_kg_m3))
             geom = wrap_on_core(surf, ref[0], max_plane_m=_plane_bound(spec, ref[0], m, ref[1]))
@@ -295,7 +308,8 @@ def reduce_batches(spec: EnsembleSpec, results: Sequence[BatchResult]) -> dict[s
     quant = np.quantile(area, QUANTILE_LEVELS, axis=0)  # (Q, R, V)
     m = hertz.mass_kg(radii[:, None], spec.particle.density_kg_m3)
     smooth_area = hertz.contact_area_m2(
-        hertz.max_compression_m(m, vels[None, :], radii[:, None], spec.e_star_Pa), radii[:, None])
+        hertz.max_compression_m(m, vels[None, :], radii[:, None], spec.e_star_Pa), radii[:, None]
+    )
 
     def mean(x: FloatArray) -> FloatArray:
         return np.asarray(np.mean(x, axis=0))
@@ -385,9 +399,11 @@ def build_ensemble(
     if map_batches is None:
         done: list[BatchResult] = []
         for i, (a, b) in enumerate(batches):
+
             def sub(frac: float, msg: str, i: int = i) -> None:
                 if progress is not None:
                     progress((i + frac) / len(batches), msg)
+
             done.append(simulate_batch(spec, a, b, progress=sub if progress else None))
         results = done
     else:
@@ -398,9 +414,7 @@ def build_ensemble(
     return out
 
 
-def single_impact(
-    spec: EnsembleSpec, *, integrator: str = "energy"
-) -> dict[str, Any]:
+def single_impact(spec: EnsembleSpec, *, integrator: str = "energy") -> dict[str, Any]:
     """Per-surface results of one (radius, velocity) impact — the ``roughcharge impact`` CLI.
 
     ``spec`` must have one radius and one velocity. ``integrator`` is ``energy`` (the fast solve)
@@ -430,8 +444,9 @@ def single_impact(
         }
         return {"per_surface": res, "mass_kg": m, "e_star_Pa": e}
     assert spec.roughness is not None
-    surf = reconstruct(spec.roughness, cap_radius_m=cap_radius_m(spec), surfaces=spec.surfaces,
-                       seed=spec.seed)
+    surf = reconstruct(
+        spec.roughness, cap_radius_m=cap_radius_m(spec), surfaces=spec.surfaces, seed=spec.seed
+    )
     geom = wrap_on_core(surf, r)
     micro = micro_model(spec.model, spec.roughness)
     out = impact_state(geom, m, np.array([u]), e, micro)
@@ -441,9 +456,18 @@ def single_impact(
         n_rows = geom.lowest_m.shape[0]
         st = contact_state(geom, lf["plane_max_m"], e, micro, n_rows=n_rows)
         res.update(
-            max_compression_m=lf["max_compression_m"], contact_time_s=lf["contact_time_s"],
-            real_area_m2=st["real_area_m2"], apparent_area_m2=st["apparent_area_m2"],
-            macro_area_m2=st["macro_area_m2"], max_force_N=st["force_N"])
-    return {"per_surface": res, "mass_kg": m, "e_star_Pa": e,
-            "achieved_ra_m": surf.achieved_ra_m, "achieved_rq_m": surf.achieved_rq_m,
-            "roughness": Roughness.__name__}
+            max_compression_m=lf["max_compression_m"],
+            contact_time_s=lf["contact_time_s"],
+            real_area_m2=st["real_area_m2"],
+            apparent_area_m2=st["apparent_area_m2"],
+            macro_area_m2=st["macro_area_m2"],
+            max_force_N=st["force_N"],
+        )
+    return {
+        "per_surface": res,
+        "mass_kg": m,
+        "e_star_Pa": e,
+        "achieved_ra_m": surf.achieved_ra_m,
+        "achieved_rq_m": surf.achieved_rq_m,
+        "roughness": Roughness.__name__,
+    }

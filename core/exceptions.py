@@ -54,8 +54,7 @@ class MissingExtraError(RoughChargeError, ImportError):
     def __init__(self, feature: str, extra: str, package: str) -> None:
         self.extra = extra
         self.message = (
-            f"{feature} needs the optional package {package!r}: "
-            f"pip install 'roughcharge[{extra}]'"
+            f"{feature} needs the optional package {package!r}: pip install 'roughcharge[{extra}]'"
         )
         super().__init__(self.message)
 

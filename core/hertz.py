@@ -14,9 +14,13 @@ from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
 
-HERTZ_TIME_CONSTANT = 2.0 * math.sqrt(math.pi) * math.gamma(2.0 / 5.0) / (
-    (5.0 / 2.0) * math.gamma(9.0 / 10.0)
-) * (15.0 / 16.0) ** 0.4
+HERTZ_TIME_CONSTANT = (
+    2.0
+    * math.sqrt(math.pi)
+    * math.gamma(2.0 / 5.0)
+    / ((5.0 / 2.0) * math.gamma(9.0 / 10.0))
+    * (15.0 / 16.0) ** 0.4
+)
 """Dimensionless prefactor of the Hertz contact time, ≈ 2.868 (Johnson 1985, eq. 11.24).
 
 t_c = 2.868 (m² / (r E*² u))^(1/5); it equals 2 ∫_0^1 dx/√(1-x^(5/2)) × (15/16)^(2/5).
@@ -66,9 +70,7 @@ def max_compression_m(
     """
     m = np.asarray(mass_kg, dtype=float)
     u = np.asarray(velocity_m_s, dtype=float)
-    return np.asarray(
-        (15.0 * m * u**2 / (16.0 * np.asarray(e_star_Pa) * np.sqrt(radius_m))) ** 0.4
-    )
+    return np.asarray((15.0 * m * u**2 / (16.0 * np.asarray(e_star_Pa) * np.sqrt(radius_m))) ** 0.4)
 
 
 def contact_time_s(

@@ -75,9 +75,11 @@ def solve_max_plane(
     head = min(geom.lowest_m.shape[0], 64)
     k = 8.0 / 15.0 * e_star_Pa
     if head:
-        bound = geom.lowest_m[:head] + (
-            kinetic_energy_J / (k * np.sqrt(np.maximum(geom.tip_radius_m[:head], 1e-300)))
-        ) ** 0.4
+        bound = (
+            geom.lowest_m[:head]
+            + (kinetic_energy_J / (k * np.sqrt(np.maximum(geom.tip_radius_m[:head], 1e-300))))
+            ** 0.4
+        )
         p = np.min(bound, axis=0)
     else:
         p = np.full(n_s, np.inf)
@@ -147,8 +149,16 @@ def impact_state(
         ``n_flattened``.
     """
     n_s = geom.core_radius_m.shape[0]
-    keys = ("real_area_m2", "macro_area_m2", "apparent_area_m2", "max_compression_m",
-            "max_force_N", "contact_time_s", "plane_max_m", "n_flattened")
+    keys = (
+        "real_area_m2",
+        "macro_area_m2",
+        "apparent_area_m2",
+        "max_compression_m",
+        "max_force_N",
+        "contact_time_s",
+        "plane_max_m",
+        "n_flattened",
+    )
     out = {key: np.zeros((n_s, len(velocity_m_s))) for key in keys}
     first = geom.first_contact_m()
     p_prev: FloatArray | None = None
@@ -203,8 +213,17 @@ def leapfrog_impact(
     dt = float(np.min(t_est)) / steps_per_contact
     k_bound = 8.0 / 15.0 * e_star_Pa
     ek = 0.5 * mass_kg * velocity_m_s**2
-    p_bound = np.max(first + (ek / (k_bound * np.sqrt(np.max(geom.tip_radius_m[:1]) if geom.flat
-                                                     else geom.core_radius_m))) ** 0.4)
+    p_bound = np.max(
+        first
+        + (
+            ek
+            / (
+                k_bound
+                * np.sqrt(np.max(geom.tip_radius_m[:1]) if geom.flat else geom.core_radius_m)
+            )
+        )
+        ** 0.4
+    )
     n_rows = int(np.max(np.sum(geom.lowest_m < p_bound, axis=0))) if geom.lowest_m.shape[0] else 0
     p = first.copy()
     v = np.full(n_s, float(velocity_m_s))
@@ -246,9 +265,12 @@ def leapfrog_impact(
     }
 
 
-
 def solve_plane_for_load(
-    geom: ContactGeometry, load_N: float, e_star_Pa: float, *, rtol: float = 1e-12,
+    geom: ContactGeometry,
+    load_N: float,
+    e_star_Pa: float,
+    *,
+    rtol: float = 1e-12,
     max_iter: int = 80,
 ) -> FloatArray:
     """Plane position (m) at which the total contact force equals ``load_N`` (static contact).
@@ -260,7 +282,7 @@ def solve_plane_for_load(
     Parameters
     ----------
     geom : ContactGeometry
-        Usually a flat core (:func:`core.contact.wrap_on_core` with ``None``).
+        Usually a flat core (:func:`roughcharge.core.contact.wrap_on_core` with ``None``).
     load_N : float
         Normal load (N), > 0.
     e_star_Pa : float
@@ -272,8 +294,11 @@ def solve_plane_for_load(
     head = min(geom.lowest_m.shape[0], 64)
     p = np.full(geom.core_radius_m.shape[0], np.inf)
     if head:
-        p = np.min(geom.lowest_m[:head] + (load_N / (k * np.sqrt(
-            np.maximum(geom.tip_radius_m[:head], 1e-300)))) ** (2.0 / 3.0), axis=0)
+        p = np.min(
+            geom.lowest_m[:head]
+            + (load_N / (k * np.sqrt(np.maximum(geom.tip_radius_m[:head], 1e-300)))) ** (2.0 / 3.0),
+            axis=0,
+        )
     if not geom.flat:
         p = np.minimum(p, (load_N / (k * np.sqrt(geom.core_radius_m))) ** (2.0 / 3.0))
     first = geom.first_contact_m()

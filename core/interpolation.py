@@ -107,9 +107,7 @@ def _check_chunk(name: str, chunk: FloatArray, offset: int) -> None:
     ok &= chunk < np.inf
     if not ok.all():
         i = int(np.argmin(ok))
-        raise InterpolationInputError(
-            name, f"must be finite and > 0, got {chunk[i]}", offset + i
-        )
+        raise InterpolationInputError(name, f"must be finite and > 0, got {chunk[i]}", offset + i)
 
 
 def _reindexed(exc: InterpolationInputError, offset: int) -> InterpolationInputError:
@@ -179,8 +177,7 @@ class _Axis:
                 k = int(np.argmax(outside))
                 raise InterpolationInputError(
                     self.name,
-                    f"{values[k]} is outside the table range "
-                    f"[{self.nodes[0]}, {self.nodes[-1]}]",
+                    f"{values[k]} is outside the table range [{self.nodes[0]}, {self.nodes[-1]}]",
                     k,
                 )
             if out_of_range is not None:
@@ -392,8 +389,9 @@ class TableInterpolator:
         out: FloatArray,
         tmp: FloatArray | None = None,
     ) -> None:
-        _evaluate_cells(self._coef[name], self._mode[name], self._all_same[name], cell, s, t,
-                        out, tmp)
+        _evaluate_cells(
+            self._coef[name], self._mode[name], self._all_same[name], cell, s, t, out, tmp
+        )
 
     def _chunks(
         self, r: FloatArray, u: FloatArray, flags: NDArray[np.bool_] | None
@@ -468,7 +466,10 @@ class _QuantileStack:
     """Per-cell coefficients of every quantile node, stacked: entry k·n_cells + cell."""
 
     def __init__(
-        self, table_arrays: Mapping[str, Any], radius: FloatArray, velocity: FloatArray,
+        self,
+        table_arrays: Mapping[str, Any],
+        radius: FloatArray,
+        velocity: FloatArray,
         policy: str,
     ) -> None:
         needed = ("real_contact_area_m2_quantiles", "quantile_levels")
@@ -537,8 +538,10 @@ class PreparedTable(Mapping[str, Any]):
         return len(self._arrays)
 
     def _axes(self) -> tuple[FloatArray, FloatArray]:
-        return (np.asarray(self._arrays["radius_m"], dtype=np.float64),
-                np.asarray(self._arrays["velocity_m_s"], dtype=np.float64))
+        return (
+            np.asarray(self._arrays["radius_m"], dtype=np.float64),
+            np.asarray(self._arrays["velocity_m_s"], dtype=np.float64),
+        )
 
     def interpolator(self, fields: Mapping[str, Any], out_of_range: str) -> TableInterpolator:
         """The cached :class:`TableInterpolator` of ``fields`` (alias → array) and policy."""
@@ -699,7 +702,8 @@ def charge_collisions(
             if bad.any():
                 k = int(np.argmax(bad))
                 raise InterpolationInputError(
-                    "charge_C", f"{q_c[k]} C overflows the charge rule (|q/q_inf| too large)",
+                    "charge_C",
+                    f"{q_c[k]} C overflows the charge rule (|q/q_inf| too large)",
                     a + k,
                 )
         else:

@@ -65,8 +65,9 @@ def validate_material(m: Material) -> None:
     e = m.youngs_modulus_Pa
     if not (isinstance(e, int | float)) or math.isnan(e) or e <= 0:
         raise ParameterError("youngs_modulus_Pa", f"must be > 0 (inf for rigid), got {e}")
-    check_range("poisson_ratio", m.poisson_ratio, -1.0, 0.5, low_inclusive=False,
-                high_inclusive=False)
+    check_range(
+        "poisson_ratio", m.poisson_ratio, -1.0, 0.5, low_inclusive=False, high_inclusive=False
+    )
     rho = m.density_kg_m3
     if not isinstance(rho, int | float) or math.isnan(rho) or rho <= 0:
         raise ParameterError("density_kg_m3", f"must be > 0, got {rho}")
@@ -102,7 +103,10 @@ BUILTIN_MATERIALS: dict[str, Material] = {
     m.name: m
     for m in (
         Material(
-            "PE", 500e6, 0.40, 970.0,
+            "PE",
+            500e6,
+            0.40,
+            970.0,
             "Jantač et al. (paper §3.1): E = 500 MPa, ρ = 970 kg/m³; ν not given in the paper, "
             "0.40 chosen (polyethylene 0.40-0.46, Mark, Polymer Data Handbook 1999)",
         ),
@@ -116,8 +120,12 @@ BUILTIN_MATERIALS: dict[str, Material] = {
 }
 """Built-in materials by name."""
 
-ALIASES = {"steel": "stainless-steel", "aluminum": "aluminium", "polyethylene": "PE",
-           "teflon": "PTFE"}
+ALIASES = {
+    "steel": "stainless-steel",
+    "aluminum": "aluminium",
+    "polyethylene": "PE",
+    "teflon": "PTFE",
+}
 
 
 def get_material(name: str, extra: dict[str, Material] | None = None) -> Material:

@@ -5,7 +5,8 @@ What is built
 A *pattern* of non-overlapping asperities on a disk of radius ``cap_radius_m`` in the tangent
 plane at the contact pole. Each asperity is a half-spheroid with base radius b (in the plane of
 the core surface) and height a (normal to it); a hemisphere has a = b = r. On a spherical core
-(``core.contact``) the pattern is wrapped around the pole by arc length (azimuthal equidistant
+(``roughcharge.core.contact``) the pattern is wrapped around the pole by arc length (azimuthal
+equidistant
 map), on a flat plane (§3.2 plate experiments) it is used as is.
 
 Procedure (PHYSICS.md §2)
@@ -158,8 +159,10 @@ def layer_moments(
     rq = np.sqrt(np.maximum(sq / area - mean**2, 0.0))
     m = np.expand_dims(mean, axis)
     safe_a = np.where(a_m > 0, a_m, 1.0)
-    above = 2.0 * math.pi * a_m * b2 / 3.0 - math.pi * b2 * m + 2.0 * math.pi * b2 * m**3 / (
-        3.0 * safe_a**2
+    above = (
+        2.0 * math.pi * a_m * b2 / 3.0
+        - math.pi * b2 * m
+        + 2.0 * math.pi * b2 * m**3 / (3.0 * safe_a**2)
     )
     below = math.pi * b2 * m - 2.0 * math.pi * a_m * b2 / 3.0
     per = np.where(a_m > m, above, below)
@@ -216,19 +219,22 @@ def calibrate_size_model(roughness: Roughness) -> SizeModel:
             heights = ()
 
         def rq_at(cov: float) -> float:
-            sm = SizeModel("empirical", float(np.mean(widths)) / 2, 0.0, aspect, cov, widths,
-                           heights)
+            sm = SizeModel(
+                "empirical", float(np.mean(widths)) / 2, 0.0, aspect, cov, widths, heights
+            )
             return _predicted_ratio(sm)[1]
 
         lo, hi = 0.02, 0.7
         if not rq_at(lo) <= roughness.rq_m <= rq_at(hi):
             # sizes measured at another scale: keep the target coverage and rescale
             cov0 = 0.5 if roughness.coverage is None else roughness.coverage
-            sm = SizeModel("empirical", float(np.mean(widths)) / 2, 0.0, aspect, cov0, widths,
-                           heights)
+            sm = SizeModel(
+                "empirical", float(np.mean(widths)) / 2, 0.0, aspect, cov0, widths, heights
+            )
             scale = roughness.rq_m / _predicted_ratio(sm)[1]
-            return SizeModel("empirical", sm.mean_m * scale, 0.0, aspect, cov0, widths, heights,
-                             scale)
+            return SizeModel(
+                "empirical", sm.mean_m * scale, 0.0, aspect, cov0, widths, heights, scale
+            )
         for _ in range(60):
             mid = 0.5 * (lo + hi)
             if rq_at(mid) < roughness.rq_m:
@@ -236,8 +242,7 @@ def calibrate_size_model(roughness: Roughness) -> SizeModel:
             else:
                 hi = mid
         cov = 0.5 * (lo + hi)
-        return SizeModel("empirical", float(np.mean(widths)) / 2, 0.0, aspect, cov, widths,
-                         heights)
+        return SizeModel("empirical", float(np.mean(widths)) / 2, 0.0, aspect, cov, widths, heights)
 
     def ratio(cv: float, cov: float) -> float:
         ra, rq = _predicted_ratio(SizeModel("gaussian", 1.0, cv, aspect, cov))
@@ -280,8 +285,11 @@ def calibrate_size_model(roughness: Roughness) -> SizeModel:
                 lo_c = float(grid[max(hi_i - 1, 0)])
                 hi_c = float(grid[hi_i])
                 cv_now = cv
-                cov = lo_c if lo_c == hi_c else bisect(
-                    lambda c, cv_now=cv_now: ratio(cv_now, c) - target, lo_c, hi_c)
+                cov = (
+                    lo_c
+                    if lo_c == hi_c
+                    else bisect(lambda c, cv_now=cv_now: ratio(cv_now, c) - target, lo_c, hi_c)
+                )
                 break
         else:
             raise ReconstructionError(
@@ -405,8 +413,9 @@ def reconstruct(
         )
     area = math.pi * cap_radius_m**2
     fp_mean = model.moments()[0]
-    n_max = math.ceil(1.25 * model.coverage * area / fp_mean + 6 * math.sqrt(
-        model.coverage * area / fp_mean) + 8)
+    n_max = math.ceil(
+        1.25 * model.coverage * area / fp_mean + 6 * math.sqrt(model.coverage * area / fp_mean) + 8
+    )
     S = int(surfaces)
 
     # --- random numbers, one independent stream per surface ------------------------------
@@ -534,8 +543,9 @@ def reconstruct(
     # rows sorted by distance from the pole (padding last): callers slice the reachable rows
     dist = np.where(placed, np.hypot(px, py), np.inf)
     by_dist = np.argsort(dist, axis=1, kind="stable")
-    px, py, b, a, placed, seeded = (np.take_along_axis(v, by_dist, axis=1)
-                                    for v in (px, py, b, a, placed, seeded))
+    px, py, b, a, placed, seeded = (
+        np.take_along_axis(v, by_dist, axis=1) for v in (px, py, b, a, placed, seeded)
+    )
     order = seeded
     return SurfaceSet(
         x_m=np.ascontiguousarray(px.T),

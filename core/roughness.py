@@ -107,7 +107,7 @@ class AsperityStatistics:
     heights_m : tuple of float, optional
         Heights of the same excursions above the mean line (m); for spheroids.
     number_density_m2 : float, optional
-        Asperities per m² (1D→2D: n_2D = n_1D², see ``core.topography``).
+        Asperities per m² (1D→2D: n_2D = n_1D², see ``roughcharge.core.topography``).
     """
 
     widths_m: tuple[float, ...]

@@ -1,7 +1,7 @@
 """Topography descriptors of measured profiles and height maps (PHYSICS.md §1, paper §2.1).
 
 Pure functions on numpy arrays (no disk, no HTTP): file readers live in
-``service/topography_io.py``.
+``service/pipeline/topography_io.py``.
 
 What is computed
 ----------------
@@ -19,7 +19,7 @@ scan). The mean line of the detrended data is z = 0.
   isotropic surfaces, and flagged ``rms_gradient_measured = False``.
 * ``psd``: power spectrum and a least-squares power-law fit in log-log over a stated band
   (see :class:`PowerSpectrumFit` for the conventions). Reported ``c0`` and ``hurst`` are
-  always in the **2D isotropic Persson convention** of :mod:`core.roughness`,
+  always in the **2D isotropic Persson convention** of :mod:`roughcharge.core.roughness`,
   h_rms² = 2π ∫ q C(q) dq with C(q) = C0 q^(-2(H+1)).
 * ``asperities``: macro-asperity statistics from mean-line crossings
   (:class:`AsperityDescriptors`).
@@ -72,7 +72,8 @@ PERSSON_CONVENTION = (
     "persson-2d-isotropic: C(q) = C0 q^(-2(H+1)), h_rms^2 = 2*pi*int q C(q) dq, "
     "q in rad/m, C0 in m^(2-2H)"
 )
-"""Convention of the reported ``c0`` and ``hurst`` (identical to :mod:`core.roughness`)."""
+"""Convention of the reported ``c0`` and ``hurst`` (identical to
+:mod:`roughcharge.core.roughness`)."""
 
 SPECTRUM_1D_CONVENTION = (
     "1d-profile (Jacobs 2017): C1D(q) = |h~(q)|^2 / L, h~ = dx sum h_i exp(-i q x_i), "
@@ -269,7 +270,8 @@ class TopographyDescriptors:
     def to_roughness(
         self, name: str = "", *, shape: str = "hemisphere", coverage: float = 0.5
     ) -> Roughness:
-        """The reconstruction input (:class:`core.roughness.Roughness`) of these descriptors.
+        """The reconstruction input (:class:`roughcharge.core.roughness.Roughness`) of these
+        descriptors.
 
         ``ra_m``, ``rq_m`` as measured; ``asperities`` from the crossings (widths, heights,
         ``number_density_m2``); ``rms_slope`` = the 2D gradient rms ``rms_gradient`` (the
@@ -277,7 +279,7 @@ class TopographyDescriptors:
         h'_rms); ``psd`` = fitted H over the fit band, with the micro band starting at
         q_l = 2π / (mean asperity width), i.e. one macro-asperity diameter, clipped to
         [q_min, q_max/2]. The amplitude C0 is re-calibrated from Rq by
-        :mod:`core.roughness` (the fitted ``psd.c0`` is not carried over).
+        :mod:`roughcharge.core.roughness` (the fitted ``psd.c0`` is not carried over).
 
         Parameters
         ----------

@@ -8,8 +8,9 @@ from typing import Any
 import httpx
 
 
-def wait_ready(client: httpx.Client, table_id: str, timeout_s: float = 120.0,
-               poll_s: float = 0.05) -> dict[str, Any]:
+def wait_ready(
+    client: httpx.Client, table_id: str, timeout_s: float = 120.0, poll_s: float = 0.05
+) -> dict[str, Any]:
     """Poll ``GET /v1/tables/{id}`` (TestClient or real server) until ready or failed."""
     deadline = time.time() + timeout_s
     while time.time() < deadline:

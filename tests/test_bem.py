@@ -9,9 +9,8 @@ import sys
 
 import numpy as np
 import pytest
-
-from core.exceptions import MissingExtraError
-from service.cli import main
+from roughcharge.core.exceptions import MissingExtraError
+from roughcharge.service.cli import main
 
 HAVE_TAMAAS = importlib.util.find_spec("tamaas") is not None
 
@@ -26,7 +25,7 @@ def _need_tamaas() -> None:
 def test_bem_reproduces_hertz_for_a_smooth_sphere() -> None:
     """The rasterisation-free path: a paraboloid on the grid gives the Hertz area πa²."""
     _need_tamaas()
-    from service.bem import bem_contact_area
+    from roughcharge.service.validation.bem import bem_contact_area
 
     r, e_star, force = 400e-6, 5.9e8, 0.05
     a = (3 * force * r / (4 * e_star)) ** (1 / 3)
@@ -41,10 +40,10 @@ def test_bem_reproduces_hertz_for_a_smooth_sphere() -> None:
 
 
 def test_rasterised_cap_touches_first_at_the_lowest_asperity() -> None:
-    from core.contact import wrap_on_core
-    from core.reconstruction import reconstruct
-    from core.roughness import PE_NASCENT
-    from service.bem import rasterise_cap
+    from roughcharge.core.contact import wrap_on_core
+    from roughcharge.core.reconstruction import reconstruct
+    from roughcharge.core.roughness import PE_NASCENT
+    from roughcharge.service.validation.bem import rasterise_cap
 
     surf = reconstruct(PE_NASCENT, cap_radius_m=120e-6, surfaces=1, seed=3)
     geom = wrap_on_core(surf, 400e-6)
@@ -64,7 +63,7 @@ def test_rasterised_cap_touches_first_at_the_lowest_asperity() -> None:
 def test_small_bem_case_against_macro_model() -> None:
     """The CI case: one surface, two velocities, 128² and 256²."""
     _need_tamaas()
-    from service.bem import report_lines, validate_bem
+    from roughcharge.service.validation.bem import report_lines, validate_bem
 
     cases = validate_bem(surfaces=1, velocities_m_s=(0.25, 0.91), grids=(128, 256), seed=0)
     assert len(cases) == 2
@@ -88,30 +87,37 @@ def test_small_bem_case_against_macro_model() -> None:
 
 def test_cli_small_case_prints_ratio_and_timings(capsys: pytest.CaptureFixture[str]) -> None:
     _need_tamaas()
-    assert main(["validate-bem", "--surfaces", "1", "--velocities", "0.91", "--grid", "64",
-                 "128"]) == 0
+    assert (
+        main(["validate-bem", "--surfaces", "1", "--velocities", "0.91", "--grid", "64", "128"])
+        == 0
+    )
     out = capsys.readouterr().out
     assert "A_macro/A_BEM(128²)" in out and "time per solve" in out
     assert "grid convergence" in out
 
 
-@pytest.mark.parametrize("argv, name", [
-    (["--grid", "8"], "--grid"),
-    (["--velocities", "-1"], "--velocities"),
-    (["--surfaces", "0"], "--surfaces"),
-    (["--domain-factor", "0.5"], "--domain-factor"),
-])
-def test_cli_rejects_bad_options(argv: list[str], name: str,
-                                 capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize(
+    "argv, name",
+    [
+        (["--grid", "8"], "--grid"),
+        (["--velocities", "-1"], "--velocities"),
+        (["--surfaces", "0"], "--surfaces"),
+        (["--domain-factor", "0.5"], "--domain-factor"),
+    ],
+)
+def test_cli_rejects_bad_options(
+    argv: list[str], name: str, capsys: pytest.CaptureFixture[str]
+) -> None:
     _need_tamaas()
     assert main(["validate-bem", *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and name in err[0]
 
 
-def test_missing_tamaas_names_the_extra(monkeypatch: pytest.MonkeyPatch,
-                                        capsys: pytest.CaptureFixture[str]) -> None:
-    from service import bem
+def test_missing_tamaas_names_the_extra(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from roughcharge.service.validation import bem
 
     monkeypatch.setitem(sys.modules, "tamaas", None)  # import now raises ImportError
     with pytest.raises(MissingExtraError, match=r"roughcharge\[validation\]"):

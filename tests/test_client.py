@@ -19,9 +19,8 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 from numpy.testing import assert_array_equal
-
-from clients.python import roughcharge_client as rcc
-from clients.python.roughcharge_client import (
+from roughcharge.clients.python import roughcharge_client as rcc
+from roughcharge.clients.python.roughcharge_client import (
     APIError,
     AsyncClient,
     Client,
@@ -29,9 +28,9 @@ from clients.python.roughcharge_client import (
     TableBuildError,
     TransportError,
 )
-from service import binary
-from service.app import create_app
-from service.settings import get_settings
+from roughcharge.service.api import binary
+from roughcharge.service.api.app import create_app
+from roughcharge.service.api.settings import get_settings
 
 SPEC: dict[str, Any] = {
     "particle": {"material": "PE"},
@@ -188,7 +187,7 @@ def test_local_mode_from_copied_files(client: Client, table_id: str, tmp_path: P
     np.save(tmp_path / "q.npy", q)
     script = (
         "import sys, numpy as np\n"
-        "sys.modules['core'] = None  # the project must not be importable\n"
+        "sys.modules['roughcharge'] = None  # the project must not be importable\n"
         "import rc_copy\n"
         "t = rc_copy.LocalTable.from_file('table.npz')\n"
         "assert t._interp.__name__ == '_roughcharge_interpolation', t._interp.__name__\n"

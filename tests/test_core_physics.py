@@ -6,10 +6,8 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import quad
-
-from core import hertz
-from core.charging import (
+from roughcharge.core import hertz
+from roughcharge.core.charging import (
     ChargingCalibration,
     breakdown_limit_C,
     calibrate_charge_density,
@@ -17,7 +15,7 @@ from core.charging import (
     impact_charge_C,
     saturation_charge_C,
 )
-from core.contact import (
+from roughcharge.core.contact import (
     PERSSON_EQUIVALENT_KAPPA,
     load_sums,
     micro_model,
@@ -25,11 +23,12 @@ from core.contact import (
     persson_area_ratio,
     wrap_on_core,
 )
-from core.ensemble import EnsembleSpec, build_ensemble, reduce_batches, simulate_batch
-from core.impact import impact_state, leapfrog_impact, solve_max_plane
-from core.materials import Material, effective_modulus_Pa, get_material
-from core.reconstruction import reconstruct
-from core.roughness import PE_NASCENT, Roughness
+from roughcharge.core.ensemble import EnsembleSpec, build_ensemble, reduce_batches, simulate_batch
+from roughcharge.core.impact import impact_state, leapfrog_impact, solve_max_plane
+from roughcharge.core.materials import Material, effective_modulus_Pa, get_material
+from roughcharge.core.reconstruction import reconstruct
+from roughcharge.core.roughness import PE_NASCENT, Roughness
+from scipy.integrate import quad
 
 PE = get_material("PE")
 RIGID = get_material("rigid")
@@ -43,8 +42,11 @@ def pe_surfaces():
 # --- PHYSICS.md §5 table -------------------------------------------------------------------
 @pytest.mark.parametrize(
     ("nu", "wall_same", "delta_um", "a_um", "tc_us"),
-    [(0.4, False, 3.103, 35.2, 10.04), (0.0, False, 3.327, 36.5, 10.76),
-     (0.0, True, 4.390, 41.9, 14.20)],
+    [
+        (0.4, False, 3.103, 35.2, 10.04),
+        (0.0, False, 3.327, 36.5, 10.76),
+        (0.0, True, 4.390, 41.9, 14.20),
+    ],
 )
 def test_smooth_impact_reproduces_physics_table(nu, wall_same, delta_um, a_um, tc_us):
     p = Material("PE-test", 500e6, nu, 970.0)
@@ -104,8 +106,9 @@ def test_energy_is_integral_of_force(pe_surfaces):
 
         pts = np.sort(np.r_[geom.lowest_m[:, s][geom.lowest_m[:, s] < p_end], 0.0])
         pts = pts[(pts > first[s]) & (pts < p_end)]
-        integral = quad(force, first[s], p_end, points=pts[:50], limit=500, epsabs=0,
-                        epsrel=1e-10)[0]
+        integral = quad(force, first[s], p_end, points=pts[:50], limit=500, epsabs=0, epsrel=1e-10)[
+            0
+        ]
         w = float(load_sums(geom, np.array([p_end]), e, columns=cols)[0][0])
         assert w == pytest.approx(integral, rel=1e-7)
 
@@ -117,8 +120,9 @@ def test_energy_solve_matches_leapfrog_on_rough_surfaces(pe_surfaces):
     for u in (0.1, 0.91, 3.0):
         res = impact_state(geom, m, np.array([u]), e, micro_model("macro", PE_NASCENT))
         lf = leapfrog_impact(geom, m, u, e)
-        np.testing.assert_allclose(lf["max_compression_m"], res["max_compression_m"][:, 0],
-                                   rtol=5e-3)
+        np.testing.assert_allclose(
+            lf["max_compression_m"], res["max_compression_m"][:, 0], rtol=5e-3
+        )
         np.testing.assert_allclose(lf["contact_time_s"], res["contact_time_s"][:, 0], rtol=5e-3)
         # the energy at the solved maximum equals the kinetic energy
         w, _ = load_sums(geom, res["plane_max_m"][:, 0], e)
@@ -158,8 +162,17 @@ def test_impact_charge_monotone_trends_in_roughness_and_radius():
     areas = []
     for rq in (0.6e-6, 1.2e-6, 2.1e-6):
         rough = Roughness(ra_m=rq * 1.8 / 2.1, rq_m=rq)
-        spec = EnsembleSpec(PE, RIGID, rough, "macro", u, r, surfaces=24, seed=2,
-                            charging=ChargingCalibration(charge_density_C_m2=-1e-4))
+        spec = EnsembleSpec(
+            PE,
+            RIGID,
+            rough,
+            "macro",
+            u,
+            r,
+            surfaces=24,
+            seed=2,
+            charging=ChargingCalibration(charge_density_C_m2=-1e-4),
+        )
         out = build_ensemble(spec)
         areas.append(np.abs(out["impact_charge_C_mean"]))
         assert np.all(np.diff(np.abs(out["impact_charge_C_mean"]), axis=0) > 0)  # radius
@@ -168,11 +181,19 @@ def test_impact_charge_monotone_trends_in_roughness_and_radius():
 
 
 def test_batches_are_bit_identical_for_any_split():
-    spec = EnsembleSpec(PE, RIGID, PE_NASCENT, "pastewka", (0.3, 0.91, 2.0), (3e-4, 5e-4),
-                        surfaces=7, seed=11)
+    spec = EnsembleSpec(
+        PE, RIGID, PE_NASCENT, "pastewka", (0.3, 0.91, 2.0), (3e-4, 5e-4), surfaces=7, seed=11
+    )
     whole = reduce_batches(spec, [simulate_batch(spec, 0, 7)])
-    parts = reduce_batches(spec, [simulate_batch(spec, 5, 6), simulate_batch(spec, 0, 2),
-                                  simulate_batch(spec, 2, 5), simulate_batch(spec, 6, 7)])
+    parts = reduce_batches(
+        spec,
+        [
+            simulate_batch(spec, 5, 6),
+            simulate_batch(spec, 0, 2),
+            simulate_batch(spec, 2, 5),
+            simulate_batch(spec, 6, 7),
+        ],
+    )
     for key in whole:
         assert np.array_equal(whole[key], parts[key]), key
 
@@ -191,14 +212,15 @@ def test_relaxation_closed_form_matches_iteration():
 
 
 def test_calibration_reproduces_reference_and_smooth_line_is_flat():
-    ref = ChargingCalibration(reference_velocity_m_s=0.91, reference_radius_m=4e-4,
-                              reference_saturation_charge_C=-1e-11)
-    spec = EnsembleSpec(PE, RIGID, None, "smooth", (0.25, 0.5, 0.91, 2.0), (4e-4,),
-                        charging=ref)
+    ref = ChargingCalibration(
+        reference_velocity_m_s=0.91, reference_radius_m=4e-4, reference_saturation_charge_C=-1e-11
+    )
+    spec = EnsembleSpec(PE, RIGID, None, "smooth", (0.25, 0.5, 0.91, 2.0), (4e-4,), charging=ref)
     out = build_ensemble(spec)
     np.testing.assert_allclose(out["saturation_charge_C_mean"][0], -1e-11, rtol=1e-12)
-    rough = EnsembleSpec(PE, RIGID, PE_NASCENT, "macro", (0.5, 0.91), (4e-4,), surfaces=10,
-                         seed=0, charging=ref)
+    rough = EnsembleSpec(
+        PE, RIGID, PE_NASCENT, "macro", (0.5, 0.91), (4e-4,), surfaces=10, seed=0, charging=ref
+    )
     out = build_ensemble(rough)
     assert out["saturation_charge_C_mean"][0, 1] == pytest.approx(-1e-11, rel=1e-12)
     assert abs(out["saturation_charge_C_mean"][0, 0]) < 1e-11
@@ -212,13 +234,14 @@ def test_breakdown_guardrail():
     assert limit == pytest.approx(8.8541878128e-12 * 3e6 * 4 * math.pi * r * r)
     assert float(saturation_charge_C(-1.0, 1.0, 1.0, r)) == pytest.approx(-limit)
     with pytest.raises(ValueError, match="air-breakdown"):
-        ChargingCalibration(reference_velocity_m_s=1, reference_radius_m=r,
-                            reference_saturation_charge_C=-2 * limit)
+        ChargingCalibration(
+            reference_velocity_m_s=1, reference_radius_m=r, reference_saturation_charge_C=-2 * limit
+        )
 
 
 def test_static_load_solve_on_flat_plate():
-    from core.contact import contact_state
-    from core.impact import solve_plane_for_load
+    from roughcharge.core.contact import contact_state
+    from roughcharge.core.impact import solve_plane_for_load
 
     surf = reconstruct(PE_NASCENT, cap_radius_m=150e-6, surfaces=4, seed=0)
     geom = wrap_on_core(surf, None)

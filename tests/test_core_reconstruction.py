@@ -7,13 +7,12 @@ import math
 
 import numpy as np
 import pytest
-
-from core.contact import micro_model, wrap_on_core
-from core.exceptions import ParameterError, ReconstructionError, UnknownNameError
-from core.materials import Material, get_material
-from core.reconstruction import calibrate_size_model, layer_moments, reconstruct
-from core.roughness import PE_NASCENT, AsperityStatistics, Roughness, get_roughness
-from service.cli import main
+from roughcharge.core.contact import micro_model, wrap_on_core
+from roughcharge.core.exceptions import ParameterError, ReconstructionError, UnknownNameError
+from roughcharge.core.materials import Material, get_material
+from roughcharge.core.reconstruction import calibrate_size_model, layer_moments, reconstruct
+from roughcharge.core.roughness import PE_NASCENT, AsperityStatistics, Roughness, get_roughness
+from roughcharge.service.cli import main
 
 
 @pytest.fixture(scope="module")
@@ -83,8 +82,9 @@ def test_layer_moments_closed_form_against_raster():
 def test_spheroids_and_measured_sizes():
     widths = tuple(np.random.default_rng(4).uniform(4e-6, 14e-6, 80))
     heights = tuple(np.array(widths) * 0.3)
-    r = Roughness(ra_m=1.0e-6, rq_m=1.25e-6, shape="spheroid",
-                  asperities=AsperityStatistics(widths, heights))
+    r = Roughness(
+        ra_m=1.0e-6, rq_m=1.25e-6, shape="spheroid", asperities=AsperityStatistics(widths, heights)
+    )
     model = calibrate_size_model(r)
     assert model.kind == "empirical"
     s = reconstruct(r, cap_radius_m=200e-6, surfaces=6, seed=0)
@@ -115,10 +115,13 @@ def test_flat_core_for_plates():
         (lambda: Roughness(ra_m=1e-6, rq_m=1.2e-6, coverage=0.9), "coverage"),
         (lambda: reconstruct(PE_NASCENT, cap_radius_m=-1.0, surfaces=1, seed=0), "cap_radius_m"),
         (lambda: reconstruct(PE_NASCENT, cap_radius_m=1e-4, surfaces=0, seed=0), "surfaces"),
-        (lambda: wrap_on_core(reconstruct(PE_NASCENT, cap_radius_m=1e-4, surfaces=1, seed=0),
-                              -2e-4), "radius_m"),
-        (lambda: micro_model("pastewka", Roughness(ra_m=1e-6, rq_m=1.2e-6)),
-         "roughness.rms_slope"),
+        (
+            lambda: wrap_on_core(
+                reconstruct(PE_NASCENT, cap_radius_m=1e-4, surfaces=1, seed=0), -2e-4
+            ),
+            "radius_m",
+        ),
+        (lambda: micro_model("pastewka", Roughness(ra_m=1e-6, rq_m=1.2e-6)), "roughness.rms_slope"),
     ],
 )
 def test_invalid_parameters_raise_typed_error_naming_them(factory, param):
@@ -141,31 +144,82 @@ def test_unknown_names_and_unreachable_roughness():
 
 # --- CLI contract -------------------------------------------------------------------------
 def test_cli_impact_json_contract(capsys):
-    assert main(["impact", "--particle", "PE", "--radius-m", "4e-4", "--velocity-m-s", "0.91",
-                 "--model", "persson", "--roughness", "pe-nascent", "--surfaces", "8",
-                 "--seed", "0"]) == 0
+    assert (
+        main(
+            [
+                "impact",
+                "--particle",
+                "PE",
+                "--radius-m",
+                "4e-4",
+                "--velocity-m-s",
+                "0.91",
+                "--model",
+                "persson",
+                "--roughness",
+                "pe-nascent",
+                "--surfaces",
+                "8",
+                "--seed",
+                "0",
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
-    for key in ("max_compression_m", "contact_time_s", "apparent_contact_area_m2",
-                "achieved_ra_m", "achieved_rq_m"):
+    for key in (
+        "max_compression_m",
+        "contact_time_s",
+        "apparent_contact_area_m2",
+        "achieved_ra_m",
+        "achieved_rq_m",
+    ):
         assert math.isfinite(out[key])
     assert set(out["real_contact_area_m2"]) >= {"mean", "std"}
-    assert main(["impact", "--youngs-modulus-pa", "5e8", "--poisson-ratio", "0.4",
-                 "--density-kg-m3", "970", "--radius-m", "4e-4", "--velocity-m-s", "0.91",
-                 "--model", "smooth"]) == 0
+    assert (
+        main(
+            [
+                "impact",
+                "--youngs-modulus-pa",
+                "5e8",
+                "--poisson-ratio",
+                "0.4",
+                "--density-kg-m3",
+                "970",
+                "--radius-m",
+                "4e-4",
+                "--velocity-m-s",
+                "0.91",
+                "--model",
+                "smooth",
+            ]
+        )
+        == 0
+    )
     out = json.loads(capsys.readouterr().out)
     assert out["max_compression_m"] == pytest.approx(3.103e-6, rel=1e-3)
 
 
 def test_cli_leapfrog_agrees_with_energy(capsys):
-    args = ["impact", "--radius-m", "4e-4", "--velocity-m-s", "0.91", "--model", "macro",
-            "--surfaces", "6"]
+    args = [
+        "impact",
+        "--radius-m",
+        "4e-4",
+        "--velocity-m-s",
+        "0.91",
+        "--model",
+        "macro",
+        "--surfaces",
+        "6",
+    ]
     main(args)
     energy = json.loads(capsys.readouterr().out)
     main([*args, "--integrator", "leapfrog"])
     lf = json.loads(capsys.readouterr().out)
     assert lf["max_compression_m"] == pytest.approx(energy["max_compression_m"], rel=5e-3)
     assert lf["real_contact_area_m2"]["mean"] == pytest.approx(
-        energy["real_contact_area_m2"]["mean"], rel=5e-3)
+        energy["real_contact_area_m2"]["mean"], rel=5e-3
+    )
 
 
 @pytest.mark.parametrize(
@@ -176,12 +230,25 @@ def test_cli_leapfrog_agrees_with_energy(capsys):
         (["impact", "--radius-m", "4e-4", "--velocity-m-s", "0"], "--velocity-m-s"),
         (["impact", "--radius-m", "4e-4", "--velocity-m-s", "1", "--particle", "xx"], "xx"),
         (["impact", "--radius-m", "4e-4", "--velocity-m-s", "1", "--model", "bad"], "--model"),
-        (["impact", "--radius-m", "4e-4", "--velocity-m-s", "1", "--poisson-ratio", "0.6",
-          "--youngs-modulus-pa", "1e9", "--density-kg-m3", "1000"], "poisson_ratio"),
+        (
+            [
+                "impact",
+                "--radius-m",
+                "4e-4",
+                "--velocity-m-s",
+                "1",
+                "--poisson-ratio",
+                "0.6",
+                "--youngs-modulus-pa",
+                "1e9",
+                "--density-kg-m3",
+                "1000",
+            ],
+            "poisson_ratio",
+        ),
         (["impact", "--radius-m", "4e-4", "--velocity-m-s", "1", "--ra-m", "1e-6"], "--ra-m"),
         (["impact", "--velocity-m-s", "1"], "--radius-m"),
-        (["impact", "--radius-m", "4e-4", "--velocity-m-s", "1", "--surfaces", "0"],
-         "--surfaces"),
+        (["impact", "--radius-m", "4e-4", "--velocity-m-s", "1", "--surfaces", "0"], "--surfaces"),
     ],
 )
 def test_cli_bad_input_exits_2_with_one_line(argv, needle, capsys):

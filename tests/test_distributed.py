@@ -2,7 +2,8 @@
 
 The Dask build must equal the local build byte for byte (same spec and seed): the arrays
 (``np.array_equal``, same keys and dtypes) and the canonical ``.npz`` bytes, through the
-core hook, :func:`service.builder.build_table`, the ``build-table`` CLI and the REST service
+core hook, :func:`roughcharge.service.pipeline.builder.build_table`, the ``build-table`` CLI and
+the REST service
 configured with the ``dask_scheduler`` setting.
 """
 
@@ -23,12 +24,12 @@ import pytest
 
 distributed = pytest.importorskip("distributed")
 
-from core.ensemble import build_ensemble, default_batches  # noqa: E402
-from core.exceptions import MissingExtraError, ParameterError  # noqa: E402
-from service.builder import build_table  # noqa: E402
-from service.distributed import DaskMapBatches, dask_map_batches  # noqa: E402
-from service.spec import validate_spec  # noqa: E402
-from service.tablefile import table_to_npz_bytes  # noqa: E402
+from roughcharge.core.ensemble import build_ensemble, default_batches  # noqa: E402
+from roughcharge.core.exceptions import MissingExtraError, ParameterError  # noqa: E402
+from roughcharge.service.pipeline.builder import build_table  # noqa: E402
+from roughcharge.service.pipeline.distributed import DaskMapBatches, dask_map_batches  # noqa: E402
+from roughcharge.service.pipeline.spec import to_ensemble_spec, validate_spec  # noqa: E402
+from roughcharge.service.pipeline.tablefile import table_to_npz_bytes  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -41,16 +42,18 @@ SPEC: dict[str, Any] = {
     "radius_m": {"min": 2e-4, "max": 8e-4, "n": 3},
     "surfaces": 24,
     "seed": 7,
-    "charging": {"reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4,
-                               "saturation_charge_C": -1.0e-11}},
+    "charging": {
+        "reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4, "saturation_charge_C": -1.0e-11}
+    },
 }
 BATCH = 6
 
 
 @pytest.fixture(scope="module")
 def cluster() -> Iterator[Any]:
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cl:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as cl:
         yield cl
 
 
@@ -67,7 +70,7 @@ def local_table() -> bytes:
 
 
 def _ensemble_spec() -> Any:
-    return validate_spec(SPEC).to_ensemble_spec()
+    return to_ensemble_spec(validate_spec(SPEC))
 
 
 def test_cluster_has_two_worker_processes(client: Any) -> None:
@@ -186,8 +189,8 @@ def test_missing_extra(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 def test_build_manager_reports_dask_progress(client: Any, tmp_path: Path) -> None:
-    from service.jobs import BuildManager, Job
-    from service.store import TableStore
+    from roughcharge.service.api.jobs import BuildManager, Job
+    from roughcharge.service.pipeline.store import TableStore
 
     mapper = dask_map_batches(client)
     manager = BuildManager(TableStore(tmp_path), workers=0, map_batches=mapper)
@@ -202,26 +205,44 @@ def test_build_manager_reports_dask_progress(client: Any, tmp_path: Path) -> Non
 
 def _cli(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
     exe = Path(sys.executable).parent / "roughcharge"
-    return subprocess.run([str(exe), *args], cwd=ROOT,
-                          capture_output=True, text=True, timeout=300,
-                          env={**os.environ, **(env or {})})
+    return subprocess.run(
+        [str(exe), *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env={**os.environ, **(env or {})},
+    )
 
 
 @pytest.mark.slow
 def test_cli_dask_build_is_byte_identical(cluster: Any, tmp_path: Path) -> None:
     spec = tmp_path / "spec.json"
     spec.write_text(json.dumps(SPEC))
-    local = _cli("build-table", str(spec), "-o", str(tmp_path / "local.npz"), "--workers", "1",
-                 "--quiet")
+    local = _cli(
+        "build-table", str(spec), "-o", str(tmp_path / "local.npz"), "--workers", "1", "--quiet"
+    )
     assert local.returncode == 0, local.stderr
-    dask = _cli("build-table", str(spec), "-o", str(tmp_path / "dask.npz"),
-                "--dask-scheduler", cluster.scheduler_address)
+    dask = _cli(
+        "build-table",
+        str(spec),
+        "-o",
+        str(tmp_path / "dask.npz"),
+        "--dask-scheduler",
+        cluster.scheduler_address,
+    )
     assert dask.returncode == 0, dask.stderr
     assert "surface batches (dask)" in dask.stderr
     assert (tmp_path / "dask.npz").read_bytes() == (tmp_path / "local.npz").read_bytes()
     # the environment variable works too, with the same result
-    env_run = _cli("build-table", str(spec), "-o", str(tmp_path / "env.npz"), "--quiet",
-                   env={"ROUGHCHARGE_DASK_SCHEDULER": cluster.scheduler_address})
+    env_run = _cli(
+        "build-table",
+        str(spec),
+        "-o",
+        str(tmp_path / "env.npz"),
+        "--quiet",
+        env={"ROUGHCHARGE_DASK_SCHEDULER": cluster.scheduler_address},
+    )
     assert env_run.returncode == 0, env_run.stderr
     assert (tmp_path / "env.npz").read_bytes() == (tmp_path / "local.npz").read_bytes()
 
@@ -229,14 +250,28 @@ def test_cli_dask_build_is_byte_identical(cluster: Any, tmp_path: Path) -> None:
 def test_cli_bad_scheduler_exits_2_with_one_line(tmp_path: Path) -> None:
     spec = tmp_path / "spec.json"
     spec.write_text(json.dumps(SPEC))
-    bad = _cli("build-table", str(spec), "-o", str(tmp_path / "x.npz"), "--quiet",
-               "--dask-scheduler", "not an address")
+    bad = _cli(
+        "build-table",
+        str(spec),
+        "-o",
+        str(tmp_path / "x.npz"),
+        "--quiet",
+        "--dask-scheduler",
+        "not an address",
+    )
     assert bad.returncode == 2
     lines = bad.stderr.strip().splitlines()
     assert len(lines) == 1 and "--dask-scheduler" in lines[0], bad.stderr
-    down = _cli("build-table", str(spec), "-o", str(tmp_path / "x.npz"), "--quiet",
-                "--dask-scheduler", f"tcp://127.0.0.1:{_free_port()}",
-                env={"DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "1s"})
+    down = _cli(
+        "build-table",
+        str(spec),
+        "-o",
+        str(tmp_path / "x.npz"),
+        "--quiet",
+        "--dask-scheduler",
+        f"tcp://127.0.0.1:{_free_port()}",
+        env={"DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "1s"},
+    )
     assert down.returncode == 2, down.stderr
     assert len(down.stderr.strip().splitlines()) == 1, down.stderr
     assert "--dask-scheduler: cannot reach the Dask scheduler" in down.stderr
@@ -245,15 +280,16 @@ def test_cli_bad_scheduler_exits_2_with_one_line(tmp_path: Path) -> None:
     assert serve.returncode == 2 and "--dask-scheduler" in serve.stderr, serve.stderr
 
 
-def test_service_builds_on_the_configured_scheduler(cluster: Any, local_table: bytes,
-                                                    tmp_path: Path) -> None:
+def test_service_builds_on_the_configured_scheduler(
+    cluster: Any, local_table: bytes, tmp_path: Path
+) -> None:
     from fastapi.testclient import TestClient
+    from roughcharge.service.api.app import create_app
+    from roughcharge.service.api.settings import get_settings
 
-    from service.app import create_app
-    from service.settings import get_settings
-
-    settings = get_settings(store=tmp_path / "store", workers=1,
-                            dask_scheduler=cluster.scheduler_address)
+    settings = get_settings(
+        store=tmp_path / "store", workers=1, dask_scheduler=cluster.scheduler_address
+    )
     app = create_app(settings)
     mapper = app.state.rc.builds._external_map
     assert isinstance(mapper, DaskMapBatches)

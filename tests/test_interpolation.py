@@ -1,4 +1,4 @@
-"""core.interpolation: log-log table interpolation and the per-collision charge rule."""
+"""roughcharge.core.interpolation: log-log table interpolation and the per-collision charge rule."""
 
 from __future__ import annotations
 
@@ -7,9 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from roughcharge.core.interpolation import (
+    InterpolationInputError,
+    TableInterpolator,
+    charge_collisions,
+)
 from scipy.interpolate import RegularGridInterpolator
-
-from core.interpolation import InterpolationInputError, TableInterpolator, charge_collisions
 
 R_UNI = np.geomspace(2e-4, 1e-3, 6)
 U_UNI = np.geomspace(0.05, 5.0, 9)
@@ -43,8 +46,7 @@ def test_exact_at_nodes_for_every_sign_pattern(r: np.ndarray, u: np.ndarray) -> 
     for name, values in fields.items():
         # exact up to round-off: relative 1e-12, absolute 1e-13 of the field's scale
         scale = float(np.max(np.abs(values)))
-        np.testing.assert_allclose(out[name], values, rtol=1e-12, atol=1e-13 * scale,
-                                   err_msg=name)
+        np.testing.assert_allclose(out[name], values, rtol=1e-12, atol=1e-13 * scale, err_msg=name)
 
 
 @pytest.mark.parametrize(("r", "u"), [(R_UNI, U_UNI), (R_IRR, U_IRR)], ids=["uniform", "irregular"])
@@ -99,8 +101,10 @@ def test_cells_with_zero_are_linear_and_bounded() -> None:
     mid = interp(np.sqrt(1e-4 * 1e-3), np.sqrt(0.1 * 1.0))["f"]
     assert mid == pytest.approx(1.75, rel=1e-12)
     rng = np.random.default_rng(0)
-    vals = interp(np.exp(rng.uniform(np.log(1e-4), np.log(1e-3), 1000)),
-                  np.exp(rng.uniform(np.log(0.1), 0.0, 1000)))["f"]
+    vals = interp(
+        np.exp(rng.uniform(np.log(1e-4), np.log(1e-3), 1000)),
+        np.exp(rng.uniform(np.log(0.1), 0.0, 1000)),
+    )["f"]
     assert vals.min() >= 0.0 and vals.max() <= 4.0
 
 
@@ -126,7 +130,8 @@ def test_out_of_range_policies(r: np.ndarray, u: np.ndarray) -> None:
     q_u = np.array([1.0, 10.0, 0.01])
     clamp = TableInterpolator(r, u, {"f": f})(q_r, q_u, flags=True)
     np.testing.assert_allclose(
-        clamp["f"], _power_law(np.clip(q_r, r[0], r[-1]), np.clip(q_u, u[0], u[-1])),
+        clamp["f"],
+        _power_law(np.clip(q_r, r[0], r[-1]), np.clip(q_u, u[0], u[-1])),
         rtol=1e-12,
     )
     assert clamp["out_of_range"].tolist() == [True, True, True]
@@ -186,8 +191,7 @@ def test_charge_rule_mean_mode() -> None:
     q0 = np.array([0.0, -1e-14, 1e-14])
     q_sat = -2e-5 * 4 * np.pi * r**2 * 0.5
     out2 = charge_collisions(table, normal_velocity_m_s=u, radius_m=r, charge_C=q0)
-    np.testing.assert_allclose(out2["delta_charge_C"], -2e-5 * area * (1 - q0 / q_sat),
-                               rtol=1e-12)
+    np.testing.assert_allclose(out2["delta_charge_C"], -2e-5 * area * (1 - q0 / q_sat), rtol=1e-12)
     np.testing.assert_allclose(out2["charge_after_C"], q0 + out2["delta_charge_C"], rtol=1e-12)
 
 
@@ -198,7 +202,8 @@ def test_repeated_impacts_relax_to_saturation() -> None:
     history = []
     for _ in range(400):
         q = charge_collisions(table, normal_velocity_m_s=u, radius_m=r, charge_C=q)[
-            "charge_after_C"]
+            "charge_after_C"
+        ]
         history.append(q[0])
     q_sat = -2e-5 * 4 * np.pi * 5e-4**2 * 0.5
     assert q[0] == pytest.approx(q_sat, rel=1e-6)
@@ -234,8 +239,9 @@ def test_charge_input_errors() -> None:
         charge_collisions(table, normal_velocity_m_s=[1.0], radius_m=[5e-4], charge_C=[np.inf])
     assert info.value.field == "charge_C"
     with pytest.raises(InterpolationInputError) as info:
-        charge_collisions(table, normal_velocity_m_s=[1.0, 1.0], radius_m=[5e-4, 5e-4],
-                          charge_C=[0.0, 1e308])
+        charge_collisions(
+            table, normal_velocity_m_s=[1.0, 1.0], radius_m=[5e-4, 5e-4], charge_C=[0.0, 1e308]
+        )
     assert (info.value.field, info.value.index) == ("charge_C", 1)
     with pytest.raises(InterpolationInputError) as info:
         charge_collisions(table, normal_velocity_m_s=[1.0], radius_m=[5e-4], mode="median")

@@ -11,17 +11,16 @@ import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 from numpy.testing import assert_array_equal
-
-from clients.numpy_dem.shaker import (
+from roughcharge.clients.numpy_dem.shaker import (
     DEFAULT_SPEC,
     GRAVITY_M_S2,
     ShakerSettings,
     simulate,
     write_outputs,
 )
-from clients.python.roughcharge_client import Client
-from service.app import create_app
-from service.settings import get_settings
+from roughcharge.clients.python.roughcharge_client import Client
+from roughcharge.service.api.app import create_app
+from roughcharge.service.api.settings import get_settings
 
 SPEC: dict[str, Any] = {
     **DEFAULT_SPEC,

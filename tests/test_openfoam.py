@@ -49,8 +49,10 @@ rc = _load_run_case()
 def _require_openfoam() -> None:
     if rc.openfoam_available():
         return
-    why = (f"OpenFOAM ({rc.SOLVER}, blockMesh) or {rc.library_dir() / rc.LIB_NAME} missing; "
-           "run .ci/install-openfoam.sh")
+    why = (
+        f"OpenFOAM ({rc.SOLVER}, blockMesh) or {rc.library_dir() / rc.LIB_NAME} missing; "
+        "run .ci/install-openfoam.sh"
+    )
     if os.environ.get("CI"):
         pytest.fail(f"CI: {why}")
     pytest.skip(why)
@@ -62,7 +64,7 @@ def _require_openfoam() -> None:
 def test_committed_positions_match_generator() -> None:
     """The committed parcel positions are what run_case.py generates for spacing 0.01 m."""
     text = (rc.CASE / "constant" / "kinematicCloudPositions").read_text()
-    body = text[text.index("(\n(") + 2:]
+    body = text[text.index("(\n(") + 2 :]
     rows = re.findall(r"\(([-0-9.e]+) ([-0-9.e]+) ([-0-9.e]+)\)", body)
     committed = np.array(rows, dtype=float)
     generated = np.array(rc.hopper_positions(0.01))
@@ -75,18 +77,26 @@ def test_committed_positions_match_generator() -> None:
 
 def test_function_object_entries() -> None:
     """The dictionary text for each mode names the entries an OpenFOAM user expects."""
-    service = rc.function_object_entries("service", service_url="http://127.0.0.1:9",
-                                         table="abc", timeout_s=3, write_impacts=True)
-    for entry in ("type        roughCharge;", "patches     (walls);", "mode        service;",
-                  'serviceUrl  "http://127.0.0.1:9";', 'table       "abc";', "timeout     3;"):
+    service = rc.function_object_entries(
+        "service", service_url="http://127.0.0.1:9", table="abc", timeout_s=3, write_impacts=True
+    )
+    for entry in (
+        "type        roughCharge;",
+        "patches     (walls);",
+        "mode        service;",
+        'serviceUrl  "http://127.0.0.1:9";',
+        'table       "abc";',
+        "timeout     3;",
+    ):
         assert entry in service
-    table = rc.function_object_entries("table", service_url="x", table="dir", timeout_s=1,
-                                       write_impacts=False)
+    table = rc.function_object_entries(
+        "table", service_url="x", table="dir", timeout_s=1, write_impacts=False
+    )
     assert "mode        table;" in table and "serviceUrl" not in table
     assert "writeImpacts false;" in table
     assert "roughCharge" not in rc.function_object_entries(
-        "none", service_url="x", table="", timeout_s=1, write_impacts=True).replace(
-        "no roughCharge function object", "")
+        "none", service_url="x", table="", timeout_s=1, write_impacts=True
+    ).replace("no roughCharge function object", "")
 
 
 def test_bad_mode_rejected(tmp_path: Path) -> None:
@@ -112,12 +122,24 @@ def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
     port = _free_port()
     log = (tmp_path_factory.mktemp("serve") / "serve.log").open("wb")
     script = Path(sys.executable).parent / "roughcharge"
-    inline = "import sys; from service.cli import main; sys.exit(main())"
+    inline = "import sys; from roughcharge.service.cli import main; sys.exit(main())"
     launcher = [str(script)] if script.exists() else [sys.executable, "-c", inline]
     proc = subprocess.Popen(
-        [*launcher, "serve", "--host", "127.0.0.1", "--port", str(port), "--store", str(store),
-         "--workers", "1"],
-        cwd=ROOT, stdout=log, stderr=subprocess.STDOUT,
+        [
+            *launcher,
+            "serve",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--store",
+            str(store),
+            "--workers",
+            "1",
+        ],
+        cwd=ROOT,
+        stdout=log,
+        stderr=subprocess.STDOUT,
     )
     url = f"http://127.0.0.1:{port}"
     try:
@@ -149,19 +171,30 @@ def runs(service: str, tmp_path_factory: pytest.TempPathFactory) -> dict[str, An
     """The case run in service mode and in table mode against one table."""
     base = tmp_path_factory.mktemp("openfoam")
     svc = rc.run_case(base / "service", mode="service", service_url=service)
-    tab = rc.run_case(base / "table", mode="table", service_url=service,
-                      table_id=svc["table_id"])
-    sync = rc.run_case(base / "sync", mode="service", service_url=service,
-                       table_id=svc["table_id"], asynchronous=False)
-    return {"url": service, "service": svc, "table": tab, "sync": sync,
-            "service_case": Path(svc["workdir"]), "table_case": Path(tab["workdir"]),
-            "sync_case": Path(sync["workdir"])}
+    tab = rc.run_case(base / "table", mode="table", service_url=service, table_id=svc["table_id"])
+    sync = rc.run_case(
+        base / "sync",
+        mode="service",
+        service_url=service,
+        table_id=svc["table_id"],
+        asynchronous=False,
+    )
+    return {
+        "url": service,
+        "service": svc,
+        "table": tab,
+        "sync": sync,
+        "service_case": Path(svc["workdir"]),
+        "table_case": Path(tab["workdir"]),
+        "sync_case": Path(sync["workdir"]),
+    }
 
 
 def _impacts(case: Path) -> dict[str, np.ndarray]:
     cols = rc.read_impacts(case)
-    return {k: (np.array(v) if k == "patch" else np.asarray(v, dtype=float))
-            for k, v in cols.items()}
+    return {
+        k: (np.array(v) if k == "patch" else np.asarray(v, dtype=float)) for k, v in cols.items()
+    }
 
 
 @pytest.mark.openfoam
@@ -196,13 +229,13 @@ def test_charges_negative_and_relaxing(runs: dict[str, Any]) -> None:
     stats = rc.read_stats(runs["service_case"])
     assert stats["totalCharge_C"][-1] < 0 and stats["meanCharge_C"][-1] < 0
     # closed hopper: the walls hold exactly the opposite charge
-    np.testing.assert_allclose(stats["wallCharge_C"][-1], -stats["totalCharge_C"][-1],
-                               rtol=1e-9)
+    np.testing.assert_allclose(stats["wallCharge_C"][-1], -stats["totalCharge_C"][-1], rtol=1e-9)
     # each impact starts from the charge the parcel's previous impact left
     last: dict[tuple[int, int], float] = {}
     repeated = 0
-    for proc, pid, q0, q1 in zip(imp["origProc"], imp["origId"], imp["q_before_C"],
-                                 imp["q_after_C"], strict=True):
+    for proc, pid, q0, q1 in zip(
+        imp["origProc"], imp["origId"], imp["q_before_C"], imp["q_after_C"], strict=True
+    ):
         key = (int(proc), int(pid))
         assert q0 == last.get(key, 0.0)
         repeated += key in last
@@ -210,7 +243,7 @@ def test_charges_negative_and_relaxing(runs: dict[str, Any]) -> None:
     assert repeated > 100, "too few repeated impacts to test the relaxation"
     # the magnitude of a parcel's charge grows with every impact
     mag = np.abs(imp["q_after_C"])
-    for (proc, pid) in list(last)[:50]:
+    for proc, pid in list(last)[:50]:
         sel = (imp["origProc"] == proc) & (imp["origId"] == pid)
         assert np.all(np.diff(mag[sel]) > 0)
 
@@ -220,7 +253,7 @@ def test_wall_charge_field(runs: dict[str, Any]) -> None:
     """kinematicCloudQcharge on the walls sums to the wall charge (written at 8 digits)."""
     case = runs["service_case"]
     text = (case / "0.6" / "kinematicCloudQcharge").read_text()
-    walls = text[text.index("walls"):]
+    walls = text[text.index("walls") :]
     m = re.search(r"nonuniform List<scalar>\s*(\d+)\s*\(([^)]*)\)", walls)
     assert m is not None
     values = np.array(m.group(2).split(), dtype=float)
@@ -239,9 +272,12 @@ def test_wall_charge_field(runs: dict[str, Any]) -> None:
 def test_service_requery_matches(runs: dict[str, Any]) -> None:
     """The service, queried again from Python (JSON), returns the recorded Δq to 1e-9."""
     imp = _impacts(runs["service_case"])
-    body = {"normal_velocity_m_s": imp["u_n_m_s"].tolist(),
-            "radius_m": (0.5 * imp["d_m"]).tolist(),
-            "charge_C": imp["q_before_C"].tolist(), "mode": "mean"}
+    body = {
+        "normal_velocity_m_s": imp["u_n_m_s"].tolist(),
+        "radius_m": (0.5 * imp["d_m"]).tolist(),
+        "charge_C": imp["q_before_C"].tolist(),
+        "mode": "mean",
+    }
     table_id = runs["service"]["table_id"]
     resp = httpx.post(f"{runs['url']}/v1/tables/{table_id}/charge", json=body, timeout=60)
     assert resp.status_code == 200, resp.text
@@ -268,8 +304,9 @@ def test_table_mode_equals_service_mode(runs: dict[str, Any]) -> None:
 @pytest.mark.openfoam
 def test_table_mode_nonuniform_grid_matches_python(runs: dict[str, Any], tmp_path: Path) -> None:
     """On an explicit, non-log-uniform grid (and with clamping at its edges) the C++ table
-    interpolation equals core.interpolation.charge_collisions on the downloaded table."""
-    from core.interpolation import charge_collisions
+    interpolation equals roughcharge.core.interpolation.charge_collisions on the downloaded
+    table."""
+    from roughcharge.core.interpolation import charge_collisions
 
     spec = json.loads((rc.CASE / "roughchargeSpec.json").read_text())
     spec["velocity_m_s"] = [0.05, 0.08, 0.2, 0.3, 0.7, 1.0, 1.8, 2.2]
@@ -277,11 +314,11 @@ def test_table_mode_nonuniform_grid_matches_python(runs: dict[str, Any], tmp_pat
     spec["surfaces"] = 40
     spec_path = tmp_path / "spec.json"
     spec_path.write_text(json.dumps(spec))
-    out = rc.run_case(tmp_path / "c", mode="table", service_url=runs["url"],
-                      spec_path=spec_path)
+    out = rc.run_case(tmp_path / "c", mode="table", service_url=runs["url"], spec_path=spec_path)
     imp = _impacts(Path(out["workdir"]))
-    resp = httpx.get(f"{runs['url']}/v1/tables/{out['table_id']}/download",
-                     params={"format": "npz"}, timeout=30)
+    resp = httpx.get(
+        f"{runs['url']}/v1/tables/{out['table_id']}/download", params={"format": "npz"}, timeout=30
+    )
     assert resp.status_code == 200
     with np.load(io.BytesIO(resp.content)) as npz:
         arrays = {k: npz[k] for k in npz.files}
@@ -289,8 +326,7 @@ def test_table_mode_nonuniform_grid_matches_python(runs: dict[str, Any], tmp_pat
     # the runs cover both clamped edges of both axes and the inside
     assert u.min() < 0.05 < 2.2 < u.max()
     assert r.min() < 4.1e-4 and r.max() > 4.9e-4
-    ref = charge_collisions(arrays, normal_velocity_m_s=u, radius_m=r,
-                            charge_C=imp["q_before_C"])
+    ref = charge_collisions(arrays, normal_velocity_m_s=u, radius_m=r, charge_C=imp["q_before_C"])
     np.testing.assert_allclose(imp["dq_C"], ref["delta_charge_C"], rtol=1e-9, atol=0)
     np.testing.assert_allclose(imp["area_m2"], ref["real_contact_area_m2"], rtol=1e-9, atol=0)
 
@@ -303,8 +339,9 @@ def test_synchronous_mode_one_batch_per_step(runs: dict[str, Any]) -> None:
     steps_with_impacts = np.unique(imp["time"]).size
     assert steps_with_impacts <= runs["sync"]["n_requests"] <= steps_with_impacts + 20
     out = "postProcessing/lagrangian/kinematicCloud/roughCharge1/0/"
-    assert ((runs["sync_case"] / out / "impacts.dat").read_bytes()
-            == (runs["service_case"] / out / "impacts.dat").read_bytes())
+    assert (runs["sync_case"] / out / "impacts.dat").read_bytes() == (
+        runs["service_case"] / out / "impacts.dat"
+    ).read_bytes()
     s_stats, a_stats = rc.read_stats(runs["sync_case"]), rc.read_stats(runs["service_case"])
     for key in ("time", "nImpacts", "nImpactsTotal", "nParcels", "nCharged"):
         assert s_stats[key] == a_stats[key], key
@@ -327,16 +364,23 @@ def test_table_download_is_the_service_table(runs: dict[str, Any]) -> None:
 @pytest.mark.openfoam
 def test_restart_keeps_parcel_charges(runs: dict[str, Any], tmp_path: Path) -> None:
     """Charges written at a write time are read back when the run restarts from it."""
-    first = rc.run_case(tmp_path / "r", mode="table", service_url=runs["url"],
-                        table_id=runs["service"]["table_id"], end_time_s=0.4)
+    first = rc.run_case(
+        tmp_path / "r",
+        mode="table",
+        service_url=runs["url"],
+        table_id=runs["service"]["table_id"],
+        end_time_s=0.4,
+    )
     case = Path(first["workdir"])
-    charges_file = case / "0.4" / "uniform" / "lagrangian" / "kinematicCloud" / (
-        "roughCharge1ParcelCharges")
+    charges_file = (
+        case / "0.4" / "uniform" / "lagrangian" / "kinematicCloud" / ("roughCharge1ParcelCharges")
+    )
     assert charges_file.is_file()
     before = _impacts(case)
     last: dict[tuple[int, int], float] = {}
-    for proc, pid, q1 in zip(before["origProc"], before["origId"], before["q_after_C"],
-                             strict=True):
+    for proc, pid, q1 in zip(
+        before["origProc"], before["origId"], before["q_after_C"], strict=True
+    ):
         last[(int(proc), int(pid))] = q1
     rc.set_control(case, "startFrom", "latestTime")
     rc.set_control(case, "endTime", "0.6")
@@ -345,8 +389,7 @@ def test_restart_keeps_parcel_charges(runs: dict[str, Any], tmp_path: Path) -> N
     assert after["time"].size > 100 and after["time"].min() > 0.4
     seen: set[tuple[int, int]] = set()
     carried = 0
-    for proc, pid, q0 in zip(after["origProc"], after["origId"], after["q_before_C"],
-                             strict=True):
+    for proc, pid, q0 in zip(after["origProc"], after["origId"], after["q_before_C"], strict=True):
         key = (int(float(proc)), int(float(pid)))
         if key not in seen:
             assert float(q0) == last.get(key, 0.0), key
@@ -356,8 +399,9 @@ def test_restart_keeps_parcel_charges(runs: dict[str, Any], tmp_path: Path) -> N
     # the wall charge continues from the Qcharge field written at 0.4 (8 digits)
     wall_first = rc.read_stats(case)["wallCharge_C"][-1]
     wall_end = rc.read_stats(case, start="0.4")["wallCharge_C"][-1]
-    np.testing.assert_allclose(wall_end, wall_first - np.sum(after["dq_C"].astype(float)),
-                               rtol=1e-6)
+    np.testing.assert_allclose(
+        wall_end, wall_first - np.sum(after["dq_C"].astype(float)), rtol=1e-6
+    )
 
 
 # --------------------------------------------------------------------------- FatalError paths
@@ -367,8 +411,14 @@ def test_restart_keeps_parcel_charges(runs: dict[str, Any], tmp_path: Path) -> N
 def test_service_unreachable_is_fatal(service: str, tmp_path: Path) -> None:
     dead = f"http://127.0.0.1:{_free_port()}"
     with pytest.raises(rc.CaseError) as err:
-        rc.run_case(tmp_path / "c", mode="service", service_url=dead, table_id="0" * 32,
-                    end_time_s=0.002, timeout_s=2)
+        rc.run_case(
+            tmp_path / "c",
+            mode="service",
+            service_url=dead,
+            table_id="0" * 32,
+            end_time_s=0.002,
+            timeout_s=2,
+        )
     assert "cannot reach the roughcharge service" in str(err.value)
     assert "FOAM FATAL ERROR" in str(err.value)
 
@@ -376,8 +426,9 @@ def test_service_unreachable_is_fatal(service: str, tmp_path: Path) -> None:
 @pytest.mark.openfoam
 def test_unknown_table_id_is_fatal(service: str, tmp_path: Path) -> None:
     with pytest.raises(rc.CaseError) as err:
-        rc.run_case(tmp_path / "c", mode="service", service_url=service, table_id="f" * 32,
-                    end_time_s=0.002)
+        rc.run_case(
+            tmp_path / "c", mode="service", service_url=service, table_id="f" * 32, end_time_s=0.002
+        )
     assert "is missing on the service" in str(err.value)
     assert "FOAM FATAL ERROR" in str(err.value)
 
@@ -396,8 +447,13 @@ def test_missing_table_files_are_fatal(runs: dict[str, Any], tmp_path: Path) -> 
     rc.download_openfoam_table = broken_download  # type: ignore[attr-defined]
     try:
         with pytest.raises(rc.CaseError) as err:
-            rc.run_case(case, mode="table", service_url=runs["url"],
-                        table_id=runs["service"]["table_id"], end_time_s=0.002)
+            rc.run_case(
+                case,
+                mode="table",
+                service_url=runs["url"],
+                table_id=runs["service"]["table_id"],
+                end_time_s=0.002,
+            )
     finally:
         rc.download_openfoam_table = original  # type: ignore[attr-defined]
     assert "saturation_charge_C_mean" in str(err.value)

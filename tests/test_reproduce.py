@@ -8,14 +8,27 @@ from typing import Any
 
 import numpy as np
 import pytest
-
-from service.cli import main
+from roughcharge.service.cli import main
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-FIGURES = ("fig1_impact_area.png", "fig2_saturation_charge.png", "fig3_plate_charging.png",
-           "fig4_roughness_charge.png", "fig5a_reconstruction.png", "fig5b_force_maps.png")
-CLAIM_IDS = ("area_ratio", "smooth_error", "falls_with_rq", "grows_with_u", "grows_with_r",
-             "models_agree", "plates", "reconstruction")
+FIGURES = (
+    "fig1_impact_area.png",
+    "fig2_saturation_charge.png",
+    "fig3_plate_charging.png",
+    "fig4_roughness_charge.png",
+    "fig5a_reconstruction.png",
+    "fig5b_force_maps.png",
+)
+CLAIM_IDS = (
+    "area_ratio",
+    "smooth_error",
+    "falls_with_rq",
+    "grows_with_u",
+    "grows_with_r",
+    "models_agree",
+    "plates",
+    "reconstruction",
+)
 
 
 @pytest.fixture(scope="module")
@@ -61,13 +74,14 @@ def test_charge_grows_with_velocity_and_radius(claims: dict[str, Any]) -> None:
     assert np.all(np.diff(qr, axis=1) > 0)
 
 
-def test_charge_falls_with_roughness_in_the_multi_asperity_regime(
-        claims: dict[str, Any]) -> None:
+def test_charge_falls_with_roughness_in_the_multi_asperity_regime(claims: dict[str, Any]) -> None:
     sweep = claims["data"]["roughness_sweep"]
     n_min = sweep["multi_asperity_contacts"]
     checked = 0
-    for q_key, n_key in (("charge_vs_velocity_C", "contacts_vs_velocity"),
-                         ("charge_vs_radius_C", "contacts_vs_radius")):
+    for q_key, n_key in (
+        ("charge_vs_velocity_C", "contacts_vs_velocity"),
+        ("charge_vs_radius_C", "contacts_vs_radius"),
+    ):
         q = np.abs(np.array(sweep[q_key]))
         n = np.array(sweep[n_key])
         multi = np.all(n >= n_min, axis=0)
@@ -89,13 +103,17 @@ def test_smooth_saturation_is_the_calibrated_line(claims: dict[str, Any]) -> Non
         assert n[-1] > n[i] > n[0]
 
 
-@pytest.mark.parametrize("argv, name", [
-    (["--surfaces", "0"], "--surfaces"),
-    (["--seed", "-1"], "--seed"),
-    (["--workers", "0"], "--workers"),
-])
-def test_cli_rejects_bad_options(argv: list[str], name: str, tmp_path: Path,
-                                 capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize(
+    "argv, name",
+    [
+        (["--surfaces", "0"], "--surfaces"),
+        (["--seed", "-1"], "--seed"),
+        (["--workers", "0"], "--workers"),
+    ],
+)
+def test_cli_rejects_bad_options(
+    argv: list[str], name: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert main(["reproduce", "-o", str(tmp_path / "x"), *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and name in err[0]

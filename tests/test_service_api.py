@@ -15,12 +15,12 @@ from typing import Any
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from roughcharge.core.interpolation import charge_collisions
+from roughcharge.service.api import binary
+from roughcharge.service.api.app import create_app
+from roughcharge.service.api.settings import Settings
+from roughcharge.service.pipeline.tablefile import table_from_npz_bytes
 
-from core.interpolation import charge_collisions
-from service import binary
-from service.app import create_app
-from service.settings import Settings
-from service.tablefile import table_from_npz_bytes
 from tests.helpers import wait_ready
 
 SPEC: dict[str, Any] = {
@@ -32,8 +32,9 @@ SPEC: dict[str, Any] = {
     "radius_m": {"min": 2e-4, "max": 8e-4, "n": 3},
     "surfaces": 20,
     "seed": 0,
-    "charging": {"reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4,
-                               "saturation_charge_C": -1.0e-11}},
+    "charging": {
+        "reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4, "saturation_charge_C": -1.0e-11}
+    },
 }
 KEY = "test-key-123"
 
@@ -49,8 +50,6 @@ def make_client(store: Path, **settings: Any) -> TestClient:
     settings.setdefault("workers", 0)
     app = create_app(Settings(store=store, **settings))
     return TestClient(app, raise_server_exceptions=False)
-
-
 
 
 @pytest.fixture(scope="module")
@@ -93,16 +92,28 @@ def test_health_docs_openapi_and_root(client: TestClient) -> None:
     assert r.status_code in (302, 307) and r.headers["location"] == "/docs"
     assert client.get("/docs").status_code == 200
     paths = client.get("/openapi.json").json()["paths"]
-    for p in ("/health", "/metrics", "/v1/materials", "/v1/materials/{name}", "/v1/roughness",
-              "/v1/roughness/analyze", "/v1/tables", "/v1/tables/{table_id}",
-              "/v1/tables/{table_id}/download", "/v1/tables/{table_id}/charge", "/v1/charge"):
+    for p in (
+        "/health",
+        "/metrics",
+        "/v1/materials",
+        "/v1/materials/{name}",
+        "/v1/roughness",
+        "/v1/roughness/analyze",
+        "/v1/tables",
+        "/v1/tables/{table_id}",
+        "/v1/tables/{table_id}/download",
+        "/v1/tables/{table_id}/charge",
+        "/v1/charge",
+    ):
         assert p in paths, p
     assert "/v1/echo" not in paths  # benchmark route off by default
 
 
 def test_metrics_count_requests_cache_and_collisions(client: TestClient, table_id: str) -> None:
-    client.post(f"/v1/tables/{table_id}/charge",
-                json={"normal_velocity_m_s": [1.0] * 7, "radius_m": [3e-4] * 7})
+    client.post(
+        f"/v1/tables/{table_id}/charge",
+        json={"normal_velocity_m_s": [1.0] * 7, "radius_m": [3e-4] * 7},
+    )
     client.post("/v1/tables", json=SPEC)  # a cache hit
     r = client.get("/metrics")
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/plain")
@@ -119,8 +130,13 @@ def test_metrics_count_requests_cache_and_collisions(client: TestClient, table_i
     assert value("roughcharge_table_cache_misses_total") >= 1
     assert value('roughcharge_builds_total{outcome="ready"}') >= 1
     assert value("roughcharge_build_queue_length") == 0
-    assert value('roughcharge_http_requests_total{method="POST",'
-                 'route="/v1/tables/{table_id}/charge",status="200"}') >= 1
+    assert (
+        value(
+            'roughcharge_http_requests_total{method="POST",'
+            'route="/v1/tables/{table_id}/charge",status="200"}'
+        )
+        >= 1
+    )
     assert 'roughcharge_http_request_duration_seconds_bucket{route="/health"' in text
 
 
@@ -137,8 +153,13 @@ def test_materials_list_get_and_rigid_null(client: TestClient) -> None:
 
 
 def test_post_material_persists_and_is_usable(client: TestClient, store: Path) -> None:
-    body = {"name": "my-pp", "youngs_modulus_Pa": 1.5e9, "poisson_ratio": 0.42,
-            "density_kg_m3": 905.0, "source": "datasheet"}
+    body = {
+        "name": "my-pp",
+        "youngs_modulus_Pa": 1.5e9,
+        "poisson_ratio": 0.42,
+        "density_kg_m3": 905.0,
+        "source": "datasheet",
+    }
     r = client.post("/v1/materials", json=body)
     assert r.status_code == 201, r.text
     assert client.get("/v1/materials/my-pp").json()["youngs_modulus_Pa"] == 1.5e9
@@ -148,15 +169,20 @@ def test_post_material_persists_and_is_usable(client: TestClient, store: Path) -
         assert r.status_code in (200, 202), r.text
 
 
-def test_replicas_on_one_store_see_each_others_materials(tmp_path: Path,
-                                                        monkeypatch: pytest.MonkeyPatch) -> None:
-    import service.deps
+def test_replicas_on_one_store_see_each_others_materials(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import roughcharge.service.api.deps
 
-    monkeypatch.setattr(service.deps, "REGISTRY_TTL_S", 0.0)
+    monkeypatch.setattr(roughcharge.service.api.deps, "REGISTRY_TTL_S", 0.0)
     with make_client(tmp_path) as a, make_client(tmp_path) as b:
         assert b.get("/v1/materials/shared-mat").status_code == 404  # b has loaded its registry
-        body = {"name": "shared-mat", "youngs_modulus_Pa": 2e9, "poisson_ratio": 0.35,
-                "density_kg_m3": 1200.0}
+        body = {
+            "name": "shared-mat",
+            "youngs_modulus_Pa": 2e9,
+            "poisson_ratio": 0.35,
+            "density_kg_m3": 1200.0,
+        }
         assert a.post("/v1/materials", json=body).status_code == 201
         assert b.get("/v1/materials/shared-mat").status_code == 200
         r = b.post("/v1/tables", json=spec(particle={"material": "shared-mat"}, surfaces=5))
@@ -173,10 +199,16 @@ def test_replicas_on_one_store_see_each_others_materials(tmp_path: Path,
         ({"youngs_modulus_Pa": "stiff"}, "youngs_modulus_Pa"),
     ],
 )
-def test_post_material_invalid_names_the_field(client: TestClient, change: dict[str, Any],
-                                               field: str) -> None:
-    body = {"name": "bad", "youngs_modulus_Pa": 1e9, "poisson_ratio": 0.3,
-            "density_kg_m3": 1000.0, **change}
+def test_post_material_invalid_names_the_field(
+    client: TestClient, change: dict[str, Any], field: str
+) -> None:
+    body = {
+        "name": "bad",
+        "youngs_modulus_Pa": 1e9,
+        "poisson_ratio": 0.3,
+        "density_kg_m3": 1000.0,
+        **change,
+    }
     r = client.post("/v1/materials", json=body)
     assert r.status_code == 422, r.text
     assert field in r.json()["field"] and field in r.json()["detail"]
@@ -186,8 +218,15 @@ def test_post_material_nan_and_builtin_name(client: TestClient) -> None:
     body = '{"name": "n", "youngs_modulus_Pa": NaN, "poisson_ratio": 0.3, "density_kg_m3": 1}'
     r = client.post("/v1/materials", content=body, headers={"content-type": "application/json"})
     assert r.status_code == 422 and r.json()["field"] == "youngs_modulus_Pa"
-    r = client.post("/v1/materials", json={"name": "PE", "youngs_modulus_Pa": 1e9,
-                                           "poisson_ratio": 0.3, "density_kg_m3": 1000.0})
+    r = client.post(
+        "/v1/materials",
+        json={
+            "name": "PE",
+            "youngs_modulus_Pa": 1e9,
+            "poisson_ratio": 0.3,
+            "density_kg_m3": 1000.0,
+        },
+    )
     assert r.status_code == 409
 
 
@@ -206,8 +245,9 @@ def test_roughness_list_get_post(client: TestClient) -> None:
     assert r.status_code == 422 and "rq_m" in r.json()["field"]
     r = client.post("/v1/roughness", json={**body, "name": "pe-nascent"})
     assert r.status_code == 409
-    r = client.post("/v1/tables", json=spec(roughness={"preset": "fine"}, model="pastewka",
-                                            surfaces=5))
+    r = client.post(
+        "/v1/tables", json=spec(roughness={"preset": "fine"}, model="pastewka", surfaces=5)
+    )
     assert r.status_code in (200, 202), r.text
 
 
@@ -234,8 +274,11 @@ def test_roughness_analyze_and_store_preset(client: TestClient) -> None:
         assert key in doc
     assert 1.2e-6 < doc["ra_m"] < 1.9e-6 and abs(doc["rq_m"] - 2e-6) < 1e-8
     assert "preset" not in doc
-    r = client.post("/v1/roughness/analyze", files={"file": ("profile.csv", data, "text/csv")},
-                    data={"name": "measured-sine"})
+    r = client.post(
+        "/v1/roughness/analyze",
+        files={"file": ("profile.csv", data, "text/csv")},
+        data={"name": "measured-sine"},
+    )
     assert r.status_code == 200, r.text
     assert r.json()["preset"]["name"] == "measured-sine"
     stored = client.get("/v1/roughness/measured-sine").json()
@@ -245,12 +288,17 @@ def test_roughness_analyze_and_store_preset(client: TestClient) -> None:
 def test_roughness_analyze_bad_input(client: TestClient) -> None:
     r = client.post("/v1/roughness/analyze", files={"file": ("p.csv", b"", "text/csv")})
     assert r.status_code == 422 and r.json()["field"] == "file"
-    r = client.post("/v1/roughness/analyze",
-                    files={"file": ("p.csv", b"z_m\n1\nnan\n2\n", "text/csv")},
-                    data={"spacing_m": "1e-6"})
+    r = client.post(
+        "/v1/roughness/analyze",
+        files={"file": ("p.csv", b"z_m\n1\nnan\n2\n", "text/csv")},
+        data={"spacing_m": "1e-6"},
+    )
     assert r.status_code == 422
-    r = client.post("/v1/roughness/analyze", files={"file": ("p.csv", _profile_csv(), "text/csv")},
-                    data={"spacing_m": "-1"})
+    r = client.post(
+        "/v1/roughness/analyze",
+        files={"file": ("p.csv", _profile_csv(), "text/csv")},
+        data={"spacing_m": "-1"},
+    )
     assert r.status_code == 422 and r.json()["field"] == "spacing_m"
     assert client.post("/v1/roughness/analyze").status_code == 422
 
@@ -276,8 +324,9 @@ def test_table_status_metadata_and_cache_hit(client: TestClient, table_id: str) 
 
 def test_equivalent_specs_share_an_id(client: TestClient, table_id: str) -> None:
     grid = np.geomspace(0.1, 2.0, 4).tolist()
-    r = client.post("/v1/tables", json=spec(velocity_m_s=grid,
-                                            particle={"material": "polyethylene"}))
+    r = client.post(
+        "/v1/tables", json=spec(velocity_m_s=grid, particle={"material": "polyethylene"})
+    )
     assert r.status_code == 200 and r.json()["id"] == table_id
 
 
@@ -286,8 +335,9 @@ def test_unknown_table_is_404_everywhere(client: TestClient, bad_id: str) -> Non
     for path in (f"/v1/tables/{bad_id}", f"/v1/tables/{bad_id}/download"):
         r = client.get(path)
         assert r.status_code == 404 and "unknown table" in r.json()["detail"]
-    r = client.post(f"/v1/tables/{bad_id}/charge",
-                    json={"normal_velocity_m_s": [1.0], "radius_m": [1e-4]})
+    r = client.post(
+        f"/v1/tables/{bad_id}/charge", json={"normal_velocity_m_s": [1.0], "radius_m": [1e-4]}
+    )
     assert r.status_code == 404
 
 
@@ -304,28 +354,31 @@ def test_unknown_table_is_404_everywhere(client: TestClient, bad_id: str) -> Non
         ({"velocity_m_s": [1.0, float("nan")]}, "velocity_m_s"),
     ],
 )
-def test_invalid_spec_is_422_naming_the_field(client: TestClient, change: dict[str, Any],
-                                              field: str) -> None:
+def test_invalid_spec_is_422_naming_the_field(
+    client: TestClient, change: dict[str, Any], field: str
+) -> None:
     body = json.dumps(spec(**change))  # NaN is written as the NaN literal
     r = client.post("/v1/tables", content=body, headers={"content-type": "application/json"})
     assert r.status_code == 422, r.text
     assert r.json()["field"].startswith(field), r.json()
 
 
-def test_build_failure_is_reported_and_retryable(tmp_path: Path,
-                                                 monkeypatch: pytest.MonkeyPatch) -> None:
-    import service.builder
+def test_build_failure_is_reported_and_retryable(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import roughcharge.service.api.tables
 
     def broken(*args: Any, **kwargs: Any) -> Any:
         raise RuntimeError("simulated solver failure")
 
-    monkeypatch.setattr(service.builder, "build_table", broken)
+    monkeypatch.setattr(roughcharge.service.api.tables, "build_table", broken)
     with make_client(tmp_path) as c:
         tid = c.post("/v1/tables", json=SPEC).json()["id"]
         doc = wait_ready(c, tid)
         assert doc["status"] == "failed" and "simulated solver failure" in doc["reason"]
-        r = c.post(f"/v1/tables/{tid}/charge", json={"normal_velocity_m_s": [1.0],
-                                                      "radius_m": [3e-4]})
+        r = c.post(
+            f"/v1/tables/{tid}/charge", json={"normal_velocity_m_s": [1.0], "radius_m": [3e-4]}
+        )
         assert r.status_code == 409 and r.json()["status"] == "failed"
         monkeypatch.undo()
         r = c.post("/v1/tables", json=SPEC)
@@ -381,8 +434,9 @@ def test_downloads_all_formats_with_immutable_caching(client: TestClient, table_
 
 @pytest.mark.parametrize("tag", ['"{id}"', 'W/"{id}"', '"other", "{id}"', "*"])
 def test_if_none_match_gives_304(client: TestClient, table_id: str, tag: str) -> None:
-    r = client.get(f"/v1/tables/{table_id}/download",
-                   headers={"If-None-Match": tag.format(id=table_id)})
+    r = client.get(
+        f"/v1/tables/{table_id}/download", headers={"If-None-Match": tag.format(id=table_id)}
+    )
     assert r.status_code == 304 and r.content == b""
     assert r.headers["etag"] == f'"{table_id}"'
     r = client.get(f"/v1/tables/{table_id}/download", headers={"If-None-Match": '"other"'})
@@ -400,58 +454,82 @@ def _queries(n: int = 50, seed: int = 3) -> tuple[np.ndarray, np.ndarray, np.nda
     return u, r, q
 
 
-def test_json_charge_equals_offline_interpolation(client: TestClient, table_id: str,
-                                                  table_arrays: dict[str, Any]) -> None:
+def test_json_charge_equals_offline_interpolation(
+    client: TestClient, table_id: str, table_arrays: dict[str, Any]
+) -> None:
     u, r, q = _queries()
     for mode, seed in (("mean", 0), ("sample", 11)):
-        resp = client.post(f"/v1/tables/{table_id}/charge", json={
-            "normal_velocity_m_s": u.tolist(), "radius_m": r.tolist(), "charge_C": q.tolist(),
-            "mode": mode, "seed": seed})
+        resp = client.post(
+            f"/v1/tables/{table_id}/charge",
+            json={
+                "normal_velocity_m_s": u.tolist(),
+                "radius_m": r.tolist(),
+                "charge_C": q.tolist(),
+                "mode": mode,
+                "seed": seed,
+            },
+        )
         assert resp.status_code == 200, resp.text
         got = resp.json()
-        want = charge_collisions(table_arrays, normal_velocity_m_s=u, radius_m=r, charge_C=q,
-                                 mode=mode, seed=seed)
+        want = charge_collisions(
+            table_arrays, normal_velocity_m_s=u, radius_m=r, charge_C=q, mode=mode, seed=seed
+        )
         for key in ("delta_charge_C", "real_contact_area_m2", "charge_after_C"):
             assert np.array_equal(np.array(got[key]), want[key]), (mode, key)
-    nocharge = client.post(f"/v1/tables/{table_id}/charge",
-                           json={"normal_velocity_m_s": u.tolist(), "radius_m": r.tolist()})
+    nocharge = client.post(
+        f"/v1/tables/{table_id}/charge",
+        json={"normal_velocity_m_s": u.tolist(), "radius_m": r.tolist()},
+    )
     want = charge_collisions(table_arrays, normal_velocity_m_s=u, radius_m=r)
     assert np.array_equal(np.array(nocharge.json()["delta_charge_C"]), want["delta_charge_C"])
     assert np.all(np.array(nocharge.json()["delta_charge_C"]) < 0)  # PE on steel: negative
 
 
-def test_binary_charge_equals_offline_interpolation(client: TestClient, table_id: str,
-                                                    table_arrays: dict[str, Any]) -> None:
+def test_binary_charge_equals_offline_interpolation(
+    client: TestClient, table_id: str, table_arrays: dict[str, Any]
+) -> None:
     u, r, q = _queries(200, seed=5)
     for charge in (None, q):
         body = binary.pack_request(u, r, charge, mode="sample", seed=2**40)
-        resp = client.post(f"/v1/tables/{table_id}/charge", content=body,
-                           headers={"content-type": "application/octet-stream"})
+        resp = client.post(
+            f"/v1/tables/{table_id}/charge",
+            content=body,
+            headers={"content-type": "application/octet-stream"},
+        )
         assert resp.status_code == 200
         assert resp.headers["content-type"] == "application/octet-stream"
         got = binary.unpack_response(resp.content)
-        want = charge_collisions(table_arrays, normal_velocity_m_s=u, radius_m=r,
-                                 charge_C=charge, mode="sample", seed=2**40)
+        want = charge_collisions(
+            table_arrays,
+            normal_velocity_m_s=u,
+            radius_m=r,
+            charge_C=charge,
+            mode="sample",
+            seed=2**40,
+        )
         for key, value in want.items():
             assert np.array_equal(got[key], value), key
 
 
-def test_large_binary_batch_is_exact_and_names_the_bad_index(client: TestClient, table_id: str,
-                                                         table_arrays: dict[str, Any]) -> None:
+def test_large_binary_batch_is_exact_and_names_the_bad_index(
+    client: TestClient, table_id: str, table_arrays: dict[str, Any]
+) -> None:
     n = 300_000  # several interpolation chunks, computed in a worker thread
     u, r, q = _queries(n, seed=21)
     hdr = {"content-type": "application/octet-stream"}
     with make_client(client.app.state.rc.settings.store, max_batch=n) as big:  # type: ignore[attr-defined]
-        resp = big.post(f"/v1/tables/{table_id}/charge", headers=hdr,
-                        content=binary.pack_request(u, r, q))
+        resp = big.post(
+            f"/v1/tables/{table_id}/charge", headers=hdr, content=binary.pack_request(u, r, q)
+        )
         assert resp.status_code == 200
         got = binary.unpack_response(resp.content)
         want = charge_collisions(table_arrays, normal_velocity_m_s=u, radius_m=r, charge_C=q)
         for key, value in want.items():
             assert np.array_equal(got[key], value), key
         r[250_123] = np.nan
-        resp = big.post(f"/v1/tables/{table_id}/charge", headers=hdr,
-                        content=binary.pack_request(u, r, q))
+        resp = big.post(
+            f"/v1/tables/{table_id}/charge", headers=hdr, content=binary.pack_request(u, r, q)
+        )
         assert resp.status_code == 422
         assert (resp.json()["field"], resp.json()["index"]) == ("radius_m", 250_123)
 
@@ -461,21 +539,23 @@ def test_prepared_table_is_safe_to_share_between_threads(table_arrays: dict[str,
     threads (large batches): concurrent calls must not disturb each other."""
     from concurrent.futures import ThreadPoolExecutor
 
-    from core.interpolation import PreparedTable
+    from roughcharge.core.interpolation import PreparedTable
 
     prepared = PreparedTable(table_arrays)
     jobs = [(_queries(70_000, seed=k), "sample" if k % 2 else "mean") for k in range(8)]
 
     def run(job: Any) -> dict[str, np.ndarray]:
         (u, r, q), mode = job
-        return charge_collisions(prepared, normal_velocity_m_s=u, radius_m=r, charge_C=q,
-                                 mode=mode, seed=3)
+        return charge_collisions(
+            prepared, normal_velocity_m_s=u, radius_m=r, charge_C=q, mode=mode, seed=3
+        )
 
     with ThreadPoolExecutor(4) as pool:
         results = list(pool.map(run, jobs))
     for ((u, r, q), mode), got in zip(jobs, results, strict=True):
-        want = charge_collisions(table_arrays, normal_velocity_m_s=u, radius_m=r, charge_C=q,
-                                 mode=mode, seed=3)
+        want = charge_collisions(
+            table_arrays, normal_velocity_m_s=u, radius_m=r, charge_C=q, mode=mode, seed=3
+        )
         for key, value in want.items():
             assert np.array_equal(got[key], value), (mode, key)
 
@@ -489,16 +569,15 @@ def test_sample_mode_is_reproducible_per_seed(client: TestClient, table_id: str)
     assert a == b and a != c and len(set(a)) > 1
 
 
-def test_concurrent_small_queries_are_merged_exactly(client: TestClient, table_id: str,
-                                                     table_arrays: dict[str, Any],
-                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+def test_concurrent_small_queries_are_merged_exactly(
+    client: TestClient, table_id: str, table_arrays: dict[str, Any], monkeypatch: pytest.MonkeyPatch
+) -> None:
     """Concurrent single-collision requests share one interpolation call (Coalescer), yet
     each answer equals its own offline call and a bad request gets its own 422."""
     import asyncio
 
     import httpx
-
-    import service.routes.charge as charge_routes
+    import roughcharge.service.api.routes.charge as charge_routes
 
     sizes: list[int] = []
     real = charge_routes.compute
@@ -520,8 +599,9 @@ def test_concurrent_small_queries_are_merged_exactly(client: TestClient, table_i
     async def run() -> list[httpx.Response]:
         transport = httpx.ASGITransport(app=client.app)
         async with httpx.AsyncClient(transport=transport, base_url="http://t") as c:
-            return await asyncio.gather(*(c.post(f"/v1/tables/{table_id}/charge", json=b)
-                                          for b in bodies))
+            return await asyncio.gather(
+                *(c.post(f"/v1/tables/{table_id}/charge", json=b) for b in bodies)
+            )
 
     responses = asyncio.run(run())
     assert len(sizes) < len(bodies) and max(sizes) > 1  # merged
@@ -531,9 +611,12 @@ def test_concurrent_small_queries_are_merged_exactly(client: TestClient, table_i
             assert (resp.json()["field"], resp.json()["index"]) == ("normal_velocity_m_s", 0)
             continue
         assert resp.status_code == 200, resp.text
-        want = charge_collisions(table_arrays, normal_velocity_m_s=u[i:i + 1],
-                                 radius_m=r[i:i + 1],
-                                 charge_C=q[i:i + 1] if i % 2 else None)
+        want = charge_collisions(
+            table_arrays,
+            normal_velocity_m_s=u[i : i + 1],
+            radius_m=r[i : i + 1],
+            charge_C=q[i : i + 1] if i % 2 else None,
+        )
         for key, value in want.items():
             assert resp.json()[key] == value.tolist(), (i, key)
 
@@ -541,33 +624,38 @@ def test_concurrent_small_queries_are_merged_exactly(client: TestClient, table_i
 @pytest.mark.parametrize(
     ("body", "field", "index"),
     [
-        ('{"normal_velocity_m_s": [1.0, 2.0, NaN], "radius_m": [1e-4, 1e-4, 1e-4]}',
-         "normal_velocity_m_s", 2),
-        ('{"normal_velocity_m_s": [1.0, -2.0], "radius_m": [1e-4, 1e-4]}',
-         "normal_velocity_m_s", 1),
+        (
+            '{"normal_velocity_m_s": [1.0, 2.0, NaN], "radius_m": [1e-4, 1e-4, 1e-4]}',
+            "normal_velocity_m_s",
+            2,
+        ),
+        (
+            '{"normal_velocity_m_s": [1.0, -2.0], "radius_m": [1e-4, 1e-4]}',
+            "normal_velocity_m_s",
+            1,
+        ),
         ('{"normal_velocity_m_s": [0.0], "radius_m": [1e-4]}', "normal_velocity_m_s", 0),
         ('{"normal_velocity_m_s": [1.0, 1.0], "radius_m": [1e-4, 0.0]}', "radius_m", 1),
         ('{"normal_velocity_m_s": [1.0], "radius_m": [Infinity]}', "radius_m", 0),
         ('{"normal_velocity_m_s": [1.0], "radius_m": [null]}', "radius_m", 0),
-        ('{"normal_velocity_m_s": [1.0, "x"], "radius_m": [1e-4, 1e-4]}',
-         "normal_velocity_m_s", 1),
-        ('{"normal_velocity_m_s": [1.0], "radius_m": [1e-4], "charge_C": [NaN]}',
-         "charge_C", 0),
+        ('{"normal_velocity_m_s": [1.0, "x"], "radius_m": [1e-4, 1e-4]}', "normal_velocity_m_s", 1),
+        ('{"normal_velocity_m_s": [1.0], "radius_m": [1e-4], "charge_C": [NaN]}', "charge_C", 0),
         ('{"normal_velocity_m_s": [1.0, 1.0], "radius_m": [1e-4]}', "radius_m", None),
         ('{"normal_velocity_m_s": [], "radius_m": []}', "normal_velocity_m_s", None),
         ('{"radius_m": [1e-4]}', "normal_velocity_m_s", None),
         ('{"normal_velocity_m_s": [1.0], "radius_m": [1e-4], "mode": "max"}', "mode", None),
         ('{"normal_velocity_m_s": [1.0], "radius_m": [1e-4], "seed": -1}', "seed", None),
         ('{"normal_velocity_m_s": [1.0], "radius_m": [1e-4], "seed": 1.5}', "seed", None),
-        ('[1, 2]', "body", None),
+        ("[1, 2]", "body", None),
         ('{"normal_velocity_m_s": [1.0', "body", None),
     ],
 )
-def test_bad_collisions_are_422_with_field_and_index(client: TestClient, table_id: str,
-                                                     body: str, field: str,
-                                                     index: int | None) -> None:
-    r = client.post(f"/v1/tables/{table_id}/charge", content=body,
-                    headers={"content-type": "application/json"})
+def test_bad_collisions_are_422_with_field_and_index(
+    client: TestClient, table_id: str, body: str, field: str, index: int | None
+) -> None:
+    r = client.post(
+        f"/v1/tables/{table_id}/charge", content=body, headers={"content-type": "application/json"}
+    )
     assert r.status_code == 422, r.text
     doc = r.json()
     assert doc["field"] == field, doc
@@ -610,33 +698,34 @@ def test_body_size_limit_413(tmp_path: Path) -> None:
             for _ in range(10):
                 yield b" " * 1000
 
-        r = c.post("/v1/materials", content=chunks(), headers={"content-type":
-                                                               "application/json"})
+        r = c.post("/v1/materials", content=chunks(), headers={"content-type": "application/json"})
         assert r.status_code == 413
 
 
-def test_charge_on_a_table_still_building_is_409(tmp_path: Path,
-                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+def test_charge_on_a_table_still_building_is_409(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     import threading
 
-    import service.builder
+    import roughcharge.service.api.tables
 
-    real = service.builder.build_table
+    real = roughcharge.service.api.tables.build_table
     release = threading.Event()
 
     def slow(*args: Any, **kwargs: Any) -> Any:
         release.wait(30)
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(service.builder, "build_table", slow)
+    monkeypatch.setattr(roughcharge.service.api.tables, "build_table", slow)
     with make_client(tmp_path) as c:
         first = c.post("/v1/tables", json=SPEC)
         second = c.post("/v1/tables", json=SPEC)  # identical request joins the same build
         assert first.status_code == second.status_code == 202
         tid = first.json()["id"]
         assert second.json()["id"] == tid
-        r = c.post(f"/v1/tables/{tid}/charge", json={"normal_velocity_m_s": [1.0],
-                                                      "radius_m": [3e-4]})
+        r = c.post(
+            f"/v1/tables/{tid}/charge", json={"normal_velocity_m_s": [1.0], "radius_m": [3e-4]}
+        )
         assert r.status_code == 409 and r.json()["status"] in ("queued", "building")
         assert c.get(f"/v1/tables/{tid}/download").status_code == 409
         assert c.get(f"/v1/tables/{tid}").json()["status"] in ("queued", "building")
@@ -657,24 +746,38 @@ def test_inline_charge_builds_waits_and_answers(tmp_path: Path) -> None:
         assert r.status_code == 200, r.text
         doc = r.json()
         tid = doc["table_id"]
-        again = c.post(f"/v1/tables/{tid}/charge", json={k: body[k] for k in
-                                                          ("normal_velocity_m_s", "radius_m")})
+        again = c.post(
+            f"/v1/tables/{tid}/charge",
+            json={k: body[k] for k in ("normal_velocity_m_s", "radius_m")},
+        )
         assert again.json()["delta_charge_C"] == doc["delta_charge_C"]
-        by_id = c.post("/v1/charge", json={"table_id": tid, "normal_velocity_m_s": [0.5],
-                                           "radius_m": [3e-4]})
+        by_id = c.post(
+            "/v1/charge", json={"table_id": tid, "normal_velocity_m_s": [0.5], "radius_m": [3e-4]}
+        )
         assert by_id.status_code == 200
         assert by_id.json()["delta_charge_C"][0] == doc["delta_charge_C"][0]
-        one = c.post("/v1/charge", json={"table_id": tid, "normal_velocity_m_s": 0.5,
-                                         "radius_m": 3e-4, "charge_C": 0.0})
+        one = c.post(
+            "/v1/charge",
+            json={"table_id": tid, "normal_velocity_m_s": 0.5, "radius_m": 3e-4, "charge_C": 0.0},
+        )
         assert one.status_code == 200
         assert one.json()["delta_charge_C"] == [doc["delta_charge_C"][0]]
         r = c.post("/v1/charge", json={"normal_velocity_m_s": [0.5], "radius_m": [3e-4]})
         assert r.status_code == 422 and r.json()["field"] == "spec"
-        r = c.post("/v1/charge", json={"table_id": "0" * 32, "normal_velocity_m_s": [0.5],
-                                       "radius_m": [3e-4]})
+        r = c.post(
+            "/v1/charge",
+            json={"table_id": "0" * 32, "normal_velocity_m_s": [0.5], "radius_m": [3e-4]},
+        )
         assert r.status_code == 404
-        r = c.post("/v1/charge", json={"spec": spec(seed=99), "wait_s": 0,
-                                       "normal_velocity_m_s": [0.5], "radius_m": [3e-4]})
+        r = c.post(
+            "/v1/charge",
+            json={
+                "spec": spec(seed=99),
+                "wait_s": 0,
+                "normal_velocity_m_s": [0.5],
+                "radius_m": [3e-4],
+            },
+        )
         assert r.status_code == 202 and r.headers["location"].startswith("/v1/tables/")
         r = c.post("/v1/charge", json={**body, "radius_m": [3e-4, -1.0]})
         assert r.status_code == 422 and (r.json()["field"], r.json()["index"]) == ("radius_m", 1)
@@ -685,11 +788,18 @@ def test_inline_charge_builds_waits_and_answers(tmp_path: Path) -> None:
 
 def test_api_key_guards_writes_only(tmp_path: Path, store: Path, table_id: str) -> None:
     with make_client(store, api_key=KEY) as c:
-        mat = {"name": "k-mat", "youngs_modulus_Pa": 1e9, "poisson_ratio": 0.3,
-               "density_kg_m3": 1000.0}
+        mat = {
+            "name": "k-mat",
+            "youngs_modulus_Pa": 1e9,
+            "poisson_ratio": 0.3,
+            "density_kg_m3": 1000.0,
+        }
         rough = {"name": "k-rough", "ra_m": 1e-6, "rq_m": 1.3e-6}
-        writes = [("/v1/materials", mat), ("/v1/roughness", rough),
-                  ("/v1/tables", spec(seed=12345))]
+        writes = [
+            ("/v1/materials", mat),
+            ("/v1/roughness", rough),
+            ("/v1/tables", spec(seed=12345)),
+        ]
         for path, body in writes:
             r = c.post(path, json=body)
             assert r.status_code == 401, path
@@ -700,23 +810,28 @@ def test_api_key_guards_writes_only(tmp_path: Path, store: Path, table_id: str) 
             assert r.status_code == 401, path
         r = c.post("/v1/roughness/analyze", files={"file": ("p.csv", _profile_csv(), "text/csv")})
         assert r.status_code == 401
-        r = c.post("/v1/charge", json={"spec": spec(seed=54321), "normal_velocity_m_s": [1.0],
-                                       "radius_m": [3e-4]})
+        r = c.post(
+            "/v1/charge",
+            json={"spec": spec(seed=54321), "normal_velocity_m_s": [1.0], "radius_m": [3e-4]},
+        )
         assert r.status_code == 401  # a build is a write
         # reads, downloads and queries stay open
         assert c.get("/v1/materials").status_code == 200
         assert c.get(f"/v1/tables/{table_id}/download").status_code == 200
-        r = c.post(f"/v1/tables/{table_id}/charge", json={"normal_velocity_m_s": [1.0],
-                                                           "radius_m": [3e-4]})
+        r = c.post(
+            f"/v1/tables/{table_id}/charge", json={"normal_velocity_m_s": [1.0], "radius_m": [3e-4]}
+        )
         assert r.status_code == 200
-        r = c.post("/v1/charge", json={"spec": SPEC, "normal_velocity_m_s": [1.0],
-                                       "radius_m": [3e-4]})
+        r = c.post(
+            "/v1/charge", json={"spec": SPEC, "normal_velocity_m_s": [1.0], "radius_m": [3e-4]}
+        )
         assert r.status_code == 200  # already built: a query, no key needed
         auth = {"Authorization": f"Bearer {KEY}"}
         assert c.post("/v1/materials", json=mat, headers=auth).status_code == 201
         assert c.post("/v1/roughness", json=rough, headers=auth).status_code == 201
-        assert c.post("/v1/tables", json=spec(seed=12345, surfaces=5),
-                      headers=auth).status_code == 202
+        assert (
+            c.post("/v1/tables", json=spec(seed=12345, surfaces=5), headers=auth).status_code == 202
+        )
 
 
 # --------------------------------------------------------------------------- no 500
@@ -736,8 +851,26 @@ def test_unexpected_errors_are_json_500(tmp_path: Path) -> None:
         assert "RuntimeError" in r.json()["detail"]
 
 
-JUNK: list[Any] = [None, True, 0, -1, 1e308, "x", "", [], [None], [[1.0]], {}, {"a": 1},
-                   "NaN", [1e400], 2**70, [2**70], ["1.0"], {"min": 1, "max": 0, "n": -5}]
+JUNK: list[Any] = [
+    None,
+    True,
+    0,
+    -1,
+    1e308,
+    "x",
+    "",
+    [],
+    [None],
+    [[1.0]],
+    {},
+    {"a": 1},
+    "NaN",
+    [1e400],
+    2**70,
+    [2**70],
+    ["1.0"],
+    {"min": 1, "max": 0, "n": -5},
+]
 
 
 def test_no_input_produces_a_500(client: TestClient, table_id: str) -> None:
@@ -745,21 +878,31 @@ def test_no_input_produces_a_500(client: TestClient, table_id: str) -> None:
     rng = np.random.default_rng(0)
     templates: list[tuple[str, dict[str, Any]]] = [
         ("/v1/tables", SPEC),
-        ("/v1/materials", {"name": "j", "youngs_modulus_Pa": 1e9, "poisson_ratio": 0.3,
-                           "density_kg_m3": 1.0}),
+        (
+            "/v1/materials",
+            {"name": "j", "youngs_modulus_Pa": 1e9, "poisson_ratio": 0.3, "density_kg_m3": 1.0},
+        ),
         ("/v1/roughness", {"name": "j", "ra_m": 1e-6, "rq_m": 2e-6}),
-        (f"/v1/tables/{table_id}/charge", {"normal_velocity_m_s": [1.0], "radius_m": [1e-4],
-                                           "charge_C": [0.0], "mode": "mean", "seed": 0}),
-        ("/v1/charge", {"table_id": table_id, "normal_velocity_m_s": [1.0],
-                        "radius_m": [1e-4]}),
+        (
+            f"/v1/tables/{table_id}/charge",
+            {
+                "normal_velocity_m_s": [1.0],
+                "radius_m": [1e-4],
+                "charge_C": [0.0],
+                "mode": "mean",
+                "seed": 0,
+            },
+        ),
+        ("/v1/charge", {"table_id": table_id, "normal_velocity_m_s": [1.0], "radius_m": [1e-4]}),
     ]
     count = 0
     for path, template in templates:
         for key in template:
             for junk in JUNK:
                 body = {**template, key: junk}
-                r = client.post(path, content=json.dumps(body),
-                                headers={"content-type": "application/json"})
+                r = client.post(
+                    path, content=json.dumps(body), headers={"content-type": "application/json"}
+                )
                 assert r.status_code < 500, (path, key, junk, r.text)
                 assert r.headers["content-type"].startswith("application/json")
                 count += 1
@@ -769,7 +912,12 @@ def test_no_input_produces_a_500(client: TestClient, table_id: str) -> None:
                 r = client.post(path, content=raw, headers={"content-type": ctype})
                 assert r.status_code < 500, (path, raw, r.text)
                 count += 1
-    for path in ("/v1/materials/%00", "/v1/roughness/..%2F..", f"/v1/tables/{table_id}/x",
-                 f"/v1/tables/{table_id}/download?format=", "/v1/tables/%20"):
+    for path in (
+        "/v1/materials/%00",
+        "/v1/roughness/..%2F..",
+        f"/v1/tables/{table_id}/x",
+        f"/v1/tables/{table_id}/download?format=",
+        "/v1/tables/%20",
+    ):
         assert client.get(path).status_code < 500
     assert count > 300

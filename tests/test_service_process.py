@@ -18,11 +18,11 @@ from typing import Any
 import httpx
 import numpy as np
 import pytest
+from roughcharge.core.interpolation import charge_collisions
+from roughcharge.service.api import binary
+from roughcharge.service.pipeline.store import TableStore
+from roughcharge.service.pipeline.tablefile import table_from_npz_bytes
 
-from core.interpolation import charge_collisions
-from service import binary
-from service.store import TableStore
-from service.tablefile import table_from_npz_bytes
 from tests.helpers import wait_ready
 
 SPEC: dict[str, Any] = {
@@ -34,8 +34,9 @@ SPEC: dict[str, Any] = {
     "radius_m": {"min": 2e-4, "max": 8e-4, "n": 3},
     "surfaces": 30,
     "seed": 1,
-    "charging": {"reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4,
-                               "saturation_charge_C": -1.0e-11}},
+    "charging": {
+        "reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4, "saturation_charge_C": -1.0e-11}
+    },
 }
 
 
@@ -51,8 +52,12 @@ def serve_command() -> list[str]:
     script = Path(sys.executable).parent / "roughcharge"
     if script.exists():
         return [str(script), "serve"]
-    return [sys.executable, "-c", "import sys; from service.cli import main; sys.exit(main())",
-            "serve"]
+    return [
+        sys.executable,
+        "-c",
+        "import sys; from roughcharge.service.cli import main; sys.exit(main())",
+        "serve",
+    ]
 
 
 class Server:
@@ -61,12 +66,27 @@ class Server:
     def __init__(self, store: Path, *extra: str, env: dict[str, str] | None = None) -> None:
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
-        cmd = [*serve_command(), "--host", "127.0.0.1", "--port", str(self.port),
-               "--store", str(store), "--log-level", "warning", *extra]
+        cmd = [
+            *serve_command(),
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(self.port),
+            "--store",
+            str(store),
+            "--log-level",
+            "warning",
+            *extra,
+        ]
         full_env = {**os.environ, **(env or {})}
         full_env.pop("ROUGHCHARGE_API_KEY", None)
-        self.proc = subprocess.Popen(cmd, env=full_env, stdout=subprocess.PIPE,
-                                     stderr=subprocess.STDOUT, start_new_session=True)
+        self.proc = subprocess.Popen(
+            cmd,
+            env=full_env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
         deadline = time.time() + 60
         while time.time() < deadline:
             if self.proc.poll() is not None:
@@ -93,8 +113,6 @@ class Server:
             self.proc.stdout.close()
 
 
-
-
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
     srv = Server(tmp_path_factory.mktemp("store"), "--workers", "2")
@@ -115,8 +133,9 @@ def ready_table(server: Server) -> tuple[str, dict[str, Any]]:
     return tid, dict(table_from_npz_bytes(data).arrays)
 
 
-def test_real_serve_process_answers_queries(server: Server,
-                                            ready_table: tuple[str, dict[str, Any]]) -> None:
+def test_real_serve_process_answers_queries(
+    server: Server, ready_table: tuple[str, dict[str, Any]]
+) -> None:
     tid, arrays = ready_table
     rng = np.random.default_rng(7)
     u = rng.uniform(0.1, 2.0, 1000)
@@ -125,28 +144,34 @@ def test_real_serve_process_answers_queries(server: Server,
         assert c.get("/health").json()["status"] == "ok"
         assert c.post("/v1/tables", json=SPEC).status_code == 200  # now cached
         body = binary.pack_request(u, r, mode="mean")
-        resp = c.post(f"/v1/tables/{tid}/charge", content=body,
-                      headers={"content-type": "application/octet-stream"})
+        resp = c.post(
+            f"/v1/tables/{tid}/charge",
+            content=body,
+            headers={"content-type": "application/octet-stream"},
+        )
         assert resp.status_code == 200
         got = binary.unpack_response(resp.content)
         want = charge_collisions(arrays, normal_velocity_m_s=u, radius_m=r)
         assert np.array_equal(got["delta_charge_C"], want["delta_charge_C"])
-        js = c.post(f"/v1/tables/{tid}/charge",
-                    json={"normal_velocity_m_s": u[:5].tolist(), "radius_m": r[:5].tolist()})
+        js = c.post(
+            f"/v1/tables/{tid}/charge",
+            json={"normal_velocity_m_s": u[:5].tolist(), "radius_m": r[:5].tolist()},
+        )
         assert js.json()["delta_charge_C"] == want["delta_charge_C"][:5].tolist()
         assert "roughcharge_http_requests_total" in c.get("/metrics").text
 
 
-def test_load_50_concurrent_clients_zero_failures(server: Server,
-                                                  ready_table: tuple[str, dict[str, Any]]
-                                                  ) -> None:
+def test_load_50_concurrent_clients_zero_failures(
+    server: Server, ready_table: tuple[str, dict[str, Any]]
+) -> None:
     tid, _ = ready_table
     duration_s = 3.0
     single = {"normal_velocity_m_s": [0.9], "radius_m": [4.5e-4], "charge_C": [-1e-12]}
     batch = binary.pack_request(np.full(256, 0.9), np.full(256, 4.5e-4))
 
-    async def client_task(c: httpx.AsyncClient, k: int, stop_at: float,
-                          counts: dict[str, int]) -> None:
+    async def client_task(
+        c: httpx.AsyncClient, k: int, stop_at: float, counts: dict[str, int]
+    ) -> None:
         i = 0
         while time.monotonic() < stop_at:
             try:
@@ -155,9 +180,11 @@ def test_load_50_concurrent_clients_zero_failures(server: Server,
                 elif (i + k) % 3 == 1:
                     resp = await c.post(f"/v1/tables/{tid}/charge", json=single)
                 else:
-                    resp = await c.post(f"/v1/tables/{tid}/charge", content=batch,
-                                        headers={"content-type":
-                                                 "application/octet-stream"})
+                    resp = await c.post(
+                        f"/v1/tables/{tid}/charge",
+                        content=batch,
+                        headers={"content-type": "application/octet-stream"},
+                    )
                 ok = resp.status_code == 200
             except httpx.HTTPError:
                 ok = False
@@ -174,8 +201,10 @@ def test_load_50_concurrent_clients_zero_failures(server: Server,
         return counts
 
     counts = asyncio.run(main())
-    print(f"load test: {counts['ok']} requests in {duration_s} s from 50 clients, "
-          f"{counts['failed']} failed")
+    print(
+        f"load test: {counts['ok']} requests in {duration_s} s from 50 clients, "
+        f"{counts['failed']} failed"
+    )
     assert counts["failed"] == 0, counts
     assert counts["ok"] > 100, counts
 
@@ -215,17 +244,22 @@ def test_kill_9_mid_build_leaves_nothing_and_rebuilds(tmp_path: Path) -> None:
             # a build that takes a few seconds here; bigger ones on a faster machine
             for surfaces in (600, 2000, 5000):
                 big = copy.deepcopy(SPEC)
-                big.update(surfaces=surfaces, model="persson", seed=9,
-                           velocity_m_s={"min": 0.05, "max": 5.0, "n": 20},
-                           radius_m={"min": 2e-4, "max": 1e-3, "n": 6})
+                big.update(
+                    surfaces=surfaces,
+                    model="persson",
+                    seed=9,
+                    velocity_m_s={"min": 0.05, "max": 5.0, "n": 20},
+                    radius_m={"min": 2e-4, "max": 1e-3, "n": 6},
+                )
                 r = c.post("/v1/tables", json=big)
                 assert r.status_code == 202
                 tid = r.json()["id"]
                 deadline = time.time() + 60
                 while time.time() < deadline:
                     doc = c.get(f"/v1/tables/{tid}").json()
-                    if doc["status"] != "queued" and (doc["status"] != "building"
-                                                      or doc["progress"] > 0):
+                    if doc["status"] != "queued" and (
+                        doc["status"] != "building" or doc["progress"] > 0
+                    ):
                         break
                     time.sleep(0.05)
                 if doc["status"] == "building":

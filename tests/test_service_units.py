@@ -11,12 +11,16 @@ from typing import Any
 
 import numpy as np
 import pytest
-
-from core.exceptions import ParameterError
-from service import binary
-from service.jobs import BuildManager
-from service.metrics import Metrics
-from service.settings import Settings, check_bind_security, get_settings, is_loopback
+from roughcharge.core.exceptions import ParameterError
+from roughcharge.service.api import binary
+from roughcharge.service.api.jobs import BuildManager
+from roughcharge.service.api.metrics import Metrics
+from roughcharge.service.api.settings import (
+    Settings,
+    check_bind_security,
+    get_settings,
+    is_loopback,
+)
 
 # --------------------------------------------------------------------------- binary
 
@@ -80,8 +84,9 @@ def test_binary_batch_limit() -> None:
 # --------------------------------------------------------------------------- settings
 
 
-def test_settings_from_environment_and_overrides(monkeypatch: pytest.MonkeyPatch,
-                                                 tmp_path: Path) -> None:
+def test_settings_from_environment_and_overrides(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
     monkeypatch.setenv("ROUGHCHARGE_PORT", "9123")
     monkeypatch.setenv("ROUGHCHARGE_API_KEY", "s3cret")
     monkeypatch.setenv("ROUGHCHARGE_MAX_SURFACES", "50")
@@ -108,9 +113,10 @@ def test_public_bind_needs_a_key_or_insecure() -> None:
     check_bind_security(Settings(host="0.0.0.0", insecure=True))
 
 
-def test_serve_cli_refuses_public_bind_without_key(capsys: pytest.CaptureFixture[str],
-                                                   monkeypatch: pytest.MonkeyPatch) -> None:
-    from service.cli import main
+def test_serve_cli_refuses_public_bind_without_key(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from roughcharge.service.cli import main
 
     monkeypatch.delenv("ROUGHCHARGE_API_KEY", raising=False)
     assert main(["serve", "--host", "0.0.0.0", "--port", "1"]) == 2
@@ -135,8 +141,9 @@ def test_metrics_exposition_format() -> None:
     text = m.render()
     lines = text.splitlines()
     assert 'roughcharge_http_requests_total{method="GET",route="/health",status="200"} 2' in lines
-    assert ('roughcharge_http_requests_total{method="POST",route="/v1/tables",status="422"} 1'
-            in lines)
+    assert (
+        'roughcharge_http_requests_total{method="POST",route="/v1/tables",status="422"} 1' in lines
+    )
     assert 'roughcharge_http_request_duration_seconds_bucket{route="/health",le="0.001"} 1' in lines
     assert 'roughcharge_http_request_duration_seconds_bucket{route="/health",le="+Inf"} 2' in lines
     assert 'roughcharge_http_request_duration_seconds_count{route="/health"} 2' in lines
@@ -231,11 +238,12 @@ def test_build_manager_process_pool_maps_batches() -> None:
         manager.close()
 
 
-def test_serve_cli_port_in_use_is_one_line(capsys: pytest.CaptureFixture[str],
-                                           tmp_path: Path) -> None:
+def test_serve_cli_port_in_use_is_one_line(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
     import socket
 
-    from service.cli import main
+    from roughcharge.service.cli import main
 
     with socket.socket() as busy:
         busy.bind(("127.0.0.1", 0))
@@ -255,7 +263,7 @@ def _die_on_two(x: int) -> int:
 
 
 def test_dead_build_worker_fails_the_build_and_the_pool_is_replaced() -> None:
-    from service.jobs import BuildWorkerDied
+    from roughcharge.service.api.jobs import BuildWorkerDied
 
     manager = BuildManager(_FakeStore(), workers=2)
     try:

@@ -25,11 +25,14 @@ from typing import Any
 
 import httpx
 import pytest
-
-from service.builder import build_table
-from service.spec import table_id, validate_spec
-from service.store import TableStore
-from service.tablefile import TableCorruptError, table_from_npz_bytes, table_to_npz_bytes
+from roughcharge.service.pipeline.builder import build_table
+from roughcharge.service.pipeline.spec import table_id, validate_spec
+from roughcharge.service.pipeline.store import TableStore
+from roughcharge.service.pipeline.tablefile import (
+    TableCorruptError,
+    table_from_npz_bytes,
+    table_to_npz_bytes,
+)
 
 SPEC: dict[str, Any] = {
     "particle": {"material": "PE"},
@@ -40,8 +43,9 @@ SPEC: dict[str, Any] = {
     "radius_m": {"min": 2e-4, "max": 8e-4, "n": 4},
     "surfaces": 100,
     "seed": 5,
-    "charging": {"reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4,
-                               "saturation_charge_C": -1.0e-11}},
+    "charging": {
+        "reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4, "saturation_charge_C": -1.0e-11}
+    },
 }
 TID = table_id(validate_spec(SPEC))
 CTX = multiprocessing.get_context("spawn")
@@ -63,8 +67,9 @@ def _builder(root: str, barrier: Any, out: Any) -> None:
 
     barrier.wait(timeout=60)
     table, built = store.get_or_build(TID, build)
-    out.put({"pid": os.getpid(), "built": built, "spans": spans,
-             "bytes": table_to_npz_bytes(table)})
+    out.put(
+        {"pid": os.getpid(), "built": built, "spans": spans, "bytes": table_to_npz_bytes(table)}
+    )
 
 
 def _reader(path: str, stop: Any, out: Any) -> None:
@@ -94,7 +99,7 @@ def _naive_writer(path: str, data: bytes, go: Any) -> None:
     with open(path, "wb") as fh:
         step = max(1, len(data) // 20)
         for i in range(0, len(data), step):
-            fh.write(data[i:i + step])
+            fh.write(data[i : i + step])
             fh.flush()
             time.sleep(0.01)
 
@@ -186,18 +191,38 @@ def test_two_service_replicas_share_one_store(tmp_path: Path, local_bytes: bytes
             log = stack.enter_context((tmp_path / f"replica{i}.log").open("wb"))
             logs.append(tmp_path / f"replica{i}.log")
             proc = subprocess.Popen(
-                [str(exe), "serve", "--host", "127.0.0.1", "--port", str(port),
-                 "--store", str(store), "--workers", "1", "--log-level", "warning"],
-                env=env, stdout=log, stderr=subprocess.STDOUT)
+                [
+                    str(exe),
+                    "serve",
+                    "--host",
+                    "127.0.0.1",
+                    "--port",
+                    str(port),
+                    "--store",
+                    str(store),
+                    "--workers",
+                    "1",
+                    "--log-level",
+                    "warning",
+                ],
+                env=env,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+            )
             stack.callback(_stop, proc)
             procs.append(proc)
         for port, proc, log_path in zip(ports, procs, logs, strict=True):
             _wait_health(port, proc, log_path)
         with reading(store / f"{TID}.npz") as report:
             answers: list[httpx.Response] = []
-            threads = [threading.Thread(target=lambda p=p: answers.append(
-                httpx.post(f"http://127.0.0.1:{p}/v1/tables", json=SPEC, timeout=30)))
-                for p in ports]
+            threads = [
+                threading.Thread(
+                    target=lambda p=p: answers.append(
+                        httpx.post(f"http://127.0.0.1:{p}/v1/tables", json=SPEC, timeout=30)
+                    )
+                )
+                for p in ports
+            ]
             for t in threads:
                 t.start()
             for t in threads:
@@ -208,8 +233,10 @@ def test_two_service_replicas_share_one_store(tmp_path: Path, local_bytes: bytes
             both_building = False
             deadline = time.monotonic() + 180
             while len(docs) < 2:
-                now = {p: httpx.get(f"http://127.0.0.1:{p}/v1/tables/{TID}", timeout=10).json()
-                       for p in ports}
+                now = {
+                    p: httpx.get(f"http://127.0.0.1:{p}/v1/tables/{TID}", timeout=10).json()
+                    for p in ports
+                }
                 if all(d["status"] == "building" for d in now.values()):
                     both_building = True
                 for p, d in now.items():
@@ -218,8 +245,14 @@ def test_two_service_replicas_share_one_store(tmp_path: Path, local_bytes: bytes
                         docs[p] = d
                 assert time.monotonic() < deadline, now
                 time.sleep(0.05)
-            bodies = [httpx.get(f"http://127.0.0.1:{p}/v1/tables/{TID}/download",
-                                params={"format": "npz"}, timeout=30).content for p in ports]
+            bodies = [
+                httpx.get(
+                    f"http://127.0.0.1:{p}/v1/tables/{TID}/download",
+                    params={"format": "npz"},
+                    timeout=30,
+                ).content
+                for p in ports
+            ]
     assert not both_building  # the flock let one replica build; the other waited (queued)
     # one replica built it; the other found it in the shared store after the lock
     waited = [d.get("message") == "built by another process" for d in docs.values()]

@@ -1,4 +1,5 @@
-"""service.store: atomic writes, verified reads, quarantine, build locks, JSON documents."""
+"""roughcharge.service.pipeline.store: atomic writes, verified reads, quarantine, build locks, JSON
+documents."""
 
 from __future__ import annotations
 
@@ -12,9 +13,9 @@ import time
 from pathlib import Path
 
 import pytest
+from roughcharge.service.pipeline.store import TableStore, atomic_write_bytes, open_store
+from roughcharge.service.pipeline.tablefile import Table, table_to_npz_bytes
 
-from service.store import TableStore, atomic_write_bytes, open_store
-from service.tablefile import Table, table_to_npz_bytes
 from tests.test_tablefile import _fake_table
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,8 +40,9 @@ def test_put_get_list(tmp_path: Path) -> None:
     assert store.get("../../etc/passwd") is None and not store.exists("x")
 
 
-def test_corrupt_file_is_moved_aside_and_rebuilt(tmp_path: Path,
-                                                 caplog: pytest.LogCaptureFixture) -> None:
+def test_corrupt_file_is_moved_aside_and_rebuilt(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
     store = TableStore(tmp_path)
     table = _fake_table()
     path = store.put(table)
@@ -69,10 +71,11 @@ def test_corrupt_file_is_moved_aside_and_rebuilt(tmp_path: Path,
 
 
 def test_file_replaced_while_reading_is_not_quarantined(
-        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """A reader that saw a corrupt file must not move aside the good one a writer put there."""
-    import service.store as store_module
-    from service.tablefile import TableCorruptError, table_from_npz_bytes
+    import roughcharge.service.pipeline.store as store_module
+    from roughcharge.service.pipeline.tablefile import TableCorruptError, table_from_npz_bytes
 
     store = TableStore(tmp_path)
     table = _fake_table()
@@ -100,8 +103,9 @@ def test_file_holding_another_table_is_corrupt(tmp_path: Path) -> None:
     assert store.get(a.table_id) is None
 
 
-def test_failed_rename_leaves_no_partial_file(tmp_path: Path,
-                                              monkeypatch: pytest.MonkeyPatch) -> None:
+def test_failed_rename_leaves_no_partial_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     store = TableStore(tmp_path)
     old = _fake_table(0)
     store.put(old)
@@ -129,7 +133,7 @@ def test_writer_killed_mid_write_leaves_store_consistent(tmp_path: Path) -> None
     script = textwrap.dedent(f"""
         import os, signal, sys
         sys.path.insert(0, {str(ROOT)!r})
-        from service.store import TableStore
+        from roughcharge.service.pipeline.store import TableStore
         from tests.test_tablefile import _fake_table
         real_fsync = os.fsync
         def fsync_then_die(fd):
@@ -153,7 +157,7 @@ def test_writer_killed_mid_write_leaves_store_consistent(tmp_path: Path) -> None
 _BUILDER = textwrap.dedent("""
     import os, sys, time
     sys.path.insert(0, {root!r})
-    from service.store import TableStore
+    from roughcharge.service.pipeline.store import TableStore
     from tests.test_tablefile import _fake_table
     store = TableStore({store!r})
     table = _fake_table(5)
@@ -173,8 +177,12 @@ def test_concurrent_builders_in_two_processes_build_once(tmp_path: Path) -> None
     TableStore(store_dir)
     log = tmp_path / "builds.log"
     code = _BUILDER.format(root=str(ROOT), store=str(store_dir), log=str(log))
-    procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE,
-                              stderr=subprocess.PIPE) for _ in range(2)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+        )
+        for _ in range(2)
+    ]
     outs = [p.communicate(timeout=120) for p in procs]
     for p, (_, err) in zip(procs, outs, strict=True):
         assert p.returncode == 0, err.decode()
@@ -243,7 +251,7 @@ def test_json_documents(tmp_path: Path) -> None:
     store.put_json("materials", "soft-PE", {"youngs_modulus_Pa": 3e8})
     assert store.get_json("materials", "soft-PE") == {"youngs_modulus_Pa": 3e8}
     assert not any(".tmp-" in p.name for p in (tmp_path / "json" / "materials").iterdir())
-    from core.exceptions import ParameterError
+    from roughcharge.core.exceptions import ParameterError
 
     with pytest.raises(ParameterError, match="name"):
         store.put_json("materials", "../escape", {})

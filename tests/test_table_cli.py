@@ -10,9 +10,12 @@ from typing import Any
 
 import numpy as np
 import pytest
-
-from service.cli import main
-from service.tablefile import parse_csv, parse_openfoam_table, table_from_npz_bytes
+from roughcharge.service.cli import main
+from roughcharge.service.pipeline.tablefile import (
+    parse_csv,
+    parse_openfoam_table,
+    table_from_npz_bytes,
+)
 
 SPEC: dict[str, Any] = {
     "particle": {"material": "PE"},
@@ -32,14 +35,26 @@ def built(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A table built once through the CLI for the show/export tests."""
     d = tmp_path_factory.mktemp("cli")
     (d / "spec.json").write_text(json.dumps(SPEC))
-    assert main([
-        "build-table", str(d / "spec.json"), "-o", str(d / "t.npz"), "--workers", "1", "--quiet"
-    ]) == 0
+    assert (
+        main(
+            [
+                "build-table",
+                str(d / "spec.json"),
+                "-o",
+                str(d / "t.npz"),
+                "--workers",
+                "1",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     return d
 
 
 def test_build_table_is_byte_identical_and_shows_progress(
-        built: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    built: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = built / "again.npz"
     assert main(["build-table", str(built / "spec.json"), "-o", str(out), "--workers", "2"]) == 0
     err = capsys.readouterr().err
@@ -51,7 +66,8 @@ def test_build_table_is_byte_identical_and_shows_progress(
 
 
 def test_build_table_into_a_store_prints_the_id(
-        built: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    built: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     store = tmp_path / "store"
     args = ["build-table", str(built / "spec.json"), "--store", str(store), "--quiet"]
     assert main(args) == 0
@@ -82,8 +98,9 @@ def test_table_export_all_formats(built: Path, tmp_path: Path) -> None:
     r, u, fields = parse_csv((tmp_path / "t.csv").read_text())
     np.testing.assert_array_equal(r, table.radius_m)
     np.testing.assert_array_equal(u, table.velocity_m_s)
-    np.testing.assert_array_equal(fields["impact_charge_C_mean"],
-                                  table.arrays["impact_charge_C_mean"])
+    np.testing.assert_array_equal(
+        fields["impact_charge_C_mean"], table.arrays["impact_charge_C_mean"]
+    )
     foam = tmp_path / "foam"
     assert main(["table", "export", src, "--format", "openfoam", "-o", str(foam)]) == 0
     assert (foam / "tableInfo").is_file()
@@ -92,8 +109,22 @@ def test_table_export_all_formats(built: Path, tmp_path: Path) -> None:
     np.testing.assert_array_equal(y, table.velocity_m_s)
     np.testing.assert_array_equal(values, table.arrays["saturation_charge_C_mean"])
     archive = tmp_path / "foam.tar.gz"
-    assert main(["table", "export", src, "--format", "openfoam", "--archive", "tar.gz",
-                 "-o", str(archive)]) == 0
+    assert (
+        main(
+            [
+                "table",
+                "export",
+                src,
+                "--format",
+                "openfoam",
+                "--archive",
+                "tar.gz",
+                "-o",
+                str(archive),
+            ]
+        )
+        == 0
+    )
     assert archive.stat().st_size > 0
 
 
@@ -104,15 +135,19 @@ def _one_line_error(capsys: pytest.CaptureFixture[str]) -> str:
     return err
 
 
-@pytest.mark.parametrize(("change", "field"), [
-    ({"velocity_m_s": {"min": 3.0, "max": 2.0, "n": 4}}, "velocity_m_s.min"),
-    ({"surfaces": 10**6}, "surfaces"),
-    ({"particle": {"material": "cheese"}}, "particle.material"),
-    ({"model": "magic"}, "model"),
-    ({"radius_m": [3e-4, 2e-4]}, "radius_m[1]"),
-])
-def test_bad_spec_exits_2_naming_the_field(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                           change: dict[str, Any], field: str) -> None:
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"velocity_m_s": {"min": 3.0, "max": 2.0, "n": 4}}, "velocity_m_s.min"),
+        ({"surfaces": 10**6}, "surfaces"),
+        ({"particle": {"material": "cheese"}}, "particle.material"),
+        ({"model": "magic"}, "model"),
+        ({"radius_m": [3e-4, 2e-4]}, "radius_m[1]"),
+    ],
+)
+def test_bad_spec_exits_2_naming_the_field(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], change: dict[str, Any], field: str
+) -> None:
     spec = tmp_path / "bad.json"
     spec.write_text(json.dumps({**SPEC, **change}))
     assert main(["build-table", str(spec), "-o", str(tmp_path / "x.npz")]) == 2
@@ -134,8 +169,9 @@ def test_unreadable_inputs_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[
     _one_line_error(capsys)
 
 
-def test_corrupt_table_file_exits_2(built: Path, tmp_path: Path,
-                                    capsys: pytest.CaptureFixture[str]) -> None:
+def test_corrupt_table_file_exits_2(
+    built: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     data = bytearray((built / "t.npz").read_bytes())
     data[len(data) // 2] ^= 0x01
     bad = tmp_path / "bad.npz"
@@ -150,8 +186,19 @@ def test_corrupt_table_file_exits_2(built: Path, tmp_path: Path,
 def test_console_script_runs(built: Path) -> None:
     """The installed entry point, as a user runs it."""
     proc = subprocess.run(
-        [sys.executable, "-c", "import sys; from service.cli import main; sys.exit(main())",
-         "table", "show", str(built / "t.npz"), "--json"],
-        capture_output=True, text=True, timeout=120, cwd=Path(__file__).resolve().parents[1])
+        [
+            sys.executable,
+            "-c",
+            "import sys; from roughcharge.service.cli import main; sys.exit(main())",
+            "table",
+            "show",
+            str(built / "t.npz"),
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=Path(__file__).resolve().parents[1],
+    )
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["surfaces"] == 40

@@ -1,4 +1,5 @@
-"""service.tablefile: deterministic .npz, checksum verification, JSON/CSV/OpenFOAM exports.
+"""roughcharge.service.pipeline.tablefile: deterministic .npz, checksum verification,
+JSON/CSV/OpenFOAM exports.
 
 The format tests use a small synthetic arrays dict (the file format is tested on its own); the
 last tests build real tables with the core (determinism, the smooth Hertz closed form).
@@ -14,9 +15,8 @@ import zipfile
 
 import numpy as np
 import pytest
-
-from core import MODEL_VERSION
-from service.tablefile import (
+from roughcharge.core import MODEL_VERSION
+from roughcharge.service.pipeline.tablefile import (
     Table,
     TableCorruptError,
     export_csv,
@@ -55,11 +55,16 @@ def _fake_table(seed: int = 0) -> Table:
         "achieved_ra_m": rng.normal(1.8e-6, 1e-8, 7),
         "achieved_rq_m": rng.normal(2.1e-6, 1e-8, 7),
     }
-    spec_json = json.dumps({"model": "persson", "surfaces": 7, "seed": seed}, sort_keys=True,
-                           separators=(",", ":"))
-    return make_table(arrays, spec_json, identity_hash(spec_json, MODEL_VERSION),
-                      {"model_version": MODEL_VERSION, "format_version": "1"},
-                      {"particle": "PE", "wall": "rigid", "roughness": "pe-nascent"})
+    spec_json = json.dumps(
+        {"model": "persson", "surfaces": 7, "seed": seed}, sort_keys=True, separators=(",", ":")
+    )
+    return make_table(
+        arrays,
+        spec_json,
+        identity_hash(spec_json, MODEL_VERSION),
+        {"model_version": MODEL_VERSION, "format_version": "1"},
+        {"particle": "PE", "wall": "rigid", "roughness": "pe-nascent"},
+    )
 
 
 def test_npz_is_deterministic_and_loadable_by_numpy() -> None:
@@ -67,15 +72,24 @@ def test_npz_is_deterministic_and_loadable_by_numpy() -> None:
     data = table_to_npz_bytes(table)
     assert data == table_to_npz_bytes(_fake_table())
     with np.load(io.BytesIO(data), allow_pickle=False) as npz:
-        for key in ("velocity_m_s", "radius_m", "real_contact_area_m2_mean",
-                    "real_contact_area_m2_std", "impact_charge_C_mean", "impact_charge_C_std",
-                    "saturation_charge_C_mean", "saturation_charge_C_std", "spec_json",
-                    "checksum"):
+        for key in (
+            "velocity_m_s",
+            "radius_m",
+            "real_contact_area_m2_mean",
+            "real_contact_area_m2_std",
+            "impact_charge_C_mean",
+            "impact_charge_C_std",
+            "saturation_charge_C_mean",
+            "saturation_charge_C_std",
+            "spec_json",
+            "checksum",
+        ):
             assert key in npz.files
         assert str(npz["checksum"]) == table.checksum
         assert npz["charge_density_C_m2"].shape == ()
-        np.testing.assert_array_equal(npz["real_contact_area_m2_mean"],
-                                      table.arrays["real_contact_area_m2_mean"])
+        np.testing.assert_array_equal(
+            npz["real_contact_area_m2_mean"], table.arrays["real_contact_area_m2_mean"]
+        )
     with zipfile.ZipFile(io.BytesIO(data)) as zf:
         assert {i.date_time for i in zf.infolist()} == {(1980, 1, 1, 0, 0, 0)}
     back = table_from_npz_bytes(data)
@@ -90,12 +104,19 @@ def test_checksum_detects_changed_data_and_metadata() -> None:
     changed = np.array(arrays["real_contact_area_m2_mean"])
     changed[1, 2] *= 1.0 + 1e-15
     arrays["real_contact_area_m2_mean"] = changed
-    forged = Table(arrays, table.spec_json, table.table_id, table.versions, table.checksum,
-                   table.labels)
+    forged = Table(
+        arrays, table.spec_json, table.table_id, table.versions, table.checksum, table.labels
+    )
     with pytest.raises(TableCorruptError, match="checksum"):
         table_from_npz_bytes(table_to_npz_bytes(forged))
-    relabeled = Table(table.arrays, table.spec_json, table.table_id, table.versions,
-                      table.checksum, {"particle": "PTFE"})
+    relabeled = Table(
+        table.arrays,
+        table.spec_json,
+        table.table_id,
+        table.versions,
+        table.checksum,
+        {"particle": "PTFE"},
+    )
     with pytest.raises(TableCorruptError, match="checksum"):
         table_from_npz_bytes(table_to_npz_bytes(relabeled))
 
@@ -240,13 +261,14 @@ SMALL = {
     "radius_m": {"min": 3e-4, "max": 6e-4, "n": 3},
     "surfaces": 50,
     "seed": 3,
-    "charging": {"reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4,
-                               "saturation_charge_C": -1.0e-11}},
+    "charging": {
+        "reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4, "saturation_charge_C": -1.0e-11}
+    },
 }
 
 
 def test_rebuild_is_byte_identical_for_any_worker_count() -> None:
-    from service.builder import build_table
+    from roughcharge.service.pipeline.builder import build_table
 
     one = table_to_npz_bytes(build_table(SMALL, workers=1))
     two = table_to_npz_bytes(build_table(SMALL, workers=2, batch_size=7))
@@ -262,7 +284,7 @@ def test_builds_from_threads_use_a_thread_safe_pool() -> None:
     """Two threads (as in the service) build at once: forkserver pool, identical bytes."""
     import threading
 
-    from service.builder import build_table
+    from roughcharge.service.pipeline.builder import build_table
 
     expected = table_to_npz_bytes(build_table(SMALL, workers=1))
     results: dict[int, bytes] = {}
@@ -288,7 +310,7 @@ def test_a_pool_does_not_count_as_a_foreign_thread() -> None:
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
-    from service.builder import _foreign_threads
+    from roughcharge.service.pipeline.builder import _foreign_threads
 
     before = _foreign_threads()
     with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as pool:
@@ -296,8 +318,9 @@ def test_a_pool_does_not_count_as_a_foreign_thread() -> None:
         assert _foreign_threads() == before
 
 
-def _hertz(radius: np.ndarray, velocity: np.ndarray, e: float, nu: float, rho: float
-           ) -> dict[str, np.ndarray]:
+def _hertz(
+    radius: np.ndarray, velocity: np.ndarray, e: float, nu: float, rho: float
+) -> dict[str, np.ndarray]:
     """Independent closed form (PHYSICS.md §5; Johnson 1985 §11.4), rigid wall."""
     e_star = e / (1 - nu**2)
     r = radius[:, None]
@@ -312,7 +335,7 @@ def _hertz(radius: np.ndarray, velocity: np.ndarray, e: float, nu: float, rho: f
 
 
 def test_smooth_table_equals_the_hertz_closed_form() -> None:
-    from service.builder import build_table
+    from roughcharge.service.pipeline.builder import build_table
 
     spec = {
         "particle": {"youngs_modulus_Pa": 5e8, "poisson_ratio": 0.4, "density_kg_m3": 970},
@@ -332,13 +355,16 @@ def test_smooth_table_equals_the_hertz_closed_form() -> None:
     sat = table.arrays["saturation_charge_C_mean"]
     np.testing.assert_allclose(sat, sat[:, :1] * np.ones_like(sat), rtol=1e-12)
     np.testing.assert_allclose(sat[:, 0], -1e-5 * 4 * math.pi * table.radius_m**2, rtol=1e-12)
-    np.testing.assert_allclose(table.arrays["impact_charge_C_mean"],
-                               -1e-5 * expected["real_contact_area_m2_mean"], rtol=1e-12)
+    np.testing.assert_allclose(
+        table.arrays["impact_charge_C_mean"],
+        -1e-5 * expected["real_contact_area_m2_mean"],
+        rtol=1e-12,
+    )
 
 
 def test_smooth_table_reproduces_the_physics_check_values() -> None:
     """PHYSICS.md §5: PE, r = 400 µm, ν = 0.4, rigid wall, u = 0.91 m/s."""
-    from service.builder import build_table
+    from roughcharge.service.pipeline.builder import build_table
 
     spec = {
         "particle": {"material": "PE"},

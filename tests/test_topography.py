@@ -1,4 +1,5 @@
-"""Tests of core.topography, service.topography_io and ``roughcharge analyze``."""
+"""Tests of roughcharge.core.topography, roughcharge.service.pipeline.topography_io and
+``roughcharge analyze``."""
 
 from __future__ import annotations
 
@@ -14,18 +15,16 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy import integrate
-
-from core.exceptions import MissingExtraError, ParameterError, TopographyError
-from core.roughness import Roughness
-from core.topography import (
+from roughcharge.core.exceptions import MissingExtraError, ParameterError, TopographyError
+from roughcharge.core.roughness import Roughness
+from roughcharge.core.topography import (
     _log_bins,
     map_descriptors,
     persson_c0_from_profile_fit,
     profile_descriptors,
 )
-from service.cli import main
-from service.topography_io import (
+from roughcharge.service.cli import main
+from roughcharge.service.pipeline.topography_io import (
     analyze_bytes,
     analyze_file,
     descriptors_to_json,
@@ -33,6 +32,7 @@ from service.topography_io import (
     parse_profile_csv,
     read_instrument_file,
 )
+from scipy import integrate
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -626,7 +626,7 @@ def test_cli_subprocess_no_traceback(tmp_path: Path) -> None:
         [
             sys.executable,
             "-c",
-            "import sys; from service.cli import main; sys.exit(main())",
+            "import sys; from roughcharge.service.cli import main; sys.exit(main())",
             "analyze",
             str(path),
         ],

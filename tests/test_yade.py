@@ -23,8 +23,7 @@ from typing import Any
 import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
-
-from clients.python.roughcharge_client import Client
+from roughcharge.clients.python.roughcharge_client import Client
 
 ROOT = Path(__file__).resolve().parent.parent
 SHAKER = ROOT / "clients" / "yade" / "shaker.py"
@@ -67,7 +66,7 @@ def _serve_command(port: int, store: Path) -> list[str]:
     return [
         sys.executable,
         "-c",
-        "import sys; from service.cli import main; sys.exit(main())",
+        "import sys; from roughcharge.service.cli import main; sys.exit(main())",
         *args,
     ]
 

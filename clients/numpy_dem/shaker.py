@@ -16,8 +16,10 @@ previous step, before the contact force acted. Impacts are batched and sent ever
 
 Usage (service running)::
 
-    .venv/bin/python -m clients.numpy_dem.shaker --service http://127.0.0.1:8000 --out out
-    .venv/bin/python -m clients.numpy_dem.shaker --local ...   # download once, no HTTP per batch
+    .venv/bin/python -m roughcharge.clients.numpy_dem.shaker --service http://127.0.0.1:8000 --out
+    out
+    .venv/bin/python -m roughcharge.clients.numpy_dem.shaker --local ...   # download once, no HTTP
+    per batch
 
 References
 ----------
@@ -39,8 +41,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-
-from clients.python.roughcharge_client import Client, RoughChargeClientError
+from roughcharge.clients.python.roughcharge_client import Client, RoughChargeClientError
 
 GRAVITY_M_S2 = 9.81
 PE_DENSITY_KG_M3 = 970.0

@@ -1,6 +1,6 @@
-"""The roughcharge Python client (``clients.python.roughcharge_client``)."""
+"""The roughcharge Python client (``roughcharge.clients.python.roughcharge_client``)."""
 
-from clients.python.roughcharge_client import (
+from roughcharge.clients.python.roughcharge_client import (
     APIError,
     AsyncClient,
     BuildTimeoutError,

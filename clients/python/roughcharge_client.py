@@ -12,7 +12,7 @@ Two ways to get charges per collision:
   ``POST /v1/tables/{id}/charge``; JSON for small batches, the little-endian ``RCQ1``/``RCR1``
   binary layout (``service/CONTRACT.md``) above :attr:`_BaseClient.binary_threshold` collisions.
 * **Local mode** — :meth:`Client.local_table` downloads the canonical ``.npz`` table once and
-  returns a :class:`LocalTable` that evaluates ``core.interpolation.charge_collisions``
+  returns a :class:`LocalTable` that evaluates ``roughcharge.core.interpolation.charge_collisions``
   in-process: the very code the server runs, hence the very same numbers, without a request per
   DEM step.
 
@@ -23,7 +23,8 @@ the saturation charge.
 
 Copyable single module: this file needs only ``httpx`` and ``numpy``. Local mode additionally
 needs ``interpolation.py`` (the project's dependency-free ``core/interpolation.py``): it is
-imported as ``core.interpolation`` when roughcharge is installed, otherwise from a file named
+imported as ``roughcharge.core.interpolation`` when roughcharge is installed, otherwise from a file
+named
 ``interpolation.py`` next to this one — copy the two files together.
 
 References
@@ -306,7 +307,8 @@ def decode_charge_response(data: bytes, *, expected_n: int) -> dict[str, NDArray
 def load_interpolation() -> ModuleType:
     """Return the dependency-free interpolation module shared with the server.
 
-    Tries ``core.interpolation`` (roughcharge installed), then a file ``interpolation.py`` next to
+    Tries ``roughcharge.core.interpolation`` (roughcharge installed), then a file
+    ``interpolation.py`` next to
     this module (the two files copied together), then a top-level ``interpolation`` module.
 
     Raises
@@ -315,9 +317,9 @@ def load_interpolation() -> ModuleType:
         When none is available.
     """
     try:
-        return importlib.import_module("core.interpolation")
+        return importlib.import_module("roughcharge.core.interpolation")
     except ModuleNotFoundError as exc:
-        if exc.name not in ("core", "core.interpolation"):
+        if exc.name not in ("roughcharge", "roughcharge.core", "roughcharge.core.interpolation"):
             raise
     sibling = Path(__file__).with_name("interpolation.py")
     if sibling.is_file():
@@ -353,7 +355,8 @@ class LocalTable:
 
     Notes
     -----
-    :meth:`charge` calls ``core.interpolation.charge_collisions`` exactly as the service's
+    :meth:`charge` calls ``roughcharge.core.interpolation.charge_collisions`` exactly as the
+    service's
     ``/charge`` endpoint does, so results are bit-identical to the HTTP answers.
     """
 

@@ -34,9 +34,9 @@ from typing import Any
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent.parent))  # the project root, for clients.python
+sys.path.insert(0, str(HERE.parent.parent))  # the project root, for roughcharge.clients.python
 
-from clients.python.roughcharge_client import Client, RoughChargeClientError  # noqa: E402
+from roughcharge.clients.python.roughcharge_client import Client, RoughChargeClientError  # noqa: E402
 
 U_REF_M_S = 0.91  # paper's normalising impact velocity u_c
 

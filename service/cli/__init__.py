@@ -11,7 +11,7 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-from core.exceptions import RoughChargeError
+from roughcharge.core.exceptions import RoughChargeError
 
 SUBCOMMANDS = (
     "impact",

@@ -1,7 +1,8 @@
 """``roughcharge analyze FILE``: topography descriptors of a measured profile or height map.
 
 Prints one JSON object (keys ``ra_m, rq_m, rms_slope, psd, asperities``, ... as
-:func:`service.topography_io.descriptors_to_json`); arrays are summarised unless ``--full``.
+:func:`roughcharge.service.pipeline.topography_io.descriptors_to_json`); arrays are summarised
+unless ``--full``.
 """
 
 from __future__ import annotations
@@ -11,10 +12,10 @@ import json
 import sys
 from typing import Any
 
-from core.exceptions import ParameterError
-from core.topography import DETREND_MODES, WINDOWS
-from service.cli import UsageError
-from service.topography_io import FORMATS, analyze_file
+from roughcharge.core.exceptions import ParameterError
+from roughcharge.core.topography import DETREND_MODES, WINDOWS
+from roughcharge.service.cli import UsageError
+from roughcharge.service.pipeline.topography_io import FORMATS, analyze_file
 
 _OPTION_OF = {
     "file": "FILE",

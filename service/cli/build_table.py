@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 from typing import Any, TextIO
 
-from service.cli import UsageError
+from roughcharge.service.cli import UsageError
 
 
 class ProgressBar:
@@ -61,16 +61,21 @@ def register(sub: Any) -> None:
         help="build a lookup table from a spec JSON",
         description="Build the (radius x velocity) ensemble table of SPEC.json.",
     )
-    p.add_argument("spec", metavar="SPEC.json", help="table spec (see service/spec.py)")
+    p.add_argument("spec", metavar="SPEC.json", help="table spec (see service/pipeline/spec/)")
     p.add_argument("-o", "--output", metavar="OUT.npz", help="write the table file here")
     p.add_argument("--store", metavar="DIR", help="cache the table in this store; prints its id")
-    p.add_argument("--workers", type=int, default=None,
-                   help="worker processes (default: all cores)")
+    p.add_argument(
+        "--workers", type=int, default=None, help="worker processes (default: all cores)"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--dask-scheduler", metavar="ADDRESS", default=None,
-                   help="run the surface batches on this Dask scheduler, e.g. "
-                        "tcp://scheduler:8786 (default: env ROUGHCHARGE_DASK_SCHEDULER, "
-                        "else the local process pool)")
+    p.add_argument(
+        "--dask-scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="run the surface batches on this Dask scheduler, e.g. "
+        "tcp://scheduler:8786 (default: env ROUGHCHARGE_DASK_SCHEDULER, "
+        "else the local process pool)",
+    )
     p.set_defaults(func=run)
 
 
@@ -98,18 +103,22 @@ def _dask_mapper(args: argparse.Namespace, bar: Any) -> Any:
         address, flag = os.environ["ROUGHCHARGE_DASK_SCHEDULER"], "ROUGHCHARGE_DASK_SCHEDULER"
     if address is None:
         return None
-    from service.distributed import check_scheduler_address, dask_map_batches
+    from roughcharge.service.pipeline.distributed import check_scheduler_address, dask_map_batches
 
-    return dask_map_batches(check_scheduler_address(address, flag), progress=bar,
-                            parameter=flag)
+    return dask_map_batches(check_scheduler_address(address, flag), progress=bar, parameter=flag)
 
 
 def run(args: argparse.Namespace) -> int:
     """Validate, build (or fetch from the store) and write the table."""
-    from service.builder import build_table
-    from service.spec import Registry, normalized_spec_json, table_id, validate_spec
-    from service.store import atomic_write_bytes, open_store
-    from service.tablefile import table_to_npz_bytes
+    from roughcharge.service.pipeline.builder import build_table
+    from roughcharge.service.pipeline.spec import (
+        Registry,
+        normalized_spec_json,
+        table_id,
+        validate_spec,
+    )
+    from roughcharge.service.pipeline.store import atomic_write_bytes, open_store
+    from roughcharge.service.pipeline.tablefile import table_to_npz_bytes
 
     if args.output is None and args.store is None:
         raise UsageError("give -o OUT.npz or --store DIR")
@@ -118,7 +127,7 @@ def run(args: argparse.Namespace) -> int:
     store = open_store(args.store) if args.store else None
     registry = Registry()
     if store is not None:
-        from service.deps import load_registry
+        from roughcharge.service.api.deps import load_registry
 
         registry = load_registry(store)
     spec = validate_spec(_read_spec(args.spec), registry=registry)

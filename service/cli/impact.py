@@ -8,12 +8,11 @@ import math
 from typing import Any
 
 import numpy as np
-
-from core.contact import MODELS
-from core.ensemble import EnsembleSpec, single_impact
-from core.exceptions import ParameterError
-from core.materials import Material, get_material
-from core.roughness import Roughness, get_roughness
+from roughcharge.core.contact import MODELS
+from roughcharge.core.ensemble import EnsembleSpec, single_impact
+from roughcharge.core.exceptions import ParameterError
+from roughcharge.core.materials import Material, get_material
+from roughcharge.core.roughness import Roughness, get_roughness
 
 
 def register(sub: Any) -> None:
@@ -44,9 +43,10 @@ def _particle(args: argparse.Namespace) -> Material:
             raise ParameterError("--particle", "give a name or inline properties, not both")
         if any(v is None for v in inline):
             raise ParameterError(
-                "--youngs-modulus-pa", "inline particle needs --youngs-modulus-pa, "
-                "--poisson-ratio and --density-kg-m3")
-        return Material("inline", *inline)  # type: ignore[arg-type]
+                "--youngs-modulus-pa",
+                "inline particle needs --youngs-modulus-pa, --poisson-ratio and --density-kg-m3",
+            )
+        return Material("inline", *inline)
     return get_material(args.particle or "PE")
 
 
@@ -78,8 +78,16 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError("--seed", f"must be >= 0, got {args.seed}")
     particle = _particle(args)
     wall = get_material(args.wall)
-    spec = EnsembleSpec(particle, wall, _roughness(args), args.model, (args.velocity_m_s,),
-                        (args.radius_m,), surfaces=args.surfaces, seed=args.seed)
+    spec = EnsembleSpec(
+        particle,
+        wall,
+        _roughness(args),
+        args.model,
+        (args.velocity_m_s,),
+        (args.radius_m,),
+        surfaces=args.surfaces,
+        seed=args.seed,
+    )
     res = single_impact(spec, integrator=args.integrator)
     per = res["per_surface"]
     out: dict[str, Any] = {

@@ -13,11 +13,19 @@ def register(sub: Any) -> None:
     """Add the ``reproduce`` subcommand."""
     p = sub.add_parser("reproduce", help="reproduce the paper's figures and check its claims")
     p.add_argument("-o", "--output", required=True, type=Path, help="output folder")
-    p.add_argument("--surfaces", type=int, default=None,
-                   help="override every ensemble size (default: 2000 shaker, 500 sweep/plates)")
+    p.add_argument(
+        "--surfaces",
+        type=int,
+        default=None,
+        help="override every ensemble size (default: 2000 shaker, 500 sweep/plates)",
+    )
     p.add_argument("--seed", type=int, default=0, help="ensemble seed (default 0)")
-    p.add_argument("--workers", type=int, default=None,
-                   help="worker processes (default: all cores; 1 = in this process)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes (default: all cores; 1 = in this process)",
+    )
     p.set_defaults(func=run)
 
 
@@ -41,21 +49,24 @@ class _Progress:
 
 def run(args: argparse.Namespace) -> int:
     """Run the reproduction and print where the outputs are."""
-    from service.cli import UsageError
-    from service.reproduce.run import reproduce
+    from roughcharge.service.cli import UsageError
+    from roughcharge.service.validation.reproduce.run import reproduce
 
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")
     out: Path = args.output
     if out.exists() and not out.is_dir():
         raise UsageError(f"--output: {out} exists and is not a folder")
-    res = reproduce(out, surfaces=args.surfaces, seed=args.seed, workers=args.workers,
-                    progress=_Progress())
+    res = reproduce(
+        out, surfaces=args.surfaces, seed=args.seed, workers=args.workers, progress=_Progress()
+    )
     for path in (*res.figures.values(), res.claims_md, res.claims_json):
         print(path)
     held = sum(1 for c in res.claims if c.holds)
     failed = sum(1 for c in res.claims if c.holds is False)
-    print(f"{len(res.claims)} claims: {held} hold, {failed} do not, "
-          f"{len(res.claims) - held - failed} undecidable; {res.elapsed_s:.1f} s",
-          file=sys.stderr)
+    print(
+        f"{len(res.claims)} claims: {held} hold, {failed} do not, "
+        f"{len(res.claims) - held - failed} undecidable; {res.elapsed_s:.1f} s",
+        file=sys.stderr,
+    )
     return 0

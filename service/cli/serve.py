@@ -2,7 +2,8 @@
 
 Defaults are embedded (loopback ``127.0.0.1:8000``, store ``./store``, built-in materials
 and the ``pe-nascent`` preset); environment variables ``ROUGHCHARGE_*`` (see
-:mod:`service.settings`) and these flags override them. A non-loopback ``--host`` needs an
+:mod:`roughcharge.service.api.settings`) and these flags override them. A non-loopback ``--host``
+needs an
 API key (``ROUGHCHARGE_API_KEY`` or ``--api-key-env VAR``) or ``--insecure``.
 """
 
@@ -13,26 +14,40 @@ import logging
 import os
 from typing import Any
 
-from service.cli import UsageError
+from roughcharge.service.cli import UsageError
 
 
 def register(sub: Any) -> None:
     """Add the ``serve`` subcommand."""
-    p = sub.add_parser("serve", help="run the REST service (uvicorn)",
-                       description=__doc__.splitlines()[0] if __doc__ else None)
+    p = sub.add_parser(
+        "serve",
+        help="run the REST service (uvicorn)",
+        description=__doc__.splitlines()[0] if __doc__ else None,
+    )
     p.add_argument("--host", help="interface to bind (default 127.0.0.1)")
     p.add_argument("--port", type=int, help="TCP port (default 8000)")
     p.add_argument("--store", help="table store directory (default ./store)")
     p.add_argument("--workers", type=int, help="build processes (default: CPU count)")
-    p.add_argument("--api-key-env", metavar="VAR",
-                   help="read the API key from environment variable VAR")
-    p.add_argument("--insecure", action="store_true", default=None,
-                   help="allow a non-loopback bind without an API key")
-    p.add_argument("--dask-scheduler", metavar="ADDRESS",
-                   help="build tables on this Dask scheduler, e.g. tcp://scheduler:8786 "
-                        "(env ROUGHCHARGE_DASK_SCHEDULER; default: local process pool)")
-    p.add_argument("--log-level", choices=("critical", "error", "warning", "info", "debug"),
-                   help="uvicorn log level (default info)")
+    p.add_argument(
+        "--api-key-env", metavar="VAR", help="read the API key from environment variable VAR"
+    )
+    p.add_argument(
+        "--insecure",
+        action="store_true",
+        default=None,
+        help="allow a non-loopback bind without an API key",
+    )
+    p.add_argument(
+        "--dask-scheduler",
+        metavar="ADDRESS",
+        help="build tables on this Dask scheduler, e.g. tcp://scheduler:8786 "
+        "(env ROUGHCHARGE_DASK_SCHEDULER; default: local process pool)",
+    )
+    p.add_argument(
+        "--log-level",
+        choices=("critical", "error", "warning", "info", "debug"),
+        help="uvicorn log level (default info)",
+    )
     p.set_defaults(func=run)
 
 
@@ -56,19 +71,23 @@ def _check_port_free(host: str, port: int) -> None:
 def run(args: argparse.Namespace) -> int:
     """Start uvicorn on the configured host and port; returns when the server stops."""
     import uvicorn
-
-    from service.app import create_app
-    from service.settings import check_bind_security, get_settings
+    from roughcharge.service.api.app import create_app
+    from roughcharge.service.api.settings import check_bind_security, get_settings
 
     overrides: dict[str, Any] = {
-        "host": args.host, "port": args.port, "store": args.store, "workers": args.workers,
-        "insecure": args.insecure, "log_level": args.log_level,
+        "host": args.host,
+        "port": args.port,
+        "store": args.store,
+        "workers": args.workers,
+        "insecure": args.insecure,
+        "log_level": args.log_level,
     }
     if args.dask_scheduler is not None:
-        from service.distributed import check_scheduler_address
+        from roughcharge.service.pipeline.distributed import check_scheduler_address
 
-        overrides["dask_scheduler"] = check_scheduler_address(args.dask_scheduler,
-                                                              "--dask-scheduler")
+        overrides["dask_scheduler"] = check_scheduler_address(
+            args.dask_scheduler, "--dask-scheduler"
+        )
     if args.port is not None and not 0 <= args.port <= 65535:
         raise UsageError(f"--port: must be in 0..65535, got {args.port}")
     if args.workers is not None and args.workers < 0:
@@ -83,13 +102,22 @@ def run(args: argparse.Namespace) -> int:
     try:
         settings.store.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise UsageError(f"--store: cannot create {str(settings.store)!r}: {exc.strerror}"
-                         ) from None
+        raise UsageError(
+            f"--store: cannot create {str(settings.store)!r}: {exc.strerror}"
+        ) from None
     _check_port_free(settings.host, settings.port)
     _configure_logging(settings.log_level)
     app = create_app(settings)
-    uvicorn.run(app, host=settings.host, port=settings.port, log_level=settings.log_level,
-                access_log=False, loop="auto", http="auto", timeout_graceful_shutdown=5)
+    uvicorn.run(
+        app,
+        host=settings.host,
+        port=settings.port,
+        log_level=settings.log_level,
+        access_log=False,
+        loop="auto",
+        http="auto",
+        timeout_graceful_shutdown=5,
+    )
     return 0
 
 

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from service.cli import UsageError
+from roughcharge.service.cli import UsageError
 
 
 def register(sub: Any) -> None:
@@ -30,15 +30,23 @@ def register(sub: Any) -> None:
     export = actions.add_parser("export", help="convert a table file")
     export.add_argument("file", metavar="TABLE.npz")
     export.add_argument("--format", required=True, choices=("json", "csv", "openfoam"))
-    export.add_argument("-o", "--output", required=True, metavar="PATH",
-                        help="output file (json, csv, openfoam --archive) or directory")
-    export.add_argument("--archive", choices=("tar.gz", "zip"),
-                        help="openfoam: write one archive instead of a directory")
+    export.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="PATH",
+        help="output file (json, csv, openfoam --archive) or directory",
+    )
+    export.add_argument(
+        "--archive",
+        choices=("tar.gz", "zip"),
+        help="openfoam: write one archive instead of a directory",
+    )
     export.set_defaults(func=run)
 
 
 def _load(path: str) -> Any:
-    from service.tablefile import table_from_npz_bytes
+    from roughcharge.service.pipeline.tablefile import table_from_npz_bytes
 
     try:
         data = Path(path).read_bytes()
@@ -88,8 +96,8 @@ def _show(table: Any, as_json: bool) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Dispatch ``show`` / ``export``."""
-    from service import tablefile
-    from service.store import atomic_write_bytes
+    from roughcharge.service.pipeline import tablefile
+    from roughcharge.service.pipeline.store import atomic_write_bytes
 
     table = _load(args.file)
     if args.table_command == "show":

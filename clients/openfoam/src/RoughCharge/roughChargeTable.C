@@ -173,7 +173,7 @@ Foam::roughCharge::Field::Field
 double Foam::roughCharge::Field::evaluate(long cell, double s, double t) const
 {
     const double* c = &coef_[4*cell];
-    // Same operation order as core.interpolation._evaluate_cells:
+    // Same operation order as roughcharge.core.interpolation._evaluate_cells:
     // g = ((c3 s + c2) t + c0) + c1 s
     double g = c[3]*s;
     g += c[2];

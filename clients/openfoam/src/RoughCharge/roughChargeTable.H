@@ -51,7 +51,7 @@ namespace roughCharge
                      Class roughCharge::Axis Declaration
 \*---------------------------------------------------------------------------*/
 
-//- One ascending grid axis (ln-space cell location), as core.interpolation._Axis
+//- One ascending grid axis (ln-space cell location), as roughcharge.core.interpolation._Axis
 class Axis
 {
     std::vector<double> nodes_;

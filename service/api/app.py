@@ -1,0 +1,318 @@
+"""The roughcharge REST service: ``create_app(settings) -> FastAPI``.
+
+Endpoints (v1; OpenAPI at ``/openapi.json``, docs at ``/docs``): ``/health``, ``/metrics``,
+``/v1/materials``, ``/v1/roughness`` (+ ``/analyze``), ``/v1/tables`` (build, status,
+download, per-collision charge), ``/v1/charge`` (inline convenience). See README.md.
+
+Errors are always JSON ``{"detail": message, "field": name, "index": i}`` (field and index
+when known): 401 missing/wrong API key on writes, 404 unknown names and ids, 409 a table
+not ready yet, 413 body too large, 415 a charge body neither JSON nor octet-stream, 422
+invalid input, 503 shutting down. An unexpected error is answered with a JSON 500 (and
+logged) instead of a bare connection reset.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import AsyncIterator, Awaitable, Callable, MutableMapping, Sequence
+from contextlib import asynccontextmanager
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse, RedirectResponse
+from pydantic import ValidationError
+from roughcharge.core.exceptions import ParameterError, RoughChargeError, UnknownNameError
+from roughcharge.service.api.deps import LRU, ServiceState
+from roughcharge.service.api.jobs import BuildCancelled, BuildManager, MapBatches
+from roughcharge.service.api.metrics import Metrics
+from roughcharge.service.api.settings import Settings, get_settings
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+log = logging.getLogger("roughcharge.service")
+
+Scope = MutableMapping[str, Any]
+Message = MutableMapping[str, Any]
+Receive = Callable[[], Awaitable[Message]]
+Send = Callable[[Message], Awaitable[None]]
+ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
+
+
+def error_body(
+    message: str, field: str | None = None, index: int | None = None, **extra: Any
+) -> dict[str, Any]:
+    """The JSON error document of every error response."""
+    out: dict[str, Any] = {"detail": message}
+    if field is not None:
+        out["field"] = field
+    if index is not None:
+        out["index"] = index
+    out.update(extra)
+    return out
+
+
+async def _send_json(send: Send, status: int, body: dict[str, Any]) -> None:
+    import json
+
+    data = json.dumps(body).encode()
+    await send(
+        {
+            "type": "http.response.start",
+            "status": status,
+            "headers": [
+                (b"content-type", b"application/json"),
+                (b"content-length", str(len(data)).encode()),
+            ],
+        }
+    )
+    await send({"type": "http.response.body", "body": data})
+
+
+class ServiceMiddleware:
+    """Pure-ASGI middleware: body-size limit (413) and request metrics by route template."""
+
+    def __init__(self, app: ASGIApp, *, max_body_bytes: int, metrics: Metrics) -> None:
+        self.app = app
+        self.max_body_bytes = max_body_bytes
+        self.metrics = metrics
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        t0 = time.perf_counter()
+        status_holder = [500]
+        limit = self.max_body_bytes
+        length = None
+        for k, v in scope.get("headers", ()):
+            if k == b"content-length":
+                length = v
+                break
+        if length is not None:
+            try:
+                too_big = int(length) > limit
+            except ValueError:
+                too_big = False
+            if too_big:
+                await _send_json(
+                    send,
+                    413,
+                    error_body(
+                        f"request body of {int(length)} bytes exceeds the limit of {limit} bytes",
+                        "body",
+                    ),
+                )
+                self._observe(scope, 413, t0)
+                return
+        if length is None and scope.get("method") in ("POST", "PUT", "PATCH"):
+            # no Content-Length (chunked): read up to the limit here, then replay
+            chunks: list[bytes] = []
+            size = 0
+            more = True
+            while more:
+                message = await receive()
+                if message["type"] != "http.request":
+                    break
+                chunk = message.get("body", b"")
+                size += len(chunk)
+                if size > limit:
+                    await _send_json(
+                        send,
+                        413,
+                        error_body(f"request body exceeds the limit of {limit} bytes", "body"),
+                    )
+                    self._observe(scope, 413, t0)
+                    return
+                chunks.append(chunk)
+                more = bool(message.get("more_body", False))
+            buffered = [{"type": "http.request", "body": b"".join(chunks), "more_body": False}]
+
+            async def replay() -> Message:
+                if buffered:
+                    return buffered.pop()
+                return await receive()
+
+            receive = replay
+
+        async def tracking_send(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                status_holder[0] = int(message["status"])
+            await send(message)
+
+        try:
+            await self.app(scope, receive, tracking_send)
+        finally:
+            self._observe(scope, status_holder[0], t0)
+
+    def _observe(self, scope: Scope, status: int, t0: float) -> None:
+        route = scope.get("route")
+        template = getattr(route, "path", None) or "<unmatched>"
+        self.metrics.observe_request(
+            scope.get("method", "?"), template, status, time.perf_counter() - t0
+        )
+
+
+def _install_error_handlers(app: FastAPI) -> None:
+    @app.exception_handler(RequestValidationError)
+    async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
+        errors = []
+        for err in exc.errors():
+            loc = [str(p) for p in err.get("loc", ()) if p not in ("body", "query", "path")]
+            errors.append(
+                {"loc": loc, "msg": str(err.get("msg", "")), "type": str(err.get("type", ""))}
+            )
+        first = errors[0] if errors else {"loc": [], "msg": "invalid request"}
+        field, index = _field_index(first["loc"])
+        message = f"{field or 'body'}: {first['msg']}"
+        if len(errors) > 1:
+            message += f" (and {len(errors) - 1} more)"
+        return JSONResponse(
+            status_code=422, content=error_body(message, field, index, errors=errors)
+        )
+
+    @app.exception_handler(ValidationError)
+    async def model_validation_error(request: Request, exc: ValidationError) -> JSONResponse:
+        return await validation_error(request, RequestValidationError(exc.errors()))
+
+    @app.exception_handler(ParameterError)
+    async def parameter_error(request: Request, exc: ParameterError) -> JSONResponse:
+        return JSONResponse(
+            status_code=422, content=error_body(exc.message, exc.parameter, exc.index)
+        )
+
+    @app.exception_handler(UnknownNameError)
+    async def unknown_name(request: Request, exc: UnknownNameError) -> JSONResponse:
+        return JSONResponse(
+            status_code=422, content=error_body(exc.message, exc.kind, known=exc.known)
+        )
+
+    @app.exception_handler(RoughChargeError)
+    async def roughcharge_error(request: Request, exc: RoughChargeError) -> JSONResponse:
+        return JSONResponse(status_code=422, content=error_body(str(exc)))
+
+    @app.exception_handler(BuildCancelled)
+    async def cancelled(request: Request, exc: BuildCancelled) -> JSONResponse:
+        return JSONResponse(
+            status_code=503, content=error_body(str(exc)), headers={"Retry-After": "5"}
+        )
+
+    @app.exception_handler(StarletteHTTPException)
+    async def http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+        detail = exc.detail
+        content = detail if isinstance(detail, dict) else error_body(str(detail))
+        return JSONResponse(
+            status_code=exc.status_code, content=content, headers=getattr(exc, "headers", None)
+        )
+
+    @app.exception_handler(Exception)
+    async def unexpected(request: Request, exc: Exception) -> JSONResponse:
+        log.exception("unexpected error on %s %s", request.method, request.url.path)
+        return JSONResponse(
+            status_code=500,
+            content=error_body(
+                f"internal error ({type(exc).__name__}); this is a bug, please report it"
+            ),
+        )
+
+
+def _field_index(loc: Sequence[str]) -> tuple[str | None, int | None]:
+    """Split a pydantic location into a dotted field path and a trailing array index."""
+    parts = list(loc)
+    index = None
+    if parts and parts[-1].isdigit():
+        index = int(parts.pop())
+    field = ".".join(p for p in parts if not p.isdigit()) or None
+    return field, index
+
+
+def create_app(
+    settings: Settings | None = None, *, map_batches: MapBatches | None = None
+) -> FastAPI:
+    """Build the service app.
+
+    Parameters
+    ----------
+    settings : Settings, optional
+        Configuration; default :func:`roughcharge.service.api.settings.get_settings` (environment).
+    map_batches : callable, optional
+        Alternative mapper of surface batches (e.g. Dask) instead of the process pool.
+
+    Returns
+    -------
+    fastapi.FastAPI
+        The app; its state is on ``app.state.rc``
+        (:class:`roughcharge.service.api.deps.ServiceState`).
+    """
+    from roughcharge.service.api import routes
+    from roughcharge.service.pipeline.spec import SpecLimits
+    from roughcharge.service.pipeline.store import TableStore
+
+    settings = settings or get_settings()
+    metrics = Metrics()
+    store = TableStore(settings.store)
+    dask_mapper = None
+    if map_batches is None and settings.dask_scheduler:  # issue 8: builds on a Dask cluster
+        from roughcharge.service.pipeline.distributed import dask_map_batches
+
+        map_batches = dask_mapper = dask_map_batches(settings.dask_scheduler)
+    builds = BuildManager(store, workers=settings.workers, metrics=metrics, map_batches=map_batches)
+    metrics.queue_length = builds.queue_length
+    limits = _spec_limits(SpecLimits, settings)
+    state = ServiceState(
+        settings=settings,
+        store=store,
+        limits=limits,
+        builds=builds,
+        metrics=metrics,
+        tables=LRU(settings.table_cache),
+        exports=LRU(4 * settings.table_cache),
+    )
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        removed = store.clean_temporary()  # leftovers of writers that crashed (> 1 h old)
+        if removed:
+            log.info("removed %d stale temporary files from the store", removed)
+        yield
+        builds.close()
+        if dask_mapper is not None:
+            dask_mapper.close()
+
+    from roughcharge.core import MODEL_VERSION
+
+    app = FastAPI(
+        title="roughcharge",
+        version=MODEL_VERSION,
+        summary="Triboelectric charge of rough particles at wall impacts, as lookup tables "
+        "and per-collision queries for CFD-DEM codes.",
+        lifespan=lifespan,
+    )
+    app.state.rc = state
+    _install_error_handlers(app)
+
+    @app.get("/", include_in_schema=False)
+    async def root() -> RedirectResponse:
+        return RedirectResponse("/docs")
+
+    for module in routes.ALL:
+        app.include_router(module.router)
+    if settings.enable_echo:
+        app.include_router(routes.echo.router)
+    app.add_middleware(ServiceMiddleware, max_body_bytes=settings.max_body_bytes, metrics=metrics)
+    return app
+
+
+def _spec_limits(cls: Any, settings: Settings) -> Any:
+    """``SpecLimits`` with the settings' overrides for the fields that class has."""
+    import dataclasses
+
+    overrides = settings.spec_limit_overrides()
+    if dataclasses.is_dataclass(cls):
+        names = {f.name for f in dataclasses.fields(cls)}
+    else:
+        names = set(getattr(cls, "model_fields", {}))
+    unknown = set(overrides) - names
+    if unknown:
+        raise ParameterError(sorted(unknown)[0], "not a limit of this version's table spec")
+    return cls(**overrides)

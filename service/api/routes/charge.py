@@ -1,0 +1,436 @@
+"""Per-collision charge queries.
+
+``POST /v1/tables/{id}/charge``
+    A batch of collisions as structure of arrays, JSON or the binary RCQ1/RCR1 format of
+    :mod:`roughcharge.service.api.binary` (``Content-Type: application/octet-stream``). The answer
+    is
+    :func:`roughcharge.core.interpolation.charge_collisions` on the stored table (log-log
+    interpolation, out-of-range queries clamped to the grid edge).
+``POST /v1/charge``
+    Convenience: a spec (or a table id) inline with a small batch. When the table is not
+    built yet it is built first (this is a write: the API key is needed when configured)
+    and the request waits up to ``wait_s`` (at most the ``charge_wait_s`` setting) before
+    answering ``202`` with the table id.
+
+Invalid collisions (NaN, ≤ 0 velocity or radius, non-finite charge, arrays of different
+lengths, a batch over ``max_batch``) are answered 422 naming the field and the index.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from typing import Any, Literal
+
+import numpy as np
+from fastapi import APIRouter, HTTPException, Request, Response
+from fastapi.concurrency import run_in_threadpool
+from pydantic import BaseModel, ConfigDict, Field
+from roughcharge.core.exceptions import ParameterError
+from roughcharge.core.interpolation import InterpolationInputError, charge_collisions
+from roughcharge.service.api import binary
+from roughcharge.service.api.deps import ServiceState, StateDep, bearer_token, check_write_key
+from roughcharge.service.api.tables import ready_table, submit_spec
+from roughcharge.service.pipeline.spec import TableSpec
+
+router = APIRouter(tags=["charge"])
+
+_THREAD_THRESHOLD = 20_000
+"""Batches larger than this are computed in a worker thread, off the event loop."""
+RESULT_KEYS = ("delta_charge_C", "real_contact_area_m2", "charge_after_C")
+
+
+class ChargeRequest(BaseModel):
+    """A batch of wall collisions (structure of arrays, SI units)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    normal_velocity_m_s: list[float] = Field(
+        description="normal impact velocity of each collision (m/s), > 0"
+    )
+    radius_m: list[float] = Field(description="particle (outer) radius of each collision (m), > 0")
+    charge_C: list[float] | None = Field(
+        default=None, description="charge before the impact (C); default 0"
+    )
+    mode: Literal["mean", "sample"] = Field(
+        default="mean", description="mean table answer, or a draw from the ensemble"
+    )
+    seed: int = Field(default=0, ge=0, lt=2**64, description="seed of mode 'sample'")
+
+
+class ChargeResponse(BaseModel):
+    """Answers, one per collision."""
+
+    delta_charge_C: list[float] = Field(description="charge gained in the impact (C)")
+    real_contact_area_m2: list[float] = Field(description="real contact area (m²)")
+    charge_after_C: list[float] = Field(description="charge after the impact (C)")
+
+
+class InlineChargeRequest(ChargeRequest):
+    """A small batch (or one collision: plain numbers) with its table given inline
+    (``spec``) or by ``table_id``."""
+
+    normal_velocity_m_s: list[float] | float = Field(  # type: ignore[assignment]
+        description="normal impact velocity (m/s), > 0: one number or a list"
+    )
+    radius_m: list[float] | float = Field(  # type: ignore[assignment]
+        description="particle (outer) radius (m), > 0: one number or a list"
+    )
+    charge_C: list[float] | float | None = Field(  # type: ignore[assignment]
+        default=None, description="charge before the impact (C); default 0"
+    )
+    spec: TableSpec | None = Field(default=None, description="table spec (as POST /v1/tables)")
+    table_id: str | None = Field(default=None, description="id of a table already built")
+    wait_s: float | None = Field(
+        default=None, ge=0, description="wait this long for a build (capped by the server)"
+    )
+
+
+def _schema(model: type[BaseModel]) -> dict[str, Any]:
+    return model.model_json_schema(ref_template="#/components/schemas/{model}")
+
+
+_BINARY_DOC = (
+    "RCQ1 request / RCR1 response, little-endian; layout in service/api/binary.py and "
+    "README 'Binary batch format'"
+)
+
+
+# ---------------------------------------------------------------------------------------
+# parsing
+# ---------------------------------------------------------------------------------------
+
+
+def _float_array(name: str, value: Any) -> np.ndarray:
+    """A 1-D float64 array from a JSON number or list of numbers (bad entries named)."""
+    if isinstance(value, bool) or value is None:
+        raise ParameterError(name, "must be a list of numbers")
+    if isinstance(value, int | float):
+        return np.array([float(value)])
+    if not isinstance(value, list):
+        raise ParameterError(name, "must be a list of numbers")
+    try:
+        arr = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        arr = None
+    if arr is None or arr.ndim != 1:
+        for i, x in enumerate(value):
+            if x is not None and (isinstance(x, bool) or not isinstance(x, int | float)):
+                raise ParameterError(name, f"must be a number, got {x!r}", i)
+        try:
+            arr = np.array([np.nan if x is None else float(x) for x in value])
+        except OverflowError:
+            raise ParameterError(name, "number too large") from None
+    return arr
+
+
+def parse_json_batch(doc: Any, max_batch: int) -> binary.ChargeBatch:
+    """Decode a JSON charge request (already ``json.loads``-ed) into a batch.
+
+    Raises
+    ------
+    roughcharge.core.exceptions.ParameterError
+        Naming the field (and the index of a bad element).
+    """
+    if not isinstance(doc, dict):
+        raise ParameterError("body", "must be a JSON object")
+    if "normal_velocity_m_s" not in doc:
+        raise ParameterError("normal_velocity_m_s", "field required")
+    if "radius_m" not in doc:
+        raise ParameterError("radius_m", "field required")
+    u = _float_array("normal_velocity_m_s", doc["normal_velocity_m_s"])
+    r = _float_array("radius_m", doc["radius_m"])
+    if u.size == 0:
+        raise ParameterError("normal_velocity_m_s", "must not be empty")
+    if u.size > max_batch:
+        raise ParameterError(
+            "normal_velocity_m_s", f"batch of {u.size} collisions exceeds the limit of {max_batch}"
+        )
+    if r.size != u.size:
+        raise ParameterError("radius_m", f"has {r.size} values, normal_velocity_m_s has {u.size}")
+    q = None
+    if doc.get("charge_C") is not None:
+        q = _float_array("charge_C", doc["charge_C"])
+        if q.size != u.size:
+            raise ParameterError(
+                "charge_C", f"has {q.size} values, normal_velocity_m_s has {u.size}"
+            )
+    mode = doc.get("mode", "mean")
+    if mode not in binary.MODES:
+        raise ParameterError("mode", f"must be 'mean' or 'sample', got {mode!r}")
+    seed = doc.get("seed", 0)
+    if seed is None:
+        seed = 0
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64:
+        raise ParameterError("seed", f"must be an integer in [0, 2**64), got {seed!r}")
+    return binary.ChargeBatch(u, r, q, str(mode), int(seed))
+
+
+def compute(arrays: Any, batch: binary.ChargeBatch) -> dict[str, np.ndarray]:
+    """:func:`roughcharge.core.interpolation.charge_collisions` on a table's arrays (errors →
+    ParameterError)."""
+    try:
+        return charge_collisions(
+            arrays,
+            normal_velocity_m_s=batch.normal_velocity_m_s,
+            radius_m=batch.radius_m,
+            charge_C=batch.charge_C,
+            mode=batch.mode,
+            seed=batch.seed,
+        )
+    except InterpolationInputError as exc:
+        message = exc.message.split(": ", 1)[-1]
+        raise ParameterError(exc.field, message, exc.index) from None
+
+
+class Coalescer:
+    """Merges the small ``mean``-mode batches of one table that arrive in the same turn of the
+    event loop into one :func:`~roughcharge.core.interpolation.charge_collisions` call.
+
+    Many concurrent clients sending one collision each then cost one interpolation call per
+    loop turn instead of one per request. ``mean`` mode is elementwise, so every request
+    gets exactly the numbers of its own call; batches with and without ``charge_C`` are
+    merged separately (so that even the sign of a zero is kept), and if the merged call
+    raises (an invalid element somewhere) every request is computed on its own, so each
+    gets its own error or answer.
+    """
+
+    MAX_COLLISIONS = 64
+    """Requests up to this many collisions are merged; larger ones run directly."""
+
+    def __init__(self, arrays: Any) -> None:
+        self.arrays = arrays
+        self.pending: list[tuple[binary.ChargeBatch, asyncio.Future[dict[str, np.ndarray]]]] = []
+
+    def submit(self, batch: binary.ChargeBatch) -> asyncio.Future[dict[str, np.ndarray]]:
+        """Queue ``batch``; the future resolves after this loop turn."""
+        loop = asyncio.get_running_loop()
+        fut: asyncio.Future[dict[str, np.ndarray]] = loop.create_future()
+        if not self.pending:
+            loop.call_soon(self._flush)
+        self.pending.append((batch, fut))
+        return fut
+
+    def _flush(self) -> None:
+        items, self.pending = self.pending, []
+        groups: dict[bool, list[tuple[binary.ChargeBatch, Any]]] = {}
+        for item in items:
+            groups.setdefault(item[0].charge_C is not None, []).append(item)
+        for with_q, group in groups.items():
+            if len(group) == 1:
+                self._one(*group[0])
+                continue
+            merged = binary.ChargeBatch(
+                np.concatenate([b.normal_velocity_m_s for b, _ in group]),
+                np.concatenate([b.radius_m for b, _ in group]),
+                np.concatenate([b.charge_C for b, _ in group if b.charge_C is not None])
+                if with_q
+                else None,
+                "mean",
+                0,
+            )
+            try:
+                out = compute(self.arrays, merged)
+            except ParameterError:
+                for batch, fut in group:
+                    self._one(batch, fut)
+                continue
+            except Exception as exc:  # unexpected: every waiting request sees it
+                for _, fut in group:
+                    if not fut.done():
+                        fut.set_exception(exc)
+                continue
+            start = 0
+            for batch, fut in group:
+                stop = start + batch.n
+                if not fut.done():
+                    fut.set_result({k: out[k][start:stop] for k in RESULT_KEYS})
+                start = stop
+
+    def _one(self, batch: binary.ChargeBatch, fut: asyncio.Future[dict[str, np.ndarray]]) -> None:
+        if fut.done():
+            return
+        try:
+            fut.set_result(compute(self.arrays, batch))
+        except Exception as exc:
+            fut.set_exception(exc)
+
+
+def _coalescer(state: ServiceState, table: Any) -> Coalescer:
+    key = ("coalescer", table.table_id)
+    found = state.exports.get(key)
+    if found is None:
+        found = Coalescer(state.prepared(table))
+        state.exports.put(key, found)
+    coalescer: Coalescer = found
+    return coalescer
+
+
+async def answer(
+    state: ServiceState, table: Any, batch: binary.ChargeBatch
+) -> dict[str, np.ndarray]:
+    """Compute a batch (merged with concurrent small ones, or in a thread when it is large)
+    and count it in the metrics."""
+    if batch.mode == "mean" and batch.n <= Coalescer.MAX_COLLISIONS:
+        out = await _coalescer(state, table).submit(batch)
+    elif batch.n > _THREAD_THRESHOLD:
+        out = await run_in_threadpool(compute, state.prepared(table), batch)
+    else:
+        out = compute(state.prepared(table), batch)
+    _check_finite(out, batch)
+    state.metrics.collisions_answered(batch.mode, batch.n)
+    return out
+
+
+def _check_finite(out: dict[str, np.ndarray], batch: binary.ChargeBatch) -> None:
+    """422 when an answer overflows (e.g. a charge of 1e308 C), naming the collision."""
+    for key in RESULT_KEYS:
+        finite = np.isfinite(out[key])
+        if not finite.all():
+            i = int(np.argmin(finite))
+            field = "charge_C" if batch.charge_C is not None else "normal_velocity_m_s"
+            raise ParameterError(
+                field,
+                f"the charge rule overflows for this collision "
+                f"({key} is not finite); physical charges are far smaller",
+                i,
+            )
+
+
+def json_response(
+    out: dict[str, np.ndarray], extra: dict[str, Any] | None = None, status_code: int = 200
+) -> Response:
+    """Serialise answers as JSON (strictly finite numbers)."""
+    doc: dict[str, Any] = dict(extra or {})
+    for key in RESULT_KEYS:
+        doc[key] = out[key].tolist()
+    body = json.dumps(doc, allow_nan=False, separators=(",", ":"))
+    return Response(body, status_code=status_code, media_type="application/json")
+
+
+# ---------------------------------------------------------------------------------------
+# table lookup
+# ---------------------------------------------------------------------------------------
+
+
+# ---------------------------------------------------------------------------------------
+# routes
+# ---------------------------------------------------------------------------------------
+
+
+@router.post(
+    "/v1/tables/{table_id}/charge",
+    summary="Charge of a batch of collisions (JSON or binary)",
+    response_model=ChargeResponse,
+    openapi_extra={
+        "requestBody": {
+            "required": True,
+            "content": {
+                "application/json": {"schema": _schema(ChargeRequest)},
+                "application/octet-stream": {
+                    "schema": {"type": "string", "format": "binary", "description": _BINARY_DOC}
+                },
+            },
+        }
+    },
+    responses={
+        200: {
+            "content": {
+                "application/octet-stream": {
+                    "schema": {"type": "string", "format": "binary", "description": _BINARY_DOC}
+                }
+            }
+        },
+        404: {"description": "unknown table id"},
+        409: {"description": "table not built yet"},
+        413: {"description": "body too large"},
+        422: {"description": "invalid collision (field and index named)"},
+    },
+)
+async def table_charge(table_id: str, request: Request) -> Response:
+    """Δq = σ_q A_r (1 − q/q_∞) for each collision, A_r and q_∞ interpolated from the table
+    (``mean``) or A_r drawn from its ensemble distribution (``sample``, reproducible for a
+    seed). Binary in (``application/octet-stream``) gives binary out."""
+    state: ServiceState = request.app.state.rc  # the hot path: no dependency to solve
+    table = await ready_table(state, table_id)
+    body = await request.body()
+    ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if ctype == "application/octet-stream":
+        batch = binary.unpack_request(body, max_batch=state.settings.max_batch)
+        out = await answer(state, table, batch)
+        payload = binary.pack_response_buffer(*(out[k] for k in RESULT_KEYS))
+        return Response(payload, media_type="application/octet-stream")
+    if ctype not in ("application/json", "") and not ctype.endswith("+json"):
+        raise HTTPException(
+            415,
+            detail={
+                "detail": f"unsupported content type {ctype!r}: "
+                "use application/json or application/octet-stream",
+                "field": "content-type",
+            },
+        )
+    try:
+        doc = json.loads(body)
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise ParameterError("body", f"invalid JSON: {exc}") from None
+    batch = parse_json_batch(doc, state.settings.max_batch)
+    return json_response(await answer(state, table, batch))
+
+
+@router.post(
+    "/v1/charge",
+    summary="Charge of a few collisions, table given inline",
+    response_model=ChargeResponse,
+    responses={
+        202: {"description": "table still building: poll Location"},
+        401: {"description": "a build is needed and the API key is missing"},
+        404: {"description": "unknown table id"},
+        422: {"description": "invalid spec or collision (field named)"},
+    },
+)
+async def inline_charge(body: InlineChargeRequest, request: Request, state: StateDep) -> Response:
+    """Like ``POST /v1/tables/{id}/charge`` with the spec (or id) in the body; builds the
+    table first when needed, waiting up to ``wait_s`` (≤ the server's ``charge_wait_s``)."""
+    if (body.spec is None) == (body.table_id is None):
+        raise ParameterError("spec", "give exactly one of 'spec' and 'table_id'")
+    batch = parse_json_batch(
+        body.model_dump(include=set(ChargeRequest.model_fields)), state.settings.max_batch
+    )
+    if body.table_id is not None:
+        table = await ready_table(state, body.table_id)
+        out = await answer(state, table, batch)
+        return json_response(out, {"table_id": body.table_id})
+    doc, _ready = await submit_spec(
+        state, body.spec, authorize=lambda: check_write_key(state, bearer_token(request))
+    )
+    table_id = doc["id"]
+    wait = (
+        state.settings.charge_wait_s
+        if body.wait_s is None
+        else min(body.wait_s, state.settings.charge_wait_s)
+    )
+    if doc["status"] != "ready" and wait > 0:
+        await run_in_threadpool(state.builds.wait, table_id, wait)
+    job = state.builds.get(table_id)
+    if job is not None and job.status == "failed":
+        raise ParameterError("spec", f"table build failed: {job.error}")
+    table = state.tables.get(table_id) or await run_in_threadpool(state.load_table, table_id)
+    if table is None:
+        status = job.status if job is not None else "queued"
+        progress = job.progress if job is not None else 0.0
+        content = json.dumps(
+            {
+                "id": table_id,
+                "status": status,
+                "progress": progress,
+                "location": f"/v1/tables/{table_id}",
+            }
+        )
+        return Response(
+            content,
+            status_code=202,
+            media_type="application/json",
+            headers={"Location": f"/v1/tables/{table_id}"},
+        )
+    out = await answer(state, table, batch)
+    return json_response(out, {"table_id": table_id})

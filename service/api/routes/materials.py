@@ -1,0 +1,125 @@
+"""``/v1/materials``: the built-in material library plus user-defined materials.
+
+User-defined materials persist in the store (``store.put_json("materials", name, ...)``)
+and can then be named in table specs. Infinite values (the ``rigid`` wall) are JSON
+``null``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from fastapi import APIRouter, HTTPException
+from pydantic import BaseModel, ConfigDict, Field
+from roughcharge.core.materials import ALIASES, BUILTIN_MATERIALS, Material
+from roughcharge.service.api.deps import NAME_PATTERN, StateDep, WriteAuth
+
+router = APIRouter(prefix="/v1/materials", tags=["materials"])
+
+"""Names of user-defined entries (they become file names in the store)."""
+
+
+class MaterialIn(BaseModel):
+    """A user-defined isotropic linear-elastic material (SI units)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = Field(pattern=NAME_PATTERN, description="identifier used in table specs")
+    youngs_modulus_Pa: float = Field(description="Young's modulus E (Pa), > 0")
+    poisson_ratio: float = Field(description="Poisson's ratio, -1 < ν < 0.5")
+    density_kg_m3: float = Field(description="density (kg/m³), > 0")
+    source: str = Field(default="", max_length=2000, description="where the numbers come from")
+
+
+class MaterialOut(BaseModel):
+    """A material as the service reports it (``null`` = infinite)."""
+
+    name: str
+    youngs_modulus_Pa: float | None
+    poisson_ratio: float
+    density_kg_m3: float | None
+    source: str
+    builtin: bool
+
+
+def _finite_or_none(x: float) -> float | None:
+    return None if math.isinf(x) else float(x)
+
+
+def material_to_json(m: Material, *, builtin: bool) -> dict[str, Any]:
+    """JSON form of a material (inf → null)."""
+    return {
+        "name": m.name,
+        "youngs_modulus_Pa": _finite_or_none(m.youngs_modulus_Pa),
+        "poisson_ratio": m.poisson_ratio,
+        "density_kg_m3": _finite_or_none(m.density_kg_m3),
+        "source": m.source,
+        "builtin": builtin,
+    }
+
+
+def user_materials(state: Any) -> dict[str, Material]:
+    """User-defined materials (persisted in the store), by name."""
+    table: dict[str, Material] = state.registry().material_table()
+    return table
+
+
+@router.get("", summary="List materials", response_model=list[MaterialOut])
+def list_materials(state: StateDep) -> list[dict[str, Any]]:
+    """Built-in materials, then user-defined ones."""
+    out = [material_to_json(m, builtin=True) for m in BUILTIN_MATERIALS.values()]
+    out += [material_to_json(m, builtin=False) for m in user_materials(state).values()]
+    return out
+
+
+@router.get(
+    "/{name}",
+    summary="One material",
+    response_model=MaterialOut,
+    responses={404: {"description": "unknown material"}},
+)
+def get_material(name: str, state: StateDep) -> dict[str, Any]:
+    """A built-in (aliases such as ``steel`` accepted) or user-defined material."""
+    key = ALIASES.get(name, name)
+    if key in BUILTIN_MATERIALS:
+        return material_to_json(BUILTIN_MATERIALS[key], builtin=True)
+    user = user_materials(state)
+    if name in user:
+        return material_to_json(user[name], builtin=False)
+    known = sorted([*BUILTIN_MATERIALS, *user])
+    raise HTTPException(
+        404,
+        detail={
+            "detail": f"unknown material {name!r}; known: {', '.join(known)}",
+            "field": "name",
+            "known": known,
+        },
+    )
+
+
+@router.post(
+    "",
+    summary="Define a material",
+    status_code=201,
+    response_model=MaterialOut,
+    responses={
+        401: {"description": "API key missing or wrong"},
+        409: {"description": "name of a built-in material"},
+        422: {"description": "invalid value (field named)"},
+    },
+)
+def post_material(body: MaterialIn, state: StateDep, _auth: WriteAuth) -> dict[str, Any]:
+    """Validate and persist a user-defined material (replaces one of the same name)."""
+    from roughcharge.service.pipeline.spec import Registry
+
+    if body.name in BUILTIN_MATERIALS or body.name in ALIASES:
+        raise HTTPException(
+            409, detail={"detail": f"{body.name!r} is a built-in material", "field": "name"}
+        )
+    doc = body.model_dump(exclude={"name"})
+    doc["source"] = doc["source"] or "user-defined"
+    material = Registry().add_material(body.name, doc)
+    state.store.put_json("materials", material.name, doc)
+    state.invalidate_registry()
+    return material_to_json(material, builtin=False)

@@ -1,0 +1,225 @@
+"""``/v1/roughness``: roughness presets (built-in and user-defined) and topography analysis.
+
+``POST /v1/roughness`` stores descriptors as a named preset; ``POST /v1/roughness/analyze``
+takes an uploaded profile (CSV) or instrument file and returns its descriptors (Ra, Rq,
+rms slope, PSD fit, asperity statistics), optionally storing them as a preset. Presets
+persist in the store (``store.put_json("roughness", name, ...)``) and can be named in
+table specs (``{"roughness": {"preset": name}}``).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, File, Form, HTTPException, UploadFile
+from fastapi.concurrency import run_in_threadpool
+from pydantic import BaseModel, ConfigDict, Field
+from roughcharge.core.exceptions import ParameterError
+from roughcharge.core.roughness import BUILTIN_ROUGHNESS, Roughness
+from roughcharge.service.api.deps import NAME_PATTERN, StateDep, WriteAuth
+
+router = APIRouter(prefix="/v1/roughness", tags=["roughness"])
+
+
+class PsdIn(BaseModel):
+    """Self-affine power law C(q) = C0 q^(-2(H+1)), 2D isotropic Persson convention."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    hurst: float = Field(description="Hurst exponent H")
+    q_min_m_inv: float = Field(description="lower end of the fitted band (rad/m)")
+    q_max_m_inv: float = Field(description="upper end of the fitted band (rad/m)")
+    micro_q_min_m_inv: float | None = Field(default=None, description="q_l of Persson (rad/m)")
+    magnification: float | None = Field(default=None, description="ξ of Persson")
+
+
+class AsperitiesIn(BaseModel):
+    """Measured macro-asperity statistics (mean-line crossings)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    widths_m: list[float] = Field(
+        min_length=2, max_length=100_000, description="base widths of the excursions (m)"
+    )
+    heights_m: list[float] | None = Field(
+        default=None, max_length=100_000, description="heights above the mean line (m)"
+    )
+    number_density_m2: float | None = Field(default=None, description="asperities per m²")
+
+
+class RoughnessIn(BaseModel):
+    """Roughness descriptors of a named preset (SI units; the inline form of a table spec)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    name: str = Field(pattern=NAME_PATTERN)
+    ra_m: float = Field(description="average roughness Ra (m)")
+    rq_m: float = Field(description="rms roughness Rq (m), > Ra")
+    shape: Literal["hemisphere", "spheroid"] | None = None
+    coverage: float | None = Field(default=None, description="fraction covered by asperities")
+    aspect_ratio: float | None = Field(default=None, description="spheroid height/base radius")
+    rms_slope: float | None = Field(default=None, description="micro rms gradient h'_rms")
+    psd: PsdIn | None = None
+    asperities: AsperitiesIn | None = None
+
+
+def roughness_to_json(r: Roughness) -> dict[str, Any]:
+    """A :class:`roughcharge.core.roughness.Roughness` in the inline form of a table spec."""
+    doc: dict[str, Any] = {
+        "ra_m": r.ra_m,
+        "rq_m": r.rq_m,
+        "shape": r.shape,
+        "coverage": r.coverage,
+        "aspect_ratio": r.aspect_ratio,
+        "rms_slope": r.rms_slope,
+        "psd": None,
+        "asperities": None,
+    }
+    if r.psd is not None:
+        doc["psd"] = {
+            "hurst": r.psd.hurst,
+            "q_min_m_inv": r.psd.q_min_m_inv,
+            "q_max_m_inv": r.psd.q_max_m_inv,
+            "micro_q_min_m_inv": r.psd.micro_q_min_m_inv,
+            "magnification": r.psd.magnification,
+        }
+    if r.asperities is not None:
+        a = r.asperities
+        doc["asperities"] = {
+            "widths_m": list(a.widths_m),
+            "heights_m": None if a.heights_m is None else list(a.heights_m),
+            "number_density_m2": a.number_density_m2,
+        }
+    return doc
+
+
+def _listing(name: str, doc: dict[str, Any], builtin: bool, notes: str = "") -> dict[str, Any]:
+    return {"name": name, **doc, "builtin": builtin, "notes": notes}
+
+
+def _store_preset(state: Any, name: str, data: dict[str, Any]) -> dict[str, Any]:
+    """Validate (:meth:`roughcharge.service.pipeline.spec.Registry.add_roughness`) and persist a
+    preset."""
+    from roughcharge.service.pipeline.spec import Registry
+
+    if name in BUILTIN_ROUGHNESS:
+        raise HTTPException(
+            409, detail={"detail": f"{name!r} is a built-in preset", "field": "name"}
+        )
+    clean = {k: v for k, v in data.items() if v is not None}
+    roughness = Registry().add_roughness(name, clean)
+    state.store.put_json("roughness", name, clean)
+    state.invalidate_registry()
+    return _listing(name, roughness_to_json(roughness), False)
+
+
+@router.get("", summary="List roughness presets")
+def list_roughness(state: StateDep) -> list[dict[str, Any]]:
+    """Built-in presets (``pe-nascent``), then user-defined ones (inline spec form)."""
+    out = [
+        _listing(r.name, roughness_to_json(r), True, r.notes) for r in BUILTIN_ROUGHNESS.values()
+    ]
+    for name, r in state.registry().roughness_table().items():
+        out.append(_listing(name, roughness_to_json(r), False))
+    return out
+
+
+@router.get(
+    "/{name}", summary="One roughness preset", responses={404: {"description": "unknown preset"}}
+)
+def get_roughness(name: str, state: StateDep) -> dict[str, Any]:
+    """A built-in or user-defined preset."""
+    if name in BUILTIN_ROUGHNESS:
+        r = BUILTIN_ROUGHNESS[name]
+        return _listing(name, roughness_to_json(r), True, r.notes)
+    user = state.registry().roughness_table()
+    if name in user:
+        return _listing(name, roughness_to_json(user[name]), False)
+    known = sorted([*BUILTIN_ROUGHNESS, *user])
+    raise HTTPException(
+        404,
+        detail={
+            "detail": f"unknown roughness preset {name!r}; known: {', '.join(known)}",
+            "field": "name",
+            "known": known,
+        },
+    )
+
+
+@router.post(
+    "",
+    summary="Define a roughness preset",
+    status_code=201,
+    responses={
+        401: {"description": "API key missing or wrong"},
+        409: {"description": "name of a built-in preset"},
+        422: {"description": "invalid descriptor (field named)"},
+    },
+)
+def post_roughness(body: RoughnessIn, state: StateDep, _auth: WriteAuth) -> dict[str, Any]:
+    """Validate descriptors (Rq > Ra, coverage, PSD band, ...) and persist them as a preset."""
+    data = body.model_dump(exclude={"name"})
+    return _store_preset(state, body.name, data)
+
+
+@router.post(
+    "/analyze",
+    summary="Analyse an uploaded profile or instrument file",
+    responses={
+        401: {"description": "API key missing or wrong"},
+        422: {"description": "unreadable or invalid topography"},
+    },
+)
+async def analyze(
+    state: StateDep,
+    _auth: WriteAuth,
+    file: Annotated[
+        UploadFile,
+        File(
+            description="CSV profile (x_m,z_m or z_m) or an instrument file (.x3p, .vk4, .sur, ...)"
+        ),
+    ],
+    spacing_m: Annotated[
+        float | None, Form(description="sampling step (m) of a one-column profile")
+    ] = None,
+    name: Annotated[
+        str | None, Form(pattern=NAME_PATTERN, description="store the result as this preset")
+    ] = None,
+) -> dict[str, Any]:
+    """Descriptors of the uploaded topography (``ra_m``, ``rq_m``, ``rms_slope``, ``psd``,
+    ``asperities``); with ``name``, also stored as a roughness preset (``preset`` in the
+    answer)."""
+    from roughcharge.service.pipeline import topography_io
+
+    if spacing_m is not None and not spacing_m > 0:
+        raise ParameterError("spacing_m", f"must be > 0, got {spacing_m}")
+    data = await file.read()
+    if not data:
+        raise ParameterError("file", "the uploaded file is empty")
+    filename = file.filename or "upload.csv"
+    result: dict[str, Any] = await run_in_threadpool(
+        lambda: topography_io.analyze_bytes(
+            data, filename, spacing_m, name=name or "", full=name is not None
+        )
+    )
+    if name is not None:
+        rough = result.get("roughness")
+        if rough is None:
+            raise ParameterError(
+                "file",
+                "cannot make a roughness preset from this topography: "
+                + str(result.get("roughness_error", "unknown reason")),
+            )
+        asp = result["asperities"]
+        preset = {k: rough.get(k) for k in ("ra_m", "rq_m", "shape", "rms_slope", "psd")}
+        preset["asperities"] = {
+            "widths_m": asp.pop("widths_m"),
+            "heights_m": asp.pop("heights_m"),
+            "number_density_m2": asp.get("number_density_m2"),
+        }
+        for key in ("centres_m", "valley_widths_m", "valley_depths_m"):
+            asp.pop(key, None)
+        result["psd"].pop("q_m_inv", None)
+        result["psd"].pop("spectrum", None)
+        result["preset"] = _store_preset(state, name, preset)
+    return result

@@ -1,0 +1,178 @@
+"""``/v1/tables``: cached table builds, their status and downloads.
+
+``POST /v1/tables`` takes the table spec of issue 3
+(:class:`roughcharge.service.pipeline.spec.TableSpec`) and
+answers ``200 {"id", "status": "ready", ...}`` when the store holds the table, else
+``202 {"id", "status": "queued"|"building", ...}`` with ``Location: /v1/tables/{id}``.
+Identical concurrent requests share one build (:class:`roughcharge.service.api.jobs.BuildManager`).
+
+Downloads are immutable (the id is a content hash of the normalised spec and model
+version): ``ETag: "<id>"``, ``Cache-Control: public, max-age=31536000, immutable``, and
+``304 Not Modified`` for a matching ``If-None-Match``.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from fastapi import APIRouter, Body, Header, Query, Response
+from fastapi.concurrency import run_in_threadpool
+from roughcharge.service.api.deps import StateDep, WriteAuth
+from roughcharge.service.api.tables import (
+    ID_RE,
+    links,
+    not_found,
+    ready_table,
+    submit_spec,
+    table_document,
+)
+from roughcharge.service.pipeline.spec import TableSpec
+
+router = APIRouter(prefix="/v1/tables", tags=["tables"])
+
+CACHE_CONTROL = "public, max-age=31536000, immutable"
+MEDIA = {
+    "npz": "application/octet-stream",
+    "json": "application/json",
+    "csv": "text/csv; charset=utf-8",
+    "zip": "application/zip",
+    "tar.gz": "application/gzip",
+}
+
+
+@router.post(
+    "",
+    summary="Request a table (cached or built)",
+    status_code=200,
+    responses={
+        202: {"description": "queued or building; poll the Location"},
+        401: {"description": "API key missing or wrong"},
+        422: {"description": "invalid spec (field named)"},
+    },
+)
+async def post_table(
+    state: StateDep,
+    _auth: WriteAuth,
+    spec: Annotated[TableSpec, Body(description="table spec (issue 3)")],
+    response: Response,
+) -> dict[str, Any]:
+    """200 with the table when the store has it, else 202 and a build (shared with any
+    identical request in flight)."""
+    doc, ready = await submit_spec(state, spec, authorize=lambda: None)
+    if not ready:
+        response.status_code = 202
+        response.headers["Location"] = f"/v1/tables/{doc['id']}"
+    return doc
+
+
+@router.get("", summary="List tables")
+def list_tables(state: StateDep) -> list[dict[str, Any]]:
+    """Ids in the store (ready) and builds known to this process (any state)."""
+    out: dict[str, dict[str, Any]] = {}
+    for tid in state.store.list_ids():
+        out[tid] = {"id": tid, "status": "ready", "links": links(tid)}
+    for job in state.builds.jobs():
+        if job.id not in out:
+            out[job.id] = {
+                "id": job.id,
+                "status": job.status,
+                "progress": job.progress,
+                "links": links(job.id),
+            }
+    return list(out.values())
+
+
+@router.get(
+    "/{table_id}",
+    summary="Table status and metadata",
+    responses={404: {"description": "unknown table id"}},
+)
+async def get_table(table_id: str, state: StateDep) -> dict[str, Any]:
+    """Status (``queued``, ``building``, ``ready``, ``failed`` with ``reason``), progress
+    0..1 and, when ready, the metadata (spec, achieved Ra/Rq, versions, build seconds)."""
+    if not ID_RE.match(table_id):
+        raise not_found(table_id)
+    job = state.builds.get(table_id)
+    if job is not None and job.status in ("queued", "building", "failed"):
+        return table_document(state, table_id)
+    table = await run_in_threadpool(state.load_table, table_id)
+    if table is None:  # unknown, or its file vanished / failed its checksum (set aside)
+        raise not_found(table_id)
+    return table_document(state, table_id, table)
+
+
+def _etag_matches(header: str | None, table_id: str) -> bool:
+    if not header:
+        return False
+    for tag in header.split(","):
+        tag = tag.strip()
+        if tag == "*":
+            return True
+        if tag.startswith("W/"):
+            tag = tag[2:]
+        if tag.strip('"') == table_id:
+            return True
+    return False
+
+
+def _render(table: Any, fmt: str, archive: str) -> tuple[bytes, str, str]:
+    from roughcharge.service.pipeline import tablefile
+
+    tid = table.table_id
+    if fmt == "npz":
+        return tablefile.table_to_npz_bytes(table), MEDIA["npz"], f"{tid}.npz"
+    if fmt == "json":
+        return tablefile.export_json(table), MEDIA["json"], f"{tid}.json"
+    if fmt == "csv":
+        return tablefile.export_csv(table), MEDIA["csv"], f"{tid}.csv"
+    data = tablefile.export_openfoam_archive(table, archive)
+    return data, MEDIA[archive], f"{tid}-openfoam.{archive}"
+
+
+@router.get(
+    "/{table_id}/download",
+    summary="Download a table",
+    response_class=Response,
+    responses={
+        200: {
+            "content": {
+                "application/octet-stream": {},
+                "application/json": {},
+                "text/csv": {},
+                "application/zip": {},
+                "application/gzip": {},
+            }
+        },
+        304: {"description": "not modified (If-None-Match matched the ETag)"},
+        404: {"description": "unknown table id"},
+        409: {"description": "table not built yet"},
+    },
+)
+async def download(
+    table_id: str,
+    state: StateDep,
+    format: Annotated[
+        Literal["npz", "json", "csv", "openfoam"],
+        Query(
+            description="npz (canonical), json, csv (long form) or openfoam "
+            "(interpolation2DTable files, x = radius_m, y = velocity, in an archive)"
+        ),
+    ] = "npz",
+    archive: Annotated[
+        Literal["zip", "tar.gz"], Query(description="archive type of format=openfoam")
+    ] = "zip",
+    if_none_match: Annotated[str | None, Header()] = None,
+) -> Response:
+    """The table file; ``ETag`` = the id, immutable caching, ``304`` on ``If-None-Match``."""
+    headers = {"ETag": f'"{table_id}"', "Cache-Control": CACHE_CONTROL}
+    table = await ready_table(state, table_id)
+    if _etag_matches(if_none_match, table_id):
+        return Response(status_code=304, headers=headers)
+    key = (table_id, format, archive if format == "openfoam" else "")
+    cached = state.exports.get(key)
+    if cached is None:
+        cached = await run_in_threadpool(_render, table, format, archive)
+        state.exports.put(key, cached)
+    data, media, filename = cached
+    headers["Content-Disposition"] = f'attachment; filename="{filename}"'
+    return Response(data, media_type=media, headers=headers)

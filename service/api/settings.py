@@ -1,0 +1,157 @@
+"""Settings of the REST service (pydantic-settings; environment variables ``ROUGHCHARGE_*``).
+
+Every field can be set by an environment variable with the prefix ``ROUGHCHARGE_``
+(e.g. ``ROUGHCHARGE_API_KEY``, ``ROUGHCHARGE_PORT=9000``, ``ROUGHCHARGE_STORE=/data``) and,
+for the common ones, by ``roughcharge serve`` flags (``--host --port --store --workers``).
+The defaults are embedded: a newcomer starts the service with no configuration at all, on
+loopback, with a local ``./store`` directory.
+
+Security rule (issue 4): without an API key the service must bind to a loopback address;
+:func:`check_bind_security` refuses a public bind without a key unless ``insecure`` is set.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import os
+from pathlib import Path
+from typing import Any
+
+from pydantic import Field, SecretStr, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+from roughcharge.core.exceptions import ParameterError
+
+_LOOPBACK_NAMES = {"localhost", "localhost.localdomain", "ip6-localhost"}
+
+
+def _default_workers() -> int:
+    return max(1, os.cpu_count() or 1)
+
+
+class Settings(BaseSettings):
+    """Configuration of one service process.
+
+    Parameters
+    ----------
+    host : str
+        Interface to bind (default ``127.0.0.1``: loopback only).
+    port : int
+        TCP port (default 8000).
+    store : pathlib.Path
+        Directory of the table store and of user-defined materials/roughness presets.
+    api_key : pydantic.SecretStr, optional
+        When set, every write (POST materials, roughness, tables, builds through
+        ``/v1/charge``) needs ``Authorization: Bearer <key>``.
+    insecure : bool
+        Allow a non-loopback bind without an API key (not recommended).
+    workers : int
+        Build processes (a process pool shared by all table builds); 0 runs the surface
+        batches in a thread of the service process (for tests and tiny machines).
+    max_body_bytes : int
+        Largest accepted request body in bytes (413 above). The default admits a binary
+        batch of 2 × 10⁶ collisions with charges (48 MB).
+    max_batch : int
+        Most collisions in one charge request (422 above).
+    charge_wait_s : float
+        How long ``POST /v1/charge`` waits for a table build before answering 202.
+    max_surfaces, max_n, max_cells, max_surface_cells : int, optional
+        Override the table-spec limits of :class:`roughcharge.service.pipeline.spec.SpecLimits`
+        (ensemble size,
+        points per grid axis, grid cells, surfaces × cells); ``None`` keeps that class's
+        defaults.
+    table_cache : int
+        Number of loaded tables kept in memory for queries.
+    dask_scheduler : str, optional
+        Address of a Dask scheduler; when set (and the ``distributed`` extra installed)
+        surface batches are mapped on that cluster instead of the local process pool.
+    enable_echo : bool
+        Expose ``POST /v1/echo`` (returns the request body; used by ``benchmarks/service.py``
+        as the raw-transfer reference).
+    log_level : str
+        uvicorn log level.
+    """
+
+    model_config = SettingsConfigDict(env_prefix="ROUGHCHARGE_", extra="ignore")
+
+    host: str = "127.0.0.1"
+    port: int = Field(default=8000, ge=0, le=65535)
+    store: Path = Path("./store")
+    api_key: SecretStr | None = None
+    insecure: bool = False
+    workers: int = Field(default_factory=_default_workers, ge=0, le=256)
+    max_body_bytes: int = Field(default=64 * 1024 * 1024, ge=1024)
+    max_batch: int = Field(default=2_000_000, ge=1)
+    charge_wait_s: float = Field(default=10.0, ge=0.0, le=3600.0)
+    max_surfaces: int | None = Field(default=None, ge=1)
+    max_n: int | None = Field(default=None, ge=1)
+    max_cells: int | None = Field(default=None, ge=1)
+    max_surface_cells: int | None = Field(default=None, ge=1)
+    table_cache: int = Field(default=16, ge=1)
+    dask_scheduler: str | None = None
+    enable_echo: bool = False
+    log_level: str = "info"
+
+    @field_validator("api_key")
+    @classmethod
+    def _empty_key_is_none(cls, v: SecretStr | None) -> SecretStr | None:
+        if v is not None and not v.get_secret_value():
+            return None
+        return v
+
+    def spec_limit_overrides(self) -> dict[str, int]:
+        """The spec limits set in these settings (field name → value), ``None`` ones left out."""
+        out: dict[str, int] = {}
+        for name in ("max_surfaces", "max_n", "max_cells", "max_surface_cells"):
+            value = getattr(self, name)
+            if value is not None:
+                out[name] = int(value)
+        return out
+
+
+def get_settings(**overrides: Any) -> Settings:
+    """Build :class:`Settings` from the environment, then apply explicit ``overrides``.
+
+    ``None`` overrides are ignored so that unset command-line flags keep the environment's
+    or the default value.
+
+    Raises
+    ------
+    roughcharge.core.exceptions.ParameterError
+        Naming the first invalid setting.
+    """
+    from pydantic import ValidationError
+
+    given = {k: v for k, v in overrides.items() if v is not None}
+    try:
+        return Settings(**given)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        field = ".".join(str(p) for p in err.get("loc", ())) or "settings"
+        raise ParameterError(field, str(err.get("msg", "invalid"))) from None
+
+
+def is_loopback(host: str) -> bool:
+    """True when ``host`` is a loopback address or name (127.0.0.0/8, ::1, localhost)."""
+    h = host.strip().strip("[]").lower()
+    if h in _LOOPBACK_NAMES:
+        return True
+    try:
+        return ipaddress.ip_address(h).is_loopback
+    except ValueError:
+        return False
+
+
+def check_bind_security(settings: Settings) -> None:
+    """Refuse a non-loopback bind without an API key (unless ``insecure``).
+
+    Raises
+    ------
+    roughcharge.core.exceptions.ParameterError
+        For ``host``, with the remedy in the message.
+    """
+    if settings.api_key is None and not settings.insecure and not is_loopback(settings.host):
+        raise ParameterError(
+            "host",
+            f"refusing to bind {settings.host!r} without an API key: set ROUGHCHARGE_API_KEY "
+            "(or --api-key-env VAR), bind 127.0.0.1, or pass --insecure",
+        )

@@ -1,0 +1,167 @@
+"""Tables as the HTTP service sees them: lookup, the status document and spec submission.
+
+Shared by the ``/v1/tables`` and ``/v1/charge`` routes (no route imports another route).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from fastapi import HTTPException
+from fastapi.concurrency import run_in_threadpool
+from roughcharge.service.api.deps import ServiceState
+from roughcharge.service.pipeline.builder import build_table
+from roughcharge.service.pipeline.spec import normalized_spec_json, table_id, validate_spec
+
+ID_RE = re.compile(r"^[0-9a-f]{8,64}$")
+"""A table id as the routes accept it (hex; the store's ids are 32 digits)."""
+
+
+def not_found(table_id: str) -> HTTPException:
+    """404 for an unknown table id."""
+    return HTTPException(404, detail={"detail": f"unknown table id {table_id!r}", "field": "id"})
+
+
+async def ready_table(state: ServiceState, table_id: str) -> Any:
+    """The ready table ``table_id``; 404 unknown, 409 still building or failed."""
+    if not ID_RE.match(table_id):
+        raise not_found(table_id)
+    table = state.tables.get(table_id)
+    if table is None:
+        table = await run_in_threadpool(state.load_table, table_id)
+    if table is not None:
+        return table
+    job = state.builds.get(table_id)
+    if job is not None and job.status != "ready":
+        raise HTTPException(
+            409,
+            detail={
+                "detail": f"table {table_id} is {job.status}"
+                + (f": {job.error}" if job.error else ""),
+                "id": table_id,
+                "status": job.status,
+                "progress": job.progress,
+            },
+        )
+    raise not_found(table_id)
+
+
+def links(table_id: str) -> dict[str, str]:
+    base = f"/v1/tables/{table_id}"
+    return {"self": base, "download": f"{base}/download?format=npz", "charge": f"{base}/charge"}
+
+
+def _spec_doc(state: ServiceState, table_id: str, table: Any | None) -> Any:
+    text = state.specs.get(table_id)
+    if text is None and table is not None:
+        text = table.spec_json
+    if text is None:
+        return None
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
+
+
+def table_document(state: ServiceState, table_id: str, table: Any | None = None) -> dict[str, Any]:
+    """Status document of a table: status, progress, spec and (when ready) its metadata."""
+    job = state.builds.get(table_id)
+    doc: dict[str, Any] = {"id": table_id}
+    if table is not None:
+        doc.update({"status": "ready", "progress": 1.0})
+        summary = _jsonable(table.summary())
+        if isinstance(summary, dict):
+            for key, value in summary.items():
+                doc.setdefault(key, value)
+        if job is not None:
+            doc["message"] = job.message  # e.g. "built by another process" (shared store)
+        if job is not None and job.build_seconds is not None:
+            doc["build_seconds"] = job.build_seconds
+        else:
+            record = state.store.get_json("builds", table_id)
+            doc["build_seconds"] = record.get("build_seconds") if isinstance(record, dict) else None
+    elif job is not None:
+        doc.update(
+            {
+                "status": job.status,
+                "progress": job.progress,
+                "message": job.message,
+                "build_seconds": job.build_seconds,
+            }
+        )
+        if job.error is not None:
+            doc["reason"] = job.error
+    doc["spec"] = _spec_doc(state, table_id, table)
+    doc["links"] = links(table_id)
+    return doc
+
+
+def _jsonable(value: Any) -> Any:
+    """Replace non-finite floats by None and numpy scalars/arrays by Python values."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, np.generic):
+        return _jsonable(value.item())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _build_callable(state: ServiceState, spec: Any, registry: Any) -> Callable[..., Any]:
+    workers = max(1, state.settings.workers)
+    limits = state.limits
+
+    def build(progress: Callable[[float, str], None], map_batches: Any) -> Any:
+        return build_table(
+            spec,
+            registry,
+            progress=progress,
+            map_batches=map_batches,
+            workers=workers,
+            limits=limits,
+        )
+
+    return build
+
+
+async def submit_spec(
+    state: ServiceState, data: Any, *, authorize: Callable[[], None]
+) -> tuple[dict[str, Any], bool]:
+    """Validate a spec and get its table: from the store, a running build, or a new one.
+
+    ``authorize`` is called before a new build is started (it raises 401 without a key).
+
+    Returns
+    -------
+    (dict, bool)
+        The status document and whether it is ready.
+    """
+    registry = state.registry()
+    spec = validate_spec(data, state.limits, registry)
+    tid = table_id(spec, registry)
+    if tid not in state.specs:
+        state.specs[tid] = normalized_spec_json(spec, registry)
+    table = state.tables.get(tid) or await run_in_threadpool(state.load_table, tid)
+    if table is not None:
+        state.metrics.cache(hit=True)
+        return table_document(state, tid, table), True
+    job = state.builds.get(tid)
+    if job is None or job.status not in ("queued", "building"):
+        authorize()
+    job, created = state.builds.submit(tid, _build_callable(state, spec, registry))
+    if job.status == "ready":
+        state.metrics.cache(hit=True)
+        table = await run_in_threadpool(state.load_table, tid)
+        return table_document(state, tid, table), table is not None
+    if created:
+        state.metrics.cache(hit=False)
+    return table_document(state, tid), False

@@ -1,0 +1,134 @@
+"""Canonical form and identity of a table spec (issue 3).
+
+:func:`normalized_spec_json` gives the canonical form whose hash (with
+:data:`roughcharge.core.MODEL_VERSION`) is the table identity :func:`table_id`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from typing import Any
+
+from roughcharge.core import MODEL_VERSION
+from roughcharge.core.materials import Material
+from roughcharge.core.roughness import Roughness
+from roughcharge.service.pipeline.spec.registry import (
+    Registry,
+    resolve_material,
+    resolve_roughness,
+)
+from roughcharge.service.pipeline.spec.schema import MaterialSpec, TableSpec, grid_values
+from roughcharge.service.pipeline.tablefile import identity_hash
+
+
+def _num(value: float | None) -> float | None:
+    """Canonical float: Python float (JSON repr), ``inf`` → ``None`` (JSON null)."""
+    if value is None:
+        return None
+    v = float(value)
+    if math.isinf(v):
+        return None
+    if v == 0.0:
+        return 0.0  # no -0.0
+    return v
+
+
+def _material_dict(m: Material) -> dict[str, Any]:
+    return {
+        "youngs_modulus_Pa": _num(m.youngs_modulus_Pa),
+        "poisson_ratio": _num(m.poisson_ratio),
+        "density_kg_m3": _num(m.density_kg_m3),
+    }
+
+
+def _roughness_dict(r: Roughness) -> dict[str, Any]:
+    psd = None
+    if r.psd is not None:
+        psd = {
+            "hurst": _num(r.psd.hurst),
+            "q_min_m_inv": _num(r.psd.q_min_m_inv),
+            "q_max_m_inv": _num(r.psd.q_max_m_inv),
+            "micro_q_min_m_inv": _num(r.psd.micro_band_m_inv[0]),
+            "micro_q_max_m_inv": _num(r.psd.micro_band_m_inv[1]),
+        }
+    asp = None
+    if r.asperities is not None:
+        a = r.asperities
+        asp = {
+            "widths_m": [_num(w) for w in a.widths_m],
+            "heights_m": None if a.heights_m is None else [_num(h) for h in a.heights_m],
+            "number_density_m2": _num(a.number_density_m2),
+        }
+    return {
+        "ra_m": _num(r.ra_m),
+        "rq_m": _num(r.rq_m),
+        "shape": r.shape,
+        "coverage": _num(r.coverage),
+        "aspect_ratio": _num(r.aspect_ratio),
+        "rms_slope": _num(r.rms_slope),
+        "psd": psd,
+        "asperities": asp,
+    }
+
+
+def normalized_spec(spec: TableSpec, registry: Registry | None = None) -> dict[str, Any]:
+    """The canonical, fully resolved spec as plain JSON-able data.
+
+    Materials and roughness are inlined (names dropped: two specs naming different but
+    identical materials are the same table), grids expanded to explicit lists, floats as
+    Python floats (``inf`` → ``None``). For model ``"smooth"`` the roughness is ``None`` and
+    surfaces/seed are 1/0: they do not change a closed-form table.
+    """
+    reg = registry or Registry()
+    rough = None
+    if spec.model != "smooth" and spec.roughness is not None:
+        rough = _roughness_dict(resolve_roughness(spec.roughness, reg))
+    ch = spec.charging
+    charging: dict[str, Any]
+    if ch.reference is not None:
+        charging = {
+            "reference": {
+                "velocity_m_s": _num(ch.reference.velocity_m_s),
+                "radius_m": _num(ch.reference.radius_m),
+                "saturation_charge_C": _num(ch.reference.saturation_charge_C),
+            }
+        }
+    else:
+        charging = {"charge_density_C_m2": _num(ch.charge_density_C_m2)}
+    return {
+        "particle": _material_dict(resolve_material(spec.particle, "particle", reg)),
+        "wall": _material_dict(resolve_material(spec.wall, "wall", reg)),
+        "roughness": rough,
+        "model": spec.model,
+        "velocity_m_s": [_num(v) for v in grid_values(spec.velocity_m_s)],
+        "radius_m": [_num(v) for v in grid_values(spec.radius_m)],
+        # a smooth table is closed-form: ensemble size and seed do not change it
+        "surfaces": 1 if spec.model == "smooth" else int(spec.surfaces),
+        "seed": 0 if spec.model == "smooth" else int(spec.seed),
+        "charging": charging,
+    }
+
+
+def normalized_spec_json(spec: TableSpec, registry: Registry | None = None) -> str:
+    """Canonical JSON of :func:`normalized_spec`: sorted keys, compact, ``repr`` floats."""
+    return json.dumps(
+        normalized_spec(spec, registry), sort_keys=True, separators=(",", ":"), allow_nan=False
+    )
+
+
+def spec_labels(spec: TableSpec) -> dict[str, str]:
+    """Human-readable names of the particle, wall and roughness (not part of the identity)."""
+
+    def mat(m: MaterialSpec) -> str:
+        return m.material or m.name or "inline"
+
+    rough = ""
+    if spec.roughness is not None and spec.model != "smooth":
+        rough = spec.roughness.preset or spec.roughness.name or "inline"
+    return {"particle": mat(spec.particle), "wall": mat(spec.wall), "roughness": rough}
+
+
+def table_id(spec: TableSpec, registry: Registry | None = None) -> str:
+    """Table identity: first 32 hex digits of sha256(normalised spec JSON + model version)."""
+    return identity_hash(normalized_spec_json(spec, registry), MODEL_VERSION)

@@ -1,0 +1,236 @@
+"""Name resolution for table specs: user materials and roughness presets (issue 3).
+
+A :class:`Registry` holds the user-defined materials and presets (plain dicts; the service
+persists them); :func:`resolve_material` / :func:`resolve_roughness` turn a spec's
+:class:`~roughcharge.service.pipeline.spec.schema.MaterialSpec` /
+:class:`~roughcharge.service.pipeline.spec.schema.RoughnessSpec` into core objects, and
+:func:`to_ensemble_spec` gives the core's :class:`~roughcharge.core.ensemble.EnsembleSpec`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from pydantic import ValidationError
+from roughcharge.core.charging import ChargingCalibration
+from roughcharge.core.ensemble import EnsembleSpec
+from roughcharge.core.exceptions import ParameterError, UnknownNameError
+from roughcharge.core.materials import ALIASES, BUILTIN_MATERIALS, Material, get_material
+from roughcharge.core.roughness import (
+    BUILTIN_ROUGHNESS,
+    AsperityStatistics,
+    PowerSpectrum,
+    Roughness,
+    get_roughness,
+)
+from roughcharge.service.pipeline.spec.schema import (
+    MaterialSpec,
+    RoughnessSpec,
+    TableSpec,
+    grid_values,
+)
+
+
+@dataclass
+class Registry:
+    """User-defined materials and roughness presets (plain dicts; the service persists them).
+
+    ``materials[name]`` holds inline material fields (``youngs_modulus_Pa``,
+    ``poisson_ratio``, ``density_kg_m3``, optional ``source``); ``roughness[name]`` holds
+    inline roughness fields (as in a spec's ``roughness``). Built-in names cannot be
+    redefined.
+    """
+
+    materials: dict[str, dict[str, Any]] = field(default_factory=dict)
+    roughness: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def add_material(self, name: str, data: dict[str, Any]) -> Material:
+        """Validate and register a material; returns it. Raises ParameterError."""
+        if name in BUILTIN_MATERIALS or name in ALIASES:
+            raise ParameterError("name", f"{name!r} is a built-in material")
+        mat = material_from_dict(name, data)
+        self.materials[name] = dict(data)
+        return mat
+
+    def add_roughness(self, name: str, data: dict[str, Any]) -> Roughness:
+        """Validate and register a roughness preset; returns it. Raises ParameterError."""
+        if name in BUILTIN_ROUGHNESS:
+            raise ParameterError("name", f"{name!r} is a built-in roughness preset")
+        rough = roughness_from_dict(name, data)
+        self.roughness[name] = dict(data)
+        return rough
+
+    def material_table(self) -> dict[str, Material]:
+        """User materials as :class:`Material` objects."""
+        return {k: material_from_dict(k, v) for k, v in self.materials.items()}
+
+    def roughness_table(self) -> dict[str, Roughness]:
+        """User roughness presets as :class:`Roughness` objects."""
+        return {k: roughness_from_dict(k, v) for k, v in self.roughness.items()}
+
+
+def material_from_dict(name: str, data: dict[str, Any], where: str = "") -> Material:
+    """Build a :class:`Material` from inline fields, naming the bad field on error.
+
+    Parameters
+    ----------
+    name : str
+        Material name.
+    data : dict
+        ``youngs_modulus_Pa`` (Pa), ``poisson_ratio``, ``density_kg_m3`` (kg/m³),
+        optional ``source``.
+    where : str
+        Field-path prefix for error messages (e.g. ``"particle"``).
+    """
+    prefix = f"{where}." if where else ""
+    allowed = {"youngs_modulus_Pa", "poisson_ratio", "density_kg_m3", "source", "name"}
+    for key in data:
+        if key not in allowed:
+            raise ParameterError(f"{prefix}{key}", "unknown field")
+    values: dict[str, float] = {}
+    for key in ("youngs_modulus_Pa", "poisson_ratio", "density_kg_m3"):
+        if data.get(key) is None:
+            raise ParameterError(f"{prefix}{key}", "field required")
+        try:
+            values[key] = float(data[key])
+        except (TypeError, ValueError):
+            raise ParameterError(f"{prefix}{key}", f"must be a number, got {data[key]!r}") from None
+    try:
+        return Material(name, source=str(data.get("source", "user-defined")), **values)
+    except ParameterError as exc:
+        raise ParameterError(f"{prefix}{exc.parameter}", _reason(exc)) from None
+
+
+def roughness_from_dict(name: str, data: dict[str, Any], where: str = "roughness") -> Roughness:
+    """Build a :class:`Roughness` from inline fields (the spec's ``roughness`` form)."""
+    try:
+        spec = RoughnessSpec.model_validate({**data, "preset": None, "name": name})
+    except ValidationError as exc:
+        raise from_validation_error(exc, where) from None
+    return _inline_roughness(spec, name, where)
+
+
+def _reason(exc: ParameterError) -> str:
+    msg = exc.message
+    head = exc.parameter if exc.index is None else f"{exc.parameter}[{exc.index}]"
+    return msg[len(head) + 2 :] if msg.startswith(head + ": ") else msg
+
+
+def resolve_material(spec: MaterialSpec, where: str, registry: Registry) -> Material:
+    if spec.material is not None:
+        try:
+            return get_material(spec.material, registry.material_table())
+        except UnknownNameError as exc:
+            raise ParameterError(f"{where}.material", str(exc)) from None
+    data = {
+        "youngs_modulus_Pa": spec.youngs_modulus_Pa,
+        "poisson_ratio": spec.poisson_ratio,
+        "density_kg_m3": spec.density_kg_m3,
+    }
+    return material_from_dict(spec.name or "inline", data, where)
+
+
+_ROUGH_FIELDS = ("ra_m", "rq_m", "shape", "coverage", "aspect_ratio", "rms_slope")
+
+
+def _inline_roughness(spec: RoughnessSpec, name: str, where: str) -> Roughness:
+    kwargs: dict[str, Any] = {k: getattr(spec, k) for k in _ROUGH_FIELDS}
+    kwargs = {k: v for k, v in kwargs.items() if v is not None}
+    return _make_roughness(Roughness, name, kwargs, spec, where)
+
+
+def _make_roughness(
+    base: Any, name: str, kwargs: dict[str, Any], spec: RoughnessSpec, where: str
+) -> Roughness:
+    try:
+        if spec.psd is not None:
+            kwargs["psd"] = PowerSpectrum(**spec.psd.model_dump())
+        if spec.asperities is not None:
+            a = spec.asperities
+            kwargs["asperities"] = AsperityStatistics(
+                widths_m=tuple(a.widths_m),
+                heights_m=None if a.heights_m is None else tuple(a.heights_m),
+                number_density_m2=a.number_density_m2,
+            )
+        if isinstance(base, Roughness):
+            return base.with_updates(**kwargs)
+        result: Roughness = base(name=name, **kwargs)
+        return result
+    except ParameterError as exc:
+        raise ParameterError(f"{where}.{exc.parameter}", _reason(exc)) from None
+
+
+def resolve_roughness(spec: RoughnessSpec, registry: Registry) -> Roughness:
+    if spec.preset is None:
+        return _inline_roughness(spec, spec.name or "", "roughness")
+    try:
+        preset = get_roughness(spec.preset, registry.roughness_table())
+    except UnknownNameError as exc:
+        raise ParameterError("roughness.preset", str(exc)) from None
+    overrides: dict[str, Any] = {k: getattr(spec, k) for k in _ROUGH_FIELDS}
+    overrides = {k: v for k, v in overrides.items() if v is not None}
+    return _make_roughness(preset, preset.name, overrides, spec, "roughness")
+
+
+def to_ensemble_spec(spec: TableSpec, registry: Registry | None = None) -> EnsembleSpec:
+    """The core's :class:`roughcharge.core.ensemble.EnsembleSpec` for this (validated) spec."""
+    reg = registry or Registry()
+    particle = resolve_material(spec.particle, "particle", reg)
+    wall = resolve_material(spec.wall, "wall", reg)
+    roughness = None
+    if spec.model != "smooth" and spec.roughness is not None:
+        roughness = resolve_roughness(spec.roughness, reg)
+    ch = spec.charging
+    if ch.reference is not None:
+        charging = ChargingCalibration(
+            reference_velocity_m_s=ch.reference.velocity_m_s,
+            reference_radius_m=ch.reference.radius_m,
+            reference_saturation_charge_C=ch.reference.saturation_charge_C,
+        )
+    else:
+        charging = ChargingCalibration(charge_density_C_m2=ch.charge_density_C_m2)
+    return EnsembleSpec(
+        particle=particle,
+        wall=wall,
+        roughness=roughness,
+        model=spec.model,
+        velocity_m_s=tuple(float(v) for v in grid_values(spec.velocity_m_s)),
+        radius_m=tuple(float(v) for v in grid_values(spec.radius_m)),
+        surfaces=spec.surfaces,
+        seed=spec.seed,
+        charging=charging,
+    )
+
+
+def _loc_to_path(loc: tuple[int | str, ...], prefix: str = "") -> tuple[str, int | None]:
+    parts: list[str] = [prefix] if prefix else []
+    index: int | None = None
+    for item in loc:
+        if item in ("range", "list") and parts and parts[-1] in ("velocity_m_s", "radius_m"):
+            continue
+        if isinstance(item, int):
+            index = item
+            continue
+        parts.append(str(item))
+    return ".".join(parts) or "spec", index
+
+
+def from_validation_error(exc: ValidationError, prefix: str = "") -> ParameterError:
+    errors = exc.errors(include_url=False)
+    first = errors[0]
+    path, index = _loc_to_path(tuple(first["loc"]), prefix)
+    msg = str(first["msg"])
+    if first["type"] == "extra_forbidden":
+        msg = "unknown field"
+    elif first["type"] == "missing":
+        msg = "field required"
+    elif msg.startswith("Value error, "):
+        msg = msg[len("Value error, ") :]
+    if "input" in first and first["type"] not in ("missing", "extra_forbidden"):
+        shown = repr(first["input"])
+        if len(shown) <= 60 and "got" not in msg:
+            msg = f"{msg}, got {shown}"
+    if len(errors) > 1:
+        msg = f"{msg} (and {len(errors) - 1} more error(s))"
+    return ParameterError(path, msg, index)

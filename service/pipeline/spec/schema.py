@@ -1,0 +1,219 @@
+"""Table specification: the JSON document that defines one lookup table (issue 3).
+
+The same document is accepted by ``roughcharge build-table`` and by ``POST /v1/tables``::
+
+    {
+      "particle": {"material": "PE"},
+      "wall": {"material": "rigid"},
+      "roughness": {"preset": "pe-nascent"},
+      "model": "persson",
+      "velocity_m_s": {"min": 0.05, "max": 5.0, "n": 40},
+      "radius_m": {"min": 2e-4, "max": 1e-3, "n": 8},
+      "surfaces": 2000,
+      "seed": 0,
+      "charging": {"reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4,
+                                 "saturation_charge_C": -1.0e-11}}
+    }
+
+* ``particle`` / ``wall``: ``{"material": name}`` (built-in or user-registered) or inline
+  ``{"youngs_modulus_Pa", "poisson_ratio", "density_kg_m3"}`` (optional ``"name"`` label).
+* ``roughness``: ``{"preset": name}`` (optionally with fields overriding the preset) or inline
+  ``{"ra_m", "rq_m", "shape"?, "coverage"?, "aspect_ratio"?, "rms_slope"?, "psd"?,
+  "asperities"?}``; may be omitted for model ``"smooth"``.
+* grids: ``{"min", "max", "n"}`` (log-spaced, both ends included) or an explicit strictly
+  ascending list (m/s for velocity, m for the outer particle radius).
+* ``charging``: ``{"reference": {...}}`` (one calibration experiment, PHYSICS.md §6) or
+  ``{"charge_density_C_m2": σ_q}``.
+
+:func:`validate_spec` checks structure and physics and raises
+:class:`roughcharge.core.exceptions.ParameterError` naming the field path (e.g.
+``"velocity_m_s.min"``).
+:func:`normalized_spec_json` gives the canonical form whose hash (with
+:data:`roughcharge.core.MODEL_VERSION`) is the table identity :func:`table_id`.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, model_validator
+
+MODELS = ("smooth", "macro", "pastewka", "persson")
+"""Contact models (PHYSICS.md §3-§4): smooth Hertz, macro-asperities, and the two
+micro-roughness corrections."""
+
+_STRICT = ConfigDict(extra="forbid", frozen=True)
+
+
+# ---------------------------------------------------------------------------
+# the JSON document
+# ---------------------------------------------------------------------------
+
+
+PAPER_CASE_SPEC: dict[str, Any] = {
+    "particle": {"material": "PE"},
+    "wall": {"material": "rigid"},
+    "roughness": {"preset": "pe-nascent"},
+    "model": "persson",
+    "velocity_m_s": {"min": 0.05, "max": 5.0, "n": 40},
+    "radius_m": {"min": 2e-4, "max": 1e-3, "n": 8},
+    "surfaces": 2000,
+    "seed": 0,
+    "charging": {
+        "reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4, "saturation_charge_C": -1.0e-11}
+    },
+}
+"""The issue's example spec: the paper's shaker case (PE, pe-nascent, 2000 surfaces, 40 × 8)."""
+
+
+class MaterialSpec(BaseModel):
+    """A particle or wall material: a name, or inline elastic constants (SI)."""
+
+    model_config = _STRICT
+
+    material: str | None = Field(None, description="built-in or registered material name")
+    name: str | None = Field(None, description="label of an inline material (not hashed)")
+    youngs_modulus_Pa: float | None = Field(None, description="Young's modulus E (Pa)")
+    poisson_ratio: float | None = Field(None, description="Poisson's ratio ν")
+    density_kg_m3: float | None = Field(None, description="density ρ (kg/m³)")
+
+    @model_validator(mode="after")
+    def _one_form(self) -> MaterialSpec:
+        inline = (self.youngs_modulus_Pa, self.poisson_ratio, self.density_kg_m3)
+        if self.material is not None:
+            if any(v is not None for v in inline):
+                raise ValueError("give either 'material' or the inline constants, not both")
+        elif any(v is None for v in inline):
+            raise ValueError(
+                "give 'material' (a name) or all of youngs_modulus_Pa, poisson_ratio, density_kg_m3"
+            )
+        return self
+
+
+class PSDSpec(BaseModel):
+    """Self-affine power spectrum (2D isotropic, Persson convention; roughcharge.core.roughness)."""
+
+    model_config = _STRICT
+
+    hurst: float
+    q_min_m_inv: float
+    q_max_m_inv: float
+    micro_q_min_m_inv: float | None = None
+    magnification: float | None = None
+
+
+class AsperitySpec(BaseModel):
+    """Measured macro-asperity statistics (widths and heights in m)."""
+
+    model_config = _STRICT
+
+    widths_m: list[float]
+    heights_m: list[float] | None = None
+    number_density_m2: float | None = None
+
+
+class RoughnessSpec(BaseModel):
+    """A roughness preset (optionally with overrides) or inline descriptors (SI)."""
+
+    model_config = _STRICT
+
+    preset: str | None = Field(None, description="built-in or registered roughness preset")
+    name: str | None = Field(None, description="label of inline roughness (not hashed)")
+    ra_m: float | None = Field(None, description="average roughness Ra (m)")
+    rq_m: float | None = Field(None, description="rms roughness Rq (m)")
+    shape: Literal["hemisphere", "spheroid"] | None = None
+    coverage: float | None = None
+    aspect_ratio: float | None = None
+    rms_slope: float | None = Field(None, description="micro rms gradient h'_rms (2D)")
+    psd: PSDSpec | None = None
+    asperities: AsperitySpec | None = None
+
+    @model_validator(mode="after")
+    def _one_form(self) -> RoughnessSpec:
+        if self.preset is None and (self.ra_m is None or self.rq_m is None):
+            raise ValueError("give 'preset' (a name) or inline 'ra_m' and 'rq_m'")
+        return self
+
+
+class GridRange(BaseModel):
+    """Log-spaced grid ``geomspace(min, max, n)`` (both ends included)."""
+
+    model_config = _STRICT
+
+    min: float
+    max: float
+    n: int
+
+
+def _grid_kind(value: Any) -> str:
+    if isinstance(value, GridRange | dict):
+        return "range"
+    return "list"
+
+
+Grid = Annotated[
+    Annotated[GridRange, Tag("range")] | Annotated[list[float], Tag("list")],
+    Discriminator(_grid_kind),
+]
+
+
+class ReferenceSpec(BaseModel):
+    """One calibration experiment: saturation charge q_∞ (C) of radius r (m) at speed u (m/s)."""
+
+    model_config = _STRICT
+
+    velocity_m_s: float
+    radius_m: float
+    saturation_charge_C: float
+
+
+class ChargingSpec(BaseModel):
+    """Charge density σ_q of the material pair, given or calibrated (PHYSICS.md §6)."""
+
+    model_config = _STRICT
+
+    reference: ReferenceSpec | None = None
+    charge_density_C_m2: float | None = None
+
+    @model_validator(mode="after")
+    def _one_form(self) -> ChargingSpec:
+        if (self.reference is None) == (self.charge_density_C_m2 is None):
+            raise ValueError("give exactly one of 'reference' and 'charge_density_C_m2'")
+        return self
+
+
+class TableSpec(BaseModel):
+    """The table specification document (issue 3)."""
+
+    model_config = _STRICT
+
+    particle: MaterialSpec = Field(description="particle material (name or inline)")
+    wall: MaterialSpec = Field(description="wall material (name or inline)")
+    roughness: RoughnessSpec | None = Field(
+        None, description="particle roughness (preset or inline); not needed for 'smooth'"
+    )
+    model: Literal["smooth", "macro", "pastewka", "persson"] = Field(
+        description="contact model: smooth Hertz, macro-asperities, or with the Pastewka & "
+        "Robbins / Persson micro-roughness correction"
+    )
+    velocity_m_s: Grid = Field(
+        description="normal impact velocities (m/s): {min, max, n} log-spaced or a list"
+    )
+    radius_m: Grid = Field(
+        description="particle (outer, mean-surface) radii (m): {min, max, n} or a list"
+    )
+    surfaces: int = Field(2000, description="number of reconstructed surfaces per cell")
+    seed: int = Field(0, description="seed of the reconstruction ensemble")
+    charging: ChargingSpec = Field(
+        description="charge density σ_q (C/m²) or a reference experiment to calibrate it"
+    )
+
+
+def grid_values(grid: GridRange | list[float]) -> np.ndarray:
+    """The grid's nodes as a float64 array (log-spaced for a range; ends exact)."""
+    if isinstance(grid, GridRange):
+        values = np.geomspace(grid.min, grid.max, grid.n)
+        values[0], values[-1] = grid.min, grid.max
+        return values
+    return np.asarray(grid, dtype=np.float64)

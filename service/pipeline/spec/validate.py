@@ -1,0 +1,187 @@
+"""Validation of table specs: structure, bounds, names and physics (issue 3).
+
+:func:`validate_spec` raises :class:`~roughcharge.core.exceptions.ParameterError` naming the
+field path (e.g. ``"velocity_m_s.min"``); :class:`SpecLimits` bounds the work of one build.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from pydantic import ValidationError
+from roughcharge.core.ensemble import cap_radius_m
+from roughcharge.core.exceptions import ParameterError
+from roughcharge.service.pipeline.spec.registry import (
+    Registry,
+    from_validation_error,
+    resolve_material,
+    resolve_roughness,
+    to_ensemble_spec,
+)
+from roughcharge.service.pipeline.spec.schema import GridRange, TableSpec, grid_values
+
+
+@dataclass(frozen=True)
+class SpecLimits:
+    """Bounds on a table spec (defaults keep one build well under a minute on 2 cores).
+
+    Parameters
+    ----------
+    max_n : int
+        Most grid points per axis.
+    max_cells : int
+        Most (radius × velocity) cells.
+    max_surfaces : int
+        Most reconstructed surfaces.
+    max_surface_cells : int
+        Most surfaces × cells (the builder's work).
+    velocity_m_s : tuple of float
+        Open-closed interval (low, high] of allowed impact velocities (m/s).
+    radius_m : tuple of float
+        Closed interval [low, high] of allowed particle radii (m).
+    max_seed : int
+        Largest seed.
+    """
+
+    max_n: int = 200
+    max_cells: int = 10_000
+    max_surfaces: int = 5000
+    max_surface_cells: int = 10_000_000
+    velocity_m_s: tuple[float, float] = (0.0, 100.0)
+    radius_m: tuple[float, float] = (1e-6, 0.1)
+    max_seed: int = 2**63 - 1
+
+
+def _check_grid(
+    name: str,
+    grid: GridRange | list[float],
+    bounds: tuple[float, float],
+    lower_open: bool,
+    limits: SpecLimits,
+) -> np.ndarray:
+    lo, hi = bounds
+    lo_txt = f"({lo}" if lower_open else f"[{lo}"
+
+    def in_bounds(v: float) -> bool:
+        return math.isfinite(v) and (v > lo if lower_open else v >= lo) and v <= hi
+
+    if isinstance(grid, GridRange):
+        for key in ("min", "max"):
+            v = getattr(grid, key)
+            if not in_bounds(v):
+                raise ParameterError(f"{name}.{key}", f"must be in {lo_txt}, {hi}], got {v}")
+        if not grid.min < grid.max:
+            raise ParameterError(f"{name}.min", f"must be < max ({grid.max}), got {grid.min}")
+        if not 2 <= grid.n <= limits.max_n:
+            raise ParameterError(f"{name}.n", f"must be in [2, {limits.max_n}], got {grid.n}")
+    else:
+        if not 1 <= len(grid) <= limits.max_n:
+            raise ParameterError(name, f"must have 1 to {limits.max_n} values, got {len(grid)}")
+        for i, v in enumerate(grid):
+            if not in_bounds(v):
+                raise ParameterError(name, f"must be in {lo_txt}, {hi}], got {v}", i)
+            if i and not v > grid[i - 1]:
+                raise ParameterError(name, f"must be strictly ascending, got {v}", i)
+    return grid_values(grid)
+
+
+def validate_spec(
+    data: dict[str, Any] | TableSpec,
+    limits: SpecLimits | None = None,
+    registry: Registry | None = None,
+) -> TableSpec:
+    """Validate a table spec document: structure, bounds, names and physics.
+
+    Parameters
+    ----------
+    data : dict or TableSpec
+        The JSON document (parsed) or an already-parsed model.
+    limits : SpecLimits, optional
+        Bounds (defaults: :class:`SpecLimits`).
+    registry : Registry, optional
+        User materials and roughness presets for name resolution.
+
+    Returns
+    -------
+    TableSpec
+        The parsed spec.
+
+    Raises
+    ------
+    ParameterError
+        With ``parameter`` the field path (e.g. ``"velocity_m_s.min"``, ``"particle.material"``)
+        and a reason.
+    """
+    lim = limits or SpecLimits()
+    reg = registry or Registry()
+    if isinstance(data, TableSpec):
+        spec = data
+    else:
+        if not isinstance(data, dict):
+            raise ParameterError("spec", f"must be a JSON object, got {type(data).__name__}")
+        try:
+            spec = TableSpec.model_validate(data)
+        except ValidationError as exc:
+            raise from_validation_error(exc) from None
+    velocity = _check_grid("velocity_m_s", spec.velocity_m_s, lim.velocity_m_s, True, lim)
+    radius = _check_grid("radius_m", spec.radius_m, lim.radius_m, False, lim)
+    cells = velocity.size * radius.size
+    if cells > lim.max_cells:
+        raise ParameterError("radius_m", f"grid has {cells} cells, at most {lim.max_cells}")
+    if not 1 <= spec.surfaces <= lim.max_surfaces:
+        raise ParameterError("surfaces", f"must be in [1, {lim.max_surfaces}], got {spec.surfaces}")
+    if spec.surfaces * cells > lim.max_surface_cells:
+        raise ParameterError(
+            "surfaces",
+            f"surfaces x cells = {spec.surfaces * cells} exceeds {lim.max_surface_cells}; "
+            "use fewer surfaces or a coarser grid",
+        )
+    if not 0 <= spec.seed <= lim.max_seed:
+        raise ParameterError("seed", f"must be in [0, {lim.max_seed}], got {spec.seed}")
+    particle = resolve_material(spec.particle, "particle", reg)
+    wall = resolve_material(spec.wall, "wall", reg)
+    if particle.rigid or math.isinf(particle.density_kg_m3):
+        raise ParameterError("particle", "must be deformable with a finite density")
+    if particle.rigid and wall.rigid:
+        raise ParameterError("wall", "particle and wall cannot both be rigid")
+    if spec.model != "smooth":
+        if spec.roughness is None:
+            raise ParameterError("roughness", f"required for model {spec.model!r}")
+        rough = resolve_roughness(spec.roughness, reg)
+        if spec.model in ("pastewka", "persson") and rough.micro_rms_slope() is None:
+            raise ParameterError(
+                "roughness.psd",
+                f"model {spec.model!r} needs the micro-roughness: give 'psd' or 'rms_slope'",
+            )
+    else:
+        if spec.roughness is not None:
+            resolve_roughness(spec.roughness, reg)  # still reject a broken roughness
+    ch = spec.charging
+    if ch.reference is not None:
+        ref = ch.reference
+        if not (math.isfinite(ref.velocity_m_s) and ref.velocity_m_s > 0):
+            raise ParameterError("charging.reference.velocity_m_s", "must be finite and > 0")
+        if not (math.isfinite(ref.radius_m) and ref.radius_m > 0):
+            raise ParameterError("charging.reference.radius_m", "must be finite and > 0")
+        if not (math.isfinite(ref.saturation_charge_C) and ref.saturation_charge_C != 0):
+            raise ParameterError(
+                "charging.reference.saturation_charge_C", "must be finite and non-zero"
+            )
+    elif ch.charge_density_C_m2 is not None and not (
+        math.isfinite(ch.charge_density_C_m2) and ch.charge_density_C_m2 != 0
+    ):
+        raise ParameterError("charging.charge_density_C_m2", "must be finite and non-zero")
+    # the core's own checks (calibration bounds, roughness vs. the smallest radius, ...)
+
+    ensemble = to_ensemble_spec(spec, reg)
+    if spec.model != "smooth":
+        cap_radius_m(ensemble)
+    return spec
+
+
+# ---------------------------------------------------------------------------
+# canonical form and identity
+# ---------------------------------------------------------------------------

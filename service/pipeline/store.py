@@ -1,0 +1,472 @@
+"""Content-addressed store of immutable table files (issue 3).
+
+Layout of a store directory (local path or a shared volume mounted by several replicas)::
+
+    <root>/<table_id>.npz                 immutable table files, named by identity
+    <root>/<table_id>.npz.corrupt-<n>     files that failed verification, moved aside
+    <root>/locks/<table_id>.lock          build locks (fcntl.flock)
+    <root>/json/<kind>/<name>.json        small documents (user materials, roughness presets)
+
+Guarantees:
+
+* **Atomic writes**: data goes to a temporary file in the same directory, is flushed and
+  fsync'ed, then ``os.replace``'d onto its final name and the directory is fsync'ed. A reader
+  sees either no file or a complete one; a crash mid-write leaves only a ``.tmp-*`` file,
+  which readers ignore and :meth:`TableStore.clean_temporary` removes.
+* **Verified reads**: :meth:`TableStore.get` checks the checksum (and the identity) on every
+  read. A corrupt file is moved aside, logged, and reported as missing so it is rebuilt.
+* **One builder per table**: :meth:`TableStore.build_lock` takes an exclusive ``flock`` on a
+  per-table lock file. flock excludes threads (each call opens its own descriptor) and
+  processes, including other hosts on NFSv4 / Linux NFS (where flock is mapped onto POSIX
+  byte-range locks). Use :meth:`TableStore.get_or_build` for the check-build-put sequence.
+
+``fsspec`` URLs (``s3://…``, ``memory://…``) are accepted when fsspec is installed, through
+:class:`FsspecTableStore`: same interface, writes via a temporary object and a move, but
+locking there is only per process (object stores have no flock).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import fcntl
+import json
+import logging
+import os
+import re
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+from roughcharge.core.exceptions import ParameterError
+from roughcharge.service.pipeline.tablefile import (
+    Table,
+    TableCorruptError,
+    table_from_npz_bytes,
+    table_to_npz_bytes,
+)
+
+__all__ = ["FsspecTableStore", "TableStore", "atomic_write_bytes", "open_store"]
+
+log = logging.getLogger("roughcharge.store")
+
+_ID = re.compile(r"^[0-9a-f]{8,64}$")
+_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,127}$")
+_KIND = re.compile(r"^[a-z][a-z0-9_-]{0,31}$")
+
+
+def _fsync_dir(path: Path) -> None:
+    """fsync a directory so a rename in it is durable (no-op where unsupported)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (temp file in the same dir, fsync, rename, fsync dir).
+
+    Returns
+    -------
+    Path
+        The final path.
+    """
+    target = Path(path)
+    directory = target.parent
+    directory.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.tmp-", dir=directory)
+    tmp = Path(tmp_name)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    _fsync_dir(directory)
+    return target
+
+
+class TableStore:
+    """A directory of immutable, checksum-verified table files named by identity.
+
+    Parameters
+    ----------
+    root : str or Path
+        Store directory (created if missing).
+    """
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+        self.root.mkdir(parents=True, exist_ok=True)
+        (self.root / "locks").mkdir(exist_ok=True)
+        (self.root / "json").mkdir(exist_ok=True)
+
+    def __repr__(self) -> str:
+        return f"TableStore({str(self.root)!r})"
+
+    # -- tables ---------------------------------------------------------------------------
+
+    @staticmethod
+    def valid_id(table_id: str) -> bool:
+        """True for a well-formed identity (lower-case hex, 8 to 64 digits)."""
+        return isinstance(table_id, str) and bool(_ID.match(table_id))
+
+    def path(self, table_id: str) -> Path:
+        """File path of a table (ParameterError for a malformed id)."""
+        if not self.valid_id(table_id):
+            raise ParameterError("table_id", f"malformed table id {table_id!r}")
+        return self.root / f"{table_id}.npz"
+
+    def exists(self, table_id: str) -> bool:
+        """True if a file for ``table_id`` is present (not verified; :meth:`get` verifies)."""
+        return self.valid_id(table_id) and self.path(table_id).is_file()
+
+    def get(self, table_id: str) -> Table | None:
+        """The verified table, or None if absent, malformed id, or corrupt (moved aside)."""
+        if not self.valid_id(table_id):
+            return None
+        path = self.path(table_id)
+        for _attempt in range(3):
+            try:
+                with open(path, "rb") as fh:
+                    inode = os.fstat(fh.fileno()).st_ino
+                    data = fh.read()
+            except FileNotFoundError:
+                return None
+            try:
+                table = table_from_npz_bytes(data)
+                if table.table_id != table_id:
+                    raise TableCorruptError(
+                        f"file {path.name} holds table {table.table_id}, not {table_id}"
+                    )
+            except TableCorruptError as exc:
+                if self._quarantine(path, str(exc), inode):
+                    return None
+                continue  # replaced by a writer meanwhile: read the new file
+            return table
+        return None
+
+    def _quarantine(self, path: Path, reason: str, inode: int | None = None) -> bool:
+        """Move a corrupt file aside; False if ``path`` is no longer the file that was read."""
+        if inode is not None:
+            try:
+                if os.stat(path).st_ino != inode:
+                    return False
+            except FileNotFoundError:
+                return True
+        for n in range(1, 10_000):
+            target = path.with_name(f"{path.name}.corrupt-{n}")
+            if target.exists():
+                continue
+            try:
+                os.rename(path, target)
+            except FileNotFoundError:
+                return True  # another reader moved it first
+            except OSError as exc:
+                log.error("cannot move corrupt table %s aside: %s", path, exc)
+                return True
+            log.warning("corrupt table file %s moved to %s: %s", path.name, target.name, reason)
+            return True
+        return True
+
+    def put(self, table: Table) -> Path:
+        """Store a table atomically; a valid file of the same id is left untouched.
+
+        Returns
+        -------
+        Path
+            The table's file.
+        """
+        path = self.path(table.table_id)
+        if path.is_file() and self.get(table.table_id) is not None:
+            return path
+        table.verify()
+        return atomic_write_bytes(path, table_to_npz_bytes(table))
+
+    def list_ids(self) -> list[str]:
+        """Identities of the stored tables (sorted; files not verified)."""
+        return sorted(p.name[:-4] for p in self.root.glob("*.npz") if self.valid_id(p.name[:-4]))
+
+    def delete(self, table_id: str) -> bool:
+        """Remove a table file; True if one was removed."""
+        try:
+            self.path(table_id).unlink()
+        except FileNotFoundError:
+            return False
+        _fsync_dir(self.root)
+        return True
+
+    def clean_temporary(self, older_than_s: float = 3600.0) -> int:
+        """Remove temporary files left by crashed writers; returns how many."""
+        removed = 0
+        now = time.time()
+        for p in list(self.root.glob(".*.tmp-*")) + list(self.root.glob("json/*/.*.tmp-*")):
+            with contextlib.suppress(OSError):
+                if now - p.stat().st_mtime >= older_than_s:
+                    p.unlink()
+                    removed += 1
+        return removed
+
+    @contextlib.contextmanager
+    def build_lock(self, table_id: str, timeout_s: float | None = None) -> Iterator[None]:
+        """Exclusive lock for building ``table_id`` (threads, processes, replicas).
+
+        Parameters
+        ----------
+        timeout_s : float, optional
+            Give up after this long with :class:`TimeoutError` (default: wait forever).
+        """
+        lock_path = self.root / "locks" / f"{self.path(table_id).stem}.lock"
+        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            if timeout_s is None:
+                fcntl.flock(fd, fcntl.LOCK_EX)
+            else:
+                deadline = time.monotonic() + timeout_s
+                while True:
+                    try:
+                        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                        break
+                    except OSError as exc:
+                        if exc.errno not in (errno.EAGAIN, errno.EACCES):
+                            raise
+                        if time.monotonic() >= deadline:
+                            raise TimeoutError(f"build lock of {table_id} is busy") from None
+                        time.sleep(0.05)
+            try:
+                yield
+            finally:
+                fcntl.flock(fd, fcntl.LOCK_UN)
+        finally:
+            os.close(fd)
+
+    def get_or_build(self, table_id: str, build: Callable[[], Table]) -> tuple[Table, bool]:
+        """The stored table, or build it under the lock (only one builder runs).
+
+        Returns
+        -------
+        (Table, bool)
+            The table and whether this call built it.
+        """
+        table = self.get(table_id)
+        if table is not None:
+            return table, False
+        with self.build_lock(table_id):
+            table = self.get(table_id)
+            if table is not None:
+                return table, False
+            table = build()
+            if table.table_id != table_id:
+                raise ValueError(f"built table {table.table_id}, expected {table_id}")
+            self.put(table)
+            return table, True
+
+    # -- small JSON documents -------------------------------------------------------------
+
+    def _json_path(self, kind: str, name: str) -> Path:
+        if not _KIND.match(kind):
+            raise ParameterError("kind", f"malformed kind {kind!r}")
+        if not _NAME.match(name):
+            raise ParameterError(
+                "name", f"{name!r}: use letters, digits and . _ + - (at most 128 characters)"
+            )
+        return self.root / "json" / kind / f"{name}.json"
+
+    def put_json(self, kind: str, name: str, obj: Any) -> None:
+        """Store a JSON document atomically (replacing one of the same kind and name)."""
+        data = json.dumps(obj, sort_keys=True, indent=1, allow_nan=False).encode("utf-8")
+        atomic_write_bytes(self._json_path(kind, name), data)
+
+    def get_json(self, kind: str, name: str) -> Any:
+        """The document, or None if absent (or unreadable, which is logged)."""
+        try:
+            path = self._json_path(kind, name)
+        except ParameterError:
+            return None
+        try:
+            return json.loads(path.read_text("utf-8"))
+        except FileNotFoundError:
+            return None
+        except (OSError, ValueError) as exc:
+            log.warning("unreadable document %s: %s", path, exc)
+            return None
+
+    def list_json(self, kind: str) -> list[str]:
+        """Names of the documents of ``kind`` (sorted)."""
+        if not _KIND.match(kind):
+            return []
+        directory = self.root / "json" / kind
+        if not directory.is_dir():
+            return []
+        return sorted(p.stem for p in directory.glob("*.json") if _NAME.match(p.stem))
+
+    def delete_json(self, kind: str, name: str) -> bool:
+        """Remove a document; True if one was removed."""
+        try:
+            self._json_path(kind, name).unlink()
+        except FileNotFoundError:
+            return False
+        return True
+
+
+class FsspecTableStore(TableStore):
+    """The store on an fsspec file system (``s3://bucket/tables``, ``memory://x``, ...).
+
+    Same interface as :class:`TableStore`. Writes go to a temporary object then ``mv``;
+    reads are verified. ``build_lock`` excludes threads of this process only: several
+    replicas on an object store may build the same table twice, which is harmless because
+    builds are deterministic and files immutable.
+    """
+
+    def __init__(self, url: str) -> None:
+        import fsspec  # type: ignore[import-untyped]
+
+        fs, path = fsspec.core.url_to_fs(url)
+        self.fs: Any = fs
+        self.url = url
+        self.base = str(path).rstrip("/")
+        self.root = Path(self.base)
+        self.fs.makedirs(self.base, exist_ok=True)
+        self._locks: dict[str, threading.Lock] = {}
+        self._locks_guard = threading.Lock()
+
+    def __repr__(self) -> str:
+        return f"FsspecTableStore({self.url!r})"
+
+    def _key(self, table_id: str) -> str:
+        self.path(table_id)  # validates
+        return f"{self.base}/{table_id}.npz"
+
+    def exists(self, table_id: str) -> bool:
+        return self.valid_id(table_id) and bool(self.fs.exists(self._key(table_id)))
+
+    def get(self, table_id: str) -> Table | None:
+        if not self.valid_id(table_id):
+            return None
+        key = self._key(table_id)
+        try:
+            data = self.fs.cat_file(key)
+        except FileNotFoundError:
+            return None
+        try:
+            table = table_from_npz_bytes(bytes(data))
+            if table.table_id != table_id:
+                raise TableCorruptError(f"{key} holds table {table.table_id}")
+        except TableCorruptError as exc:
+            n = 1
+            while self.fs.exists(f"{key}.corrupt-{n}"):
+                n += 1
+            with contextlib.suppress(FileNotFoundError):
+                self.fs.mv(key, f"{key}.corrupt-{n}")
+            log.warning("corrupt table %s moved aside: %s", key, exc)
+            return None
+        return table
+
+    def _write(self, key: str, data: bytes) -> None:
+        tmp = f"{key}.tmp-{os.getpid()}-{threading.get_ident()}"
+        self.fs.pipe_file(tmp, data)
+        self.fs.mv(tmp, key)
+
+    def put(self, table: Table) -> Path:
+        key = self._key(table.table_id)
+        if not (self.fs.exists(key) and self.get(table.table_id) is not None):
+            table.verify()
+            self._write(key, table_to_npz_bytes(table))
+        return Path(key)
+
+    def list_ids(self) -> list[str]:
+        names = [str(p).rsplit("/", 1)[-1] for p in self.fs.ls(self.base, detail=False)]
+        return sorted(n[:-4] for n in names if n.endswith(".npz") and self.valid_id(n[:-4]))
+
+    def delete(self, table_id: str) -> bool:
+        key = self._key(table_id)
+        if not self.fs.exists(key):
+            return False
+        self.fs.rm(key)
+        return True
+
+    def clean_temporary(self, older_than_s: float = 3600.0) -> int:
+        return 0
+
+    @contextlib.contextmanager
+    def build_lock(self, table_id: str, timeout_s: float | None = None) -> Iterator[None]:
+        self.path(table_id)
+        with self._locks_guard:
+            lock = self._locks.setdefault(table_id, threading.Lock())
+        if not lock.acquire(timeout=-1 if timeout_s is None else timeout_s):
+            raise TimeoutError(f"build lock of {table_id} is busy")
+        try:
+            yield
+        finally:
+            lock.release()
+
+    def _json_key(self, kind: str, name: str) -> str:
+        self._json_path(kind, name)  # validates
+        return f"{self.base}/json/{kind}/{name}.json"
+
+    def put_json(self, kind: str, name: str, obj: Any) -> None:
+        data = json.dumps(obj, sort_keys=True, indent=1, allow_nan=False).encode("utf-8")
+        self.fs.makedirs(f"{self.base}/json/{kind}", exist_ok=True)
+        self._write(self._json_key(kind, name), data)
+
+    def get_json(self, kind: str, name: str) -> Any:
+        try:
+            key = self._json_key(kind, name)
+            return json.loads(self.fs.cat_file(key))
+        except (ParameterError, FileNotFoundError):
+            return None
+        except ValueError as exc:
+            log.warning("unreadable document %s/%s: %s", kind, name, exc)
+            return None
+
+    def list_json(self, kind: str) -> list[str]:
+        if not _KIND.match(kind):
+            return []
+        directory = f"{self.base}/json/{kind}"
+        if not self.fs.exists(directory):
+            return []
+        names = [str(p).rsplit("/", 1)[-1] for p in self.fs.ls(directory, detail=False)]
+        return sorted(n[:-5] for n in names if n.endswith(".json") and _NAME.match(n[:-5]))
+
+    def delete_json(self, kind: str, name: str) -> bool:
+        key = self._json_key(kind, name)
+        if not self.fs.exists(key):
+            return False
+        self.fs.rm(key)
+        return True
+
+
+def open_store(location: str | Path) -> TableStore:
+    """A store for a local path, or for an fsspec URL (``scheme://…``, needs fsspec).
+
+    Raises
+    ------
+    MissingExtraError
+        For a URL when fsspec is not installed.
+    """
+    text = str(location)
+    if "://" in text and not text.startswith("file://"):
+        try:
+            import fsspec  # noqa: F401
+        except ImportError:
+            from roughcharge.core.exceptions import MissingExtraError
+
+            raise MissingExtraError("a store URL", "distributed", "fsspec") from None
+        return FsspecTableStore(text)
+    if text.startswith("file://"):
+        text = text[len("file://") :]
+    return TableStore(text)
