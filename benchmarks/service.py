@@ -39,11 +39,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from roughcharge.core import wire
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
-
-from service import binary  # noqa: E402
 
 SPEC: dict[str, Any] = {
     "particle": {"material": "PE"},
@@ -141,7 +139,7 @@ def bench_batch(conn: http.client.HTTPConnection, tid: str, n: int, repeat: int)
     u = rng.uniform(0.05, 5.0, n)
     r = rng.uniform(2e-4, 1e-3, n)
     q = rng.uniform(-5e-12, 0.0, n)
-    body = binary.pack_request(u, r, q, mode="mean")
+    body = wire.pack_request(u, r, q, mode="mean")
     hdr = {"Content-Type": "application/octet-stream"}
     t_query: list[float] = []
     t_echo: list[float] = []

@@ -28,7 +28,7 @@ from roughcharge.clients.python.roughcharge_client import (
     TableBuildError,
     TransportError,
 )
-from roughcharge.service.api import binary
+from roughcharge.core import wire
 from roughcharge.service.api.app import create_app
 from roughcharge.service.api.settings import get_settings
 
@@ -467,17 +467,17 @@ def test_binary_codec_matches_the_service() -> None:
     u, r, q = _batch(7)
     body = rcc.encode_charge_request(u, r, q, mode="sample", seed=2**63 + 5)
     assert len(body) == 24 + 3 * 8 * 7
-    batch = binary.unpack_request(body, max_batch=100)
+    batch = wire.unpack_request(body, max_batch=100)
     assert batch.mode == "sample" and batch.seed == 2**63 + 5
     assert_array_equal(batch.normal_velocity_m_s, u)
     assert_array_equal(batch.radius_m, r)
     assert batch.charge_C is not None
     assert_array_equal(batch.charge_C, q)
-    no_q = binary.unpack_request(
+    no_q = wire.unpack_request(
         rcc.encode_charge_request(u, r, None, mode="mean", seed=0), max_batch=100
     )
     assert no_q.charge_C is None and no_q.mode == "mean"
-    packed = binary.pack_response(u, r, q)
+    packed = wire.pack_response(u, r, q)
     out = rcc.decode_charge_response(packed, expected_n=7)
     assert_array_equal(out["delta_charge_C"], u)
     assert_array_equal(out["real_contact_area_m2"], r)

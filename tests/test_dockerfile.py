@@ -727,7 +727,8 @@ def test_replayed_install_is_the_image_s_own(replay: Replay) -> None:
         [
             str(replay.python),
             "-c",
-            "import roughcharge.core as c, roughcharge.service as s; print(c.__file__); print(s.__file__)",
+            "import roughcharge.core as c, roughcharge.service as s; "
+            "print(c.__file__); print(s.__file__)",
         ],
         capture_output=True,
         text=True,

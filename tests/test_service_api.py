@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from roughcharge.core import wire
 from roughcharge.core.interpolation import charge_collisions
-from roughcharge.service.api import binary
 from roughcharge.service.api.app import create_app
 from roughcharge.service.api.settings import Settings
 from roughcharge.service.pipeline.tablefile import table_from_npz_bytes
@@ -490,7 +490,7 @@ def test_binary_charge_equals_offline_interpolation(
 ) -> None:
     u, r, q = _queries(200, seed=5)
     for charge in (None, q):
-        body = binary.pack_request(u, r, charge, mode="sample", seed=2**40)
+        body = wire.pack_request(u, r, charge, mode="sample", seed=2**40)
         resp = client.post(
             f"/v1/tables/{table_id}/charge",
             content=body,
@@ -498,7 +498,7 @@ def test_binary_charge_equals_offline_interpolation(
         )
         assert resp.status_code == 200
         assert resp.headers["content-type"] == "application/octet-stream"
-        got = binary.unpack_response(resp.content)
+        got = wire.unpack_response(resp.content)
         want = charge_collisions(
             table_arrays,
             normal_velocity_m_s=u,
@@ -519,16 +519,16 @@ def test_large_binary_batch_is_exact_and_names_the_bad_index(
     hdr = {"content-type": "application/octet-stream"}
     with make_client(client.app.state.rc.settings.store, max_batch=n) as big:  # type: ignore[attr-defined]
         resp = big.post(
-            f"/v1/tables/{table_id}/charge", headers=hdr, content=binary.pack_request(u, r, q)
+            f"/v1/tables/{table_id}/charge", headers=hdr, content=wire.pack_request(u, r, q)
         )
         assert resp.status_code == 200
-        got = binary.unpack_response(resp.content)
+        got = wire.unpack_response(resp.content)
         want = charge_collisions(table_arrays, normal_velocity_m_s=u, radius_m=r, charge_C=q)
         for key, value in want.items():
             assert np.array_equal(got[key], value), key
         r[250_123] = np.nan
         resp = big.post(
-            f"/v1/tables/{table_id}/charge", headers=hdr, content=binary.pack_request(u, r, q)
+            f"/v1/tables/{table_id}/charge", headers=hdr, content=wire.pack_request(u, r, q)
         )
         assert resp.status_code == 422
         assert (resp.json()["field"], resp.json()["index"]) == ("radius_m", 250_123)
@@ -666,12 +666,12 @@ def test_bad_collisions_are_422_with_field_and_index(
 def test_binary_errors_are_json_422(client: TestClient, table_id: str) -> None:
     path = f"/v1/tables/{table_id}/charge"
     hdr = {"content-type": "application/octet-stream"}
-    good = binary.pack_request([1.0, 2.0], [3e-4, 4e-4])
+    good = wire.pack_request([1.0, 2.0], [3e-4, 4e-4])
     r = client.post(path, content=b"RCQ2" + good[4:], headers=hdr)
     assert r.status_code == 422 and r.json()["field"] == "magic"
     r = client.post(path, content=good[:-3], headers=hdr)
     assert r.status_code == 422 and r.json()["field"] == "body"
-    nan = binary.pack_request([1.0, np.nan], [3e-4, 4e-4])
+    nan = wire.pack_request([1.0, np.nan], [3e-4, 4e-4])
     r = client.post(path, content=nan, headers=hdr)
     assert r.status_code == 422 and r.headers["content-type"] == "application/json"
     assert (r.json()["field"], r.json()["index"]) == ("normal_velocity_m_s", 1)
@@ -683,7 +683,7 @@ def test_batch_limit(client: TestClient, table_id: str) -> None:
     path = f"/v1/tables/{table_id}/charge"
     r = client.post(path, json={"normal_velocity_m_s": [1.0] * 1001, "radius_m": [3e-4] * 1001})
     assert r.status_code == 422 and "limit of 1000" in r.json()["detail"]
-    body = binary.pack_request(np.ones(1001), np.full(1001, 3e-4))
+    body = wire.pack_request(np.ones(1001), np.full(1001, 3e-4))
     r = client.post(path, content=body, headers={"content-type": "application/octet-stream"})
     assert r.status_code == 422 and r.json()["field"] == "n"
 

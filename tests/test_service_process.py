@@ -18,8 +18,8 @@ from typing import Any
 import httpx
 import numpy as np
 import pytest
+from roughcharge.core import wire
 from roughcharge.core.interpolation import charge_collisions
-from roughcharge.service.api import binary
 from roughcharge.service.pipeline.store import TableStore
 from roughcharge.service.pipeline.tablefile import table_from_npz_bytes
 
@@ -143,14 +143,14 @@ def test_real_serve_process_answers_queries(
     with httpx.Client(base_url=server.url, timeout=30) as c:
         assert c.get("/health").json()["status"] == "ok"
         assert c.post("/v1/tables", json=SPEC).status_code == 200  # now cached
-        body = binary.pack_request(u, r, mode="mean")
+        body = wire.pack_request(u, r, mode="mean")
         resp = c.post(
             f"/v1/tables/{tid}/charge",
             content=body,
             headers={"content-type": "application/octet-stream"},
         )
         assert resp.status_code == 200
-        got = binary.unpack_response(resp.content)
+        got = wire.unpack_response(resp.content)
         want = charge_collisions(arrays, normal_velocity_m_s=u, radius_m=r)
         assert np.array_equal(got["delta_charge_C"], want["delta_charge_C"])
         js = c.post(
@@ -167,7 +167,7 @@ def test_load_50_concurrent_clients_zero_failures(
     tid, _ = ready_table
     duration_s = 3.0
     single = {"normal_velocity_m_s": [0.9], "radius_m": [4.5e-4], "charge_C": [-1e-12]}
-    batch = binary.pack_request(np.full(256, 0.9), np.full(256, 4.5e-4))
+    batch = wire.pack_request(np.full(256, 0.9), np.full(256, 4.5e-4))
 
     async def client_task(
         c: httpx.AsyncClient, k: int, stop_at: float, counts: dict[str, int]

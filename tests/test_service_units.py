@@ -11,8 +11,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from roughcharge.core import wire
 from roughcharge.core.exceptions import ParameterError
-from roughcharge.service.api import binary
 from roughcharge.service.api.jobs import BuildManager
 from roughcharge.service.api.metrics import Metrics
 from roughcharge.service.api.settings import (
@@ -29,27 +29,27 @@ def test_binary_request_layout_is_the_documented_one() -> None:
     u = np.array([0.5, 1.0, 2.0])
     r = np.array([1e-4, 2e-4, 3e-4])
     q = np.array([0.0, -1e-12, 1e-12])
-    body = binary.pack_request(u, r, q, mode="sample", seed=2**63 + 5)
-    assert len(body) == 24 + 3 * 8 * 3 == binary.request_size(3, True)
+    body = wire.pack_request(u, r, q, mode="sample", seed=2**63 + 5)
+    assert len(body) == 24 + 3 * 8 * 3 == wire.request_size(3, True)
     magic, n, mode, flags, seed = struct.unpack_from("<4sIIIQ", body)
     assert (magic, n, mode, flags, seed) == (b"RCQ1", 3, 1, 1, 2**63 + 5)
     assert np.array_equal(np.frombuffer(body, "<f8", 3, 24), u)
     assert np.array_equal(np.frombuffer(body, "<f8", 3, 48), r)
     assert np.array_equal(np.frombuffer(body, "<f8", 3, 72), q)
-    batch = binary.unpack_request(body)
+    batch = wire.unpack_request(body)
     assert batch.mode == "sample" and batch.seed == 2**63 + 5 and batch.n == 3
     assert batch.charge_C is not None
     assert np.array_equal(batch.charge_C, q)
-    no_q = binary.unpack_request(binary.pack_request(u, r))
+    no_q = wire.unpack_request(wire.pack_request(u, r))
     assert no_q.charge_C is None and no_q.mode == "mean"
 
 
 def test_binary_response_layout_and_round_trip() -> None:
     a, b, c = np.arange(4.0), np.arange(4.0) * 2, np.arange(4.0) * 3
-    body = binary.pack_response(a, b, c)
+    body = wire.pack_response(a, b, c)
     assert len(body) == 16 + 24 * 4
     assert struct.unpack_from("<4sIQ", body) == (b"RCR1", 4, 0)
-    out = binary.unpack_response(body)
+    out = wire.unpack_response(body)
     assert np.array_equal(out["delta_charge_C"], a)
     assert np.array_equal(out["real_contact_area_m2"], b)
     assert np.array_equal(out["charge_after_C"], c)
@@ -68,17 +68,17 @@ def test_binary_response_layout_and_round_trip() -> None:
     ],
 )
 def test_binary_request_errors_name_the_field(mutate: Any, field: str) -> None:
-    body = binary.pack_request([1.0, 2.0], [1e-4, 2e-4])
-    with pytest.raises(ParameterError) as info:
-        binary.unpack_request(mutate(body))
-    assert info.value.parameter == field
+    body = wire.pack_request([1.0, 2.0], [1e-4, 2e-4])
+    with pytest.raises(wire.WireFormatError) as info:
+        wire.unpack_request(mutate(body))
+    assert info.value.field == field
 
 
 def test_binary_batch_limit() -> None:
-    body = binary.pack_request(np.ones(11), np.ones(11))
-    with pytest.raises(ParameterError, match="limit of 10") as info:
-        binary.unpack_request(body, max_batch=10)
-    assert info.value.parameter == "n"
+    body = wire.pack_request(np.ones(11), np.ones(11))
+    with pytest.raises(wire.WireFormatError, match="limit of 10") as info:
+        wire.unpack_request(body, max_batch=10)
+    assert info.value.field == "n"
 
 
 # --------------------------------------------------------------------------- settings

@@ -21,11 +21,11 @@ Every charge follows the condenser rule with relaxation (PHYSICS.md §6; Matsusa
 interpolated from the table, ``σ_q`` (C/m²) the table's calibrated charge density and ``q_∞`` (C)
 the saturation charge.
 
-Copyable single module: this file needs only ``httpx`` and ``numpy``. Local mode additionally
-needs ``interpolation.py`` (the project's dependency-free ``core/interpolation.py``): it is
-imported as ``roughcharge.core.interpolation`` when roughcharge is installed, otherwise from a file
-named
-``interpolation.py`` next to this one — copy the two files together.
+Copyable: this file needs only ``httpx``, ``numpy`` and two of the project's dependency-free
+modules, the wire codec ``core/wire.py`` (binary batches) and ``core/interpolation.py`` (local
+mode). They are imported as ``roughcharge.core.wire`` / ``roughcharge.core.interpolation`` when
+roughcharge is installed, otherwise from files named ``wire.py`` / ``interpolation.py`` next to
+this one — copy the three files together.
 
 References
 ----------
@@ -42,7 +42,6 @@ import importlib
 import importlib.util
 import io
 import json
-import struct
 import sys
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -68,6 +67,7 @@ __all__ = [
     "decode_charge_response",
     "encode_charge_request",
     "load_interpolation",
+    "load_wire",
 ]
 
 __version__ = "0.1.0"
@@ -79,11 +79,7 @@ ChargeMode = Literal["mean", "sample"]
 #: Progress callback ``progress(fraction in [0, 1], status)``.
 ProgressCallback = Callable[[float, str], None]
 
-_REQUEST_MAGIC = b"RCQ1"
-_RESPONSE_MAGIC = b"RCR1"
-_REQUEST_HEADER = struct.Struct("<4sIIIQ")  # magic, n, mode, flags, seed: 24 bytes
-_RESPONSE_HEADER = struct.Struct("<4sIQ")  # magic, n, reserved: 16 bytes
-_MODE_CODES: dict[str, int] = {"mean": 0, "sample": 1}
+_MODES = ("mean", "sample")
 _RESULT_KEYS = ("delta_charge_C", "real_contact_area_m2", "charge_after_C")
 _BINARY_TYPE = "application/octet-stream"
 _RETRY_STATUS = frozenset({502, 503, 504})
@@ -225,7 +221,7 @@ class _Request:
 
 
 # --------------------------------------------------------------------------------------------
-# Binary batch codec (RCQ1 request / RCR1 response, service/CONTRACT.md)
+# Binary batch codec (RCQ1 request / RCR1 response): the project's one codec, core/wire.py
 # --------------------------------------------------------------------------------------------
 def encode_charge_request(
     normal_velocity_m_s: NDArray[np.float64],
@@ -235,11 +231,7 @@ def encode_charge_request(
     mode: str,
     seed: int,
 ) -> bytes:
-    """Pack one batch into the ``RCQ1`` request layout.
-
-    Layout (little-endian): ``char magic[4] = "RCQ1"; uint32 n; uint32 mode (0 mean, 1 sample);
-    uint32 flags (bit 0: charge_C present); uint64 seed;`` then ``float64 normal_velocity_m_s[n];
-    float64 radius_m[n];`` and, if flag bit 0, ``float64 charge_C[n]``.
+    """Pack one batch into the ``RCQ1`` request layout (``wire.pack_request``).
 
     Parameters
     ----------
@@ -257,23 +249,18 @@ def encode_charge_request(
     bytes
         The request body.
     """
-    n = int(normal_velocity_m_s.shape[0])
-    flags = 1 if charge_C is not None else 0
-    parts = [
-        _REQUEST_HEADER.pack(_REQUEST_MAGIC, n, _MODE_CODES[mode], flags, seed),
-        np.ascontiguousarray(normal_velocity_m_s, dtype="<f8").tobytes(),
-        np.ascontiguousarray(radius_m, dtype="<f8").tobytes(),
-    ]
-    if charge_C is not None:
-        parts.append(np.ascontiguousarray(charge_C, dtype="<f8").tobytes())
-    return b"".join(parts)
+    wire = load_wire()
+    try:
+        body: bytes = wire.pack_request(
+            normal_velocity_m_s, radius_m, charge_C, mode=mode, seed=seed
+        )
+    except wire.WireFormatError as exc:
+        raise ValueError(str(exc)) from None
+    return body
 
 
 def decode_charge_response(data: bytes, *, expected_n: int) -> dict[str, NDArray[np.float64]]:
-    """Unpack an ``RCR1`` response into arrays.
-
-    Layout (little-endian): ``char magic[4] = "RCR1"; uint32 n; uint64 reserved;`` then
-    ``float64 delta_charge_C[n]; float64 real_contact_area_m2[n]; float64 charge_after_C[n]``.
+    """Unpack an ``RCR1`` response into arrays (``wire.unpack_response``).
 
     Parameters
     ----------
@@ -287,59 +274,69 @@ def decode_charge_response(data: bytes, *, expected_n: int) -> dict[str, NDArray
     dict of str to ndarray
         ``delta_charge_C`` (C), ``real_contact_area_m2`` (m²), ``charge_after_C`` (C).
     """
-    if len(data) < _RESPONSE_HEADER.size:
-        raise RoughChargeClientError(f"binary response too short ({len(data)} bytes)")
-    magic, n, _reserved = _RESPONSE_HEADER.unpack_from(data, 0)
-    if magic != _RESPONSE_MAGIC:
-        raise RoughChargeClientError(f"binary response has magic {magic!r}, expected b'RCR1'")
-    if n != expected_n:
-        raise RoughChargeClientError(f"binary response holds {n} collisions, sent {expected_n}")
-    want = _RESPONSE_HEADER.size + 3 * 8 * n
-    if len(data) != want:
-        raise RoughChargeClientError(f"binary response is {len(data)} bytes, expected {want}")
-    body = np.frombuffer(data, dtype="<f8", offset=_RESPONSE_HEADER.size).reshape(3, n)
-    return {key: body[k].astype(np.float64) for k, key in enumerate(_RESULT_KEYS)}
+    wire = load_wire()
+    try:
+        out: dict[str, NDArray[np.float64]] = wire.unpack_response(data, expected_n=expected_n)
+    except wire.WireFormatError as exc:
+        raise RoughChargeClientError(f"malformed binary response: {exc}") from None
+    return {key: value.astype(np.float64) for key, value in out.items()}
 
 
 # --------------------------------------------------------------------------------------------
 # Local mode
 # --------------------------------------------------------------------------------------------
-def load_interpolation() -> ModuleType:
-    """Return the dependency-free interpolation module shared with the server.
+def _load_shared(name: str) -> ModuleType:
+    """Import the project's dependency-free module ``name`` (``wire`` or ``interpolation``).
 
-    Tries ``roughcharge.core.interpolation`` (roughcharge installed), then a file
-    ``interpolation.py`` next to
-    this module (the two files copied together), then a top-level ``interpolation`` module.
+    Tries ``roughcharge.core.<name>`` (roughcharge installed), then a file ``<name>.py`` next to
+    this module (the files copied together), then a top-level ``<name>`` module.
 
     Raises
     ------
     RoughChargeClientError
         When none is available.
     """
+    full = f"roughcharge.core.{name}"
     try:
-        return importlib.import_module("roughcharge.core.interpolation")
+        return importlib.import_module(full)
     except ModuleNotFoundError as exc:
-        if exc.name not in ("roughcharge", "roughcharge.core", "roughcharge.core.interpolation"):
+        if exc.name not in ("roughcharge", "roughcharge.core", full):
             raise
-    sibling = Path(__file__).with_name("interpolation.py")
+    sibling = Path(__file__).with_name(f"{name}.py")
     if sibling.is_file():
-        name = "_roughcharge_interpolation"
-        if name in sys.modules:
-            return sys.modules[name]
-        spec = importlib.util.spec_from_file_location(name, sibling)
+        alias = f"_roughcharge_{name}"
+        if alias in sys.modules:
+            return sys.modules[alias]
+        spec = importlib.util.spec_from_file_location(alias, sibling)
         if spec is not None and spec.loader is not None:
             module = importlib.util.module_from_spec(spec)
-            sys.modules[name] = module
+            sys.modules[alias] = module
             spec.loader.exec_module(module)
             return module
     try:
-        return importlib.import_module("interpolation")
+        return importlib.import_module(name)
     except ModuleNotFoundError:
         pass
     raise RoughChargeClientError(
-        "local mode needs roughcharge's interpolation module: install roughcharge, or copy "
-        "core/interpolation.py next to roughcharge_client.py as interpolation.py"
+        f"roughcharge's {name} module is missing: install roughcharge, or copy "
+        f"core/{name}.py next to roughcharge_client.py as {name}.py"
     )
+
+
+def load_interpolation() -> ModuleType:
+    """The dependency-free interpolation module shared with the server (local mode).
+
+    See :func:`_load_shared` for where it is looked for.
+    """
+    return _load_shared("interpolation")
+
+
+def load_wire() -> ModuleType:
+    """The dependency-free RCQ1/RCR1 codec shared with the server (binary batches).
+
+    See :func:`_load_shared` for where it is looked for.
+    """
+    return _load_shared("wire")
 
 
 class LocalTable:
@@ -550,7 +547,7 @@ class _BaseClient:
         seed: int,
         binary: bool | None,
     ) -> tuple[_Request, bool]:
-        if mode not in _MODE_CODES:
+        if mode not in _MODES:
             raise ValueError(f"mode must be 'mean' or 'sample', got {mode!r}")
         if not 0 <= int(seed) < 2**64:
             raise ValueError("seed must be in [0, 2**64)")

@@ -49,7 +49,9 @@ Outputs in ``--out``:
   This is the saturation charge the experiment measures after long shaking.
 
 Runs under Debian's ``/usr/bin/python3`` inside Yade: it uses only the standard library
-(``urllib.request`` for HTTP) and numpy (python3-numpy, installed with yade); not httpx.
+(``urllib.request`` for HTTP), numpy (python3-numpy, installed with yade) and the project's
+dependency-free wire codec ``core/wire.py`` (loaded from the checkout, or from a copy named
+``wire.py`` next to this script); not httpx.
 Plot with ``clients/yade/plot.py`` (venv, matplotlib); sweep settings with
 ``clients/yade/sweep.py``.
 
@@ -62,11 +64,11 @@ Technology, §3.1. Matsusaka et al. (2010), Chem. Eng. Sci. 65, 5781 (condenser 
 
 import argparse
 import csv
+import importlib.util
 import io
 import json
 import math
 import os
-import struct
 import sys
 import time
 import urllib.error
@@ -94,8 +96,25 @@ DEFAULT_SPEC = {
     },
 }
 
-_REQ = struct.Struct("<4sIIIQ")
-_RESP = struct.Struct("<4sIQ")
+
+def _load_wire():
+    """The project's RCQ1/RCR1 codec (core/wire.py): a copy next to this script, else the
+    checkout's. Yade runs this file with ``sys.argv[0]`` = its path (``__file__`` is yade's)."""
+    here = os.path.dirname(os.path.abspath(sys.argv[0] or "."))
+    for path in (
+        os.path.join(here, "wire.py"),
+        os.path.join(here, os.pardir, os.pardir, "core", "wire.py"),
+    ):
+        if os.path.isfile(path):
+            spec = importlib.util.spec_from_file_location("_roughcharge_wire", path)
+            module = importlib.util.module_from_spec(spec)
+            sys.modules[spec.name] = module  # dataclasses look their module up there
+            spec.loader.exec_module(module)
+            return module
+    raise ImportError("roughcharge's core/wire.py not found: copy it next to shaker.py")
+
+
+wire = _load_wire()
 
 
 class ServiceError(Exception):
@@ -177,28 +196,20 @@ class Service:
     def charge(self, table_id, u, r, q, mode="mean", seed=0):
         """One binary batch: returns (delta_charge_C, real_contact_area_m2, charge_after_C)."""
         n = len(u)
-        flags = 0 if q is None else 1
-        parts = [
-            _REQ.pack(b"RCQ1", n, 0 if mode == "mean" else 1, flags, seed),
-            np.ascontiguousarray(u, dtype="<f8").tobytes(),
-            np.ascontiguousarray(r, dtype="<f8").tobytes(),
-        ]
-        if q is not None:
-            parts.append(np.ascontiguousarray(q, dtype="<f8").tobytes())
         _s, ctype, data = self._open(
             "POST",
             f"/v1/tables/{table_id}/charge",
-            b"".join(parts),
+            wire.pack_request(u, r, q, mode=mode, seed=seed),
             "application/octet-stream",
             accept="application/octet-stream",
         )
         if not ctype.startswith("application/octet-stream"):
             raise ServiceError(f"expected a binary RCR1 answer, got {ctype}")
-        magic, m, _reserved = _RESP.unpack_from(data, 0)
-        if magic != b"RCR1" or m != n or len(data) != _RESP.size + 24 * n:
-            raise ServiceError(f"malformed RCR1 answer ({len(data)} bytes for {n} collisions)")
-        out = np.frombuffer(data, dtype="<f8", offset=_RESP.size).reshape(3, n)
-        return out[0].copy(), out[1].copy(), out[2].copy()
+        try:
+            out = wire.unpack_response(data, expected_n=n)
+        except wire.WireFormatError as exc:
+            raise ServiceError(f"malformed RCR1 answer: {exc}") from None
+        return tuple(out[key].copy() for key in wire.RESULT_KEYS)
 
 
 def _message(payload):

@@ -2,7 +2,7 @@
 
 ``POST /v1/tables/{id}/charge``
     A batch of collisions as structure of arrays, JSON or the binary RCQ1/RCR1 format of
-    :mod:`roughcharge.service.api.binary` (``Content-Type: application/octet-stream``). The answer
+    :mod:`roughcharge.core.wire` (``Content-Type: application/octet-stream``). The answer
     is
     :func:`roughcharge.core.interpolation.charge_collisions` on the stored table (log-log
     interpolation, out-of-range queries clamped to the grid edge).
@@ -26,9 +26,9 @@ import numpy as np
 from fastapi import APIRouter, HTTPException, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, ConfigDict, Field
+from roughcharge.core import wire
 from roughcharge.core.exceptions import ParameterError
 from roughcharge.core.interpolation import InterpolationInputError, charge_collisions
-from roughcharge.service.api import binary
 from roughcharge.service.api.deps import ServiceState, StateDep, bearer_token, check_write_key
 from roughcharge.service.api.tables import ready_table, submit_spec
 from roughcharge.service.pipeline.spec import TableSpec
@@ -37,7 +37,7 @@ router = APIRouter(tags=["charge"])
 
 _THREAD_THRESHOLD = 20_000
 """Batches larger than this are computed in a worker thread, off the event loop."""
-RESULT_KEYS = ("delta_charge_C", "real_contact_area_m2", "charge_after_C")
+RESULT_KEYS = wire.RESULT_KEYS
 
 
 class ChargeRequest(BaseModel):
@@ -91,7 +91,7 @@ def _schema(model: type[BaseModel]) -> dict[str, Any]:
 
 
 _BINARY_DOC = (
-    "RCQ1 request / RCR1 response, little-endian; layout in service/api/binary.py and "
+    "RCQ1 request / RCR1 response, little-endian; layout in core/wire.py and "
     "README 'Binary batch format'"
 )
 
@@ -124,7 +124,7 @@ def _float_array(name: str, value: Any) -> np.ndarray:
     return arr
 
 
-def parse_json_batch(doc: Any, max_batch: int) -> binary.ChargeBatch:
+def parse_json_batch(doc: Any, max_batch: int) -> wire.ChargeBatch:
     """Decode a JSON charge request (already ``json.loads``-ed) into a batch.
 
     Raises
@@ -156,17 +156,17 @@ def parse_json_batch(doc: Any, max_batch: int) -> binary.ChargeBatch:
                 "charge_C", f"has {q.size} values, normal_velocity_m_s has {u.size}"
             )
     mode = doc.get("mode", "mean")
-    if mode not in binary.MODES:
+    if mode not in wire.MODES:
         raise ParameterError("mode", f"must be 'mean' or 'sample', got {mode!r}")
     seed = doc.get("seed", 0)
     if seed is None:
         seed = 0
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64:
         raise ParameterError("seed", f"must be an integer in [0, 2**64), got {seed!r}")
-    return binary.ChargeBatch(u, r, q, str(mode), int(seed))
+    return wire.ChargeBatch(u, r, q, str(mode), int(seed))
 
 
-def compute(arrays: Any, batch: binary.ChargeBatch) -> dict[str, np.ndarray]:
+def compute(arrays: Any, batch: wire.ChargeBatch) -> dict[str, np.ndarray]:
     """:func:`roughcharge.core.interpolation.charge_collisions` on a table's arrays (errors →
     ParameterError)."""
     try:
@@ -200,9 +200,9 @@ class Coalescer:
 
     def __init__(self, arrays: Any) -> None:
         self.arrays = arrays
-        self.pending: list[tuple[binary.ChargeBatch, asyncio.Future[dict[str, np.ndarray]]]] = []
+        self.pending: list[tuple[wire.ChargeBatch, asyncio.Future[dict[str, np.ndarray]]]] = []
 
-    def submit(self, batch: binary.ChargeBatch) -> asyncio.Future[dict[str, np.ndarray]]:
+    def submit(self, batch: wire.ChargeBatch) -> asyncio.Future[dict[str, np.ndarray]]:
         """Queue ``batch``; the future resolves after this loop turn."""
         loop = asyncio.get_running_loop()
         fut: asyncio.Future[dict[str, np.ndarray]] = loop.create_future()
@@ -213,14 +213,14 @@ class Coalescer:
 
     def _flush(self) -> None:
         items, self.pending = self.pending, []
-        groups: dict[bool, list[tuple[binary.ChargeBatch, Any]]] = {}
+        groups: dict[bool, list[tuple[wire.ChargeBatch, Any]]] = {}
         for item in items:
             groups.setdefault(item[0].charge_C is not None, []).append(item)
         for with_q, group in groups.items():
             if len(group) == 1:
                 self._one(*group[0])
                 continue
-            merged = binary.ChargeBatch(
+            merged = wire.ChargeBatch(
                 np.concatenate([b.normal_velocity_m_s for b, _ in group]),
                 np.concatenate([b.radius_m for b, _ in group]),
                 np.concatenate([b.charge_C for b, _ in group if b.charge_C is not None])
@@ -247,7 +247,7 @@ class Coalescer:
                     fut.set_result({k: out[k][start:stop] for k in RESULT_KEYS})
                 start = stop
 
-    def _one(self, batch: binary.ChargeBatch, fut: asyncio.Future[dict[str, np.ndarray]]) -> None:
+    def _one(self, batch: wire.ChargeBatch, fut: asyncio.Future[dict[str, np.ndarray]]) -> None:
         if fut.done():
             return
         try:
@@ -266,9 +266,7 @@ def _coalescer(state: ServiceState, table: Any) -> Coalescer:
     return coalescer
 
 
-async def answer(
-    state: ServiceState, table: Any, batch: binary.ChargeBatch
-) -> dict[str, np.ndarray]:
+async def answer(state: ServiceState, table: Any, batch: wire.ChargeBatch) -> dict[str, np.ndarray]:
     """Compute a batch (merged with concurrent small ones, or in a thread when it is large)
     and count it in the metrics."""
     if batch.mode == "mean" and batch.n <= Coalescer.MAX_COLLISIONS:
@@ -282,7 +280,7 @@ async def answer(
     return out
 
 
-def _check_finite(out: dict[str, np.ndarray], batch: binary.ChargeBatch) -> None:
+def _check_finite(out: dict[str, np.ndarray], batch: wire.ChargeBatch) -> None:
     """422 when an answer overflows (e.g. a charge of 1e308 C), naming the collision."""
     for key in RESULT_KEYS:
         finite = np.isfinite(out[key])
@@ -356,9 +354,12 @@ async def table_charge(table_id: str, request: Request) -> Response:
     body = await request.body()
     ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
     if ctype == "application/octet-stream":
-        batch = binary.unpack_request(body, max_batch=state.settings.max_batch)
+        try:
+            batch = wire.unpack_request(body, max_batch=state.settings.max_batch)
+        except wire.WireFormatError as exc:
+            raise ParameterError(exc.field, exc.reason) from None
         out = await answer(state, table, batch)
-        payload = binary.pack_response_buffer(*(out[k] for k in RESULT_KEYS))
+        payload = wire.pack_response_buffer(*(out[k] for k in RESULT_KEYS))
         return Response(payload, media_type="application/octet-stream")
     if ctype not in ("application/json", "") and not ctype.endswith("+json"):
         raise HTTPException(

@@ -1,4 +1,11 @@
-"""Binary batch format of ``POST /v1/tables/{id}/charge`` (``application/octet-stream``).
+"""The binary batch format of ``POST /v1/tables/{id}/charge`` (``application/octet-stream``).
+
+This module is the **one** codec of the RCQ1/RCR1 wire format. Like
+:mod:`roughcharge.core.interpolation` it depends on **numpy only** and imports nothing from
+the project, so a client copies it as a single file (the Python client's ``wire.py`` next to
+``roughcharge_client.py``, the Yade example loads it from the checkout); the service uses
+exactly this implementation. The golden files in ``tests/golden/`` pin its bytes: every
+implementation of the format (this one, the C/C++ clients) must reproduce them.
 
 A simulator (C, C++, Fortran) writes it without any library: fixed headers and raw
 little-endian IEEE-754 float64 arrays, structure of arrays, no padding between them.
@@ -38,7 +45,8 @@ The same as C structs (x86-64 and AArch64 are little-endian; the headers have no
     /* response: rcr1_header, double dq[n], double area[n], double q_after[n]        */
 
 Errors are never binary: a bad request is answered with a JSON 422/413/404 body
-(service/CONTRACT.md).
+(service/CONTRACT.md). Decoding errors raise :class:`WireFormatError` naming the header
+field; the service answers them with HTTP 422.
 """
 
 from __future__ import annotations
@@ -48,7 +56,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from roughcharge.core.exceptions import ParameterError
 
 REQUEST_MAGIC = b"RCQ1"
 RESPONSE_MAGIC = b"RCR1"
@@ -59,6 +66,46 @@ MODES = ("mean", "sample")
 _F8 = np.dtype("<f8")
 
 FloatArray = npt.NDArray[np.float64]
+
+__all__ = [
+    "FLAG_CHARGE",
+    "MODES",
+    "REQUEST_HEADER",
+    "REQUEST_MAGIC",
+    "RESPONSE_HEADER",
+    "RESPONSE_MAGIC",
+    "RESULT_KEYS",
+    "ChargeBatch",
+    "WireFormatError",
+    "pack_request",
+    "pack_response",
+    "pack_response_buffer",
+    "request_size",
+    "unpack_request",
+    "unpack_response",
+]
+
+RESULT_KEYS = ("delta_charge_C", "real_contact_area_m2", "charge_after_C")
+"""The response arrays, in wire order."""
+
+
+class WireFormatError(ValueError):
+    """A batch does not follow the RCQ1/RCR1 layout.
+
+    Parameters
+    ----------
+    field : str
+        The offending header field (``magic``, ``n``, ``mode``, ``flags``, ``seed``) or
+        ``body`` / an array name.
+    message : str
+        What is wrong.
+    """
+
+    def __init__(self, field: str, message: str) -> None:
+        self.field = field
+        self.reason = message
+        self.message = f"{field}: {message}"
+        super().__init__(self.message)
 
 
 @dataclass(frozen=True)
@@ -106,23 +153,23 @@ def pack_request(
 
     Raises
     ------
-    roughcharge.core.exceptions.ParameterError
+    WireFormatError
         Arrays of different lengths, unknown mode, or a seed outside uint64.
     """
     u = np.ascontiguousarray(normal_velocity_m_s, dtype=_F8).reshape(-1)
     r = np.ascontiguousarray(radius_m, dtype=_F8).reshape(-1)
     if r.shape != u.shape:
-        raise ParameterError("radius_m", f"must have the length of normal_velocity_m_s ({u.size})")
+        raise WireFormatError("radius_m", f"must have the length of normal_velocity_m_s ({u.size})")
     if mode not in MODES:
-        raise ParameterError("mode", f"must be one of {MODES}, got {mode!r}")
+        raise WireFormatError("mode", f"must be one of {MODES}, got {mode!r}")
     if not 0 <= int(seed) < 2**64:
-        raise ParameterError("seed", "must be in [0, 2**64)")
+        raise WireFormatError("seed", "must be in [0, 2**64)")
     parts = [u.tobytes(), r.tobytes()]
     flags = 0
     if charge_C is not None:
         q = np.ascontiguousarray(charge_C, dtype=_F8).reshape(-1)
         if q.shape != u.shape:
-            raise ParameterError(
+            raise WireFormatError(
                 "charge_C", f"must have the length of normal_velocity_m_s ({u.size})"
             )
         parts.append(q.tobytes())
@@ -143,30 +190,30 @@ def unpack_request(body: bytes, *, max_batch: int | None = None) -> ChargeBatch:
 
     Raises
     ------
-    roughcharge.core.exceptions.ParameterError
+    WireFormatError
         Naming the header field (``magic``, ``n``, ``mode``, ``flags``) or ``body`` when the
         length does not match the header.
     """
     if len(body) < REQUEST_HEADER.size:
-        raise ParameterError(
+        raise WireFormatError(
             "body",
             f"binary request needs a {REQUEST_HEADER.size}-byte RCQ1 header, got {len(body)} bytes",
         )
     magic, n, mode, flags, seed = REQUEST_HEADER.unpack_from(body, 0)
     if magic != REQUEST_MAGIC:
-        raise ParameterError("magic", f"must be b'RCQ1', got {magic!r}")
+        raise WireFormatError("magic", f"must be b'RCQ1', got {magic!r}")
     if n == 0:
-        raise ParameterError("n", "must be >= 1")
+        raise WireFormatError("n", "must be >= 1")
     if max_batch is not None and n > max_batch:
-        raise ParameterError("n", f"batch of {n} collisions exceeds the limit of {max_batch}")
+        raise WireFormatError("n", f"batch of {n} collisions exceeds the limit of {max_batch}")
     if mode >= len(MODES):
-        raise ParameterError("mode", f"must be 0 (mean) or 1 (sample), got {mode}")
+        raise WireFormatError("mode", f"must be 0 (mean) or 1 (sample), got {mode}")
     if flags & ~FLAG_CHARGE:
-        raise ParameterError("flags", f"unknown flag bits {flags & ~FLAG_CHARGE:#x}")
+        raise WireFormatError("flags", f"unknown flag bits {flags & ~FLAG_CHARGE:#x}")
     with_q = bool(flags & FLAG_CHARGE)
     expected = request_size(n, with_q)
     if len(body) != expected:
-        raise ParameterError(
+        raise WireFormatError(
             "body",
             f"length {len(body)} does not match the header (n={n}, flags={flags}): "
             f"expected {expected} bytes",
@@ -187,7 +234,7 @@ def pack_response_buffer(
 
     Raises
     ------
-    roughcharge.core.exceptions.ParameterError
+    WireFormatError
         Arrays of different lengths.
     """
     arrays = [
@@ -196,7 +243,7 @@ def pack_response_buffer(
     ]
     n = arrays[0].size
     if any(a.size != n for a in arrays):
-        raise ParameterError("response", "arrays must have equal lengths")
+        raise WireFormatError("response", "arrays must have equal lengths")
     words = RESPONSE_HEADER.size // 8
     buf = np.empty(words + 3 * n, dtype=_F8)
     raw = buf.view(np.uint8)
@@ -215,25 +262,37 @@ def pack_response(
     return pack_response_buffer(delta_charge_C, real_contact_area_m2, charge_after_C).tobytes()
 
 
-def unpack_response(body: bytes) -> dict[str, FloatArray]:
+def unpack_response(body: bytes, *, expected_n: int | None = None) -> dict[str, FloatArray]:
     """Decode an RCR1 response into ``delta_charge_C``, ``real_contact_area_m2``,
-    ``charge_after_C``.
+    ``charge_after_C`` (read-only views of ``body``).
+
+    Parameters
+    ----------
+    body : bytes
+        The response body.
+    expected_n : int, optional
+        Number of collisions sent; a different ``n`` in the header is an error.
 
     Raises
     ------
-    roughcharge.core.exceptions.ParameterError
-        Wrong magic or length.
+    WireFormatError
+        Wrong magic, count or length.
     """
     if len(body) < RESPONSE_HEADER.size:
-        raise ParameterError("body", "binary response shorter than its 16-byte header")
+        raise WireFormatError("body", "binary response shorter than its 16-byte header")
     magic, n, _ = RESPONSE_HEADER.unpack_from(body, 0)
     if magic != RESPONSE_MAGIC:
-        raise ParameterError("magic", f"must be b'RCR1', got {magic!r}")
+        raise WireFormatError("magic", f"must be b'RCR1', got {magic!r}")
+    if expected_n is not None and n != expected_n:
+        raise WireFormatError("n", f"response holds {n} collisions, {expected_n} were sent")
     if len(body) != RESPONSE_HEADER.size + 24 * n:
-        raise ParameterError("body", f"length {len(body)} does not match n={n}")
+        raise WireFormatError(
+            "body",
+            f"length {len(body)} bytes does not match n={n}: "
+            f"expected {RESPONSE_HEADER.size + 24 * n} bytes",
+        )
     h = RESPONSE_HEADER.size
-    names = ("delta_charge_C", "real_contact_area_m2", "charge_after_C")
     return {
         name: np.frombuffer(body, dtype=_F8, count=n, offset=h + 8 * n * i)
-        for i, name in enumerate(names)
+        for i, name in enumerate(RESULT_KEYS)
     }

@@ -1,0 +1,120 @@
+"""The one RCQ1/RCR1 codec (``roughcharge.core.wire``) against the golden files.
+
+``tests/golden/*.bin`` are assembled field by field with ``struct`` by
+``tests/golden/make_golden.py`` from ``cases.json``, independently of the codec. Every
+implementation of the format must reproduce them byte for byte: the codec itself, the Python
+client (which uses it, installed or as a copied ``wire.py``), and the C/C++ clients.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from numpy.testing import assert_array_equal
+from roughcharge.clients.python import roughcharge_client as rcc
+from roughcharge.core import wire
+
+ROOT = Path(__file__).resolve().parent.parent
+GOLDEN = ROOT / "tests" / "golden"
+CASES = json.loads((GOLDEN / "cases.json").read_text())
+
+
+def _arrays(case: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    q = case.get("charge_C")
+    return (
+        np.array(case["normal_velocity_m_s"]),
+        np.array(case["radius_m"]),
+        None if q is None else np.array(q),
+    )
+
+
+@pytest.mark.parametrize("case", CASES["requests"], ids=lambda c: c["file"])
+def test_request_encodes_to_the_golden_bytes(case: dict[str, Any]) -> None:
+    u, r, q = _arrays(case)
+    golden = (GOLDEN / case["file"]).read_bytes()
+    assert wire.pack_request(u, r, q, mode=case["mode"], seed=case["seed"]) == golden
+    assert rcc.encode_charge_request(u, r, q, mode=case["mode"], seed=case["seed"]) == golden
+    assert len(golden) == wire.request_size(u.size, q is not None)
+
+
+@pytest.mark.parametrize("case", CASES["requests"], ids=lambda c: c["file"])
+def test_golden_request_decodes_to_its_case(case: dict[str, Any]) -> None:
+    u, r, q = _arrays(case)
+    batch = wire.unpack_request((GOLDEN / case["file"]).read_bytes())
+    assert (batch.mode, batch.seed, batch.n) == (case["mode"], case["seed"], u.size)
+    assert_array_equal(batch.normal_velocity_m_s, u)
+    assert_array_equal(batch.radius_m, r)
+    if q is None:
+        assert batch.charge_C is None
+    else:
+        assert batch.charge_C is not None
+        assert_array_equal(batch.charge_C, q)
+
+
+@pytest.mark.parametrize("case", CASES["responses"], ids=lambda c: c["file"])
+def test_response_golden_round_trip(case: dict[str, Any]) -> None:
+    golden = (GOLDEN / case["file"]).read_bytes()
+    arrays = [np.array(case[k]) for k in wire.RESULT_KEYS]
+    assert wire.pack_response(*arrays) == golden
+    assert bytes(wire.pack_response_buffer(*arrays)) == golden
+    n = arrays[0].size
+    for decoded in (
+        wire.unpack_response(golden, expected_n=n),
+        rcc.decode_charge_response(golden, expected_n=n),
+    ):
+        for key, want in zip(wire.RESULT_KEYS, arrays, strict=True):
+            assert_array_equal(decoded[key], want)
+    with pytest.raises(wire.WireFormatError, match="2 were sent") as info:
+        wire.unpack_response(golden, expected_n=2)
+    assert info.value.field == "n"
+
+
+def test_copied_client_uses_a_copied_wire_module(tmp_path: Path) -> None:
+    """Outside any roughcharge install, the client finds ``wire.py`` copied next to it."""
+    shutil.copy(ROOT / "clients/python/roughcharge_client.py", tmp_path / "rc_copy.py")
+    shutil.copy(ROOT / "core/wire.py", tmp_path / "wire.py")
+    case = CASES["requests"][1]
+    script = (
+        "import sys, json, numpy as np\n"
+        "sys.modules['roughcharge'] = None  # the project must not be importable\n"
+        "import rc_copy\n"
+        "assert rc_copy.load_wire().__name__ == '_roughcharge_wire'\n"
+        f"c = json.loads({json.dumps(json.dumps(case))})\n"
+        "body = rc_copy.encode_charge_request(np.array(c['normal_velocity_m_s']),\n"
+        "    np.array(c['radius_m']), np.array(c['charge_C']), mode=c['mode'], seed=c['seed'])\n"
+        "sys.stdout.write(body.hex())\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=60
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert bytes.fromhex(proc.stdout) == (GOLDEN / case["file"]).read_bytes()
+
+
+def test_the_yade_example_loads_the_checkout_codec(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The Yade shaker (run by Yade's python, outside the venv) loads core/wire.py."""
+    import ast
+    import importlib.util
+    import os
+
+    source = (ROOT / "clients/yade/shaker.py").read_text()
+    fn = next(
+        node
+        for node in ast.parse(source).body
+        if isinstance(node, ast.FunctionDef) and node.name == "_load_wire"
+    )
+    namespace: dict[str, Any] = {"os": os, "sys": sys, "importlib": importlib}
+    exec(compile(ast.Module([fn], []), "shaker.py", "exec"), namespace)
+    monkeypatch.setattr(sys, "argv", [str(ROOT / "clients/yade/shaker.py")])
+    module = namespace["_load_wire"]()
+    assert Path(module.__file__).resolve() == ROOT / "core" / "wire.py"
+    case = CASES["requests"][0]
+    u, r, _q = _arrays(case)
+    assert module.pack_request(u, r, mode="mean") == (GOLDEN / case["file"]).read_bytes()
