@@ -5,24 +5,50 @@ Pure functions on numpy arrays (no disk, no HTTP): file readers live in
 
 What is computed
 ----------------
-Every input is first *detrended*: ``detrend="mean"`` (default) subtracts the mean height
-only; ``"linear"`` subtracts the least-squares line (profile) or plane (map), i.e. removes a
-tilt; ``"quadratic"`` also removes a second-order form (e.g. the curvature of a particle
-scan). The mean line of the detrended data is z = 0.
+Inputs may have **undefined (unmeasured) points**: pass a ``numpy.ma.MaskedArray`` (masked =
+undefined; the values under the mask are ignored). Every statistic then uses the measured
+points only, as stated per item below; NaN in a plain array is an error.
 
-* ``ra_m`` = mean |z|, ``rq_m`` = rms z (m), over all points.
+Every input is first freed of its *form* (``detrend``; ISO 25178-2 F-operator, ISO 4287
+mean line), fitted by least squares over the measured points only:
+
+* ``"mean"``: the mean height (degree 0);
+* ``"linear"`` / ``"plane"``: the least-squares line (profile) or plane (map), i.e. a tilt;
+* ``"quadratic"`` or ``"polynomial"`` with ``degree`` d: the least-squares polynomial of total
+  degree d in the coordinates (normalised to [-1, 1] along each axis);
+* ``"sphere"``: the least-squares (orthogonal-distance, Gaussian) sphere for maps, circle for
+  profiles (ISO 25178-2 / ISO 4287 "arc"), whose radius and centre are reported; the residual
+  is the *radial* deviation from it, signed so that a bump on a convex cap is positive;
+* ``"auto"``: sphere when the curvature is significant, i.e. when the sphere residual rms is
+  below :data:`AUTO_CURVATURE_RATIO` × the plane (line) residual rms, plane (line) otherwise.
+
+What was removed is :class:`FormRemoval` (``TopographyDescriptors.form``). The residual's mean
+line is z = 0 (all fits contain a constant; for the sphere the least-squares radius makes the
+mean radial residual zero).
+
+* ``ra_m`` = mean |z|, ``rq_m`` = rms z (m), over the measured points.
 * ``rms_slope``: the **1D profile slope** rms of dz/dx along x (dimensionless), from
-  forward differences over all neighbouring pairs along x (for maps: along every row).
+  forward differences over the neighbouring pairs along x whose two points are both measured
+  (for maps: along every row).
 * ``rms_gradient``: the **2D gradient** rms, sqrt(<|∇h|²>). For maps it is measured
   (forward differences on the (ny-1, nx-1) cell grid, the stencil of SurfaceTopography's
-  ``rms_gradient``); for profiles it is *estimated* as √2 × ``rms_slope``, which holds for
-  isotropic surfaces, and flagged ``rms_gradient_measured = False``.
+  ``rms_gradient``, over the cells whose three points are measured); for profiles it is
+  *estimated* as √2 × ``rms_slope``, which holds for isotropic surfaces, and flagged
+  ``rms_gradient_measured = False``.
 * ``psd``: power spectrum and a least-squares power-law fit in log-log over a stated band
-  (see :class:`PowerSpectrumFit` for the conventions). Reported ``c0`` and ``hurst`` are
-  always in the **2D isotropic Persson convention** of :mod:`roughcharge.core.roughness`,
+  (see :class:`PowerSpectrumFit` for the conventions). Gaps are handled by taking the
+  **largest fully measured region**: the longest run of measured points of a profile, the
+  largest all-measured rectangle (both sides >= :data:`MIN_POINTS`) of a map, its mean
+  removed; the default band (4 · 2π/L .. π/(2Δx)) is that of this region's size L, and
+  it is the band the fit trusts (``psd.region``). Reported ``c0`` and ``hurst`` are always
+  in the **2D isotropic Persson convention** of :mod:`roughcharge.core.roughness`,
   h_rms² = 2π ∫ q C(q) dq with C(q) = C0 q^(-2(H+1)).
 * ``asperities``: macro-asperity statistics from mean-line crossings
-  (:class:`AsperityDescriptors`).
+  (:class:`AsperityDescriptors`) inside runs of measured points; an excursion cut by a gap is
+  dropped like one cut by the scan's end.
+* :func:`profile_slices_descriptors`: the paper's procedure (§2.1) for a 2D map: the form
+  (sphere) removed in 2D, then N rows through the top analysed as 1D profiles, with their
+  mean ± std and one fit of the averaged spectrum.
 
 References
 ----------
@@ -36,19 +62,29 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import special
+from scipy import optimize, special
 
 from .exceptions import ParameterError, TopographyError, check_positive
 from .roughness import AsperityStatistics, PowerSpectrum, Roughness
 
 FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+IntArray = NDArray[np.intp]
 
-DETREND_MODES = ("mean", "linear", "quadratic")
-"""Allowed ``detrend`` values (polynomial degree 0, 1, 2)."""
+DETREND_MODES = ("mean", "linear", "plane", "quadratic", "polynomial", "sphere", "auto")
+"""Allowed ``detrend`` values (form removal, see the module docstring); ``"plane"`` is
+``"linear"``, ``"quadratic"`` is ``"polynomial"`` of degree 2."""
+
+MAX_POLYNOMIAL_DEGREE = 8
+"""Highest ``degree`` accepted with ``detrend="polynomial"``."""
+
+AUTO_CURVATURE_RATIO = 0.5
+"""``detrend="auto"`` removes a sphere when (sphere residual rms) < this × (plane residual rms),
+i.e. when the curved form carries at least 75 % of the variance left by the plane."""
 
 WINDOWS = ("hann", "none")
 """Allowed ``window`` values for the PSD (``"none"`` only for periodic data)."""
@@ -133,6 +169,10 @@ class PowerSpectrumFit:
         Window applied before the FFT (``"hann"`` normalised to mean square 1, or ``"none"``).
     convention : str
         Convention of ``c0`` and ``hurst`` (:data:`PERSSON_CONVENTION`).
+    region : str
+        Which points the spectrum was computed from (gaps are never transformed).
+    region_origin, region_shape : tuple of int
+        First index and size of that region, ordered like the input's shape.
     """
 
     q_m_inv: FloatArray
@@ -148,6 +188,9 @@ class PowerSpectrumFit:
     fit_rms_residual: float
     window: str
     convention: str = PERSSON_CONVENTION
+    region: str = "all points (fully measured)"
+    region_origin: tuple[int, ...] = ()
+    region_shape: tuple[int, ...] = ()
 
     @property
     def hurst_if_read_as_2d(self) -> float:
@@ -223,6 +266,45 @@ class AsperityDescriptors:
 
 
 @dataclass(frozen=True, eq=False)
+class FormRemoval:
+    """The form removed before the statistics (ISO 25178-2 F-operator / ISO 4287 mean line).
+
+    Parameters
+    ----------
+    requested : str
+        The ``detrend`` asked for (:data:`DETREND_MODES`).
+    kind : {"mean", "line", "plane", "polynomial", "sphere"}
+        What was removed ("line" for profiles, "plane" for maps; "sphere" is a circle in the
+        profile plane for profiles).
+    degree : int or None
+        Polynomial degree (0 mean, 1 line/plane, ...); None for the sphere.
+    coefficients : tuple of float
+        Polynomial coefficients (m) in the normalised coordinates t = 2 i/(n - 1) - 1 of
+        each axis: profiles ``t^k`` for k = 0..d; maps ``tx^i ty^j`` for i = 0..d,
+        j = 0..d-i (row-major in i). Empty for the sphere.
+    radius_m : float or None
+        Fitted sphere (circle) radius (m): for a particle scan, the particle's radius.
+    centre_m : tuple of float or None
+        Fitted centre (m): ``(x, z)`` for profiles, ``(x, y, z)`` for maps, with x = column
+        index × dx, y = row index × dy from the first point and z in the data's height datum.
+    rms_removed_m : float
+        Rms over the measured points of the removed form about its mean (m): how much form
+        there was.
+    reason : str
+        How ``kind`` was chosen (for ``"auto"``: the two residual rms compared).
+    """
+
+    requested: str
+    kind: str
+    degree: int | None
+    coefficients: tuple[float, ...]
+    radius_m: float | None
+    centre_m: tuple[float, ...] | None
+    rms_removed_m: float
+    reason: str
+
+
+@dataclass(frozen=True, eq=False)
 class TopographyDescriptors:
     """Descriptors of one profile or height map (see the module docstring).
 
@@ -235,9 +317,9 @@ class TopographyDescriptors:
     spacing_m : tuple of float
         ``(dx,)`` or ``(dy, dx)`` (m).
     detrend : str
-        Detrending applied (:data:`DETREND_MODES`).
+        Form removal asked for (:data:`DETREND_MODES`); what was removed is ``form``.
     ra_m, rq_m : float
-        Average and rms roughness (m) about the mean line.
+        Average and rms roughness (m) about the mean line, over the measured points.
     rms_slope : float
         1D profile slope rms along x (dimensionless).
     rms_gradient : float
@@ -248,6 +330,10 @@ class TopographyDescriptors:
         Spectrum and fit.
     asperities : AsperityDescriptors
         Mean-line crossing statistics.
+    form : FormRemoval
+        The form removed first.
+    n_measured : int
+        Number of measured (defined) points; the rest of ``shape`` is undefined.
     """
 
     kind: str
@@ -261,6 +347,13 @@ class TopographyDescriptors:
     rms_gradient_measured: bool
     psd: PowerSpectrumFit
     asperities: AsperityDescriptors
+    form: FormRemoval
+    n_measured: int
+
+    @property
+    def undefined_fraction(self) -> float:
+        """Fraction of the grid points that are undefined (not measured)."""
+        return 1.0 - self.n_measured / math.prod(self.shape)
 
     @property
     def length_m(self) -> tuple[float, ...]:
@@ -298,46 +391,72 @@ class TopographyDescriptors:
             When a measured value is outside what :class:`Roughness` accepts (e.g. a
             fitted H outside (0, 3], named ``psd.hurst``).
         """
-        asp = self.asperities
-        if asp.count < 2:
-            raise TopographyError(
-                f"asperities: {asp.count} complete upward excursion(s) found; the "
-                "reconstruction needs at least 2 (use a longer scan)"
-            )
-        psd = self.psd
-        ql = 2.0 * math.pi / float(np.mean(asp.widths_m))
-        ql = min(max(ql, psd.q_min_m_inv), 0.5 * psd.q_max_m_inv)
-        spectrum = PowerSpectrum(
-            hurst=psd.hurst,
-            q_min_m_inv=psd.q_min_m_inv,
-            q_max_m_inv=psd.q_max_m_inv,
-            micro_q_min_m_inv=ql,
-        )
-        stats = AsperityStatistics(
-            widths_m=tuple(float(w) for w in asp.widths_m),
-            heights_m=tuple(float(h) for h in asp.heights_m),
-            number_density_m2=asp.number_density_m2,
-        )
         dims = " x ".join(str(n) for n in self.shape)
         notes = (
-            f"from a measured {self.kind} ({dims} points, spacing "
-            f"{', '.join(f'{d:.4g}' for d in self.spacing_m)} m, detrend {self.detrend}): "
-            f"{asp.count} asperities, fitted H = {psd.hurst:.3f} over "
-            f"{psd.q_min_m_inv:.4g}..{psd.q_max_m_inv:.4g} rad/m, fitted C0 = {psd.c0:.4g} "
-            f"(Persson), rms_slope = 2D gradient rms "
+            f"from a measured {self.kind} ({dims} points, {self.n_measured} measured, spacing "
+            f"{', '.join(f'{d:.4g}' for d in self.spacing_m)} m, form removed: "
+            f"{self.form.kind}): {self.asperities.count} asperities, fitted H = "
+            f"{self.psd.hurst:.3f} over {self.psd.q_min_m_inv:.4g}..{self.psd.q_max_m_inv:.4g} "
+            f"rad/m, fitted C0 = {self.psd.c0:.4g} (Persson), rms_slope = 2D gradient rms "
             f"({'measured' if self.rms_gradient_measured else 'sqrt(2) x profile slope'})"
         )
-        return Roughness(
+        return _make_roughness(
+            name,
+            shape,
+            coverage,
             ra_m=self.ra_m,
             rq_m=self.rq_m,
-            name=name,
-            shape=shape,
-            asperities=stats,
-            coverage=coverage,
-            rms_slope=self.rms_gradient,
-            psd=spectrum,
+            rms_gradient=self.rms_gradient,
+            psd=self.psd,
+            asperities=self.asperities,
             notes=notes,
         )
+
+
+def _make_roughness(
+    name: str,
+    shape: str,
+    coverage: float,
+    *,
+    ra_m: float,
+    rq_m: float,
+    rms_gradient: float,
+    psd: PowerSpectrumFit,
+    asperities: AsperityDescriptors,
+    notes: str,
+) -> Roughness:
+    """The :class:`Roughness` of measured descriptors (rule in
+    :meth:`TopographyDescriptors.to_roughness`)."""
+    asp = asperities
+    if asp.count < 2:
+        raise TopographyError(
+            f"asperities: {asp.count} complete upward excursion(s) found; the "
+            "reconstruction needs at least 2 (use a longer scan)"
+        )
+    ql = 2.0 * math.pi / float(np.mean(asp.widths_m))
+    ql = min(max(ql, psd.q_min_m_inv), 0.5 * psd.q_max_m_inv)
+    spectrum = PowerSpectrum(
+        hurst=psd.hurst,
+        q_min_m_inv=psd.q_min_m_inv,
+        q_max_m_inv=psd.q_max_m_inv,
+        micro_q_min_m_inv=ql,
+    )
+    stats = AsperityStatistics(
+        widths_m=tuple(float(w) for w in asp.widths_m),
+        heights_m=tuple(float(h) for h in asp.heights_m),
+        number_density_m2=asp.number_density_m2,
+    )
+    return Roughness(
+        ra_m=ra_m,
+        rq_m=rq_m,
+        name=name,
+        shape=shape,
+        asperities=stats,
+        coverage=coverage,
+        rms_slope=rms_gradient,
+        psd=spectrum,
+        notes=notes,
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -345,9 +464,15 @@ class TopographyDescriptors:
 # ---------------------------------------------------------------------------
 
 
-def _as_finite(name: str, values: ArrayLike, ndim: int) -> FloatArray:
+def _as_masked(name: str, values: ArrayLike, ndim: int) -> tuple[FloatArray, BoolArray]:
+    """(heights with NaN at undefined points, measured mask) of ``values``.
+
+    A :class:`numpy.ma.MaskedArray` marks undefined points by its mask; every unmasked value
+    must be finite (a NaN in a plain array is an error naming its index).
+    """
+    mask = np.ma.getmaskarray(values) if np.ma.isMaskedArray(values) else None
     try:
-        arr = np.asarray(values, dtype=float)
+        arr = np.array(np.ma.getdata(values), dtype=float)
     except (TypeError, ValueError):
         raise ParameterError(name, "must be an array of numbers") from None
     if arr.ndim != ndim:
@@ -358,11 +483,18 @@ def _as_finite(name: str, values: ArrayLike, ndim: int) -> FloatArray:
         if n < MIN_POINTS:
             what = "points" if ndim == 1 else f"points along axis {axis}"
             raise ParameterError(name, f"needs at least {MIN_POINTS} {what}, got {n}")
-    bad = ~np.isfinite(arr.reshape(-1))
+    valid = np.ones(arr.shape, dtype=bool) if mask is None else ~mask.reshape(arr.shape)
+    bad = valid.reshape(-1) & ~np.isfinite(arr.reshape(-1))
     if bad.any():
         i = int(np.argmax(bad))
         raise ParameterError(name, f"must be finite, got {arr.reshape(-1)[i]}", i)
-    return arr
+    n_valid = int(np.count_nonzero(valid))
+    if n_valid < MIN_POINTS:
+        raise ParameterError(
+            name, f"needs at least {MIN_POINTS} measured (unmasked) points, got {n_valid}"
+        )
+    arr[~valid] = np.nan
+    return arr, valid
 
 
 def _check_choice(name: str, value: str, allowed: Sequence[str]) -> str:
@@ -389,23 +521,6 @@ def _check_band(band: tuple[float, float] | None) -> tuple[float, float] | None:
 # ---------------------------------------------------------------------------
 # numerics
 # ---------------------------------------------------------------------------
-
-
-def _detrend_profile(z: FloatArray, mode: str) -> FloatArray:
-    degree = DETREND_MODES.index(mode)
-    t = np.linspace(-1.0, 1.0, z.size)  # normalised coordinate: well-conditioned fit
-    coeffs = np.polynomial.polynomial.polyfit(t, z, degree)
-    return np.asarray(z - np.polynomial.polynomial.polyval(t, coeffs), dtype=float)
-
-
-def _detrend_map(h: FloatArray, mode: str) -> FloatArray:
-    degree = DETREND_MODES.index(mode)
-    ny, nx = h.shape
-    ty, tx = np.meshgrid(np.linspace(-1.0, 1.0, ny), np.linspace(-1.0, 1.0, nx), indexing="ij")
-    columns = [tx**i * ty**j for i in range(degree + 1) for j in range(degree + 1 - i)]
-    design = np.stack([c.reshape(-1) for c in columns], axis=1)
-    coeffs, *_ = np.linalg.lstsq(design, h.reshape(-1), rcond=None)
-    return np.asarray(h - (design @ coeffs).reshape(h.shape), dtype=float)
 
 
 def _window_1d(n: int, kind: str) -> FloatArray:
@@ -494,15 +609,19 @@ def persson_c0_from_profile_fit(prefactor_1d: float, hurst: float) -> float:
 def _profile_psd(
     z: FloatArray, dx: float, window: str, band: tuple[float, float] | None
 ) -> PowerSpectrumFit:
-    n = z.size
+    """1D PSD fit of a profile ``(n,)``, or of the average of the periodograms of the rows of
+    ``(m, n)`` (each bin then holds m times as many periodogram values)."""
+    rows = np.atleast_2d(z)
+    n = rows.shape[1]
     length = n * dx
-    spectrum = np.fft.rfft(z * _window_1d(n, window))
-    c1d = np.asarray(dx * np.abs(spectrum) ** 2 / n, dtype=float)  # = |dx · FFT|² / L
-    q = np.asarray(2.0 * math.pi * np.arange(spectrum.size) / length, dtype=float)
+    spectrum = np.fft.rfft(rows * _window_1d(n, window), axis=1)
+    # = |dx · FFT|² / L, averaged over the rows
+    c1d = np.asarray(np.mean(dx * np.abs(spectrum) ** 2 / n, axis=0), dtype=float)
+    q = np.asarray(2.0 * math.pi * np.arange(spectrum.shape[1]) / length, dtype=float)
     q_nyq = math.pi / dx
     qb, cb, counts = _log_bins(q[1:], c1d[1:], 2.0 * math.pi / length, q_nyq)
     fit_band = band or (BAND_LOW_FACTOR * 2.0 * math.pi / length, BAND_HIGH_FRACTION * q_nyq)
-    prefactor, exponent, n_fit, residual = _fit_power_law(qb, cb, counts, fit_band)
+    prefactor, exponent, n_fit, residual = _fit_power_law(qb, cb, counts * rows.shape[0], fit_band)
     hurst = -(exponent + 1.0) / 2.0
     return PowerSpectrumFit(
         q_m_inv=qb,
@@ -600,48 +719,399 @@ def _density(lines: Sequence[_LineExcursions]) -> tuple[float, float]:
     return (intervals / (2.0 * span) if span > 0 else 0.0), span
 
 
-def _profile_asperities(z: FloatArray, dx: float) -> AsperityDescriptors:
-    line = _excursions(z, dx)
-    n1, span = _density([line])
-    centres = np.stack([line.up_centres, np.zeros_like(line.up_centres)], axis=1)
-    return AsperityDescriptors(
-        widths_m=line.up_widths,
-        heights_m=line.up_heights,
-        centres_m=centres,
-        valley_widths_m=line.down_widths,
-        valley_depths_m=line.down_depths,
-        scan_length_m=span,
-        number_density_m=n1,
-        number_density_m2=n1**2,
-        density_assumption=(
-            "profile: n_2D = n_1D^2 (isotropic surface, asperities on a square lattice of the "
-            "1D spacing)"
-        ),
-        fraction_above_mean=float(np.mean(z > 0.0)),
+# ---------------------------------------------------------------------------
+# gaps: runs and fully measured regions
+# ---------------------------------------------------------------------------
+
+
+def _runs(valid: BoolArray) -> tuple[IntArray, IntArray]:
+    """(starts, stops) of the runs of True in a 1D mask (stop exclusive)."""
+    d = np.diff(np.concatenate([[0], valid.astype(np.int8), [0]]))
+    return np.nonzero(d == 1)[0], np.nonzero(d == -1)[0]
+
+
+def _longest_run(valid: BoolArray) -> tuple[int, int]:
+    """(start, length) of the longest run of True (first one on ties); (0, 0) if none."""
+    starts, stops = _runs(valid)
+    if starts.size == 0:
+        return 0, 0
+    k = int(np.argmax(stops - starts))
+    return int(starts[k]), int(stops[k] - starts[k])
+
+
+def largest_measured_rectangle(
+    valid: ArrayLike, min_side: int = MIN_POINTS
+) -> tuple[int, int, int, int] | None:
+    """Largest axis-aligned rectangle of measured points with both sides >= ``min_side``.
+
+    Exact: every maximal all-True rectangle is found by the histogram-stack sweep over the
+    rows (the constrained optimum is maximal, since enlarging keeps both constraints).
+
+    Parameters
+    ----------
+    valid : array_like of bool, shape (ny, nx)
+        Measured points.
+    min_side : int
+        Smallest accepted side (points).
+
+    Returns
+    -------
+    (row0, col0, nrows, ncols) or None
+        None when no such rectangle exists; ties go to the first found (top-most).
+    """
+    mask = np.asarray(valid, dtype=bool)
+    ny, nx = mask.shape
+    if mask.all():
+        return (0, 0, ny, nx) if min(ny, nx) >= min_side else None
+    heights = np.zeros(nx, dtype=np.int64)
+    best: tuple[int, int, int, int] | None = None
+    best_area = 0
+    for j in range(ny):
+        heights = np.where(mask[j], heights + 1, 0)
+        if int(heights.max()) < min_side:
+            continue
+        stack: list[tuple[int, int]] = []  # (start column, height), heights increasing
+        for i, h in enumerate([*heights.tolist(), 0]):
+            start = i
+            while stack and stack[-1][1] >= h:
+                s, sh = stack.pop()
+                width = i - s
+                if sh >= min_side and width >= min_side and sh * width > best_area:
+                    best_area = sh * width
+                    best = (j - sh + 1, s, sh, width)
+                start = s
+            stack.append((start, h))
+    return best
+
+
+def _profile_psd_measured(
+    z: FloatArray, valid: BoolArray, dx: float, window: str, band: tuple[float, float] | None
+) -> PowerSpectrumFit:
+    """PSD of the longest run of measured points (its mean removed)."""
+    start, n = _longest_run(valid)
+    if n < MIN_POINTS:
+        raise TopographyError(
+            f"psd: the longest run of measured points has {n} points, need {MIN_POINTS}"
+        )
+    run = z[start : start + n]
+    fit = _profile_psd(run - np.mean(run), dx, window, band)
+    region = (
+        "all points (fully measured)"
+        if n == z.size
+        else "longest run of measured points, its mean removed"
+    )
+    return replace(fit, region=region, region_origin=(start,), region_shape=(n,))
+
+
+def _map_psd_measured(
+    h: FloatArray,
+    valid: BoolArray,
+    dy: float,
+    dx: float,
+    window: str,
+    band: tuple[float, float] | None,
+) -> PowerSpectrumFit:
+    """PSD of the largest fully measured rectangle (its mean removed)."""
+    rect = largest_measured_rectangle(valid, MIN_POINTS)
+    if rect is None:
+        raise TopographyError(
+            f"psd: no fully measured rectangle of at least {MIN_POINTS} x {MIN_POINTS} points "
+            "(too many undefined points for a spectrum)"
+        )
+    j0, i0, nj, ni = rect
+    block = h[j0 : j0 + nj, i0 : i0 + ni]
+    fit = _map_psd(block - np.mean(block), dy, dx, window, band)
+    region = (
+        "all points (fully measured)"
+        if (nj, ni) == h.shape
+        else "largest fully measured rectangle, its mean removed"
+    )
+    return replace(fit, region=region, region_origin=(j0, i0), region_shape=(nj, ni))
+
+
+# ---------------------------------------------------------------------------
+# form removal (least squares over the measured points)
+# ---------------------------------------------------------------------------
+
+
+def _normalised_axes(shape: tuple[int, ...]) -> list[FloatArray]:
+    """t = 2 i/(n-1) - 1 per axis, broadcast to ``shape`` (axis order of ``shape``)."""
+    grids = np.meshgrid(*[np.linspace(-1.0, 1.0, n) for n in shape], indexing="ij")
+    return [np.asarray(g, dtype=float) for g in grids]
+
+
+def _polynomial_form(h: FloatArray, valid: BoolArray, degree: int) -> tuple[FloatArray, FloatArray]:
+    """(form on the whole grid, coefficients) of the least-squares polynomial of total degree
+    ``degree`` over the measured points (coefficient order: see :class:`FormRemoval`)."""
+    if h.ndim == 1:
+        (t,) = _normalised_axes(h.shape)
+        columns = [t**k for k in range(degree + 1)]
+    else:
+        ty, tx = _normalised_axes(h.shape)
+        columns = [tx**i * ty**j for i in range(degree + 1) for j in range(degree + 1 - i)]
+    design = np.stack([c[valid] for c in columns], axis=1)
+    coeffs, *_ = np.linalg.lstsq(design, h[valid], rcond=None)
+    form = sum((c * k for c, k in zip(columns, coeffs, strict=True)), np.zeros(h.shape))
+    return np.asarray(form, dtype=float), np.asarray(coeffs, dtype=float)
+
+
+def _points(h: FloatArray, valid: BoolArray, spacing: tuple[float, ...]) -> FloatArray:
+    """Measured points as rows (x, z) (profiles) or (x, y, z) (maps), in m."""
+    if h.ndim == 1:
+        (i,) = np.nonzero(valid)
+        return np.stack([i * spacing[0], h[valid]], axis=1)
+    j, i = np.nonzero(valid)
+    dy, dx = spacing
+    return np.stack([i * dx, j * dy, h[valid]], axis=1)
+
+
+def fit_sphere(points_m: ArrayLike) -> tuple[FloatArray, float]:
+    """Least-squares (orthogonal distance) sphere or circle through points.
+
+    Minimises Σ (|p_i - c| - R)² (ISO 25178-2 / ISO 10360 Gaussian associated sphere), started
+    from the algebraic fit |p|² = 2 c·p + d (Kåsa), refined by Levenberg-Marquardt.
+
+    Parameters
+    ----------
+    points_m : array_like, shape (n, k)
+        Points (m), k = 2 (circle) or 3 (sphere), n > k + 1.
+
+    Returns
+    -------
+    centre_m : ndarray, shape (k,)
+        Fitted centre (m).
+    radius_m : float
+        Fitted radius (m).
+
+    Raises
+    ------
+    TopographyError
+        When the points determine no finite sphere (collinear / coplanar to rounding).
+
+    References
+    ----------
+    I. Kåsa, "A circle fitting procedure and its error analysis", IEEE Trans. Instrum. Meas.
+    25, 8 (1976); ISO 25178-2:2021 §3.1.9 (form removal by a least-squares sphere).
+    """
+    pts = np.asarray(points_m, dtype=float)
+    origin = pts.mean(axis=0)
+    scale = float(np.max(np.abs(pts - origin))) or 1.0
+    p = (pts - origin) / scale  # well-conditioned unit box
+    design = np.column_stack([2.0 * p, np.ones(len(p))])
+    sol, *_ = np.linalg.lstsq(design, np.sum(p**2, axis=1), rcond=None)
+    c0 = sol[:-1]
+    r0_sq = float(sol[-1] + c0 @ c0)
+    if not (np.all(np.isfinite(sol)) and r0_sq > 0.0):
+        raise TopographyError("detrend: the points determine no sphere (no curvature)")
+
+    def residual(theta: FloatArray) -> FloatArray:
+        return np.asarray(np.linalg.norm(p - theta[:-1], axis=1) - theta[-1], dtype=float)
+
+    def jacobian(theta: FloatArray) -> FloatArray:
+        d = p - theta[:-1]
+        r = np.linalg.norm(d, axis=1)
+        r = np.where(r > 0, r, 1.0)
+        return np.column_stack([-d / r[:, None], -np.ones(len(p))])
+
+    x0 = np.append(c0, math.sqrt(r0_sq))
+    fit = optimize.least_squares(residual, x0, jac=jacobian, method="lm", xtol=1e-14, ftol=1e-14)
+    centre = fit.x[:-1] * scale + origin
+    radius = abs(float(fit.x[-1])) * scale
+    if not (np.all(np.isfinite(centre)) and math.isfinite(radius) and radius > 0):
+        raise TopographyError("detrend: the sphere fit did not converge (no curvature)")
+    return np.asarray(centre, dtype=float), radius
+
+
+def _sphere_residual(
+    h: FloatArray, valid: BoolArray, spacing: tuple[float, ...]
+) -> tuple[FloatArray, FloatArray, float]:
+    """(radial residual on the grid, centre, radius): outward-positive for a convex cap."""
+    pts = _points(h, valid, spacing)
+    centre, radius = fit_sphere(pts)
+    dist = np.linalg.norm(pts - centre, axis=1)
+    sign = 1.0 if centre[-1] < float(np.mean(pts[:, -1])) else -1.0  # centre below: convex
+    out = np.full(h.shape, np.nan)
+    out[valid] = sign * (dist - radius)
+    return out, centre, radius
+
+
+def _rms(values: FloatArray) -> float:
+    return float(np.sqrt(np.mean(values**2)))
+
+
+def remove_form(
+    heights_m: FloatArray,
+    valid: BoolArray,
+    spacing_m: tuple[float, ...],
+    detrend: str,
+    degree: int | None = None,
+) -> tuple[FloatArray, FormRemoval]:
+    """Remove the form ``detrend`` from heights (module docstring), fitting measured points.
+
+    Parameters
+    ----------
+    heights_m : ndarray
+        ``(n,)`` or ``(ny, nx)`` heights (m); values where ``valid`` is False are ignored.
+    valid : ndarray of bool
+        Measured points.
+    spacing_m : tuple of float
+        ``(dx,)`` or ``(dy, dx)`` (m); used by the sphere fit.
+    detrend : str
+        One of :data:`DETREND_MODES`.
+    degree : int, optional
+        Polynomial degree, required by (and only allowed with) ``"polynomial"``.
+
+    Returns
+    -------
+    residual_m : ndarray
+        Heights minus the form (NaN at undefined points), m.
+    form : FormRemoval
+        What was removed.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``detrend`` or ``degree``.
+    TopographyError
+        When a sphere is asked for and the points determine none.
+    """
+    _check_choice("detrend", detrend, DETREND_MODES)
+    if detrend == "polynomial":
+        if degree is None or isinstance(degree, bool) or not isinstance(degree, int | np.integer):
+            raise ParameterError("degree", "an integer degree is required with detrend=polynomial")
+        if not 0 <= degree <= MAX_POLYNOMIAL_DEGREE:
+            raise ParameterError("degree", f"must be in 0..{MAX_POLYNOMIAL_DEGREE}, got {degree}")
+    elif degree is not None:
+        raise ParameterError("degree", f"only allowed with detrend=polynomial, not {detrend!r}")
+    flat_kind = "line" if heights_m.ndim == 1 else "plane"
+    measured = heights_m[valid]
+
+    def polynomial(d: int, requested: str, reason: str) -> tuple[FloatArray, FormRemoval]:
+        form, coeffs = _polynomial_form(np.where(valid, heights_m, 0.0), valid, d)
+        kind = {0: "mean", 1: flat_kind}.get(d, "polynomial")
+        removed = form[valid]
+        residual = np.where(valid, heights_m - form, np.nan)
+        return residual, FormRemoval(
+            requested=requested,
+            kind=kind,
+            degree=d,
+            coefficients=tuple(float(c) for c in coeffs),
+            radius_m=None,
+            centre_m=None,
+            rms_removed_m=_rms(removed - np.mean(removed)),
+            reason=reason,
+        )
+
+    def sphere(requested: str, reason: str) -> tuple[FloatArray, FormRemoval]:
+        residual, centre, radius = _sphere_residual(heights_m, valid, spacing_m)
+        removed = measured - residual[valid]
+        return residual, FormRemoval(
+            requested=requested,
+            kind="sphere",
+            degree=None,
+            coefficients=(),
+            radius_m=radius,
+            centre_m=tuple(float(c) for c in centre),
+            rms_removed_m=_rms(removed - np.mean(removed)),
+            reason=reason,
+        )
+
+    if detrend == "sphere":
+        return sphere(detrend, "requested")
+    if detrend == "auto":
+        flat = polynomial(1, detrend, "")
+        rq_flat = _rms(flat[0][valid])
+        try:
+            curved = sphere(detrend, "")
+        except TopographyError:
+            return polynomial(1, detrend, f"auto: {flat_kind} (no sphere fits the points)")
+        rq_sphere = _rms(curved[0][valid])
+        verdict = rq_sphere < AUTO_CURVATURE_RATIO * rq_flat
+        reason = (
+            f"auto: sphere residual rms {rq_sphere:.4g} m {'<' if verdict else '>='} "
+            f"{AUTO_CURVATURE_RATIO} x {flat_kind} residual rms {rq_flat:.4g} m: "
+            + ("curvature significant, sphere removed" if verdict else f"{flat_kind} removed")
+        )
+        chosen = curved if verdict else flat
+        return chosen[0], replace(chosen[1], reason=reason)
+    d = {"mean": 0, "linear": 1, "plane": 1, "quadratic": 2}.get(detrend, degree)
+    assert d is not None
+    return polynomial(d, detrend, "requested")
+
+
+def _run_excursions(z: FloatArray, valid: BoolArray, dx: float) -> list[_LineExcursions]:
+    """Excursions of one line inside each of its runs of measured points."""
+    starts, stops = _runs(valid)
+    lines = []
+    for a, b in zip(starts.tolist(), stops.tolist(), strict=True):
+        if b - a >= 2:
+            line = _excursions(z[a:b], dx)
+            lines.append(replace(line, up_centres=line.up_centres + a * dx))
+    return lines
+
+
+def _pooled(
+    lines: Sequence[tuple[_LineExcursions, float, bool]],
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """widths, heights, centres (x, y), valley widths, valley depths of lines, each given with
+    its cross position (m) and whether it runs along x."""
+    empty = np.empty(0)
+    centres = [
+        np.stack(
+            [line.up_centres, np.full(line.up_centres.size, pos)]
+            if along_x
+            else [np.full(line.up_centres.size, pos), line.up_centres],
+            axis=1,
+        )
+        for line, pos, along_x in lines
+    ]
+    return (
+        np.concatenate([empty, *[line.up_widths for line, _, _ in lines]]),
+        np.concatenate([empty, *[line.up_heights for line, _, _ in lines]]),
+        np.concatenate([np.empty((0, 2)), *centres], axis=0),
+        np.concatenate([empty, *[line.down_widths for line, _, _ in lines]]),
+        np.concatenate([empty, *[line.down_depths for line, _, _ in lines]]),
     )
 
 
-def _map_asperities(h: FloatArray, dy: float, dx: float) -> AsperityDescriptors:
-    ny, nx = h.shape
-    rows = [_excursions(h[j], dx) for j in range(ny)]
-    cols = [_excursions(h[:, i], dy) for i in range(nx)]
-    n_x, span_x = _density(rows)
-    n_y, span_y = _density(cols)
-    centres = [
-        np.stack([r.up_centres, np.full(r.up_centres.size, j * dy)], axis=1)
-        for j, r in enumerate(rows)
-    ]
-    centres += [
-        np.stack([np.full(c.up_centres.size, i * dx), c.up_centres], axis=1)
-        for i, c in enumerate(cols)
-    ]
-    lines = rows + cols
+PROFILE_DENSITY_ASSUMPTION = (
+    "profile: n_2D = n_1D^2 (isotropic surface, asperities on a square lattice of the 1D spacing)"
+)
+
+
+def _profile_asperities(z: FloatArray, valid: BoolArray, dx: float) -> AsperityDescriptors:
+    lines = _run_excursions(z, valid, dx)
+    n1, span = _density(lines)
+    widths, heights, centres, v_widths, v_depths = _pooled([(ln, 0.0, True) for ln in lines])
     return AsperityDescriptors(
-        widths_m=np.concatenate([line.up_widths for line in lines]),
-        heights_m=np.concatenate([line.up_heights for line in lines]),
-        centres_m=np.concatenate(centres, axis=0),
-        valley_widths_m=np.concatenate([line.down_widths for line in lines]),
-        valley_depths_m=np.concatenate([line.down_depths for line in lines]),
+        widths_m=widths,
+        heights_m=heights,
+        centres_m=centres,
+        valley_widths_m=v_widths,
+        valley_depths_m=v_depths,
+        scan_length_m=span,
+        number_density_m=n1,
+        number_density_m2=n1**2,
+        density_assumption=PROFILE_DENSITY_ASSUMPTION,
+        fraction_above_mean=float(np.mean(z[valid] > 0.0)),
+    )
+
+
+def _map_asperities(h: FloatArray, valid: BoolArray, dy: float, dx: float) -> AsperityDescriptors:
+    ny, nx = h.shape
+    rows = [(ln, j * dy, True) for j in range(ny) for ln in _run_excursions(h[j], valid[j], dx)]
+    cols = [
+        (ln, i * dx, False) for i in range(nx) for ln in _run_excursions(h[:, i], valid[:, i], dy)
+    ]
+    n_x, span_x = _density([ln for ln, _, _ in rows])
+    n_y, span_y = _density([ln for ln, _, _ in cols])
+    widths, heights, centres, v_widths, v_depths = _pooled(rows + cols)
+    return AsperityDescriptors(
+        widths_m=widths,
+        heights_m=heights,
+        centres_m=centres,
+        valley_widths_m=v_widths,
+        valley_depths_m=v_depths,
         scan_length_m=span_x + span_y,
         number_density_m=math.sqrt(n_x * n_y),
         number_density_m2=n_x * n_y,
@@ -649,16 +1119,63 @@ def _map_asperities(h: FloatArray, dy: float, dx: float) -> AsperityDescriptors:
             f"map: n_2D = n_x * n_y from rows (n_x = {n_x:.6g} /m) and columns "
             f"(n_y = {n_y:.6g} /m); equals n_1D^2 for an isotropic surface"
         ),
-        fraction_above_mean=float(np.mean(h > 0.0)),
+        fraction_above_mean=float(np.mean(h[valid] > 0.0)),
     )
 
 
 def _check_not_flat(name: str, z: FloatArray, raw: FloatArray) -> float:
-    rq = float(np.sqrt(np.mean(z**2)))
+    """Rq of the measured residual ``z``; error when it vanishes against the raw heights."""
+    rq = _rms(z)
     scale = float(np.max(np.abs(raw)))
     if rq == 0.0 or rq <= 1e-12 * scale:
         raise TopographyError(f"{name}: the heights are constant after detrending (Rq = 0)")
     return rq
+
+
+def _rms_pairs(diffs: FloatArray, pairs: BoolArray, name: str) -> float:
+    if not pairs.any():
+        raise TopographyError(f"{name}: no two neighbouring points are both measured (no slope)")
+    return _rms(diffs[pairs])
+
+
+def _map_spacing(spacing_m: float | tuple[float, float]) -> tuple[float, float]:
+    sp = check_positive("spacing_m", spacing_m).reshape(-1)
+    if sp.size == 1:
+        return float(sp[0]), float(sp[0])
+    if sp.size == 2:
+        return float(sp[0]), float(sp[1])
+    raise ParameterError("spacing_m", f"must be one value or (dy, dx), got {sp.size} values")
+
+
+def _profile_from_residual(
+    z: FloatArray,
+    valid: BoolArray,
+    raw: FloatArray,
+    dx: float,
+    *,
+    detrend: str,
+    form: FormRemoval,
+    window: str,
+    band: tuple[float, float] | None,
+    name: str = "z_m",
+) -> TopographyDescriptors:
+    rq = _check_not_flat(name, z[valid], raw[valid])
+    slope = _rms_pairs(np.diff(z) / dx, valid[1:] & valid[:-1], name)
+    return TopographyDescriptors(
+        kind="profile",
+        shape=(int(z.size),),
+        spacing_m=(dx,),
+        detrend=detrend,
+        ra_m=float(np.mean(np.abs(z[valid]))),
+        rq_m=rq,
+        rms_slope=slope,
+        rms_gradient=math.sqrt(2.0) * slope,
+        rms_gradient_measured=False,
+        psd=_profile_psd_measured(z, valid, dx, window, band),
+        asperities=_profile_asperities(z, valid, dx),
+        form=form,
+        n_measured=int(np.count_nonzero(valid)),
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -673,21 +1190,26 @@ def profile_descriptors(
     band: tuple[float, float] | None = None,
     detrend: str = "mean",
     window: str = "hann",
+    degree: int | None = None,
 ) -> TopographyDescriptors:
     """Descriptors of a 1D profile z(x) on a uniform grid.
 
     Parameters
     ----------
-    z_m : array_like, shape (n,)
-        Heights (m), n >= :data:`MIN_POINTS`, all finite.
+    z_m : array_like or numpy.ma.MaskedArray, shape (n,)
+        Heights (m), n >= :data:`MIN_POINTS`; masked points are undefined (not measured), every
+        other value must be finite.
     spacing_m : float
         Grid spacing Δx (m), > 0.
     band : (float, float), optional
-        Fit band (q_min, q_max) in rad/m; default (4 · 2π/L, π/(2Δx)), L = n Δx.
-    detrend : {"mean", "linear", "quadratic"}
-        Polynomial removed before everything else (default: the mean only).
+        Fit band (q_min, q_max) in rad/m; default (4 · 2π/L, π/(2Δx)), L the length of the
+        longest measured run (the whole profile when nothing is undefined).
+    detrend : str
+        Form removed before everything else (:data:`DETREND_MODES`; default: the mean only).
     window : {"hann", "none"}
         Window for the PSD (``"none"`` only for periodic profiles).
+    degree : int, optional
+        Polynomial degree with ``detrend="polynomial"``.
 
     Returns
     -------
@@ -697,30 +1219,22 @@ def profile_descriptors(
     Raises
     ------
     ParameterError
-        Naming ``z_m``, ``spacing_m``, ``band``, ``detrend`` or ``window``.
+        Naming ``z_m``, ``spacing_m``, ``band``, ``detrend``, ``degree`` or ``window``.
     TopographyError
-        For a constant profile or too few spectrum bins in the band.
+        For a constant profile, too few spectrum bins in the band, or no run of
+        :data:`MIN_POINTS` measured points.
+
+    References
+    ----------
+    Paper §2.1; ISO 4287:1997 (Ra, Rq, RΔq about the least-squares mean line).
     """
-    raw = _as_finite("z_m", z_m, 1)
+    raw, valid = _as_masked("z_m", z_m, 1)
     dx = float(check_positive("spacing_m", spacing_m))
-    _check_choice("detrend", detrend, DETREND_MODES)
     _check_choice("window", window, WINDOWS)
     fit_band = _check_band(band)
-    z = _detrend_profile(raw, detrend)
-    rq = _check_not_flat("z_m", z, raw)
-    slope = float(np.sqrt(np.mean((np.diff(z) / dx) ** 2)))
-    return TopographyDescriptors(
-        kind="profile",
-        shape=(int(z.size),),
-        spacing_m=(dx,),
-        detrend=detrend,
-        ra_m=float(np.mean(np.abs(z))),
-        rq_m=rq,
-        rms_slope=slope,
-        rms_gradient=math.sqrt(2.0) * slope,
-        rms_gradient_measured=False,
-        psd=_profile_psd(z, dx, window, fit_band),
-        asperities=_profile_asperities(z, dx),
+    z, form = remove_form(raw, valid, (dx,), detrend, degree)
+    return _profile_from_residual(
+        z, valid, raw, dx, detrend=detrend, form=form, window=window, band=fit_band
     )
 
 
@@ -731,21 +1245,26 @@ def map_descriptors(
     band: tuple[float, float] | None = None,
     detrend: str = "mean",
     window: str = "hann",
+    degree: int | None = None,
 ) -> TopographyDescriptors:
     """Descriptors of a 2D height map h[y, x] on a uniform grid.
 
     Parameters
     ----------
-    heights_m : array_like, shape (ny, nx)
-        Heights (m), row index = y, column index = x; at least :data:`MIN_POINTS` per side.
+    heights_m : array_like or numpy.ma.MaskedArray, shape (ny, nx)
+        Heights (m), row index = y, column index = x; at least :data:`MIN_POINTS` per side;
+        masked points are undefined (not measured).
     spacing_m : float or (float, float)
         Pixel size (dy, dx) in m, or one value for square pixels.
     band : (float, float), optional
-        Fit band in rad/m; default (4 · 2π/min(Lx, Ly), π/(2 max(dx, dy))).
-    detrend : {"mean", "linear", "quadratic"}
-        Polynomial surface removed first (default: the mean only).
+        Fit band in rad/m; default (4 · 2π/min(Lx, Ly), π/(2 max(dx, dy))) of the largest
+        fully measured rectangle (the whole map when nothing is undefined).
+    detrend : str
+        Form removed first (:data:`DETREND_MODES`; default: the mean only).
     window : {"hann", "none"}
         Separable Hann window (normalised to mean square 1) or none (periodic maps).
+    degree : int, optional
+        Polynomial degree with ``detrend="polynomial"``.
 
     Returns
     -------
@@ -756,36 +1275,288 @@ def map_descriptors(
     Raises
     ------
     ParameterError
-        Naming ``heights_m``, ``spacing_m``, ``band``, ``detrend`` or ``window``.
+        Naming ``heights_m``, ``spacing_m``, ``band``, ``detrend``, ``degree`` or ``window``.
     TopographyError
-        For a constant map or too few spectrum bins in the band.
+        For a constant map, too few spectrum bins in the band, or no fully measured
+        rectangle of :data:`MIN_POINTS` × :data:`MIN_POINTS` points.
+
+    References
+    ----------
+    Paper §2.1; ISO 25178-2:2021 (Sa, Sq, Sdq after the F-operator).
     """
-    raw = _as_finite("heights_m", heights_m, 2)
-    sp = check_positive("spacing_m", spacing_m).reshape(-1)
-    if sp.size == 1:
-        dy = dx = float(sp[0])
-    elif sp.size == 2:
-        dy, dx = float(sp[0]), float(sp[1])
-    else:
-        raise ParameterError("spacing_m", f"must be one value or (dy, dx), got {sp.size} values")
-    _check_choice("detrend", detrend, DETREND_MODES)
+    raw, valid = _as_masked("heights_m", heights_m, 2)
+    dy, dx = _map_spacing(spacing_m)
     _check_choice("window", window, WINDOWS)
     fit_band = _check_band(band)
-    h = _detrend_map(raw, detrend)
-    rq = _check_not_flat("heights_m", h, raw)
+    h, form = remove_form(raw, valid, (dy, dx), detrend, degree)
+    rq = _check_not_flat("heights_m", h[valid], raw[valid])
     sx = np.diff(h, axis=1) / dx  # (ny, nx-1)
     sy = np.diff(h, axis=0) / dy  # (ny-1, nx)
-    gradient = float(np.sqrt(np.mean(sx[:-1, :] ** 2 + sy[:, :-1] ** 2)))
+    px = valid[:, 1:] & valid[:, :-1]
+    py = valid[1:, :] & valid[:-1, :]
+    cells = px[:-1, :] & py[:, :-1]
+    gradient = math.sqrt(
+        _rms_pairs(sx[:-1, :], cells, "heights_m") ** 2 + _rms(sy[:, :-1][cells]) ** 2
+    )
     return TopographyDescriptors(
         kind="map",
         shape=(int(h.shape[0]), int(h.shape[1])),
         spacing_m=(dy, dx),
         detrend=detrend,
-        ra_m=float(np.mean(np.abs(h))),
+        ra_m=float(np.mean(np.abs(h[valid]))),
         rq_m=rq,
-        rms_slope=float(np.sqrt(np.mean(sx**2))),
+        rms_slope=_rms_pairs(sx, px, "heights_m"),
         rms_gradient=gradient,
         rms_gradient_measured=True,
-        psd=_map_psd(h, dy, dx, window, fit_band),
-        asperities=_map_asperities(h, dy, dx),
+        psd=_map_psd_measured(h, valid, dy, dx, window, fit_band),
+        asperities=_map_asperities(h, valid, dy, dx),
+        form=form,
+        n_measured=int(np.count_nonzero(valid)),
+    )
+
+
+# ---------------------------------------------------------------------------
+# the paper's procedure: 1D slices through the top of a 2D scan
+# ---------------------------------------------------------------------------
+
+SLICE_MIN_CHORD = 0.5
+"""Rows qualify as slices "through the top" when their longest measured run is at least this
+fraction of the longest run of any row (and >= :data:`MIN_POINTS`)."""
+
+PROFILE_STATISTICS = ("ra_m", "rq_m", "rms_slope", "rms_gradient", "hurst", "c0")
+"""Per-slice statistics summarised as mean ± std by :meth:`ProfileSetDescriptors.statistic`."""
+
+
+@dataclass(frozen=True, eq=False)
+class ProfileSetDescriptors:
+    """The paper's procedure (§2.1): 1D profiles sliced from a 2D map after its form removal.
+
+    Parameters
+    ----------
+    shape, spacing_m : tuple
+        ``(ny, nx)`` and ``(dy, dx)`` (m) of the map.
+    form : FormRemoval
+        The 2D form removed from the whole map before slicing (a sphere for a particle).
+    rows : tuple of int
+        Row indices of the slices (y = row × dy); each slice runs along x.
+    selection : str
+        How the rows were chosen.
+    profiles : tuple of TopographyDescriptors
+        One profile per slice, each with its own mean subtracted (the paper's mean line).
+    psd : PowerSpectrumFit
+        One fit of the *averaged* 1D spectrum of the slices (the paper fits the mean
+        spectrum): each slice contributes the centred window of its longest measured run with
+        the length of the shortest of those runs, so all share one q grid; the bias
+        correction counts every slice's periodogram values.
+    asperities : AsperityDescriptors
+        Asperities of all slices pooled; density = (complete excursions) / (2 × total span),
+        n_2D = n_1D² (:data:`PROFILE_DENSITY_ASSUMPTION`).
+    """
+
+    shape: tuple[int, int]
+    spacing_m: tuple[float, float]
+    form: FormRemoval
+    rows: tuple[int, ...]
+    selection: str
+    profiles: tuple[TopographyDescriptors, ...]
+    psd: PowerSpectrumFit
+    asperities: AsperityDescriptors
+
+    def values(self, statistic: str) -> FloatArray:
+        """Per-slice values of one of :data:`PROFILE_STATISTICS`."""
+        _check_choice("statistic", statistic, PROFILE_STATISTICS)
+        if statistic in ("hurst", "c0"):
+            return np.array([getattr(p.psd, statistic) for p in self.profiles])
+        return np.array([getattr(p, statistic) for p in self.profiles])
+
+    def statistic(self, statistic: str) -> tuple[float, float]:
+        """(mean, population std) over the slices of one of :data:`PROFILE_STATISTICS`."""
+        v = self.values(statistic)
+        return float(np.mean(v)), float(np.std(v))
+
+    def to_roughness(
+        self, name: str = "", *, shape: str = "hemisphere", coverage: float = 0.5
+    ) -> Roughness:
+        """The reconstruction input from the slices: Ra, Rq and the isotropic gradient
+        estimate (√2 × profile slope) averaged over the slices, the averaged-spectrum fit
+        ``psd``, the pooled ``asperities``; otherwise the rule of
+        :meth:`TopographyDescriptors.to_roughness`.
+
+        Raises
+        ------
+        TopographyError
+            With fewer than 2 asperities in all slices together.
+        """
+        form = self.form
+        radius = f", fitted radius {form.radius_m:.4g} m" if form.radius_m is not None else ""
+        notes = (
+            f"paper procedure: {len(self.profiles)} slices along x of a "
+            f"{self.shape[0]} x {self.shape[1]} map after {form.kind} removal{radius}; "
+            f"{self.asperities.count} asperities, averaged-spectrum H = {self.psd.hurst:.3f} "
+            f"over {self.psd.q_min_m_inv:.4g}..{self.psd.q_max_m_inv:.4g} rad/m, rms_slope = "
+            "sqrt(2) x mean profile slope"
+        )
+        return _make_roughness(
+            name,
+            shape,
+            coverage,
+            ra_m=self.statistic("ra_m")[0],
+            rq_m=self.statistic("rq_m")[0],
+            rms_gradient=self.statistic("rms_gradient")[0],
+            psd=self.psd,
+            asperities=self.asperities,
+            notes=notes,
+        )
+
+
+def profile_slices_descriptors(
+    heights_m: ArrayLike,
+    spacing_m: float | tuple[float, float],
+    n_profiles: int,
+    *,
+    band: tuple[float, float] | None = None,
+    detrend: str = "sphere",
+    window: str = "hann",
+    degree: int | None = None,
+) -> ProfileSetDescriptors:
+    """The paper's procedure for a 2D scan: form removal, then N 1D profiles through the top.
+
+    The form (default: the least-squares sphere) is fitted to all measured points and
+    removed; the rows whose longest measured run is >= :data:`SLICE_MIN_CHORD` × the longest
+    of any row (and >= :data:`MIN_POINTS`) are the ones "through the top" (for a particle cap:
+    the central band, |y - y_c| <= (√3/2) × the measured radius); ``n_profiles`` of them,
+    evenly spaced, are analysed as 1D profiles (their own mean subtracted, measured points
+    only).
+
+    Parameters
+    ----------
+    heights_m : array_like or numpy.ma.MaskedArray, shape (ny, nx)
+        Heights (m), as :func:`map_descriptors`.
+    spacing_m : float or (float, float)
+        Pixel size (dy, dx) in m.
+    n_profiles : int
+        Number of slices N >= 1.
+    band : (float, float), optional
+        Fit band (rad/m) of the per-slice and the averaged spectra (default: each one's own).
+    detrend : str
+        2D form removed first (:data:`DETREND_MODES`; default: sphere).
+    window : {"hann", "none"}
+        PSD window.
+    degree : int, optional
+        Polynomial degree with ``detrend="polynomial"``.
+
+    Returns
+    -------
+    ProfileSetDescriptors
+
+    Raises
+    ------
+    ParameterError
+        Naming ``profiles`` (not a positive integer, or more than the qualifying rows), or as
+        :func:`map_descriptors`.
+    TopographyError
+        As :func:`profile_descriptors` for a slice.
+
+    References
+    ----------
+    Paper §2.1 ("slices through this topological data yield one-dimensional profiles").
+    """
+    if isinstance(n_profiles, bool) or not isinstance(n_profiles, int | np.integer):
+        raise ParameterError("profiles", f"must be an integer, got {n_profiles!r}")
+    if n_profiles < 1:
+        raise ParameterError("profiles", f"must be >= 1, got {n_profiles}")
+    raw, valid = _as_masked("heights_m", heights_m, 2)
+    dy, dx = _map_spacing(spacing_m)
+    _check_choice("window", window, WINDOWS)
+    fit_band = _check_band(band)
+    h, form = remove_form(raw, valid, (dy, dx), detrend, degree)
+    runs = [_longest_run(valid[j]) for j in range(h.shape[0])]
+    longest = max(n for _, n in runs)
+    threshold = max(MIN_POINTS, math.ceil(SLICE_MIN_CHORD * longest))
+    candidates = [j for j, (_, n) in enumerate(runs) if n >= threshold]
+    if len(candidates) < n_profiles:
+        raise ParameterError(
+            "profiles",
+            f"asked for {n_profiles} slices, but only {len(candidates)} rows have a measured "
+            f"run of >= {threshold} points (>= {SLICE_MIN_CHORD} x the longest, {longest})",
+        )
+    picks = np.round(np.linspace(0, len(candidates) - 1, n_profiles)).astype(int)
+    rows = tuple(candidates[int(k)] for k in picks)
+    profiles = []
+    for j in rows:
+        line, ok = h[j], valid[j]
+        mean = float(np.mean(line[ok]))
+        slice_form = FormRemoval(
+            requested="mean",
+            kind="mean",
+            degree=0,
+            coefficients=(mean,),
+            radius_m=None,
+            centre_m=None,
+            rms_removed_m=0.0,
+            reason=f"slice of the map after its {form.kind} removal; the slice's mean removed",
+        )
+        profiles.append(
+            _profile_from_residual(
+                np.where(ok, line - mean, np.nan),
+                ok,
+                raw[j],
+                dx,
+                detrend="mean",
+                form=slice_form,
+                window=window,
+                band=fit_band,
+                name=f"heights_m[{j}]",
+            )
+        )
+    common = min(p.psd.region_shape[0] for p in profiles)
+    windows = [p.psd.region_origin[0] + (p.psd.region_shape[0] - common) // 2 for p in profiles]
+    stack = np.stack(
+        [
+            h[j, s : s + common] - np.mean(h[j, s : s + common])
+            for j, s in zip(rows, windows, strict=True)
+        ]
+    )
+    psd = replace(
+        _profile_psd(stack, dx, window, fit_band),
+        region=(
+            f"averaged spectrum of {len(rows)} slices, each the centred {common}-point window "
+            "of its longest measured run, its mean removed"
+        ),
+        region_origin=(min(windows),),
+        region_shape=(common,),
+    )
+    lines = [(p.asperities, p.asperities.scan_length_m) for p in profiles]
+    span = sum(s for _, s in lines)
+    n1 = sum(a.number_density_m * s for a, s in lines) / span if span > 0 else 0.0
+    asperities = AsperityDescriptors(
+        widths_m=np.concatenate([p.asperities.widths_m for p in profiles]),
+        heights_m=np.concatenate([p.asperities.heights_m for p in profiles]),
+        centres_m=np.concatenate(
+            [
+                np.stack([p.asperities.centres_m[:, 0], np.full(p.asperities.count, j * dy)], 1)
+                for p, j in zip(profiles, rows, strict=True)
+            ]
+        ),
+        valley_widths_m=np.concatenate([p.asperities.valley_widths_m for p in profiles]),
+        valley_depths_m=np.concatenate([p.asperities.valley_depths_m for p in profiles]),
+        scan_length_m=span,
+        number_density_m=n1,
+        number_density_m2=n1**2,
+        density_assumption=PROFILE_DENSITY_ASSUMPTION,
+        fraction_above_mean=sum(p.asperities.fraction_above_mean * p.n_measured for p in profiles)
+        / sum(p.n_measured for p in profiles),
+    )
+    return ProfileSetDescriptors(
+        shape=(int(h.shape[0]), int(h.shape[1])),
+        spacing_m=(dy, dx),
+        form=form,
+        rows=rows,
+        selection=(
+            f"{n_profiles} rows evenly spaced among the {len(candidates)} rows whose longest "
+            f"measured run is >= {threshold} points ({SLICE_MIN_CHORD} x the longest, {longest})"
+        ),
+        profiles=tuple(profiles),
+        psd=psd,
+        asperities=asperities,
     )

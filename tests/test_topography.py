@@ -431,8 +431,9 @@ def test_csv_two_columns(tmp_path: Path) -> None:
     loaded = load_topography(path)
     assert loaded.spacing_m[0] == approx(dx, rel=1e-9)
     np.testing.assert_allclose(loaded.heights_m, z, rtol=1e-8)
-    result = analyze_file(path)
-    assert result["ra_m"] == approx(profile_descriptors(z, dx).ra_m, rel=1e-7)
+    result = analyze_file(path)  # service default: auto form removal (a line here)
+    assert result["form"]["kind"] == "line" and result["form"]["requested"] == "auto"
+    assert result["ra_m"] == approx(profile_descriptors(z, dx, detrend="linear").ra_m, rel=1e-7)
     with pytest.raises(ParameterError, match="spacing_m"):
         load_topography(path, 1e-6)
 
@@ -475,7 +476,8 @@ def test_x3p_map_roundtrip(tmp_path: Path) -> None:
     assert loaded.spacing_m == approx((dy, dx), rel=1e-12)
     np.testing.assert_allclose(loaded.heights_m, h, rtol=1e-12, atol=0)
     result = analyze_file(path, name="x3p")
-    direct = map_descriptors(h, (dy, dx))
+    assert result["form"]["kind"] == "plane"  # auto: a flat map
+    direct = map_descriptors(h, (dy, dx), detrend="plane")
     assert result["kind"] == "map" and result["name"] == "x3p"
     assert result["rq_m"] == approx(direct.rq_m, rel=1e-12)
     assert result["rms_gradient"] == approx(direct.rms_gradient, rel=1e-12)
@@ -508,8 +510,9 @@ def test_unreadable_instrument_file(tmp_path: Path) -> None:
     _surface_topography()
     path = tmp_path / "junk.vk4"
     path.write_bytes(b"garbage" * 20)  # no reader recognises it
-    with pytest.raises(TopographyError, match=r"junk\.vk4"):
+    with pytest.raises(ParameterError, match=r"junk\.vk4.*VKReader") as info:
         load_topography(path)
+    assert info.value.parameter == "file"
     with pytest.raises(ParameterError, match="file"):
         analyze_bytes(b"", "x.vk4", None)
 
@@ -570,7 +573,9 @@ def test_cli_analyze_prints_json(tmp_path: Path, capsys: pytest.CaptureFixture[s
     out = json.loads(capsys.readouterr().out)
     assert REQUIRED_KEYS <= out.keys()
     assert out["name"] == "pe"
-    assert out["rq_m"] == approx(float(np.std(z)), rel=1e-9)
+    x = np.arange(z.size)
+    assert out["rq_m"] == approx(float(np.std(z - np.polyval(np.polyfit(x, z, 1), x))), rel=1e-9)
+    assert out["form"]["kind"] == "line"
     assert (
         main(["analyze", str(path), "--spacing-m", f"{dx:.17g}", "--full", "--detrend", "linear"])
         == 0

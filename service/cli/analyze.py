@@ -1,8 +1,9 @@
 """``roughcharge analyze FILE``: topography descriptors of a measured profile or height map.
 
-Prints one JSON object (keys ``ra_m, rq_m, rms_slope, psd, asperities``, ... as
-:func:`roughcharge.service.pipeline.topography_io.descriptors_to_json`); arrays are summarised
-unless ``--full``.
+Prints one JSON object (keys ``ra_m, rq_m, rms_slope, psd, asperities, form, undefined``, ...
+as :func:`roughcharge.service.pipeline.topography_io.analyze_loaded`); arrays are summarised
+unless ``--full``. Statistics use the measured points only; ``--profiles N`` adds the paper's
+procedure (sphere removed, N 1D slices through the top, mean ± std, a roughness preset).
 """
 
 from __future__ import annotations
@@ -15,7 +16,13 @@ from typing import Any
 from roughcharge.core.exceptions import ParameterError
 from roughcharge.core.topography import DETREND_MODES, WINDOWS
 from roughcharge.service.cli import UsageError
-from roughcharge.service.pipeline.topography_io import FORMATS, analyze_file
+from roughcharge.service.pipeline.topography_io import (
+    FORMATS,
+    MAX_UNDEFINED_FRACTION,
+    WARN_UNDEFINED_FRACTION,
+    AnalysisOptions,
+    analyze_file,
+)
 
 _OPTION_OF = {
     "file": "FILE",
@@ -24,6 +31,10 @@ _OPTION_OF = {
     "fmt": "--format",
     "band": "--band",
     "detrend": "--detrend",
+    "degree": "--degree",
+    "profiles": "--profiles",
+    "warn_undefined_fraction": "--warn-undefined-fraction",
+    "max_undefined_fraction": "--max-undefined-fraction",
     "window": "--window",
     "x_m": "FILE (x_m column)",
     "z_m": "FILE (z_m)",
@@ -60,8 +71,33 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--detrend",
         choices=DETREND_MODES,
-        default="mean",
-        help="polynomial removed first (default: mean)",
+        default=None,
+        help="form removed first, fitted to the measured points (default: auto = sphere when "
+        "the curvature is significant, else plane/line; sphere with --profiles)",
+    )
+    p.add_argument(
+        "--degree", type=int, default=None, help="polynomial degree with --detrend polynomial"
+    )
+    p.add_argument(
+        "--profiles",
+        type=int,
+        default=None,
+        metavar="N",
+        help="paper's procedure for a 2D map: N 1D slices through the top, mean +- std",
+    )
+    p.add_argument(
+        "--warn-undefined-fraction",
+        type=float,
+        default=WARN_UNDEFINED_FRACTION,
+        metavar="F",
+        help=f"warn above this fraction of undefined points (default {WARN_UNDEFINED_FRACTION})",
+    )
+    p.add_argument(
+        "--max-undefined-fraction",
+        type=float,
+        default=MAX_UNDEFINED_FRACTION,
+        metavar="F",
+        help=f"refuse above this fraction of undefined points (default {MAX_UNDEFINED_FRACTION})",
     )
     p.add_argument(
         "--window", choices=WINDOWS, default="hann", help="PSD window (none only for periodic data)"
@@ -87,10 +123,16 @@ def run(args: argparse.Namespace) -> int:
             name=args.name,
             unit=args.unit,
             fmt=args.fmt,
-            band=tuple(args.band) if args.band is not None else None,
-            detrend=args.detrend,
-            window=args.window,
             full=args.full,
+            options=AnalysisOptions(
+                band=tuple(args.band) if args.band is not None else None,
+                detrend=args.detrend,
+                degree=args.degree,
+                window=args.window,
+                profiles=args.profiles,
+                warn_undefined_fraction=args.warn_undefined_fraction,
+                max_undefined_fraction=args.max_undefined_fraction,
+            ),
         )
     except ParameterError as exc:
         option = _OPTION_OF.get(exc.parameter, exc.parameter)

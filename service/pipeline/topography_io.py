@@ -13,8 +13,23 @@ Formats
   (Keyence .vk4/.vk6, .x3p, .sur, .opd, .asc/.txt matrices, xyz, ...; the optional
   ``topography`` extra). Line scans become profiles, maps become ``(ny, nx)`` height maps
   in metres. When the file states no pixel size, ``spacing_m`` gives it; when it states no
-  unit, ``unit`` (e.g. ``"um"``) gives the unit of the numbers in it. Undefined (masked)
-  pixels are filled by SurfaceTopography's harmonic interpolation and counted in the result.
+  unit, ``unit`` (e.g. ``"um"``) gives the unit of the numbers in it.
+
+Undefined points
+----------------
+Undefined (masked) pixels of an instrument file are **not filled**: they stay undefined
+(NaN in :attr:`LoadedTopography.heights_m`) and every statistic uses the measured points only
+(:mod:`roughcharge.core.topography`). The result states their number and fraction
+(``undefined``); above :data:`WARN_UNDEFINED_FRACTION` it carries a warning, above
+:data:`MAX_UNDEFINED_FRACTION` the file is refused (both can be overridden per call).
+
+Form removal
+------------
+The service default is ``detrend="auto"``: the least-squares sphere when the curvature is
+significant (a scan of a particle's cap), the least-squares plane (line) otherwise (a flat
+sample: ISO 25178-2 / ISO 4287 remove at least the tilt); see
+:data:`roughcharge.core.topography.AUTO_CURVATURE_RATIO`. With ``profiles`` (the paper's
+procedure) the default is the sphere.
 """
 
 from __future__ import annotations
@@ -37,9 +52,14 @@ from roughcharge.core.exceptions import (
     TopographyError,
 )
 from roughcharge.core.topography import (
+    AsperityDescriptors,
+    FormRemoval,
+    PowerSpectrumFit,
+    ProfileSetDescriptors,
     TopographyDescriptors,
     map_descriptors,
     profile_descriptors,
+    profile_slices_descriptors,
 )
 
 CSV_SUFFIXES = (".csv", ".tsv")
@@ -50,6 +70,19 @@ FORMATS = ("auto", "csv", "instrument")
 
 UNIFORM_TOLERANCE = 1e-3
 """Allowed deviation of the x steps of a two-column CSV from uniform, relative to the spacing."""
+
+WARN_UNDEFINED_FRACTION = 0.10
+"""Undefined-point fraction above which the result carries a warning (override:
+``warn_undefined_fraction``, CLI ``--warn-undefined-fraction``)."""
+
+MAX_UNDEFINED_FRACTION = 0.60
+"""Undefined-point fraction above which a file is refused (override:
+``max_undefined_fraction``, CLI ``--max-undefined-fraction``): with more than 60 % missing,
+what is left of an optical scan of a sphere is its rim-less top or scattered pixels, and
+the statistics describe the instrument's dropout pattern rather than the surface."""
+
+DEFAULT_DETREND = "auto"
+"""Service default form removal (module docstring); ``"sphere"`` with ``profiles``."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -65,13 +98,26 @@ class LoadedTopography:
     source_format : str
         ``"csv"`` or the SurfaceTopography reader's name.
     filled_pixels : int
-        Undefined pixels filled by interpolation (instrument files only).
+        Undefined pixels filled by interpolation: always 0 (undefined pixels stay undefined;
+        kept for the ``source.filled_pixels`` key of the JSON answer).
+    undefined_pixels : int
+        Undefined (masked) pixels of the file, NaN in ``heights_m``.
     """
 
     heights_m: NDArray[np.float64]
     spacing_m: tuple[float, ...]
     source_format: str
     filled_pixels: int = 0
+    undefined_pixels: int = 0
+
+    @property
+    def undefined_fraction(self) -> float:
+        """Fraction of the grid's points that are undefined."""
+        return self.undefined_pixels / self.heights_m.size
+
+    def masked_heights(self) -> np.ma.MaskedArray[Any, np.dtype[np.float64]]:
+        """``heights_m`` with the undefined points masked."""
+        return np.ma.masked_invalid(self.heights_m)
 
 
 # ---------------------------------------------------------------------------
@@ -133,6 +179,10 @@ def parse_profile_csv(text: str, spacing_m: float | None = None) -> LoadedTopogr
             values[k] = [float(f) for f in fields]
         except ValueError:
             raise ParameterError("file", f"line {lineno}: not a number: {fields!r}") from None
+    bad = ~np.isfinite(values[:, -1])
+    if bad.any():  # CSV profiles have no undefined points: a NaN is an error
+        k = int(np.argmax(bad))
+        raise ParameterError("z_m", f"must be finite, got {values[k, -1]} (line {rows[k][0]})", k)
     if ncol == 1:
         if spacing_m is None:
             raise ParameterError("spacing_m", "is required for a one-column (z_m) profile")
@@ -208,12 +258,16 @@ def read_instrument_file(
 
     name = display_name or Path(path).name
     try:
+        size = os.path.getsize(path)
+    except OSError as exc:
+        raise ParameterError("file", f"cannot read {name!r}: {_one_line(exc)}") from None
+    if size == 0:
+        raise ParameterError("file", f"{name!r} is empty (0 bytes)")
+    try:
         reader = st_io.open_topography(str(path))
         channel = reader.default_channel
     except Exception as exc:  # the readers raise many unrelated types on foreign files
-        raise TopographyError(
-            f"file: SurfaceTopography cannot read {name!r}: {_one_line(exc)}"
-        ) from None
+        raise ParameterError("file", _unreadable(st_io, Path(path), name, exc)) from None
     kwargs: dict[str, Any] = {}
     file_unit = channel.unit
     if file_unit is None:
@@ -237,25 +291,56 @@ def read_instrument_file(
         kwargs["physical_sizes"] = tuple(n * dx / factor for n in channel.nb_grid_pts)
     elif spacing_m is not None:
         raise ParameterError("spacing_m", f"{name!r} already states its pixel size; omit it")
+    reader_name = f"SurfaceTopography's {type(reader).__name__} ({reader.name()})"
     try:
         topography = reader.topography(**kwargs).to_unit("m")
+        raw = topography.heights()
     except Exception as exc:
-        raise TopographyError(
-            f"file: SurfaceTopography cannot read {name!r}: {_one_line(exc)}"
+        raise ParameterError(
+            "file",
+            f"{reader_name} cannot read the data of {name!r}: {_one_line(exc)}"
+            + _truncation_hint(exc, type(reader).format()),
         ) from None
     if not topography.is_uniform:
         raise TopographyError(f"file: {name!r} holds a non-uniform line scan; resample it first")
-    filled = 0
-    if topography.has_undefined_data:
-        filled = int(np.count_nonzero(np.ma.getmaskarray(topography.heights())))
-        topography = topography.interpolate_undefined_data()
-    heights = np.ma.filled(np.asarray(topography.heights(), dtype=float), np.nan)
+    # undefined points stay undefined (NaN): the statistics use the measured points only
+    heights = np.array(np.ma.filled(np.ma.asarray(raw, dtype=float), np.nan), dtype=float)
+    heights[~np.isfinite(heights)] = np.nan
+    undefined = int(np.count_nonzero(np.isnan(heights)))
     pixel = np.atleast_1d(np.asarray(topography.pixel_size, dtype=float))
     fmt = type(reader).__name__.removesuffix("Reader").lower()
     if topography.dim == 1:
-        return LoadedTopography(heights, (float(pixel[0]),), fmt, filled)
+        return LoadedTopography(heights, (float(pixel[0]),), fmt, 0, undefined)
     # SurfaceTopography stores heights[x, y]; roughcharge maps are heights[y, x]
-    return LoadedTopography(heights.T.copy(), (float(pixel[1]), float(pixel[0])), fmt, filled)
+    return LoadedTopography(heights.T.copy(), (float(pixel[1]), float(pixel[0])), fmt, 0, undefined)
+
+
+def _truncation_hint(exc: BaseException, fmt: str) -> str:
+    text = str(exc).lower()
+    if any(k in text for k in ("truncat", "zip", "eof", "end of", "unexpected end", "bytes")):
+        return f" (the file looks truncated or is not a valid {fmt} file)"
+    return ""
+
+
+def _unreadable(st_io: Any, path: Path, name: str, exc: BaseException) -> str:
+    """Why no reader opened ``path``: the readers claiming its suffix, each with its reason."""
+    suffix = path.suffix.lower().lstrip(".")
+    reasons = []
+    for reader in st_io.readers:
+        if suffix and suffix in reader.file_extensions():
+            try:
+                st_io.open_topography(str(path), format=reader.format()).close()
+            except Exception as why:
+                reasons.append(
+                    f"SurfaceTopography's {reader.__name__} ({reader.name()}) says: "
+                    f"{_one_line(why)}{_truncation_hint(why, reader.format())}"
+                )
+    if reasons:
+        return f"cannot read {name!r}: " + "; ".join(reasons)
+    return (
+        f"SurfaceTopography cannot read {name!r}: no reader recognises it "
+        f"(suffix {path.suffix or 'none'!r}): {_one_line(exc)}"
+    )
 
 
 def _one_line(exc: BaseException) -> str:
@@ -287,18 +372,116 @@ def _summary(values: NDArray[np.float64]) -> dict[str, float | int | None]:
     }
 
 
+def _psd_json(psd: PowerSpectrumFit, full: bool) -> dict[str, Any]:
+    out: dict[str, Any] = {
+        "convention": psd.convention,
+        "hurst": psd.hurst,
+        "c0": psd.c0,
+        "band": {"q_min_m_inv": psd.q_min_m_inv, "q_max_m_inv": psd.q_max_m_inv},
+        "fit_prefactor": psd.fit_prefactor,
+        "fit_exponent": psd.fit_exponent,
+        "hurst_if_exponent_read_as_2d": psd.hurst_if_read_as_2d,
+        "spectrum_convention": psd.spectrum_convention,
+        "n_fit_points": psd.n_fit_points,
+        "fit_rms_residual_log10": psd.fit_rms_residual,
+        "rq_from_fit_m": psd.rq_from_fit_m(),
+        "window": psd.window,
+        "region": {
+            "kind": psd.region,
+            "origin": list(psd.region_origin),
+            "shape": list(psd.region_shape),
+        },
+    }
+    if full:
+        out["q_m_inv"] = psd.q_m_inv.tolist()
+        out["spectrum"] = psd.spectrum.tolist()
+    return out
+
+
+def _asperities_json(asp: AsperityDescriptors, full: bool) -> dict[str, Any]:
+    out: dict[str, Any] = {
+        "definition": asp.definition,
+        "count": asp.count,
+        "number_density_m": asp.number_density_m,
+        "number_density_m2": asp.number_density_m2,
+        "density_assumption": asp.density_assumption,
+        "scan_length_m": asp.scan_length_m,
+        "fraction_above_mean": asp.fraction_above_mean,
+        "width_m": _summary(asp.widths_m),
+        "height_m": _summary(asp.heights_m),
+        "valleys": {
+            "count": int(asp.valley_widths_m.size),
+            "width_m": _summary(asp.valley_widths_m),
+            "depth_m": _summary(asp.valley_depths_m),
+        },
+    }
+    if full:
+        out["widths_m"] = asp.widths_m.tolist()
+        out["heights_m"] = asp.heights_m.tolist()
+        out["centres_m"] = asp.centres_m.tolist()
+        out["valley_widths_m"] = asp.valley_widths_m.tolist()
+        out["valley_depths_m"] = asp.valley_depths_m.tolist()
+    return out
+
+
+def form_to_json(form: FormRemoval) -> dict[str, Any]:
+    """A JSON-ready dict of a :class:`roughcharge.core.topography.FormRemoval`."""
+    return {
+        "requested": form.requested,
+        "kind": form.kind,
+        "degree": form.degree,
+        "coefficients_m": list(form.coefficients),
+        "coefficients_convention": (
+            "polynomial in t = 2 i/(n-1) - 1 per axis; profile: t^k, k = 0..d; map: "
+            "tx^i ty^j for i = 0..d, j = 0..d-i"
+        ),
+        "radius_m": form.radius_m,
+        "centre_m": None if form.centre_m is None else list(form.centre_m),
+        "centre_convention": "(x, z) profile / (x, y, z) map; x, y from the first pixel",
+        "rms_removed_m": form.rms_removed_m,
+        "reason": form.reason,
+    }
+
+
+def _roughness_json(make: Any, name: str, out: dict[str, Any]) -> None:
+    """Set ``out["roughness"]`` from ``make(name)`` (or None and ``roughness_error``)."""
+    try:
+        rough = make(name)
+    except RoughChargeError as exc:
+        out["roughness"] = None
+        out["roughness_error"] = str(exc)
+        return
+    assert rough.psd is not None and rough.asperities is not None
+    out["roughness"] = {
+        "name": rough.name,
+        "ra_m": rough.ra_m,
+        "rq_m": rough.rq_m,
+        "shape": rough.shape,
+        "rms_slope": rough.rms_slope,
+        "psd": {
+            "hurst": rough.psd.hurst,
+            "q_min_m_inv": rough.psd.q_min_m_inv,
+            "q_max_m_inv": rough.psd.q_max_m_inv,
+            "micro_q_min_m_inv": rough.psd.micro_q_min_m_inv,
+        },
+        "asperities": {
+            "count": len(rough.asperities.widths_m),
+            "number_density_m2": rough.asperities.number_density_m2,
+        },
+    }
+
+
 def descriptors_to_json(
     desc: TopographyDescriptors, *, name: str = "", full: bool = False
 ) -> dict[str, Any]:
     """A JSON-ready dict of ``desc`` (arrays summarised unless ``full``).
 
-    Keys: ``name, kind, shape, spacing_m, length_m, detrend, ra_m, rq_m, rms_slope,
-    rms_slope_kind, rms_gradient, rms_gradient_measured, psd, asperities, roughness``;
-    ``roughness`` is :meth:`TopographyDescriptors.to_roughness` in the inline form of the
-    table spec (or ``None`` with ``roughness_error`` when it cannot be built).
+    Keys: ``name, kind, shape, spacing_m, length_m, detrend, form, n_measured,
+    undefined_fraction, ra_m, rq_m, rms_slope, rms_slope_kind, rms_gradient,
+    rms_gradient_measured, psd, asperities, roughness``; ``roughness`` is
+    :meth:`TopographyDescriptors.to_roughness` in the inline form of the table spec (or
+    ``None`` with ``roughness_error`` when it cannot be built).
     """
-    psd = desc.psd
-    asp = desc.asperities
     out: dict[str, Any] = {
         "name": name,
         "kind": desc.kind,
@@ -306,10 +489,14 @@ def descriptors_to_json(
         "spacing_m": list(desc.spacing_m),
         "length_m": list(desc.length_m),
         "detrend": desc.detrend,
+        "form": form_to_json(desc.form),
+        "n_measured": desc.n_measured,
+        "undefined_fraction": desc.undefined_fraction,
+        "statistics_over": "measured points only",
         "ra_m": desc.ra_m,
         "rq_m": desc.rq_m,
         "rms_slope": desc.rms_slope,
-        "rms_slope_kind": "1D profile slope rms of dz/dx along x",
+        "rms_slope_kind": "1D profile slope rms of dz/dx along x (pairs of measured points)",
         "rms_gradient": desc.rms_gradient,
         "rms_gradient_measured": desc.rms_gradient_measured,
         "rms_gradient_kind": (
@@ -317,69 +504,61 @@ def descriptors_to_json(
             if desc.rms_gradient_measured
             else "2D gradient rms estimated as sqrt(2) x rms_slope (isotropic surface)"
         ),
-        "psd": {
-            "convention": psd.convention,
-            "hurst": psd.hurst,
-            "c0": psd.c0,
-            "band": {"q_min_m_inv": psd.q_min_m_inv, "q_max_m_inv": psd.q_max_m_inv},
-            "fit_prefactor": psd.fit_prefactor,
-            "fit_exponent": psd.fit_exponent,
-            "hurst_if_exponent_read_as_2d": psd.hurst_if_read_as_2d,
-            "spectrum_convention": psd.spectrum_convention,
-            "n_fit_points": psd.n_fit_points,
-            "fit_rms_residual_log10": psd.fit_rms_residual,
-            "rq_from_fit_m": psd.rq_from_fit_m(),
-            "window": psd.window,
-        },
-        "asperities": {
-            "definition": asp.definition,
-            "count": asp.count,
-            "number_density_m": asp.number_density_m,
-            "number_density_m2": asp.number_density_m2,
-            "density_assumption": asp.density_assumption,
-            "scan_length_m": asp.scan_length_m,
-            "fraction_above_mean": asp.fraction_above_mean,
-            "width_m": _summary(asp.widths_m),
-            "height_m": _summary(asp.heights_m),
-            "valleys": {
-                "count": int(asp.valley_widths_m.size),
-                "width_m": _summary(asp.valley_widths_m),
-                "depth_m": _summary(asp.valley_depths_m),
-            },
-        },
+        "psd": _psd_json(desc.psd, full),
+        "asperities": _asperities_json(desc.asperities, full),
     }
-    if full:
-        out["psd"]["q_m_inv"] = psd.q_m_inv.tolist()
-        out["psd"]["spectrum"] = psd.spectrum.tolist()
-        out["asperities"]["widths_m"] = asp.widths_m.tolist()
-        out["asperities"]["heights_m"] = asp.heights_m.tolist()
-        out["asperities"]["centres_m"] = asp.centres_m.tolist()
-        out["asperities"]["valley_widths_m"] = asp.valley_widths_m.tolist()
-        out["asperities"]["valley_depths_m"] = asp.valley_depths_m.tolist()
-    try:
-        rough = desc.to_roughness(name)
-    except RoughChargeError as exc:
-        out["roughness"] = None
-        out["roughness_error"] = str(exc)
-    else:
-        assert rough.psd is not None and rough.asperities is not None
-        out["roughness"] = {
-            "name": rough.name,
-            "ra_m": rough.ra_m,
-            "rq_m": rough.rq_m,
-            "shape": rough.shape,
-            "rms_slope": rough.rms_slope,
-            "psd": {
-                "hurst": rough.psd.hurst,
-                "q_min_m_inv": rough.psd.q_min_m_inv,
-                "q_max_m_inv": rough.psd.q_max_m_inv,
-                "micro_q_min_m_inv": rough.psd.micro_q_min_m_inv,
-            },
-            "asperities": {
-                "count": len(rough.asperities.widths_m),
-                "number_density_m2": rough.asperities.number_density_m2,
-            },
-        }
+    _roughness_json(desc.to_roughness, name, out)
+    cleaned: dict[str, Any] = _finite_or_none(out)
+    return cleaned
+
+
+def profiles_to_json(
+    pset: ProfileSetDescriptors, *, name: str = "", full: bool = False
+) -> dict[str, Any]:
+    """A JSON-ready dict of the paper's procedure (``profiles`` key of the answer).
+
+    Keys: ``n, rows, y_m, selection, form, per_profile`` (one entry per slice), ``mean`` and
+    ``std`` (over the slices) of ``ra_m, rq_m, rms_slope, rms_gradient, hurst, c0``, ``psd``
+    (fit of the averaged spectrum), ``asperities`` (pooled) and ``roughness`` (the preset of
+    :meth:`ProfileSetDescriptors.to_roughness`, or None with ``roughness_error``).
+    """
+    from roughcharge.core.topography import PROFILE_STATISTICS
+
+    dy = pset.spacing_m[0]
+    per = []
+    for j, p in zip(pset.rows, pset.profiles, strict=True):
+        per.append(
+            {
+                "row": j,
+                "y_m": j * dy,
+                "n_points": p.shape[0],
+                "n_measured": p.n_measured,
+                "ra_m": p.ra_m,
+                "rq_m": p.rq_m,
+                "rms_slope": p.rms_slope,
+                "rms_gradient": p.rms_gradient,
+                "hurst": p.psd.hurst,
+                "c0": p.psd.c0,
+                "psd_band": {"q_min_m_inv": p.psd.q_min_m_inv, "q_max_m_inv": p.psd.q_max_m_inv},
+                "asperity_count": p.asperities.count,
+                "number_density_m": p.asperities.number_density_m,
+            }
+        )
+    stats = {k: pset.statistic(k) for k in PROFILE_STATISTICS}
+    out: dict[str, Any] = {
+        "n": len(pset.rows),
+        "rows": list(pset.rows),
+        "y_m": [j * dy for j in pset.rows],
+        "selection": pset.selection,
+        "form": form_to_json(pset.form),
+        "per_profile": per,
+        "mean": {k: v[0] for k, v in stats.items()},
+        "std": {k: v[1] for k, v in stats.items()},
+        "std_convention": "population std over the slices",
+        "psd": _psd_json(pset.psd, full),
+        "asperities": _asperities_json(pset.asperities, full),
+    }
+    _roughness_json(pset.to_roughness, name, out)
     cleaned: dict[str, Any] = _finite_or_none(out)
     return cleaned
 
@@ -427,20 +606,149 @@ def load_topography(
     return read_instrument_file(p, spacing_m, unit)
 
 
+@dataclass(frozen=True)
+class AnalysisOptions:
+    """How to analyse a loaded topography (``roughcharge analyze`` flags, form fields of
+    ``POST /v1/roughness/analyze``).
+
+    Parameters
+    ----------
+    band : (float, float), optional
+        PSD fit band (rad/m); default: the trusted band of the fully measured region.
+    detrend : str, optional
+        Form removal (:data:`roughcharge.core.topography.DETREND_MODES`); default
+        :data:`DEFAULT_DETREND` (``"sphere"`` with ``profiles``).
+    degree : int, optional
+        Polynomial degree with ``detrend="polynomial"``.
+    window : {"hann", "none"}
+        PSD window.
+    profiles : int, optional
+        With N, also the paper's procedure: N 1D slices of a 2D map (``profiles`` key).
+    warn_undefined_fraction, max_undefined_fraction : float
+        Undefined-point fractions above which the result warns / the file is refused.
+    """
+
+    band: tuple[float, float] | None = None
+    detrend: str | None = None
+    degree: int | None = None
+    window: str = "hann"
+    profiles: int | None = None
+    warn_undefined_fraction: float = WARN_UNDEFINED_FRACTION
+    max_undefined_fraction: float = MAX_UNDEFINED_FRACTION
+
+    @property
+    def form(self) -> str:
+        """The ``detrend`` used: the one given, else the default for the mode."""
+        if self.detrend is not None:
+            return self.detrend
+        return "sphere" if self.profiles is not None else DEFAULT_DETREND
+
+
+def _check_fraction(name: str, value: float) -> float:
+    v = float(value)
+    if not 0.0 <= v <= 1.0:
+        raise ParameterError(name, f"must be a fraction in [0, 1], got {value}")
+    return v
+
+
+def undefined_report(loaded: LoadedTopography, options: AnalysisOptions) -> dict[str, Any]:
+    """The ``undefined`` block of the answer; refuses too many undefined points.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``file`` when the undefined fraction exceeds ``max_undefined_fraction`` (the
+        message says how to override), or the threshold that is not a fraction.
+    """
+    warn = _check_fraction("warn_undefined_fraction", options.warn_undefined_fraction)
+    refuse = _check_fraction("max_undefined_fraction", options.max_undefined_fraction)
+    fraction = loaded.undefined_fraction
+    if fraction > refuse:
+        raise ParameterError(
+            "file",
+            f"{fraction:.1%} of the points are undefined ({loaded.undefined_pixels} of "
+            f"{loaded.heights_m.size}), above the limit of {refuse:.0%}; statistics over so "
+            "few measured points describe the dropout more than the surface (raise "
+            "max_undefined_fraction, CLI --max-undefined-fraction, to analyse anyway)",
+        )
+    warnings = []
+    if fraction > warn:
+        warnings.append(
+            f"{fraction:.1%} of the points are undefined (> {warn:.0%}): statistics use the "
+            "measured points only, the PSD the largest fully measured region"
+        )
+    return {
+        "count": loaded.undefined_pixels,
+        "fraction": fraction,
+        "measured": loaded.heights_m.size - loaded.undefined_pixels,
+        "warn_above": warn,
+        "refuse_above": refuse,
+        "handling": "not filled: statistics over measured points only",
+        "warnings": warnings,
+    }
+
+
 def analyze_topography(
     loaded: LoadedTopography,
     *,
     band: tuple[float, float] | None = None,
-    detrend: str = "mean",
+    detrend: str = DEFAULT_DETREND,
     window: str = "hann",
+    degree: int | None = None,
 ) -> TopographyDescriptors:
-    """Descriptors of a loaded profile or map (:mod:`roughcharge.core.topography`)."""
+    """Descriptors of a loaded profile or map (:mod:`roughcharge.core.topography`), over
+    its measured points."""
+    heights = loaded.masked_heights()
     if loaded.heights_m.ndim == 1:
         return profile_descriptors(
-            loaded.heights_m, loaded.spacing_m[0], band=band, detrend=detrend, window=window
+            heights, loaded.spacing_m[0], band=band, detrend=detrend, window=window, degree=degree
         )
     dy, dx = loaded.spacing_m
-    return map_descriptors(loaded.heights_m, (dy, dx), band=band, detrend=detrend, window=window)
+    return map_descriptors(
+        heights, (dy, dx), band=band, detrend=detrend, window=window, degree=degree
+    )
+
+
+def analyze_loaded(
+    loaded: LoadedTopography,
+    filename: str,
+    *,
+    name: str = "",
+    full: bool = False,
+    options: AnalysisOptions | None = None,
+) -> dict[str, Any]:
+    """The JSON-ready answer for a loaded file: :func:`descriptors_to_json` plus
+    ``undefined``, ``warnings``, ``source`` and, with ``options.profiles``, ``profiles``
+    (:func:`profiles_to_json`)."""
+    opts = options or AnalysisOptions()
+    undefined = undefined_report(loaded, opts)
+    if opts.profiles is not None and loaded.heights_m.ndim != 2:
+        raise ParameterError("profiles", "slicing into profiles needs a 2D map, not a profile")
+    desc = analyze_topography(
+        loaded, band=opts.band, detrend=opts.form, window=opts.window, degree=opts.degree
+    )
+    result = descriptors_to_json(desc, name=name, full=full)
+    result["undefined"] = undefined
+    result["warnings"] = list(undefined["warnings"])
+    if opts.profiles is not None:
+        dy, dx = loaded.spacing_m
+        pset = profile_slices_descriptors(
+            loaded.masked_heights(),
+            (dy, dx),
+            opts.profiles,
+            band=opts.band,
+            detrend=opts.form,
+            window=opts.window,
+            degree=opts.degree,
+        )
+        result["profiles"] = profiles_to_json(pset, name=name, full=full)
+    result["source"] = {
+        "filename": filename,
+        "format": loaded.source_format,
+        "filled_pixels": loaded.filled_pixels,
+        "undefined_pixels": loaded.undefined_pixels,
+    }
+    return result
 
 
 def analyze_file(
@@ -450,25 +758,15 @@ def analyze_file(
     name: str = "",
     unit: str | None = None,
     fmt: str = "auto",
-    band: tuple[float, float] | None = None,
-    detrend: str = "mean",
-    window: str = "hann",
     full: bool = False,
+    options: AnalysisOptions | None = None,
 ) -> dict[str, Any]:
     """Read and analyse a file; the JSON-ready result of ``roughcharge analyze``.
 
-    See :func:`descriptors_to_json` for the keys; adds ``source`` (file name, format,
-    filled pixels).
+    See :func:`analyze_loaded` for the keys.
     """
     loaded = load_topography(path, spacing_m, unit=unit, fmt=fmt)
-    desc = analyze_topography(loaded, band=band, detrend=detrend, window=window)
-    result = descriptors_to_json(desc, name=name, full=full)
-    result["source"] = {
-        "filename": Path(path).name,
-        "format": loaded.source_format,
-        "filled_pixels": loaded.filled_pixels,
-    }
-    return result
+    return analyze_loaded(loaded, Path(path).name, name=name, full=full, options=options)
 
 
 def analyze_bytes(
@@ -478,10 +776,8 @@ def analyze_bytes(
     *,
     name: str = "",
     unit: str | None = None,
-    band: tuple[float, float] | None = None,
-    detrend: str = "mean",
-    window: str = "hann",
     full: bool = False,
+    options: AnalysisOptions | None = None,
 ) -> dict[str, Any]:
     """Analyse an uploaded file (``POST /v1/roughness/analyze``).
 
@@ -518,11 +814,4 @@ def analyze_bytes(
             tmp_path = Path(tmp) / f"upload{suffix}"
             tmp_path.write_bytes(data)
             loaded = read_instrument_file(tmp_path, spacing_m, unit, display_name=base)
-    desc = analyze_topography(loaded, band=band, detrend=detrend, window=window)
-    result = descriptors_to_json(desc, name=name, full=full)
-    result["source"] = {
-        "filename": base,
-        "format": loaded.source_format,
-        "filled_pixels": loaded.filled_pixels,
-    }
-    return result
+    return analyze_loaded(loaded, base, name=name, full=full, options=options)
