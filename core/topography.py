@@ -40,8 +40,11 @@ mean radial residual zero).
   **largest fully measured region**: the longest run of measured points of a profile, the
   largest all-measured rectangle (both sides >= :data:`MIN_POINTS`) of a map, its mean
   removed; the default band (4 · 2π/L .. π/(2Δx)) is that of this region's size L, and
-  it is the band the fit trusts (``psd.region``). Reported ``c0`` and ``hurst`` are always
-  in the **2D isotropic Persson convention** of :mod:`roughcharge.core.roughness`,
+  it is the band the fit trusts (``psd.region``). When scattered gaps leave no such
+  rectangle, a map's spectrum is the pooled 1D periodograms of its longest measured runs
+  along x (:func:`_rows_psd_measured`, 1D convention, stated in ``psd.region``). Reported
+  ``c0`` and ``hurst`` are always in the **2D isotropic Persson convention** of
+  :mod:`roughcharge.core.roughness`,
   h_rms² = 2π ∫ q C(q) dq with C(q) = C0 q^(-2(H+1)).
 * ``asperities``: macro-asperity statistics from mean-line crossings
   (:class:`AsperityDescriptors`) inside runs of measured points; an excursion cut by a gap is
@@ -81,6 +84,11 @@ DETREND_MODES = ("mean", "linear", "plane", "quadratic", "polynomial", "sphere",
 
 MAX_POLYNOMIAL_DEGREE = 8
 """Highest ``degree`` accepted with ``detrend="polynomial"``."""
+
+SLICE_MIN_CHORD = 0.5
+"""Rows qualify as slices "through the top" when their longest measured run is at least this
+fraction of the longest run of any row (and >= :data:`MIN_POINTS`); the same rule picks the
+runs of the PSD fallback for maps with scattered gaps."""
 
 AUTO_CURVATURE_RATIO = 0.5
 """``detrend="auto"`` removes a sphere when (sphere residual rms) < this × (plane residual rms),
@@ -607,21 +615,31 @@ def persson_c0_from_profile_fit(prefactor_1d: float, hurst: float) -> float:
 
 
 def _profile_psd(
-    z: FloatArray, dx: float, window: str, band: tuple[float, float] | None
+    z: FloatArray | Sequence[FloatArray], dx: float, window: str, band: tuple[float, float] | None
 ) -> PowerSpectrumFit:
-    """1D PSD fit of a profile ``(n,)``, or of the average of the periodograms of the rows of
-    ``(m, n)`` (each bin then holds m times as many periodogram values)."""
-    rows = np.atleast_2d(z)
-    n = rows.shape[1]
-    length = n * dx
-    spectrum = np.fft.rfft(rows * _window_1d(n, window), axis=1)
-    # = |dx · FFT|² / L, averaged over the rows
-    c1d = np.asarray(np.mean(dx * np.abs(spectrum) ** 2 / n, axis=0), dtype=float)
-    q = np.asarray(2.0 * math.pi * np.arange(spectrum.shape[1]) / length, dtype=float)
+    """1D PSD fit of a profile ``(n,)``, or of the pooled periodograms of several segments
+    (rows of an ``(m, n)`` array, or a list of lengths >= 2): every segment's periodogram
+    values go into the same log bins (for equal lengths: the average spectrum, each bin
+    holding m times as many values). Default band: 4 · 2π / (shortest length) .. π/(2Δx)."""
+    segments = (
+        [np.asarray(seg, dtype=float) for seg in np.atleast_2d(z)]
+        if isinstance(z, np.ndarray)
+        else [np.asarray(seg, dtype=float) for seg in z]
+    )
+    q_parts, c_parts = [], []
+    for seg in segments:
+        n = seg.size
+        spectrum = np.fft.rfft(seg * _window_1d(n, window))
+        c_parts.append(dx * np.abs(spectrum[1:]) ** 2 / n)  # = |dx · FFT|² / L
+        q_parts.append(2.0 * math.pi * np.arange(1, spectrum.size) / (n * dx))
+    q = np.asarray(np.concatenate(q_parts), dtype=float)
+    c1d = np.asarray(np.concatenate(c_parts), dtype=float)
+    longest = max(seg.size for seg in segments) * dx
+    shortest = min(seg.size for seg in segments) * dx
     q_nyq = math.pi / dx
-    qb, cb, counts = _log_bins(q[1:], c1d[1:], 2.0 * math.pi / length, q_nyq)
-    fit_band = band or (BAND_LOW_FACTOR * 2.0 * math.pi / length, BAND_HIGH_FRACTION * q_nyq)
-    prefactor, exponent, n_fit, residual = _fit_power_law(qb, cb, counts * rows.shape[0], fit_band)
+    qb, cb, counts = _log_bins(q, c1d, 2.0 * math.pi / longest, q_nyq)
+    fit_band = band or (BAND_LOW_FACTOR * 2.0 * math.pi / shortest, BAND_HIGH_FRACTION * q_nyq)
+    prefactor, exponent, n_fit, residual = _fit_power_law(qb, cb, counts, fit_band)
     hurst = -(exponent + 1.0) / 2.0
     return PowerSpectrumFit(
         q_m_inv=qb,
@@ -814,10 +832,7 @@ def _map_psd_measured(
     """PSD of the largest fully measured rectangle (its mean removed)."""
     rect = largest_measured_rectangle(valid, MIN_POINTS)
     if rect is None:
-        raise TopographyError(
-            f"psd: no fully measured rectangle of at least {MIN_POINTS} x {MIN_POINTS} points "
-            "(too many undefined points for a spectrum)"
-        )
+        return _rows_psd_measured(h, valid, dx, window, band)
     j0, i0, nj, ni = rect
     block = h[j0 : j0 + nj, i0 : i0 + ni]
     fit = _map_psd(block - np.mean(block), dy, dx, window, band)
@@ -827,6 +842,40 @@ def _map_psd_measured(
         else "largest fully measured rectangle, its mean removed"
     )
     return replace(fit, region=region, region_origin=(j0, i0), region_shape=(nj, ni))
+
+
+def _rows_psd_measured(
+    h: FloatArray, valid: BoolArray, dx: float, window: str, band: tuple[float, float] | None
+) -> PowerSpectrumFit:
+    """Fallback of :func:`_map_psd_measured` when scattered gaps leave no fully measured
+    rectangle: the pooled 1D periodograms (:func:`_profile_psd`) of the runs of measured
+    points along x at least :data:`SLICE_MIN_CHORD` × the longest run long (and >=
+    :data:`MIN_POINTS`), each with its mean removed; reported in the 1D convention."""
+    runs = []
+    for j in range(h.shape[0]):
+        starts, stops = _runs(valid[j])
+        runs += [(j, a, b - a) for a, b in zip(starts.tolist(), stops.tolist(), strict=True)]
+    longest = max((n for _, _, n in runs), default=0)
+    threshold = max(MIN_POINTS, math.ceil(SLICE_MIN_CHORD * longest))
+    used = [(j, a, n) for j, a, n in runs if n >= threshold]
+    if not used:
+        raise TopographyError(
+            f"psd: no fully measured rectangle of {MIN_POINTS} x {MIN_POINTS} points and no run "
+            f"of {MIN_POINTS} measured points along x (too many undefined points for a spectrum)"
+        )
+    segments = [h[j, a : a + n] - np.mean(h[j, a : a + n]) for j, a, n in used]
+    fit = _profile_psd(segments, dx, window, band)
+    shortest = min(n for _, _, n in used)
+    return replace(
+        fit,
+        region=(
+            f"no fully measured {MIN_POINTS} x {MIN_POINTS} rectangle: pooled 1D periodograms "
+            f"of the {len(used)} runs of measured points along x with >= {threshold} points, "
+            "each mean removed (1D convention)"
+        ),
+        region_origin=(),
+        region_shape=(len(used), shortest),
+    )
 
 
 # ---------------------------------------------------------------------------
@@ -1319,9 +1368,6 @@ def map_descriptors(
 # the paper's procedure: 1D slices through the top of a 2D scan
 # ---------------------------------------------------------------------------
 
-SLICE_MIN_CHORD = 0.5
-"""Rows qualify as slices "through the top" when their longest measured run is at least this
-fraction of the longest run of any row (and >= :data:`MIN_POINTS`)."""
 
 PROFILE_STATISTICS = ("ra_m", "rq_m", "rms_slope", "rms_gradient", "hurst", "c0")
 """Per-slice statistics summarised as mean ± std by :meth:`ProfileSetDescriptors.statistic`."""

@@ -52,6 +52,7 @@ from roughcharge.core.exceptions import (
     TopographyError,
 )
 from roughcharge.core.topography import (
+    MIN_POINTS,
     AsperityDescriptors,
     FormRemoval,
     PowerSpectrumFit,
@@ -268,6 +269,14 @@ def read_instrument_file(
         channel = reader.default_channel
     except Exception as exc:  # the readers raise many unrelated types on foreign files
         raise ParameterError("file", _unreadable(st_io, Path(path), name, exc)) from None
+    grid = tuple(int(n) for n in channel.nb_grid_pts)
+    if min(grid) < MIN_POINTS:
+        raise ParameterError(
+            "file",
+            f"{name!r}, read by SurfaceTopography's {type(reader).__name__} ({reader.name()}), "
+            f"holds {' x '.join(map(str, grid))} points, fewer than {MIN_POINTS} per side: "
+            "truncated, or not the format its name says?",
+        )
     kwargs: dict[str, Any] = {}
     file_unit = channel.unit
     if file_unit is None:

@@ -185,10 +185,33 @@ async def analyze(
     name: Annotated[
         str | None, Form(pattern=NAME_PATTERN, description="store the result as this preset")
     ] = None,
+    detrend: Annotated[
+        str | None,
+        Form(
+            description="form removed first: mean, linear, plane, quadratic, polynomial, "
+            "sphere or auto (default auto; sphere with profiles)"
+        ),
+    ] = None,
+    degree: Annotated[
+        int | None, Form(ge=0, le=8, description="polynomial degree with detrend=polynomial")
+    ] = None,
+    profiles: Annotated[
+        int | None,
+        Form(ge=1, le=1000, description="paper's procedure: N 1D slices through the top"),
+    ] = None,
+    warn_undefined_fraction: Annotated[
+        float | None,
+        Form(ge=0.0, le=1.0, description="warn above this undefined fraction (default 0.10)"),
+    ] = None,
+    max_undefined_fraction: Annotated[
+        float | None,
+        Form(ge=0.0, le=1.0, description="refuse above this undefined fraction (default 0.60)"),
+    ] = None,
 ) -> dict[str, Any]:
-    """Descriptors of the uploaded topography (``ra_m``, ``rq_m``, ``rms_slope``, ``psd``,
-    ``asperities``); with ``name``, also stored as a roughness preset (``preset`` in the
-    answer)."""
+    """Descriptors of the uploaded topography over its measured points (``ra_m``, ``rq_m``,
+    ``rms_slope``, ``psd``, ``asperities``, ``form``, ``undefined``; ``profiles`` with
+    ``profiles``); with ``name``, also stored as a roughness preset (``preset`` in the
+    answer; from the slices when ``profiles`` is given)."""
     from roughcharge.service.pipeline import topography_io
 
     if spacing_m is not None and not spacing_m > 0:
@@ -197,29 +220,50 @@ async def analyze(
     if not data:
         raise ParameterError("file", "the uploaded file is empty")
     filename = file.filename or "upload.csv"
+    defaults = topography_io.AnalysisOptions()
+    options = topography_io.AnalysisOptions(
+        detrend=detrend,
+        degree=degree,
+        profiles=profiles,
+        warn_undefined_fraction=defaults.warn_undefined_fraction
+        if warn_undefined_fraction is None
+        else warn_undefined_fraction,
+        max_undefined_fraction=defaults.max_undefined_fraction
+        if max_undefined_fraction is None
+        else max_undefined_fraction,
+    )
     result: dict[str, Any] = await run_in_threadpool(
         lambda: topography_io.analyze_bytes(
-            data, filename, spacing_m, name=name or "", full=name is not None
+            data,
+            filename,
+            spacing_m,
+            name=name or "",
+            full=name is not None,
+            options=options,
         )
     )
     if name is not None:
-        rough = result.get("roughness")
+        source = result["profiles"] if profiles is not None else result
+        rough = source.get("roughness")
         if rough is None:
             raise ParameterError(
                 "file",
                 "cannot make a roughness preset from this topography: "
-                + str(result.get("roughness_error", "unknown reason")),
+                + str(source.get("roughness_error", "unknown reason")),
             )
-        asp = result["asperities"]
         preset = {k: rough.get(k) for k in ("ra_m", "rq_m", "shape", "rms_slope", "psd")}
         preset["asperities"] = {
-            "widths_m": asp.pop("widths_m"),
-            "heights_m": asp.pop("heights_m"),
-            "number_density_m2": asp.get("number_density_m2"),
+            "widths_m": source["asperities"]["widths_m"],
+            "heights_m": source["asperities"]["heights_m"],
+            "number_density_m2": source["asperities"].get("number_density_m2"),
         }
-        for key in ("centres_m", "valley_widths_m", "valley_depths_m"):
-            asp.pop(key, None)
-        result["psd"].pop("q_m_inv", None)
-        result["psd"].pop("spectrum", None)
+        for block in (result, result.get("profiles")):
+            if block is None:
+                continue
+            for key in ("widths_m", "heights_m", "centres_m", "valley_widths_m"):
+                block["asperities"].pop(key, None)
+            block["asperities"].pop("valley_depths_m", None)
+            block["psd"].pop("q_m_inv", None)
+            block["psd"].pop("spectrum", None)
         result["preset"] = _store_preset(state, name, preset)
     return result
