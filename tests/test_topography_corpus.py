@@ -177,7 +177,7 @@ def make_corpus(tmp: Path) -> list[CorpusFile]:
     # 3: text matrix (µm, NaN = undefined): a missing band of columns plus blobs
     h = persson_map(96, dx, 1e-30, 0.8, seed=13)[:80, :]
     h = 0.3e-6 * h / h.std() + 1e-3 * np.indices(h.shape)[1] * dx
-    valid = ~_blobs(h.shape, 0.16, seed=4)
+    valid = ~_blobs(h.shape, 0.18, seed=4)
     valid[:, 60:70] = False
     _write(st, tmp / "band.asc", h, valid, dy, dx)
     h_um = np.where(valid, h, np.nan)  # the file holds %.18e of µm: compare at 1e-12
@@ -597,19 +597,48 @@ def test_slices_validation() -> None:
 
 
 def _table(tmp: Path) -> None:
-    """Print Rq over the measured points (analyze) vs the independent value, per file."""
-    head = ("file", "undefined", "form", "Rq analyze (m)", "Rq numpy (m)", "rel diff")
-    print(f"{head[0]:<20} {head[1]:>9} {head[2]:>7} {head[3]:>16} {head[4]:>16} {head[5]:>9}")
+    """Print Rq over the measured points (analyze) vs the independent value, per file, and
+    what filling the gaps by SurfaceTopography's harmonic interpolation (the former
+    behaviour) gives for the same form removal."""
+    head = (
+        "file",
+        "undefined",
+        "form",
+        "Rq analyze (m)",
+        "Rq numpy (m)",
+        "rel diff",
+        "filled/meas",
+    )
+    print(" ".join(f"{h:>16}" for h in head))
+    st = _st()
     for f in make_corpus(tmp):
         r = analyze_file(f.path, **_load_kwargs(f))  # type: ignore[arg-type]
         rel = r["rq_m"] / f.expected["rq_m"] - 1
-        print(
-            f"{f.path.name:<20} {r['undefined']['fraction']:>9.3f} {r['form']['kind']:>7} "
-            f"{r['rq_m']:>16.9e} {f.expected['rq_m']:>16.9e} {rel:>9.1e}"
+        dy, dx = f.spacing
+        ny, nx = f.heights.shape
+        topo = st.Topography(np.ma.masked_invalid(f.heights).T, (nx * dx, ny * dy))
+        filled = np.asarray(topo.interpolate_undefined_data().heights()).T
+        all_valid = np.ones(filled.shape, dtype=bool)
+        if f.radius_m is None:
+            res = ref_plane_residual(filled, all_valid, dy, dx)
+        else:
+            start = np.array([0.52 * nx * dx, 0.47 * ny * dy, -150e-6, f.radius_m])
+            res, _ = ref_sphere_residual(filled, all_valid, dy, dx, start)
+        ratio = float(np.sqrt(np.mean(res**2))) / f.expected["rq_m"]
+        row = (
+            f.path.name,
+            f"{r['undefined']['fraction']:.3f}",
+            r["form"]["kind"],
+            f"{r['rq_m']:.9e}",
+            f"{f.expected['rq_m']:.9e}",
+            f"{rel:.1e}",
+            f"{ratio:.3f}",
         )
+        print(" ".join(f"{c:>16}" for c in row))
+        print(f"{'':>16} psd: {r['psd']['region']['kind']} {r['psd']['region']['shape']}")
         if f.radius_m is not None:
             print(
-                f"{'':<20} radius {r['form']['radius_m']:.6e} m vs true {f.radius_m:.6e} m "
+                f"{'':>16} radius {r['form']['radius_m']:.6e} m vs true {f.radius_m:.6e} m "
                 f"({r['form']['radius_m'] / f.radius_m - 1:+.1e}); Rq of the roughness put in "
                 f"{f.expected['rq_true_m']:.6e} m"
             )
