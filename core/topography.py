@@ -41,8 +41,9 @@ mean radial residual zero).
   largest all-measured rectangle (both sides >= :data:`MIN_POINTS`) of a map, its mean
   removed; the default band (4 · 2π/L .. π/(2Δx)) is that of this region's size L, and
   it is the band the fit trusts (``psd.region``). When scattered gaps leave no such
-  rectangle, a map's spectrum is the pooled 1D periodograms of its longest measured runs
-  along x (:func:`_rows_psd_measured`, 1D convention, stated in ``psd.region``). Reported
+  rectangle, or only one whose shorter side is shorter than the long measured runs along
+  x, a map's spectrum is the pooled 1D periodograms of those runs (:func:`_long_runs_x`,
+  1D convention, stated in ``psd.region``): the estimator that reaches the lower q wins. Reported
   ``c0`` and ``hurst`` are always in the **2D isotropic Persson convention** of
   :mod:`roughcharge.core.roughness`,
   h_rms² = 2π ∫ q C(q) dq with C(q) = C0 q^(-2(H+1)).
@@ -831,8 +832,11 @@ def _map_psd_measured(
 ) -> PowerSpectrumFit:
     """PSD of the largest fully measured rectangle (its mean removed)."""
     rect = largest_measured_rectangle(valid, MIN_POINTS)
-    if rect is None:
-        return _rows_psd_measured(h, valid, dx, window, band)
+    used, threshold = _long_runs_x(valid)
+    shortest = min((n for _, _, n in used), default=0)
+    if rect is None or shortest > min(rect[2], rect[3]):
+        # scattered gaps: the runs along x reach lower q than the rectangle (or it is none)
+        return _rows_psd_measured(h, used, threshold, dx, window, band)
     j0, i0, nj, ni = rect
     block = h[j0 : j0 + nj, i0 : i0 + ni]
     fit = _map_psd(block - np.mean(block), dy, dx, window, band)
@@ -844,20 +848,31 @@ def _map_psd_measured(
     return replace(fit, region=region, region_origin=(j0, i0), region_shape=(nj, ni))
 
 
-def _rows_psd_measured(
-    h: FloatArray, valid: BoolArray, dx: float, window: str, band: tuple[float, float] | None
-) -> PowerSpectrumFit:
-    """Fallback of :func:`_map_psd_measured` when scattered gaps leave no fully measured
-    rectangle: the pooled 1D periodograms (:func:`_profile_psd`) of the runs of measured
-    points along x at least :data:`SLICE_MIN_CHORD` × the longest run long (and >=
-    :data:`MIN_POINTS`), each with its mean removed; reported in the 1D convention."""
+def _long_runs_x(valid: BoolArray) -> tuple[list[tuple[int, int, int]], int]:
+    """(row, start, length) of the runs of measured points along x at least
+    :data:`SLICE_MIN_CHORD` × the longest run long (and >= :data:`MIN_POINTS`), and that
+    length threshold."""
     runs = []
-    for j in range(h.shape[0]):
+    for j in range(valid.shape[0]):
         starts, stops = _runs(valid[j])
         runs += [(j, a, b - a) for a, b in zip(starts.tolist(), stops.tolist(), strict=True)]
     longest = max((n for _, _, n in runs), default=0)
     threshold = max(MIN_POINTS, math.ceil(SLICE_MIN_CHORD * longest))
-    used = [(j, a, n) for j, a, n in runs if n >= threshold]
+    return [(j, a, n) for j, a, n in runs if n >= threshold], threshold
+
+
+def _rows_psd_measured(
+    h: FloatArray,
+    used: Sequence[tuple[int, int, int]],
+    threshold: int,
+    dx: float,
+    window: str,
+    band: tuple[float, float] | None,
+) -> PowerSpectrumFit:
+    """PSD of a map from the pooled 1D periodograms (:func:`_profile_psd`) of the long runs
+    of measured points along x (:func:`_long_runs_x`), each with its mean removed; reported
+    in the 1D convention. Used by :func:`_map_psd_measured` when scattered gaps leave no
+    fully measured rectangle, or only one whose shorter side is shorter than those runs."""
     if not used:
         raise TopographyError(
             f"psd: no fully measured rectangle of {MIN_POINTS} x {MIN_POINTS} points and no run "
@@ -869,9 +884,9 @@ def _rows_psd_measured(
     return replace(
         fit,
         region=(
-            f"no fully measured {MIN_POINTS} x {MIN_POINTS} rectangle: pooled 1D periodograms "
-            f"of the {len(used)} runs of measured points along x with >= {threshold} points, "
-            "each mean removed (1D convention)"
+            f"scattered gaps: pooled 1D periodograms of the {len(used)} runs of measured "
+            f"points along x with >= {threshold} points, each mean removed (1D convention; "
+            "used when no fully measured rectangle has a shorter side this long)"
         ),
         region_origin=(),
         region_shape=(len(used), shortest),

@@ -251,10 +251,15 @@ def test_corpus_statistics_over_measured_points(corpus: list[CorpusFile]) -> Non
         assert any("undefined" in w for w in result["warnings"])  # all > 10 %
         # PSD on the largest fully measured rectangle, found here by brute force
         # PSD: the largest fully measured rectangle (checked by brute force), or, with
-        # scattered gaps and no such rectangle, the pooled 1D runs along x
+        # scattered gaps, the pooled long runs along x when they are longer than its sides
         region = result["psd"]["region"]
-        area = _brute_largest_rectangle(~np.isnan(f.heights), MIN_POINTS)[0]
-        if area:
+        area, rect = _brute_largest_rectangle(~np.isnan(f.heights), MIN_POINTS)
+        runs = [
+            len(list(g)) for row in ~np.isnan(f.heights) for k, g in itertools.groupby(row) if k
+        ]
+        threshold = max(MIN_POINTS, math.ceil(0.5 * max(runs)))
+        shortest = min(n for n in runs if n >= threshold)
+        if area and shortest <= min(rect[2], rect[3]):
             assert region["kind"].startswith("largest fully measured rectangle"), f.path.name
             nj, ni = region["shape"]
             j0, i0 = region["origin"]
@@ -263,7 +268,7 @@ def test_corpus_statistics_over_measured_points(corpus: list[CorpusFile]) -> Non
             lo = 4 * 2 * np.pi / (min(nj * f.spacing[0], ni * f.spacing[1]))
         else:
             assert "pooled 1D periodograms" in region["kind"], f.path.name
-            _, shortest = region["shape"]
+            assert region["shape"] == [sum(n >= threshold for n in runs), shortest]
             lo = 4 * 2 * np.pi / (shortest * f.spacing[1])
             assert "1d-profile" in result["psd"]["spectrum_convention"]
         assert result["psd"]["band"]["q_min_m_inv"] == approx(lo)
@@ -552,6 +557,22 @@ def test_masked_map_gradient_and_invariance() -> None:
     assert d.rms_gradient == approx(float(np.sqrt(np.nanmean(g2))), rel=1e-9)
     assert d.rq_m == approx(float(np.sqrt(np.nanmean(res**2))), rel=1e-9)
     assert d.asperities.fraction_above_mean == approx(float(np.mean(res[valid] > 0)))
+
+
+def test_psd_with_gaps_keeps_the_hurst_exponent() -> None:
+    """Both gap estimators recover the H of a self-affine map (full map: the reference)."""
+    dx, hurst = 1e-6, 0.6
+    h = persson_map(256, dx, 1e-30, hurst, seed=71)
+    full = map_descriptors(h, dx)
+    jj, ii = np.indices(h.shape)
+    disc = (ii - 128) ** 2 + (jj - 120) ** 2 < 120**2  # 30 % undefined outside a disc
+    d_rect = map_descriptors(np.ma.masked_array(h, ~disc), dx)
+    assert d_rect.psd.region.startswith("largest fully measured rectangle")
+    blobs = ~_blobs(h.shape, 0.2, seed=8)
+    d_runs = map_descriptors(np.ma.masked_array(h, ~blobs), dx)
+    assert "pooled 1D periodograms" in d_runs.psd.region
+    assert abs(full.psd.hurst - hurst) < 0.05
+    assert abs(d_rect.psd.hurst - hurst) < 0.1 and abs(d_runs.psd.hurst - hurst) < 0.1
 
 
 def test_polynomial_and_circle_forms() -> None:
