@@ -12,7 +12,6 @@ from __future__ import annotations
 import functools
 import itertools
 import math
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,20 +36,11 @@ from roughcharge.service.pipeline.topography_io import (
 )
 from scipy import optimize
 
+from tests.test_topography import _surface_topography as _st
 from tests.test_topography import persson_map, self_affine_profile
 
 approx = functools.partial(pytest.approx, rel=1e-9, abs=0.0)
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
-
-
-def _st():  # type: ignore[no-untyped-def]
-    try:
-        import SurfaceTopography
-    except ImportError:
-        if os.environ.get("CI"):
-            raise
-        pytest.skip("SurfaceTopography (extra 'topography') not installed")
-    return SurfaceTopography
 
 
 # ---------------------------------------------------------------------------
@@ -132,6 +122,18 @@ def _write(st, path: Path, h: np.ndarray, valid: np.ndarray, dy: float, dx: floa
         np.savetxt(path, np.where(valid, h, np.nan) * 1e6)
 
 
+def _flat_case(
+    st, path: Path, h: np.ndarray, valid: np.ndarray, spacing: tuple[float, float]
+) -> CorpusFile:  # type: ignore[no-untyped-def]
+    """Write a flat (tilted) map and its expected statistics after an independent plane fit."""
+    dy, dx = spacing
+    _write(st, path, h, valid, dy, dx)
+    res = ref_plane_residual(h, valid, dy, dx)
+    return CorpusFile(
+        path, np.where(valid, h, np.nan), spacing, ref_map_stats(res, valid, dy, dx), "plane"
+    )
+
+
 def make_corpus(tmp: Path) -> list[CorpusFile]:
     """Tilted map with 30 % dropouts (.x3p), tilted map with spikes and 27 % dropouts (.gwy),
     plain-text map with 26 % missing in a band and blobs (.asc, µm), and a particle cap
@@ -145,17 +147,7 @@ def make_corpus(tmp: Path) -> list[CorpusFile]:
     jj, ii = np.indices(h.shape)
     h = h + 0.1 * ii * dx - 0.05 * jj * dy + 5e-6  # a 6° tilt
     valid = ~_blobs(h.shape, 0.30, seed=1)
-    _write(st, tmp / "tilt_dropouts.x3p", h, valid, dy, dx)
-    res = ref_plane_residual(h, valid, dy, dx)
-    out.append(
-        CorpusFile(
-            tmp / "tilt_dropouts.x3p",
-            np.where(valid, h, np.nan),
-            (dy, dx),
-            ref_map_stats(res, valid, dy, dx),
-            "plane",
-        )
-    )
+    out.append(_flat_case(st, tmp / "tilt_dropouts.x3p", h, valid, (dy, dx)))
     # 2: tilt + spikes + dropouts (spikes are measured points: they count)
     h = persson_map(128, dx, 1e-30, 0.5, seed=12)[:, :112]
     h = 0.5e-6 * h / h.std() + 1.5e-3 * np.indices(h.shape)[0] * dy
@@ -163,28 +155,13 @@ def make_corpus(tmp: Path) -> list[CorpusFile]:
     spikes = rng.choice(h.size, 12, replace=False)
     h.reshape(-1)[spikes] += rng.choice([-1, 1], 12) * 20e-6
     valid = ~_blobs(h.shape, 0.27, seed=3)
-    _write(st, tmp / "spikes.gwy", h, valid, dy, dx)
-    res = ref_plane_residual(h, valid, dy, dx)
-    out.append(
-        CorpusFile(
-            tmp / "spikes.gwy",
-            np.where(valid, h, np.nan),
-            (dy, dx),
-            ref_map_stats(res, valid, dy, dx),
-            "plane",
-        )
-    )
+    out.append(_flat_case(st, tmp / "spikes.gwy", h, valid, (dy, dx)))
     # 3: text matrix (µm, NaN = undefined): a missing band of columns plus blobs
     h = persson_map(96, dx, 1e-30, 0.8, seed=13)[:80, :]
     h = 0.3e-6 * h / h.std() + 1e-3 * np.indices(h.shape)[1] * dx
     valid = ~_blobs(h.shape, 0.18, seed=4)
     valid[:, 60:70] = False
-    _write(st, tmp / "band.asc", h, valid, dy, dx)
-    h_um = np.where(valid, h, np.nan)  # the file holds %.18e of µm: compare at 1e-12
-    res = ref_plane_residual(h, valid, dy, dx)
-    out.append(
-        CorpusFile(tmp / "band.asc", h_um, (dy, dx), ref_map_stats(res, valid, dy, dx), "plane")
-    )
+    out.append(_flat_case(st, tmp / "band.asc", h, valid, (dy, dx)))  # %.18e µm in the file
     # 4: particle cap: sphere R + radial self-affine roughness; flanks > 35° undefined
     n, dxc, radius = 160, 3e-6, 400e-6
     # roughness rolled off at 20 µm (an asperity scale): wavelengths of the cap's size would

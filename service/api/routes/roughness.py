@@ -193,7 +193,7 @@ async def analyze(
         ),
     ] = None,
     degree: Annotated[
-        int | None, Form(ge=0, le=8, description="polynomial degree with detrend=polynomial")
+        int | None, Form(ge=0, description="polynomial degree with detrend=polynomial")
     ] = None,
     profiles: Annotated[
         int | None,
