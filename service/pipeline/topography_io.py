@@ -684,7 +684,7 @@ def undefined_report(loaded: LoadedTopography, options: AnalysisOptions) -> dict
     if fraction > warn:
         warnings.append(
             f"{fraction:.1%} of the points are undefined (> {warn:.0%}): statistics use the "
-            "measured points only, the PSD the largest fully measured region"
+            "measured points only, the PSD a fully measured region (psd.region)"
         )
     return {
         "count": loaded.undefined_pixels,
