@@ -52,7 +52,9 @@ class MissingExtraError(RoughChargeError, ImportError):
     """An optional dependency is needed; the message names the pip extra that provides it."""
 
     def __init__(self, feature: str, extra: str, package: str) -> None:
+        self.feature = feature
         self.extra = extra
+        self.package = package
         self.message = (
             f"{feature} needs the optional package {package!r}: pip install 'roughcharge[{extra}]'"
         )

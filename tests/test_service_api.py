@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from prometheus_client.parser import text_string_to_metric_families
 from roughcharge.core import wire
 from roughcharge.core.interpolation import charge_collisions
 from roughcharge.service.api.app import create_app
@@ -117,27 +118,23 @@ def test_metrics_count_requests_cache_and_collisions(client: TestClient, table_i
     client.post("/v1/tables", json=SPEC)  # a cache hit
     r = client.get("/metrics")
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/plain")
-    text = r.text
+    samples = {
+        (sample.name, tuple(sorted(sample.labels.items()))): sample.value
+        for family in text_string_to_metric_families(r.text)
+        for sample in family.samples
+    }
 
-    def value(prefix: str) -> float:
-        for line in text.splitlines():
-            if line.startswith(prefix + " "):
-                return float(line.rsplit(" ", 1)[1])
-        raise AssertionError(f"{prefix} missing from /metrics")
+    def value(name: str, **labels: str) -> float:
+        return samples[(name, tuple(sorted(labels.items())))]
 
-    assert value('roughcharge_collisions_answered_total{mode="mean"}') >= 7
+    assert value("roughcharge_collisions_answered_total", mode="mean") >= 7
     assert value("roughcharge_table_cache_hits_total") >= 1
     assert value("roughcharge_table_cache_misses_total") >= 1
-    assert value('roughcharge_builds_total{outcome="ready"}') >= 1
+    assert value("roughcharge_builds_total", outcome="ready") >= 1
     assert value("roughcharge_build_queue_length") == 0
-    assert (
-        value(
-            'roughcharge_http_requests_total{method="POST",'
-            'route="/v1/tables/{table_id}/charge",status="200"}'
-        )
-        >= 1
-    )
-    assert 'roughcharge_http_request_duration_seconds_bucket{route="/health"' in text
+    charge = {"method": "POST", "route": "/v1/tables/{table_id}/charge", "status": "200"}
+    assert value("roughcharge_http_requests_total", **charge) >= 1
+    assert value("roughcharge_http_request_duration_seconds_count", route="/health") >= 1
 
 
 # --------------------------------------------------------------------------- materials
@@ -731,9 +728,9 @@ def test_charge_on_a_table_still_building_is_409(
         assert c.get(f"/v1/tables/{tid}").json()["status"] in ("queued", "building")
         release.set()
         assert wait_ready(c, tid)["status"] == "ready"
-        text = c.get("/metrics").text
-        assert "roughcharge_table_cache_misses_total 1" in text.splitlines()
-        assert 'roughcharge_builds_total{outcome="ready"} 1' in text.splitlines()
+        lines = c.get("/metrics").text.splitlines()
+        assert "roughcharge_table_cache_misses_total 1.0" in lines
+        assert 'roughcharge_builds_total{outcome="ready"} 1.0' in lines
 
 
 # --------------------------------------------------------------------------- /v1/charge

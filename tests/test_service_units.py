@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import struct
 import threading
-import time
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from prometheus_client.parser import text_string_to_metric_families
 from roughcharge.core import wire
 from roughcharge.core.exceptions import ParameterError
 from roughcharge.service.api.jobs import BuildManager
@@ -129,7 +129,16 @@ def test_serve_cli_refuses_public_bind_without_key(
 # --------------------------------------------------------------------------- metrics
 
 
-def test_metrics_exposition_format() -> None:
+def _samples(text: str) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
+    """Every sample of an exposition, parsed by prometheus_client: (name, labels) -> value."""
+    out: dict[tuple[str, tuple[tuple[str, str], ...]], float] = {}
+    for family in text_string_to_metric_families(text):
+        for sample in family.samples:
+            out[(sample.name, tuple(sorted(sample.labels.items())))] = sample.value
+    return out
+
+
+def test_metrics_exposition_parses_with_prometheus_client() -> None:
     m = Metrics(queue_length=lambda: 3)
     m.observe_request("GET", "/health", 200, 0.0007)
     m.observe_request("GET", "/health", 200, 0.03)
@@ -138,23 +147,31 @@ def test_metrics_exposition_format() -> None:
     m.cache(hit=False)
     m.collisions_answered("mean", 1000)
     m.observe_build("ready", 1.5)
-    text = m.render()
-    lines = text.splitlines()
-    assert 'roughcharge_http_requests_total{method="GET",route="/health",status="200"} 2' in lines
-    assert (
-        'roughcharge_http_requests_total{method="POST",route="/v1/tables",status="422"} 1' in lines
-    )
-    assert 'roughcharge_http_request_duration_seconds_bucket{route="/health",le="0.001"} 1' in lines
-    assert 'roughcharge_http_request_duration_seconds_bucket{route="/health",le="+Inf"} 2' in lines
-    assert 'roughcharge_http_request_duration_seconds_count{route="/health"} 2' in lines
-    assert "roughcharge_build_queue_length 3" in lines
-    assert "roughcharge_table_cache_hits_total 1" in lines
-    assert "roughcharge_table_cache_misses_total 1" in lines
-    assert 'roughcharge_collisions_answered_total{mode="mean"} 1000' in lines
-    assert 'roughcharge_builds_total{outcome="ready"} 1' in lines
-    for line in lines:  # every sample line is "name{labels} value"
-        if not line.startswith("#"):
-            float(line.rsplit(" ", 1)[1])
+    s = _samples(m.render())
+    get_health = (("method", "GET"), ("route", "/health"), ("status", "200"))
+    assert s[("roughcharge_http_requests_total", get_health)] == 2
+    bad_post = (("method", "POST"), ("route", "/v1/tables"), ("status", "422"))
+    assert s[("roughcharge_http_requests_total", bad_post)] == 1
+    bucket = "roughcharge_http_request_duration_seconds_bucket"
+    assert s[(bucket, (("le", "0.001"), ("route", "/health")))] == 1
+    assert s[(bucket, (("le", "+Inf"), ("route", "/health")))] == 2
+    assert s[("roughcharge_http_request_duration_seconds_count", (("route", "/health"),))] == 2
+    assert s[("roughcharge_build_queue_length", ())] == 3
+    assert s[("roughcharge_table_cache_hits_total", ())] == 1
+    assert s[("roughcharge_table_cache_misses_total", ())] == 1
+    assert s[("roughcharge_collisions_answered_total", (("mode", "mean"),))] == 1000
+    assert s[("roughcharge_collisions_answered_total", (("mode", "sample"),))] == 0
+    assert s[("roughcharge_builds_total", (("outcome", "ready"),))] == 1
+    assert s[("roughcharge_builds_total", (("outcome", "failed"),))] == 0
+    assert s[("roughcharge_build_duration_seconds_count", ())] == 1
+
+
+def test_metrics_registries_are_per_app() -> None:
+    one, two = Metrics(), Metrics()
+    one.cache(hit=True)
+    assert one.registry is not two.registry
+    assert _samples(one.render())[("roughcharge_table_cache_hits_total", ())] == 1
+    assert _samples(two.render())[("roughcharge_table_cache_hits_total", ())] == 0
 
 
 # --------------------------------------------------------------------------- build manager
@@ -189,19 +206,20 @@ def test_build_manager_single_flight_progress_and_failure() -> None:
     store = _FakeStore()
     manager = BuildManager(store, workers=0, metrics=Metrics())
     release = threading.Event()
+    reported = threading.Event()
     calls: list[str] = []
 
     def build(progress: Any, map_batches: Any) -> Any:
         calls.append("x")
         progress(0.25, "a quarter")
+        reported.set()
         release.wait(10)
         squares = map_batches(lambda ab: ab[0] * ab[1], [(2, 3), (4, 5)])
         return {"id": "aaaa0000", "squares": squares}
 
     job1, created1 = manager.submit("aaaa0000", build)
-    deadline = time.time() + 5
-    while job1.status != "building" and time.time() < deadline:
-        time.sleep(0.01)
+    assert reported.wait(5)  # the build has reported its progress and now waits on release
+    assert job1.status == "building"
     job2, created2 = manager.submit("aaaa0000", build)
     assert job2 is job1 and created1 and not created2
     assert job1.progress == 0.25 and job1.message == "a quarter"

@@ -7,12 +7,15 @@ download, per-collision charge), ``/v1/charge`` (inline convenience). See README
 Errors are always JSON ``{"detail": message, "field": name, "index": i}`` (field and index
 when known): 401 missing/wrong API key on writes, 404 unknown names and ids, 409 a table
 not ready yet, 413 body too large, 415 a charge body neither JSON nor octet-stream, 422
-invalid input, 503 shutting down. An unexpected error is answered with a JSON 500 (and
+invalid input, 501 a feature whose optional extra the server lacks (the extra is named), 503
+shutting down. An unexpected error is answered with a JSON 500 (and
 logged) instead of a bare connection reset.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import logging
 import time
 from collections.abc import AsyncIterator, Awaitable, Callable, MutableMapping, Sequence
@@ -23,11 +26,21 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, RedirectResponse
 from pydantic import ValidationError
-from roughcharge.core.exceptions import ParameterError, RoughChargeError, UnknownNameError
+from roughcharge.core import MODEL_VERSION
+from roughcharge.core.exceptions import (
+    MissingExtraError,
+    ParameterError,
+    RoughChargeError,
+    UnknownNameError,
+)
+from roughcharge.service.api import routes
 from roughcharge.service.api.deps import LRU, ServiceState
 from roughcharge.service.api.jobs import BuildCancelled, BuildManager, MapBatches
 from roughcharge.service.api.metrics import Metrics
 from roughcharge.service.api.settings import Settings, get_settings
+from roughcharge.service.pipeline.distributed import dask_map_batches
+from roughcharge.service.pipeline.spec import SpecLimits
+from roughcharge.service.pipeline.store import Store, TableStore, open_store
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 log = logging.getLogger("roughcharge.service")
@@ -53,8 +66,6 @@ def error_body(
 
 
 async def _send_json(send: Send, status: int, body: dict[str, Any]) -> None:
-    import json
-
     data = json.dumps(body).encode()
     await send(
         {
@@ -187,6 +198,13 @@ def _install_error_handlers(app: FastAPI) -> None:
             status_code=422, content=error_body(exc.message, exc.kind, known=exc.known)
         )
 
+    @app.exception_handler(MissingExtraError)
+    async def missing_extra(request: Request, exc: MissingExtraError) -> JSONResponse:
+        return JSONResponse(
+            status_code=501,
+            content=error_body(str(exc), extra=exc.extra, package=exc.package),
+        )
+
     @app.exception_handler(RoughChargeError)
     async def roughcharge_error(request: Request, exc: RoughChargeError) -> JSONResponse:
         return JSONResponse(status_code=422, content=error_body(str(exc)))
@@ -244,29 +262,33 @@ def create_app(
         The app; its state is on ``app.state.rc``
         (:class:`roughcharge.service.api.deps.ServiceState`).
     """
-    from roughcharge.service.api import routes
-    from roughcharge.service.pipeline.spec import SpecLimits
-    from roughcharge.service.pipeline.store import TableStore
-
     settings = settings or get_settings()
     metrics = Metrics()
-    store = TableStore(settings.store)
+    store: Store = (
+        open_store(settings.store_url) if settings.store_url else TableStore(settings.store)
+    )
     dask_mapper = None
     if map_batches is None and settings.dask_scheduler:  # issue 8: builds on a Dask cluster
-        from roughcharge.service.pipeline.distributed import dask_map_batches
-
         map_batches = dask_mapper = dask_map_batches(settings.dask_scheduler)
-    builds = BuildManager(store, workers=settings.workers, metrics=metrics, map_batches=map_batches)
+    builds = BuildManager(
+        store,
+        workers=settings.workers,
+        metrics=metrics,
+        map_batches=map_batches,
+        max_finished_jobs=settings.max_finished_jobs,
+    )
     metrics.queue_length = builds.queue_length
-    limits = _spec_limits(SpecLimits, settings)
-    state = ServiceState(
+    limits = _spec_limits(settings)
+    state = ServiceState(  # one cache per purpose: a big download evicts no interpolator
         settings=settings,
         store=store,
         limits=limits,
         builds=builds,
         metrics=metrics,
         tables=LRU(settings.table_cache),
-        exports=LRU(4 * settings.table_cache),
+        prepared=LRU(settings.table_cache),
+        coalescers=LRU(settings.table_cache),
+        downloads=LRU(settings.download_cache_bytes, getsizeof=lambda entry: len(entry[0])),
     )
 
     @asynccontextmanager
@@ -278,8 +300,6 @@ def create_app(
         builds.close()
         if dask_mapper is not None:
             dask_mapper.close()
-
-    from roughcharge.core import MODEL_VERSION
 
     app = FastAPI(
         title="roughcharge",
@@ -303,16 +323,11 @@ def create_app(
     return app
 
 
-def _spec_limits(cls: Any, settings: Settings) -> Any:
-    """``SpecLimits`` with the settings' overrides for the fields that class has."""
-    import dataclasses
-
-    overrides = settings.spec_limit_overrides()
-    if dataclasses.is_dataclass(cls):
-        names = {f.name for f in dataclasses.fields(cls)}
-    else:
-        names = set(getattr(cls, "model_fields", {}))
+def _spec_limits(settings: Settings) -> SpecLimits:
+    """``SpecLimits`` with the settings' overrides."""
+    overrides: dict[str, Any] = dict(settings.spec_limit_overrides())
+    names = {f.name for f in dataclasses.fields(SpecLimits)}
     unknown = set(overrides) - names
     if unknown:
         raise ParameterError(sorted(unknown)[0], "not a limit of this version's table spec")
-    return cls(**overrides)
+    return dataclasses.replace(SpecLimits(), **overrides)

@@ -8,42 +8,60 @@ global at import time, so several apps (tests, replicas) can live in one process
 from __future__ import annotations
 
 import hmac
+import logging
 import threading
 import time
-from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Annotated, Any
 
+from cachetools import LRUCache
 from fastapi import Depends, HTTPException, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from roughcharge.core.interpolation import PreparedTable
 from roughcharge.service.api.jobs import BuildManager
 from roughcharge.service.api.metrics import Metrics
 from roughcharge.service.api.settings import Settings
+from roughcharge.service.pipeline.spec import Registry, SpecLimits
+from roughcharge.service.pipeline.store import Store, load_registry
+from roughcharge.service.pipeline.tablefile import Table
+
+log = logging.getLogger("roughcharge.service")
 
 
 class LRU:
-    """A small thread-safe least-recently-used cache."""
+    """A thread-safe least-recently-used cache (``cachetools.LRUCache`` under a lock).
 
-    def __init__(self, size: int) -> None:
+    Parameters
+    ----------
+    size : int
+        Capacity: entries, or the sum of ``getsizeof(value)`` when that is given.
+    getsizeof : callable, optional
+        Size of one value (e.g. bytes of a rendered download); a value larger than the
+        whole capacity is not cached.
+    """
+
+    def __init__(self, size: int, getsizeof: Callable[[Any], float] | None = None) -> None:
         self.size = max(1, size)
-        self._data: OrderedDict[Any, Any] = OrderedDict()
+        self._data: LRUCache[Any, Any] = LRUCache(self.size, getsizeof=getsizeof)
         self._lock = threading.Lock()
+
+    def __len__(self) -> int:
+        with self._lock:
+            return len(self._data)
 
     def get(self, key: Any) -> Any:
         """The cached value or None."""
         with self._lock:
-            value = self._data.get(key)
-            if value is not None:
-                self._data.move_to_end(key)
-            return value
+            return self._data.get(key)
 
     def put(self, key: Any, value: Any) -> None:
-        """Insert, evicting the least recently used entry beyond ``size``."""
+        """Insert, evicting least recently used entries beyond the capacity."""
         with self._lock:
-            self._data[key] = value
-            self._data.move_to_end(key)
-            while len(self._data) > self.size:
-                self._data.popitem(last=False)
+            try:
+                self._data[key] = value
+            except ValueError:  # larger than the whole cache: serve it uncached
+                self._data.pop(key, None)
 
     def pop(self, key: Any) -> None:
         """Forget ``key``."""
@@ -76,25 +94,28 @@ class ServiceState:
         Counters for ``/metrics``.
     tables : LRU
         Loaded (checksum-verified) tables by id, for queries.
-    exports : LRU
-        Rendered downloads by (id, format, archive).
-    specs : dict
-        Normalised spec JSON of tables submitted to this process, by id.
+    prepared : LRU
+        :class:`roughcharge.core.interpolation.PreparedTable` by table id (the hot path).
+    coalescers : LRU
+        Request coalescers of ``POST /v1/tables/{id}/charge`` by table id.
+    downloads : LRU
+        Rendered downloads by (id, format, archive), bounded in bytes.
     """
 
     settings: Settings
-    store: Any
-    limits: Any
+    store: Store
+    limits: SpecLimits
     builds: BuildManager
     metrics: Metrics
     tables: LRU
-    exports: LRU
-    specs: dict[str, str] = field(default_factory=dict)
-    _registry: Any = None
+    prepared: LRU
+    coalescers: LRU
+    downloads: LRU
+    _registry: Registry | None = None
     _registry_lock: threading.Lock = field(default_factory=threading.Lock)
     _registry_loaded: float = 0.0
 
-    def registry(self) -> Any:
+    def registry(self) -> Registry:
         """The :class:`roughcharge.service.pipeline.spec.Registry` of user-defined materials and
         presets.
 
@@ -113,53 +134,23 @@ class ServiceState:
         with self._registry_lock:
             self._registry = None
 
-    def prepared(self, table: Any) -> Any:
+    def prepared_table(self, table: Table) -> PreparedTable:
         """:class:`roughcharge.core.interpolation.PreparedTable` of a loaded table (cached by
         id)."""
-        from roughcharge.core.interpolation import PreparedTable
-
-        key = ("prepared", table.table_id)
-        prepared = self.exports.get(key)
+        prepared: PreparedTable | None = self.prepared.get(table.table_id)
         if prepared is None:
             prepared = PreparedTable(table.arrays)
-            self.exports.put(key, prepared)
+            self.prepared.put(table.table_id, prepared)
         return prepared
 
-    def load_table(self, table_id: str) -> Any:
+    def load_table(self, table_id: str) -> Table | None:
         """The ready table ``table_id`` (memory cache, then the checksum-verified store) or None."""
-        table = self.tables.get(table_id)
+        table: Table | None = self.tables.get(table_id)
         if table is None:
             table = self.store.get(table_id)
             if table is not None:
                 self.tables.put(table_id, table)
         return table
-
-
-def load_registry(store: Any) -> Any:
-    """The :class:`roughcharge.service.pipeline.spec.Registry` of the materials and presets
-    persisted in ``store``.
-
-    Entries that no longer validate (e.g. written by another version) are skipped with a
-    warning rather than breaking every spec.
-    """
-    import logging
-
-    from roughcharge.core.exceptions import RoughChargeError
-    from roughcharge.service.pipeline.spec import Registry
-
-    registry = Registry()
-    for kind, add in (("materials", registry.add_material), ("roughness", registry.add_roughness)):
-        for name in store.list_json(kind):
-            data = store.get_json(kind, name)
-            if not isinstance(data, dict):
-                continue
-            try:
-                add(name, data)
-            except (RoughChargeError, TypeError, ValueError) as exc:
-                logging.getLogger("roughcharge.service").warning(
-                    "skipping stored %s %r: %s", kind, name, exc
-                )
-    return registry
 
 
 async def get_state(request: Request) -> ServiceState:

@@ -8,12 +8,20 @@ job otherwise.
 Where the work runs
 -------------------
 Each build is coordinated by a thread of the service process (never the event loop). The
-surface batches of the ensemble — all the heavy numerics — are mapped onto one
-:class:`concurrent.futures.ProcessPoolExecutor` (``forkserver`` context on POSIX,
-``spawn`` elsewhere) shared by all builds, through the ``map_batches`` hook of
-:func:`roughcharge.core.ensemble.build_ensemble` (a Dask mapper can be passed instead). Progress
-arrives through the builder's callback in the coordinating thread, so the app reads it
-directly. With ``workers=0`` the batches run in the coordinating thread (tests).
+surface batches of the ensemble — all the heavy numerics — are mapped onto the app's one
+:class:`roughcharge.service.pipeline.pool.BatchPool` (the pool class of the CLI builder too:
+``forkserver`` on POSIX, ``spawn`` elsewhere) shared by all builds, through the
+``map_batches`` hook of :func:`roughcharge.core.ensemble.build_ensemble` (a Dask mapper can be
+passed instead). Progress arrives through the builder's callback in the coordinating thread,
+so the app reads it directly. With ``workers=0`` the batches run in the coordinating thread
+(tests).
+
+Waiting and memory
+------------------
+:meth:`BuildManager.wait_async` lets a request wait for a build on the event loop (the job
+wakes it through ``loop.call_soon_threadsafe``): no threadpool worker is held while waiting.
+The manager keeps every queued or running job, and at most ``max_finished_jobs`` finished
+ones (oldest evicted first): a long-running server's job registry is bounded.
 
 Crash safety
 ------------
@@ -26,21 +34,22 @@ parent and exit when it disappears (``kill -9`` of the server leaves no orphans 
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import functools
 import logging
-import multiprocessing
-import os
-import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
-from concurrent.futures import TimeoutError as FuturesTimeout
-from concurrent.futures.process import BrokenProcessPool
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
 from roughcharge.service.api.metrics import Metrics
+from roughcharge.service.pipeline.pool import BatchPool, BuildCancelled, BuildWorkerDied
+from roughcharge.service.pipeline.store import Store
+
+__all__ = ["BuildCancelled", "BuildManager", "BuildWorkerDied", "Job", "MapBatches"]
 
 log = logging.getLogger("roughcharge.jobs")
 
@@ -57,15 +66,7 @@ MapBatches = Callable[[Callable[..., Any], Sequence[Any]], list[Any]]
 """``map_batches(fn, batches) -> results`` as :func:`roughcharge.core.ensemble.build_ensemble`
 expects."""
 
-STATES = ("queued", "building", "ready", "failed")
-
-
-class BuildCancelled(Exception):
-    """Raised inside a build when the manager shuts down."""
-
-
-class BuildWorkerDied(RuntimeError):
-    """A pool worker died during a build (the build fails; the pool is replaced)."""
+FINISHED = ("ready", "failed")
 
 
 @dataclass
@@ -84,10 +85,14 @@ class Job:
         Last progress message of the builder.
     error : str or None
         Reason of a failure.
+    spec_json : str or None
+        Normalised spec of the table (shown while it builds).
     created, started, finished : float or None
         Wall-clock times (s since the epoch).
     build_seconds : float or None
         Duration of a successful build (s).
+    done : threading.Event
+        Set when the job is finished (ready or failed).
     """
 
     id: str
@@ -95,67 +100,44 @@ class Job:
     progress: float = 0.0
     message: str = ""
     error: str | None = None
+    spec_json: str | None = None
     created: float = field(default_factory=time.time)
     started: float | None = None
     finished: float | None = None
     build_seconds: float | None = None
     done: threading.Event = field(default_factory=threading.Event, repr=False)
+    _callbacks: list[Callable[[], None]] = field(default_factory=list, repr=False)
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
-    def as_dict(self) -> dict[str, Any]:
-        """JSON-ready view (``id``, ``status``, ``progress``, ``message``, times, ``error``)."""
-        out: dict[str, Any] = {
-            "id": self.id,
-            "status": self.status,
-            "progress": round(float(self.progress), 6),
-            "message": self.message,
-            "created": self.created,
-            "started": self.started,
-            "finished": self.finished,
-            "build_seconds": self.build_seconds,
-        }
-        if self.error is not None:
-            out["error"] = self.error
-        return out
+    def add_done_callback(self, fn: Callable[[], None]) -> None:
+        """Call ``fn()`` (from the finishing thread) when the job is done; at once if it is."""
+        with self._lock:
+            if not self.done.is_set():
+                self._callbacks.append(fn)
+                return
+        fn()
 
+    def remove_done_callback(self, fn: Callable[[], None]) -> None:
+        """Forget a callback of :meth:`add_done_callback` (no-op if already called)."""
+        with self._lock, contextlib.suppress(ValueError):
+            self._callbacks.remove(fn)
 
-def _process_alive(pid: int) -> bool:
-    """True while ``pid`` runs (a zombie, killed but not yet reaped, counts as gone)."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    try:
-        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as fh:
-            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except (OSError, IndexError):
-        return True
+    @property
+    def waiters(self) -> int:
+        """Callbacks still waiting for this job (e.g. :meth:`BuildManager.wait_async`)."""
+        with self._lock:
+            return len(self._callbacks)
 
-
-def _watch_parent(server_pid: int) -> None:
-    """Pool-worker initializer: exit as soon as the server process is gone.
-
-    Watching ``getppid()`` is not enough: under ``forkserver`` the parent is the fork
-    server, which itself only exits once every worker has (the workers hold its "alive"
-    pipe), so after a ``kill -9`` of the server both would wait on each other forever.
-    The worker therefore polls the server's pid directly (and its own parent).
-    """
-    parent_pid = os.getppid()
-
-    def watch() -> None:
-        while True:
-            time.sleep(0.5)
-            if os.getppid() != parent_pid or not _process_alive(server_pid):
-                os._exit(0)
-
-    threading.Thread(target=watch, name="roughcharge-parent-watch", daemon=True).start()
-
-
-def _mp_context() -> multiprocessing.context.BaseContext:
-    if sys.platform != "win32" and "forkserver" in multiprocessing.get_all_start_methods():
-        return multiprocessing.get_context("forkserver")
-    return multiprocessing.get_context("spawn")
+    def finish(self) -> None:
+        """Mark the job done and run its callbacks."""
+        with self._lock:
+            self.done.set()
+            callbacks, self._callbacks = self._callbacks, []
+        for fn in callbacks:
+            try:
+                fn()
+            except Exception as exc:  # a waiter's loop may be closed: never fail the build
+                log.debug("done callback of %s failed: %s", self.id, exc)
 
 
 class BuildManager:
@@ -163,7 +145,7 @@ class BuildManager:
 
     Parameters
     ----------
-    store : roughcharge.service.pipeline.store.TableStore
+    store : roughcharge.service.pipeline.store.Store
         Where finished tables are published (atomically) and looked up.
     workers : int
         Processes of the batch pool; 0 runs batches in the coordinating thread.
@@ -173,20 +155,25 @@ class BuildManager:
         Replaces the process pool (e.g. a Dask mapper); ``map_batches(fn, batches)``.
     concurrent_builds : int
         Builds coordinated at the same time (their batches share the pool).
+    max_finished_jobs : int
+        Finished jobs remembered (oldest evicted first); queued and running jobs are
+        always kept.
     """
 
     def __init__(
         self,
-        store: Any,
+        store: Store,
         *,
         workers: int,
         metrics: Metrics | None = None,
         map_batches: MapBatches | None = None,
         concurrent_builds: int = 2,
+        max_finished_jobs: int = 1024,
     ) -> None:
         self.store = store
         self.workers = workers
         self.metrics = metrics
+        self.max_finished_jobs = max(0, int(max_finished_jobs))
         self._external_map = map_batches
         self._jobs: dict[str, Job] = {}
         self._lock = threading.Lock()
@@ -194,21 +181,9 @@ class BuildManager:
         self._threads = ThreadPoolExecutor(
             max_workers=max(1, concurrent_builds), thread_name_prefix="roughcharge-build"
         )
-        self._pool: ProcessPoolExecutor | None = None
-        self._pool_lock = threading.Lock()
+        self._pool = BatchPool(workers) if workers > 0 else None
 
-    # -- pool --------------------------------------------------------------------------
-
-    def _get_pool(self) -> ProcessPoolExecutor:
-        with self._pool_lock:
-            if self._pool is None:
-                self._pool = ProcessPoolExecutor(
-                    max_workers=self.workers,
-                    mp_context=_mp_context(),
-                    initializer=_watch_parent,
-                    initargs=(os.getpid(),),
-                )
-            return self._pool
+    # -- batches -----------------------------------------------------------------------
 
     def map_batches(
         self, fn: Callable[..., Any], batches: Sequence[Any], job: Job | None = None
@@ -228,43 +203,20 @@ class BuildManager:
                     progress=self._batch_progress(job),
                 )
             return self._external_map(fn, batches)
-        n = max(1, len(batches))
-        results: list[Any] = []
-        if self.workers <= 0 or len(batches) <= 1:
+
+        def advance(done: int, total: int) -> None:
+            if job is not None:
+                _log_progress(job, max(job.progress, 0.95 * done / max(1, total)))
+
+        if self._pool is None or len(batches) <= 1:
+            results: list[Any] = []
             for i, b in enumerate(batches):
                 if self._closed.is_set():
                     raise BuildCancelled("service shutting down")
                 results.append(fn(b))
-                if job is not None:
-                    _log_progress(job, max(job.progress, 0.95 * (i + 1) / n))
+                advance(i + 1, len(batches))
             return results
-        pool = self._get_pool()
-        try:
-            futures = [pool.submit(fn, b) for b in batches]
-        except BrokenProcessPool:
-            self._discard_pool(pool)
-            raise BuildWorkerDied("the build pool was broken; try again") from None
-        try:
-            for i, f in enumerate(futures):
-                while True:
-                    try:
-                        results.append(f.result(timeout=0.2))
-                        break
-                    except FuturesTimeout:
-                        if self._closed.is_set():
-                            raise BuildCancelled("service shutting down") from None
-                    except BrokenProcessPool:
-                        self._discard_pool(pool)
-                        raise BuildWorkerDied(
-                            "a build worker process died (killed or out of memory); the pool "
-                            "was restarted, request the table again"
-                        ) from None
-                if job is not None:
-                    _log_progress(job, max(job.progress, 0.95 * (i + 1) / n))
-        finally:
-            for f in futures:
-                f.cancel()
-        return results
+        return self._pool.map(fn, batches, progress=advance, cancelled=self._closed.is_set)
 
     def _record(self, job: Job) -> None:
         """Keep the build's duration next to the table (the table file itself is
@@ -282,13 +234,6 @@ class BuildManager:
         except Exception as exc:  # a metadata write must not fail the build
             log.warning("could not record build metadata of %s: %s", job.id, exc)
 
-    def _discard_pool(self, pool: ProcessPoolExecutor) -> None:
-        """Forget a broken pool so that the next build starts a fresh one."""
-        with self._pool_lock:
-            if self._pool is pool:
-                self._pool = None
-        pool.shutdown(wait=False, cancel_futures=True)
-
     # -- jobs --------------------------------------------------------------------------
 
     def get(self, table_id: str) -> Job | None:
@@ -299,15 +244,27 @@ class BuildManager:
     def queue_length(self) -> int:
         """Builds queued or running."""
         with self._lock:
-            return sum(1 for j in self._jobs.values() if j.status in ("queued", "building"))
+            return sum(1 for j in self._jobs.values() if j.status not in FINISHED)
 
     def jobs(self) -> Iterable[Job]:
         """Snapshot of all jobs known to this process."""
         with self._lock:
             return list(self._jobs.values())
 
+    def _remember(self, job: Job) -> None:
+        """Register ``job`` (lock held), evicting the oldest finished jobs beyond the bound."""
+        self._jobs.pop(job.id, None)
+        self._jobs[job.id] = job  # dicts keep insertion order: oldest first
+        finished = [k for k, j in self._jobs.items() if j.done.is_set()]
+        for key in finished[: max(0, len(finished) - self.max_finished_jobs)]:
+            del self._jobs[key]
+
     def submit(
-        self, table_id: str, build: Callable[[Callable[[float, str], None], MapBatches], Any]
+        self,
+        table_id: str,
+        build: Callable[[Callable[[float, str], None], MapBatches], Any],
+        *,
+        spec_json: str | None = None,
     ) -> tuple[Job, bool]:
         """Start (or join) the build of ``table_id``.
 
@@ -317,6 +274,8 @@ class BuildManager:
             Identity of the table.
         build : callable
             ``build(progress, map_batches) -> Table``; called in a build thread.
+        spec_json : str, optional
+            Normalised spec, kept on a new job for its status document.
 
         Returns
         -------
@@ -326,18 +285,18 @@ class BuildManager:
         """
         with self._lock:
             job = self._jobs.get(table_id)
-            if job is not None and job.status in ("queued", "building"):
+            if job is not None and job.status not in FINISHED:
                 return job, False
             if self.store.exists(table_id):
                 if job is None or job.status != "ready":
                     job = Job(id=table_id, status="ready", progress=1.0, message="cached")
-                    job.done.set()
-                    self._jobs[table_id] = job
+                    job.finish()
+                    self._remember(job)
                 return job, False
             if self._closed.is_set():
                 raise BuildCancelled("service shutting down")
-            job = Job(id=table_id)
-            self._jobs[table_id] = job
+            job = Job(id=table_id, spec_json=spec_json)
+            self._remember(job)
         fut: Future[None] = self._threads.submit(self._run, job, build)
         fut.add_done_callback(lambda f: f.exception())  # errors are recorded on the job
         return job, True
@@ -365,7 +324,7 @@ class BuildManager:
     def _run(
         self, job: Job, build: Callable[[Callable[[float, str], None], MapBatches], Any]
     ) -> None:
-        t0 = time.perf_counter()
+        t0 = time.monotonic()
         try:
             with self.store.build_lock(job.id):
                 if self._closed.is_set():
@@ -378,28 +337,45 @@ class BuildManager:
                     log.info("building table %s", job.id)
                     table = build(self._progress(job), functools.partial(self.map_batches, job=job))
                     self.store.put(table)
-                    job.build_seconds = time.perf_counter() - t0
+                    job.build_seconds = time.monotonic() - t0
                     self._record(job)
                     log.info("table %s ready: built in %.1f s", job.id, job.build_seconds)
             job.progress = 1.0
             job.status = "ready"
             if self.metrics is not None:
-                self.metrics.observe_build("ready", time.perf_counter() - t0)
+                self.metrics.observe_build("ready", time.monotonic() - t0)
         except BaseException as exc:  # recorded, never raised into the app
             job.status = "failed"
             job.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
             log.warning("build of table %s failed: %s", job.id, job.error)
             if self.metrics is not None:
-                self.metrics.observe_build("failed", time.perf_counter() - t0)
+                self.metrics.observe_build("failed", time.monotonic() - t0)
         finally:
             job.finished = time.time()
-            job.done.set()
+            job.finish()
+            with self._lock:  # the bound applies once this job is finished
+                if self._jobs.get(job.id) is job:
+                    self._remember(job)
 
-    def wait(self, table_id: str, timeout_s: float) -> Job | None:
-        """Block (in a thread) up to ``timeout_s`` for the job of ``table_id`` to finish."""
+    async def wait_async(self, table_id: str, timeout_s: float) -> Job | None:
+        """Wait on the event loop (no thread held) up to ``timeout_s`` for the job of
+        ``table_id`` to finish; returns the job (None if there is none)."""
         job = self.get(table_id)
-        if job is not None:
-            job.done.wait(max(0.0, timeout_s))
+        if job is None or job.done.is_set() or timeout_s <= 0:
+            return job
+        loop = asyncio.get_running_loop()
+        woken = asyncio.Event()
+
+        def wake() -> None:
+            with contextlib.suppress(RuntimeError):  # the loop may be closed meanwhile
+                loop.call_soon_threadsafe(woken.set)
+
+        job.add_done_callback(wake)
+        try:
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(woken.wait(), timeout_s)
+        finally:
+            job.remove_done_callback(wake)
         return job
 
     def close(self) -> None:
@@ -407,7 +383,5 @@ class BuildManager:
         the pool."""
         self._closed.set()
         self._threads.shutdown(wait=False, cancel_futures=True)
-        with self._pool_lock:
-            if self._pool is not None:
-                self._pool.shutdown(wait=False, cancel_futures=True)
-                self._pool = None
+        if self._pool is not None:
+            self._pool.close()

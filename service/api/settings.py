@@ -17,7 +17,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from pydantic import Field, SecretStr, field_validator
+from pydantic import Field, SecretStr, ValidationError, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 from roughcharge.core.exceptions import ParameterError
 
@@ -39,6 +39,10 @@ class Settings(BaseSettings):
         TCP port (default 8000).
     store : pathlib.Path
         Directory of the table store and of user-defined materials/roughness presets.
+    store_url : str, optional
+        An fsspec URL (``s3://bucket/tables``, ``memory://name``; needs fsspec, which the
+        ``distributed`` extra brings) used as the table store instead of the directory
+        ``store``.
     api_key : pydantic.SecretStr, optional
         When set, every write (POST materials, roughness, tables, builds through
         ``/v1/charge``) needs ``Authorization: Bearer <key>``.
@@ -60,7 +64,13 @@ class Settings(BaseSettings):
         points per grid axis, grid cells, surfaces × cells); ``None`` keeps that class's
         defaults.
     table_cache : int
-        Number of loaded tables kept in memory for queries.
+        Number of loaded tables (and of their prepared interpolators and request
+        coalescers, each in its own cache) kept in memory for queries.
+    download_cache_bytes : int
+        Bytes of rendered downloads (npz, json, csv, OpenFOAM archives) kept in memory.
+    max_finished_jobs : int
+        Finished builds remembered by the process (oldest forgotten first; queued and
+        running builds are always kept).
     dask_scheduler : str, optional
         Address of a Dask scheduler; when set (and the ``distributed`` extra installed)
         surface batches are mapped on that cluster instead of the local process pool.
@@ -76,6 +86,7 @@ class Settings(BaseSettings):
     host: str = "127.0.0.1"
     port: int = Field(default=8000, ge=0, le=65535)
     store: Path = Path("./store")
+    store_url: str | None = None
     api_key: SecretStr | None = None
     insecure: bool = False
     workers: int = Field(default_factory=_default_workers, ge=0, le=256)
@@ -87,6 +98,8 @@ class Settings(BaseSettings):
     max_cells: int | None = Field(default=None, ge=1)
     max_surface_cells: int | None = Field(default=None, ge=1)
     table_cache: int = Field(default=16, ge=1)
+    download_cache_bytes: int = Field(default=256 * 1024 * 1024, ge=0)
+    max_finished_jobs: int = Field(default=1024, ge=0)
     dask_scheduler: str | None = None
     enable_echo: bool = False
     log_level: str = "info"
@@ -119,7 +132,6 @@ def get_settings(**overrides: Any) -> Settings:
     roughcharge.core.exceptions.ParameterError
         Naming the first invalid setting.
     """
-    from pydantic import ValidationError
 
     given = {k: v for k, v in overrides.items() if v is not None}
     try:

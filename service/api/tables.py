@@ -57,9 +57,10 @@ def links(table_id: str) -> dict[str, str]:
 
 
 def _spec_doc(state: ServiceState, table_id: str, table: Any | None) -> Any:
-    text = state.specs.get(table_id)
-    if text is None and table is not None:
-        text = table.spec_json
+    job = state.builds.get(table_id)
+    text = table.spec_json if table is not None else None
+    if text is None and job is not None:
+        text = job.spec_json
     if text is None:
         return None
     try:
@@ -148,8 +149,6 @@ async def submit_spec(
     registry = state.registry()
     spec = validate_spec(data, state.limits, registry)
     tid = table_id(spec, registry)
-    if tid not in state.specs:
-        state.specs[tid] = normalized_spec_json(spec, registry)
     table = state.tables.get(tid) or await run_in_threadpool(state.load_table, tid)
     if table is not None:
         state.metrics.cache(hit=True)
@@ -157,7 +156,9 @@ async def submit_spec(
     job = state.builds.get(tid)
     if job is None or job.status not in ("queued", "building"):
         authorize()
-    job, created = state.builds.submit(tid, _build_callable(state, spec, registry))
+    job, created = state.builds.submit(
+        tid, _build_callable(state, spec, registry), spec_json=normalized_spec_json(spec, registry)
+    )
     if job.status == "ready":
         state.metrics.cache(hit=True)
         table = await run_in_threadpool(state.load_table, tid)

@@ -8,12 +8,24 @@ A bad spec exits with status 2 and one line naming the field.
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
 import time
 from pathlib import Path
 from typing import Any, TextIO
 
 from roughcharge.service.cli import UsageError
+from roughcharge.service.pipeline.builder import build_table
+from roughcharge.service.pipeline.distributed import check_scheduler_address, dask_map_batches
+from roughcharge.service.pipeline.spec import (
+    Registry,
+    normalized_spec_json,
+    table_id,
+    validate_spec,
+)
+from roughcharge.service.pipeline.store import atomic_write_bytes, load_registry, open_store
+from roughcharge.service.pipeline.tablefile import table_to_npz_bytes
 
 
 class ProgressBar:
@@ -80,7 +92,6 @@ def register(sub: Any) -> None:
 
 
 def _read_spec(path: str) -> Any:
-    import json
 
     try:
         text = Path(path).read_text(encoding="utf-8")
@@ -95,7 +106,6 @@ def _read_spec(path: str) -> Any:
 def _dask_mapper(args: argparse.Namespace, bar: Any) -> Any:
     """The Dask mapper of ``--dask-scheduler`` (or ``ROUGHCHARGE_DASK_SCHEDULER``), if any
     (it connects on first use: a table found in the store needs no cluster)."""
-    import os
 
     address = getattr(args, "dask_scheduler", None)
     flag = "--dask-scheduler"
@@ -103,22 +113,12 @@ def _dask_mapper(args: argparse.Namespace, bar: Any) -> Any:
         address, flag = os.environ["ROUGHCHARGE_DASK_SCHEDULER"], "ROUGHCHARGE_DASK_SCHEDULER"
     if address is None:
         return None
-    from roughcharge.service.pipeline.distributed import check_scheduler_address, dask_map_batches
 
     return dask_map_batches(check_scheduler_address(address, flag), progress=bar, parameter=flag)
 
 
 def run(args: argparse.Namespace) -> int:
     """Validate, build (or fetch from the store) and write the table."""
-    from roughcharge.service.pipeline.builder import build_table
-    from roughcharge.service.pipeline.spec import (
-        Registry,
-        normalized_spec_json,
-        table_id,
-        validate_spec,
-    )
-    from roughcharge.service.pipeline.store import atomic_write_bytes, open_store
-    from roughcharge.service.pipeline.tablefile import table_to_npz_bytes
 
     if args.output is None and args.store is None:
         raise UsageError("give -o OUT.npz or --store DIR")
@@ -127,8 +127,6 @@ def run(args: argparse.Namespace) -> int:
     store = open_store(args.store) if args.store else None
     registry = Registry()
     if store is not None:
-        from roughcharge.service.api.deps import load_registry
-
         registry = load_registry(store)
     spec = validate_spec(_read_spec(args.spec), registry=registry)
     tid = table_id(spec, registry)

@@ -8,6 +8,9 @@ import time
 from pathlib import Path
 from typing import Any
 
+from roughcharge.service.cli import UsageError
+from roughcharge.service.validation.reproduce.run import reproduce
+
 
 def register(sub: Any) -> None:
     """Add the ``reproduce`` subcommand."""
@@ -49,8 +52,6 @@ class _Progress:
 
 def run(args: argparse.Namespace) -> int:
     """Run the reproduction and print where the outputs are."""
-    from roughcharge.service.cli import UsageError
-    from roughcharge.service.validation.reproduce.run import reproduce
 
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")

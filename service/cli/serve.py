@@ -12,9 +12,14 @@ from __future__ import annotations
 import argparse
 import logging
 import os
+import socket
 from typing import Any
 
+import uvicorn
+from roughcharge.service.api.app import create_app
+from roughcharge.service.api.settings import check_bind_security, get_settings
 from roughcharge.service.cli import UsageError
+from roughcharge.service.pipeline.distributed import check_scheduler_address
 
 
 def register(sub: Any) -> None:
@@ -53,7 +58,6 @@ def register(sub: Any) -> None:
 
 def _check_port_free(host: str, port: int) -> None:
     """Raise :class:`UsageError` naming ``--port`` when ``host:port`` cannot be bound."""
-    import socket
 
     try:
         infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
@@ -70,9 +74,6 @@ def _check_port_free(host: str, port: int) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Start uvicorn on the configured host and port; returns when the server stops."""
-    import uvicorn
-    from roughcharge.service.api.app import create_app
-    from roughcharge.service.api.settings import check_bind_security, get_settings
 
     overrides: dict[str, Any] = {
         "host": args.host,
@@ -83,8 +84,6 @@ def run(args: argparse.Namespace) -> int:
         "log_level": args.log_level,
     }
     if args.dask_scheduler is not None:
-        from roughcharge.service.pipeline.distributed import check_scheduler_address
-
         overrides["dask_scheduler"] = check_scheduler_address(
             args.dask_scheduler, "--dask-scheduler"
         )

@@ -17,6 +17,9 @@ from pathlib import Path
 from typing import Any
 
 from roughcharge.service.cli import UsageError
+from roughcharge.service.pipeline import tablefile
+from roughcharge.service.pipeline.store import atomic_write_bytes
+from roughcharge.service.pipeline.tablefile import table_from_npz_bytes
 
 
 def register(sub: Any) -> None:
@@ -46,7 +49,6 @@ def register(sub: Any) -> None:
 
 
 def _load(path: str) -> Any:
-    from roughcharge.service.pipeline.tablefile import table_from_npz_bytes
 
     try:
         data = Path(path).read_bytes()
@@ -96,8 +98,6 @@ def _show(table: Any, as_json: bool) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Dispatch ``show`` / ``export``."""
-    from roughcharge.service.pipeline import tablefile
-    from roughcharge.service.pipeline.store import atomic_write_bytes
 
     table = _load(args.file)
     if args.table_command == "show":

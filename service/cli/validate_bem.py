@@ -8,14 +8,18 @@ import sys
 import time
 from typing import Any
 
+from roughcharge.core.exceptions import ParameterError
+from roughcharge.service.validation.bem import (
+    DEFAULT_DOMAIN_FACTOR,
+    DEFAULT_GRIDS,
+    DEFAULT_VELOCITIES_M_S,
+    report_lines,
+    validate_bem,
+)
+
 
 def register(sub: Any) -> None:
     """Add the ``validate-bem`` subcommand."""
-    from roughcharge.service.validation.bem import (
-        DEFAULT_DOMAIN_FACTOR,
-        DEFAULT_GRIDS,
-        DEFAULT_VELOCITIES_M_S,
-    )
 
     p = sub.add_parser(
         "validate-bem",
@@ -51,11 +55,8 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the cross-check and print one line per velocity plus the grid convergence."""
-    from roughcharge.service.validation.bem import report_lines, validate_bem
 
     if not args.radius_m > 0:
-        from roughcharge.core.exceptions import ParameterError
-
         raise ParameterError("--radius-m", f"must be > 0, got {args.radius_m}")
     t0 = time.perf_counter()
 

@@ -21,12 +21,16 @@ Guarantees:
   byte-range locks). Use :meth:`TableStore.get_or_build` for the check-build-put sequence.
 
 ``fsspec`` URLs (``s3://…``, ``memory://…``) are accepted when fsspec is installed, through
-:class:`FsspecTableStore`: same interface, writes via a temporary object and a move, but
-locking there is only per process (object stores have no flock).
+:class:`FsspecTableStore`: writes via a temporary object and a move, but locking there is only
+per process (object stores have no flock).
+
+Both classes implement the :class:`Store` protocol, the one interface the builders and the
+service use; :func:`open_store` picks the implementation for a path or URL.
 """
 
 from __future__ import annotations
 
+import abc
 import contextlib
 import errno
 import fcntl
@@ -38,10 +42,12 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
-from roughcharge.core.exceptions import ParameterError
+from roughcharge.core.exceptions import MissingExtraError, ParameterError, RoughChargeError
+from roughcharge.service.pipeline.spec import Registry
 from roughcharge.service.pipeline.tablefile import (
     Table,
     TableCorruptError,
@@ -49,13 +55,136 @@ from roughcharge.service.pipeline.tablefile import (
     table_to_npz_bytes,
 )
 
-__all__ = ["FsspecTableStore", "TableStore", "atomic_write_bytes", "open_store"]
+__all__ = [
+    "FsspecTableStore",
+    "Store",
+    "TableStore",
+    "atomic_write_bytes",
+    "load_registry",
+    "open_store",
+]
 
 log = logging.getLogger("roughcharge.store")
 
 _ID = re.compile(r"^[0-9a-f]{8,64}$")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._+-]{0,127}$")
 _KIND = re.compile(r"^[a-z][a-z0-9_-]{0,31}$")
+
+
+@runtime_checkable
+class Store(Protocol):
+    """What a table store offers: immutable verified tables by id, build locks, and small
+    JSON documents by kind and name (:class:`TableStore`, :class:`FsspecTableStore`)."""
+
+    def exists(self, table_id: str) -> bool:
+        """True if a table file for ``table_id`` is present (not verified)."""
+        ...
+
+    def get(self, table_id: str) -> Table | None:
+        """The verified table, or None (absent, malformed id, or corrupt: moved aside)."""
+        ...
+
+    def put(self, table: Table) -> Path:
+        """Store a table atomically (a valid stored table of that id is kept)."""
+        ...
+
+    def list_ids(self) -> list[str]:
+        """Identities of the stored tables, sorted."""
+        ...
+
+    def delete(self, table_id: str) -> bool:
+        """Remove a table; True if one was removed."""
+        ...
+
+    def clean_temporary(self, older_than_s: float = 3600.0) -> int:
+        """Remove temporary files of crashed writers; returns how many."""
+        ...
+
+    def build_lock(
+        self, table_id: str, timeout_s: float | None = None
+    ) -> AbstractContextManager[None]:
+        """Exclusive lock for building ``table_id`` (TimeoutError after ``timeout_s``)."""
+        ...
+
+    def get_or_build(self, table_id: str, build: Callable[[], Table]) -> tuple[Table, bool]:
+        """The stored table, or build and store it under the lock; (table, built)."""
+        ...
+
+    def put_json(self, kind: str, name: str, obj: Any) -> None:
+        """Store a JSON document atomically."""
+        ...
+
+    def get_json(self, kind: str, name: str) -> Any:
+        """A JSON document, or None."""
+        ...
+
+    def list_json(self, kind: str) -> list[str]:
+        """Names of the documents of ``kind``, sorted."""
+        ...
+
+    def delete_json(self, kind: str, name: str) -> bool:
+        """Remove a document; True if one was removed."""
+        ...
+
+
+def _check_id(table_id: str) -> None:
+    """ParameterError for a malformed table id."""
+    if not _StoreBase.valid_id(table_id):
+        raise ParameterError("table_id", f"malformed table id {table_id!r}")
+
+
+def _check_doc(kind: str, name: str) -> None:
+    """ParameterError for a malformed document kind or name."""
+    if not _KIND.match(kind):
+        raise ParameterError("kind", f"malformed kind {kind!r}")
+    if not _NAME.match(name):
+        raise ParameterError(
+            "name", f"{name!r}: use letters, digits and . _ + - (at most 128 characters)"
+        )
+
+
+class _StoreBase(abc.ABC):
+    """What both stores share: id syntax and the check-build-put sequence."""
+
+    @staticmethod
+    def valid_id(table_id: str) -> bool:
+        """True for a well-formed identity (lower-case hex, 8 to 64 digits)."""
+        return isinstance(table_id, str) and bool(_ID.match(table_id))
+
+    @abc.abstractmethod
+    def get(self, table_id: str) -> Table | None:
+        """The verified table, or None."""
+
+    @abc.abstractmethod
+    def put(self, table: Table) -> Path:
+        """Store a table atomically."""
+
+    @abc.abstractmethod
+    def build_lock(
+        self, table_id: str, timeout_s: float | None = None
+    ) -> AbstractContextManager[None]:
+        """Exclusive lock for building ``table_id``."""
+
+    def get_or_build(self, table_id: str, build: Callable[[], Table]) -> tuple[Table, bool]:
+        """The stored table, or build it under the lock (only one builder runs).
+
+        Returns
+        -------
+        (Table, bool)
+            The table and whether this call built it.
+        """
+        table = self.get(table_id)
+        if table is not None:
+            return table, False
+        with self.build_lock(table_id):
+            table = self.get(table_id)
+            if table is not None:
+                return table, False
+            table = build()
+            if table.table_id != table_id:
+                raise ValueError(f"built table {table.table_id}, expected {table_id}")
+            self.put(table)
+            return table, True
 
 
 def _fsync_dir(path: Path) -> None:
@@ -100,7 +229,7 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     return target
 
 
-class TableStore:
+class TableStore(_StoreBase):
     """A directory of immutable, checksum-verified table files named by identity.
 
     Parameters
@@ -120,15 +249,9 @@ class TableStore:
 
     # -- tables ---------------------------------------------------------------------------
 
-    @staticmethod
-    def valid_id(table_id: str) -> bool:
-        """True for a well-formed identity (lower-case hex, 8 to 64 digits)."""
-        return isinstance(table_id, str) and bool(_ID.match(table_id))
-
     def path(self, table_id: str) -> Path:
         """File path of a table (ParameterError for a malformed id)."""
-        if not self.valid_id(table_id):
-            raise ParameterError("table_id", f"malformed table id {table_id!r}")
+        _check_id(table_id)
         return self.root / f"{table_id}.npz"
 
     def exists(self, table_id: str) -> bool:
@@ -254,36 +377,10 @@ class TableStore:
         finally:
             os.close(fd)
 
-    def get_or_build(self, table_id: str, build: Callable[[], Table]) -> tuple[Table, bool]:
-        """The stored table, or build it under the lock (only one builder runs).
-
-        Returns
-        -------
-        (Table, bool)
-            The table and whether this call built it.
-        """
-        table = self.get(table_id)
-        if table is not None:
-            return table, False
-        with self.build_lock(table_id):
-            table = self.get(table_id)
-            if table is not None:
-                return table, False
-            table = build()
-            if table.table_id != table_id:
-                raise ValueError(f"built table {table.table_id}, expected {table_id}")
-            self.put(table)
-            return table, True
-
     # -- small JSON documents -------------------------------------------------------------
 
     def _json_path(self, kind: str, name: str) -> Path:
-        if not _KIND.match(kind):
-            raise ParameterError("kind", f"malformed kind {kind!r}")
-        if not _NAME.match(name):
-            raise ParameterError(
-                "name", f"{name!r}: use letters, digits and . _ + - (at most 128 characters)"
-            )
+        _check_doc(kind, name)
         return self.root / "json" / kind / f"{name}.json"
 
     def put_json(self, kind: str, name: str, obj: Any) -> None:
@@ -323,11 +420,11 @@ class TableStore:
         return True
 
 
-class FsspecTableStore(TableStore):
+class FsspecTableStore(_StoreBase):
     """The store on an fsspec file system (``s3://bucket/tables``, ``memory://x``, ...).
 
-    Same interface as :class:`TableStore`. Writes go to a temporary object then ``mv``;
-    reads are verified. ``build_lock`` excludes threads of this process only: several
+    The :class:`Store` interface, like :class:`TableStore`. Writes go to a temporary object
+    then ``mv``; reads are verified. ``build_lock`` excludes threads of this process only: several
     replicas on an object store may build the same table twice, which is harmless because
     builds are deterministic and files immutable.
     """
@@ -348,7 +445,7 @@ class FsspecTableStore(TableStore):
         return f"FsspecTableStore({self.url!r})"
 
     def _key(self, table_id: str) -> str:
-        self.path(table_id)  # validates
+        _check_id(table_id)
         return f"{self.base}/{table_id}.npz"
 
     def exists(self, table_id: str) -> bool:
@@ -404,7 +501,7 @@ class FsspecTableStore(TableStore):
 
     @contextlib.contextmanager
     def build_lock(self, table_id: str, timeout_s: float | None = None) -> Iterator[None]:
-        self.path(table_id)
+        _check_id(table_id)
         with self._locks_guard:
             lock = self._locks.setdefault(table_id, threading.Lock())
         if not lock.acquire(timeout=-1 if timeout_s is None else timeout_s):
@@ -415,7 +512,7 @@ class FsspecTableStore(TableStore):
             lock.release()
 
     def _json_key(self, kind: str, name: str) -> str:
-        self._json_path(kind, name)  # validates
+        _check_doc(kind, name)
         return f"{self.base}/json/{kind}/{name}.json"
 
     def put_json(self, kind: str, name: str, obj: Any) -> None:
@@ -450,7 +547,7 @@ class FsspecTableStore(TableStore):
         return True
 
 
-def open_store(location: str | Path) -> TableStore:
+def open_store(location: str | Path) -> Store:
     """A store for a local path, or for an fsspec URL (``scheme://…``, needs fsspec).
 
     Raises
@@ -461,12 +558,30 @@ def open_store(location: str | Path) -> TableStore:
     text = str(location)
     if "://" in text and not text.startswith("file://"):
         try:
-            import fsspec  # noqa: F401
+            import fsspec  # noqa: F401  (optional: the ``distributed`` extra brings it)
         except ImportError:
-            from roughcharge.core.exceptions import MissingExtraError
-
             raise MissingExtraError("a store URL", "distributed", "fsspec") from None
         return FsspecTableStore(text)
     if text.startswith("file://"):
         text = text[len("file://") :]
     return TableStore(text)
+
+
+def load_registry(store: Store) -> Registry:
+    """The :class:`roughcharge.service.pipeline.spec.Registry` of the materials and presets
+    persisted in ``store``.
+
+    Entries that no longer validate (e.g. written by another version) are skipped with a
+    warning rather than breaking every spec.
+    """
+    registry = Registry()
+    for kind, add in (("materials", registry.add_material), ("roughness", registry.add_roughness)):
+        for name in store.list_json(kind):
+            data = store.get_json(kind, name)
+            if not isinstance(data, dict):
+                continue
+            try:
+                add(name, data)
+            except (RoughChargeError, TypeError, ValueError) as exc:
+                log.warning("skipping stored %s %r: %s", kind, name, exc)
+    return registry

@@ -257,12 +257,10 @@ class Coalescer:
 
 
 def _coalescer(state: ServiceState, table: Any) -> Coalescer:
-    key = ("coalescer", table.table_id)
-    found = state.exports.get(key)
-    if found is None:
-        found = Coalescer(state.prepared(table))
-        state.exports.put(key, found)
-    coalescer: Coalescer = found
+    coalescer: Coalescer | None = state.coalescers.get(table.table_id)
+    if coalescer is None:
+        coalescer = Coalescer(state.prepared_table(table))
+        state.coalescers.put(table.table_id, coalescer)
     return coalescer
 
 
@@ -272,9 +270,9 @@ async def answer(state: ServiceState, table: Any, batch: wire.ChargeBatch) -> di
     if batch.mode == "mean" and batch.n <= Coalescer.MAX_COLLISIONS:
         out = await _coalescer(state, table).submit(batch)
     elif batch.n > _THREAD_THRESHOLD:
-        out = await run_in_threadpool(compute, state.prepared(table), batch)
+        out = await run_in_threadpool(compute, state.prepared_table(table), batch)
     else:
-        out = compute(state.prepared(table), batch)
+        out = compute(state.prepared_table(table), batch)
     _check_finite(out, batch)
     state.metrics.collisions_answered(batch.mode, batch.n)
     return out
@@ -304,11 +302,6 @@ def json_response(
         doc[key] = out[key].tolist()
     body = json.dumps(doc, allow_nan=False, separators=(",", ":"))
     return Response(body, status_code=status_code, media_type="application/json")
-
-
-# ---------------------------------------------------------------------------------------
-# table lookup
-# ---------------------------------------------------------------------------------------
 
 
 # ---------------------------------------------------------------------------------------
@@ -411,7 +404,7 @@ async def inline_charge(body: InlineChargeRequest, request: Request, state: Stat
         else min(body.wait_s, state.settings.charge_wait_s)
     )
     if doc["status"] != "ready" and wait > 0:
-        await run_in_threadpool(state.builds.wait, table_id, wait)
+        await state.builds.wait_async(table_id, wait)  # on the loop: no worker thread held
     job = state.builds.get(table_id)
     if job is not None and job.status == "failed":
         raise ParameterError("spec", f"table build failed: {job.error}")

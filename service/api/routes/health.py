@@ -6,6 +6,7 @@ import platform
 from typing import Any
 
 from fastapi import APIRouter
+from roughcharge.core import MODEL_VERSION
 from roughcharge.service.api.deps import StateDep
 
 router = APIRouter(tags=["service"])
@@ -14,7 +15,6 @@ router = APIRouter(tags=["service"])
 @router.get("/health", summary="Liveness and versions")
 async def health(state: StateDep) -> dict[str, Any]:
     """``{"status": "ok", ...}`` with the model version and the build queue length."""
-    from roughcharge.core import MODEL_VERSION
 
     return {
         "status": "ok",

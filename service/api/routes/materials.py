@@ -14,6 +14,7 @@ from fastapi import APIRouter, HTTPException
 from pydantic import BaseModel, ConfigDict, Field
 from roughcharge.core.materials import ALIASES, BUILTIN_MATERIALS, Material
 from roughcharge.service.api.deps import NAME_PATTERN, StateDep, WriteAuth
+from roughcharge.service.pipeline.spec import Registry
 
 router = APIRouter(prefix="/v1/materials", tags=["materials"])
 
@@ -111,7 +112,6 @@ def get_material(name: str, state: StateDep) -> dict[str, Any]:
 )
 def post_material(body: MaterialIn, state: StateDep, _auth: WriteAuth) -> dict[str, Any]:
     """Validate and persist a user-defined material (replaces one of the same name)."""
-    from roughcharge.service.pipeline.spec import Registry
 
     if body.name in BUILTIN_MATERIALS or body.name in ALIASES:
         raise HTTPException(

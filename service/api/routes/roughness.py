@@ -17,6 +17,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from roughcharge.core.exceptions import ParameterError
 from roughcharge.core.roughness import BUILTIN_ROUGHNESS, Roughness
 from roughcharge.service.api.deps import NAME_PATTERN, StateDep, WriteAuth
+from roughcharge.service.pipeline import topography_io
+from roughcharge.service.pipeline.spec import Registry
 
 router = APIRouter(prefix="/v1/roughness", tags=["roughness"])
 
@@ -100,7 +102,6 @@ def _listing(name: str, doc: dict[str, Any], builtin: bool, notes: str = "") -> 
 def _store_preset(state: Any, name: str, data: dict[str, Any]) -> dict[str, Any]:
     """Validate (:meth:`roughcharge.service.pipeline.spec.Registry.add_roughness`) and persist a
     preset."""
-    from roughcharge.service.pipeline.spec import Registry
 
     if name in BUILTIN_ROUGHNESS:
         raise HTTPException(
@@ -212,8 +213,6 @@ async def analyze(
     ``rms_slope``, ``psd``, ``asperities``, ``form``, ``undefined``; ``profiles`` with
     ``profiles``); with ``name``, also stored as a roughness preset (``preset`` in the
     answer; from the slices when ``profiles`` is given)."""
-    from roughcharge.service.pipeline import topography_io
-
     if spacing_m is not None and not spacing_m > 0:
         raise ParameterError("spacing_m", f"must be > 0, got {spacing_m}")
     data = await file.read()

@@ -26,6 +26,7 @@ from roughcharge.service.api.tables import (
     submit_spec,
     table_document,
 )
+from roughcharge.service.pipeline import tablefile
 from roughcharge.service.pipeline.spec import TableSpec
 
 router = APIRouter(prefix="/v1/tables", tags=["tables"])
@@ -116,8 +117,6 @@ def _etag_matches(header: str | None, table_id: str) -> bool:
 
 
 def _render(table: Any, fmt: str, archive: str) -> tuple[bytes, str, str]:
-    from roughcharge.service.pipeline import tablefile
-
     tid = table.table_id
     if fmt == "npz":
         return tablefile.table_to_npz_bytes(table), MEDIA["npz"], f"{tid}.npz"
@@ -169,10 +168,10 @@ async def download(
     if _etag_matches(if_none_match, table_id):
         return Response(status_code=304, headers=headers)
     key = (table_id, format, archive if format == "openfoam" else "")
-    cached = state.exports.get(key)
+    cached = state.downloads.get(key)
     if cached is None:
         cached = await run_in_threadpool(_render, table, format, archive)
-        state.exports.put(key, cached)
+        state.downloads.put(key, cached)
     data, media, filename = cached
     headers["Content-Disposition"] = f'attachment; filename="{filename}"'
     return Response(data, media_type=media, headers=headers)

@@ -30,11 +30,12 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from roughcharge.core import hertz
 from roughcharge.core.charging import ChargingCalibration
 from roughcharge.core.contact import contact_state, micro_model, wrap_on_core
 from roughcharge.core.ensemble import EnsembleSpec, build_ensemble, cap_radius_m
 from roughcharge.core.exceptions import ParameterError
-from roughcharge.core.impact import solve_plane_for_load
+from roughcharge.core.impact import impact_state, solve_plane_for_load
 from roughcharge.core.materials import Material, effective_modulus_Pa, get_material
 from roughcharge.core.reconstruction import SurfaceSet, reconstruct
 from roughcharge.core.roughness import PE_NASCENT, Roughness
@@ -593,8 +594,6 @@ def contact_counts(
     roughness sweep, macro model on a stainless-steel wall; it classifies the grid cells into
     the single-/few-asperity and the multi-asperity regime.
     """
-    from roughcharge.core import hertz
-    from roughcharge.core.impact import impact_state
 
     particle, wall = _pe_steel()
     spec = EnsembleSpec(

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 from roughcharge.core.exceptions import ParameterError
 from roughcharge.core.roughness import PE_NASCENT
+from roughcharge.service.pipeline.builder import pool_map_batches
 
 from . import claims as cl
 from . import experiments as ex
@@ -98,7 +99,6 @@ def reproduce(
     t0 = time.perf_counter()
     pool: ex.PoolFactory | None = None
     if n_workers > 1:
-        from roughcharge.service.pipeline.builder import pool_map_batches
 
         def pool(p: ProgressFn | None) -> ex.MapBatches:
             return pool_map_batches(n_workers, p)
