@@ -12,8 +12,8 @@ def wait_ready(
     client: httpx.Client, table_id: str, timeout_s: float = 120.0, poll_s: float = 0.05
 ) -> dict[str, Any]:
     """Poll ``GET /v1/tables/{id}`` (TestClient or real server) until ready or failed."""
-    deadline = time.time() + timeout_s
-    while time.time() < deadline:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
         doc: dict[str, Any] = client.get(f"/v1/tables/{table_id}").json()
         if doc["status"] in ("ready", "failed"):
             return doc

@@ -11,11 +11,10 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -157,12 +156,6 @@ def test_address_mapper_connects_lazily_and_closes(cluster: Any, local_table: by
     assert mapper._client is None
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @pytest.mark.parametrize("address", ["", "   ", "tcp://has space:1", "http://x/y/z"])
 def test_malformed_address_names_the_setting(address: str) -> None:
     with pytest.raises(ParameterError) as err:
@@ -170,8 +163,8 @@ def test_malformed_address_names_the_setting(address: str) -> None:
     assert err.value.parameter == "dask_scheduler"
 
 
-def test_unreachable_scheduler_is_a_parameter_error() -> None:
-    mapper = dask_map_batches(f"tcp://127.0.0.1:{_free_port()}", connect_timeout_s=1.0)
+def test_unreachable_scheduler_is_a_parameter_error(free_port: Callable[[], int]) -> None:
+    mapper = dask_map_batches(f"tcp://127.0.0.1:{free_port()}", connect_timeout_s=1.0)
     t0 = time.perf_counter()
     with pytest.raises(ParameterError) as err:
         mapper(_slow_identity, [1])
@@ -247,7 +240,9 @@ def test_cli_dask_build_is_byte_identical(cluster: Any, tmp_path: Path) -> None:
     assert (tmp_path / "env.npz").read_bytes() == (tmp_path / "local.npz").read_bytes()
 
 
-def test_cli_bad_scheduler_exits_2_with_one_line(tmp_path: Path) -> None:
+def test_cli_bad_scheduler_exits_2_with_one_line(
+    tmp_path: Path, free_port: Callable[[], int]
+) -> None:
     spec = tmp_path / "spec.json"
     spec.write_text(json.dumps(SPEC))
     bad = _cli(
@@ -269,7 +264,7 @@ def test_cli_bad_scheduler_exits_2_with_one_line(tmp_path: Path) -> None:
         str(tmp_path / "x.npz"),
         "--quiet",
         "--dask-scheduler",
-        f"tcp://127.0.0.1:{_free_port()}",
+        f"tcp://127.0.0.1:{free_port()}",
         env={"DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "1s"},
     )
     assert down.returncode == 2, down.stderr

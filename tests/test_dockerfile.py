@@ -23,12 +23,11 @@ import os
 import re
 import shlex
 import shutil
-import socket
 import subprocess
 import sys
 import sysconfig
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -552,12 +551,6 @@ class Replay:
         return Path(self.map("/opt/venv/bin/python"))
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _base_env(root: Path) -> dict[str, str]:
     shim = root / "usr-local-bin"  # the base image's /usr/local/bin/python
     shim.mkdir(parents=True, exist_ok=True)
@@ -742,8 +735,10 @@ def test_replayed_install_is_the_image_s_own(replay: Replay) -> None:
     assert exe is not None and exe.startswith(site), exe
 
 
-def test_cmd_serves_health_and_healthcheck_passes(replay: Replay, tmp_path: Path) -> None:
-    port = _free_port()
+def test_cmd_serves_health_and_healthcheck_passes(
+    replay: Replay, tmp_path: Path, free_port: Callable[[], int]
+) -> None:
+    port = free_port()
     env = _serve_env(replay, port)
     log = tmp_path / "serve.log"
     with running(replay.cmd, env, replay.workdir, log) as proc:
@@ -772,9 +767,9 @@ def test_cmd_serves_health_and_healthcheck_passes(replay: Replay, tmp_path: Path
     assert hc.returncode != 0
 
 
-def test_cmd_refuses_to_start_without_api_key(replay: Replay) -> None:
+def test_cmd_refuses_to_start_without_api_key(replay: Replay, free_port: Callable[[], int]) -> None:
     env = {k: v for k, v in replay.env.items() if k != "ROUGHCHARGE_API_KEY"}
-    env["ROUGHCHARGE_PORT"] = str(_free_port())
+    env["ROUGHCHARGE_PORT"] = str(free_port())
     result = subprocess.run(
         replay.cmd, env=env, cwd=replay.workdir, capture_output=True, text=True, timeout=60
     )
@@ -820,20 +815,22 @@ def _compose_argv(rep: Replay, argv: list[str], sched_port: int) -> list[str]:
 
 
 @pytest.mark.slow
-def test_compose_deployment_builds_identical_tables(replay: Replay, tmp_path: Path) -> None:
+def test_compose_deployment_builds_identical_tables(
+    replay: Replay, tmp_path: Path, free_port: Callable[[], int]
+) -> None:
     """compose.yaml replayed: scheduler + worker + 2 api replicas on one store."""
     pytest.importorskip("distributed")
     from roughcharge.service.pipeline.builder import build_table
     from roughcharge.service.pipeline.tablefile import table_to_npz_bytes
 
     services = _compose()["services"]
-    sched_port = _free_port()
+    sched_port = free_port()
     env_base = {k: v for k, v in replay.env.items()}
     sched_argv = _compose_argv(replay, services["scheduler"]["command"], sched_port)
     worker_argv = _compose_argv(replay, services["worker"]["command"], sched_port)
     api_env = services["api"]["environment"]
     store = Path(replay.map(str(api_env["ROUGHCHARGE_STORE"]))) / "compose-test"
-    ports = [_free_port(), _free_port()]
+    ports = [free_port(), free_port()]
     with contextlib.ExitStack() as stack:
         sched = stack.enter_context(
             running(sched_argv, env_base, replay.workdir, tmp_path / "scheduler.log")

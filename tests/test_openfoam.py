@@ -17,11 +17,8 @@ import io
 import json
 import os
 import re
-import socket
-import subprocess
 import sys
-import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -29,6 +26,8 @@ from typing import Any
 import httpx
 import numpy as np
 import pytest
+
+from tests.conftest import LiveServer
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_CASE = ROOT / "clients" / "openfoam" / "run_case.py"
@@ -107,63 +106,17 @@ def test_bad_mode_rejected(tmp_path: Path) -> None:
 # --------------------------------------------------------------------------- with OpenFOAM
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
-
-
 @pytest.fixture(scope="module")
-def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+def service(
+    tmp_path_factory: pytest.TempPathFactory, live_server: Callable[..., LiveServer]
+) -> Iterator[str]:
     """The real ``roughcharge serve`` on a free loopback port; yields its base URL."""
     _require_openfoam()
-    store = tmp_path_factory.mktemp("store")
-    port = _free_port()
-    log = (tmp_path_factory.mktemp("serve") / "serve.log").open("wb")
-    script = Path(sys.executable).parent / "roughcharge"
-    inline = "import sys; from roughcharge.service.cli import main; sys.exit(main())"
-    launcher = [str(script)] if script.exists() else [sys.executable, "-c", inline]
-    proc = subprocess.Popen(
-        [
-            *launcher,
-            "serve",
-            "--host",
-            "127.0.0.1",
-            "--port",
-            str(port),
-            "--store",
-            str(store),
-            "--workers",
-            "1",
-        ],
-        cwd=ROOT,
-        stdout=log,
-        stderr=subprocess.STDOUT,
-    )
-    url = f"http://127.0.0.1:{port}"
+    server = live_server(tmp_path_factory.mktemp("store"), "--workers", "1")
     try:
-        deadline = time.monotonic() + 60
-        while True:
-            if proc.poll() is not None:
-                raise RuntimeError(f"roughcharge serve exited with {proc.returncode}")
-            try:
-                if httpx.get(url + "/health", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            if time.monotonic() > deadline:
-                raise RuntimeError("roughcharge serve did not answer /health within 60 s")
-            time.sleep(0.2)
-        yield url
+        yield server.url
     finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        log.close()
+        server.stop()
 
 
 @pytest.fixture(scope="module")
@@ -408,8 +361,10 @@ def test_restart_keeps_parcel_charges(runs: dict[str, Any], tmp_path: Path) -> N
 
 
 @pytest.mark.openfoam
-def test_service_unreachable_is_fatal(service: str, tmp_path: Path) -> None:
-    dead = f"http://127.0.0.1:{_free_port()}"
+def test_service_unreachable_is_fatal(
+    service: str, tmp_path: Path, free_port: Callable[[], int]
+) -> None:
+    dead = f"http://127.0.0.1:{free_port()}"
     with pytest.raises(rc.CaseError) as err:
         rc.run_case(
             tmp_path / "c",

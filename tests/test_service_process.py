@@ -7,11 +7,9 @@ import asyncio
 import copy
 import os
 import signal
-import socket
-import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +21,7 @@ from roughcharge.core.interpolation import charge_collisions
 from roughcharge.service.pipeline.store import TableStore
 from roughcharge.service.pipeline.tablefile import table_from_npz_bytes
 
+from tests.conftest import LiveServer
 from tests.helpers import wait_ready
 
 SPEC: dict[str, Any] = {
@@ -40,82 +39,11 @@ SPEC: dict[str, Any] = {
 }
 
 
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        port: int = s.getsockname()[1]
-        return port
-
-
-def serve_command() -> list[str]:
-    """The installed ``roughcharge`` console script (fallback: the same entry point)."""
-    script = Path(sys.executable).parent / "roughcharge"
-    if script.exists():
-        return [str(script), "serve"]
-    return [
-        sys.executable,
-        "-c",
-        "import sys; from roughcharge.service.cli import main; sys.exit(main())",
-        "serve",
-    ]
-
-
-class Server:
-    """A ``roughcharge serve`` child process."""
-
-    def __init__(self, store: Path, *extra: str, env: dict[str, str] | None = None) -> None:
-        self.port = free_port()
-        self.url = f"http://127.0.0.1:{self.port}"
-        cmd = [
-            *serve_command(),
-            "--host",
-            "127.0.0.1",
-            "--port",
-            str(self.port),
-            "--store",
-            str(store),
-            "--log-level",
-            "warning",
-            *extra,
-        ]
-        full_env = {**os.environ, **(env or {})}
-        full_env.pop("ROUGHCHARGE_API_KEY", None)
-        self.proc = subprocess.Popen(
-            cmd,
-            env=full_env,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-            start_new_session=True,
-        )
-        deadline = time.time() + 60
-        while time.time() < deadline:
-            if self.proc.poll() is not None:
-                out = self.proc.stdout.read().decode() if self.proc.stdout else ""
-                raise AssertionError(f"serve exited with {self.proc.returncode}: {out}")
-            try:
-                if httpx.get(self.url + "/health", timeout=1).status_code == 200:
-                    return
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.1)
-        self.stop()
-        raise AssertionError("serve did not come up within 60 s")
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(15)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5)
-        if self.proc.stdout:
-            self.proc.stdout.close()
-
-
 @pytest.fixture(scope="module")
-def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
-    srv = Server(tmp_path_factory.mktemp("store"), "--workers", "2")
+def server(
+    tmp_path_factory: pytest.TempPathFactory, live_server: Callable[..., LiveServer]
+) -> Iterator[LiveServer]:
+    srv = live_server(tmp_path_factory.mktemp("store"), "--workers", "2", "--log-level", "warning")
     try:
         yield srv
     finally:
@@ -123,7 +51,7 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
 
 
 @pytest.fixture(scope="module")
-def ready_table(server: Server) -> tuple[str, dict[str, Any]]:
+def ready_table(server: LiveServer) -> tuple[str, dict[str, Any]]:
     with httpx.Client(base_url=server.url, timeout=30) as c:
         r = c.post("/v1/tables", json=SPEC)
         assert r.status_code == 202, r.text
@@ -134,7 +62,7 @@ def ready_table(server: Server) -> tuple[str, dict[str, Any]]:
 
 
 def test_real_serve_process_answers_queries(
-    server: Server, ready_table: tuple[str, dict[str, Any]]
+    server: LiveServer, ready_table: tuple[str, dict[str, Any]]
 ) -> None:
     tid, arrays = ready_table
     rng = np.random.default_rng(7)
@@ -162,7 +90,7 @@ def test_real_serve_process_answers_queries(
 
 
 def test_load_50_concurrent_clients_zero_failures(
-    server: Server, ready_table: tuple[str, dict[str, Any]]
+    server: LiveServer, ready_table: tuple[str, dict[str, Any]]
 ) -> None:
     tid, _ = ready_table
     duration_s = 3.0
@@ -236,9 +164,11 @@ def _alive(pid: int) -> bool:
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses /proc")
-def test_kill_9_mid_build_leaves_nothing_and_rebuilds(tmp_path: Path) -> None:
+def test_kill_9_mid_build_leaves_nothing_and_rebuilds(
+    tmp_path: Path, live_server: Callable[..., LiveServer]
+) -> None:
     store = tmp_path / "store"
-    srv = Server(store, "--workers", "2")
+    srv = live_server(store, "--workers", "2", "--log-level", "warning")
     try:
         with httpx.Client(base_url=srv.url, timeout=30) as c:
             # a build that takes a few seconds here; bigger ones on a faster machine
@@ -254,8 +184,8 @@ def test_kill_9_mid_build_leaves_nothing_and_rebuilds(tmp_path: Path) -> None:
                 r = c.post("/v1/tables", json=big)
                 assert r.status_code == 202
                 tid = r.json()["id"]
-                deadline = time.time() + 60
-                while time.time() < deadline:
+                deadline = time.monotonic() + 60
+                while time.monotonic() < deadline:
                     doc = c.get(f"/v1/tables/{tid}").json()
                     if doc["status"] != "queued" and (
                         doc["status"] != "building" or doc["progress"] > 0
@@ -273,12 +203,12 @@ def test_kill_9_mid_build_leaves_nothing_and_rebuilds(tmp_path: Path) -> None:
     assert not (store / f"{tid}.npz").exists()
     assert TableStore(store).get(tid) is None
     assert tid not in TableStore(store).list_ids()
-    deadline = time.time() + 15  # the pool workers notice and exit
-    while time.time() < deadline and any(_alive(p) for p in descendants):
+    deadline = time.monotonic() + 15  # the pool workers notice and exit
+    while time.monotonic() < deadline and any(_alive(p) for p in descendants):
         time.sleep(0.2)
     assert not any(_alive(p) for p in descendants), "orphaned build workers"
 
-    srv2 = Server(store, "--workers", "2")
+    srv2 = live_server(store, "--workers", "2", "--log-level", "warning")
     try:
         with httpx.Client(base_url=srv2.url, timeout=30) as c:
             r = c.post("/v1/tables", json=big)

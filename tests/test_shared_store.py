@@ -14,12 +14,9 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import os
-import socket
-import subprocess
-import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +30,8 @@ from roughcharge.service.pipeline.tablefile import (
     table_from_npz_bytes,
     table_to_npz_bytes,
 )
+
+from tests.conftest import LiveServer
 
 SPEC: dict[str, Any] = {
     "particle": {"material": "PE"},
@@ -60,9 +59,9 @@ def _builder(root: str, barrier: Any, out: Any) -> None:
     spans: list[tuple[float, float]] = []
 
     def build() -> Any:
-        t0 = time.time()
+        t0 = time.monotonic()  # CLOCK_MONOTONIC: one clock for every process of the host
         table = build_table(SPEC, workers=1)
-        spans.append((t0, time.time()))
+        spans.append((t0, time.monotonic()))
         return table
 
     barrier.wait(timeout=60)
@@ -72,11 +71,15 @@ def _builder(root: str, barrier: Any, out: Any) -> None:
     )
 
 
-def _reader(path: str, stop: Any, out: Any) -> None:
-    """Read ``path`` as fast as possible; count valid and invalid views of the file."""
+def _reader(path: str, started: Any, seen_valid: Any, stop: Any, out: Any) -> None:
+    """Read ``path`` as fast as possible; count valid and invalid views of the file.
+
+    Sets ``started`` once polling, ``seen_valid`` at the first complete, valid table.
+    """
     valid = invalid = 0
     errors: list[str] = []
     while not stop.is_set():
+        started.set()
         try:
             data = Path(path).read_bytes()
         except FileNotFoundError:
@@ -86,6 +89,7 @@ def _reader(path: str, stop: Any, out: Any) -> None:
             if table.table_id != Path(path).stem:
                 raise TableCorruptError("wrong id")
             valid += 1
+            seen_valid.set()
         except TableCorruptError as exc:
             invalid += 1
             if len(errors) < 3:
@@ -106,16 +110,20 @@ def _naive_writer(path: str, data: bytes, go: Any) -> None:
 
 @contextlib.contextmanager
 def reading(path: Path) -> Iterator[dict[str, Any]]:
-    """A reader process on ``path`` for the duration of the block; yields its report."""
-    stop, out = CTX.Event(), CTX.Queue()
-    proc = CTX.Process(target=_reader, args=(str(path), stop, out))
+    """A reader process on ``path`` for the duration of the block; yields its report.
+
+    The block starts once the reader polls; the reader stops once it has read the final,
+    complete file at least once (events, no sleeps).
+    """
+    started, seen_valid, stop, out = CTX.Event(), CTX.Event(), CTX.Event(), CTX.Queue()
+    proc = CTX.Process(target=_reader, args=(str(path), started, seen_valid, stop, out))
     proc.start()
     report: dict[str, Any] = {}
     try:
-        time.sleep(0.3)  # let it start polling
+        assert started.wait(60), "reader process did not start"
         yield report
     finally:
-        time.sleep(0.3)  # and keep reading the final file a moment
+        seen_valid.wait(60)  # a valid read is the final file: tables are immutable
         stop.set()
         report.update(out.get(timeout=60))
         proc.join(timeout=30)
@@ -172,47 +180,18 @@ def test_two_processes_build_one_table_once(tmp_path: Path, local_bytes: bytes) 
 # ------------------------------------------------------------------------- replicas
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 @pytest.mark.slow
-def test_two_service_replicas_share_one_store(tmp_path: Path, local_bytes: bytes) -> None:
+def test_two_service_replicas_share_one_store(
+    tmp_path: Path, local_bytes: bytes, live_server: Callable[..., LiveServer]
+) -> None:
     store = tmp_path / "store"
-    exe = Path(sys.executable).parent / "roughcharge"
-    ports = [_free_port(), _free_port()]
-    env = {k: v for k, v in os.environ.items() if not k.startswith("ROUGHCHARGE_")}
-    procs = []
-    logs = []
     with contextlib.ExitStack() as stack:
-        for i, port in enumerate(ports):
-            log = stack.enter_context((tmp_path / f"replica{i}.log").open("wb"))
-            logs.append(tmp_path / f"replica{i}.log")
-            proc = subprocess.Popen(
-                [
-                    str(exe),
-                    "serve",
-                    "--host",
-                    "127.0.0.1",
-                    "--port",
-                    str(port),
-                    "--store",
-                    str(store),
-                    "--workers",
-                    "1",
-                    "--log-level",
-                    "warning",
-                ],
-                env=env,
-                stdout=log,
-                stderr=subprocess.STDOUT,
-            )
-            stack.callback(_stop, proc)
-            procs.append(proc)
-        for port, proc, log_path in zip(ports, procs, logs, strict=True):
-            _wait_health(port, proc, log_path)
+        replicas = [
+            live_server(store, "--workers", "1", "--log-level", "warning") for _ in range(2)
+        ]
+        for replica in replicas:
+            stack.callback(replica.stop)
+        ports = [replica.port for replica in replicas]
         with reading(store / f"{TID}.npz") as report:
             answers: list[httpx.Response] = []
             threads = [
@@ -261,26 +240,3 @@ def test_two_service_replicas_share_one_store(tmp_path: Path, local_bytes: bytes
     assert bodies[0] == bodies[1] == local_bytes
     assert report["invalid"] == 0 and report["valid"] > 0, report
     assert sorted(p.name for p in store.iterdir() if p.is_file()) == [f"{TID}.npz"]
-
-
-def _stop(proc: subprocess.Popen[bytes]) -> None:
-    proc.terminate()
-    try:
-        proc.wait(timeout=15)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait(timeout=15)
-
-
-def _wait_health(port: int, proc: subprocess.Popen[bytes], log: Path) -> None:
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        if proc.poll() is not None:
-            pytest.fail(f"replica exited with {proc.returncode}: {log.read_text()[-2000:]}")
-        try:
-            if httpx.get(f"http://127.0.0.1:{port}/health", timeout=2).status_code == 200:
-                return
-        except httpx.TransportError:
-            pass
-        time.sleep(0.2)
-    pytest.fail(f"replica on port {port} did not start: {log.read_text()[-2000:]}")

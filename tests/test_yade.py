@@ -10,13 +10,9 @@ import csv
 import json
 import os
 import shutil
-import signal
-import socket
 import subprocess
-import sys
-import time
 from collections import defaultdict
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +20,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
 from roughcharge.clients.python.roughcharge_client import Client
+
+from tests.conftest import LiveServer
 
 ROOT = Path(__file__).resolve().parent.parent
 SHAKER = ROOT / "clients" / "yade" / "shaker.py"
@@ -40,88 +38,19 @@ def _require_yade() -> str:
     return YADE
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _serve_command(port: int, store: Path) -> list[str]:
-    script = Path(sys.executable).with_name("roughcharge")
-    args = [
-        "serve",
-        "--host",
-        "127.0.0.1",
-        "--port",
-        str(port),
-        "--store",
-        str(store),
-        "--workers",
-        "1",
-        "--log-level",
-        "warning",
-    ]
-    if script.exists():
-        return [str(script), *args]
-    return [
-        sys.executable,
-        "-c",
-        "import sys; from roughcharge.service.cli import main; sys.exit(main())",
-        *args,
-    ]
-
-
 @pytest.fixture(scope="module")
-def service_url(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+def service_url(
+    tmp_path_factory: pytest.TempPathFactory, live_server: Callable[..., LiveServer]
+) -> Iterator[str]:
     """A real ``roughcharge serve`` process on a free loopback port."""
     _require_yade()
-    store = tmp_path_factory.mktemp("yade-store")
-    port = _free_port()
-    log = (store / "serve.log").open("w")
-    # own session: teardown signals the whole group (the server's build pool included)
-    proc = subprocess.Popen(
-        _serve_command(port, store),
-        cwd=ROOT,
-        stdout=log,
-        stderr=subprocess.STDOUT,
-        start_new_session=True,
+    server = live_server(
+        tmp_path_factory.mktemp("yade-store"), "--workers", "1", "--log-level", "warning"
     )
-    url = f"http://127.0.0.1:{port}"
     try:
-        deadline = time.monotonic() + 60
-        with Client(base_url=url, retries=0, timeout_s=5) as rc:
-            while True:
-                try:
-                    rc.health()
-                    break
-                except Exception:
-                    if proc.poll() is not None or time.monotonic() > deadline:
-                        log.flush()
-                        pytest.fail(
-                            "service did not start:\n" + (store / "serve.log").read_text()[-2000:]
-                        )
-                    time.sleep(0.2)
-        yield url
+        yield server.url
     finally:
-        _stop_group(proc)
-        log.close()
-
-
-def _stop_group(proc: subprocess.Popen[bytes]) -> None:
-    """SIGTERM the server's process group, SIGKILL it if it lingers."""
-    try:
-        os.killpg(proc.pid, signal.SIGTERM)
-        proc.wait(timeout=15)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
-    except ProcessLookupError:
-        pass
-    time.sleep(0.5)
-    try:
-        os.killpg(proc.pid, signal.SIGKILL)  # stragglers of the group (e.g. a forkserver)
-    except ProcessLookupError:
-        pass
+        server.stop()
 
 
 @pytest.fixture(scope="module")
@@ -231,7 +160,7 @@ def test_charges_equal_service_answers(short_run: Path, service_url: str) -> Non
     assert summary["mean_stationary_charge_C"] < 0
 
 
-def test_unreachable_service_exits_2(tmp_path: Path) -> None:
+def test_unreachable_service_exits_2(tmp_path: Path, free_port: Callable[[], int]) -> None:
     yade = _require_yade()
     cmd = [
         yade,
@@ -240,7 +169,7 @@ def test_unreachable_service_exits_2(tmp_path: Path) -> None:
         str(SHAKER),
         "--short",
         "--service",
-        f"http://127.0.0.1:{_free_port()}",
+        f"http://127.0.0.1:{free_port()}",
         "--out",
         str(tmp_path / "out"),
     ]
