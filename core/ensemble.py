@@ -28,9 +28,9 @@ from .charging import (
     breakdown_limit_C,
     calibrate_charge_density,
 )
-from .contact import MODELS, micro_model, wrap_on_core
+from .contact import MODELS, contact_state, micro_model, wrap_on_core
 from .exceptions import ParameterError, UnknownNameError
-from .impact import impact_state
+from .impact import impact_state, leapfrog_impact
 from .materials import Material, effective_modulus_Pa
 from .reconstruction import calibrate_size_model, cap_radius_for, reconstruct
 from .roughness import Roughness
@@ -421,9 +421,6 @@ def single_impact(spec: EnsembleSpec, *, integrator: str = "energy") -> dict[str
     or ``leapfrog`` (the reference integration of Newton's law; compression and contact time
     from the trajectory, areas and force at its maximum).
     """
-    from .contact import contact_state
-    from .impact import leapfrog_impact
-
     if len(spec.radius_m) != 1 or len(spec.velocity_m_s) != 1:
         raise ParameterError("radius_m", "single_impact needs exactly one radius and velocity")
     if integrator not in ("energy", "leapfrog"):

@@ -132,7 +132,6 @@ def get_settings(**overrides: Any) -> Settings:
     roughcharge.core.exceptions.ParameterError
         Naming the first invalid setting.
     """
-
     given = {k: v for k, v in overrides.items() if v is not None}
     try:
         return Settings(**given)

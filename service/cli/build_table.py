@@ -106,7 +106,6 @@ def _read_spec(path: str) -> Any:
 def _dask_mapper(args: argparse.Namespace, bar: Any) -> Any:
     """The Dask mapper of ``--dask-scheduler`` (or ``ROUGHCHARGE_DASK_SCHEDULER``), if any
     (it connects on first use: a table found in the store needs no cluster)."""
-
     address = getattr(args, "dask_scheduler", None)
     flag = "--dask-scheduler"
     if address is None and os.environ.get("ROUGHCHARGE_DASK_SCHEDULER"):
@@ -119,7 +118,6 @@ def _dask_mapper(args: argparse.Namespace, bar: Any) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     """Validate, build (or fetch from the store) and write the table."""
-
     if args.output is None and args.store is None:
         raise UsageError("give -o OUT.npz or --store DIR")
     if args.workers is not None and args.workers < 1:

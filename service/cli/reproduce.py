@@ -52,7 +52,6 @@ class _Progress:
 
 def run(args: argparse.Namespace) -> int:
     """Run the reproduction and print where the outputs are."""
-
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")
     out: Path = args.output

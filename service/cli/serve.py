@@ -15,8 +15,6 @@ import os
 import socket
 from typing import Any
 
-import uvicorn
-from roughcharge.service.api.app import create_app
 from roughcharge.service.api.settings import check_bind_security, get_settings
 from roughcharge.service.cli import UsageError
 from roughcharge.service.pipeline.distributed import check_scheduler_address
@@ -58,7 +56,6 @@ def register(sub: Any) -> None:
 
 def _check_port_free(host: str, port: int) -> None:
     """Raise :class:`UsageError` naming ``--port`` when ``host:port`` cannot be bound."""
-
     try:
         infos = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)
     except socket.gaierror as exc:
@@ -74,6 +71,10 @@ def _check_port_free(host: str, port: int) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Start uvicorn on the configured host and port; returns when the server stops."""
+    # the one deliberate lazy import of the CLI: every other subcommand would otherwise pay
+    # for importing the web stack (FastAPI, uvicorn, the routes: about 0.5 s)
+    import uvicorn
+    from roughcharge.service.api.app import create_app
 
     overrides: dict[str, Any] = {
         "host": args.host,

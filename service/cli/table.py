@@ -98,7 +98,6 @@ def _show(table: Any, as_json: bool) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Dispatch ``show`` / ``export``."""
-
     table = _load(args.file)
     if args.table_command == "show":
         _show(table, args.json)

@@ -20,7 +20,6 @@ from roughcharge.service.validation.bem import (
 
 def register(sub: Any) -> None:
     """Add the ``validate-bem`` subcommand."""
-
     p = sub.add_parser(
         "validate-bem",
         help="compare the macro model's contact area with a BEM solve (needs the "
@@ -55,7 +54,6 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the cross-check and print one line per velocity plus the grid convergence."""
-
     if not args.radius_m > 0:
         raise ParameterError("--radius-m", f"must be > 0, got {args.radius_m}")
     t0 = time.perf_counter()

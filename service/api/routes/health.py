@@ -15,7 +15,6 @@ router = APIRouter(tags=["service"])
 @router.get("/health", summary="Liveness and versions")
 async def health(state: StateDep) -> dict[str, Any]:
     """``{"status": "ok", ...}`` with the model version and the build queue length."""
-
     return {
         "status": "ok",
         "model_version": MODEL_VERSION,

@@ -112,7 +112,6 @@ def get_material(name: str, state: StateDep) -> dict[str, Any]:
 )
 def post_material(body: MaterialIn, state: StateDep, _auth: WriteAuth) -> dict[str, Any]:
     """Validate and persist a user-defined material (replaces one of the same name)."""
-
     if body.name in BUILTIN_MATERIALS or body.name in ALIASES:
         raise HTTPException(
             409, detail={"detail": f"{body.name!r} is a built-in material", "field": "name"}

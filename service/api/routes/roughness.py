@@ -102,7 +102,6 @@ def _listing(name: str, doc: dict[str, Any], builtin: bool, notes: str = "") -> 
 def _store_preset(state: Any, name: str, data: dict[str, Any]) -> dict[str, Any]:
     """Validate (:meth:`roughcharge.service.pipeline.spec.Registry.add_roughness`) and persist a
     preset."""
-
     if name in BUILTIN_ROUGHNESS:
         raise HTTPException(
             409, detail={"detail": f"{name!r} is a built-in preset", "field": "name"}

@@ -594,7 +594,6 @@ def contact_counts(
     roughness sweep, macro model on a stainless-steel wall; it classifies the grid cells into
     the single-/few-asperity and the multi-asperity regime.
     """
-
     particle, wall = _pe_steel()
     spec = EnsembleSpec(
         particle,
