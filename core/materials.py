@@ -8,8 +8,7 @@ infinite stiffness: its compliance term drops out of the effective modulus
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
-from typing import Any
+from dataclasses import dataclass
 
 from .exceptions import ParameterError, UnknownNameError, check_range
 
@@ -52,10 +51,6 @@ class Material:
         if self.rigid:
             return 0.0
         return (1.0 - self.poisson_ratio**2) / self.youngs_modulus_Pa
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-dict form (``inf`` stays a float; serialisers decide how to print it)."""
-        return asdict(self)
 
 
 def validate_material(m: Material) -> None:

@@ -256,6 +256,23 @@ def test_build_manager_process_pool_maps_batches() -> None:
         manager.close()
 
 
+def test_cli_builder_and_service_share_one_pool_class_and_start_method() -> None:
+    from roughcharge.service.pipeline import builder
+    from roughcharge.service.pipeline.pool import START_METHOD, BatchPool
+
+    assert START_METHOD in ("forkserver", "spawn")
+    assert builder.pool_map_batches(2)(_mul, [(1, 2), (3, 4)]) == [2, 12]
+    assert isinstance(builder._POOLS[2], BatchPool)
+    manager = BuildManager(_FakeStore(), workers=2)
+    try:
+        assert isinstance(manager._pool, BatchPool)
+        assert manager.map_batches(_mul, [(2, 2), (3, 3)]) == [4, 9]
+    finally:
+        manager.close()
+        builder.shutdown_pool()
+    assert builder._POOLS == {}
+
+
 def test_serve_cli_port_in_use_is_one_line(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:

@@ -44,7 +44,7 @@ import io
 import json
 import sys
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType, TracebackType
@@ -1140,11 +1140,3 @@ def _from_loc(loc: Sequence[Any]) -> tuple[str | None, int | None]:
     index = next((p for p in reversed(parts) if isinstance(p, int)), None)
     names = [str(p) for p in parts if not isinstance(p, int)]
     return (".".join(names) or None), index
-
-
-def iter_batches(n: int, size: int) -> Iterator[slice]:
-    """Slices covering ``range(n)`` in chunks of at most ``size`` (e.g. for the batch limit)."""
-    if size <= 0:
-        raise ValueError("size must be > 0")
-    for start in range(0, n, size):
-        yield slice(start, min(n, start + size))
