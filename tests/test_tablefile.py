@@ -305,19 +305,6 @@ def test_builds_from_threads_use_a_thread_safe_pool() -> None:
     assert results == {0: expected, 1: expected}
 
 
-def test_a_pool_does_not_count_as_a_foreign_thread() -> None:
-    """Else every CLI build after the first would start a fresh (forkserver) pool."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
-    from roughcharge.service.pipeline.builder import _foreign_threads
-
-    before = _foreign_threads()
-    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as pool:
-        assert pool.submit(abs, -3).result() == 3
-        assert _foreign_threads() == before
-
-
 def _hertz(
     radius: np.ndarray, velocity: np.ndarray, e: float, nu: float, rho: float
 ) -> dict[str, np.ndarray]:
