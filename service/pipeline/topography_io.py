@@ -53,6 +53,7 @@ from roughcharge.core.exceptions import (
 )
 from roughcharge.core.topography import (
     MIN_POINTS,
+    PROFILE_STATISTICS,
     AsperityDescriptors,
     FormRemoval,
     PowerSpectrumFit,
@@ -531,8 +532,6 @@ def profiles_to_json(
     (fit of the averaged spectrum), ``asperities`` (pooled) and ``roughness`` (the preset of
     :meth:`ProfileSetDescriptors.to_roughness`, or None with ``roughness_error``).
     """
-    from roughcharge.core.topography import PROFILE_STATISTICS
-
     dy = pset.spacing_m[0]
     per = []
     for j, p in zip(pset.rows, pset.profiles, strict=True):
