@@ -53,13 +53,27 @@ class Material:
         return (1.0 - self.poisson_ratio**2) / self.youngs_modulus_Pa
 
 
+YOUNGS_MODULUS_RANGE_PA = (1e3, 1e13)
+"""Accepted Young's modulus of a deformable body (Pa): soft gels (kPa) to above diamond
+(1.2e12 Pa, Callister & Rethwisch App. B). Subnormal or absurd moduli make E* = 0 or NaN."""
+
+DENSITY_RANGE_KG_M3 = (0.1, 1e5)
+"""Accepted density (kg/m³): aerogels (~1 kg/m³) to above osmium (22 590 kg/m³)."""
+
+
 def validate_material(m: Material) -> None:
-    """Raise :class:`ParameterError` naming the field when a material is unphysical."""
+    """Raise :class:`ParameterError` naming the field when a material is unphysical.
+
+    A deformable body needs E in :data:`YOUNGS_MODULUS_RANGE_PA`, -1 < ν < 0.5 and ρ in
+    :data:`DENSITY_RANGE_KG_M3`; a rigid body has E = ρ = inf.
+    """
     if not m.name or not isinstance(m.name, str):
         raise ParameterError("name", "must be a non-empty string")
     e = m.youngs_modulus_Pa
     if not (isinstance(e, int | float)) or math.isnan(e) or e <= 0:
         raise ParameterError("youngs_modulus_Pa", f"must be > 0 (inf for rigid), got {e}")
+    if not math.isinf(e):
+        check_range("youngs_modulus_Pa", e, *YOUNGS_MODULUS_RANGE_PA)
     check_range(
         "poisson_ratio", m.poisson_ratio, -1.0, 0.5, low_inclusive=False, high_inclusive=False
     )
@@ -68,6 +82,8 @@ def validate_material(m: Material) -> None:
         raise ParameterError("density_kg_m3", f"must be > 0, got {rho}")
     if math.isinf(rho) and not math.isinf(e):
         raise ParameterError("density_kg_m3", "may be inf only for a rigid body")
+    if not math.isinf(rho):
+        check_range("density_kg_m3", rho, *DENSITY_RANGE_KG_M3)
 
 
 def effective_modulus_Pa(particle: Material, wall: Material) -> float:

@@ -15,7 +15,27 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 
+import numpy as np
+
 from .exceptions import ParameterError, UnknownNameError, check_positive, check_range
+
+ROUGHNESS_RANGE_M = (1e-9, 1e-3)
+"""Accepted Ra, Rq (m): atomically smooth (nm) to 1 mm."""
+WAVEVECTOR_RANGE_M_INV = (1.0, 1e12)
+"""Accepted PSD band ends (rad/m): wavelengths from 6 m down to 6 pm."""
+ASPERITY_SIZE_RANGE_M = (1e-9, 1e-2)
+"""Accepted measured asperity widths and heights (m)."""
+NUMBER_DENSITY_RANGE_M2 = (1.0, 1e18)
+"""Accepted asperity number density (1/m²): up to one per nm²."""
+
+
+def _check_lengths(name: str, values: object, low: float, high: float) -> None:
+    """Every value finite, > 0 and in [low, high] (the first bad index named)."""
+    arr = check_positive(name, values).reshape(-1)
+    bad = (arr < low) | (arr > high)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ParameterError(name, f"must be in [{low}, {high}], got {arr[i]}", i)
 
 
 @dataclass(frozen=True)
@@ -36,6 +56,9 @@ class PowerSpectrum:
         ξ, so that the micro band is [q_l, ξ q_l]; default q_max/q_l.
     reported_k : float, optional
         The fit prefactor as printed in a source, kept for provenance only (unused).
+    micro_q_max_m_inv : float, optional
+        The micro band's upper end ξ q_l (rad/m) given directly instead of ``magnification``
+        (the canonical spec form states the band's ends; issue 17).
     """
 
     hurst: float
@@ -44,22 +67,37 @@ class PowerSpectrum:
     micro_q_min_m_inv: float | None = None
     magnification: float | None = None
     reported_k: float | None = None
+    micro_q_max_m_inv: float | None = None
 
     def __post_init__(self) -> None:
         check_range("psd.hurst", self.hurst, 0.0, 3.0, low_inclusive=False)
-        check_positive("psd.q_min_m_inv", self.q_min_m_inv)
-        check_positive("psd.q_max_m_inv", self.q_max_m_inv)
+        check_range("psd.q_min_m_inv", self.q_min_m_inv, *WAVEVECTOR_RANGE_M_INV)
+        check_range("psd.q_max_m_inv", self.q_max_m_inv, *WAVEVECTOR_RANGE_M_INV)
         if self.q_max_m_inv <= self.q_min_m_inv:
             raise ParameterError("psd.q_max_m_inv", "must be > psd.q_min_m_inv")
         if self.micro_q_min_m_inv is not None:
-            check_positive("psd.micro_q_min_m_inv", self.micro_q_min_m_inv)
+            check_range("psd.micro_q_min_m_inv", self.micro_q_min_m_inv, *WAVEVECTOR_RANGE_M_INV)
         if self.magnification is not None:
             check_range("psd.magnification", self.magnification, 1.0, 1e6, low_inclusive=False)
+        if self.micro_q_max_m_inv is not None:
+            if self.magnification is not None:
+                raise ParameterError(
+                    "psd.micro_q_max_m_inv", "give either magnification or micro_q_max_m_inv"
+                )
+            check_range("psd.micro_q_max_m_inv", self.micro_q_max_m_inv, *WAVEVECTOR_RANGE_M_INV)
+            ql = self.micro_band_m_inv[0]
+            if not ql < self.micro_q_max_m_inv <= 1e6 * ql:
+                raise ParameterError(
+                    "psd.micro_q_max_m_inv",
+                    f"must be in (q_l, 1e6 q_l] with q_l = {ql}, got {self.micro_q_max_m_inv}",
+                )
 
     @property
     def micro_band_m_inv(self) -> tuple[float, float]:
         """(q_l, ξ q_l) in rad/m: the micro-roughness band of Persson's integral."""
         ql = self.micro_q_min_m_inv if self.micro_q_min_m_inv is not None else self.q_min_m_inv
+        if self.micro_q_max_m_inv is not None:
+            return ql, self.micro_q_max_m_inv
         xi = self.magnification if self.magnification is not None else self.q_max_m_inv / ql
         return ql, ql * xi
 
@@ -117,11 +155,15 @@ class AsperityStatistics:
     def __post_init__(self) -> None:
         if len(self.widths_m) < 2:
             raise ParameterError("asperities.widths_m", "needs at least 2 values")
-        check_positive("asperities.widths_m", self.widths_m)
+        _check_lengths("asperities.widths_m", self.widths_m, *ASPERITY_SIZE_RANGE_M)
         if self.heights_m is not None:
             if len(self.heights_m) != len(self.widths_m):
                 raise ParameterError("asperities.heights_m", "must have the length of widths_m")
-            check_positive("asperities.heights_m", self.heights_m)
+            _check_lengths("asperities.heights_m", self.heights_m, *ASPERITY_SIZE_RANGE_M)
+        if self.number_density_m2 is not None:
+            check_range(
+                "asperities.number_density_m2", self.number_density_m2, *NUMBER_DENSITY_RANGE_M2
+            )
 
 
 SHAPES = ("hemisphere", "spheroid")
@@ -170,8 +212,8 @@ class Roughness:
     notes: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
-        check_positive("ra_m", self.ra_m)
-        check_positive("rq_m", self.rq_m)
+        check_range("ra_m", self.ra_m, *ROUGHNESS_RANGE_M)
+        check_range("rq_m", self.rq_m, *ROUGHNESS_RANGE_M)
         if not self.rq_m > self.ra_m:
             raise ParameterError("rq_m", f"must be > ra_m ({self.ra_m}), got {self.rq_m}")
         if self.shape not in SHAPES:

@@ -121,7 +121,7 @@ def test_smooth_needs_no_roughness_and_ignores_it() -> None:
 
 BAD: list[tuple[Callable[[dict[str, Any]], Any], str, str]] = [
     (lambda d: d["velocity_m_s"].update(min=6.0), "velocity_m_s.min", "< max"),
-    (lambda d: d["velocity_m_s"].update(min=0.0), "velocity_m_s.min", "(0.0, 100.0]"),
+    (lambda d: d["velocity_m_s"].update(min=0.0), "velocity_m_s.min", "(1e-06, 100.0]"),
     (lambda d: d["velocity_m_s"].update(max=500.0), "velocity_m_s.max", "100"),
     (lambda d: d["velocity_m_s"].update(n=1000), "velocity_m_s.n", "[2, 200]"),
     (lambda d: d["radius_m"].update(n=1), "radius_m.n", "[2, 200]"),

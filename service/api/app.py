@@ -5,11 +5,16 @@ Endpoints (v1; OpenAPI at ``/openapi.json``, docs at ``/docs``): ``/health``, ``
 download, per-collision charge), ``/v1/charge`` (inline convenience). See README.md.
 
 Errors are always JSON ``{"detail": message, "field": name, "index": i}`` (field and index
-when known): 401 missing/wrong API key on writes, 404 unknown names and ids, 409 a table
-not ready yet, 413 body too large, 415 a charge body neither JSON nor octet-stream, 422
-invalid input, 501 a feature whose optional extra the server lacks (the extra is named), 503
-shutting down. An unexpected error is answered with a JSON 500 (and
-logged) instead of a bare connection reset.
+when known; the :class:`ErrorModel` of the OpenAPI schema): 401 missing/wrong API key on
+writes, 404 unknown names and ids, 405 a method the path does not have (``Allow`` lists
+those it has; ``OPTIONS`` is answered 204 with the same ``Allow``), 409 a table not ready
+yet, 413 body or upload too large, 415 a charge body neither JSON nor octet-stream, 422
+invalid input (also JSON nested too deeply), 429 the build queue is full (``Retry-After``),
+501 a feature whose optional extra the server lacks (the extra is named), 503 shutting down
+or the store not writable, 507 the store is full. Strings and lists from the request are
+echoed at most :data:`MAX_ECHO_CHARS` characters / :data:`MAX_ECHO_ITEMS` items. An
+unexpected error is answered with a JSON 500 (and logged) instead of a bare connection
+reset.
 """
 
 from __future__ import annotations
@@ -24,8 +29,8 @@ from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse, RedirectResponse
-from pydantic import ValidationError
+from fastapi.responses import JSONResponse, RedirectResponse, Response
+from pydantic import BaseModel, ConfigDict, ValidationError
 from roughcharge.core import MODEL_VERSION
 from roughcharge.core.exceptions import (
     MissingExtraError,
@@ -52,17 +57,79 @@ Send = Callable[[Message], Awaitable[None]]
 ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 
 
+MAX_ECHO_CHARS = 400
+"""Longest string of an error document (longer ones, e.g. an echoed 1 MB name, are cut)."""
+MAX_ECHO_ITEMS = 50
+"""Most items of a list in an error document (e.g. ``errors``, ``known``)."""
+
+
+class ErrorModel(BaseModel):
+    """The JSON document of every error response (4xx and 5xx)."""
+
+    model_config = ConfigDict(extra="allow", title="Error")
+
+    detail: str
+    field: str | None = None
+    index: int | None = None
+
+
+def bounded(value: Any) -> Any:
+    """``value`` with strings cut to :data:`MAX_ECHO_CHARS` and lists to :data:`MAX_ECHO_ITEMS`
+    (recursively): error documents never echo unbounded input."""
+    if isinstance(value, str):
+        if len(value) <= MAX_ECHO_CHARS:
+            return value
+        return f"{value[:MAX_ECHO_CHARS]}… ({len(value)} characters)"
+    if isinstance(value, dict):
+        return {str(k)[:MAX_ECHO_CHARS]: bounded(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [bounded(v) for v in list(value)[:MAX_ECHO_ITEMS]]
+    return value
+
+
 def error_body(
     message: str, field: str | None = None, index: int | None = None, **extra: Any
 ) -> dict[str, Any]:
-    """The JSON error document of every error response."""
+    """The JSON error document of every error response (bounded, see :func:`bounded`)."""
     out: dict[str, Any] = {"detail": message}
     if field is not None:
         out["field"] = field
     if index is not None:
         out["index"] = index
     out.update(extra)
-    return out
+    result: dict[str, Any] = bounded(out)
+    return result
+
+
+def error_response(
+    status: int, content: dict[str, Any], headers: dict[str, str] | None = None
+) -> JSONResponse:
+    """A JSON error response with a bounded body."""
+    return JSONResponse(status_code=status, content=bounded(content), headers=headers)
+
+
+_HTTP_METHODS = frozenset({"get", "put", "post", "delete", "options", "head", "patch", "trace"})
+
+
+def allowed_methods(app: Any, path: str) -> list[str]:
+    """Every method ``app``'s OpenAPI schema documents for ``path`` (with HEAD for GET, and
+    OPTIONS), sorted: the ``Allow`` header of a 405 and of an OPTIONS answer."""
+    from starlette.routing import compile_path
+
+    index = getattr(app.state, "allow_index", None)
+    if index is None:
+        index = [
+            (compile_path(template)[0], {m.upper() for m in item if m in _HTTP_METHODS})
+            for template, item in app.openapi().get("paths", {}).items()
+        ]
+        app.state.allow_index = index
+    methods = {"OPTIONS"}
+    for regex, documented in index:
+        if regex.match(path):
+            methods |= documented
+    if "GET" in methods:
+        methods.add("HEAD")
+    return sorted(methods)
 
 
 async def _send_json(send: Send, status: int, body: dict[str, Any]) -> None:
@@ -170,6 +237,8 @@ def _install_error_handlers(app: FastAPI) -> None:
         errors = []
         for err in exc.errors():
             loc = [str(p) for p in err.get("loc", ()) if p not in ("body", "query", "path")]
+            if err.get("type") == "json_invalid":
+                loc = []
             errors.append(
                 {"loc": loc, "msg": str(err.get("msg", "")), "type": str(err.get("type", ""))}
             )
@@ -178,9 +247,7 @@ def _install_error_handlers(app: FastAPI) -> None:
         message = f"{field or 'body'}: {first['msg']}"
         if len(errors) > 1:
             message += f" (and {len(errors) - 1} more)"
-        return JSONResponse(
-            status_code=422, content=error_body(message, field, index, errors=errors)
-        )
+        return error_response(422, error_body(message, field or "body", index, errors=errors))
 
     @app.exception_handler(ValidationError)
     async def model_validation_error(request: Request, exc: ValidationError) -> JSONResponse:
@@ -188,15 +255,11 @@ def _install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(ParameterError)
     async def parameter_error(request: Request, exc: ParameterError) -> JSONResponse:
-        return JSONResponse(
-            status_code=422, content=error_body(exc.message, exc.parameter, exc.index)
-        )
+        return error_response(422, error_body(exc.message, exc.parameter, exc.index))
 
     @app.exception_handler(UnknownNameError)
     async def unknown_name(request: Request, exc: UnknownNameError) -> JSONResponse:
-        return JSONResponse(
-            status_code=422, content=error_body(exc.message, exc.kind, known=exc.known)
-        )
+        return error_response(422, error_body(exc.message, exc.kind, known=exc.known))
 
     @app.exception_handler(MissingExtraError)
     async def missing_extra(request: Request, exc: MissingExtraError) -> JSONResponse:
@@ -207,36 +270,60 @@ def _install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(RoughChargeError)
     async def roughcharge_error(request: Request, exc: RoughChargeError) -> JSONResponse:
-        return JSONResponse(status_code=422, content=error_body(str(exc)))
+        return error_response(422, error_body(str(exc)))
+
+    @app.exception_handler(RecursionError)
+    async def too_deep(request: Request, exc: RecursionError) -> JSONResponse:
+        return error_response(422, error_body(DEEP_JSON_MESSAGE, "body"))
 
     @app.exception_handler(BuildCancelled)
     async def cancelled(request: Request, exc: BuildCancelled) -> JSONResponse:
-        return JSONResponse(
-            status_code=503, content=error_body(str(exc)), headers={"Retry-After": "5"}
-        )
+        return error_response(503, error_body(str(exc)), headers={"Retry-After": "5"})
 
     @app.exception_handler(StarletteHTTPException)
-    async def http_error(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+    async def http_error(request: Request, exc: StarletteHTTPException) -> Response:
         detail = exc.detail
+        headers = dict(getattr(exc, "headers", None) or {})
+        status = exc.status_code
+        if status == 405:
+            allow = ", ".join(allowed_methods(request.app, request.url.path))
+            headers["Allow"] = allow
+            if request.method == "OPTIONS":
+                return Response(status_code=204, headers=headers)
+            detail = f"method {request.method} not allowed on this path; allowed: {allow}"
+        if status == 400 and detail == "There was an error parsing the body":
+            # FastAPI's answer to a body json.loads cannot parse (RecursionError, a number
+            # of more than 4300 digits, ...): invalid input like any other
+            cause = exc.__cause__
+            status = 422
+            detail = error_body(
+                DEEP_JSON_MESSAGE
+                if isinstance(cause, RecursionError)
+                else f"invalid JSON body: {type(cause).__name__}: {cause}",
+                "body",
+            )
         content = detail if isinstance(detail, dict) else error_body(str(detail))
-        return JSONResponse(
-            status_code=exc.status_code, content=content, headers=getattr(exc, "headers", None)
-        )
+        return error_response(status, content, headers or None)
 
     @app.exception_handler(Exception)
     async def unexpected(request: Request, exc: Exception) -> JSONResponse:
         log.exception("unexpected error on %s %s", request.method, request.url.path)
-        return JSONResponse(
-            status_code=500,
-            content=error_body(
-                f"internal error ({type(exc).__name__}); this is a bug, please report it"
-            ),
+        return error_response(
+            500,
+            error_body(f"internal error ({type(exc).__name__}); this is a bug, please report it"),
         )
+
+
+DEEP_JSON_MESSAGE = "invalid JSON body: nested too deeply"
+
+
+_UNION_TAGS = frozenset({"float", "int", "str", "bool", "none", "range", "list"})
 
 
 def _field_index(loc: Sequence[str]) -> tuple[str | None, int | None]:
     """Split a pydantic location into a dotted field path and a trailing array index."""
-    parts = list(loc)
+    # drop pydantic's union-member tags ("list[float]", "float", "function-after[...]")
+    parts = [p for p in loc if "[" not in p and p not in _UNION_TAGS]
     index = None
     if parts and parts[-1].isdigit():
         index = int(parts.pop())

@@ -153,6 +153,32 @@ class ServiceState:
         return table
 
 
+def store_write_error(exc: OSError) -> HTTPException:
+    """507 for a full store (ENOSPC, EDQUOT), else 503 (read-only, permissions, I/O)."""
+    import errno
+
+    full = exc.errno in (errno.ENOSPC, errno.EDQUOT)
+    reason = exc.strerror or type(exc).__name__
+    return HTTPException(
+        507 if full else 503,
+        detail={
+            "detail": f"the store cannot be written ({reason}); nothing was saved"
+            + ("" if full else ", try again later"),
+            "field": "store",
+        },
+        headers=None if full else {"Retry-After": "30"},
+    )
+
+
+def write_json(state: ServiceState, kind: str, name: str, doc: Any) -> None:
+    """Persist a user document in the store; a full or read-only store is answered 507/503."""
+    try:
+        state.store.put_json(kind, name, doc)
+    except OSError as exc:
+        raise store_write_error(exc) from None
+    state.invalidate_registry()
+
+
 async def get_state(request: Request) -> ServiceState:
     """The :class:`ServiceState` of the app serving ``request`` (async: no thread hop)."""
     state: ServiceState = request.app.state.rc

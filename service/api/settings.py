@@ -45,7 +45,8 @@ class Settings(BaseSettings):
         ``store``.
     api_key : pydantic.SecretStr, optional
         When set, every write (POST materials, roughness, tables, builds through
-        ``/v1/charge``) needs ``Authorization: Bearer <key>``.
+        ``/v1/charge``) needs ``Authorization: Bearer <key>``. Surrounding whitespace is
+        removed; an empty or whitespace-only value is no key.
     insecure : bool
         Allow a non-loopback bind without an API key (not recommended).
     workers : int
@@ -63,6 +64,12 @@ class Settings(BaseSettings):
         (ensemble size,
         points per grid axis, grid cells, surfaces × cells); ``None`` keeps that class's
         defaults.
+    max_queued_builds : int
+        Most builds queued or running at once; a request for a new build beyond it is
+        answered 429 with ``Retry-After``.
+    max_queued_cost : int
+        Most work queued or running, in surface-cells (surfaces × grid cells, the cost of
+        one build reported as ``cost``); 429 beyond it.
     table_cache : int
         Number of loaded tables (and of their prepared interpolators and request
         coalescers, each in its own cache) kept in memory for queries.
@@ -97,6 +104,8 @@ class Settings(BaseSettings):
     max_n: int | None = Field(default=None, ge=1)
     max_cells: int | None = Field(default=None, ge=1)
     max_surface_cells: int | None = Field(default=None, ge=1)
+    max_queued_builds: int = Field(default=8, ge=1)
+    max_queued_cost: int = Field(default=40_000_000, ge=1)
     table_cache: int = Field(default=16, ge=1)
     download_cache_bytes: int = Field(default=256 * 1024 * 1024, ge=0)
     max_finished_jobs: int = Field(default=1024, ge=0)
@@ -107,9 +116,10 @@ class Settings(BaseSettings):
     @field_validator("api_key")
     @classmethod
     def _empty_key_is_none(cls, v: SecretStr | None) -> SecretStr | None:
-        if v is not None and not v.get_secret_value():
+        if v is None:
             return None
-        return v
+        key = v.get_secret_value().strip()
+        return SecretStr(key) if key else None
 
     def spec_limit_overrides(self) -> dict[str, int]:
         """The spec limits set in these settings (field name → value), ``None`` ones left out."""

@@ -98,8 +98,55 @@ def table_document(state: ServiceState, table_id: str, table: Any | None = None)
         if job.error is not None:
             doc["reason"] = job.error
     doc["spec"] = _spec_doc(state, table_id, table)
+    cost = spec_cost(doc["spec"])
+    if cost is not None:
+        doc["cost"] = {"surface_cells": cost}
     doc["links"] = links(table_id)
     return doc
+
+
+def spec_cost(normalized: Any) -> int | None:
+    """Work of one build in surface-cells (surfaces × velocities × radii) from the canonical
+    spec, or None when the document is not one."""
+    try:
+        return (
+            int(normalized["surfaces"])
+            * len(normalized["velocity_m_s"])
+            * len(normalized["radius_m"])
+        )
+    except (TypeError, KeyError, ValueError):
+        return None
+
+
+QUEUE_RETRY_AFTER_S = 10
+"""``Retry-After`` (s) of a 429 for a full build queue."""
+
+
+def admit_build(state: ServiceState, cost: int) -> None:
+    """429 when a new build of ``cost`` surface-cells would exceed the queue's limits
+    (``max_queued_builds`` builds, ``max_queued_cost`` surface-cells queued or running).
+
+    An empty queue admits any build that passed validation.
+    """
+    active = [j for j in state.builds.jobs() if j.status in ("queued", "building")]
+    if not active:
+        return
+    limit = state.settings.max_queued_builds
+    queued = sum(spec_cost(_spec_doc(state, j.id, None)) or 0 for j in active)
+    reason = None
+    if len(active) >= limit:
+        reason = f"the build queue is full ({len(active)} of {limit} builds queued or running)"
+    elif queued + cost > state.settings.max_queued_cost:
+        reason = (
+            f"the build queue's cost limit is reached ({queued} surface-cells queued or "
+            f"running + {cost} for this spec > {state.settings.max_queued_cost})"
+        )
+    if reason is not None:
+        raise HTTPException(
+            429,
+            detail={"detail": f"{reason}; retry later", "field": "spec"},
+            headers={"Retry-After": str(QUEUE_RETRY_AFTER_S)},
+        )
 
 
 def _jsonable(value: Any) -> Any:
@@ -154,10 +201,12 @@ async def submit_spec(
         state.metrics.cache(hit=True)
         return table_document(state, tid, table), True
     job = state.builds.get(tid)
+    spec_json = normalized_spec_json(spec, registry)
     if job is None or job.status not in ("queued", "building"):
         authorize()
+        admit_build(state, spec_cost(json.loads(spec_json)) or 0)
     job, created = state.builds.submit(
-        tid, _build_callable(state, spec, registry), spec_json=normalized_spec_json(spec, registry)
+        tid, _build_callable(state, spec, registry), spec_json=spec_json
     )
     if job.status == "ready":
         state.metrics.cache(hit=True)

@@ -41,9 +41,10 @@ RESULT_KEYS = wire.RESULT_KEYS
 
 
 class ChargeRequest(BaseModel):
-    """A batch of wall collisions (structure of arrays, SI units)."""
+    """A batch of wall collisions (structure of arrays, SI units). Strict: numbers only (no
+    strings or booleans), no unknown fields; ``maxItems`` is the server's ``max_batch``."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     normal_velocity_m_s: list[float] = Field(
         description="normal impact velocity of each collision (m/s), > 0"
@@ -101,27 +102,36 @@ _BINARY_DOC = (
 # ---------------------------------------------------------------------------------------
 
 
+_NUMBER_TYPES = frozenset({int, float})
+_ELEMENT_TYPES = frozenset({int, float, type(None)})
+"""JSON element types of a collision array: numbers, and null (answered 422 by index later,
+as NaN); strings and booleans are not numbers."""
+REQUEST_FIELDS = frozenset(ChargeRequest.model_fields)
+
+
 def _float_array(name: str, value: Any) -> np.ndarray:
-    """A 1-D float64 array from a JSON number or list of numbers (bad entries named)."""
-    if isinstance(value, bool) or value is None:
-        raise ParameterError(name, "must be a list of numbers")
-    if isinstance(value, int | float):
-        return np.array([float(value)])
-    if not isinstance(value, list):
-        raise ParameterError(name, "must be a list of numbers")
-    try:
-        arr = np.array(value, dtype=np.float64)
-    except (TypeError, ValueError, OverflowError):
-        arr = None
-    if arr is None or arr.ndim != 1:
-        for i, x in enumerate(value):
-            if x is not None and (isinstance(x, bool) or not isinstance(x, int | float)):
-                raise ParameterError(name, f"must be a number, got {x!r}", i)
+    """A 1-D float64 array from a JSON number or list of numbers (bad entries named).
+
+    Strict: strings (``"0.9"``) and booleans are rejected, as the schema says.
+    """
+    if type(value) in _NUMBER_TYPES:
         try:
-            arr = np.array([np.nan if x is None else float(x) for x in value])
+            return np.array([float(value)])
         except OverflowError:
             raise ParameterError(name, "number too large") from None
-    return arr
+    if not isinstance(value, list):
+        raise ParameterError(name, f"must be a list of numbers, got {type(value).__name__}")
+    types = set(map(type, value))
+    if not types <= _ELEMENT_TYPES:
+        for i, x in enumerate(value):
+            if type(x) not in _ELEMENT_TYPES:
+                raise ParameterError(name, f"must be a number, got {type(x).__name__}", i)
+    try:
+        if types <= _NUMBER_TYPES:
+            return np.array(value, dtype=np.float64)
+        return np.array([np.nan if x is None else float(x) for x in value], dtype=np.float64)
+    except OverflowError:
+        raise ParameterError(name, "number too large") from None
 
 
 def parse_json_batch(doc: Any, max_batch: int) -> wire.ChargeBatch:
@@ -134,6 +144,9 @@ def parse_json_batch(doc: Any, max_batch: int) -> wire.ChargeBatch:
     """
     if not isinstance(doc, dict):
         raise ParameterError("body", "must be a JSON object")
+    for key in doc:
+        if key not in REQUEST_FIELDS:
+            raise ParameterError(str(key), "unknown field (see ChargeRequest in /openapi.json)")
     if "normal_velocity_m_s" not in doc:
         raise ParameterError("normal_velocity_m_s", "field required")
     if "radius_m" not in doc:
@@ -156,7 +169,7 @@ def parse_json_batch(doc: Any, max_batch: int) -> wire.ChargeBatch:
                 "charge_C", f"has {q.size} values, normal_velocity_m_s has {u.size}"
             )
     mode = doc.get("mode", "mean")
-    if mode not in wire.MODES:
+    if not isinstance(mode, str) or mode not in wire.MODES:
         raise ParameterError("mode", f"must be 'mean' or 'sample', got {mode!r}")
     seed = doc.get("seed", 0)
     if seed is None:
@@ -367,6 +380,8 @@ async def table_charge(table_id: str, request: Request) -> Response:
         doc = json.loads(body)
     except (ValueError, UnicodeDecodeError) as exc:
         raise ParameterError("body", f"invalid JSON: {exc}") from None
+    except RecursionError:
+        raise ParameterError("body", "invalid JSON: nested too deeply") from None
     batch = parse_json_batch(doc, state.settings.max_batch)
     return json_response(await answer(state, table, batch))
 

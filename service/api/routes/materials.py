@@ -13,7 +13,7 @@ from typing import Any
 from fastapi import APIRouter, HTTPException
 from pydantic import BaseModel, ConfigDict, Field
 from roughcharge.core.materials import ALIASES, BUILTIN_MATERIALS, Material
-from roughcharge.service.api.deps import NAME_PATTERN, StateDep, WriteAuth
+from roughcharge.service.api.deps import NAME_PATTERN, StateDep, WriteAuth, write_json
 from roughcharge.service.pipeline.spec import Registry
 
 router = APIRouter(prefix="/v1/materials", tags=["materials"])
@@ -119,6 +119,5 @@ def post_material(body: MaterialIn, state: StateDep, _auth: WriteAuth) -> dict[s
     doc = body.model_dump(exclude={"name"})
     doc["source"] = doc["source"] or "user-defined"
     material = Registry().add_material(body.name, doc)
-    state.store.put_json("materials", material.name, doc)
-    state.invalidate_registry()
+    write_json(state, "materials", material.name, doc)
     return material_to_json(material, builtin=False)

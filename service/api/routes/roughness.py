@@ -16,7 +16,7 @@ from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, ConfigDict, Field
 from roughcharge.core.exceptions import ParameterError
 from roughcharge.core.roughness import BUILTIN_ROUGHNESS, Roughness
-from roughcharge.service.api.deps import NAME_PATTERN, StateDep, WriteAuth
+from roughcharge.service.api.deps import NAME_PATTERN, StateDep, WriteAuth, write_json
 from roughcharge.service.pipeline import topography_io
 from roughcharge.service.pipeline.spec import Registry
 
@@ -108,8 +108,7 @@ def _store_preset(state: Any, name: str, data: dict[str, Any]) -> dict[str, Any]
         )
     clean = {k: v for k, v in data.items() if v is not None}
     roughness = Registry().add_roughness(name, clean)
-    state.store.put_json("roughness", name, clean)
-    state.invalidate_registry()
+    write_json(state, "roughness", name, clean)
     return _listing(name, roughness_to_json(roughness), False)
 
 

@@ -9,6 +9,7 @@ persists them); :func:`resolve_material` / :func:`resolve_roughness` turn a spec
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -94,8 +95,13 @@ def material_from_dict(name: str, data: dict[str, Any], where: str = "") -> Mate
             raise ParameterError(f"{prefix}{key}", "field required")
         try:
             values[key] = float(data[key])
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise ParameterError(f"{prefix}{key}", f"must be a number, got {data[key]!r}") from None
+        if not math.isfinite(values[key]):
+            raise ParameterError(
+                f"{prefix}{key}",
+                f"must be finite, got {values[key]} (the rigid wall is the built-in 'rigid')",
+            )
     try:
         return Material(name, source=str(data.get("source", "user-defined")), **values)
     except ParameterError as exc:
@@ -118,6 +124,13 @@ def _reason(exc: ParameterError) -> str:
 
 
 def resolve_material(spec: MaterialSpec, where: str, registry: Registry) -> Material:
+    if spec.rigid:  # the canonical form of a rigid body: E = ρ = inf (JSON null)
+        try:
+            return Material(
+                spec.name or "inline", math.inf, float(spec.poisson_ratio or 0.0), math.inf
+            )
+        except ParameterError as exc:
+            raise ParameterError(f"{where}.{exc.parameter}", _reason(exc)) from None
     if spec.material is not None:
         try:
             return get_material(spec.material, registry.material_table())

@@ -38,6 +38,8 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, model_validator
+from roughcharge.core.materials import DENSITY_RANGE_KG_M3, YOUNGS_MODULUS_RANGE_PA
+from roughcharge.core.roughness import WAVEVECTOR_RANGE_M_INV
 
 MODELS = ("smooth", "macro", "pastewka", "persson")
 """Contact models (PHYSICS.md §3-§4): smooth Hertz, macro-asperities, and the two
@@ -67,16 +69,46 @@ PAPER_CASE_SPEC: dict[str, Any] = {
 """The issue's example spec: the paper's shaker case (PE, pe-nascent, 2000 surfaces, 40 × 8)."""
 
 
+_E_LO, _E_HI = YOUNGS_MODULUS_RANGE_PA
+_RHO_LO, _RHO_HI = DENSITY_RANGE_KG_M3
+_Q_LO, _Q_HI = WAVEVECTOR_RANGE_M_INV
+
+
 class MaterialSpec(BaseModel):
-    """A particle or wall material: a name, or inline elastic constants (SI)."""
+    """A particle or wall material: a name, or inline elastic constants (SI).
+
+    A rigid body inline (as the canonical form writes one) has ``youngs_modulus_Pa`` and
+    ``density_kg_m3`` explicitly ``null`` (infinite).
+    """
 
     model_config = _STRICT
 
-    material: str | None = Field(None, description="built-in or registered material name")
-    name: str | None = Field(None, description="label of an inline material (not hashed)")
-    youngs_modulus_Pa: float | None = Field(None, description="Young's modulus E (Pa)")
-    poisson_ratio: float | None = Field(None, description="Poisson's ratio ν")
-    density_kg_m3: float | None = Field(None, description="density ρ (kg/m³)")
+    material: str | None = Field(
+        None, max_length=200, description="built-in or registered material name"
+    )
+    name: str | None = Field(
+        None, max_length=200, description="label of an inline material (not hashed)"
+    )
+    youngs_modulus_Pa: float | None = Field(
+        None, ge=_E_LO, le=_E_HI, allow_inf_nan=False, description="Young's modulus E (Pa)"
+    )
+    poisson_ratio: float | None = Field(
+        None, gt=-1.0, lt=0.5, allow_inf_nan=False, description="Poisson's ratio ν"
+    )
+    density_kg_m3: float | None = Field(
+        None, ge=_RHO_LO, le=_RHO_HI, allow_inf_nan=False, description="density ρ (kg/m³)"
+    )
+
+    @property
+    def rigid(self) -> bool:
+        """True for the inline rigid form (E and ρ explicitly null, ν given)."""
+        return (
+            self.material is None
+            and self.poisson_ratio is not None
+            and {"youngs_modulus_Pa", "density_kg_m3"} <= self.model_fields_set
+            and self.youngs_modulus_Pa is None
+            and self.density_kg_m3 is None
+        )
 
     @model_validator(mode="after")
     def _one_form(self) -> MaterialSpec:
@@ -84,7 +116,7 @@ class MaterialSpec(BaseModel):
         if self.material is not None:
             if any(v is not None for v in inline):
                 raise ValueError("give either 'material' or the inline constants, not both")
-        elif any(v is None for v in inline):
+        elif any(v is None for v in inline) and not self.rigid:
             raise ValueError(
                 "give 'material' (a name) or all of youngs_modulus_Pa, poisson_ratio, density_kg_m3"
             )
@@ -92,15 +124,22 @@ class MaterialSpec(BaseModel):
 
 
 class PSDSpec(BaseModel):
-    """Self-affine power spectrum (2D isotropic, Persson convention; roughcharge.core.roughness)."""
+    """Self-affine power spectrum (2D isotropic, Persson convention; roughcharge.core.roughness).
+
+    The micro band's upper end is ``magnification`` × q_l or ``micro_q_max_m_inv`` (the
+    canonical form's), not both.
+    """
 
     model_config = _STRICT
 
-    hurst: float
-    q_min_m_inv: float
-    q_max_m_inv: float
-    micro_q_min_m_inv: float | None = None
-    magnification: float | None = None
+    hurst: float = Field(gt=0.0, le=3.0, description="Hurst exponent H")
+    q_min_m_inv: float = Field(ge=_Q_LO, le=_Q_HI, description="band's lower end (rad/m)")
+    q_max_m_inv: float = Field(ge=_Q_LO, le=_Q_HI, description="band's upper end (rad/m)")
+    micro_q_min_m_inv: float | None = Field(None, ge=_Q_LO, le=_Q_HI, description="q_l (rad/m)")
+    magnification: float | None = Field(None, gt=1.0, le=1e6, description="ξ of Persson")
+    micro_q_max_m_inv: float | None = Field(
+        None, ge=_Q_LO, le=_Q_HI, description="ξ q_l (rad/m), instead of magnification"
+    )
 
 
 class AsperitySpec(BaseModel):

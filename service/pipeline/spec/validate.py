@@ -50,7 +50,7 @@ class SpecLimits:
     max_cells: int = 10_000
     max_surfaces: int = 5000
     max_surface_cells: int = 10_000_000
-    velocity_m_s: tuple[float, float] = (0.0, 100.0)
+    velocity_m_s: tuple[float, float] = (1e-6, 100.0)
     radius_m: tuple[float, float] = (1e-6, 0.1)
     max_seed: int = 2**63 - 1
 
@@ -86,6 +86,47 @@ def _check_grid(
             if i and not v > grid[i - 1]:
                 raise ParameterError(name, f"must be strictly ascending, got {v}", i)
     return grid_values(grid)
+
+
+MIN_SATURATION_CHARGE_C = 1e-18
+"""Smallest accepted |q_∞| of a reference experiment (C), a few electrons (the upper bound is
+the core's breakdown check)."""
+MIN_CHARGE_DENSITY_C_M2 = 1e-12
+"""Smallest accepted |σ_q| (C/m²) (the upper bound is the core's breakdown check)."""
+
+
+def _check_magnitude(name: str, value: float, lowest: float) -> None:
+    if not (math.isfinite(value) and abs(value) >= lowest):
+        raise ParameterError(
+            name, f"must be finite and non-zero with magnitude >= {lowest}, got {value}"
+        )
+
+
+def _check_charging(spec: TableSpec, lim: SpecLimits) -> None:
+    """Physical ranges of the charging calibration (so that a build never fails on input)."""
+    ch = spec.charging
+    if ch.reference is not None:
+        ref = ch.reference
+        lo, hi = lim.velocity_m_s
+        if not (math.isfinite(ref.velocity_m_s) and lo < ref.velocity_m_s <= hi):
+            raise ParameterError(
+                "charging.reference.velocity_m_s",
+                f"must be in ({lo}, {hi}] m/s, got {ref.velocity_m_s}",
+            )
+        lo, hi = lim.radius_m
+        if not (math.isfinite(ref.radius_m) and lo <= ref.radius_m <= hi):
+            raise ParameterError(
+                "charging.reference.radius_m", f"must be in [{lo}, {hi}] m, got {ref.radius_m}"
+            )
+        _check_magnitude(
+            "charging.reference.saturation_charge_C",
+            ref.saturation_charge_C,
+            MIN_SATURATION_CHARGE_C,
+        )
+    elif ch.charge_density_C_m2 is not None:
+        _check_magnitude(
+            "charging.charge_density_C_m2", ch.charge_density_C_m2, MIN_CHARGE_DENSITY_C_M2
+        )
 
 
 def validate_spec(
@@ -159,21 +200,7 @@ def validate_spec(
     else:
         if spec.roughness is not None:
             resolve_roughness(spec.roughness, reg)  # still reject a broken roughness
-    ch = spec.charging
-    if ch.reference is not None:
-        ref = ch.reference
-        if not (math.isfinite(ref.velocity_m_s) and ref.velocity_m_s > 0):
-            raise ParameterError("charging.reference.velocity_m_s", "must be finite and > 0")
-        if not (math.isfinite(ref.radius_m) and ref.radius_m > 0):
-            raise ParameterError("charging.reference.radius_m", "must be finite and > 0")
-        if not (math.isfinite(ref.saturation_charge_C) and ref.saturation_charge_C != 0):
-            raise ParameterError(
-                "charging.reference.saturation_charge_C", "must be finite and non-zero"
-            )
-    elif ch.charge_density_C_m2 is not None and not (
-        math.isfinite(ch.charge_density_C_m2) and ch.charge_density_C_m2 != 0
-    ):
-        raise ParameterError("charging.charge_density_C_m2", "must be finite and non-zero")
+    _check_charging(spec, lim)
     # the core's own checks (calibration bounds, roughness vs. the smallest radius, ...)
 
     ensemble = to_ensemble_spec(spec, reg)
