@@ -92,7 +92,9 @@ def test_deeply_nested_json_is_a_422_not_a_500(
 @pytest.mark.parametrize("value", ["1e309", "-1e309", "NaN", "Infinity"])
 def test_material_with_infinite_modulus_is_a_422(client: TestClient, value: str) -> None:
     body = '{"name": "inf", "youngs_modulus_Pa": %s, "poisson_ratio": 0.3, "density_kg_m3": 1000}'
-    r = client.post("/v1/materials", content=body % value, headers={"content-type": "application/json"})
+    r = client.post(
+        "/v1/materials", content=body % value, headers={"content-type": "application/json"}
+    )
     assert _error(r, 422)["field"] == "youngs_modulus_Pa"
     assert client.get("/v1/materials/inf").status_code == 404
 
@@ -136,7 +138,7 @@ def test_nul_byte_in_upload_filename_is_not_a_500(client: TestClient, filename: 
 
 def _zip_bomb(uncompressed_bytes: int) -> bytes:
     buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as z:
         z.writestr("main.xml", "<ISO5436_2/>")
         with z.open("bindata/data.bin", "w", force_zip64=True) as f:
             chunk = b"\0" * (1 << 20)
@@ -145,14 +147,17 @@ def _zip_bomb(uncompressed_bytes: int) -> bytes:
     return buf.getvalue()
 
 
-def test_analyze_bounds_decompressed_size_and_points(client: TestClient) -> None:
+def test_analyze_bounds_decompressed_size_and_points(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch
+) -> None:
     from roughcharge.service.pipeline import topography_io
 
+    monkeypatch.setattr(topography_io, "MAX_UNCOMPRESSED_BYTES", 8 << 20)  # checked in-process
     bomb = _zip_bomb(4 * topography_io.MAX_UNCOMPRESSED_BYTES)
-    assert len(bomb) < 2_000_000
+    assert len(bomb) < 200_000
     r = client.post("/v1/roughness/analyze", files={"file": ("bomb.x3p", bomb, "x")})
     assert "uncompressed" in _error(r, 413)["detail"]
-    rows = b"1e-7\n" * (topography_io.MAX_POINTS + 1)
+    rows = b"1e-7\n" * (topography_io.MAX_PROFILE_POINTS + 2)
     r = client.post(
         "/v1/roughness/analyze",
         files={"file": ("long.csv", rows, "text/csv")},
@@ -303,7 +308,7 @@ def test_openapi_states_the_limits_and_the_error_model(tmp_path: Path) -> None:
                 if status.startswith(("4", "5")):
                     schema = resp["content"]["application/json"]["schema"]
                     assert schema == {"$ref": "#/components/schemas/Error"}, (path, method, status)
-            assert "422" in op["responses"] or method == "get" and "{" not in path, (path, method)
+            assert "422" in op["responses"] or (method == "get" and "{" not in path), (path, method)
 
 
 def test_options_and_405_list_every_method_of_the_path(client: TestClient) -> None:
@@ -334,7 +339,9 @@ def test_queue_limit_is_a_429_with_retry_after(tmp_path: Path) -> None:
         gate.wait(30)
         return [fn(b) for b in batches]
 
-    app = create_app(Settings(store=tmp_path, workers=0, max_queued_builds=2), map_batches=slow_mapper)
+    app = create_app(
+        Settings(store=tmp_path, workers=0, max_queued_builds=2), map_batches=slow_mapper
+    )
     with TestClient(app, raise_server_exceptions=False) as c:
         ids = []
         for seed in range(2):

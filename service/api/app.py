@@ -407,7 +407,27 @@ def create_app(
     if settings.enable_echo:
         app.include_router(routes.echo.router)
     app.add_middleware(ServiceMiddleware, max_body_bytes=settings.max_body_bytes, metrics=metrics)
+    _install_openapi(app, settings, limits)
     return app
+
+
+def _install_openapi(app: FastAPI, settings: Settings, limits: Any) -> None:
+    """Serve :func:`roughcharge.service.api.openapi.truthful_openapi` (limits, error model)."""
+    from roughcharge.service.api.openapi import truthful_openapi
+
+    generate = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            app.openapi_schema = truthful_openapi(
+                generate(),
+                max_batch=settings.max_batch,
+                limits=limits,
+                error_schema=ErrorModel.model_json_schema(),
+            )
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
 
 
 def _spec_limits(settings: Settings) -> SpecLimits:

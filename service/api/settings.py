@@ -70,6 +70,11 @@ class Settings(BaseSettings):
     max_queued_cost : int
         Most work queued or running, in surface-cells (surfaces × grid cells, the cost of
         one build reported as ``cost``); 429 beyond it.
+    analyze_memory_bytes : int
+        Memory (bytes) one ``POST /v1/roughness/analyze`` may use, in a child process that
+        gives it back when done (413 above).
+    analyze_timeout_s : float
+        Wall-clock limit (s) of one analysis (413 above).
     table_cache : int
         Number of loaded tables (and of their prepared interpolators and request
         coalescers, each in its own cache) kept in memory for queries.
@@ -106,6 +111,8 @@ class Settings(BaseSettings):
     max_surface_cells: int | None = Field(default=None, ge=1)
     max_queued_builds: int = Field(default=8, ge=1)
     max_queued_cost: int = Field(default=40_000_000, ge=1)
+    analyze_memory_bytes: int = Field(default=1 << 30, ge=64 << 20)
+    analyze_timeout_s: float = Field(default=60.0, gt=0.0, le=3600.0)
     table_cache: int = Field(default=16, ge=1)
     download_cache_bytes: int = Field(default=256 * 1024 * 1024, ge=0)
     max_finished_jobs: int = Field(default=1024, ge=0)

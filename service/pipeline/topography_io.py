@@ -86,6 +86,68 @@ the statistics describe the instrument's dropout pattern rather than the surface
 DEFAULT_DETREND = "auto"
 """Service default form removal (module docstring); ``"sphere"`` with ``profiles``."""
 
+MAX_POINTS = 1 << 22
+"""Most height values of one topography from an instrument file (a 2048 × 2048 map)."""
+MAX_PROFILE_POINTS = 1 << 20
+"""Most rows of one CSV profile (parsing text costs ~300 bytes a row)."""
+MAX_UNCOMPRESSED_BYTES = 256 << 20
+"""Most bytes the members of a zip container (``.x3p``, ``.zon``) may decompress to."""
+
+
+class UploadTooLargeError(ParameterError):
+    """A topography beyond :data:`MAX_POINTS` or :data:`MAX_UNCOMPRESSED_BYTES` (HTTP 413)."""
+
+
+def safe_filename(filename: str) -> str:
+    """The base name of an uploaded file without NUL or other control characters."""
+    base = Path(filename.replace("\\", "/")).name
+    clean = "".join(c for c in base if c.isprintable()).strip()
+    return clean or "upload"
+
+
+def check_points(n: int, what: str, limit: int = MAX_POINTS) -> None:
+    """Raise :class:`UploadTooLargeError` when ``n`` heights exceed ``limit``."""
+    if n > limit:
+        raise UploadTooLargeError("file", f"{what} has {n} points, at most {limit}")
+
+
+def check_upload(data: bytes, filename: str) -> None:
+    """Bounds of an upload known before reading it: CSV rows, zip members' sizes.
+
+    Raises
+    ------
+    UploadTooLargeError
+        Over :data:`MAX_PROFILE_POINTS` rows or :data:`MAX_UNCOMPRESSED_BYTES`.
+    """
+    if Path(safe_filename(filename)).suffix.lower() in CSV_SUFFIXES:
+        lines = data.count(b"\n") + 1 - int(data.endswith(b"\n"))
+        check_points(lines, "the CSV profile", MAX_PROFILE_POINTS + 1)  # + a header line
+    else:
+        check_zip_container(data)
+
+
+def check_zip_container(data: bytes) -> None:
+    """Bound what a zip container decompresses to, before any reader opens it.
+
+    The declared sizes are what Python's :mod:`zipfile` stops at, so their sum bounds the
+    decompressed bytes (a 2 MB ``.x3p`` holding 2 GB of padding is refused here).
+    """
+    import zipfile
+
+    if not data.startswith(b"PK"):
+        return
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as z:
+            total = sum(info.file_size for info in z.infolist())
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError):
+        return  # not a zip after all: the readers say what it is not
+    if total > MAX_UNCOMPRESSED_BYTES:
+        raise UploadTooLargeError(
+            "file",
+            f"the zip container's members decompress to {total} bytes uncompressed, at most "
+            f"{MAX_UNCOMPRESSED_BYTES}",
+        )
+
 
 @dataclass(frozen=True, eq=False)
 class LoadedTopography:
@@ -278,6 +340,7 @@ def read_instrument_file(
             f"holds {' x '.join(map(str, grid))} points, fewer than {MIN_POINTS} per side: "
             "truncated, or not the format its name says?",
         )
+    check_points(math.prod(grid), repr(name))
     kwargs: dict[str, Any] = {}
     file_unit = channel.unit
     if file_unit is None:
@@ -790,8 +853,10 @@ def analyze_bytes(
     """Analyse an uploaded file (``POST /v1/roughness/analyze``).
 
     The format follows from ``filename``'s ending as in :func:`load_topography`; the bytes
-    go to a temporary file (deleted afterwards) for SurfaceTopography. Size limits are the
-    HTTP layer's business.
+    go to a temporary file (deleted afterwards) for SurfaceTopography. The file name loses
+    NUL and control characters (:func:`safe_filename`); CSV rows, zip members and grid points
+    are bounded (:func:`check_upload`, :func:`check_points`); memory and time are bounded by
+    running this in :func:`roughcharge.service.pipeline.analyze_worker.analyze_upload`.
 
     Parameters
     ----------
@@ -804,13 +869,16 @@ def analyze_bytes(
 
     Raises
     ------
+    UploadTooLargeError
+        Beyond :data:`MAX_PROFILE_POINTS`, :data:`MAX_POINTS`, :data:`MAX_UNCOMPRESSED_BYTES`.
     ParameterError, TopographyError, MissingExtraError
         As :func:`analyze_file`; ``file`` for empty uploads.
     """
     if not data:
         raise ParameterError("file", "is empty")
-    base = Path(filename).name or "upload"
+    base = safe_filename(filename)
     suffix = "".join(Path(base).suffixes)[-32:]
+    check_upload(data, base)
     if Path(base).suffix.lower() in CSV_SUFFIXES:
         try:
             text = data.decode("utf-8-sig")

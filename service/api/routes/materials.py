@@ -12,7 +12,13 @@ from typing import Any
 
 from fastapi import APIRouter, HTTPException
 from pydantic import BaseModel, ConfigDict, Field
-from roughcharge.core.materials import ALIASES, BUILTIN_MATERIALS, Material
+from roughcharge.core.materials import (
+    ALIASES,
+    BUILTIN_MATERIALS,
+    DENSITY_RANGE_KG_M3,
+    YOUNGS_MODULUS_RANGE_PA,
+    Material,
+)
 from roughcharge.service.api.deps import NAME_PATTERN, StateDep, WriteAuth, write_json
 from roughcharge.service.pipeline.spec import Registry
 
@@ -24,12 +30,24 @@ router = APIRouter(prefix="/v1/materials", tags=["materials"])
 class MaterialIn(BaseModel):
     """A user-defined isotropic linear-elastic material (SI units)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
     name: str = Field(pattern=NAME_PATTERN, description="identifier used in table specs")
-    youngs_modulus_Pa: float = Field(description="Young's modulus E (Pa), > 0")
-    poisson_ratio: float = Field(description="Poisson's ratio, -1 < ν < 0.5")
-    density_kg_m3: float = Field(description="density (kg/m³), > 0")
+    youngs_modulus_Pa: float = Field(
+        ge=YOUNGS_MODULUS_RANGE_PA[0],
+        le=YOUNGS_MODULUS_RANGE_PA[1],
+        allow_inf_nan=False,
+        description="Young's modulus E (Pa)",
+    )
+    poisson_ratio: float = Field(
+        gt=-1.0, lt=0.5, allow_inf_nan=False, description="Poisson's ratio, -1 < ν < 0.5"
+    )
+    density_kg_m3: float = Field(
+        ge=DENSITY_RANGE_KG_M3[0],
+        le=DENSITY_RANGE_KG_M3[1],
+        allow_inf_nan=False,
+        description="density (kg/m³)",
+    )
     source: str = Field(default="", max_length=2000, description="where the numbers come from")
 
 

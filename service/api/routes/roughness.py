@@ -9,58 +9,83 @@ table specs (``{"roughness": {"preset": name}}``).
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, File, Form, HTTPException, UploadFile
 from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, ConfigDict, Field
 from roughcharge.core.exceptions import ParameterError
-from roughcharge.core.roughness import BUILTIN_ROUGHNESS, Roughness
+from roughcharge.core.roughness import (
+    ASPERITY_SIZE_RANGE_M,
+    BUILTIN_ROUGHNESS,
+    NUMBER_DENSITY_RANGE_M2,
+    ROUGHNESS_RANGE_M,
+    WAVEVECTOR_RANGE_M_INV,
+    Roughness,
+)
 from roughcharge.service.api.deps import NAME_PATTERN, StateDep, WriteAuth, write_json
 from roughcharge.service.pipeline import topography_io
 from roughcharge.service.pipeline.spec import Registry
 
 router = APIRouter(prefix="/v1/roughness", tags=["roughness"])
 
+_Q = WAVEVECTOR_RANGE_M_INV
+_RA = ROUGHNESS_RANGE_M
+Size = Annotated[float, Field(ge=ASPERITY_SIZE_RANGE_M[0], le=ASPERITY_SIZE_RANGE_M[1])]
+
 
 class PsdIn(BaseModel):
     """Self-affine power law C(q) = C0 q^(-2(H+1)), 2D isotropic Persson convention."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
-    hurst: float = Field(description="Hurst exponent H")
-    q_min_m_inv: float = Field(description="lower end of the fitted band (rad/m)")
-    q_max_m_inv: float = Field(description="upper end of the fitted band (rad/m)")
-    micro_q_min_m_inv: float | None = Field(default=None, description="q_l of Persson (rad/m)")
-    magnification: float | None = Field(default=None, description="ξ of Persson")
+    hurst: float = Field(gt=0.0, le=3.0, description="Hurst exponent H")
+    q_min_m_inv: float = Field(ge=_Q[0], le=_Q[1], description="lower end of the band (rad/m)")
+    q_max_m_inv: float = Field(ge=_Q[0], le=_Q[1], description="upper end of the band (rad/m)")
+    micro_q_min_m_inv: float | None = Field(
+        default=None, ge=_Q[0], le=_Q[1], description="q_l of Persson (rad/m)"
+    )
+    magnification: float | None = Field(default=None, gt=1.0, le=1e6, description="ξ of Persson")
 
 
 class AsperitiesIn(BaseModel):
     """Measured macro-asperity statistics (mean-line crossings)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
-    widths_m: list[float] = Field(
+    widths_m: list[Size] = Field(
         min_length=2, max_length=100_000, description="base widths of the excursions (m)"
     )
-    heights_m: list[float] | None = Field(
+    heights_m: list[Size] | None = Field(
         default=None, max_length=100_000, description="heights above the mean line (m)"
     )
-    number_density_m2: float | None = Field(default=None, description="asperities per m²")
+    number_density_m2: float | None = Field(
+        default=None,
+        ge=NUMBER_DENSITY_RANGE_M2[0],
+        le=NUMBER_DENSITY_RANGE_M2[1],
+        description="asperities per m²",
+    )
 
 
 class RoughnessIn(BaseModel):
     """Roughness descriptors of a named preset (SI units; the inline form of a table spec)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
     name: str = Field(pattern=NAME_PATTERN)
-    ra_m: float = Field(description="average roughness Ra (m)")
-    rq_m: float = Field(description="rms roughness Rq (m), > Ra")
+    ra_m: float = Field(ge=_RA[0], le=_RA[1], description="average roughness Ra (m)")
+    rq_m: float = Field(ge=_RA[0], le=_RA[1], description="rms roughness Rq (m), > Ra")
     shape: Literal["hemisphere", "spheroid"] | None = None
-    coverage: float | None = Field(default=None, description="fraction covered by asperities")
-    aspect_ratio: float | None = Field(default=None, description="spheroid height/base radius")
-    rms_slope: float | None = Field(default=None, description="micro rms gradient h'_rms")
+    coverage: float | None = Field(
+        default=None, ge=0.05, le=0.7, description="fraction covered by asperities"
+    )
+    aspect_ratio: float | None = Field(
+        default=None, ge=0.05, le=20.0, description="spheroid height/base radius"
+    )
+    rms_slope: float | None = Field(
+        default=None, gt=0.0, le=10.0, description="micro rms gradient h'_rms"
+    )
     psd: PsdIn | None = None
     asperities: AsperitiesIn | None = None
 
@@ -211,8 +236,11 @@ async def analyze(
     ``rms_slope``, ``psd``, ``asperities``, ``form``, ``undefined``; ``profiles`` with
     ``profiles``); with ``name``, also stored as a roughness preset (``preset`` in the
     answer; from the slices when ``profiles`` is given)."""
-    if spacing_m is not None and not spacing_m > 0:
-        raise ParameterError("spacing_m", f"must be > 0, got {spacing_m}")
+    from roughcharge.service.pipeline.analyze_worker import analyze_upload
+    from roughcharge.service.pipeline.topography_io import UploadTooLargeError
+
+    if spacing_m is not None and not (math.isfinite(spacing_m) and spacing_m > 0):
+        raise ParameterError("spacing_m", f"must be finite and > 0, got {spacing_m}")
     data = await file.read()
     if not data:
         raise ParameterError("file", "the uploaded file is empty")
@@ -229,16 +257,22 @@ async def analyze(
         if max_undefined_fraction is None
         else max_undefined_fraction,
     )
-    result: dict[str, Any] = await run_in_threadpool(
-        lambda: topography_io.analyze_bytes(
-            data,
-            filename,
-            spacing_m,
-            name=name or "",
-            full=name is not None,
-            options=options,
+    settings = state.settings
+    try:  # in a child process with a memory and a time limit (issue 17)
+        result: dict[str, Any] = await run_in_threadpool(
+            lambda: analyze_upload(
+                data,
+                filename,
+                spacing_m,
+                memory_bytes=settings.analyze_memory_bytes,
+                timeout_s=settings.analyze_timeout_s,
+                name=name or "",
+                full=name is not None,
+                options=options,
+            )
         )
-    )
+    except UploadTooLargeError as exc:
+        raise HTTPException(413, detail={"detail": exc.message, "field": exc.parameter}) from None
     if name is not None:
         source = result["profiles"] if profiles is not None else result
         rough = source.get("roughness")
