@@ -119,14 +119,15 @@ def allowed_methods(app: Any, path: str) -> list[str]:
     index = getattr(app.state, "allow_index", None)
     if index is None:
         index = [
-            (compile_path(template)[0], {m.upper() for m in item if m in _HTTP_METHODS})
+            (template, compile_path(template)[0], {m.upper() for m in item if m in _HTTP_METHODS})
             for template, item in app.openapi().get("paths", {}).items()
         ]
         app.state.allow_index = index
     methods = {"OPTIONS"}
-    for regex, documented in index:
-        if regex.match(path):
-            methods |= documented
+    exact = [documented for template, _, documented in index if template == path]
+    # a literal path (/v1/roughness/analyze) is not also the template /v1/roughness/{name}
+    for documented in exact or [d for _, regex, d in index if regex.match(path)]:
+        methods |= documented
     if "GET" in methods:
         methods.add("HEAD")
     return sorted(methods)

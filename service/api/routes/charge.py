@@ -146,7 +146,9 @@ def parse_json_batch(doc: Any, max_batch: int) -> wire.ChargeBatch:
         raise ParameterError("body", "must be a JSON object")
     for key in doc:
         if key not in REQUEST_FIELDS:
-            raise ParameterError(str(key), "unknown field (see ChargeRequest in /openapi.json)")
+            raise ParameterError(
+                str(key) or '""', "unknown field (see ChargeRequest in /openapi.json)"
+            )
     if "normal_velocity_m_s" not in doc:
         raise ParameterError("normal_velocity_m_s", "field required")
     if "radius_m" not in doc:
