@@ -283,7 +283,7 @@ def _install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(StarletteHTTPException)
     async def http_error(request: Request, exc: StarletteHTTPException) -> Response:
-        detail = exc.detail
+        detail: Any = exc.detail
         headers = dict(getattr(exc, "headers", None) or {})
         status = exc.status_code
         if status == 405:

@@ -26,7 +26,12 @@ from roughcharge.service.pipeline.spec.schema import GridRange, TableSpec, grid_
 
 @dataclass(frozen=True)
 class SpecLimits:
-    """Bounds on a table spec (defaults keep one build well under a minute on 2 cores).
+    """Bounds on a table spec.
+
+    A build costs about 8 s per million surface-cells on 2 idle cores (issue 17: 79.5 s at
+    the former cap of 10 M; ``roughcharge build-table`` of the paper case with 1000 surfaces
+    × 1000 cells took 52.5 s with ``--workers 2`` at load average 12, i.e. about 1/6 of the
+    two cores), so the default ``max_surface_cells`` of 4 M keeps a cap build near 32 s.
 
     Parameters
     ----------
@@ -37,7 +42,7 @@ class SpecLimits:
     max_surfaces : int
         Most reconstructed surfaces.
     max_surface_cells : int
-        Most surfaces × cells (the builder's work).
+        Most surfaces × cells (the builder's work, about 8 s per million on 2 cores).
     velocity_m_s : tuple of float
         Open-closed interval (low, high] of allowed impact velocities (m/s).
     radius_m : tuple of float
@@ -49,7 +54,7 @@ class SpecLimits:
     max_n: int = 200
     max_cells: int = 10_000
     max_surfaces: int = 5000
-    max_surface_cells: int = 10_000_000
+    max_surface_cells: int = 4_000_000
     velocity_m_s: tuple[float, float] = (1e-6, 100.0)
     radius_m: tuple[float, float] = (1e-6, 0.1)
     max_seed: int = 2**63 - 1
