@@ -290,18 +290,21 @@ def test_nested_huge_and_odd_json_on_every_route(live: tuple[httpx.Client, str, 
                 )
 
 
-def test_deep_nesting_keeps_the_connection_alive(server: tuple[Server, Path]) -> None:
-    srv, _ = server
+def test_deep_nesting_keeps_the_connection_alive(
+    server: tuple[Server, Path], live: tuple[httpx.Client, str, Path, int]
+) -> None:
+    srv, tid = server[0], live[1]
+    paths = [f"/v1/tables/{tid}/charge", "/v1/charge", "/v1/tables", "/v1/materials"]
     with socket.create_connection(("127.0.0.1", srv.port), timeout=30) as s:
         stream = s.makefile("rb")
-        for body in (b"[" * 100_000, b'{"a":' * 100_000, b"[" * 100_000):
+        for i, body in enumerate((b"[" * 100_000, b'{"a":' * 100_000) * 4):
             head = (
-                f"POST /v1/charge HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+                f"POST {paths[i % 4]} HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
                 f"Content-Length: {len(body)}\r\n\r\n"
             ).encode()
-            s.sendall(head + body)
+            s.sendall(head + body)  # all on one connection: each answer keeps it open
             status = stream.readline()
-            assert status.startswith(b"HTTP/1.1 422"), status
+            assert status.startswith(b"HTTP/1.1 422"), (paths[i % 4], status)
             headers = {}
             while (line := stream.readline()) not in (b"\r\n", b""):
                 k, _, v = line.decode().partition(":")
