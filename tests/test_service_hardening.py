@@ -405,3 +405,16 @@ def test_whitespace_bearer_token_does_not_open_a_keyed_service(tmp_path: Path) -
         for header in ("Bearer  ", "Bearer \t", "Bearer"):
             r = c.post("/v1/materials", json=MATERIAL, headers={"authorization": header})
             assert r.status_code == 401, header
+
+
+def test_analysis_child_is_bounded_in_memory_and_time() -> None:
+    from roughcharge.service.pipeline.analyze_worker import analyze_upload
+    from roughcharge.service.pipeline.topography_io import MAX_PROFILE_POINTS, UploadTooLargeError
+
+    rows = b"".join(b"%.6e\n" % (1e-7 * (i % 7)) for i in range(MAX_PROFILE_POINTS))
+    with pytest.raises(UploadTooLargeError, match="MiB"):
+        analyze_upload(rows, "p.csv", 1e-6, memory_bytes=64 << 20, timeout_s=60)
+    with pytest.raises(UploadTooLargeError, match="longer than"):
+        analyze_upload(rows, "p.csv", 1e-6, memory_bytes=1 << 30, timeout_s=0.05)
+    result = analyze_upload(PROFILE, "ok.csv", None, memory_bytes=1 << 30, timeout_s=60)
+    assert result["rq_m"] > 0 and result["source"]["filename"] == "ok.csv"
