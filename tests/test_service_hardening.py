@@ -3,9 +3,11 @@ one test per finding, each failing on the code before its fix. In-process (TestC
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import errno
 import io
+import threading
 import zipfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -330,19 +332,25 @@ def test_options_and_405_list_every_method_of_the_path(client: TestClient) -> No
 # 10 ------------------------------------------------------------------------------------
 
 
-def test_queue_limit_is_a_429_with_retry_after(tmp_path: Path) -> None:
-    import threading
-
+@contextlib.contextmanager
+def gated_client(store: Path, **settings: Any) -> Iterator[tuple[TestClient, threading.Event]]:
+    """A client whose builds wait (queued/building) until the returned event is set."""
     gate = threading.Event()
 
     def slow_mapper(fn: Any, batches: Any) -> Any:
         gate.wait(30)
         return [fn(b) for b in batches]
 
-    app = create_app(
-        Settings(store=tmp_path, workers=0, max_queued_builds=2), map_batches=slow_mapper
-    )
-    with TestClient(app, raise_server_exceptions=False) as c:
+    app = create_app(Settings(store=store, workers=0, **settings), map_batches=slow_mapper)
+    try:
+        with TestClient(app, raise_server_exceptions=False) as c:
+            yield c, gate
+    finally:
+        gate.set()
+
+
+def test_queue_limit_is_a_429_with_retry_after(tmp_path: Path) -> None:
+    with gated_client(tmp_path, max_queued_builds=2) as (c, gate):
         ids = []
         for seed in range(2):
             r = c.post("/v1/tables", json={**ROUGH, "seed": seed})
@@ -360,22 +368,10 @@ def test_queue_limit_is_a_429_with_retry_after(tmp_path: Path) -> None:
 
 
 def test_queue_cost_limit_is_a_429(tmp_path: Path) -> None:
-    import threading
-
-    gate = threading.Event()
-
-    def slow_mapper(fn: Any, batches: Any) -> Any:
-        gate.wait(30)
-        return [fn(b) for b in batches]
-
-    app = create_app(
-        Settings(store=tmp_path, workers=0, max_queued_cost=20), map_batches=slow_mapper
-    )
-    with TestClient(app, raise_server_exceptions=False) as c:
+    with gated_client(tmp_path, max_queued_cost=20) as (c, _):
         assert c.post("/v1/tables", json=ROUGH).status_code == 202  # 12 surface-cells
         r = c.post("/v1/tables", json={**ROUGH, "seed": 5})  # 12 more: over 20
         assert "cost" in _error(r, 429)["detail"] and "retry-after" in r.headers
-        gate.set()
 
 
 def test_error_messages_do_not_echo_unbounded_input(client: TestClient, smooth_id: str) -> None:
