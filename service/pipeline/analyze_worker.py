@@ -18,8 +18,13 @@ from typing import Any
 from roughcharge.core.exceptions import ParameterError, RoughChargeError
 from roughcharge.service.pipeline.topography_io import UploadTooLargeError
 
-_PRELOAD = ["roughcharge.service.pipeline.topography_io", "SurfaceTopography.IO"]
-"""Imported once by the forkserver (a missing optional one is skipped)."""
+_PRELOAD = [
+    "roughcharge.core.ensemble",  # what the build pool preloads: the forkserver is shared
+    "roughcharge.service.pipeline.topography_io",
+    "SurfaceTopography.IO",
+]
+"""Imported once by the process's forkserver (a missing optional one is skipped); when the
+build pool started it first, a worker imports the readers itself (slower, still bounded)."""
 
 
 def _reason(exc: ParameterError) -> tuple[str, str, int | None]:
