@@ -5,8 +5,8 @@ on every route and bad uploads, against a real ``roughcharge serve`` process on 
 Asserted: no 5xx (every answer a documented status with the JSON error model), the
 keep-alive connection survives, the server's resident memory stays bounded during the
 uploads (``VmRSS`` of the server process sampled every 10 ms) and the store directory is
-byte-identical before and after. Case counts and the peak RSS are printed at the end of
-the module (``pytest -rA`` shows them) and asserted against minimum counts.
+byte-identical before and after. Each test prints its case count (the upload test also the
+server's peak RSS; ``pytest -rA`` shows them) and asserts a minimum count.
 """
 
 from __future__ import annotations
@@ -19,14 +19,14 @@ import socket
 import threading
 import time
 import zipfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import httpx
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from roughcharge.core import wire
 from roughcharge.core.exceptions import ParameterError
@@ -36,12 +36,21 @@ from tests.helpers import wait_ready
 from tests.test_service_hardening import SMOOTH, multipart
 from tests.test_service_process import Server
 
-TALLY: dict[str, int | float] = {}
-"""Cases run (and the peak RSS) per part of the suite, reported at module teardown."""
+TALLY: dict[str, int] = {}
+"""Cases run per part of the suite (each test asserts and prints its own count)."""
 
 
 def _count(name: str, n: int = 1) -> None:
     TALLY[name] = TALLY.get(name, 0) + n
+
+
+def _ran(name: str, run: Callable[[], None]) -> int:
+    """Run ``run`` and return (and print) how many cases of ``name`` it counted."""
+    before = TALLY.get(name, 0)
+    run()
+    ran = int(TALLY.get(name, 0) - before)
+    print(f"fuzz {name}: {ran} cases")
+    return ran
 
 
 # ---------------------------------------------------------------------------------------
@@ -71,7 +80,7 @@ NUMBERS = st.lists(
 
 @settings(max_examples=300, deadline=None, derandomize=True)
 @given(doc=JSON | st.dictionaries(FIELDS, NUMBERS | JSON, max_size=6))
-def test_json_batch_decoder_raises_only_parameter_errors(doc: Any) -> None:
+def _json_decoder_property(doc: Any) -> None:
     _count("json decoder (hypothesis)")
     try:
         batch = parse_json_batch(doc, max_batch=100)
@@ -105,7 +114,7 @@ HEADER = st.builds(
 
 @settings(max_examples=400, deadline=None, derandomize=True)
 @given(body=st.binary(max_size=300) | st.builds(bytes.__add__, HEADER, st.binary(max_size=700)))
-def test_binary_decoder_raises_only_wire_format_errors(body: bytes) -> None:
+def _binary_decoder_property(body: bytes) -> None:
     _count("binary decoder (hypothesis)")
     try:
         batch = wire.unpack_request(body, max_batch=1000)
@@ -240,6 +249,8 @@ def test_binary_endpoint_random_bytes_corpus(live: tuple[httpx.Client, str, Path
         else:
             _assert_error_model(r)
     assert seen.get(200, 0) > 0 and seen.get(422, 0) > 100, seen
+    print(f"fuzz binary endpoint corpus (seeded): {len(bodies)} cases, statuses {seen}")
+    assert len(bodies) >= 500
 
 
 def _odd_bodies() -> list[tuple[str, bytes]]:
@@ -288,6 +299,9 @@ def test_nested_huge_and_odd_json_on_every_route(live: tuple[httpx.Client, str, 
                     r.status_code,
                     r.text[:200],
                 )
+    ran = len(targets) * len(_odd_bodies()) * 2
+    print(f"fuzz odd JSON requests: {ran} cases ({len(targets)} operations)")
+    assert ran >= 15 * 18 * 2
 
 
 def test_deep_nesting_keeps_the_connection_alive(
@@ -313,6 +327,7 @@ def test_deep_nesting_keeps_the_connection_alive(
             doc = json.loads(stream.read(int(headers["content-length"])))
             assert doc["field"] == "body"
             _count("keep-alive deep nesting requests")
+    print("fuzz keep-alive: 8 deeply nested requests on one connection")
 
 
 # ---------------------------------------------------------------------------------------
@@ -369,6 +384,8 @@ def _bad_uploads() -> list[tuple[str, bytes, dict[str, str], set[int]]]:
         ),
         ("long.csv", b"1e-7\n" * rows, {"spacing_m": "1e-6"}, {413}),
         ("wide-long.csv", b"0.000001,0.0000001\n" * rows, {}, {413}),
+        # 20 MB of few, very wide rows: under the row limit, bounded by the child's memory
+        ("wide-rows.csv", (b"1," * 10_000 + b"1\n") * 1000, {}, {413, 422}),
         ("latin1.csv", b"x_m,z_m\n0,\xff\xfe\n", {}, {422}),
         ("noise.csv", rng.bytes(200_000), {}, {422}),
         ("empty.x3p", b"", {}, {422}),
@@ -401,10 +418,11 @@ def test_bad_uploads_bounded_memory_and_no_5xx(live: tuple[httpx.Client, str, Pa
     time.sleep(0.2)
     after = rss_bytes(pid)
     peak = max(sampler.samples)
-    TALLY["upload server RSS baseline MiB"] = round(baseline / 2**20, 1)
-    TALLY["upload server RSS peak MiB"] = round(peak / 2**20, 1)
-    TALLY["upload server RSS after MiB"] = round(after / 2**20, 1)
-    TALLY["upload RSS samples"] = len(sampler.samples)
+    print(
+        f"fuzz bad uploads: {len(uploads)} cases; server RSS baseline {baseline / 2**20:.1f} "
+        f"MiB, peak {peak / 2**20:.1f} MiB, after {after / 2**20:.1f} MiB "
+        f"({len(sampler.samples)} samples every 10 ms)"
+    )
     # the largest body is ~20 MB; multipart parsing and the bytes copy stay within a few times that
     assert peak - baseline < 300 * 2**20, (baseline, peak)
     assert after - baseline < 150 * 2**20, (baseline, after)
@@ -415,16 +433,12 @@ def test_bad_uploads_bounded_memory_and_no_5xx(live: tuple[httpx.Client, str, Pa
     max_examples=40,
     deadline=None,
     derandomize=True,
-    suppress_health_check=[HealthCheck.function_scoped_fixture],
 )
 @given(
     filename=st.text(max_size=40).map(lambda s: s.encode("utf-8", "surrogatepass")),
     data=st.binary(min_size=1, max_size=2000),
 )
-def test_hypothesis_uploads_never_5xx(
-    live: tuple[httpx.Client, str, Path, int], filename: bytes, data: bytes
-) -> None:
-    c = live[0]
+def _upload_property(c: httpx.Client, filename: bytes, data: bytes) -> None:
     body, headers = multipart(
         filename.replace(b'"', b"").replace(b"\r", b"").replace(b"\n", b""), data
     )
@@ -433,13 +447,14 @@ def test_hypothesis_uploads_never_5xx(
     _assert_error_model(r)
 
 
-def test_the_suite_ran_its_cases() -> None:
-    """Last in the module: the case counts (printed: ``pytest -rA`` shows them)."""
-    for key, value in sorted(TALLY.items()):
-        print(f"fuzz {key}: {value}")
-    assert TALLY.get("json decoder (hypothesis)", 0) >= 300
-    assert TALLY.get("binary decoder (hypothesis)", 0) >= 300
-    assert TALLY.get("binary endpoint corpus (seeded)", 0) >= 500
-    assert TALLY.get("odd JSON requests (every route)", 0) >= 15 * 18 * 2
-    assert TALLY.get("bad uploads", 0) >= 15
-    assert TALLY.get("hypothesis uploads", 0) >= 40
+def test_hypothesis_uploads_never_5xx(live: tuple[httpx.Client, str, Path, int]) -> None:
+    ran = _ran("hypothesis uploads", lambda: _upload_property(live[0]))
+    assert ran >= 40
+
+
+def test_json_batch_decoder_raises_only_parameter_errors() -> None:
+    assert _ran("json decoder (hypothesis)", _json_decoder_property) >= 300
+
+
+def test_binary_decoder_raises_only_wire_format_errors() -> None:
+    assert _ran("binary decoder (hypothesis)", _binary_decoder_property) >= 400
