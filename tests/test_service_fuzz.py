@@ -34,7 +34,6 @@ from roughcharge.service.api.routes.charge import parse_json_batch
 
 from tests.helpers import wait_ready
 from tests.test_service_hardening import SMOOTH, multipart
-from tests.test_service_process import Server
 
 TALLY: dict[str, int] = {}
 """Cases run per part of the suite (each test asserts and prints its own count)."""
@@ -178,9 +177,12 @@ class RssSampler:
 
 
 @pytest.fixture(scope="module")
-def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Server, Path]]:
+def server(
+    tmp_path_factory: pytest.TempPathFactory, live_server: Callable[..., Any]
+) -> Iterator[tuple[Any, Path]]:
+    """(the conftest's LiveServer, its store)."""
     store = tmp_path_factory.mktemp("fuzz-store")
-    srv = Server(store, "--workers", "1")
+    srv = live_server(store, "--workers", "1", "--log-level", "warning")
     try:
         yield srv, store
     finally:
@@ -188,7 +190,7 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Server, P
 
 
 @pytest.fixture(scope="module")
-def live(server: tuple[Server, Path]) -> Iterator[tuple[httpx.Client, str, Path, int]]:
+def live(server: tuple[Any, Path]) -> Iterator[tuple[httpx.Client, str, Path, int]]:
     """(client, id of a ready table, store, server pid); the store's digest is checked
     unchanged at the end of the module."""
     srv, store = server
@@ -305,7 +307,7 @@ def test_nested_huge_and_odd_json_on_every_route(live: tuple[httpx.Client, str, 
 
 
 def test_deep_nesting_keeps_the_connection_alive(
-    server: tuple[Server, Path], live: tuple[httpx.Client, str, Path, int]
+    server: tuple[Any, Path], live: tuple[httpx.Client, str, Path, int]
 ) -> None:
     srv, tid = server[0], live[1]
     paths = [f"/v1/tables/{tid}/charge", "/v1/charge", "/v1/tables", "/v1/materials"]

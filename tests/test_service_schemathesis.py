@@ -9,6 +9,7 @@ from __future__ import annotations
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import schemathesis
 from hypothesis import HealthCheck, settings
@@ -65,14 +66,13 @@ def _schemathesis_command() -> list[str]:
     return [str(exe)]
 
 
-def test_schemathesis_all_checks_zero_failures(tmp_path: Path) -> None:
+def test_schemathesis_all_checks_zero_failures(tmp_path: Path, live_server: Any) -> None:
     import re
     import subprocess
 
     import httpx
 
     from tests.test_service_hardening import SMOOTH
-    from tests.test_service_process import Server
 
     env = {
         "RC_ST_KEY": ST_KEY,
@@ -82,7 +82,7 @@ def test_schemathesis_all_checks_zero_failures(tmp_path: Path) -> None:
         "ROUGHCHARGE_CHARGE_WAIT_S": "0",
         "ROUGHCHARGE_MAX_BATCH": "1000",
     }
-    srv = Server(tmp_path / "store", "--workers", "0", "--api-key-env", "RC_ST_KEY", env=env)
+    srv = live_server(tmp_path / "store", "--workers", "0", "--api-key-env", "RC_ST_KEY", env=env)
     try:
         auth = {"Authorization": f"Bearer {ST_KEY}"}
         r = httpx.post(f"{srv.url}/v1/tables", json={**SMOOTH, "surfaces": 1}, headers=auth)

@@ -8,7 +8,7 @@ FastAPI's generated schema is post-processed once per app:
 * every 4xx/5xx response of every operation is the error model
   (:class:`roughcharge.service.api.app.ErrorModel`, ``#/components/schemas/Error``), and the
   statuses the middleware and handlers produce (413 for bodies, 422 for parameters, 401 for
-  writes, 429 for build queues, 503/507 for store writes) are listed on the operations that
+  writes, 429 for build queues, 503/507 for store writes, 501 for uploads needing an extra) are listed on the operations that
   can answer them;
 * the inline JSON schema of ``POST /v1/tables/{id}/charge`` is a named component
   (``ChargeRequest``).
@@ -30,6 +30,7 @@ _STATUS_TEXT = {
     "415": "unsupported content type",
     "422": "invalid input (field and index named)",
     "429": "build queue full: retry after Retry-After seconds",
+    "501": "a feature whose optional extra the server lacks (the extra is named)",
     "503": "shutting down or the store is not writable: retry later",
     "507": "the store is full: nothing was saved",
 }
@@ -104,7 +105,7 @@ def _documented_errors(method: str, path: str, op: dict[str, Any]) -> set[str]:
     if (method, path) in _STORE_WRITES:
         statuses |= {"503", "507"}
     if (method, path) in _UPLOADS:
-        statuses.add("413")
+        statuses |= {"413", "501"}
     if path.endswith("/charge") and "{" in path:
         statuses.add("415")
     return statuses
