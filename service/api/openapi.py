@@ -8,8 +8,8 @@ FastAPI's generated schema is post-processed once per app:
 * every 4xx/5xx response of every operation is the error model
   (:class:`roughcharge.service.api.app.ErrorModel`, ``#/components/schemas/Error``), and the
   statuses the middleware and handlers produce (413 for bodies, 422 for parameters, 401 for
-  writes, 429 for build queues, 503/507 for store writes, 501 for uploads needing an extra) are listed on the operations that
-  can answer them;
+  writes, 429 for build queues, 503/507 for store writes, 501 for uploads needing an extra)
+  are listed on the operations that can answer them;
 * the inline JSON schema of ``POST /v1/tables/{id}/charge`` is a named component
   (``ChargeRequest``).
 """
