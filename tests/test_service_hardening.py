@@ -372,6 +372,9 @@ def test_queue_cost_limit_is_a_429(tmp_path: Path) -> None:
         assert c.post("/v1/tables", json=ROUGH).status_code == 202  # 12 surface-cells
         r = c.post("/v1/tables", json={**ROUGH, "seed": 5})  # 12 more: over 20
         assert "cost" in _error(r, 429)["detail"] and "retry-after" in r.headers
+        metrics = c.get("/metrics").text
+        assert "roughcharge_build_cost_surface_cells_total 12.0" in metrics
+        assert 'roughcharge_builds_refused_total{reason="cost"} 1.0' in metrics
 
 
 def test_error_messages_do_not_echo_unbounded_input(client: TestClient, smooth_id: str) -> None:

@@ -95,6 +95,19 @@ class Metrics:
         )
         for mode in ("mean", "sample"):
             self._collisions.labels(mode)
+        self._admitted_cost = Counter(
+            f"{_P}build_cost_surface_cells",
+            "Work of the builds admitted to the queue (surfaces x grid cells).",
+            registry=r,
+        )
+        self._refused = Counter(
+            f"{_P}builds_refused",
+            "Builds refused with 429 (queue full or its cost limit reached).",
+            ("reason",),
+            registry=r,
+        )
+        for reason in ("queue", "cost"):
+            self._refused.labels(reason)
 
     def observe_request(self, method: str, route: str, status: int, seconds: float) -> None:
         """Count one answered request and its latency (s)."""
@@ -114,6 +127,14 @@ class Metrics:
     def collisions_answered(self, mode: str, n: int) -> None:
         """Count ``n`` collisions answered in ``mode``."""
         self._collisions.labels(mode).inc(n)
+
+    def build_admitted(self, cost_surface_cells: int) -> None:
+        """Count a build admitted to the queue and its cost (surface-cells)."""
+        self._admitted_cost.inc(cost_surface_cells)
+
+    def build_refused(self, reason: str) -> None:
+        """Count a build refused with 429 (``reason``: ``queue`` or ``cost``)."""
+        self._refused.labels(reason).inc()
 
     def render(self) -> str:
         """The whole exposition (Prometheus text format 0.0.4)."""

@@ -135,13 +135,16 @@ def admit_build(state: ServiceState, cost: int) -> None:
     queued = sum(spec_cost(_spec_doc(state, j.id, None)) or 0 for j in active)
     reason = None
     if len(active) >= limit:
+        kind = "queue"
         reason = f"the build queue is full ({len(active)} of {limit} builds queued or running)"
     elif queued + cost > state.settings.max_queued_cost:
+        kind = "cost"
         reason = (
             f"the build queue's cost limit is reached ({queued} surface-cells queued or "
             f"running + {cost} for this spec > {state.settings.max_queued_cost})"
         )
     if reason is not None:
+        state.metrics.build_refused(kind)
         raise HTTPException(
             429,
             detail={"detail": f"{reason}; retry later", "field": "spec"},
@@ -202,9 +205,10 @@ async def submit_spec(
         return table_document(state, tid, table), True
     job = state.builds.get(tid)
     spec_json = normalized_spec_json(spec, registry)
+    cost = spec_cost(json.loads(spec_json)) or 0
     if job is None or job.status not in ("queued", "building"):
         authorize()
-        admit_build(state, spec_cost(json.loads(spec_json)) or 0)
+        admit_build(state, cost)
     job, created = state.builds.submit(
         tid, _build_callable(state, spec, registry), spec_json=spec_json
     )
@@ -214,4 +218,5 @@ async def submit_spec(
         return table_document(state, tid, table), table is not None
     if created:
         state.metrics.cache(hit=False)
+        state.metrics.build_admitted(cost)
     return table_document(state, tid), False
