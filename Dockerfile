@@ -17,15 +17,20 @@ RUN python -m venv /opt/venv
 ENV PATH=/opt/venv/bin:$PATH
 WORKDIR /src
 # Only the dependency list: this layer (the slow one) is rebuilt only when pyproject changes.
+# The wheels' own test suites (scipy's and numpy's `tests` folders, about 60 MB) are removed
+# in the same layer; pip and setuptools leave the venv after the project is installed (26 MB):
+# the runtime image installs nothing.
 COPY pyproject.toml ./
 RUN python -c "import os, tomllib; p = tomllib.load(open('pyproject.toml', 'rb'))['project']; extras = [e for e in os.environ.get('EXTRAS', '').split(',') if e]; reqs = p['dependencies'] + [r for e in extras for r in p['optional-dependencies'][e]]; open('requirements.txt', 'w').write('\n'.join(reqs) + '\n')" \
-    && pip install --only-binary=:all: -r requirements.txt
+    && pip install --only-binary=:all: -r requirements.txt \
+    && find /opt/venv/lib -depth -type d -name tests -path '*/site-packages/*' -exec rm -rf {} +
 # The source, installed without touching the dependencies.
 COPY README.md ./
 COPY core ./core
 COPY service ./service
 COPY clients ./clients
-RUN pip install --no-deps .
+RUN pip install --no-deps . \
+    && pip uninstall --yes --quiet pip setuptools
 
 # ---------------------------------------------------------------------------------------------
 # runtime: slim base, the venv only, non-root.

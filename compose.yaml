@@ -9,8 +9,6 @@
 # front of them. Replicas share the volume `store`: table files are written atomically and
 # each build holds a per-table flock, so they never serve a partial table and never build
 # the same table twice at once (see README, "Deploying").
-name: roughcharge
-
 x-image: &image
   image: roughcharge:${ROUGHCHARGE_TAG:-latest}
   build:
@@ -23,9 +21,6 @@ services:
     <<: *image
     deploy:
       replicas: 2
-    env_file:
-      - path: .env
-        required: false
     environment:
       # Required: the service refuses to start on 0.0.0.0 without it (401 on writes otherwise).
       ROUGHCHARGE_API_KEY: ${ROUGHCHARGE_API_KEY:?set ROUGHCHARGE_API_KEY in the environment or in .env}
