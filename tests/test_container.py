@@ -232,7 +232,7 @@ def test_image_runs_as_non_root_turns_healthy_and_guards_writes(image: str) -> N
     assert httpx.post(f"{url}/v1/tables", json=spec, headers=wrong, timeout=10).status_code == 401
     r = httpx.post(f"{url}/v1/tables", json=spec, headers=AUTH, timeout=10)
     assert r.status_code in (200, 202), r.text
-    docker("rm", "-f", cid)
+    docker("rm", "-f", "-v", cid)
 
 
 def test_refuses_to_start_without_api_key(image: str) -> None:
@@ -261,7 +261,7 @@ def test_table_survives_restart_and_a_new_container(image: str) -> None:
     assert httpx.post(f"{url}/v1/tables", json=spec, headers=AUTH, timeout=10).status_code == 200
     assert _download(url, tid) == body
     assert logs(first).count(f"building table {tid}") == 1  # not rebuilt after the restart
-    docker("rm", "-f", first)
+    docker("rm", "-f", "-v", first)
 
     second = run_container(*mount)
     url = wait_health(second)
@@ -273,7 +273,7 @@ def test_table_survives_restart_and_a_new_container(image: str) -> None:
     assert r.status_code == 200 and r.json()["checksum"] == checksum
     assert _download(url, tid) == body
     assert "building table" not in logs(second)
-    docker("rm", "-f", second)
+    docker("rm", "-f", "-v", second)
 
 
 # ---------------------------------------------------------------------------------------------
