@@ -19,3 +19,20 @@ def wait_ready(
             return doc
         time.sleep(poll_s)
     raise AssertionError(f"table {table_id} not ready after {timeout_s} s")
+
+
+def small_spec(surfaces: int = 16, seed: int = 11) -> dict[str, Any]:
+    """A small table spec: PE on stainless steel, ``pe-nascent``, persson, a 3 x 2 grid."""
+    return {
+        "particle": {"material": "PE"},
+        "wall": {"material": "stainless-steel"},
+        "roughness": {"preset": "pe-nascent"},
+        "model": "persson",
+        "velocity_m_s": {"min": 0.1, "max": 2.0, "n": 3},
+        "radius_m": {"min": 3e-4, "max": 6e-4, "n": 2},
+        "surfaces": surfaces,
+        "seed": seed,
+        "charging": {
+            "reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4, "saturation_charge_C": -1.0e-11}
+        },
+    }

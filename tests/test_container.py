@@ -45,7 +45,7 @@ import httpx
 import pytest
 from roughcharge.service.pipeline.builder import default_batch_size
 
-from tests.helpers import wait_ready
+from tests.helpers import small_spec, wait_ready
 
 ROOT = Path(__file__).resolve().parents[1]
 IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
@@ -58,23 +58,6 @@ API_KEY = "container-test-key-not-secret"
 AUTH = {"Authorization": f"Bearer {API_KEY}"}
 
 pytestmark = [pytest.mark.docker, pytest.mark.slow]
-
-
-def _spec(surfaces: int, seed: int) -> dict[str, Any]:
-    """A small table spec (PE on steel, 3 x 2 grid)."""
-    return {
-        "particle": {"material": "PE"},
-        "wall": {"material": "stainless-steel"},
-        "roughness": {"preset": "pe-nascent"},
-        "model": "persson",
-        "velocity_m_s": {"min": 0.1, "max": 2.0, "n": 3},
-        "radius_m": {"min": 3e-4, "max": 6e-4, "n": 2},
-        "surfaces": surfaces,
-        "seed": seed,
-        "charging": {
-            "reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4, "saturation_charge_C": -1.0e-11}
-        },
-    }
 
 
 # ---------------------------------------------------------------------------------------------
@@ -226,7 +209,7 @@ def test_image_runs_as_non_root_turns_healthy_and_guards_writes(image: str) -> N
     assert probe.returncode != 0
     doc = httpx.get(f"{url}/health", timeout=5).json()
     assert doc["status"] == "ok" and doc["auth"] is True
-    spec = _spec(16, seed=21)
+    spec = small_spec(16, seed=21)
     assert httpx.post(f"{url}/v1/tables", json=spec, timeout=10).status_code == 401
     wrong = {"Authorization": "Bearer not-the-key"}
     assert httpx.post(f"{url}/v1/tables", json=spec, headers=wrong, timeout=10).status_code == 401
@@ -248,7 +231,7 @@ def test_table_survives_restart_and_a_new_container(image: str) -> None:
     mount = ["-v", f"{vol}:/var/lib/roughcharge"]
     first = run_container(*mount)
     url = wait_health(first)
-    spec = _spec(16, seed=22)
+    spec = small_spec(16, seed=22)
     doc, _ = _table(url, spec)
     tid, checksum = doc["id"], doc["checksum"]
     body = _download(url, tid)
@@ -355,7 +338,7 @@ def test_compose_replicas_build_once_on_the_workers(cluster: Compose) -> None:
         while "Registered to" not in logs(w):
             assert time.monotonic() < deadline, logs(w)[-2000:]
             time.sleep(0.2)
-    spec = _spec(2000, seed=23)
+    spec = small_spec(2000, seed=23)
     before = _scheduler_batches(cluster)
     # Both replicas at once: the POSTs overlap (each answers 202 at once, building behind).
     with ThreadPoolExecutor(2) as pool:
@@ -390,7 +373,7 @@ def test_compose_replicas_build_once_on_the_workers(cluster: Compose) -> None:
 def test_killing_a_worker_mid_build_never_leaves_a_partial_table(cluster: Compose) -> None:
     apis = cluster.ids("api")
     urls = [wait_health(c) for c in apis]
-    spec = _spec(5000, seed=24)
+    spec = small_spec(5000, seed=24)
     r = httpx.post(f"{urls[0]}/v1/tables", json=spec, headers=AUTH, timeout=30)
     assert r.status_code == 202, r.text
     tid = r.json()["id"]
@@ -408,6 +391,7 @@ def test_killing_a_worker_mid_build_never_leaves_a_partial_table(cluster: Compos
     with httpx.Client(base_url=urls[0], timeout=10) as client:
         final = wait_ready(client, tid, timeout_s=240)
     assert progress_at_kill < 0.9, progress_at_kill
+    print(f"worker killed at progress {progress_at_kill:.2f}; the build ended {final['status']}")
     files = _store_files(apis[0])
     assert not [n for n in files if ".tmp-" in n], files  # no partial file left behind
     if final["status"] == "failed":  # acceptable only as a clear, stated failure

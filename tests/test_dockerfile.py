@@ -35,6 +35,8 @@ from typing import Any
 import httpx
 import pytest
 
+from tests.helpers import small_spec
+
 ROOT = Path(__file__).resolve().parents[1]
 DOCKERFILE = ROOT / "Dockerfile"
 DOCKERIGNORE = ROOT / ".dockerignore"
@@ -756,7 +758,7 @@ def test_cmd_serves_health_and_healthcheck_passes(
         )
         assert hc.returncode == 0, hc.stderr
         # writes need the key that came from the environment
-        spec = json.loads(_tiny_spec())
+        spec = small_spec()
         assert (
             httpx.post(f"http://127.0.0.1:{port}/v1/tables", json=spec, timeout=10).status_code
             == 401
@@ -776,28 +778,6 @@ def test_cmd_refuses_to_start_without_api_key(replay: Replay, free_port: Callabl
     assert result.returncode == 2
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and "ROUGHCHARGE_API_KEY" in lines[0], result.stderr
-
-
-def _tiny_spec(seed: int = 11) -> str:
-    return json.dumps(
-        {
-            "particle": {"material": "PE"},
-            "wall": {"material": "stainless-steel"},
-            "roughness": {"preset": "pe-nascent"},
-            "model": "persson",
-            "velocity_m_s": {"min": 0.1, "max": 2.0, "n": 3},
-            "radius_m": {"min": 3e-4, "max": 6e-4, "n": 2},
-            "surfaces": 16,
-            "seed": seed,
-            "charging": {
-                "reference": {
-                    "velocity_m_s": 0.91,
-                    "radius_m": 4.5e-4,
-                    "saturation_charge_C": -1.0e-11,
-                }
-            },
-        }
-    )
 
 
 def _compose_argv(rep: Replay, argv: list[str], sched_port: int) -> list[str]:
@@ -853,7 +833,7 @@ def test_compose_deployment_builds_identical_tables(
         for port, proc, log in servers:
             assert wait_health(port, proc, log).status_code == 200
         assert sched.poll() is None
-        spec = json.loads(_tiny_spec())
+        spec = small_spec()
         auth = {"Authorization": f"Bearer {API_KEY}"}
         first = [
             httpx.post(f"http://127.0.0.1:{p}/v1/tables", json=spec, headers=auth, timeout=30)
