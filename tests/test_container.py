@@ -373,7 +373,7 @@ def test_compose_replicas_build_once_on_the_workers(cluster: Compose) -> None:
 def test_killing_a_worker_mid_build_never_leaves_a_partial_table(cluster: Compose) -> None:
     apis = cluster.ids("api")
     urls = [wait_health(c) for c in apis]
-    spec = small_spec(5000, seed=24)
+    spec = small_spec(3000, seed=24)
     r = httpx.post(f"{urls[0]}/v1/tables", json=spec, headers=AUTH, timeout=30)
     assert r.status_code == 202, r.text
     tid = r.json()["id"]
@@ -390,7 +390,7 @@ def test_killing_a_worker_mid_build_never_leaves_a_partial_table(cluster: Compos
     progress_at_kill = doc["progress"]
     with httpx.Client(base_url=urls[0], timeout=10) as client:
         final = wait_ready(client, tid, timeout_s=240)
-    assert progress_at_kill < 0.9, progress_at_kill
+    assert progress_at_kill < 0.5, progress_at_kill
     print(f"worker killed at progress {progress_at_kill:.2f}; the build ended {final['status']}")
     files = _store_files(apis[0])
     assert not [n for n in files if ".tmp-" in n], files  # no partial file left behind
