@@ -1,10 +1,14 @@
 # roughcharge next to a simulation cluster (issue 8): 2 service replicas sharing one table
 # store, and a Dask scheduler with workers that build the tables.
 #
-#   echo "ROUGHCHARGE_API_KEY=$(python3 -c 'import secrets; print(secrets.token_urlsafe(32))')" > .env
-#   docker compose up -d --build
+#   printf 'COMPOSE_PROJECT_NAME=roughcharge\nROUGHCHARGE_API_KEY=%s\n' \
+#       "$(python3 -c 'import secrets; print(secrets.token_urlsafe(32))')" > .env
+#   docker compose up -d --build                # or docker-compose (1.29: Debian's package)
 #   docker compose up -d --scale worker=8       # more build workers (same image)
 #
+# Written for both Compose v2 and docker-compose 1.29 (which tests/test_container.py runs):
+# hence no top-level `name:` (COMPOSE_PROJECT_NAME in .env instead) and no `env_file:` (.env
+# feeds the ${...} interpolation below; settings go under `environment:`).
 # Both replicas publish on the host ports 8000-8001 (one each); put your load balancer in
 # front of them. Replicas share the volume `store`: table files are written atomically and
 # each build holds a per-table flock, so they never serve a partial table and never build
