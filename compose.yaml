@@ -6,7 +6,7 @@
 #   docker compose up -d --build                # or docker-compose (1.29: Debian's package)
 #   docker compose up -d --scale worker=8       # more build workers (same image)
 #
-# Written for both Compose v2 and docker-compose 1.29 (which tests/test_container.py runs):
+# Kept to what docker-compose 1.29 also accepts (tests/test_container.py runs it with that):
 # hence no top-level `name:` (COMPOSE_PROJECT_NAME in .env instead) and no `env_file:` (.env
 # feeds the ${...} interpolation below; settings go under `environment:`).
 # Both replicas publish on the host ports 8000-8001 (one each); put your load balancer in
