@@ -9,6 +9,7 @@
 # Kept to what docker-compose 1.29 also accepts (tests/test_container.py runs it with that):
 # hence no top-level `name:` (COMPOSE_PROJECT_NAME in .env instead) and no `env_file:` (.env
 # feeds the ${...} interpolation below; settings go under `environment:`).
+#
 # Both replicas publish on the host ports 8000-8001 (one each); put your load balancer in
 # front of them. Replicas share the volume `store`: table files are written atomically and
 # each build holds a per-table flock, so they never serve a partial table and never build
