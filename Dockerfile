@@ -17,7 +17,7 @@ RUN python -m venv /opt/venv
 ENV PATH=/opt/venv/bin:$PATH
 WORKDIR /src
 # Only the dependency list: this layer (the slow one) is rebuilt only when pyproject changes.
-# The wheels' own test suites (scipy's and numpy's `tests` folders, about 60 MB) are removed
+# The wheels' own test suites (scipy's and numpy's `tests` folders, about 50 MB) are removed
 # in the same layer; pip and setuptools leave the venv after the project is installed (26 MB):
 # the runtime image installs nothing.
 COPY pyproject.toml ./
