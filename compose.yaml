@@ -1,16 +1,19 @@
 # roughcharge next to a simulation cluster (issue 8): 2 service replicas sharing one table
 # store, and a Dask scheduler with workers that build the tables.
 #
-#   echo "ROUGHCHARGE_API_KEY=$(python3 -c 'import secrets; print(secrets.token_urlsafe(32))')" > .env
-#   docker compose up -d --build
+#   printf 'COMPOSE_PROJECT_NAME=roughcharge\nROUGHCHARGE_API_KEY=%s\n' \
+#       "$(python3 -c 'import secrets; print(secrets.token_urlsafe(32))')" > .env
+#   docker compose up -d --build                # or docker-compose (1.29: Debian's package)
 #   docker compose up -d --scale worker=8       # more build workers (same image)
+#
+# Kept to what docker-compose 1.29 also accepts (tests/test_container.py runs it with that):
+# hence no top-level `name:` (COMPOSE_PROJECT_NAME in .env instead) and no `env_file:` (.env
+# feeds the ${...} interpolation below; settings go under `environment:`).
 #
 # Both replicas publish on the host ports 8000-8001 (one each); put your load balancer in
 # front of them. Replicas share the volume `store`: table files are written atomically and
 # each build holds a per-table flock, so they never serve a partial table and never build
 # the same table twice at once (see README, "Deploying").
-name: roughcharge
-
 x-image: &image
   image: roughcharge:${ROUGHCHARGE_TAG:-latest}
   build:
@@ -23,9 +26,6 @@ services:
     <<: *image
     deploy:
       replicas: 2
-    env_file:
-      - path: .env
-        required: false
     environment:
       # Required: the service refuses to start on 0.0.0.0 without it (401 on writes otherwise).
       ROUGHCHARGE_API_KEY: ${ROUGHCHARGE_API_KEY:?set ROUGHCHARGE_API_KEY in the environment or in .env}
