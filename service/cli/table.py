@@ -4,6 +4,9 @@
 * ``roughcharge table export OUT.npz --format json|csv|openfoam -o PATH``: JSON and CSV to a
   file; OpenFOAM to a directory of ``interpolation2DTable`` files (x = radius_m,
   y = normal velocity) plus ``tableInfo``, or with ``--archive tar.gz|zip`` to one archive.
+* ``roughcharge table export OUT.npz --format rctable [--out-of-range POLICY] -o FILE``: the
+  binary file of the C evaluator (``clients/c``, layout in
+  :mod:`roughcharge.service.pipeline.rctable`).
 
 Every read verifies the checksum; a corrupt file exits with status 2.
 """
@@ -32,7 +35,7 @@ def register(sub: Any) -> None:
     show.set_defaults(func=run)
     export = actions.add_parser("export", help="convert a table file")
     export.add_argument("file", metavar="TABLE.npz")
-    export.add_argument("--format", required=True, choices=("json", "csv", "openfoam"))
+    export.add_argument("--format", required=True, choices=("json", "csv", "openfoam", "rctable"))
     export.add_argument(
         "-o",
         "--output",
@@ -44,6 +47,12 @@ def register(sub: Any) -> None:
         "--archive",
         choices=("tar.gz", "zip"),
         help="openfoam: write one archive instead of a directory",
+    )
+    export.add_argument(
+        "--out-of-range",
+        choices=("clamp", "error", "extrapolate"),
+        default="clamp",
+        help="rctable: out-of-range policy recorded in the file (default clamp)",
     )
     export.set_defaults(func=run)
 
@@ -109,6 +118,10 @@ def run(args: argparse.Namespace) -> int:
         atomic_write_bytes(out, tablefile.export_json(table))
     elif args.format == "csv":
         atomic_write_bytes(out, tablefile.export_csv(table))
+    elif args.format == "rctable":
+        from roughcharge.service.pipeline.rctable import export_rctable
+
+        atomic_write_bytes(out, export_rctable(table, args.out_of_range))
     elif args.archive:
         atomic_write_bytes(out, tablefile.export_openfoam_archive(table, args.archive))
     else:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Body, Header, Query, Response
+from fastapi import APIRouter, Body, Header, HTTPException, Query, Response
 from fastapi.concurrency import run_in_threadpool
 from roughcharge.service.api.deps import StateDep, WriteAuth
 from roughcharge.service.api.tables import (
@@ -27,6 +27,7 @@ from roughcharge.service.api.tables import (
     table_document,
 )
 from roughcharge.service.pipeline import tablefile
+from roughcharge.service.pipeline.rctable import export_rctable
 from roughcharge.service.pipeline.spec import TableSpec
 
 router = APIRouter(prefix="/v1/tables", tags=["tables"])
@@ -116,7 +117,8 @@ def _etag_matches(header: str | None, table_id: str) -> bool:
     return False
 
 
-def _render(table: Any, fmt: str, archive: str) -> tuple[bytes, str, str]:
+def _render(table: Any, fmt: str, option: str) -> tuple[bytes, str, str]:
+    """Bytes, media type and file name; ``option``: archive (openfoam) or policy (rctable)."""
     tid = table.table_id
     if fmt == "npz":
         return tablefile.table_to_npz_bytes(table), MEDIA["npz"], f"{tid}.npz"
@@ -124,8 +126,14 @@ def _render(table: Any, fmt: str, archive: str) -> tuple[bytes, str, str]:
         return tablefile.export_json(table), MEDIA["json"], f"{tid}.json"
     if fmt == "csv":
         return tablefile.export_csv(table), MEDIA["csv"], f"{tid}.csv"
-    data = tablefile.export_openfoam_archive(table, archive)
-    return data, MEDIA[archive], f"{tid}-openfoam.{archive}"
+    if fmt == "rctable":
+        try:
+            data = export_rctable(table, option)
+        except ValueError as exc:
+            raise HTTPException(422, f"format: {exc}") from None
+        return data, MEDIA["npz"], f"{tid}.rctable"
+    data = tablefile.export_openfoam_archive(table, option)
+    return data, MEDIA[option], f"{tid}-openfoam.{option}"
 
 
 @router.get(
@@ -151,15 +159,20 @@ async def download(
     table_id: str,
     state: StateDep,
     format: Annotated[
-        Literal["npz", "json", "csv", "openfoam"],
+        Literal["npz", "json", "csv", "openfoam", "rctable"],
         Query(
             description="npz (canonical), json, csv (long form) or openfoam "
-            "(interpolation2DTable files, x = radius_m, y = velocity, in an archive)"
+            "(interpolation2DTable files, x = radius_m, y = velocity, in an archive) or rctable "
+            "(binary file of the C evaluator clients/c)"
         ),
     ] = "npz",
     archive: Annotated[
         Literal["zip", "tar.gz"], Query(description="archive type of format=openfoam")
     ] = "zip",
+    out_of_range: Annotated[
+        Literal["clamp", "error", "extrapolate"],
+        Query(description="out-of-range policy recorded in format=rctable"),
+    ] = "clamp",
     if_none_match: Annotated[str | None, Header()] = None,
 ) -> Response:
     """The table file; ``ETag`` = the id, immutable caching, ``304`` on ``If-None-Match``."""
@@ -167,10 +180,11 @@ async def download(
     table = await ready_table(state, table_id)
     if _etag_matches(if_none_match, table_id):
         return Response(status_code=304, headers=headers)
-    key = (table_id, format, archive if format == "openfoam" else "")
+    option = {"openfoam": archive, "rctable": out_of_range}.get(format, "")
+    key = (table_id, format, option)
     cached = state.downloads.get(key)
     if cached is None:
-        cached = await run_in_threadpool(_render, table, format, archive)
+        cached = await run_in_threadpool(_render, table, format, option)
         state.downloads.put(key, cached)
     data, media, filename = cached
     headers["Content-Disposition"] = f'attachment; filename="{filename}"'

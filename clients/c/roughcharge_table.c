@@ -1,0 +1,579 @@
+/*
+ * roughcharge C evaluator (see roughcharge_table.h). Mirrors core/interpolation.py:
+ * _Axis.locate, _cell_coefficients, _evaluate_cells and charge_collisions (mean mode),
+ * including the order of floating-point operations and the order in which input errors
+ * are detected (queries in chunks of 16384: radius validity, velocity validity, radius
+ * range, velocity range, charge rule). Keep both in step.
+ */
+#include "roughcharge_table.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define RC_MAGIC "RCTABLE"
+#define RC_VERSION 1u
+#define RC_HEADER_SIZE 64u
+#define RC_AXIS_NAME 32u
+#define RC_FIELD_NAME 64u
+#define RC_TRAILER 8u
+#define RC_CHUNK 16384u
+#define RC_MAX_FILE ((uint64_t)1 << 34) /* 16 GiB: refuse absurd sizes before malloc */
+
+enum { POLICY_CLAMP = 0, POLICY_ERROR = 1, POLICY_EXTRAPOLATE = 2 };
+static const char *const policy_names[] = {"clamp", "error", "extrapolate"};
+
+typedef struct {
+    const char *name; /* field name used in error messages */
+    size_t n;
+    double *nodes, *log_nodes, *inv_width;
+    double lo, hi, inv_step;
+    int uniform;
+} rc_axis;
+
+typedef struct {
+    size_t n_cells;
+    double *c0, *c1, *c2, *c3; /* g = ((c3 s + c2) t + c0) + c1 s */
+    double sign;               /* +1 / -1: g = ln|f| with that sign; 0: g = f */
+} rc_field;
+
+struct rc_table {
+    rc_axis radius, velocity;
+    size_t n_v_cells;
+    rc_field area, saturation;
+    int has_saturation;
+    int policy;
+    double sigma;
+    char id[128];
+    char err[512];
+};
+
+/* ------------------------------------------------------------------ helpers */
+
+static void set_err(char *buf, size_t len, const char *fmt, ...) {
+    va_list ap;
+    if (buf == NULL || len == 0) return;
+    va_start(ap, fmt);
+    vsnprintf(buf, len, fmt, ap);
+    va_end(ap);
+}
+
+static uint32_t crc32_update(uint32_t crc, const unsigned char *p, size_t n) {
+    static uint32_t table[256];
+    static int ready = 0;
+    if (!ready) { /* idempotent: concurrent first calls write the same values */
+        for (uint32_t i = 0; i < 256; ++i) {
+            uint32_t c = i;
+            for (int k = 0; k < 8; ++k) c = (c & 1u) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
+            table[i] = c;
+        }
+        ready = 1;
+    }
+    crc = ~crc;
+    for (size_t i = 0; i < n; ++i) crc = table[(crc ^ p[i]) & 0xFFu] ^ (crc >> 8);
+    return ~crc;
+}
+
+static uint32_t get_u32(const unsigned char *p) {
+    return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
+}
+
+static uint64_t get_u64(const unsigned char *p) {
+    return (uint64_t)get_u32(p) | (uint64_t)get_u32(p + 4) << 32;
+}
+
+static double get_f64(const unsigned char *p) {
+    uint64_t bits = get_u64(p);
+    double d;
+    memcpy(&d, &bits, sizeof d);
+    return d;
+}
+
+/* A bounds-checked cursor over the file's bytes (before the trailer). */
+typedef struct {
+    const unsigned char *data;
+    size_t size, pos;
+} cursor;
+
+static const unsigned char *take(cursor *c, size_t n) {
+    if (n > c->size - c->pos) return NULL;
+    c->pos += n;
+    return c->data + c->pos - n;
+}
+
+static void axis_free(rc_axis *a) {
+    free(a->nodes);
+    free(a->log_nodes);
+    free(a->inv_width);
+}
+
+static void field_free(rc_field *f) {
+    free(f->c0);
+    free(f->c1);
+    free(f->c2);
+    free(f->c3);
+}
+
+/* ------------------------------------------------------------------ axis */
+
+/* _check_axis + _Axis.__init__; 0 on success. */
+static int axis_init(rc_axis *a, const char *name, const char *file_name, const unsigned char *p,
+                     size_t n, char *err, size_t errlen) {
+    a->name = name;
+    a->n = n;
+    a->nodes = malloc(n * sizeof(double));
+    a->log_nodes = malloc(n * sizeof(double));
+    a->inv_width = malloc((n > 1 ? n - 1 : 1) * sizeof(double));
+    if (!a->nodes || !a->log_nodes || !a->inv_width) {
+        set_err(err, errlen, "out of memory");
+        return -1;
+    }
+    for (size_t k = 0; k < n; ++k) {
+        double v = get_f64(p + 8 * k);
+        if (!(isfinite(v) && v > 0)) {
+            set_err(err, errlen, "%s[%zu]: must be finite and > 0, got %.17g", file_name, k, v);
+            return -1;
+        }
+        if (k > 0 && !(v > a->nodes[k - 1])) {
+            set_err(err, errlen, "%s[%zu]: must be strictly ascending", file_name, k);
+            return -1;
+        }
+        a->nodes[k] = v;
+        a->log_nodes[k] = log(v);
+    }
+    a->lo = a->log_nodes[0];
+    a->hi = a->log_nodes[n - 1];
+    a->uniform = 0;
+    a->inv_step = 0;
+    if (n < 2) return 0;
+    /* np.allclose(steps, steps[0], rtol=1e-9, atol=0): |a - b| <= rtol |b| */
+    double step0 = a->log_nodes[1] - a->log_nodes[0];
+    a->uniform = 1;
+    for (size_t k = 0; k + 1 < n; ++k) {
+        double step = a->log_nodes[k + 1] - a->log_nodes[k];
+        a->inv_width[k] = 1.0 / step;
+        if (!(fabs(step - step0) <= 1e-9 * fabs(step0))) a->uniform = 0;
+    }
+    a->inv_step = 1.0 / step0;
+    return 0;
+}
+
+/* _Axis.locate for one value (already validated): cell index and fractional position. */
+static inline void axis_locate(const rc_axis *a, int policy, double v, size_t *idx, double *t) {
+    if (a->n == 1) {
+        *idx = 0;
+        *t = 0.0;
+        return;
+    }
+    double logv = log(v);
+    if (policy != POLICY_EXTRAPOLATE) {
+        /* np.clip(logv, lo, hi) */
+        logv = logv < a->lo ? a->lo : logv;
+        logv = logv > a->hi ? a->hi : logv;
+    }
+    const double top = (double)(a->n - 2);
+    if (a->uniform) {
+        double pos = logv;
+        pos -= a->lo;
+        pos *= a->inv_step;
+        double cellf = floor(pos);
+        cellf = cellf < top ? cellf : top;
+        if (policy == POLICY_EXTRAPOLATE) cellf = cellf > 0.0 ? cellf : 0.0;
+        pos -= cellf;
+        *idx = (size_t)cellf;
+        *t = pos;
+        return;
+    }
+    /* np.searchsorted(log_nodes, logv, side="right") - 1, clipped to [0, n - 2] */
+    size_t lo = 0, hi = a->n; /* first index with log_nodes[i] > logv lies in [lo, hi] */
+    while (lo < hi) {
+        size_t mid = lo + (hi - lo) / 2;
+        if (a->log_nodes[mid] > logv)
+            hi = mid;
+        else
+            lo = mid + 1;
+    }
+    size_t i = lo == 0 ? 0 : lo - 1;
+    i = i < a->n - 2 ? i : a->n - 2;
+    double pos = logv;
+    pos -= a->log_nodes[i];
+    pos *= a->inv_width[i];
+    *idx = i;
+    *t = pos;
+}
+
+/* ------------------------------------------------------------------ field */
+
+/* _cell_coefficients of values[i * nv + j] (radius i, velocity j). */
+static int field_init(rc_field *f, const double *values, size_t nr, size_t nv, char *err,
+                      size_t errlen) {
+    const size_t pr = nr > 1 ? nr : 2, pv = nv > 1 ? nv : 2;
+    f->n_cells = (pr - 1) * (pv - 1);
+    f->c0 = malloc(f->n_cells * sizeof(double));
+    f->c1 = malloc(f->n_cells * sizeof(double));
+    f->c2 = malloc(f->n_cells * sizeof(double));
+    f->c3 = malloc(f->n_cells * sizeof(double));
+    if (!f->c0 || !f->c1 || !f->c2 || !f->c3) {
+        set_err(err, errlen, "out of memory");
+        return -1;
+    }
+    int positive = 1, negative = 1;
+    for (size_t k = 0; k < nr * nv; ++k) {
+        positive = positive && values[k] > 0;
+        negative = negative && values[k] < 0;
+    }
+    f->sign = positive ? 1.0 : (negative ? -1.0 : 0.0);
+    size_t cell = 0;
+    for (size_t i = 0; i + 1 < pr; ++i) {
+        for (size_t j = 0; j + 1 < pv; ++j, ++cell) {
+            size_t i0 = i < nr - 1 ? i : nr - 1, i1 = i + 1 < nr - 1 ? i + 1 : nr - 1;
+            size_t j0 = j < nv - 1 ? j : nv - 1, j1 = j + 1 < nv - 1 ? j + 1 : nv - 1;
+            double g[4] = {values[i0 * nv + j0], values[i1 * nv + j0], values[i0 * nv + j1],
+                           values[i1 * nv + j1]};
+            if (f->sign != 0.0)
+                for (int k = 0; k < 4; ++k) g[k] = log(fabs(g[k]));
+            /* g00 = g[0], g10 = g[1], g01 = g[2], g11 = g[3] */
+            f->c0[cell] = g[0];
+            f->c1[cell] = g[1] - g[0];
+            f->c2[cell] = g[2] - g[0];
+            f->c3[cell] = g[3] - g[1] - g[2] + g[0];
+        }
+    }
+    (void)err;
+    (void)errlen;
+    return 0;
+}
+
+/* _evaluate_cells for one query. */
+static inline double field_eval(const rc_field *f, size_t cell, double s, double t) {
+    double tmp = f->c3[cell];
+    tmp *= s;
+    tmp += f->c2[cell];
+    tmp *= t;
+    tmp += f->c0[cell];
+    double out = f->c1[cell];
+    out *= s;
+    out += tmp;
+    if (f->sign != 0.0) {
+        out = exp(out);
+        if (f->sign < 0) out = -out;
+    }
+    return out;
+}
+
+/* ------------------------------------------------------------------ open / close */
+
+static int read_file(const char *path, unsigned char **data, size_t *size, char *err,
+                     size_t errlen) {
+    FILE *fp = fopen(path, "rb");
+    if (fp == NULL) {
+        set_err(err, errlen, "%s: cannot open: %s", path, strerror(errno));
+        return -1;
+    }
+    size_t cap = 1 << 16, len = 0;
+    unsigned char *buf = malloc(cap);
+    while (buf != NULL) {
+        len += fread(buf + len, 1, cap - len, fp);
+        if (len < cap) break;
+        if ((uint64_t)cap >= RC_MAX_FILE) {
+            free(buf);
+            buf = NULL;
+            fclose(fp);
+            set_err(err, errlen, "%s: larger than %llu bytes", path,
+                    (unsigned long long)RC_MAX_FILE);
+            return -1;
+        }
+        unsigned char *bigger = realloc(buf, cap * 2);
+        if (bigger == NULL) {
+            free(buf);
+            buf = NULL;
+            break;
+        }
+        buf = bigger;
+        cap *= 2;
+    }
+    int bad = ferror(fp);
+    fclose(fp);
+    if (buf == NULL) {
+        set_err(err, errlen, "%s: out of memory", path);
+        return -1;
+    }
+    if (bad) {
+        free(buf);
+        set_err(err, errlen, "%s: read error", path);
+        return -1;
+    }
+    *data = buf;
+    *size = len;
+    return 0;
+}
+
+static int parse(rc_table *t, const unsigned char *data, size_t size, const char *path, char *err,
+                 size_t errlen) {
+    if (size < RC_HEADER_SIZE + RC_TRAILER) {
+        set_err(err, errlen, "%s: %zu bytes is too short for an rctable file", path, size);
+        return -1;
+    }
+    if (memcmp(data, RC_MAGIC "\0", 8) != 0) {
+        set_err(err, errlen, "%s: bad magic (not an rctable file)", path);
+        return -1;
+    }
+    uint32_t version = get_u32(data + 8), hsize = get_u32(data + 12);
+    if (version != RC_VERSION || hsize != RC_HEADER_SIZE) {
+        set_err(err, errlen, "%s: unsupported rctable version %u (this reader: %u)", path,
+                (unsigned)version, RC_VERSION);
+        return -1;
+    }
+    uint64_t fsize = get_u64(data + 16);
+    if (fsize != (uint64_t)size) {
+        set_err(err, errlen, "%s: truncated or padded: header says %llu bytes, file has %zu", path,
+                (unsigned long long)fsize, size);
+        return -1;
+    }
+    uint32_t crc = get_u32(data + size - RC_TRAILER);
+    if (crc != crc32_update(0, data, size - RC_TRAILER) || get_u32(data + size - 4) != 0) {
+        set_err(err, errlen, "%s: checksum mismatch (corrupt rctable file)", path);
+        return -1;
+    }
+    uint32_t kind = get_u32(data + 24), policy = get_u32(data + 28);
+    uint32_t n_axes = get_u32(data + 32), n_fields = get_u32(data + 36);
+    uint32_t id_len = get_u32(data + 48);
+    if (kind != 0) {
+        set_err(err, errlen,
+                "%s: collision kind %u is not supported (this reader: 0 = particle-wall)", path,
+                (unsigned)kind);
+        return -1;
+    }
+    if (policy > POLICY_EXTRAPOLATE) {
+        set_err(err, errlen, "%s: unknown out-of-range policy %u", path, (unsigned)policy);
+        return -1;
+    }
+    if (n_axes != 2) {
+        set_err(err, errlen, "%s: a particle-wall table needs 2 axes, file has %u", path,
+                (unsigned)n_axes);
+        return -1;
+    }
+    t->policy = (int)policy;
+    t->sigma = get_f64(data + 40);
+    if (!isfinite(t->sigma)) {
+        set_err(err, errlen, "%s: charge_density_C_m2 is not finite", path);
+        return -1;
+    }
+    cursor c = {data, size - RC_TRAILER, RC_HEADER_SIZE};
+    const unsigned char *p = take(&c, ((size_t)id_len + 7) / 8 * 8);
+    if (p == NULL || id_len > (uint32_t)(size)) goto truncated;
+    {
+        size_t keep = id_len < sizeof t->id - 1 ? id_len : sizeof t->id - 1;
+        memcpy(t->id, p, keep);
+        t->id[keep] = '\0';
+    }
+    static const char *const axis_names[2] = {"radius_m", "velocity_m_s"};
+    static const char *const query_names[2] = {"radius_m", "normal_velocity_m_s"};
+    rc_axis *axes[2] = {&t->radius, &t->velocity};
+    for (int k = 0; k < 2; ++k) {
+        const unsigned char *name = take(&c, RC_AXIS_NAME);
+        const unsigned char *np = take(&c, 8);
+        if (name == NULL || np == NULL) goto truncated;
+        if (memchr(name, '\0', RC_AXIS_NAME) == NULL ||
+            strcmp((const char *)name, axis_names[k]) != 0) {
+            set_err(err, errlen, "%s: axis %d must be %s", path, k, axis_names[k]);
+            return -1;
+        }
+        uint64_t n = get_u64(np);
+        if (n < 1 || n > (c.size - c.pos) / 8) goto truncated;
+        const unsigned char *nodes = take(&c, (size_t)n * 8);
+        if (axis_init(axes[k], query_names[k], axis_names[k], nodes, (size_t)n, err, errlen))
+            return -1;
+    }
+    const size_t nr = t->radius.n, nv = t->velocity.n, count = nr * nv;
+    t->n_v_cells = nv > 1 ? nv - 1 : 1;
+    double *values = malloc(count * sizeof(double));
+    if (values == NULL) {
+        set_err(err, errlen, "%s: out of memory", path);
+        return -1;
+    }
+    int have_area = 0;
+    for (uint32_t q = 0; q < n_fields; ++q) {
+        const unsigned char *name = take(&c, RC_FIELD_NAME);
+        if (name == NULL || count > (c.size - c.pos) / 8) {
+            free(values);
+            goto truncated;
+        }
+        const unsigned char *raw = take(&c, count * 8);
+        if (memchr(name, '\0', RC_FIELD_NAME) == NULL) {
+            free(values);
+            set_err(err, errlen, "%s: quantity %u has an unterminated name", path, (unsigned)q);
+            return -1;
+        }
+        rc_field *target = NULL;
+        if (strcmp((const char *)name, "real_contact_area_m2_mean") == 0 && !have_area) {
+            target = &t->area;
+            have_area = 1;
+        } else if (strcmp((const char *)name, "saturation_charge_C_mean") == 0 &&
+                   !t->has_saturation) {
+            target = &t->saturation;
+            t->has_saturation = 1;
+        }
+        if (target == NULL) continue;
+        for (size_t k = 0; k < count; ++k) {
+            values[k] = get_f64(raw + 8 * k);
+            if (!isfinite(values[k])) {
+                set_err(err, errlen, "%s: %s[%zu]: table values must be finite", path,
+                        (const char *)name, k);
+                free(values);
+                return -1;
+            }
+        }
+        if (field_init(target, values, nr, nv, err, errlen)) {
+            free(values);
+            return -1;
+        }
+    }
+    free(values);
+    if (c.pos != c.size) {
+        set_err(err, errlen, "%s: sections do not fill the file", path);
+        return -1;
+    }
+    if (!have_area) {
+        set_err(err, errlen, "%s: table: missing array 'real_contact_area_m2_mean'", path);
+        return -1;
+    }
+    return 0;
+truncated:
+    set_err(err, errlen, "%s: malformed rctable file (a section runs past the end)", path);
+    return -1;
+}
+
+rc_table *rc_table_open(const char *path, char *err, size_t errlen) {
+    set_err(err, errlen, "%s", "");
+    if (path == NULL) {
+        set_err(err, errlen, "path: NULL");
+        return NULL;
+    }
+    unsigned char *data = NULL;
+    size_t size = 0;
+    if (read_file(path, &data, &size, err, errlen)) return NULL;
+    rc_table *t = calloc(1, sizeof *t);
+    if (t == NULL) {
+        free(data);
+        set_err(err, errlen, "out of memory");
+        return NULL;
+    }
+    int rc = parse(t, data, size, path, err, errlen);
+    free(data);
+    if (rc) {
+        rc_table_close(t);
+        return NULL;
+    }
+    return t;
+}
+
+void rc_table_close(rc_table *t) {
+    if (t == NULL) return;
+    axis_free(&t->radius);
+    axis_free(&t->velocity);
+    field_free(&t->area);
+    field_free(&t->saturation);
+    free(t);
+}
+
+const char *rc_table_error(const rc_table *t) { return t == NULL ? "table: NULL" : t->err; }
+double rc_table_charge_density(const rc_table *t) { return t->sigma; }
+const char *rc_table_out_of_range(const rc_table *t) { return policy_names[t->policy]; }
+const char *rc_table_id(const rc_table *t) { return t->id; }
+size_t rc_table_n_radius(const rc_table *t) { return t->radius.n; }
+size_t rc_table_n_velocity(const rc_table *t) { return t->velocity.n; }
+
+/* ------------------------------------------------------------------ charge */
+
+static int fail(const rc_table *t, const char *fmt, ...) {
+    char *buf = ((rc_table *)t)->err; /* the table owns its message buffer */
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(buf, sizeof t->err, fmt, ap);
+    va_end(ap);
+    return 1;
+}
+
+/* _check_chunk: every element finite and > 0. */
+static int check_positive(const rc_table *t, const char *name, const double *x, size_t a,
+                          size_t b) {
+    for (size_t k = a; k < b; ++k)
+        if (!(x[k] > 0 && x[k] < INFINITY))
+            return fail(t, "%s[%zu]: must be finite and > 0, got %.17g", name, k, x[k]);
+    return 0;
+}
+
+/* The "error" policy of _Axis.locate: ln x outside [ln x_0, ln x_(n-1)]. */
+static int check_range(const rc_table *t, const rc_axis *ax, const double *x, size_t a, size_t b) {
+    for (size_t k = a; k < b; ++k) {
+        double lv = log(x[k]);
+        if (lv < ax->lo || lv > ax->hi)
+            return fail(t, "%s[%zu]: %.17g is outside the table range [%.17g, %.17g]", ax->name,
+                        k, x[k], ax->nodes[0], ax->nodes[ax->n - 1]);
+    }
+    return 0;
+}
+
+int rc_table_charge(const rc_table *t, size_t n, const double *normal_velocity_m_s,
+                    const double *radius_m, const double *charge_C, double *delta_charge_C,
+                    double *real_contact_area_m2, double *charge_after_C) {
+    if (t == NULL) return 1;
+    ((rc_table *)t)->err[0] = '\0';
+    if (n == 0) return 0;
+    if (!normal_velocity_m_s || !radius_m || !delta_charge_C || !real_contact_area_m2 ||
+        !charge_after_C)
+        return fail(t, "rc_table_charge: NULL array");
+    const double *u = normal_velocity_m_s, *r = radius_m, *q = charge_C;
+    if (q != NULL) {
+        if (!t->has_saturation) return fail(t, "table: missing array 'saturation_charge_C_mean'");
+        for (size_t k = 0; k < n; ++k)
+            if (!isfinite(q[k])) return fail(t, "charge_C[%zu]: must be finite, got %.17g", k, q[k]);
+    }
+    const double sigma = t->sigma;
+    for (size_t a = 0; a < n; a += RC_CHUNK) {
+        const size_t b = n - a < RC_CHUNK ? n : a + RC_CHUNK;
+        if (check_positive(t, "radius_m", r, a, b) ||
+            check_positive(t, "normal_velocity_m_s", u, a, b))
+            return 1;
+        if (t->policy == POLICY_ERROR &&
+            (check_range(t, &t->radius, r, a, b) || check_range(t, &t->velocity, u, a, b)))
+            return 1;
+        for (size_t k = a; k < b; ++k) {
+            size_t ir, iu;
+            double s, tt;
+            axis_locate(&t->radius, t->policy, r[k], &ir, &s);
+            axis_locate(&t->velocity, t->policy, u[k], &iu, &tt);
+            size_t cell = ir * t->n_v_cells;
+            cell += iu;
+            const double area = field_eval(&t->area, cell, s, tt);
+            double dq = area * sigma;
+            real_contact_area_m2[k] = area;
+            if (q == NULL) {
+                delta_charge_C[k] = dq;
+                charge_after_C[k] = dq;
+                continue;
+            }
+            const double qs = field_eval(&t->saturation, cell, s, tt);
+            double factor = 1.0;
+            if (qs != 0) {
+                factor = q[k] / qs;
+                factor = 1.0 - factor;
+            }
+            dq *= factor;
+            delta_charge_C[k] = dq;
+            charge_after_C[k] = q[k] + dq;
+        }
+        if (q != NULL)
+            for (size_t k = a; k < b; ++k)
+                if (!isfinite(charge_after_C[k]))
+                    return fail(t, "charge_C[%zu]: %.17g C overflows the charge rule "
+                                   "(|q/q_inf| too large)",
+                                k, q[k]);
+    }
+    return 0;
+}

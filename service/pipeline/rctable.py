@@ -1,0 +1,194 @@
+"""The ``rctable`` binary export: a table file that C reads without a zip or JSON library.
+
+Written by ``roughcharge table export TABLE --format rctable -o FILE`` and served by
+``GET /v1/tables/{id}/download?format=rctable``; read by the C evaluator in ``clients/c``
+(``rc_table_open``), which implements exactly
+:func:`roughcharge.core.interpolation.charge_collisions` (mean mode) on it. Layout,
+version 1, every number little-endian, every section a multiple of 8 bytes long:
+
+==========  =========  ==========================================================================
+offset      type       content
+==========  =========  ==========================================================================
+0           char[8]    magic ``RCTABLE\\0``
+8           u32        format version (1)
+12          u32        header size in bytes (64)
+16          u64        file size in bytes, trailer included
+24          u32        collision kind: 0 particle–wall, 1 particle–particle (reserved)
+28          u32        out-of-range policy: 0 ``clamp``, 1 ``error``, 2 ``extrapolate``
+32          u32        number of axes A (2 for particle–wall)
+36          u32        number of quantities Q
+40          f64        charge density σ_q (C/m²), ``charge_density_C_m2``
+48          u32        length L of the table id in bytes
+52          u32, u64   zero (reserved)
+64          char[L]    table id (ASCII), zero-padded to a multiple of 8
+...         A axes     each: ``char[32]`` name (zero-padded), ``u64`` n, ``f64[n]`` nodes
+...         Q fields   each: ``char[64]`` name (zero-padded), ``f64[n_0·…·n_(A-1)]`` values,
+                       C order (the last axis varies fastest)
+end − 8     u32, u32   CRC-32 (zlib/IEEE 802.3) of every byte before it, then zero
+==========  =========  ==========================================================================
+
+Axes of a particle–wall table (kind 0): ``radius_m`` (particle radius, m) then
+``velocity_m_s`` (normal impact velocity, m/s), as in the ``.npz``. A particle–particle table
+(kind 1) will add a second radius axis ``radius_b_m`` between them (A = 3); version 1 readers
+reject kinds they do not know. The quantities are every finite (radius, velocity) array of
+the table (``real_contact_area_m2_mean`` and ``saturation_charge_C_mean`` at least, for the
+charge rule). The out-of-range policy is the one of
+:func:`~roughcharge.core.interpolation.charge_collisions`, chosen at export time.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from roughcharge.core.interpolation import OUT_OF_RANGE_POLICIES
+from roughcharge.service.pipeline.tablefile import Table, TableCorruptError
+
+__all__ = ["MAGIC", "RCTABLE_VERSION", "RcTable", "export_rctable", "read_rctable"]
+
+MAGIC = b"RCTABLE\0"
+RCTABLE_VERSION = 1
+HEADER_SIZE = 64
+AXIS_NAME_LEN = 32
+FIELD_NAME_LEN = 64
+TRAILER_SIZE = 8
+COLLISION_KINDS = ("particle-wall", "particle-particle")
+_HEADER = struct.Struct("<8sIIQIIIIdIIQ")
+assert _HEADER.size == HEADER_SIZE
+
+
+def _pad8(data: bytes) -> bytes:
+    return data + b"\0" * (-len(data) % 8)
+
+
+def _name(name: str, size: int) -> bytes:
+    raw = name.encode("ascii")
+    if len(raw) >= size:
+        raise ValueError(f"name {name!r} longer than {size - 1} bytes")
+    return raw + b"\0" * (size - len(raw))
+
+
+def export_rctable(table: Table, out_of_range: str = "clamp") -> bytes:
+    """The table as an ``rctable`` file (module docstring), particle–wall kind.
+
+    Parameters
+    ----------
+    table : Table
+        A verified table.
+    out_of_range : {"clamp", "error", "extrapolate"}
+        Policy recorded in the file, applied by the C evaluator.
+
+    Raises
+    ------
+    ValueError
+        If the policy is unknown or the table lacks ``charge_density_C_m2``.
+    """
+    if out_of_range not in OUT_OF_RANGE_POLICIES:
+        raise ValueError(f"out_of_range: must be one of {OUT_OF_RANGE_POLICIES}")
+    if "charge_density_C_m2" not in table.arrays:
+        raise ValueError("table lacks charge_density_C_m2")
+    sigma = float(np.asarray(table.arrays["charge_density_C_m2"], dtype=np.float64).reshape(-1)[0])
+    axes = [("radius_m", table.radius_m), ("velocity_m_s", table.velocity_m_s)]
+    fields = []
+    for name in table.grid_fields():
+        values = np.asarray(table.arrays[name], dtype="<f8")
+        if np.all(np.isfinite(values)):
+            fields.append((name, values))
+    body = bytearray(_pad8(table.table_id.encode("ascii")))
+    for name, nodes in axes:
+        arr = np.asarray(nodes, dtype="<f8").reshape(-1)
+        body += _name(name, AXIS_NAME_LEN) + struct.pack("<Q", arr.size) + arr.tobytes()
+    for name, values in fields:
+        body += _name(name, FIELD_NAME_LEN) + np.ascontiguousarray(values).tobytes()
+    size = HEADER_SIZE + len(body) + TRAILER_SIZE
+    header = _HEADER.pack(
+        MAGIC,
+        RCTABLE_VERSION,
+        HEADER_SIZE,
+        size,
+        0,
+        OUT_OF_RANGE_POLICIES.index(out_of_range),
+        len(axes),
+        len(fields),
+        sigma,
+        len(table.table_id.encode("ascii")),
+        0,
+        0,
+    )
+    data = header + bytes(body)
+    return data + struct.pack("<II", zlib.crc32(data), 0)
+
+
+@dataclass(frozen=True)
+class RcTable:
+    """Contents of an ``rctable`` file.
+
+    Attributes
+    ----------
+    table_id : str
+    collision_kind : str
+        ``"particle-wall"`` or ``"particle-particle"``.
+    out_of_range : str
+        The recorded policy.
+    arrays : dict of str to ndarray
+        Axes, quantities and ``charge_density_C_m2`` (0-d), as for
+        :func:`~roughcharge.core.interpolation.charge_collisions`.
+    """
+
+    table_id: str
+    collision_kind: str
+    out_of_range: str
+    arrays: dict[str, Any]
+
+
+def read_rctable(data: bytes) -> RcTable:
+    """Parse and verify an ``rctable`` file (the reference reader of the C evaluator).
+
+    Raises
+    ------
+    TableCorruptError
+        On a bad magic, version, size, layout or checksum.
+    """
+    if len(data) < HEADER_SIZE + TRAILER_SIZE:
+        raise TableCorruptError(f"rctable: {len(data)} bytes is shorter than a header")
+    (magic, version, hsize, size, kind, policy, n_axes, n_fields, sigma, id_len, _, _) = (
+        _HEADER.unpack_from(data)
+    )
+    if magic != MAGIC:
+        raise TableCorruptError("rctable: bad magic (not an rctable file)")
+    if version != RCTABLE_VERSION or hsize != HEADER_SIZE:
+        raise TableCorruptError(f"rctable: unsupported version {version}")
+    if size != len(data):
+        raise TableCorruptError(f"rctable: header says {size} bytes, file has {len(data)}")
+    crc, pad = struct.unpack_from("<II", data, size - TRAILER_SIZE)
+    if crc != zlib.crc32(data[: size - TRAILER_SIZE]) or pad != 0:
+        raise TableCorruptError("rctable: checksum mismatch")
+    if kind >= len(COLLISION_KINDS) or policy >= len(OUT_OF_RANGE_POLICIES):
+        raise TableCorruptError("rctable: unknown collision kind or out-of-range policy")
+    pos = HEADER_SIZE
+    table_id = data[pos : pos + id_len].decode("ascii")
+    pos += id_len + (-id_len % 8)
+    arrays: dict[str, Any] = {"charge_density_C_m2": np.float64(sigma)}
+    shape: list[int] = []
+    try:
+        for _ in range(n_axes):
+            name = data[pos : pos + AXIS_NAME_LEN].rstrip(b"\0").decode("ascii")
+            (n,) = struct.unpack_from("<Q", data, pos + AXIS_NAME_LEN)
+            pos += AXIS_NAME_LEN + 8
+            arrays[name] = np.frombuffer(data, "<f8", n, pos).astype(np.float64)
+            shape.append(n)
+            pos += 8 * n
+        count = int(np.prod(shape))
+        for _ in range(n_fields):
+            name = data[pos : pos + FIELD_NAME_LEN].rstrip(b"\0").decode("ascii")
+            pos += FIELD_NAME_LEN
+            arrays[name] = np.frombuffer(data, "<f8", count, pos).astype(np.float64).reshape(shape)
+            pos += 8 * count
+    except (ValueError, struct.error, UnicodeDecodeError) as exc:
+        raise TableCorruptError(f"rctable: truncated or malformed ({exc})") from None
+    if pos != size - TRAILER_SIZE:
+        raise TableCorruptError("rctable: sections do not fill the file")
+    return RcTable(table_id, COLLISION_KINDS[kind], OUT_OF_RANGE_POLICIES[policy], arrays)

@@ -1,0 +1,330 @@
+"""The C evaluator (``clients/c``) on ``rctable`` files against ``core/interpolation.py``.
+
+Compiles ``clients/c/roughcharge_table.c`` with the command-line driver
+``clients/c/examples/rc_charge.c`` under ``-fsanitize=address,undefined`` (every run aborts
+on a memory or undefined-behaviour error) and compares its answers on 10⁵+ random
+collisions, on the nodes, inside and out of range, with
+:func:`roughcharge.core.interpolation.charge_collisions`; corrupted and truncated files must
+give an error message and exit status 2, never a crash. The Fortran ``iso_c_binding``
+module is compiled with gfortran and called from a small program.
+
+Needs gcc (and gfortran for the Fortran test; ``.ci/install-c.sh``): skipped without
+them, except in CI (``CI`` set), where their absence is a failure.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import struct
+import subprocess
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from roughcharge.core.interpolation import InterpolationInputError, charge_collisions
+from roughcharge.service.cli import main
+from roughcharge.service.pipeline.rctable import export_rctable, read_rctable
+from roughcharge.service.pipeline.tablefile import (
+    Table,
+    TableCorruptError,
+    identity_hash,
+    make_table,
+    table_to_npz_bytes,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+CDIR = ROOT / "clients" / "c"
+SAN_ENV = {
+    **os.environ,
+    "ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0:exitcode=99",
+    "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1:exitcode=98",
+}
+
+
+def _require(tool: str) -> str:
+    path = shutil.which(tool)
+    if path:
+        return path
+    why = f"{tool} not found; run .ci/install-c.sh"
+    if os.environ.get("CI"):
+        pytest.fail(f"CI: {why}")
+    pytest.skip(why)
+
+
+@pytest.fixture(scope="module")
+def driver(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """rc_charge built with -fsanitize=address,undefined."""
+    gcc = _require("gcc")
+    exe = tmp_path_factory.mktemp("c") / "rc_charge"
+    subprocess.run(
+        [
+            gcc,
+            "-std=c99",
+            "-O2",
+            "-g",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-pedantic",
+            "-ffp-contract=off",
+            "-fsanitize=address,undefined",
+            "-fno-sanitize-recover=all",
+            f"-I{CDIR}",
+            "-o",
+            str(exe),
+            str(CDIR / "examples" / "rc_charge.c"),
+            str(CDIR / "roughcharge_table.c"),
+            "-lm",
+        ],
+        check=True,
+    )
+    return exe
+
+
+def _table(radius_m: np.ndarray, velocity_m_s: np.ndarray, saturation_zero: bool = False) -> Table:
+    rr, uu = np.meshgrid(radius_m, velocity_m_s, indexing="ij")
+    rng = np.random.default_rng(7)
+    # a rough power law (not exactly one, so log-bilinear interpolation is non-trivial)
+    area = 1e-3 * rr**1.7 * uu**0.8 * np.exp(0.2 * rng.standard_normal(rr.shape))
+    sat = -2e-5 * 4 * np.pi * rr**2 * (0.4 + 0.1 * rng.random(rr.shape))
+    if saturation_zero:  # a zero anywhere: Q interpolates linearly
+        sat[0, 0] = 0.0
+    arrays = {
+        "radius_m": radius_m,
+        "velocity_m_s": velocity_m_s,
+        "real_contact_area_m2_mean": area,
+        "saturation_charge_C_mean": sat,
+        "flattened_asperities_mean": np.round(area * 1e9),
+        "charge_density_C_m2": np.array(-2e-5),
+    }
+    return make_table(arrays, "{}", identity_hash("{}", "test"), {"model_version": "test"})
+
+
+TABLES = {
+    "uniform": (np.geomspace(1e-4, 1e-3, 7), np.geomspace(0.1, 5.0, 9), False),
+    "nonuniform": (
+        np.array([1e-4, 1.3e-4, 2.9e-4, 3e-4, 8e-4]),
+        np.array([0.05, 0.1, 0.7, 0.75, 2.0, 6.0]),
+        True,
+    ),
+    "one-radius": (np.array([5e-4]), np.geomspace(0.2, 2.0, 4), False),
+}
+
+
+def _write(path: Path, table: Table, policy: str = "clamp") -> Path:
+    path.write_bytes(export_rctable(table, policy))
+    return path
+
+
+def _queries(table: Table, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Random collisions: a third inside, a third on nodes, a third out of range."""
+    rng = np.random.default_rng(seed)
+    r_nodes, u_nodes = table.radius_m, table.velocity_m_s
+
+    def axis(nodes: np.ndarray) -> np.ndarray:
+        lo, hi = np.log(nodes[0]), np.log(nodes[-1])
+        inside = np.exp(rng.uniform(lo, hi, n))
+        on = rng.choice(nodes, n)
+        out = np.exp(rng.uniform(lo - 1.5, hi + 1.5, n))
+        pick = rng.integers(0, 3, n)
+        return np.choose(pick, [inside, on, out])
+
+    r, u = axis(r_nodes), axis(u_nodes)
+    q_sat = -2e-5 * 4 * np.pi * r**2 * 0.45
+    q = q_sat * rng.uniform(-1.0, 0.8, n)
+    q[rng.random(n) < 0.1] = 0.0
+    return u, r, q
+
+
+def _run(
+    driver: Path, table_file: Path, tmp: Path, u: np.ndarray, r: np.ndarray, q: np.ndarray | None
+) -> subprocess.CompletedProcess[str]:
+    n = u.size
+    inp = struct.pack("<QQ", n, 0 if q is None else 1) + u.tobytes() + r.tobytes()
+    if q is not None:
+        inp += q.tobytes()
+    (tmp / "in.bin").write_bytes(inp)
+    return subprocess.run(
+        [str(driver), str(table_file), str(tmp / "in.bin"), str(tmp / "out.bin")],
+        capture_output=True,
+        text=True,
+        env=SAN_ENV,
+        timeout=120,
+    )
+
+
+def _charge_c(
+    driver: Path, table_file: Path, tmp: Path, u: np.ndarray, r: np.ndarray, q: np.ndarray | None
+) -> dict[str, np.ndarray]:
+    proc = _run(driver, table_file, tmp, u, r, q)
+    assert proc.returncode == 0, proc.stderr
+    out = np.fromfile(tmp / "out.bin").reshape(3, u.size)
+    return {"delta_charge_C": out[0], "real_contact_area_m2": out[1], "charge_after_C": out[2]}
+
+
+def test_rctable_round_trip_and_cli(tmp_path: Path) -> None:
+    """The Python reader gets back the axes, quantities and policy; the CLI writes the same."""
+    table = _table(*TABLES["nonuniform"])
+    data = export_rctable(table, "extrapolate")
+    assert data[:8] == b"RCTABLE\0" and len(data) % 8 == 0
+    back = read_rctable(data)
+    assert (back.table_id, back.collision_kind, back.out_of_range) == (
+        table.table_id,
+        "particle-wall",
+        "extrapolate",
+    )
+    for key in [*table.grid_fields(), "radius_m", "velocity_m_s", "charge_density_C_m2"]:
+        np.testing.assert_array_equal(back.arrays[key], table.arrays[key])
+    (tmp_path / "t.npz").write_bytes(table_to_npz_bytes(table))
+    out = tmp_path / "t.rctable"
+    args = ["table", "export", str(tmp_path / "t.npz"), "--format", "rctable", "-o", str(out)]
+    assert main([*args, "--out-of-range", "extrapolate"]) == 0
+    assert out.read_bytes() == data
+    for bad in (data[:-1], data[:20], data[:8] + b"\x02" + data[9:]):
+        with pytest.raises(TableCorruptError):
+            read_rctable(bad)
+
+
+@pytest.mark.parametrize("name", sorted(TABLES))
+@pytest.mark.parametrize("policy", ["clamp", "extrapolate"])
+def test_c_equals_python(driver: Path, tmp_path: Path, name: str, policy: str) -> None:
+    """10⁵ collisions per table and policy, with and without charges: equal to 1e-12."""
+    table = _table(*TABLES[name])
+    f = _write(tmp_path / "t.rctable", table, policy)
+    u, r, q = _queries(table, 100_000, seed=len(name))
+    for charge in (q, None):
+        want = charge_collisions(
+            table.arrays, normal_velocity_m_s=u, radius_m=r, charge_C=charge, out_of_range=policy
+        )
+        got = _charge_c(driver, f, tmp_path, u, r, charge)
+        for key, value in want.items():
+            np.testing.assert_allclose(got[key], value, rtol=1e-12, atol=0, err_msg=key)
+    # the nodes themselves: the tabulated area exactly (to round-off)
+    rr, uu = np.meshgrid(table.radius_m, table.velocity_m_s, indexing="ij")
+    got = _charge_c(driver, f, tmp_path, uu.ravel(), rr.ravel(), None)
+    np.testing.assert_allclose(
+        got["real_contact_area_m2"], table.arrays["real_contact_area_m2_mean"].ravel(), rtol=1e-13
+    )
+
+
+def _python_error(table: Table, policy: str, u: np.ndarray, r: np.ndarray, q: np.ndarray) -> str:
+    with pytest.raises(InterpolationInputError) as info:
+        charge_collisions(
+            table.arrays, normal_velocity_m_s=u, radius_m=r, charge_C=q, out_of_range=policy
+        )
+    return f"{info.value.field}[{info.value.index}]"
+
+
+def test_bad_queries_name_the_same_field_and_index_as_python(driver: Path, tmp_path: Path) -> None:
+    """NaN, zero, negative, out-of-range (policy error) and overflowing charges: status 3."""
+    table = _table(*TABLES["uniform"])
+    clamp = _write(tmp_path / "c.rctable", table, "clamp")
+    strict = _write(tmp_path / "e.rctable", table, "error")
+    n = 40_000  # beyond one 16384-element chunk
+    rng = np.random.default_rng(3)
+    base_u = np.exp(rng.uniform(np.log(0.1), np.log(5.0), n))
+    base_r = np.exp(rng.uniform(np.log(1e-4), np.log(1e-3), n))
+    base_q = np.zeros(n)
+    cases = [
+        ("clamp", clamp, "u", 30_000, np.nan),
+        ("clamp", clamp, "r", 20_000, 0.0),
+        ("clamp", clamp, "u", 5, -1.0),
+        ("clamp", clamp, "q", 7, np.inf),
+        ("clamp", clamp, "q", 9, 1e308),
+        ("error", strict, "u", 17_000, 50.0),
+        ("error", strict, "r", 33_333, 1e-6),
+    ]
+    for policy, f, which, k, value in cases:
+        u, r, q = base_u.copy(), base_r.copy(), base_q.copy()
+        {"u": u, "r": r, "q": q}[which][k] = value
+        if which == "r":  # a later bad velocity must not be reported first
+            u[k + 1] = np.nan
+        proc = _run(driver, f, tmp_path, u, r, q)
+        assert proc.returncode == 3, proc.stderr
+        assert _python_error(table, policy, u, r, q) in proc.stderr, proc.stderr
+
+
+def test_corrupt_and_truncated_files_fail_cleanly(driver: Path, tmp_path: Path) -> None:
+    """Every truncation, bit flips all over the file and forged headers: status 2, a message."""
+    table = _table(*TABLES["nonuniform"])
+    data = export_rctable(table)
+    u, r, q = _queries(table, 64, seed=1)
+    ok = _write(tmp_path / "ok.rctable", table)
+    assert _run(driver, ok, tmp_path, u, r, q).returncode == 0
+    bad = tmp_path / "bad.rctable"
+    variants: list[bytes] = [data[:k] for k in range(0, len(data), 37)] + [data + b"\0" * 8]
+    rng = np.random.default_rng(5)
+    for pos in rng.integers(0, len(data), 60):
+        flipped = bytearray(data)
+        flipped[pos] ^= 1 << int(rng.integers(0, 8))
+        variants.append(bytes(flipped))
+
+    def forged(offset: int, fmt: str, value: int) -> bytes:
+        """A header field changed and the CRC recomputed: the parser itself must hold."""
+        body = bytearray(data[:-8])
+        struct.pack_into(fmt, body, offset, value)
+        return bytes(body) + struct.pack("<II", zlib.crc32(bytes(body)), 0)
+
+    count_at = 64 + -(-len(table.table_id) // 8) * 8 + 32  # after the id and the axis name
+    variants += [
+        forged(32, "<I", 3),  # axes
+        forged(36, "<I", 1000),  # quantities beyond the end
+        forged(36, "<I", 0),  # no area
+        forged(48, "<I", 0xFFFFFFF0),  # table id length
+        forged(24, "<I", 1),  # particle-particle kind
+        forged(28, "<I", 9),  # policy
+        forged(count_at, "<Q", 1 << 60),  # radius count
+        forged(count_at, "<Q", 0),
+    ]
+    for k, blob in enumerate(variants):
+        bad.write_bytes(blob)
+        proc = _run(driver, bad, tmp_path, u, r, q)
+        assert proc.returncode == 2, (k, proc.returncode, proc.stderr[-2000:])
+        assert proc.stderr.startswith("rc_charge: ") and "ERROR" not in proc.stderr, proc.stderr
+    proc = _run(driver, tmp_path / "missing.rctable", tmp_path, u, r, q)
+    assert proc.returncode == 2 and "cannot open" in proc.stderr
+
+
+def test_fortran_binding(tmp_path: Path) -> None:
+    """The iso_c_binding module, compiled with gfortran, charges like Python."""
+    gfortran = _require("gfortran")
+    gcc = _require("gcc")
+    table = _table(*TABLES["uniform"])
+    f = _write(tmp_path / "t.rctable", table)
+    obj = tmp_path / "roughcharge_table.o"
+    subprocess.run(
+        [
+            gcc,
+            "-std=c99",
+            "-O2",
+            "-ffp-contract=off",
+            "-c",
+            "-o",
+            str(obj),
+            CDIR / "roughcharge_table.c",
+        ],
+        check=True,
+    )
+    exe = tmp_path / "fortran_example"
+    subprocess.run(
+        [
+            gfortran,
+            *("-std=f2018", "-Wall", "-Werror", "-J", tmp_path, "-o", exe),
+            *(CDIR / "roughcharge_table.f90", CDIR / "examples" / "fortran_example.f90", obj),
+            "-lm",
+        ],
+        check=True,
+    )
+    proc = subprocess.run([str(exe), str(f)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr + proc.stdout
+    lines = proc.stdout.split("\n")
+    rows = np.array([[float(x) for x in line.split()] for line in lines if line[:1] == " "])
+    u, r, q = rows[:, 0], rows[:, 1], rows[:, 2]
+    want = charge_collisions(table.arrays, normal_velocity_m_s=u, radius_m=r, charge_C=q)
+    np.testing.assert_allclose(rows[:, 3], want["delta_charge_C"], rtol=1e-12, atol=0)
+    np.testing.assert_allclose(rows[:, 4], want["real_contact_area_m2"], rtol=1e-12, atol=0)
+    np.testing.assert_allclose(rows[:, 5], want["charge_after_C"], rtol=1e-12, atol=0)
+    assert "error: normal_velocity_m_s[1]: must be finite and > 0" in proc.stdout
+    assert "open failed:" in proc.stdout and "cannot open" in proc.stdout
