@@ -125,7 +125,8 @@ fi
 t=$(date +%s)
 FO_DIR="$REPO/clients/openfoam"
 FO_LIB="$FO_DIR/platforms/lib/libroughChargeFunctionObject.so"
-FO_HASH=$(cd "$FO_DIR" && { find src -type f -not -path 'src/Make/linux64*' -not -path 'src/lnInclude/*' \
+# src/rcTable links the shared C evaluator (clients/c): hash what the links point at too.
+FO_HASH=$(cd "$FO_DIR" && { find -L src -type f -not -path 'src/Make/linux64*' -not -path 'src/lnInclude/*' \
               | LC_ALL=C sort | xargs sha256sum; sha256sum wmake-env.sh; echo "$STAMP_CONTENT"; } \
           | sha256sum | cut -c1-16)
 FO_CACHED="$CACHE/function-object/$FO_HASH/libroughChargeFunctionObject.so"

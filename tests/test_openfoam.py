@@ -305,13 +305,18 @@ def test_synchronous_mode_one_batch_per_step(runs: dict[str, Any]) -> None:
 
 @pytest.mark.openfoam
 def test_table_download_is_the_service_table(runs: dict[str, Any]) -> None:
-    """The exported tableInfo carries the service's σ_q and table id."""
-    info = (runs["table_case"] / "roughchargeTable" / "tableInfo").read_text()
-    assert runs["service"]["table_id"] in info
-    sigma = float(re.search(r"charge_density_C_m2\s+([-0-9.eE+]+);", info).group(1))  # type: ignore[union-attr]
-    doc = httpx.get(f"{runs['url']}/v1/tables/{runs['service']['table_id']}", timeout=10).json()
-    assert json.dumps(doc)  # a JSON document
-    assert sigma < 0  # PE on steel
+    """The downloaded rctable file is the service's table: same id, σ_q and arrays."""
+    from roughcharge.service.pipeline.rctable import read_rctable
+
+    tab = read_rctable((runs["table_case"] / "roughcharge.rctable").read_bytes())
+    tid = runs["service"]["table_id"]
+    assert tab.table_id == tid and tab.out_of_range == "clamp"
+    resp = httpx.get(f"{runs['url']}/v1/tables/{tid}/download", params={"format": "npz"})
+    with np.load(io.BytesIO(resp.content)) as npz:
+        for key in ("radius_m", "velocity_m_s", "real_contact_area_m2_mean"):
+            np.testing.assert_array_equal(tab.arrays[key], npz[key], err_msg=key)
+        assert float(tab.arrays["charge_density_C_m2"]) == float(npz["charge_density_C_m2"])
+    assert float(tab.arrays["charge_density_C_m2"]) < 0  # PE on steel
 
 
 @pytest.mark.openfoam
@@ -389,17 +394,19 @@ def test_unknown_table_id_is_fatal(service: str, tmp_path: Path) -> None:
 
 
 @pytest.mark.openfoam
-def test_missing_table_files_are_fatal(runs: dict[str, Any], tmp_path: Path) -> None:
-    """mode table with a table directory lacking a quantity file: FatalError naming it."""
+def test_corrupt_table_file_is_fatal(runs: dict[str, Any], tmp_path: Path) -> None:
+    """mode table with a corrupted rctable file: FatalError with the evaluator's message."""
     case = tmp_path / "c"
-    original = rc.download_openfoam_table
+    original = rc.download_rctable
 
     def broken_download(client: httpx.Client, table_id: str, dest: Path) -> Path:
         out: Path = original(client, table_id, dest)
-        (out / "saturation_charge_C_mean").unlink()
+        data = bytearray(out.read_bytes())
+        data[len(data) // 2] ^= 0x10
+        out.write_bytes(bytes(data))
         return out
 
-    rc.download_openfoam_table = broken_download  # type: ignore[attr-defined]
+    rc.download_rctable = broken_download  # type: ignore[attr-defined]
     try:
         with pytest.raises(rc.CaseError) as err:
             rc.run_case(
@@ -410,6 +417,50 @@ def test_missing_table_files_are_fatal(runs: dict[str, Any], tmp_path: Path) -> 
                 end_time_s=0.002,
             )
     finally:
-        rc.download_openfoam_table = original  # type: ignore[attr-defined]
-    assert "saturation_charge_C_mean" in str(err.value)
-    assert "is missing or unreadable" in str(err.value)
+        rc.download_rctable = original  # type: ignore[attr-defined]
+    assert "checksum mismatch" in str(err.value)
+    assert "FOAM FATAL ERROR" in str(err.value)
+
+
+def _sorted_impacts(case: Path) -> dict[str, np.ndarray]:
+    """Impacts in a rank-independent order: by time, then normal velocity."""
+    imp = _impacts(case)
+    order = np.lexsort((imp["u_n_m_s"], imp["time"]))
+    return {k: v[order] for k, v in imp.items()}
+
+
+@pytest.mark.openfoam
+@pytest.mark.parametrize("mode", ["service", "table"])
+def test_decomposed_run_charges_like_the_serial_run(
+    runs: dict[str, Any], tmp_path: Path, mode: str
+) -> None:
+    """decomposePar + mpirun -np 2: the same impacts (time, u_n, d) and the same Δq, charges
+    and total charge as the serial run, in service and table mode."""
+    common = {
+        "mode": mode,
+        "service_url": runs["url"],
+        "table_id": runs["service"]["table_id"],
+        "end_time_s": 0.3,
+        "diameter_m": 9e-4,  # the random size distribution is seeded per rank
+    }
+    serial = rc.run_case(tmp_path / "serial", **common)
+    par = rc.run_case(tmp_path / "par", n_procs=2, **common)
+    assert par["n_procs"] == 2
+    out = rc.output_dir(Path(par["workdir"]))
+    ranks = sorted(p.name for p in out.glob("impacts_processor*.dat"))
+    assert ranks == ["impacts_processor0.dat", "impacts_processor1.dat"]
+    s = _sorted_impacts(Path(serial["workdir"]))
+    p = _sorted_impacts(Path(par["workdir"]))
+    assert s["time"].size > 100 and p["time"].size == s["time"].size
+    # impacts happen on both ranks' walls
+    assert np.unique(p["origProc"]).size == 2
+    for key in ("time", "u_n_m_s", "d_m", "nParticle"):
+        np.testing.assert_allclose(p[key], s[key], rtol=1e-12, atol=0, err_msg=key)
+    for key in ("q_before_C", "dq_C", "area_m2", "q_after_C"):
+        np.testing.assert_allclose(p[key], s[key], rtol=1e-9, atol=0, err_msg=key)
+    s_stats = rc.read_stats(Path(serial["workdir"]))
+    p_stats = rc.read_stats(Path(par["workdir"]))
+    for key in ("nImpacts", "nCharged"):
+        np.testing.assert_array_equal(p_stats[key], s_stats[key], err_msg=key)
+    for key in ("totalCharge_C", "wallCharge_C"):
+        np.testing.assert_allclose(p_stats[key], s_stats[key], rtol=1e-9, err_msg=key)

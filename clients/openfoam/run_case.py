@@ -6,9 +6,9 @@ The driver starts nothing but OpenFOAM: it expects a running roughcharge service
 
 1. Gets the table: ``POST /v1/tables`` with ``case/roughchargeSpec.json`` (or ``--spec``),
    polling ``GET /v1/tables/{id}`` until it is ready; or uses ``--table-id``.
-2. For ``--mode table`` downloads ``GET /v1/tables/{id}/download?format=openfoam`` and unpacks
-   the interpolation2DTable files into ``<workdir>/roughchargeTable`` (no network during the
-   run).
+2. For ``--mode table`` downloads ``GET /v1/tables/{id}/download?format=rctable`` to
+   ``<workdir>/roughcharge.rctable``, evaluated in-process by the C evaluator of ``clients/c``
+   (no network during the run).
 3. Copies ``case/`` to ``--workdir``, writes ``constant/roughChargeFunctions`` for the mode
    (``none`` = no function object, the baseline), optionally re-seeds the parcel positions
    (``--spacing``), runs ``blockMesh`` and ``icoUncoupledKinematicParcelFoam``.
@@ -29,16 +29,13 @@ Example::
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import os
 import re
 import shutil
 import subprocess
 import sys
-import tarfile
 import time
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -119,38 +116,20 @@ def request_table(
     return table_id
 
 
-def download_openfoam_table(client: httpx.Client, table_id: str, dest: Path) -> Path:
-    """Download the table's OpenFOAM export and unpack its files (flat) into ``dest``."""
-    resp = client.get(f"/v1/tables/{table_id}/download", params={"format": "openfoam"})
+def download_rctable(client: httpx.Client, table_id: str, dest: Path) -> Path:
+    """Download the table's ``rctable`` export (the C evaluator's file) to ``dest``."""
+    resp = client.get(f"/v1/tables/{table_id}/download", params={"format": "rctable"})
     if resp.status_code != 200:
         raise CaseError(
-            f"download of table {table_id} (format=openfoam) answered {resp.status_code}: "
+            f"download of table {table_id} (format=rctable) answered {resp.status_code}: "
             f"{_error_text(resp)}"
         )
-    data = resp.content
-    dest.mkdir(parents=True, exist_ok=True)
-    files: dict[str, bytes] = {}
-    if data[:2] == b"PK":
-        with zipfile.ZipFile(io.BytesIO(data)) as zf:
-            for info in zf.infolist():
-                if not info.is_dir():
-                    files[Path(info.filename).name] = zf.read(info)
-    elif data[:2] == b"\x1f\x8b":
-        with tarfile.open(fileobj=io.BytesIO(data), mode="r:gz") as tf:
-            for member in tf.getmembers():
-                if member.isfile():
-                    fh = tf.extractfile(member)
-                    if fh is not None:
-                        files[Path(member.name).name] = fh.read()
-    else:
-        raise CaseError("the openfoam download is neither a zip nor a tar.gz archive")
-    for name, payload in files.items():
-        if not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
-            raise CaseError(f"unexpected file name {name!r} in the openfoam archive")
-        (dest / name).write_bytes(payload)
-    for needed in ("tableInfo", "real_contact_area_m2_mean", "saturation_charge_C_mean"):
-        if needed not in files:
-            raise CaseError(f"the openfoam archive lacks {needed!r}")
+    if resp.content[:8] != b"RCTABLE\0":
+        raise CaseError("the rctable download does not start with the rctable magic")
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dest.with_name(dest.name + ".part")
+    tmp.write_bytes(resp.content)
+    tmp.replace(dest)
     return dest
 
 
@@ -261,16 +240,64 @@ def output_dir(case: Path, start: str = "0") -> Path:
 
 
 def read_impacts(case: Path, start: str = "0") -> dict[str, list[Any]]:
-    """Columns of ``impacts.dat`` (patch names as str, the rest as float)."""
+    """Columns of ``impacts.dat`` (patch names as str, the rest as float).
+
+    A decomposed run writes one ``impacts_processor<N>.dat`` per rank: their rows are
+    concatenated in rank order (``face`` is then the rank's local face label).
+    """
     cols: dict[str, list[Any]] = {c: [] for c in IMPACT_COLUMNS}
-    with (output_dir(case, start) / "impacts.dat").open() as fh:
-        for line in fh:
-            if line.startswith("#") or not line.strip():
-                continue
-            parts = line.split()
-            for name, val in zip(IMPACT_COLUMNS, parts, strict=True):
-                cols[name].append(val if name == "patch" else float(val))
+    out = output_dir(case, start)
+    files = [out / "impacts.dat"] if (out / "impacts.dat").exists() else sorted(
+        out.glob("impacts_processor*.dat"), key=lambda p: int(p.stem[len("impacts_processor"):]))
+    if not files:
+        raise CaseError(f"no impacts file in {out}")
+    for path in files:
+        with path.open() as fh:
+            for line in fh:
+                if line.startswith("#") or not line.strip():
+                    continue
+                parts = line.split()
+                for name, val in zip(IMPACT_COLUMNS, parts, strict=True):
+                    cols[name].append(val if name == "patch" else float(val))
     return cols
+
+
+def set_fixed_diameter(case: Path, diameter_m: float) -> None:
+    """Give every parcel the diameter ``diameter_m`` (m) instead of the random size
+    distribution (whose generator is seeded per rank, so a decomposed run would draw other
+    diameters than the serial one)."""
+    path = case / "constant" / "kinematicCloudProperties"
+    text, n = re.subn(
+        r"sizeDistribution\s*\{.*?\n            \}",
+        "sizeDistribution\n            {\n                type        fixedValue;\n"
+        "                fixedValueDistribution\n                {\n"
+        f"                    value       {diameter_m!r};\n                }}\n            }}",
+        path.read_text(),
+        count=1,
+        flags=re.S,
+    )
+    if n != 1:
+        raise CaseError(f"no sizeDistribution block in {path}")
+    path.write_text(text)
+
+
+def write_decompose_dict(case: Path, n_procs: int) -> None:
+    """``system/decomposeParDict``: ``n_procs`` slabs along x (simple decomposition)."""
+    (case / "system" / "decomposeParDict").write_text(
+        "FoamFile\n{\n    version 2.0;\n    format ascii;\n    class dictionary;\n"
+        "    object decomposeParDict;\n}\n\n"
+        f"numberOfSubdomains {n_procs};\nmethod simple;\n"
+        f"coeffs\n{{\n    n ({n_procs} 1 1);\n    delta 0.001;\n}}\n"
+    )
+
+
+def mpirun_command(n_procs: int, cmd: list[str]) -> list[str]:
+    """``mpirun`` for ``n_procs`` ranks on this machine (root and oversubscription allowed)."""
+    mpirun = shutil.which("mpirun")
+    if mpirun is None:
+        raise CaseError("mpirun not found (Debian package openmpi-bin)")
+    extra = ["--allow-run-as-root"] if os.geteuid() == 0 else []
+    return [mpirun, *extra, "--oversubscribe", "-np", str(n_procs), *cmd, "-parallel"]
 
 
 def read_stats(case: Path, start: str = "0") -> dict[str, list[float]]:
@@ -298,8 +325,15 @@ def run_case(
     asynchronous: bool = True,
     timeout_s: float = 10.0,
     solver_timeout_s: float = 900.0,
+    n_procs: int = 1,
+    diameter_m: float | None = None,
 ) -> dict[str, Any]:
-    """Prepare and run the case in ``workdir`` (replaced); returns a summary dict."""
+    """Prepare and run the case in ``workdir`` (replaced); returns a summary dict.
+
+    ``n_procs > 1`` decomposes the case (``decomposePar``, slabs along x) and runs the solver
+    with ``mpirun -np n_procs ... -parallel``; ``diameter_m`` replaces the random parcel
+    size distribution by one fixed diameter (m).
+    """
     if mode not in MODES:
         raise CaseError(f"mode must be one of {MODES}, got {mode!r}")
     if not openfoam_available():
@@ -309,7 +343,7 @@ def run_case(
     if workdir.exists():
         shutil.rmtree(workdir)
     shutil.copytree(CASE, workdir, ignore=shutil.ignore_patterns(
-        "postProcessing", "log.*", "polyMesh", "[1-9]*", "0.[0-9]*", "roughchargeTable"))
+        "postProcessing", "log.*", "polyMesh", "[1-9]*", "0.[0-9]*", "*.rctable"))
 
     if mode != "none" and table_id is None:
         spec = json.loads((spec_path or CASE / "roughchargeSpec.json").read_text())
@@ -319,8 +353,8 @@ def run_case(
     if mode == "table":
         assert table_id is not None
         with httpx.Client(base_url=service_url, timeout=timeout_s) as client:
-            download_openfoam_table(client, table_id, workdir / "roughchargeTable")
-        table_entry = "roughchargeTable"
+            download_rctable(client, table_id, workdir / "roughcharge.rctable")
+        table_entry = "roughcharge.rctable"
 
     (workdir / "constant" / "roughChargeFunctions").write_text(function_object_entries(
         mode, service_url=service_url, table=table_entry, timeout_s=timeout_s,
@@ -329,8 +363,16 @@ def run_case(
     if end_time_s is not None:
         set_control(workdir, "endTime", repr(float(end_time_s)))
 
+    if diameter_m is not None:
+        set_fixed_diameter(workdir, diameter_m)
+
     _run(["blockMesh"], workdir, workdir / "log.blockMesh", 120)
-    wall = _run([SOLVER], workdir, workdir / f"log.{SOLVER}", solver_timeout_s)
+    solver = [SOLVER]
+    if n_procs > 1:
+        write_decompose_dict(workdir, n_procs)
+        _run(["decomposePar", "-force"], workdir, workdir / "log.decomposePar", 120)
+        solver = mpirun_command(n_procs, solver)
+    wall = _run(solver, workdir, workdir / f"log.{SOLVER}", solver_timeout_s)
     log = (workdir / f"log.{SOLVER}").read_text(errors="replace")
     exec_times = re.findall(r"ExecutionTime = ([0-9.eE+-]+) s", log)
     summary: dict[str, Any] = {
@@ -340,6 +382,7 @@ def run_case(
         "solver_wall_s": wall,
         "execution_time_s": float(exec_times[-1]) if exec_times else None,
         "n_parcels": n_parcels,
+        "n_procs": n_procs,
     }
     charging = re.search(r"roughCharge: (\d+) impacts charged in (\d+) service batches, "
                          r"([0-9.eE+-]+) s wall time in charging", log)
@@ -368,7 +411,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--synchronous", action="store_true",
                    help="wait for each step's service answer (asynchronous false)")
     p.add_argument("--timeout", type=float, default=10.0, help="HTTP timeout (s)")
+    p.add_argument("--np", type=int, default=1, dest="n_procs",
+                   help="ranks: decomposePar + mpirun -np N (default 1, serial)")
+    p.add_argument("--diameter", type=float, help="fixed parcel diameter (m) instead of random")
     args = p.parse_args(argv)
+    if args.n_procs < 1:
+        print("run_case: error: --np must be >= 1", file=sys.stderr)
+        return 2
     if args.spacing is not None and not 0.002 <= args.spacing <= 0.05:
         print("run_case: error: --spacing must be in [0.002, 0.05] m", file=sys.stderr)
         return 2
@@ -378,6 +427,7 @@ def main(argv: list[str] | None = None) -> int:
             table_id=args.table_id, spec_path=args.spec, spacing_m=args.spacing,
             end_time_s=args.end_time, write_impacts=not args.no_impacts,
             asynchronous=not args.synchronous, timeout_s=args.timeout,
+            n_procs=args.n_procs, diameter_m=args.diameter,
         )
     except (CaseError, httpx.HTTPError, OSError, ValueError) as exc:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__

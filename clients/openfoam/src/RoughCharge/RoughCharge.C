@@ -103,25 +103,26 @@ void Foam::RoughCharge<CloudType>::initialiseTable()
 {
     const Time& runTime = this->owner().mesh().time();
     {
-        fileName dir(tableId_);
-        dir.expand();
-        if (!dir.isAbsolute())
+        fileName file(tableId_);
+        file.expand();
+        if (!file.isAbsolute())
         {
-            dir = runTime.globalPath()/dir;
+            file = runTime.globalPath()/file;
         }
-        if (!isDir(dir))
+        if (!isFile(file))
         {
             FatalErrorInFunction
-                << "roughCharge: table directory " << dir
+                << "roughCharge: table file " << file
                 << " (entry table, mode table) does not exist." << nl
-                << "    Download and unpack the table's OpenFOAM export: "
-                << "GET <serviceUrl>/v1/tables/<id>/download?format=openfoam"
+                << "    Download the table's rctable export: "
+                << "GET <serviceUrl>/v1/tables/<id>/download?format=rctable"
                 << exit(FatalError);
         }
-        table_.reset(new roughCharge::Table(dir));
-        Info<< "roughCharge: local table " << dir << " ("
-            << label(table_->radius().size()) << " radii x "
-            << label(table_->velocity().size()) << " velocities, sigma_q = "
+        table_.reset(new roughCharge::Table(file));
+        Info<< "roughCharge: local table " << file << " ("
+            << table_->nRadius() << " radii x "
+            << table_->nVelocity() << " velocities, out of range "
+            << table_->outOfRange() << ", sigma_q = "
             << table_->chargeDensity() << " C/m^2)" << endl;
     }
 }
@@ -282,6 +283,12 @@ void Foam::RoughCharge<CloudType>::apply(batch& b)
     {
         const impact& imp = b.impacts[j];
         charge_[parcelKey(imp.origProc, imp.origId)] = b.qAfter[j];
+        if (Pstream::parRun())
+        {
+            updates_.push_back(imp.origProc);
+            updates_.push_back(imp.origId);
+            updates_.push_back(b.qAfter[j]);
+        }
 
         const scalar parcelDq = imp.nParticle*b.dq[j];
         Qb[imp.patchi][imp.facei] -= parcelDq;
@@ -323,6 +330,39 @@ void Foam::RoughCharge<CloudType>::collect()
         }
     }
     apply(*b);
+}
+
+
+template<class CloudType>
+void Foam::RoughCharge<CloudType>::syncCharges()
+{
+    if (!Pstream::parRun())
+    {
+        return;
+    }
+    List<scalarList> all(Pstream::nProcs());
+    scalarList& mine = all[Pstream::myProcNo()];
+    mine.setSize(label(updates_.size()));
+    forAll(mine, k)
+    {
+        mine[k] = updates_[k];
+    }
+    updates_.clear();
+    Pstream::gatherList(all);
+    Pstream::scatterList(all);
+    forAll(all, proc)
+    {
+        if (proc == Pstream::myProcNo())
+        {
+            continue;
+        }
+        const scalarList& theirs = all[proc];
+        for (label k = 0; k + 2 < theirs.size(); k += 3)
+        {
+            // origProc and origId are exact in a double
+            charge_[parcelKey(label(theirs[k]), label(theirs[k + 1]))] = theirs[k + 2];
+        }
+    }
 }
 
 
@@ -546,8 +586,8 @@ Foam::RoughCharge<CloudType>::RoughCharge
     {
         FatalIOErrorInFunction(cd)
             << "roughCharge: entry 'table' is missing: a table id or a spec "
-            << "JSON file (mode service), or the directory of the table's "
-            << "OpenFOAM export (mode table)" << exit(FatalIOError);
+            << "JSON file (mode service), or the table's rctable file "
+            << "(mode table)" << exit(FatalIOError);
     }
     tableId_ = cd.template get<string>("table");
 
@@ -826,6 +866,7 @@ void Foam::RoughCharge<CloudType>::postEvolve()
         if (ready)
         {
             collect();
+            syncCharges();
         }
     }
 
@@ -839,6 +880,7 @@ void Foam::RoughCharge<CloudType>::postEvolve()
                 chargeNow(*b);
                 apply(*b);
             }
+            syncCharges();
         }
         else if (returnReduce(!waiting_.empty(), orOp<bool>()))
         {

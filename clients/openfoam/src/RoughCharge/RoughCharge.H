@@ -28,8 +28,9 @@ Description
       - postEvolve (once per time step) charges all impacts of the step:
           mode service: one binary RCQ1 batch POSTed to
                         serviceUrl/v1/tables/<table>/charge (libcurl);
-          mode table:   local interpolation of the table's OpenFOAM export
-                        (no network), identical numbers;
+          mode table:   local interpolation of the table's rctable export by
+                        the shared C evaluator clients/c (no network),
+                        identical numbers;
         a parcel that hits several times within one step is charged in
         successive batches, so the rule is applied sequentially (a batch
         never holds two impacts of one parcel);
@@ -62,7 +63,7 @@ Usage
             mode        service;              // service | table
             serviceUrl  "http://127.0.0.1:8000";
             table       "<id>";               // service: table id or spec JSON file
-                                              // table:   directory of the export
+                                              // table:   the .rctable file
             timeout     10;                   // s, per HTTP request
             buildTimeout 600;                 // s, waiting for a table build
             sampling    mean;                 // mean | sample (service only)
@@ -173,7 +174,7 @@ class RoughCharge
         //- Service base URL
         std::string serviceUrl_;
 
-        //- Table id (service) or directory (table)
+        //- Table id (service) or rctable file (table)
         std::string tableId_;
 
         //- Per-request timeout (s)
@@ -200,8 +201,13 @@ class RoughCharge
         //- Local table (table mode)
         std::unique_ptr<roughCharge::Table> table_;
 
-        //- Charge per parcel (C), keyed by (origProc, origId)
+        //- Charge per parcel (C), keyed by (origProc, origId); in parallel
+        //  every rank holds every parcel's charge (see syncCharges)
         chargeTable charge_;
+
+        //- Charges set by apply() since the last syncCharges():
+        //  (origProc, origId, q) triples
+        std::vector<double> updates_;
 
         //- Impacts recorded but not yet sent, in order of occurrence
         std::deque<impact> waiting_;
@@ -250,7 +256,7 @@ class RoughCharge
         //- Service mode: health check, table request or status check
         void initialiseService();
 
-        //- Table mode: read the exported table files
+        //- Table mode: open the rctable file
         void initialiseTable();
 
         //- Open the output files
@@ -271,6 +277,11 @@ class RoughCharge
 
         //- Wait for the request in flight and apply it
         void collect();
+
+        //- Parallel runs: send the charges set on this rank since the last
+        //  call to every rank (collective), so that a parcel that moves to
+        //  another processor keeps its charge
+        void syncCharges();
 
         //- Parcel charges file of a time directory (restarts)
         fileName chargesFile(const word& timeName) const;

@@ -5,29 +5,17 @@ Class
     Foam::roughCharge::Table
 
 Description
-    A roughcharge lookup table read from the OpenFOAM export of the service
-    (GET /v1/tables/{id}/download?format=openfoam): interpolation2DTable files
-    with x = particle radius (m, outer list) and y = normal impact velocity
-    (m/s, inner list), one file per quantity, plus the `tableInfo` dictionary
-    holding charge_density_C_m2 (C/m^2).
+    A roughcharge lookup table read from its `rctable` export
+    (GET /v1/tables/{id}/download?format=rctable, or
+    `roughcharge table export TABLE.npz --format rctable -o FILE`), evaluated
+    by the shared C evaluator clients/c/roughcharge_table.c (compiled into
+    this library, see Make/files): the same numbers as
+    roughcharge.core.interpolation.charge_collisions (mean mode, the file's
+    out-of-range policy, clamp by default):
 
-    Interpolation and the charge rule mirror core/interpolation.py exactly
-    (same formulas, same order of floating-point operations):
+        dq = sigma_q A_r (1 - q/q_inf)   (Matsusaka et al. 2010; PHYSICS.md 6)
 
-      - bilinear in (ln r, ln u); on ln|f| (sign kept) when every value of
-        the quantity is non-zero and of one sign, i.e. a local power law per
-        cell; linear in f for a quantity with a zero or both signs anywhere
-        (the rule is chosen per quantity, so the interpolant is continuous);
-      - out-of-range queries are clamped to the grid edge (the service's
-        default policy "clamp");
-      - log-uniform axes (steps equal to 1e-9 relative) are located by
-        arithmetic, others by binary search (t = (ln x - ln x_i)/(ln x_i+1 -
-        ln x_i) through the cell's precomputed inverse width);
-      - dq = sigma_q A_r (1 - q/q_inf) (Matsusaka et al. 2010; Jantac et al.,
-        PHYSICS.md section 6), A_r = real_contact_area_m2_mean,
-        q_inf = saturation_charge_C_mean, sigma_q = charge_density_C_m2.
-
-    Units: SI (m, m/s, m^2, C, C/m^2).
+    Copies share the read-only table. Units: SI (m, m/s, m^2, C, C/m^2).
 
 SourceFiles
     roughChargeTable.C
@@ -38,9 +26,12 @@ SourceFiles
 #define roughChargeTable_H
 
 #include "fileName.H"
+#include "label.H"
 #include "word.H"
 
-#include <vector>
+#include "roughcharge_table.h"
+
+#include <memory>
 
 namespace Foam
 {
@@ -48,97 +39,36 @@ namespace roughCharge
 {
 
 /*---------------------------------------------------------------------------*\
-                     Class roughCharge::Axis Declaration
-\*---------------------------------------------------------------------------*/
-
-//- One ascending grid axis (ln-space cell location), as roughcharge.core.interpolation._Axis
-class Axis
-{
-    std::vector<double> nodes_;
-    std::vector<double> logNodes_;
-    std::vector<double> invWidth_;
-    long n_;
-    double lo_;
-    double hi_;
-    bool uniform_;
-    double invStep_;
-
-public:
-
-    Axis() : n_(0), lo_(0), hi_(0), uniform_(false), invStep_(0) {}
-
-    //- Construct from strictly ascending positive nodes (FatalError otherwise)
-    Axis(const std::vector<double>& nodes, const word& name);
-
-    long size() const { return n_; }
-
-    const std::vector<double>& nodes() const { return nodes_; }
-
-    //- Cell index (0 ... n-2) and fractional position t of value v (clamped)
-    void locate(double v, long& idx, double& t) const;
-};
-
-
-/*---------------------------------------------------------------------------*\
-                     Class roughCharge::Field Declaration
-\*---------------------------------------------------------------------------*/
-
-//- Per-cell bilinear coefficients of one tabulated quantity
-class Field
-{
-    //- c0, c1, c2, c3 per cell: g = c0 + c1 s + c2 t + c3 s t
-    std::vector<double> coef_;
-
-    //- +1 / -1: g is ln|f| with that sign; 0: g is f
-    std::vector<double> mode_;
-
-public:
-
-    Field() = default;
-
-    //- Construct from values[i*nV + j] at (radius i, velocity j)
-    Field(const std::vector<double>& values, long nR, long nV);
-
-    //- Interpolant in cell `cell` at fractional position (s, t)
-    double evaluate(long cell, double s, double t) const;
-};
-
-
-/*---------------------------------------------------------------------------*\
                      Class roughCharge::Table Declaration
 \*---------------------------------------------------------------------------*/
 
 class Table
 {
-    fileName dir_;
-    Axis radius_;
-    Axis velocity_;
-    long nVCells_;
-    Field area_;
-    Field saturation_;
-    double sigma_;
+    fileName path_;
+    std::shared_ptr<rc_table> table_;
     word tableId_;
-
-    //- Read one interpolation2DTable file; sets or checks the axes
-    std::vector<double> readQuantity(const word& quantity, bool setAxes);
 
 public:
 
-    //- Read `real_contact_area_m2_mean`, `saturation_charge_C_mean` and
-    //  `tableInfo` from directory dir (FatalError naming the missing file)
-    explicit Table(const fileName& dir);
+    //- Open and verify the rctable file (FatalError with the evaluator's
+    //  message: missing, truncated, corrupt, wrong version)
+    explicit Table(const fileName& path);
 
     //- Charge density sigma_q (C/m^2)
-    double chargeDensity() const { return sigma_; }
+    double chargeDensity() const { return rc_table_charge_density(table_.get()); }
 
-    //- Table id recorded in tableInfo (empty if absent)
+    //- Table id recorded in the file
     const word& tableId() const { return tableId_; }
 
-    const Axis& radius() const { return radius_; }
-    const Axis& velocity() const { return velocity_; }
+    //- Out-of-range policy recorded in the file
+    const char* outOfRange() const { return rc_table_out_of_range(table_.get()); }
+
+    label nRadius() const { return label(rc_table_n_radius(table_.get())); }
+    label nVelocity() const { return label(rc_table_n_velocity(table_.get())); }
 
     //- Charge of n collisions: normal velocity u (m/s), radius r (m),
-    //  charge before q (C) -> dq (C), real contact area (m^2), q after (C)
+    //  charge before q (C) -> dq (C), real contact area (m^2), q after (C);
+    //  FatalError naming the field and index of an invalid impact
     void charge
     (
         long n,

@@ -1,0 +1,1 @@
+../../../c/roughcharge_table.h
