@@ -1,0 +1,212 @@
+#!/usr/bin/env python3
+"""Run the LIGGGHTS box case (``case/in.box``) with the roughcharge fix.
+
+PE beads (r = 1 mm) dropped into a stainless-steel box of six primitive walls; every new
+particle–wall and particle–particle contact is charged by ``fix roughcharge`` through the C
+evaluator of ``clients/c`` on an ``rctable`` file (``roughcharge table export TABLE.npz
+--format rctable -o FILE`` or ``GET /v1/tables/{id}/download?format=rctable``).
+
+    python3 clients/liggghts/run_case.py --table T.rctable --workdir RUN [--steps N]
+        [--beads N] [--dump-every N] [--no-charge]
+
+Prints one JSON object: CPU (loop) time, impacts charged, charges. Needs
+``clients/liggghts/build/liggghts-roughcharge`` (``.ci/install-liggghts.sh``) or
+``$ROUGHCHARGE_LIGGGHTS``. The module is also the test helper of ``tests/test_liggghts.py``
+(:func:`run_case`, :func:`read_impacts`, :func:`read_dump`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+CASE = HERE / "case"
+WALLS = ("xplane 0", "xplane 0.02", "yplane 0", "yplane 0.02", "zplane 0", "zplane 0.05")
+"""The box's walls in the order of the fix's ``wall`` list (index in the impact log)."""
+WALL_PLANES = ((0, 0.0), (0, 0.02), (1, 0.0), (1, 0.02), (2, 0.0), (2, 0.05))
+"""(axis, position in m) of each wall."""
+TIMESTEP_S = 5e-6
+WALL_COLUMNS = ("step", "tag", "wall", "u_n", "radius", "q_before", "dq", "area", "q_after")
+"""Columns of a ``W`` (particle–wall) line of the impact log, after the ``W``."""
+PAIR_COLUMNS = (
+    "step",
+    "tag_a",
+    "tag_b",
+    "u_n",
+    "radius_a",
+    "radius_b",
+    "q_a",
+    "q_b",
+    "dq_a",
+    "dq_b",
+)
+"""Columns of a ``P`` (particle–particle) line of the impact log, after the ``P``."""
+
+
+class CaseError(RuntimeError):
+    """The case could not be run."""
+
+
+def binary() -> Path:
+    """The liggghts-roughcharge executable."""
+    env = os.environ.get("ROUGHCHARGE_LIGGGHTS")
+    return Path(env) if env else HERE / "build" / "liggghts-roughcharge"
+
+
+def available() -> bool:
+    """True if liggghts-roughcharge is built."""
+    return os.access(binary(), os.X_OK)
+
+
+def run_case(
+    workdir: Path,
+    *,
+    table: Path | None,
+    steps: int = 10_000,
+    beads: int = 30,
+    dump_every: int = 0,
+    impacts: bool = True,
+    timeout_s: float = 600.0,
+) -> dict[str, Any]:
+    """Run the case in ``workdir`` (replaced); ``table=None`` runs it without the fix.
+
+    Returns the loop (CPU) time in s, the last thermo values and the output paths.
+    """
+    if not available():
+        raise CaseError(f"{binary()} missing: run .ci/install-liggghts.sh")
+    workdir = workdir.resolve()
+    if workdir.exists():
+        shutil.rmtree(workdir)
+    workdir.mkdir(parents=True)
+    shutil.copy(CASE / "in.box", workdir / "in.box")
+    log = workdir / "impacts.dat"
+    variables = {
+        "table": str(table.resolve()) if table else "none",
+        "charge": "1" if table else "0",
+        "impacts": str(log) if impacts else "none",
+        "dumpevery": str(dump_every),
+        "steps": str(steps),
+        "nbeads": str(beads),
+        "out": str(workdir),
+    }
+    if table is not None and not impacts:
+        variables["impacts"] = "/dev/null"
+    cmd = [str(binary()), "-in", "in.box", "-log", "log.liggghts"]  # "-screen none" crashes dump
+    for key, value in variables.items():
+        cmd += ["-var", key, value]
+    try:
+        proc = subprocess.run(
+            cmd, cwd=workdir, capture_output=True, text=True, timeout=timeout_s, check=False
+        )
+    except subprocess.TimeoutExpired as exc:
+        raise CaseError(f"liggghts-roughcharge ran longer than {timeout_s} s") from exc
+    text = (workdir / "log.liggghts").read_text(errors="replace")
+    if proc.returncode != 0 or "ERROR" in text:
+        tail = "\n".join(text.strip().splitlines()[-15:])
+        raise CaseError(f"liggghts-roughcharge failed ({proc.returncode}):\n{tail}\n{proc.stderr}")
+    loop = re.search(r"Loop time of ([0-9.eE+-]+) on", text)
+    summary: dict[str, Any] = {
+        "workdir": str(workdir),
+        "loop_time_s": float(loop.group(1)) if loop else None,
+        "steps": steps,
+        "beads": beads,
+    }
+    rows = [line.split() for line in text.splitlines() if re.match(rf"^\s*{steps}\s", line)]
+    if table is not None and rows:
+        last = rows[-1]
+        summary.update(
+            n_wall_impacts=int(float(last[3])),
+            n_pair_contacts=int(float(last[4])),
+            particle_charge_C=float(last[5]),
+            wall_charge_C=float(last[6]),
+            n_not_charged=int(float(last[7])),
+        )
+    if impacts and table is not None:
+        summary["impacts_file"] = str(log)
+    if dump_every:
+        summary["dump_file"] = str(workdir / "dump.txt")
+    return summary
+
+
+def read_impacts(path: Path) -> dict[str, np.ndarray]:
+    """The fix's impact log: ``W_*`` (particle–wall) and ``P_*`` (pair) columns, in order."""
+    wall: list[list[float]] = []
+    pair: list[list[float]] = []
+    order: list[tuple[str, int]] = []
+    for line in path.read_text().splitlines():
+        if line.startswith("W "):
+            order.append(("W", len(wall)))
+            wall.append([float(x) for x in line.split()[1:]])
+        elif line.startswith("P "):
+            order.append(("P", len(pair)))
+            pair.append([float(x) for x in line.split()[1:]])
+    w = np.array(wall, dtype=float).reshape(-1, len(WALL_COLUMNS))
+    p = np.array(pair, dtype=float).reshape(-1, len(PAIR_COLUMNS))
+    out = {f"W_{k}": w[:, i] for i, k in enumerate(WALL_COLUMNS)}
+    out.update({f"P_{k}": p[:, i] for i, k in enumerate(PAIR_COLUMNS)})
+    out["order_kind"] = np.array([k for k, _ in order])
+    out["order_index"] = np.array([i for _, i in order], dtype=int)
+    return out
+
+
+def read_dump(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Steps (S,) and per-step atoms (S, N, 6: id x y z radius q), atoms sorted by id.
+
+    Steps with another atom count than the last (before the insertion) are left out.
+    """
+    text = path.read_text()
+    blocks = text.split("ITEM: TIMESTEP\n")[1:]
+    steps: list[int] = []
+    data: list[np.ndarray] = []
+    for block in blocks:
+        lines = block.split("\n", 8)
+        n = int(lines[2])
+        steps.append(int(lines[0]))
+        body = lines[8] if n else ""
+        arr = np.array(body.split()[: 6 * n], dtype=float).reshape(n, 6)
+        data.append(arr)
+    n_last = data[-1].shape[0]
+    keep = [k for k, d in enumerate(data) if d.shape[0] == n_last]
+    return np.array([steps[k] for k in keep]), np.stack([data[k] for k in keep])
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line (module docstring)."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    p.add_argument("--table", type=Path, help="rctable file (omit with --no-charge)")
+    p.add_argument("--workdir", type=Path, required=True, help="run directory (replaced)")
+    p.add_argument("--steps", type=int, default=10_000)
+    p.add_argument("--beads", type=int, default=30)
+    p.add_argument("--dump-every", type=int, default=0)
+    p.add_argument("--no-charge", action="store_true", help="the case without the fix")
+    args = p.parse_args(argv)
+    if not args.no_charge and args.table is None:
+        print("run_case: error: --table is required (or --no-charge)", file=sys.stderr)
+        return 2
+    try:
+        summary = run_case(
+            args.workdir,
+            table=None if args.no_charge else args.table,
+            steps=args.steps,
+            beads=args.beads,
+            dump_every=args.dump_every,
+        )
+    except (CaseError, OSError) as exc:
+        print(f"run_case: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return 2
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,87 @@
+/* ----------------------------------------------------------------------
+   roughcharge LIGGGHTS client: triboelectric charging at impacts.
+
+   fix ID group roughcharge table FILE.rctable property NAME wall WFIX [WFIX ...] &
+       [log FILE]
+
+   Each time step (pre_force: positions of the new step, velocities not yet
+   changed by the new contact's force) the fix finds the contacts that are new
+   since the previous step:
+     - particle-wall: overlap with the primitive wall of each listed
+       fix wall/gran (LIGGGHTS' own PrimitiveWall::resolveContact);
+     - particle-particle: overlap of a pair in the granular pair style's
+       neighbour list;
+   takes the pre-contact normal velocity u_n (approach speed, m/s) and charges
+   through the roughcharge C evaluator (clients/c, the same numbers as
+   roughcharge.core.interpolation.charge_collisions):
+       dq = sigma_q A_r(r, u_n) (1 - q/q_inf(r, u_n))   (PHYSICS.md section 6)
+   The particle's charge (C) is the per-atom value of the fix property/atom
+   whose variable name is NAME (scalar; dump it as f_<its fix ID>); the wall
+   keeps -dq (charge conservation).
+   Particle-particle contacts with a particle-wall table: the particles are of
+   one material, so they exchange no charge (dq = 0 for both; counted and
+   logged). Impacts with u_n <= 0 are not charged (counted).
+
+   Global vector (thermo f_ID[k]): 1 wall impacts charged, 2 particle-particle
+   contacts, 3 total particle charge (C), 4 wall charge (C), 5 contacts not
+   charged (u_n <= 0).
+   log FILE: one line per new contact:
+     W step tag wall u_n_m_s radius_m q_before_C dq_C area_m2 q_after_C
+     P step tag_a tag_b u_n_m_s radius_a_m radius_b_m q_a_C q_b_C dq_a_C dq_b_C
+   Serial runs only (one MPI rank). Units: SI (LIGGGHTS units si).
+------------------------------------------------------------------------- */
+
+#ifdef FIX_CLASS
+
+FixStyle(roughcharge,FixRoughCharge)
+
+#else
+
+#ifndef LMP_FIX_ROUGHCHARGE_H
+#define LMP_FIX_ROUGHCHARGE_H
+
+#include "fix.h"
+
+#include <cstdio>
+#include <stdint.h>
+#include <string>
+#include <unordered_set>
+#include <vector>
+
+struct rc_table;
+
+namespace LAMMPS_NS {
+
+class FixRoughCharge : public Fix {
+ public:
+  FixRoughCharge(class LAMMPS *, int, char **);
+  ~FixRoughCharge();
+  int setmask();
+  void init();
+  void setup_pre_force(int);
+  void pre_force(int);
+  double compute_vector(int);
+
+ private:
+  void detect(bool charge);
+  void charge_wall(int i, int wall, double un);
+  void charge_pair(int i, int j, double un);
+
+  rc_table *table_;
+  std::string table_path_, property_name_;
+  std::vector<std::string> wall_ids_;
+  std::vector<class PrimitiveWall *> walls_;
+  class Fix *property_;
+  FILE *log_;
+
+  // contacts of the previous step: wall (tag * nwalls + wall) and pair (tag_a << 32 | tag_b)
+  std::unordered_set<uint64_t> wall_contacts_, pair_contacts_;
+  std::unordered_set<uint64_t> wall_now_, pair_now_;
+
+  double n_wall_, n_pair_, n_skipped_, wall_charge_;
+};
+
+}
+
+#endif
+#endif

@@ -1,0 +1,170 @@
+"""LIGGGHTS 3.8 (Debian) with ``fix roughcharge``: PE beads charged in a steel box.
+
+Builds a small table with the CLI, exports it as ``rctable``, runs
+``clients/liggghts/case/in.box`` with real LIGGGHTS (``liggghts-roughcharge``, built by
+``.ci/install-liggghts.sh``) dumping every step, then checks, independently of the fix:
+
+* every new contact (a wall or another bead overlapping at step n but not at n − 1,
+  found from the dumped positions) is in the fix's impact log, and nothing else is;
+* each logged charge equals :func:`roughcharge.core.interpolation.charge_collisions` for
+  the same impact, replayed in order from uncharged beads (1e-12 relative);
+* the dumped per-bead charges (``fix property/atom``) change only at logged impacts and
+  end at the replayed values; beads + walls hold zero net charge; particle–particle
+  contacts conserve charge (with a particle–wall table they exchange nothing).
+
+Skipped without liggghts-roughcharge, except in CI (``CI`` set), where that is a failure.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import sys
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import numpy as np
+import pytest
+from roughcharge.core.interpolation import charge_collisions
+from roughcharge.service.cli import main
+from roughcharge.service.pipeline.rctable import read_rctable
+
+ROOT = Path(__file__).resolve().parents[1]
+RUN_CASE = ROOT / "clients" / "liggghts" / "run_case.py"
+
+
+def _load() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("roughcharge_liggghts_run_case", RUN_CASE)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+rc = _load()
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """The case (30 beads, 10⁴ steps of 5 µs) with the fix, its log and a dump per step."""
+    if not rc.available():
+        why = f"{rc.binary()} missing; run .ci/install-liggghts.sh"
+        if os.environ.get("CI"):
+            pytest.fail(f"CI: {why}")
+        pytest.skip(why)
+    d = tmp_path_factory.mktemp("liggghts")
+    spec = rc.CASE / "roughchargeSpec.json"
+    assert (
+        main(["build-table", str(spec), "-o", str(d / "t.npz"), "--workers", "1", "--quiet"]) == 0
+    )
+    table = d / "t.rctable"
+    assert main(["table", "export", str(d / "t.npz"), "--format", "rctable", "-o", str(table)]) == 0
+    summary = rc.run_case(d / "run", table=table, steps=10_000, beads=30, dump_every=1)
+    steps, atoms = rc.read_dump(Path(summary["dump_file"]))
+    return {
+        "summary": summary,
+        "arrays": read_rctable(table.read_bytes()).arrays,
+        "log": rc.read_impacts(Path(summary["impacts_file"])),
+        "steps": steps,
+        "atoms": atoms,
+    }
+
+
+def _new_contacts(steps: np.ndarray, atoms: np.ndarray) -> tuple[set[Any], set[Any]]:
+    """(step, tag, wall) and (step, tag_a, tag_b) of contacts that are new at that step."""
+    tags = atoms[0, :, 0].astype(int)
+    assert np.all(atoms[:, :, 0] == tags)
+    x, r = atoms[:, :, 1:4], atoms[:, :, 4]
+    wall_overlap = np.stack(
+        [np.abs(x[:, :, axis] - pos) - r < 0 for axis, pos in rc.WALL_PLANES], axis=-1
+    )  # (S, N, W), as LIGGGHTS' PrimitiveWall: |x - plane| - r < 0
+
+    def pair_overlap(k: int) -> np.ndarray:
+        diff = x[k, :, None, :] - x[k, None, :, :]
+        rsq = np.einsum("ijk,ijk->ij", diff, diff)
+        radsum = r[k, :, None] + r[k, None, :]
+        return np.triu(rsq < radsum * radsum, k=1)
+
+    walls, pairs = set(), set()
+    before = pair_overlap(0)
+    for k in range(1, steps.size):
+        assert steps[k] == steps[k - 1] + 1
+        for i, w in zip(*np.nonzero(wall_overlap[k] & ~wall_overlap[k - 1]), strict=True):
+            walls.add((int(steps[k]), int(tags[i]), int(w)))
+        now = pair_overlap(k)
+        for i, j in zip(*np.nonzero(now & ~before), strict=True):
+            pairs.add((int(steps[k]), int(min(tags[i], tags[j])), int(max(tags[i], tags[j]))))
+        before = now
+    return walls, pairs
+
+
+def test_every_new_contact_is_charged(run: dict[str, Any]) -> None:
+    """The fix's log lists exactly the contacts that the dumped positions show as new."""
+    log, summary = run["log"], run["summary"]
+    walls, pairs = _new_contacts(run["steps"], run["atoms"])
+    logged_walls = {
+        (int(s), int(t), int(w))
+        for s, t, w in zip(log["W_step"], log["W_tag"], log["W_wall"], strict=True)
+    }
+    logged_pairs = {
+        (int(s), int(a), int(b))
+        for s, a, b in zip(log["P_step"], log["P_tag_a"], log["P_tag_b"], strict=True)
+    }
+    assert summary["n_not_charged"] == 0
+    assert len(walls) > 80 and len(pairs) > 10  # the case really bounces
+    assert logged_walls == walls
+    assert logged_pairs == pairs
+    assert summary["n_wall_impacts"] == log["W_step"].size == len(walls)
+    assert summary["n_pair_contacts"] == log["P_step"].size == len(pairs)
+    assert np.all(log["W_u_n"] > 0) and np.all(log["P_u_n"] > 0)
+    # the floor and the four side walls were hit (not the lid), at plausible speeds
+    assert set(log["W_wall"].astype(int)) == set(range(len(rc.WALLS) - 1))
+    assert log["W_u_n"].max() < 3.0
+
+
+def test_charges_equal_python(run: dict[str, Any]) -> None:
+    """Replaying the log in order from uncharged beads with charge_collisions gives the
+    logged q_before, Δq, area and q_after; the final dumped charges are the replayed ones."""
+    log, arrays, atoms = run["log"], run["arrays"], run["atoms"]
+    q: dict[int, float] = {int(t): 0.0 for t in atoms[0, :, 0]}
+    for kind, k in zip(log["order_kind"], log["order_index"], strict=True):
+        if kind == "P":
+            a, b = int(log["P_tag_a"][k]), int(log["P_tag_b"][k])
+            assert (log["P_q_a"][k], log["P_q_b"][k]) == (q[a], q[b])
+            # particle-wall table, beads of one material: charge conserved, nothing exchanged
+            assert log["P_dq_a"][k] + log["P_dq_b"][k] == 0.0
+            q[a] += log["P_dq_a"][k]
+            q[b] += log["P_dq_b"][k]
+            continue
+        tag = int(log["W_tag"][k])
+        assert log["W_q_before"][k] == q[tag]
+        ref = charge_collisions(
+            arrays,
+            normal_velocity_m_s=log["W_u_n"][k],
+            radius_m=log["W_radius"][k],
+            charge_C=q[tag],
+        )
+        np.testing.assert_allclose(log["W_dq"][k], ref["delta_charge_C"], rtol=1e-12, atol=0)
+        np.testing.assert_allclose(log["W_area"][k], ref["real_contact_area_m2"], rtol=1e-12)
+        np.testing.assert_allclose(log["W_q_after"][k], ref["charge_after_C"], rtol=1e-12)
+        q[tag] = float(log["W_q_after"][k])
+    final = {int(t): qq for t, qq in zip(atoms[-1, :, 0], atoms[-1, :, 5], strict=True)}
+    assert final == q
+    assert sum(v < 0 for v in q.values()) >= 20  # PE charges negatively on steel
+
+
+def test_dumped_charge_changes_only_at_impacts(run: dict[str, Any]) -> None:
+    """A bead's dumped charge changes from step n − 1 to n only if it has a logged wall
+    impact at step n; beads plus walls carry zero net charge."""
+    log, steps, atoms = run["log"], run["steps"], run["atoms"]
+    changed = np.nonzero(np.diff(atoms[:, :, 5], axis=0) != 0)
+    seen = {(int(steps[s + 1]), int(atoms[s + 1, i, 0])) for s, i in zip(*changed, strict=True)}
+    impacts = {(int(s), int(t)) for s, t in zip(log["W_step"], log["W_tag"], strict=True)}
+    assert seen == impacts
+    summary = run["summary"]
+    total = float(np.sum(atoms[-1, :, 5]))
+    np.testing.assert_allclose(summary["particle_charge_C"], total, rtol=1e-12)
+    assert abs(summary["particle_charge_C"] + summary["wall_charge_C"]) <= 1e-12 * abs(total)
+    assert total < 0
