@@ -15,6 +15,23 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* Vector maths: with GCC on x86-64 glibc the block kernels below are compiled twice (AVX2 and
+ * baseline SSE2, chosen at load time) and their loops over log/exp call glibc's libmvec
+ * (_ZGV*_log/_exp, linked through libm; < 4 ulp). Other compilers: plain C99 loops. */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
+/* libm's log and exp under other names, declared pure (as with -fno-math-errno) and with
+ * their libmvec variants, so that the vectorizer may call those */
+extern double rc_vlog(double) __asm__("log") __attribute__((simd("notinbranch"), const, nothrow));
+extern double rc_vexp(double) __asm__("exp") __attribute__((simd("notinbranch"), const, nothrow));
+#define RC_KERNEL __attribute__((target_clones("avx2", "default"), optimize("tree-vectorize")))
+#else
+#define rc_vlog log
+#define rc_vexp exp
+#define RC_KERNEL
+#endif
+#define RC_BLOCK 256
+#define RC_COUNT_MAX 34 /* non-uniform axes up to this many nodes: branch-free location */
+
 #define RC_MAGIC "RCTABLE"
 #define RC_VERSION 1u
 #define RC_HEADER_SIZE 64u
@@ -162,14 +179,10 @@ static int axis_init(rc_axis *a, const char *name, const char *file_name, const 
     return 0;
 }
 
-/* _Axis.locate for one value (already validated): cell index and fractional position. */
-static inline void axis_locate(const rc_axis *a, int policy, double v, size_t *idx, double *t) {
-    if (a->n == 1) {
-        *idx = 0;
-        *t = 0.0;
-        return;
-    }
-    double logv = log(v);
+/* _Axis.locate for one value given as logv = log(value) (value already validated): cell
+ * index and fractional position, on an axis of n >= 2 nodes. */
+static inline void axis_locate(const rc_axis *a, int policy, double logv, size_t *idx,
+                               double *t) {
     if (policy != POLICY_EXTRAPOLATE) {
         /* np.clip(logv, lo, hi) */
         logv = logv < a->lo ? a->lo : logv;
@@ -263,6 +276,159 @@ static inline double field_eval(const rc_field *f, size_t cell, double s, double
         if (f->sign < 0) out = -out;
     }
     return out;
+}
+
+/* ------------------------------------------------------------------ block kernels */
+
+/* y[k] = log(x[k]) */
+RC_KERNEL static void block_log(size_t m, const double *restrict x, double *restrict y) {
+    for (size_t k = 0; k < m; ++k) y[k] = rc_vlog(x[k]);
+}
+
+/* axis_locate on a block of logarithms (lv is overwritten by t) */
+RC_KERNEL static void block_locate_uniform(const rc_axis *a, int policy, size_t m,
+                                           double *restrict lv, int *restrict idx) {
+    const double lo = a->lo, hi = a->hi, inv = a->inv_step, top = (double)(a->n - 2);
+    const int clip = policy != POLICY_EXTRAPOLATE;
+    for (size_t k = 0; k < m; ++k) {
+        double v = lv[k];
+        if (clip) {
+            v = v < lo ? lo : v;
+            v = v > hi ? hi : v;
+        }
+        double pos = v;
+        pos -= lo;
+        pos *= inv;
+        /* floor(pos), then min(., top) [and max(., 0) when extrapolating]: pos is first
+           limited to [-1, top + 1] so the integer conversion is exact and defined */
+        double p = pos < -1.0 ? -1.0 : pos;
+        p = p > top + 1.0 ? top + 1.0 : p;
+        double cellf = (double)(int)p;
+        cellf = cellf > p ? cellf - 1.0 : cellf;
+        cellf = cellf < top ? cellf : top;
+        cellf = clip ? cellf : (cellf > 0.0 ? cellf : 0.0);
+        pos -= cellf;
+        lv[k] = pos;
+        idx[k] = (int)cellf;
+    }
+}
+
+/* axis_locate on a block of logarithms of a non-uniform axis of at most RC_COUNT_MAX nodes:
+ * searchsorted(log_nodes, lv, "right") - 1 clipped to [0, n - 2] is the number of inner nodes
+ * 1 ... n-2 that are <= lv (lv is overwritten by t) */
+RC_KERNEL static void block_locate_count(const rc_axis *a, int policy, size_t m,
+                                         double *restrict lv, int *restrict idx) {
+    const double lo = a->lo, hi = a->hi;
+    const double *ln = a->log_nodes, *iw = a->inv_width;
+    if (policy != POLICY_EXTRAPOLATE)
+        for (size_t k = 0; k < m; ++k) {
+            double v = lv[k];
+            v = v < lo ? lo : v;
+            lv[k] = v > hi ? hi : v;
+        }
+    for (size_t k = 0; k < m; ++k) idx[k] = 0;
+    for (size_t j = 1; j + 1 < a->n; ++j) {
+        const double node = ln[j];
+        for (size_t k = 0; k < m; ++k) idx[k] += lv[k] >= node;
+    }
+    for (size_t k = 0; k < m; ++k) {
+        double pos = lv[k];
+        pos -= ln[idx[k]];
+        pos *= iw[idx[k]];
+        lv[k] = pos;
+    }
+}
+
+/* sign * exp(g) of a one-signed field, in place */
+RC_KERNEL static void block_exp(size_t m, double sign, double *restrict g) {
+    if (sign > 0) {
+        for (size_t k = 0; k < m; ++k) g[k] = rc_vexp(g[k]);
+    } else {
+        for (size_t k = 0; k < m; ++k) g[k] = -rc_vexp(g[k]);
+    }
+}
+
+/* bilinear polynomial of _evaluate_cells, before exp */
+RC_KERNEL static void block_poly(const rc_field *f, size_t m, const int *restrict cell,
+                                 const double *restrict s, const double *restrict t,
+                                 double *restrict out) {
+    const double *c0 = f->c0, *c1 = f->c1, *c2 = f->c2, *c3 = f->c3;
+    for (size_t k = 0; k < m; ++k) {
+        const int c = cell[k];
+        double tmp = c3[c];
+        tmp *= s[k];
+        tmp += c2[c];
+        tmp *= t[k];
+        tmp += c0[c];
+        double o = c1[c];
+        o *= s[k];
+        o += tmp;
+        out[k] = o;
+    }
+}
+
+/* locate one axis for a block: values x -> cell index and fractional position */
+static void block_axis(const rc_axis *a, int policy, size_t m, const double *x, double *pos,
+                       int *idx) {
+    if (a->n == 1) {
+        for (size_t k = 0; k < m; ++k) {
+            idx[k] = 0;
+            pos[k] = 0.0;
+        }
+        return;
+    }
+    block_log(m, x, pos);
+    if (a->uniform) {
+        block_locate_uniform(a, policy, m, pos, idx);
+        return;
+    }
+    if (a->n <= RC_COUNT_MAX) {
+        block_locate_count(a, policy, m, pos, idx);
+        return;
+    }
+    for (size_t k = 0; k < m; ++k) {
+        size_t i;
+        axis_locate(a, policy, pos[k], &i, &pos[k]);
+        idx[k] = (int)i;
+    }
+}
+
+/* charge_collisions for m <= RC_BLOCK validated queries */
+static void charge_block(const rc_table *t, size_t m, const double *u, const double *r,
+                         const double *q, double *dq, double *area, double *after) {
+    double s[RC_BLOCK], tt[RC_BLOCK], qs[RC_BLOCK];
+    int ir[RC_BLOCK], iu[RC_BLOCK], cell[RC_BLOCK];
+    block_axis(&t->radius, t->policy, m, r, s, ir);
+    block_axis(&t->velocity, t->policy, m, u, tt, iu);
+    const int nvc = (int)t->n_v_cells;
+    for (size_t k = 0; k < m; ++k) {
+        int c = ir[k] * nvc;
+        c += iu[k];
+        cell[k] = c;
+    }
+    block_poly(&t->area, m, cell, s, tt, area);
+    if (t->area.sign != 0.0) block_exp(m, t->area.sign, area);
+    const double sigma = t->sigma;
+    if (q == NULL) {
+        for (size_t k = 0; k < m; ++k) {
+            dq[k] = area[k] * sigma;
+            after[k] = dq[k];
+        }
+        return;
+    }
+    block_poly(&t->saturation, m, cell, s, tt, qs);
+    if (t->saturation.sign != 0.0) block_exp(m, t->saturation.sign, qs);
+    for (size_t k = 0; k < m; ++k) {
+        double d = area[k] * sigma;
+        double factor = 1.0;
+        if (qs[k] != 0) {
+            factor = q[k] / qs[k];
+            factor = 1.0 - factor;
+        }
+        d *= factor;
+        dq[k] = d;
+        after[k] = q[k] + d;
+    }
 }
 
 /* ------------------------------------------------------------------ open / close */
@@ -499,9 +665,24 @@ static int fail(const rc_table *t, const char *fmt, ...) {
     return 1;
 }
 
+/* Number of elements of x[a:b] that are not finite and > 0 (a branch-free pass). */
+RC_KERNEL static size_t count_bad_positive(const double *restrict x, size_t a, size_t b) {
+    size_t bad = 0;
+    for (size_t k = a; k < b; ++k) bad += !(x[k] > 0 && x[k] < INFINITY);
+    return bad;
+}
+
+/* Number of non-finite elements of x[a:b]. */
+RC_KERNEL static size_t count_bad_finite(const double *restrict x, size_t a, size_t b) {
+    size_t bad = 0;
+    for (size_t k = a; k < b; ++k) bad += !(x[k] - x[k] == 0);
+    return bad;
+}
+
 /* _check_chunk: every element finite and > 0. */
 static int check_positive(const rc_table *t, const char *name, const double *x, size_t a,
                           size_t b) {
+    if (count_bad_positive(x, a, b) == 0) return 0;
     for (size_t k = a; k < b; ++k)
         if (!(x[k] > 0 && x[k] < INFINITY))
             return fail(t, "%s[%zu]: must be finite and > 0, got %.17g", name, k, x[k]);
@@ -531,10 +712,11 @@ int rc_table_charge(const rc_table *t, size_t n, const double *normal_velocity_m
     const double *u = normal_velocity_m_s, *r = radius_m, *q = charge_C;
     if (q != NULL) {
         if (!t->has_saturation) return fail(t, "table: missing array 'saturation_charge_C_mean'");
-        for (size_t k = 0; k < n; ++k)
-            if (!isfinite(q[k])) return fail(t, "charge_C[%zu]: must be finite, got %.17g", k, q[k]);
+        if (count_bad_finite(q, 0, n) != 0)
+            for (size_t k = 0; k < n; ++k)
+                if (!isfinite(q[k]))
+                    return fail(t, "charge_C[%zu]: must be finite, got %.17g", k, q[k]);
     }
-    const double sigma = t->sigma;
     for (size_t a = 0; a < n; a += RC_CHUNK) {
         const size_t b = n - a < RC_CHUNK ? n : a + RC_CHUNK;
         if (check_positive(t, "radius_m", r, a, b) ||
@@ -543,32 +725,12 @@ int rc_table_charge(const rc_table *t, size_t n, const double *normal_velocity_m
         if (t->policy == POLICY_ERROR &&
             (check_range(t, &t->radius, r, a, b) || check_range(t, &t->velocity, u, a, b)))
             return 1;
-        for (size_t k = a; k < b; ++k) {
-            size_t ir, iu;
-            double s, tt;
-            axis_locate(&t->radius, t->policy, r[k], &ir, &s);
-            axis_locate(&t->velocity, t->policy, u[k], &iu, &tt);
-            size_t cell = ir * t->n_v_cells;
-            cell += iu;
-            const double area = field_eval(&t->area, cell, s, tt);
-            double dq = area * sigma;
-            real_contact_area_m2[k] = area;
-            if (q == NULL) {
-                delta_charge_C[k] = dq;
-                charge_after_C[k] = dq;
-                continue;
-            }
-            const double qs = field_eval(&t->saturation, cell, s, tt);
-            double factor = 1.0;
-            if (qs != 0) {
-                factor = q[k] / qs;
-                factor = 1.0 - factor;
-            }
-            dq *= factor;
-            delta_charge_C[k] = dq;
-            charge_after_C[k] = q[k] + dq;
+        for (size_t k = a; k < b; k += RC_BLOCK) {
+            const size_t m = b - k < RC_BLOCK ? b - k : RC_BLOCK;
+            charge_block(t, m, u + k, r + k, q ? q + k : NULL, delta_charge_C + k,
+                         real_contact_area_m2 + k, charge_after_C + k);
         }
-        if (q != NULL)
+        if (q != NULL && count_bad_finite(charge_after_C, a, b) != 0)
             for (size_t k = a; k < b; ++k)
                 if (!isfinite(charge_after_C[k]))
                     return fail(t, "charge_C[%zu]: %.17g C overflows the charge rule "
