@@ -15,7 +15,8 @@ One command::
    and checks that both agree (1e-12 relative). Goal: ≥ 2·10⁸ collisions/s for C.
 3. LIGGGHTS (needs ``.ci/install-liggghts.sh``): the box case (``--beads`` beads, ``--steps``)
    without and with ``fix roughcharge`` (no impact log, no dump), interleaved ``--repeats``
-   times; prints the median loop (CPU) times and their ratio. Goal: ≤ 5 %.
+   times; prints the median CPU times (user + system of the LIGGGHTS process, so robust against
+   other load) and their ratio. Goal: ≤ 5 %.
 
 The OpenFOAM function object's overhead (table mode now evaluates through this library) is
 measured by ``benchmarks/openfoam_overhead.py``. Timings on a shared machine are noisy:
@@ -184,7 +185,7 @@ def _liggghts(table: Path, tmp: Path, beads: int, steps: int, repeats: int) -> N
                 beads=beads,
                 impacts=False,
             )
-            times[mode].append(out["loop_time_s"])
+            times[mode].append(out["cpu_time_s"])
             if mode == "with":
                 summary = out
     med = {m: statistics.median(v) for m, v in times.items()}
@@ -193,8 +194,9 @@ def _liggghts(table: Path, tmp: Path, beads: int, steps: int, repeats: int) -> N
         f"{summary.get('n_wall_impacts')} wall impacts, {summary.get('n_pair_contacts')} "
         "particle-particle contacts per run"
     )
-    print(f"  loop time without fix: median {med['without']:.3f} s  (runs {times['without']})")
-    print(f"  loop time with fix:    median {med['with']:.3f} s  (runs {times['with']})")
+    for mode in ("without", "with"):
+        runs = ", ".join(f"{x:.3f}" for x in times[mode])
+        print(f"  CPU time {mode + ' fix:':13s} median {med[mode]:.3f} s  (runs {runs})")
     print(
         f"  overhead of charging:  {100 * (med['with'] / med['without'] - 1):+.1f} %  (goal <= 5 %)"
     )

@@ -21,6 +21,7 @@ import argparse
 import json
 import os
 import re
+import resource
 import shutil
 import subprocess
 import sys
@@ -80,7 +81,8 @@ def run_case(
 ) -> dict[str, Any]:
     """Run the case in ``workdir`` (replaced); ``table=None`` runs it without the fix.
 
-    Returns the loop (CPU) time in s, the last thermo values and the output paths.
+    Returns LIGGGHTS' loop (wall) time and the process's CPU time (user + system, s), the
+    last thermo values and the output paths.
     """
     if not available():
         raise CaseError(f"{binary()} missing: run .ci/install-liggghts.sh")
@@ -99,17 +101,18 @@ def run_case(
         "nbeads": str(beads),
         "out": str(workdir),
     }
-    if table is not None and not impacts:
-        variables["impacts"] = "/dev/null"
     cmd = [str(binary()), "-in", "in.box", "-log", "log.liggghts"]  # "-screen none" crashes dump
     for key, value in variables.items():
         cmd += ["-var", key, value]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     try:
         proc = subprocess.run(
             cmd, cwd=workdir, capture_output=True, text=True, timeout=timeout_s, check=False
         )
     except subprocess.TimeoutExpired as exc:
         raise CaseError(f"liggghts-roughcharge ran longer than {timeout_s} s") from exc
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu_s = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     text = (workdir / "log.liggghts").read_text(errors="replace")
     if proc.returncode != 0 or "ERROR" in text:
         tail = "\n".join(text.strip().splitlines()[-15:])
@@ -118,6 +121,7 @@ def run_case(
     summary: dict[str, Any] = {
         "workdir": str(workdir),
         "loop_time_s": float(loop.group(1)) if loop else None,
+        "cpu_time_s": cpu_s,
         "steps": steps,
         "beads": beads,
     }

@@ -16,6 +16,7 @@
 
 #include "roughcharge_table.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <mpi.h>
@@ -50,7 +51,7 @@ FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
   char err[512];
   table_ = rc_table_open(table_path_.c_str(), err, sizeof err);
   if (table_ == NULL) error->fix_error(FLERR, this, err);
-  if (!log_path.empty()) {
+  if (!log_path.empty() && log_path != "none") {
     log_ = fopen(log_path.c_str(), "w");
     if (log_ == NULL) error->fix_error(FLERR, this, "cannot open the log file");
     fprintf(log_,
@@ -70,7 +71,7 @@ FixRoughCharge::~FixRoughCharge() {
   rc_table_close(table_);
 }
 
-int FixRoughCharge::setmask() { return PRE_FORCE; }
+int FixRoughCharge::setmask() { return POST_FORCE; }
 
 void FixRoughCharge::init() {
   if (!atom->radius_flag) error->fix_error(FLERR, this, "needs atom_style sphere (radius)");
@@ -86,64 +87,86 @@ void FixRoughCharge::init() {
     PrimitiveWall *pw = wall->primitiveWall();
     if (pw == NULL) error->fix_error(FLERR, this, "wall: only primitive walls are supported");
     walls_.push_back(pw);
+    if (walls_.size() > 32) error->fix_error(FLERR, this, "at most 32 walls");
   }
   if (force->pair == NULL) error->fix_error(FLERR, this, "needs a granular pair style");
 }
 
-void FixRoughCharge::setup_pre_force(int) { detect(false); }
+void FixRoughCharge::setup(int) { detect(false); }
 
-void FixRoughCharge::pre_force(int) { detect(true); }
+void FixRoughCharge::post_force(int) { detect(true); }
+
+void FixRoughCharge::grow(int max_tag) {
+  const size_t need = (size_t)max_tag + 1;
+  if (wall_prev_.size() >= need) return;
+  wall_prev_.resize(need, 0);
+  wall_now_.resize(need, 0);
+  pair_prev_.resize(need);
+  pair_now_.resize(need);
+}
 
 void FixRoughCharge::detect(bool charge) {
   double **x = atom->x, **v = atom->v, *radius = atom->radius;
   int *tag = atom->tag, *mask = atom->mask;
-  const int nlocal = atom->nlocal;
-  const uint64_t nwalls = walls_.size();
+  const int nlocal = atom->nlocal, nall = nlocal + atom->nghost;
+  int max_tag = 0;
+  for (int i = 0; i < nall; ++i) max_tag = tag[i] > max_tag ? tag[i] : max_tag;
+  grow(max_tag);
 
-  wall_now_.clear();
-  for (uint64_t w = 0; w < nwalls; ++w) {
-    for (int i = 0; i < nlocal; ++i) {
-      if (!(mask[i] & groupbit)) continue;
+  const int nwalls = (int)walls_.size();
+  std::fill(wall_now_.begin(), wall_now_.end(), 0u);
+  for (int w = 0; w < nwalls; ++w) {
+    // the wall's own neighbour list (atoms within radius + skin, rebuilt by its fix
+    // wall/gran in pre_force whenever LIGGGHTS re-neighbours)
+    int *near = NULL;
+    const int n_near = walls_[w]->getNeighbors(near);
+    for (int k = 0; k < n_near; ++k) {
+      const int i = near[k];
+      if (i >= nlocal || !(mask[i] & groupbit)) continue;
       double delta[3];
       const double dn = walls_[w]->resolveContact(x[i], radius[i], delta);
       if (!(dn < 0)) continue;
-      const uint64_t key = (uint64_t)tag[i] * nwalls + w;
-      wall_now_.insert(key);
-      if (!charge || wall_contacts_.count(key)) continue;
+      const int ti = tag[i];
+      wall_now_[ti] |= 1u << w;
+      if (!charge || (wall_prev_[ti] >> w & 1u)) continue;
       // delta points from the centre to the wall: u_n = v . delta/|delta|
       const double d = std::sqrt(delta[0] * delta[0] + delta[1] * delta[1] + delta[2] * delta[2]);
       const double un = (v[i][0] * delta[0] + v[i][1] * delta[1] + v[i][2] * delta[2]) / d;
-      charge_wall(i, (int)w, un);
+      charge_wall(i, w, un);
     }
   }
-  wall_contacts_.swap(wall_now_);
+  wall_prev_.swap(wall_now_);
 
-  pair_now_.clear();
+  for (size_t t = 0; t < pair_now_.size(); ++t) pair_now_[t].clear();
   NeighList *list = force->pair->list;
-  if (list == NULL) return;
-  for (int ii = 0; ii < list->inum; ++ii) {
-    const int i = list->ilist[ii];
-    if (!(mask[i] & groupbit)) continue;
-    const int *jlist = list->firstneigh[i];
-    for (int jj = 0; jj < list->numneigh[i]; ++jj) {
-      const int j = jlist[jj] & NEIGHMASK;
-      if (!(mask[j] & groupbit)) continue;
-      const double dx = x[i][0] - x[j][0], dy = x[i][1] - x[j][1], dz = x[i][2] - x[j][2];
-      const double rsq = dx * dx + dy * dy + dz * dz, radsum = radius[i] + radius[j];
-      if (!(rsq < radsum * radsum)) continue;
-      const int a = tag[i] < tag[j] ? i : j, b = tag[i] < tag[j] ? j : i;
-      const uint64_t key = (uint64_t)tag[a] << 32 | (uint64_t)tag[b];
-      pair_now_.insert(key);
-      if (!charge || pair_contacts_.count(key)) continue;
-      // approach speed along the line of centres, a towards b
-      const double r = std::sqrt(rsq);
-      const double sx = x[b][0] - x[a][0], sy = x[b][1] - x[a][1], sz = x[b][2] - x[a][2];
-      const double un = ((v[a][0] - v[b][0]) * sx + (v[a][1] - v[b][1]) * sy +
-                         (v[a][2] - v[b][2]) * sz) / r;
-      charge_pair(a, b, un);
+  if (list != NULL) {
+    for (int ii = 0; ii < list->inum; ++ii) {
+      const int i = list->ilist[ii];
+      if (!(mask[i] & groupbit)) continue;
+      const int *jlist = list->firstneigh[i];
+      for (int jj = 0; jj < list->numneigh[i]; ++jj) {
+        const int j = jlist[jj] & NEIGHMASK;
+        if (!(mask[j] & groupbit)) continue;
+        const double dx = x[i][0] - x[j][0], dy = x[i][1] - x[j][1], dz = x[i][2] - x[j][2];
+        const double rsq = dx * dx + dy * dy + dz * dz, radsum = radius[i] + radius[j];
+        if (!(rsq < radsum * radsum)) continue;
+        const int a = tag[i] < tag[j] ? i : j, b = tag[i] < tag[j] ? j : i;
+        pair_now_[tag[a]].push_back(tag[b]);
+        if (!charge) continue;
+        const std::vector<int> &before = pair_prev_[tag[a]];
+        bool known = false;
+        for (size_t k = 0; k < before.size() && !known; ++k) known = before[k] == tag[b];
+        if (known) continue;
+        // approach speed along the line of centres, a towards b
+        const double r = std::sqrt(rsq);
+        const double sx = x[b][0] - x[a][0], sy = x[b][1] - x[a][1], sz = x[b][2] - x[a][2];
+        const double un = ((v[a][0] - v[b][0]) * sx + (v[a][1] - v[b][1]) * sy +
+                           (v[a][2] - v[b][2]) * sz) / r;
+        charge_pair(a, b, un);
+      }
     }
   }
-  pair_contacts_.swap(pair_now_);
+  pair_prev_.swap(pair_now_);
 }
 
 void FixRoughCharge::charge_wall(int i, int wall, double un) {

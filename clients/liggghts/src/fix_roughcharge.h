@@ -4,11 +4,13 @@
    fix ID group roughcharge table FILE.rctable property NAME wall WFIX [WFIX ...] &
        [log FILE]
 
-   Each time step (pre_force: positions of the new step, velocities not yet
-   changed by the new contact's force) the fix finds the contacts that are new
-   since the previous step:
+   Each time step (post_force: positions of the new step, forces computed but
+   velocities not yet changed by them, i.e. the half-step velocity before the
+   new contact's force acts) the fix finds the contacts that are new since the
+   previous step:
      - particle-wall: overlap with the primitive wall of each listed
-       fix wall/gran (LIGGGHTS' own PrimitiveWall::resolveContact);
+       fix wall/gran (LIGGGHTS' own PrimitiveWall::resolveContact, over the
+       wall's neighbour list);
      - particle-particle: overlap of a pair in the granular pair style's
        neighbour list;
    takes the pre-contact normal velocity u_n (approach speed, m/s) and charges
@@ -25,7 +27,7 @@
    Global vector (thermo f_ID[k]): 1 wall impacts charged, 2 particle-particle
    contacts, 3 total particle charge (C), 4 wall charge (C), 5 contacts not
    charged (u_n <= 0).
-   log FILE: one line per new contact:
+   log FILE (or none): one line per new contact:
      W step tag wall u_n_m_s radius_m q_before_C dq_C area_m2 q_after_C
      P step tag_a tag_b u_n_m_s radius_a_m radius_b_m q_a_C q_b_C dq_a_C dq_b_C
    Serial runs only (one MPI rank). Units: SI (LIGGGHTS units si).
@@ -45,7 +47,6 @@ FixStyle(roughcharge,FixRoughCharge)
 #include <cstdio>
 #include <stdint.h>
 #include <string>
-#include <unordered_set>
 #include <vector>
 
 struct rc_table;
@@ -58,8 +59,8 @@ class FixRoughCharge : public Fix {
   ~FixRoughCharge();
   int setmask();
   void init();
-  void setup_pre_force(int);
-  void pre_force(int);
+  void setup(int);
+  void post_force(int);
   double compute_vector(int);
 
  private:
@@ -74,9 +75,11 @@ class FixRoughCharge : public Fix {
   class Fix *property_;
   FILE *log_;
 
-  // contacts of the previous step: wall (tag * nwalls + wall) and pair (tag_a << 32 | tag_b)
-  std::unordered_set<uint64_t> wall_contacts_, pair_contacts_;
-  std::unordered_set<uint64_t> wall_now_, pair_now_;
+  // contacts, indexed by atom tag: bit w of walls_[tag] = touching wall w; partners of the
+  // previous step / of this step (tags of the other atom, both directions)
+  std::vector<uint32_t> wall_prev_, wall_now_;
+  std::vector<std::vector<int> > pair_prev_, pair_now_;
+  void grow(int max_tag);
 
   double n_wall_, n_pair_, n_skipped_, wall_charge_;
 };
