@@ -3,6 +3,7 @@
 \*---------------------------------------------------------------------------*/
 
 #include "roughChargeClient.H"
+#include "roughChargeWire.H"
 
 #include "IFstream.H"
 #include "IOstreams.H"
@@ -393,19 +394,10 @@ void Foam::roughCharge::Client::charge
     {
         return;
     }
-    const size_t bytes = 8*static_cast<size_t>(n);
-    request_.resize(24 + 3*bytes);
-    unsigned char* p = request_.data();
-    const uint32_t n32 = static_cast<uint32_t>(n);
-    const uint32_t flags = 1u;
-    std::memcpy(p, "RCQ1", 4);
-    std::memcpy(p + 4, &n32, 4);
-    std::memcpy(p + 8, &mode, 4);
-    std::memcpy(p + 12, &flags, 4);
-    std::memcpy(p + 16, &seed, 8);
-    std::memcpy(p + 24, u, bytes);
-    std::memcpy(p + 24 + bytes, r, bytes);
-    std::memcpy(p + 24 + 2*bytes, q, bytes);
+    roughChargeWire::encodeRequest
+    (
+        mode, seed, static_cast<size_t>(n), u, r, q, request_
+    );
 
     const std::string path = "/v1/tables/" + id + "/charge";
     const long status = perform
@@ -417,30 +409,14 @@ void Foam::roughCharge::Client::charge
     {
         httpError("charge batch of " + std::to_string(n) + " impacts", path, status);
     }
-    if
+    const std::string why = roughChargeWire::decodeResponse
     (
-        body_.size() != 16 + 3*bytes
-     || std::memcmp(body_.data(), "RCR1", 4) != 0
-    )
+        body_.data(), body_.size(), static_cast<size_t>(n), dq, area, qAfter
+    );
+    if (!why.empty())
     {
-        std::ostringstream os;
-        os  << baseUrl_ << path << " answered " << body_.size()
-            << " bytes, expected an RCR1 response of " << (16 + 3*bytes)
-            << " bytes";
-        throw std::runtime_error(os.str());
+        throw std::runtime_error(baseUrl_ + path + ": " + why);
     }
-    uint32_t nBack;
-    std::memcpy(&nBack, body_.data() + 4, 4);
-    if (nBack != n32)
-    {
-        std::ostringstream os;
-        os  << "RCR1 response for " << nBack << " impacts, sent " << n;
-        throw std::runtime_error(os.str());
-    }
-    const char* b = body_.data() + 16;
-    std::memcpy(dq, b, bytes);
-    std::memcpy(area, b + bytes, bytes);
-    std::memcpy(qAfter, b + 2*bytes, bytes);
 }
 
 
