@@ -18,6 +18,8 @@
 # Idempotent; run as root on Debian 12. Prints the time of each step.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# shellcheck source=lib.sh
+. .ci/lib.sh
 REPO="$(pwd)"
 CACHE_ROOT="${ROUGHCHARGE_LIGGGHTS_CACHE:-/var/cache/roughcharge}"
 OUT_DIR="$REPO/clients/liggghts/build"
@@ -32,16 +34,8 @@ step() { # step NAME START
 t=$(date +%s)
 PKGS=(liggghts libliggghts-dev libopenmpi-dev openmpi-bin g++ gcc make dpkg-dev xz-utils
       debian-archive-keyring)
-missing=()
-for p in "${PKGS[@]}"; do
-    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
-done
-if [ "${#missing[@]}" -gt 0 ]; then
-    export DEBIAN_FRONTEND=noninteractive
-    apt-get update -qq
-    apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
-fi
-step "apt-get install (${#missing[@]} missing: ${missing[*]:-none})" "$t"
+apt_install_missing "${PKGS[@]}"
+step "apt-get install (${#MISSING[@]} missing: ${MISSING[*]:-none})" "$t"
 
 SRC_VERSION="$(dpkg-query -W -f='${source:Version}' libliggghts-dev)"
 case "$SRC_VERSION" in

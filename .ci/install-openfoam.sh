@@ -13,6 +13,8 @@
 # Idempotent; run as root on Debian 12. Prints the time of each step.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# shellcheck source=lib.sh
+. .ci/lib.sh
 REPO="$(pwd)"
 
 CACHE="${ROUGHCHARGE_OPENFOAM_CACHE:-/var/cache/roughcharge/openfoam-v1912}"
@@ -52,16 +54,8 @@ step() { # step NAME START
 t=$(date +%s)
 PKGS=(openfoam openfoam-examples g++ make flex dpkg-dev libcurl4-openssl-dev xz-utils bzip2
       debian-archive-keyring)
-missing=()
-for p in "${PKGS[@]}"; do
-    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
-done
-if [ "${#missing[@]}" -gt 0 ]; then
-    export DEBIAN_FRONTEND=noninteractive
-    apt-get update -qq
-    apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
-fi
-step "apt-get install (${#missing[@]} missing: ${missing[*]:-none})" "$t"
+apt_install_missing "${PKGS[@]}"
+step "apt-get install (${#MISSING[@]} missing: ${MISSING[*]:-none})" "$t"
 
 # The source package version the installed binaries were built from (binNMUs such as
 # 1912.200626-1+b1 share the source 1912.200626-1): headers always match the libraries.

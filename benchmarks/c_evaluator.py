@@ -26,8 +26,8 @@ measured by ``benchmarks/openfoam_overhead.py``. Timings on a shared machine are
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import os
+import runpy
 import shutil
 import statistics
 import struct
@@ -36,7 +36,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from types import ModuleType
+from types import SimpleNamespace
 
 import numpy as np
 from roughcharge.core.interpolation import PreparedTable, charge_collisions
@@ -110,16 +110,6 @@ int main(int argc, char **argv) {
 """
 
 
-def _load_liggghts() -> ModuleType:
-    path = ROOT / "clients" / "liggghts" / "run_case.py"
-    spec = importlib.util.spec_from_file_location("roughcharge_liggghts_run_case", path)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
 def _queries(arrays: dict[str, np.ndarray], n: int) -> tuple[np.ndarray, ...]:
     rng = np.random.default_rng(0)
     r_nodes, u_nodes = arrays["radius_m"], arrays["velocity_m_s"]
@@ -170,7 +160,7 @@ def _bench_numpy(arrays: dict[str, np.ndarray], u, r, q, repeats: int):
 
 
 def _liggghts(table: Path, tmp: Path, beads: int, steps: int, repeats: int) -> None:
-    lig = _load_liggghts()
+    lig = SimpleNamespace(**runpy.run_path(str(ROOT / "clients" / "liggghts" / "run_case.py")))
     if not lig.available():
         print("LIGGGHTS: liggghts-roughcharge missing (run .ci/install-liggghts.sh): skipped")
         return

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import importlib.util
+import sys
 import time
+from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import httpx
@@ -36,3 +40,13 @@ def small_spec(surfaces: int = 16, seed: int = 11) -> dict[str, Any]:
             "reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4, "saturation_charge_C": -1.0e-11}
         },
     }
+
+
+def load_script(path: Path, name: str) -> ModuleType:
+    """Import a client script that is not part of the package (``clients/*/run_case.py``)."""
+    spec = importlib.util.spec_from_file_location(name, path)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module

@@ -17,11 +17,8 @@ Skipped without liggghts-roughcharge, except in CI (``CI`` set), where that is a
 
 from __future__ import annotations
 
-import importlib.util
 import os
-import sys
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -30,20 +27,13 @@ from roughcharge.core.interpolation import charge_collisions
 from roughcharge.service.cli import main
 from roughcharge.service.pipeline.rctable import read_rctable
 
+from tests.helpers import load_script
+
 ROOT = Path(__file__).resolve().parents[1]
 RUN_CASE = ROOT / "clients" / "liggghts" / "run_case.py"
 
 
-def _load() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("roughcharge_liggghts_run_case", RUN_CASE)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-rc = _load()
+rc = load_script(RUN_CASE, "roughcharge_liggghts_run_case")
 
 
 @pytest.fixture(scope="module")

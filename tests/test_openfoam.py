@@ -12,15 +12,12 @@ install step is supposed to have built them and their absence is a failure.
 
 from __future__ import annotations
 
-import importlib.util
 import io
 import json
 import os
 import re
-import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import httpx
@@ -28,21 +25,13 @@ import numpy as np
 import pytest
 
 from tests.conftest import LiveServer
+from tests.helpers import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_CASE = ROOT / "clients" / "openfoam" / "run_case.py"
 
 
-def _load_run_case() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("roughcharge_openfoam_run_case", RUN_CASE)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-rc = _load_run_case()
+rc = load_script(RUN_CASE, "roughcharge_openfoam_run_case")
 
 
 def _require_openfoam() -> None:
