@@ -20,6 +20,7 @@ from roughcharge.core import wire
 from roughcharge.core.interpolation import charge_collisions
 from roughcharge.service.api.app import create_app
 from roughcharge.service.api.settings import Settings
+from roughcharge.service.pipeline.rctable import read_rctable
 from roughcharge.service.pipeline.tablefile import table_from_npz_bytes
 
 from tests.helpers import wait_ready
@@ -426,6 +427,14 @@ def test_downloads_all_formats_with_immutable_caching(client: TestClient, table_
     t = client.get(base, params={"format": "openfoam", "archive": "tar.gz"})
     with tarfile.open(fileobj=io.BytesIO(t.content), mode="r:gz") as tar:
         assert any(n.endswith("/saturation_charge_C_mean") for n in tar.getnames())
+    for policy in ("clamp", "extrapolate"):
+        rc = client.get(base, params={"format": "rctable", "out_of_range": policy})
+        assert rc.status_code == 200 and rc.headers["etag"] == f'"{table_id}"'
+        back = read_rctable(rc.content)  # verifies the CRC
+        assert (back.table_id, back.out_of_range) == (table_id, policy)
+        np.testing.assert_array_equal(back.arrays["radius_m"], table.arrays["radius_m"])
+    bad = client.get(base, params={"format": "rctable", "out_of_range": "wrap"})
+    assert bad.status_code == 422 and "out_of_range" in bad.text
     assert client.get(base, params={"format": "xls"}).status_code == 422
 
 
