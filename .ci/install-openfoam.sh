@@ -13,6 +13,8 @@
 # Idempotent; run as root on Debian 12. Prints the time of each step.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# shellcheck source=lib.sh
+. .ci/lib.sh
 REPO="$(pwd)"
 
 CACHE="${ROUGHCHARGE_OPENFOAM_CACHE:-/var/cache/roughcharge/openfoam-v1912}"
@@ -52,16 +54,8 @@ step() { # step NAME START
 t=$(date +%s)
 PKGS=(openfoam openfoam-examples g++ make flex dpkg-dev libcurl4-openssl-dev xz-utils bzip2
       debian-archive-keyring)
-missing=()
-for p in "${PKGS[@]}"; do
-    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
-done
-if [ "${#missing[@]}" -gt 0 ]; then
-    export DEBIAN_FRONTEND=noninteractive
-    apt-get update -qq
-    apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
-fi
-step "apt-get install (${#missing[@]} missing: ${missing[*]:-none})" "$t"
+apt_install_missing "${PKGS[@]}"
+step "apt-get install (${#MISSING[@]} missing: ${MISSING[*]:-none})" "$t"
 
 # The source package version the installed binaries were built from (binNMUs such as
 # 1912.200626-1+b1 share the source 1912.200626-1): headers always match the libraries.
@@ -125,7 +119,8 @@ fi
 t=$(date +%s)
 FO_DIR="$REPO/clients/openfoam"
 FO_LIB="$FO_DIR/platforms/lib/libroughChargeFunctionObject.so"
-FO_HASH=$(cd "$FO_DIR" && { find src -type f -not -path 'src/Make/linux64*' -not -path 'src/lnInclude/*' \
+# src/rcTable links the shared C evaluator (clients/c): hash what the links point at too.
+FO_HASH=$(cd "$FO_DIR" && { find -L src -type f -not -path 'src/Make/linux64*' -not -path 'src/lnInclude/*' \
               | LC_ALL=C sort | xargs sha256sum; sha256sum wmake-env.sh; echo "$STAMP_CONTENT"; } \
           | sha256sum | cut -c1-16)
 FO_CACHED="$CACHE/function-object/$FO_HASH/libroughChargeFunctionObject.so"
