@@ -23,15 +23,25 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .exceptions import ParameterError, check_positive
+from .exceptions import ParameterError, UnknownNameError, check_positive
+from .interpolation import (
+    AIR_BREAKDOWN_FIELD_V_m,
+    VACUUM_PERMITTIVITY_F_m,
+    pair_charge_transfer,
+)
 
 FloatArray = NDArray[np.float64]
 
-VACUUM_PERMITTIVITY_F_m = 8.8541878128e-12
-"""ε₀ (F/m), CODATA 2018."""
-
-AIR_BREAKDOWN_FIELD_V_m = 3.0e6
-"""Dielectric strength of air at ambient conditions (V/m)."""
+__all__ = [
+    "CHARGE_LAWS",
+    "AIR_BREAKDOWN_FIELD_V_m",
+    "Calibration",
+    "CondenserLaw",
+    "LinearLaw",
+    "PairCondenserLaw",
+    "VACUUM_PERMITTIVITY_F_m",
+    "charge_law_from_dict",
+]
 
 
 @dataclass(frozen=True)
@@ -168,3 +178,280 @@ def charge_after_impacts(
         saturation_C
         - (saturation_C - charge0_C) * (1.0 - impact_charge_uncharged_C / saturation_C) ** n
     )
+
+
+# ---------------------------------------------------------------------------
+# charge laws as named, selectable objects (PHYSICS.md §6, §9)
+# ---------------------------------------------------------------------------
+
+ELEMENTARY_CHARGE_C = 1.602176634e-19
+"""e (C), exact in the 2019 SI."""
+
+DEFAULT_CUTOFF_DISTANCE_m = 500e-9
+"""δ_c ≈ 500 nm, the cut-off distance of the work-function condenser (PHYSICS.md §9)."""
+
+
+def _finite(name: str, value: float, *, nonzero: bool = False) -> float:
+    v = float(value)
+    if not math.isfinite(v) or (nonzero and v == 0):
+        raise ParameterError(name, "must be finite" + (" and non-zero" if nonzero else ""))
+    return v
+
+
+@dataclass(frozen=True)
+class CondenserLaw:
+    """``condenser``: Δq = σ_q A_r (1 − q/q_∞), particle–wall (paper §2.4; Matsusaka et al. 2010).
+
+    Parameters
+    ----------
+    charge_density_C_m2 : float
+        σ_q (C/m², signed) of the particle–wall pair.
+
+    Calibration: one reference experiment, the saturation charge q_∞,ref of radius r_ref at
+    u_ref, with σ_q = q_∞,ref / (4π r_ref² ⟨A_r/A_app⟩_ref) (:meth:`calibrate`,
+    :func:`calibrate_charge_density`). q_∞ = σ_q 4π R² A_r/A_app is capped at air breakdown.
+    """
+
+    charge_density_C_m2: float
+    name: str = "condenser"
+    collision: str = "particle-wall"
+
+    def __post_init__(self) -> None:
+        _finite("charge_density_C_m2", self.charge_density_C_m2, nonzero=True)
+
+    def transfer(
+        self, real_area_m2: ArrayLike, charge_C: ArrayLike, saturation_charge_C: ArrayLike
+    ) -> FloatArray:
+        """Δq (C) of one impact of a particle carrying ``charge_C`` (where q_∞ = 0: σ A_r)."""
+        sat = np.asarray(saturation_charge_C, dtype=float)
+        dq = self.charge_density_C_m2 * np.asarray(real_area_m2, dtype=float)
+        factor = np.where(sat != 0, 1.0 - np.asarray(charge_C) / np.where(sat != 0, sat, 1.0), 1.0)
+        return np.asarray(dq * factor)
+
+    @classmethod
+    def calibrate(
+        cls, reference_saturation_charge_C: float, reference_radius_m: float, mean_area_ratio: float
+    ) -> CondenserLaw:
+        """The law whose ensemble-mean q_∞ at the reference equals the measurement."""
+        return cls(
+            calibrate_charge_density(
+                reference_saturation_charge_C, reference_radius_m, mean_area_ratio
+            )
+        )
+
+    def parameters(self) -> dict[str, float]:
+        """Parameters by name (SI)."""
+        return {"charge_density_C_m2": self.charge_density_C_m2}
+
+
+@dataclass(frozen=True)
+class LinearLaw:
+    """``linear``: Δq = Δq₀(A_r) − β q with Δq₀ = σ A_r (Jantač & Grosshans 2026, arXiv 2602.12951).
+
+    Their impact experiments on polymers give an impact charge linear in the pre-impact charge,
+    Δq = Δq₀ − β q; β > 0 converges to the reversal point q* = Δq₀/β (conductor-like; the paper's
+    condenser law is this case with β = σ A_r/q_∞), β < 0 diverges from it (polymers). We scale
+    Δq₀ with the real contact area (σ A_r, as the condenser law) and keep β a dimensionless
+    constant of the material pair and conditions, as measured at one impact condition (an
+    extension: the source reports β at its reference conditions only).
+
+    Parameters
+    ----------
+    charge_density_C_m2 : float
+        σ (C/m², signed): Δq₀ per real contact area of an uncharged particle.
+    beta : float
+        β (dimensionless), either sign.
+
+    Calibration (:meth:`calibrate`): two reference impacts at one condition of known real area
+    A_ref, one uncharged (Δq₀,ref) and one at charge q₁ (Δq₁): σ = Δq₀,ref/A_ref,
+    β = (Δq₀,ref − Δq₁)/q₁. The post-impact charge is capped at air breakdown.
+    """
+
+    charge_density_C_m2: float
+    beta: float
+    name: str = "linear"
+    collision: str = "particle-wall"
+
+    def __post_init__(self) -> None:
+        _finite("charge_density_C_m2", self.charge_density_C_m2, nonzero=True)
+        _finite("beta", self.beta)
+
+    def transfer(
+        self, real_area_m2: ArrayLike, charge_C: ArrayLike, radius_m: ArrayLike
+    ) -> FloatArray:
+        """Δq (C) of one impact; q + Δq is clipped to ±ε₀ E_b 4π R² (air breakdown)."""
+        q = np.asarray(charge_C, dtype=float)
+        dq = self.charge_density_C_m2 * np.asarray(real_area_m2, dtype=float) - self.beta * q
+        cap = breakdown_limit_C(radius_m)
+        return np.asarray(np.clip(q + dq, -cap, cap) - q)
+
+    @classmethod
+    def calibrate(
+        cls,
+        reference_real_area_m2: float,
+        uncharged_impact_charge_C: float,
+        charge_C: float,
+        impact_charge_C: float,
+    ) -> LinearLaw:
+        """σ and β from an uncharged and a charged reference impact of real area A_ref."""
+        check_positive("reference_real_area_m2", reference_real_area_m2)
+        q1 = _finite("charge_C", charge_C, nonzero=True)
+        dq0 = _finite("uncharged_impact_charge_C", uncharged_impact_charge_C, nonzero=True)
+        return cls(dq0 / reference_real_area_m2, (dq0 - float(impact_charge_C)) / q1)
+
+    def parameters(self) -> dict[str, float]:
+        """Parameters by name (SI)."""
+        return {"charge_density_C_m2": self.charge_density_C_m2, "beta": self.beta}
+
+
+@dataclass(frozen=True)
+class PairCondenserLaw:
+    """``pp-condenser``: work-function condenser for particle–particle contacts (PHYSICS.md §9).
+
+    Δq_a = −Δq_b = A_r [σ_ab − (η_a − η_b)], η = q/(4π R²): the form of Laurentie et al. (2013)
+    and Kolehmainen et al. (2018), Δq_a = (ε₀ A/δ_c)[(φ_b − φ_a)/e − E·n δ_c], with
+    σ_ab = ε₀ (φ_b − φ_a)/(e δ_c) and the charges' own field E·n = (q_a/R_a² − q_b/R_b²)/(4πε₀)
+    (see :func:`roughcharge.core.interpolation.pair_charge_transfer`, which this law calls).
+    A is the real contact area A_r at maximum compression. Same-material pairs (σ_ab = 0)
+    only equalise surface charge density. Air breakdown bounds both particles; charge is
+    conserved exactly.
+
+    Parameters
+    ----------
+    charge_density_C_m2 : float
+        σ_ab (C/m², signed; 0 for a same-material pair): charge per real area gained by an
+        uncharged a from an uncharged b.
+
+    Calibration: from work functions (:meth:`from_work_functions`, φ in eV, δ_c default
+    500 nm) or from one reference contact of an uncharged pair with measured Δq_a,ref and
+    table real area A_ref: σ_ab = Δq_a,ref / A_ref (:meth:`calibrate`).
+    """
+
+    charge_density_C_m2: float
+    name: str = "pp-condenser"
+    collision: str = "particle-particle"
+
+    def __post_init__(self) -> None:
+        _finite("charge_density_C_m2", self.charge_density_C_m2)
+
+    def transfer(
+        self,
+        real_area_m2: ArrayLike,
+        charge_a_C: ArrayLike,
+        radius_a_m: ArrayLike,
+        charge_b_C: ArrayLike,
+        radius_b_m: ArrayLike,
+    ) -> tuple[FloatArray, FloatArray]:
+        """(Δq_a, Δq_b) in C, Δq_b = −Δq_a exactly."""
+        dq = pair_charge_transfer(
+            real_area_m2, self.charge_density_C_m2, charge_a_C, radius_a_m, charge_b_C, radius_b_m
+        )
+        return dq, np.asarray(-dq)
+
+    @classmethod
+    def from_work_functions(
+        cls,
+        work_function_a_eV: float,
+        work_function_b_eV: float,
+        cutoff_distance_m: float = DEFAULT_CUTOFF_DISTANCE_m,
+    ) -> PairCondenserLaw:
+        """σ_ab = ε₀ (φ_b − φ_a)/(e δ_c), φ in eV (so (φ_b − φ_a)/e is in volts)."""
+        check_positive("cutoff_distance_m", cutoff_distance_m)
+        dv = _finite("work_function_b_eV", work_function_b_eV) - _finite(
+            "work_function_a_eV", work_function_a_eV
+        )
+        return cls(VACUUM_PERMITTIVITY_F_m * dv / cutoff_distance_m)
+
+    @classmethod
+    def calibrate(
+        cls, reference_impact_charge_C: float, reference_real_area_m2: float
+    ) -> PairCondenserLaw:
+        """σ_ab from one uncharged reference contact: Δq_a,ref / A_ref."""
+        check_positive("reference_real_area_m2", reference_real_area_m2)
+        return cls(
+            _finite("reference_impact_charge_C", reference_impact_charge_C) / reference_real_area_m2
+        )
+
+    def parameters(self) -> dict[str, float]:
+        """Parameters by name (SI)."""
+        return {"charge_density_C_m2": self.charge_density_C_m2}
+
+
+ChargeLaw = CondenserLaw | LinearLaw | PairCondenserLaw
+
+CHARGE_LAWS: dict[str, type[CondenserLaw] | type[LinearLaw] | type[PairCondenserLaw]] = {
+    "condenser": CondenserLaw,
+    "linear": LinearLaw,
+    "pp-condenser": PairCondenserLaw,
+}
+"""The selectable charge laws by name."""
+
+
+def charge_law_from_dict(name: str, parameters: dict[str, float]) -> ChargeLaw:
+    """Build a law by name from its parameters (``charge_density_C_m2``, ``beta`` for linear).
+
+    Raises
+    ------
+    UnknownNameError, ParameterError
+    """
+    if name not in CHARGE_LAWS:
+        raise UnknownNameError("charge law", name, tuple(CHARGE_LAWS))
+    fields = ("charge_density_C_m2", "beta") if name == "linear" else ("charge_density_C_m2",)
+    extra = set(parameters) - set(fields)
+    if extra:
+        raise ParameterError(f"parameters.{sorted(extra)[0]}", f"not a parameter of {name!r}")
+    for f in fields:
+        if f not in parameters:
+            raise ParameterError(f"parameters.{f}", f"required by law {name!r}")
+        if not isinstance(parameters[f], int | float) or isinstance(parameters[f], bool):
+            raise ParameterError(f"parameters.{f}", "must be a number")
+    return CHARGE_LAWS[name](**{f: float(parameters[f]) for f in fields})  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """A named calibration of a charge law with the conditions it holds for.
+
+    Applied to a stored table it recomputes charges from the table's contact mechanics (real
+    contact areas) only: recalibrating never re-runs the contact solve.
+
+    Parameters
+    ----------
+    name : str
+        Identifier (letters, digits, ``._-``).
+    law : CondenserLaw, LinearLaw or PairCondenserLaw
+    relative_humidity : float, optional
+        RH of the calibration experiment, in [0, 1].
+    temperature_K : float, optional
+        Temperature (K), > 0.
+    source : str
+        Where the numbers come from (paper, lab notebook, ...).
+    """
+
+    name: str
+    law: ChargeLaw
+    relative_humidity: float | None = None
+    temperature_K: float | None = None
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        if not self.name or not all(c.isalnum() or c in "._-" for c in self.name):
+            raise ParameterError("name", "must be non-empty: letters, digits, '.', '_', '-'")
+        if self.relative_humidity is not None and not 0.0 <= self.relative_humidity <= 1.0:
+            raise ParameterError("conditions.relative_humidity", "must be in [0, 1]")
+        if self.temperature_K is not None:
+            check_positive("conditions.temperature_K", self.temperature_K)
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-able form (the service's calibration resource)."""
+        return {
+            "name": self.name,
+            "law": self.law.name,
+            "collision": self.law.collision,
+            "parameters": self.law.parameters(),
+            "conditions": {
+                "relative_humidity": self.relative_humidity,
+                "temperature_K": self.temperature_K,
+                "source": self.source,
+            },
+        }

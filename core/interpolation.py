@@ -44,10 +44,14 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "OUT_OF_RANGE_POLICIES",
+    "PAIR_AXES",
     "InterpolationInputError",
+    "PairTableInterpolator",
     "PreparedTable",
     "TableInterpolator",
     "charge_collisions",
+    "charge_pair_collisions",
+    "pair_charge_transfer",
 ]
 
 OUT_OF_RANGE_POLICIES = ("clamp", "error", "extrapolate")
@@ -712,6 +716,345 @@ def charge_collisions(
         "delta_charge_C": dq.reshape(shape),
         "real_contact_area_m2": area.reshape(shape),
         "charge_after_C": after.reshape(shape),
+    }
+    if flag_arr is not None:
+        out["out_of_range"] = flag_arr.reshape(shape)
+    return out
+
+
+# ---------------------------------------------------------------------------
+# particle-particle tables: (radius a, radius b, velocity) and the pair charge rule
+# ---------------------------------------------------------------------------
+
+VACUUM_PERMITTIVITY_F_m = 8.8541878128e-12
+"""ε₀ (F/m), CODATA 2018."""
+
+AIR_BREAKDOWN_FIELD_V_m = 3.0e6
+"""Dielectric strength of air at ambient conditions (V/m)."""
+
+PAIR_AXES = ("radius_m", "radius_b_m", "velocity_m_s")
+"""Axes of a particle-particle table, in array order (axis 0, 1, 2)."""
+
+
+def pair_charge_transfer(
+    real_area_m2: ArrayLike,
+    charge_density_C_m2: float,
+    charge_a_C: ArrayLike,
+    radius_a_m: ArrayLike,
+    charge_b_C: ArrayLike,
+    radius_b_m: ArrayLike,
+) -> FloatArray:
+    """Charge Δq_a (C) gained by particle a in a contact with b (``pp-condenser`` law).
+
+    Δq_a = A_r [σ_ab − (η_a − η_b)], η = q / (4π R²), and Δq_b = −Δq_a. This is the
+    condenser / work-function form of Laurentie et al. (2013) and Kolehmainen et al. (2018)
+    as given in PHYSICS.md §9, Δq_a = (ε₀ A/δ_c)[(φ_b − φ_a)/e − E·n δ_c], with
+    σ_ab = ε₀ (φ_b − φ_a)/(e δ_c) (C/m², calibrated) and the charges' own field at the contact
+    E·n = (q_a/R_a² − q_b/R_b²)/(4π ε₀) (normal n from a to b): ε₀ A E·n = A (η_a − η_b), so δ_c
+    cancels from the field term. Same material (σ_ab = 0) only equalises surface charge
+    density; an uncharged same-material pair transfers nothing. The real contact area A_r is
+    the one at maximum compression (charge flows while the area grows).
+
+    Air breakdown bounds both particles, |q| ≤ ε₀ E_b 4π R² (PHYSICS.md §6): Δq_a is clipped
+    to the interval that keeps both post-contact charges within their limits, so conservation
+    Δq_a + Δq_b = 0 holds exactly. (A particle that already exceeds its limit gets the end of
+    that interval nearest to it.)
+
+    Parameters
+    ----------
+    real_area_m2 : array_like
+        A_r of the contact (m²).
+    charge_density_C_m2 : float
+        σ_ab (C/m²): charge per real contact area gained by an uncharged a from an uncharged b.
+    charge_a_C, charge_b_C : array_like
+        Charges before the contact (C).
+    radius_a_m, radius_b_m : array_like
+        Particle radii (m).
+
+    Returns
+    -------
+    ndarray
+        Δq_a (C); Δq_b is its negation.
+    """
+    area = np.asarray(real_area_m2, dtype=np.float64)
+    qa = np.asarray(charge_a_C, dtype=np.float64)
+    qb = np.asarray(charge_b_C, dtype=np.float64)
+    ra2 = np.square(np.asarray(radius_a_m, dtype=np.float64))
+    rb2 = np.square(np.asarray(radius_b_m, dtype=np.float64))
+    four_pi = 4.0 * np.pi
+    dq = area * (charge_density_C_m2 - (qa / (four_pi * ra2) - qb / (four_pi * rb2)))
+    k = VACUUM_PERMITTIVITY_F_m * AIR_BREAKDOWN_FIELD_V_m * four_pi
+    cap_a, cap_b = k * ra2, k * rb2
+    lo = np.maximum(-cap_a - qa, qb - cap_b)
+    hi = np.minimum(cap_a - qa, qb + cap_b)
+    return np.asarray(np.minimum(np.maximum(dq, lo), hi))
+
+
+def _trilinear_prepare(values: FloatArray) -> tuple[FloatArray, float]:
+    """ln|f| (or f) of a (A, B, V) field, degenerate axes padded, and the field's mode."""
+    f = np.asarray(values, dtype=np.float64)
+    for axis in range(3):
+        if f.shape[axis] == 1:
+            f = np.concatenate([f, f], axis=axis)
+    sign = 1.0 if bool(np.all(f > 0)) else (-1.0 if bool(np.all(f < 0)) else 0.0)
+    g = np.log(np.abs(f)) if sign != 0.0 else f
+    return np.ascontiguousarray(g), sign
+
+
+class PairTableInterpolator:
+    """Trilinear interpolation in (ln r_a, ln r_b, ln u) of a particle-particle table.
+
+    The same rules as :class:`TableInterpolator`, one axis more: on ln|f| for a field of one
+    sign without zeros (a local power law in each of r_a, r_b and u), else on f; exact at the
+    nodes (round-off) and monotone along each axis between nodes whose values are monotone
+    (the trilinear weights are non-negative, ``exp`` is increasing). Out-of-range policies as
+    for :class:`TableInterpolator`.
+
+    Parameters
+    ----------
+    radius_m, radius_b_m, velocity_m_s : array_like
+        Strictly ascending axes: radius of a (m), radius of b (m), normal relative velocity
+        (m/s).
+    fields : mapping of str to array_like of shape (A, B, V)
+    out_of_range : {"clamp", "error", "extrapolate"}
+    """
+
+    def __init__(
+        self,
+        radius_m: ArrayLike,
+        radius_b_m: ArrayLike,
+        velocity_m_s: ArrayLike,
+        fields: Mapping[str, ArrayLike],
+        out_of_range: str = "clamp",
+    ) -> None:
+        if out_of_range not in OUT_OF_RANGE_POLICIES:
+            raise InterpolationInputError(
+                "out_of_range", f"must be one of {OUT_OF_RANGE_POLICIES}, got {out_of_range!r}"
+            )
+        self.out_of_range = out_of_range
+        self.axes = (
+            _Axis("radius_m", _check_axis("radius_m", radius_m)),
+            _Axis("radius_b_m", _check_axis("radius_b_m", radius_b_m)),
+            _Axis("normal_velocity_m_s", _check_axis("velocity_m_s", velocity_m_s)),
+        )
+        shape = tuple(a.n for a in self.axes)
+        self._g: dict[str, FloatArray] = {}
+        self._sign: dict[str, float] = {}
+        for name, values in fields.items():
+            arr = np.asarray(values, dtype=np.float64)
+            if arr.shape != shape:
+                raise InterpolationInputError(
+                    name,
+                    f"must have shape {shape} (radius_m, radius_b_m, velocity), got {arr.shape}",
+                )
+            if not np.all(np.isfinite(arr)):
+                i = int(np.argmax(~np.isfinite(arr.reshape(-1))))
+                raise InterpolationInputError(name, "table values must be finite", i)
+            g, sign = _trilinear_prepare(arr)
+            self._g[name] = g.reshape(-1)
+            self._sign[name] = sign
+        self._strides = (
+            max(shape[1], 2) * max(shape[2], 2),
+            max(shape[2], 2),
+        )
+
+    @property
+    def fields(self) -> tuple[str, ...]:
+        """Names of the interpolated fields."""
+        return tuple(self._g)
+
+    def locate(
+        self,
+        radius_m: FloatArray,
+        radius_b_m: FloatArray,
+        velocity_m_s: FloatArray,
+        flags: NDArray[np.bool_] | None = None,
+    ) -> tuple[NDArray[np.intp], tuple[FloatArray, FloatArray, FloatArray]]:
+        """Flat index of each query's cell corner (0, 0, 0) and the fractions (s, t, w)."""
+        parts = []
+        for axis, values in zip(self.axes, (radius_m, radius_b_m, velocity_m_s), strict=True):
+            _check_chunk(axis.name, values, 0)
+            idx, frac = axis.locate(values, self.out_of_range, flags)
+            parts.append((idx.copy(), frac.copy()))
+        (i, s), (j, t), (k, w) = parts
+        base = i * self._strides[0] + j * self._strides[1] + k
+        return base, (s, t, w)
+
+    def evaluate(
+        self,
+        name: str,
+        base: NDArray[np.intp],
+        fractions: tuple[FloatArray, FloatArray, FloatArray],
+    ) -> FloatArray:
+        """Field ``name`` at located queries (see :meth:`locate`)."""
+        g = self._g[name]
+        s, t, w = fractions
+        sa, sb = self._strides
+        acc = np.zeros(base.size)
+        for di, wi in ((0, 1.0 - s), (1, s)):
+            for dj, wj in ((0, 1.0 - t), (1, t)):
+                wij = wi * wj
+                off = di * sa + dj * sb
+                g0 = np.take(g, base + off, mode="clip")
+                g1 = np.take(g, base + off + 1, mode="clip")
+                acc += wij * (g0 + w * (g1 - g0))
+        sign = self._sign[name]
+        if sign != 0.0:
+            acc = np.exp(acc)
+            if sign < 0:
+                acc = -acc
+        return acc
+
+    def __call__(
+        self,
+        radius_m: ArrayLike,
+        radius_b_m: ArrayLike,
+        normal_velocity_m_s: ArrayLike,
+        names: tuple[str, ...] | list[str] | None = None,
+        *,
+        flags: bool = False,
+    ) -> dict[str, FloatArray]:
+        """Interpolate fields at query points (broadcast inputs; see :class:`TableInterpolator`)."""
+        ra, rb, u = np.broadcast_arrays(
+            np.asarray(radius_m, dtype=np.float64),
+            np.asarray(radius_b_m, dtype=np.float64),
+            np.asarray(normal_velocity_m_s, dtype=np.float64),
+        )
+        shape = ra.shape
+        wanted = self.fields if names is None else tuple(names)
+        for name in wanted:
+            if name not in self._g:
+                raise InterpolationInputError("names", f"unknown field {name!r}")
+        flag_arr = np.zeros(ra.size, dtype=bool) if flags else None
+        base, fr = self.locate(_flat(ra), _flat(rb), _flat(u), flag_arr)
+        out = {name: self.evaluate(name, base, fr).reshape(shape) for name in wanted}
+        if flag_arr is not None:
+            out["out_of_range"] = flag_arr.reshape(shape)
+        return out
+
+
+def _flat_charge(name: str, value: ArrayLike | None, shape: tuple[int, ...]) -> FloatArray:
+    """A finite charge array broadcast to ``shape`` (zeros if None), flattened."""
+    if value is None:
+        return np.zeros(int(np.prod(shape)))
+    arr = np.asarray(value, dtype=np.float64)
+    try:
+        flat = _flat(np.broadcast_to(arr, shape))
+    except ValueError:
+        raise InterpolationInputError(
+            name, f"shape {arr.shape} does not match the velocities' {shape}"
+        ) from None
+    bad = ~np.isfinite(flat)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise InterpolationInputError(name, f"must be finite, got {flat[i]}", i)
+    return flat
+
+
+def charge_pair_collisions(
+    table_arrays: Mapping[str, Any],
+    *,
+    normal_velocity_m_s: ArrayLike,
+    radius_m: ArrayLike,
+    radius_b_m: ArrayLike,
+    charge_C: ArrayLike | None = None,
+    charge_b_C: ArrayLike | None = None,
+    mode: str = "mean",
+    seed: int = 0,
+    out_of_range: str = "clamp",
+    flags: bool = False,
+    charge_density_C_m2: float | None = None,
+) -> dict[str, FloatArray]:
+    """Charge exchanged in particle-particle collisions, from a particle-particle table.
+
+    Δq_a = −Δq_b by :func:`pair_charge_transfer` (``pp-condenser``), A_r interpolated by
+    :class:`PairTableInterpolator` from ``real_contact_area_m2_mean`` (``mode="mean"``) or
+    drawn per collision from ``real_contact_area_m2_quantiles`` (``mode="sample"``: one
+    uniform number per collision from ``numpy.random.default_rng(seed)``, piecewise-linear
+    inverse CDF between the tabulated levels, as for wall tables).
+
+    Parameters
+    ----------
+    table_arrays : mapping
+        Arrays of a particle-particle table: ``radius_m``, ``radius_b_m``, ``velocity_m_s``,
+        ``real_contact_area_m2_mean`` (A, B, V), ``charge_density_C_m2``; for ``"sample"``
+        also ``real_contact_area_m2_quantiles`` (A, B, V, Q) and ``quantile_levels``.
+    normal_velocity_m_s : array_like
+        Normal relative velocity of the two centres (m/s), > 0.
+    radius_m, radius_b_m : array_like
+        Radii of particles a and b (m), > 0.
+    charge_C, charge_b_C : array_like, optional
+        Charges of a and b before the collision (C); default uncharged.
+    mode, seed, out_of_range, flags
+        As for :func:`charge_collisions`.
+    charge_density_C_m2 : float, optional
+        σ_ab overriding the table's (a stored calibration: the contact mechanics are reused).
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``delta_charge_C`` (of a), ``delta_charge_b_C`` (= −delta_charge_C),
+        ``real_contact_area_m2``, ``charge_after_C``, ``charge_b_after_C``.
+    """
+    if mode not in ("mean", "sample"):
+        raise InterpolationInputError("mode", f"must be 'mean' or 'sample', got {mode!r}")
+    for key in (*PAIR_AXES, "real_contact_area_m2_mean", "charge_density_C_m2"):
+        if key not in table_arrays:
+            raise InterpolationInputError("table", f"missing array {key!r}")
+    u_in, ra_in, rb_in = np.broadcast_arrays(
+        np.asarray(normal_velocity_m_s, dtype=np.float64),
+        np.asarray(radius_m, dtype=np.float64),
+        np.asarray(radius_b_m, dtype=np.float64),
+    )
+    shape = u_in.shape
+    u, ra, rb = _flat(u_in), _flat(ra_in), _flat(rb_in)
+    qa = _flat_charge("charge_C", charge_C, shape)
+    qb = _flat_charge("charge_b_C", charge_b_C, shape)
+    sigma = (
+        float(np.asarray(table_arrays["charge_density_C_m2"], dtype=np.float64).reshape(-1)[0])
+        if charge_density_C_m2 is None
+        else float(charge_density_C_m2)
+    )
+    axes = [np.asarray(table_arrays[k], dtype=np.float64) for k in PAIR_AXES]
+    flag_arr = np.zeros(u.size, dtype=bool) if flags else None
+    if mode == "mean":
+        interp = PairTableInterpolator(
+            *axes, {"A": table_arrays["real_contact_area_m2_mean"]}, out_of_range=out_of_range
+        )
+        base, fr = interp.locate(ra, rb, u, flag_arr)
+        area = interp.evaluate("A", base, fr)
+    else:
+        if "real_contact_area_m2_quantiles" not in table_arrays or "quantile_levels" not in (
+            table_arrays
+        ):
+            raise InterpolationInputError(
+                "mode",
+                "'sample' needs real_contact_area_m2_quantiles and quantile_levels in the table",
+            )
+        levels = np.asarray(table_arrays["quantile_levels"], dtype=np.float64).reshape(-1)
+        quant = np.asarray(table_arrays["real_contact_area_m2_quantiles"], dtype=np.float64)
+        fields = {f"q{k}": quant[..., k] for k in range(levels.size)}
+        interp = PairTableInterpolator(*axes, fields, out_of_range=out_of_range)
+        base, fr = interp.locate(ra, rb, u, flag_arr)
+        uniform = np.random.default_rng(seed).random(u.size)
+        pos = np.interp(uniform, levels, np.arange(levels.size, dtype=np.float64))
+        j = np.minimum(pos.astype(np.intp), levels.size - 2)
+        wgt = pos - j
+        area = np.empty(u.size)
+        for k in range(levels.size - 1):
+            sel = j == k
+            if sel.any():
+                sub = (base[sel], tuple(f[sel] for f in fr))
+                lo = interp.evaluate(f"q{k}", sub[0], sub[1])  # type: ignore[arg-type]
+                hi = interp.evaluate(f"q{k + 1}", sub[0], sub[1])  # type: ignore[arg-type]
+                area[sel] = lo + wgt[sel] * (hi - lo)
+    dq = pair_charge_transfer(area, sigma, qa, ra, qb, rb)
+    out = {
+        "delta_charge_C": dq.reshape(shape),
+        "delta_charge_b_C": (-dq).reshape(shape),
+        "real_contact_area_m2": area.reshape(shape),
+        "charge_after_C": (qa + dq).reshape(shape),
+        "charge_b_after_C": (qb - dq).reshape(shape),
     }
     if flag_arr is not None:
         out["out_of_range"] = flag_arr.reshape(shape)
