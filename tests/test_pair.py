@@ -167,7 +167,7 @@ def test_pair_energy_is_integral_of_force_and_leapfrog_agrees():
     spec = _pp(PE, PTFE, PE_NASCENT, ROUGH_B, (5e-4,), (7e-4,), surfaces=3)
     rough = spec.equivalent_roughness
     surf = reconstruct(rough, cap_radius_m=pair_cap_radius_m(spec), surfaces=3, seed=3)
-    r_star, m_star = spec.pair(5e-4, 7e-4)
+    r_star, _ = spec.pair(5e-4, 7e-4)
     geom = wrap_on_core(surf, r_star)
     e = spec.e_star_Pa
     first = geom.first_contact_m()
