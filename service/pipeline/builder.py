@@ -142,6 +142,8 @@ def build_table(
     """
     reg = registry or Registry()
     parsed = validate_spec(spec, limits, reg)
+    if parsed.collision == "particle-particle":
+        return _build_pair_table(parsed, reg, progress, workers, map_batches, batch_size)
     ensemble = to_ensemble_spec(parsed, reg)
     spec_json = normalized_spec_json(parsed, reg)
     tid = identity_hash(spec_json, MODEL_VERSION)
@@ -151,4 +153,30 @@ def build_table(
         mapper = pool_map_batches(n_workers, progress)
     size = batch_size or default_batch_size(parsed.surfaces, n_workers)
     arrays = build_ensemble(ensemble, progress=progress, map_batches=mapper, batch_size=size)
+    return make_table(arrays, spec_json, tid, table_versions(), spec_labels(parsed))
+
+
+def _build_pair_table(
+    parsed: TableSpec,
+    reg: Registry,
+    progress: ProgressFn | None,
+    workers: int | None,
+    map_batches: MapBatches | None,
+    batch_size: int | None,
+) -> Table:
+    """:func:`build_table` for ``"collision": "particle-particle"`` (same pool and batching)."""
+    from roughcharge.core.pair_ensemble import build_pair_ensemble
+    from roughcharge.service.pipeline.spec.pair import to_pair_ensemble_spec
+
+    ensemble = to_pair_ensemble_spec(parsed, reg)
+    spec_json = normalized_spec_json(parsed, reg)
+    tid = identity_hash(spec_json, MODEL_VERSION)
+    n_workers = max(1, int(workers if workers is not None else (os.cpu_count() or 1)))
+    mapper = map_batches
+    if mapper is None and n_workers > 1 and parsed.model != "smooth":
+        mapper = pool_map_batches(n_workers, progress)
+    size = batch_size or default_batch_size(parsed.surfaces, n_workers)
+    arrays = build_pair_ensemble(ensemble, map_batches=mapper, batch_size=size)
+    if progress is not None:
+        progress(1.0, "done")
     return make_table(arrays, spec_json, tid, table_versions(), spec_labels(parsed))

@@ -9,6 +9,18 @@ byte-identical file. Every read verifies the checksum (:class:`TableCorruptError
 Axes: axis 0 of every 2-D array is the particle (outer, mean-surface) radius ``radius_m``
 (m), axis 1 the normal impact velocity ``velocity_m_s`` (m/s). In the OpenFOAM export
 **x = radius_m** (outer list) and **y = normal impact velocity** (inner lists).
+
+Particle–particle tables (spec ``"collision": "particle-particle"``, issue 11) have one more
+axis, ``radius_b_m`` (m, particle b's radius), and their fields are plain C-ordered float64
+arrays of shape (A, B, V) = (len(radius_m), len(radius_b_m), len(velocity_m_s)): element
+[i, j, k] is the ensemble statistic for a of radius radius_m[i] meeting b of radius
+radius_b_m[j] at normal relative velocity velocity_m_s[k]. ``real_contact_area_m2_quantiles``
+is (A, B, V, Q); ``reduced_radius_m`` and ``reduced_mass_kg`` are (A, B); scalars
+``charge_density_C_m2`` (σ_ab of the pp-condenser law) and ``effective_modulus_Pa``. The
+field list is :func:`roughcharge.core.pair_ensemble.reduce_pair_batches`; the interpolation is
+:class:`roughcharge.core.interpolation.PairTableInterpolator` (trilinear in the logarithms).
+A table is particle–particle exactly when it has a ``radius_b_m`` array. They are exported as
+``.npz`` and JSON; CSV and OpenFOAM exports are wall-only (OpenFOAM has no per-pair hook).
 """
 
 from __future__ import annotations
@@ -27,7 +39,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from roughcharge.core.exceptions import RoughChargeError
+from roughcharge.core.exceptions import ParameterError, RoughChargeError
 
 __all__ = [
     "FORMAT_VERSION",
@@ -160,9 +172,16 @@ class Table:
             "labels_json": _meta_json(self.labels),
         }
 
+    @property
+    def collision(self) -> str:
+        """``"particle-particle"`` for a table with a ``radius_b_m`` axis, else ``"particle-wall"``."""
+        return "particle-particle" if "radius_b_m" in self.arrays else "particle-wall"
+
     def grid_fields(self) -> list[str]:
-        """Names of the (R, V) arrays, sorted."""
-        shape = (self.radius_m.size, self.velocity_m_s.size)
+        """Names of the (R, V) arrays (particle–particle: (A, B, V)), sorted."""
+        shape: tuple[int, ...] = (self.radius_m.size, self.velocity_m_s.size)
+        if self.collision == "particle-particle":
+            shape = (self.radius_m.size, np.size(self.arrays["radius_b_m"]), self.velocity_m_s.size)
         return sorted(k for k, v in self.arrays.items() if np.shape(v) == shape)
 
     def verify(self) -> None:
@@ -202,6 +221,15 @@ class Table:
             },
             "quantities": quantities,
         }
+        if self.collision == "particle-particle":
+            rb = np.asarray(self.arrays["radius_b_m"], dtype=float)
+            out["collision"] = "particle-particle"
+            out["axes"]["radius_b_m"] = {
+                "min": float(rb[0]),
+                "max": float(rb[-1]),
+                "n": int(rb.size),
+            }
+            out["axes"]["layout"] = "arrays are (radius_m, radius_b_m, velocity)"
         if "charge_density_C_m2" in self.arrays:
             out["charge_density_C_m2"] = float(np.asarray(self.arrays["charge_density_C_m2"]))
         for key in ("achieved_ra_m", "achieved_rq_m"):
@@ -421,6 +449,14 @@ def table_from_json(data: bytes | str) -> Table:
 # ---------------------------------------------------------------------------
 
 
+def _wall_only(table: Table, fmt: str) -> None:
+    """Refuse a wall-only export of a particle–particle table (naming the format)."""
+    if table.collision == "particle-particle":
+        raise ParameterError(
+            "format", f"{fmt!r} export is for particle-wall tables; use npz or json"
+        )
+
+
 def export_csv(table: Table) -> bytes:
     """Long-form CSV: one row per (radius, velocity) cell.
 
@@ -428,6 +464,7 @@ def export_csv(table: Table) -> bytes:
     (SI units as in the names). Floats are written with ``repr`` (exact round trip).
     Per-surface arrays and the quantile cube are not included (use JSON or ``.npz``).
     """
+    _wall_only(table, "csv")
     names = table.grid_fields()
     r, u = table.radius_m, table.velocity_m_s
     columns = [np.asarray(table.arrays[k], dtype=float) for k in names]
@@ -533,6 +570,7 @@ def export_openfoam(table: Table) -> dict[str, bytes]:
     ``charge_density_C_m2``, the axes, the units and the table id. Quantities containing
     non-finite values are left out and listed under ``skipped``.
     """
+    _wall_only(table, "openfoam")
     x, y = table.radius_m, table.velocity_m_s
     files: dict[str, bytes] = {}
     skipped: list[str] = []

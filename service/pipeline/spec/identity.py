@@ -81,6 +81,9 @@ def normalized_spec(spec: TableSpec, registry: Registry | None = None) -> dict[s
     surfaces/seed are 1/0: they do not change a closed-form table.
     """
     reg = registry or Registry()
+    if spec.collision == "particle-particle":
+        return _normalized_pair_spec(spec, reg)
+    assert spec.wall is not None
     rough = None
     if spec.model != "smooth" and spec.roughness is not None:
         rough = _roughness_dict(resolve_roughness(spec.roughness, reg))
@@ -110,6 +113,49 @@ def normalized_spec(spec: TableSpec, registry: Registry | None = None) -> dict[s
     }
 
 
+def _normalized_pair_spec(spec: TableSpec, reg: Registry) -> dict[str, Any]:
+    """Canonical particle–particle spec: the wall keys are replaced by the two bodies.
+
+    Only particle–particle specs carry ``"collision"``, so particle–wall identities are the
+    ones of specs written before the field existed.
+    """
+    assert spec.particle_b is not None and spec.radius_b_m is not None
+    rough = rough_b = None
+    if spec.model != "smooth":
+        if spec.roughness is not None:
+            rough = _roughness_dict(resolve_roughness(spec.roughness, reg))
+        if spec.roughness_b is not None:
+            rough_b = _roughness_dict(resolve_roughness(spec.roughness_b, reg))
+    ch = spec.charging
+    charging: dict[str, Any]
+    if ch.pair_reference is not None:
+        ref = ch.pair_reference
+        charging = {
+            "pair_reference": {
+                "velocity_m_s": _num(ref.velocity_m_s),
+                "radius_m": _num(ref.radius_m),
+                "radius_b_m": _num(ref.radius_b_m),
+                "impact_charge_C": _num(ref.impact_charge_C),
+            }
+        }
+    else:
+        charging = {"charge_density_C_m2": _num(ch.charge_density_C_m2)}
+    return {
+        "collision": "particle-particle",
+        "particle": _material_dict(resolve_material(spec.particle, "particle", reg)),
+        "particle_b": _material_dict(resolve_material(spec.particle_b, "particle_b", reg)),
+        "roughness": rough,
+        "roughness_b": rough_b,
+        "model": spec.model,
+        "velocity_m_s": [_num(v) for v in grid_values(spec.velocity_m_s)],
+        "radius_m": [_num(v) for v in grid_values(spec.radius_m)],
+        "radius_b_m": [_num(v) for v in grid_values(spec.radius_b_m)],
+        "surfaces": 1 if spec.model == "smooth" else int(spec.surfaces),
+        "seed": 0 if spec.model == "smooth" else int(spec.seed),
+        "charging": charging,
+    }
+
+
 def normalized_spec_json(spec: TableSpec, registry: Registry | None = None) -> str:
     """Canonical JSON of :func:`normalized_spec`: sorted keys, compact, ``repr`` floats."""
     return json.dumps(
@@ -120,13 +166,21 @@ def normalized_spec_json(spec: TableSpec, registry: Registry | None = None) -> s
 def spec_labels(spec: TableSpec) -> dict[str, str]:
     """Human-readable names of the particle, wall and roughness (not part of the identity)."""
 
-    def mat(m: MaterialSpec) -> str:
+    def mat(m: MaterialSpec | None) -> str:
+        if m is None:
+            return ""
         return m.material or m.name or "inline"
 
     rough = ""
     if spec.roughness is not None and spec.model != "smooth":
         rough = spec.roughness.preset or spec.roughness.name or "inline"
-    return {"particle": mat(spec.particle), "wall": mat(spec.wall), "roughness": rough}
+    labels = {"particle": mat(spec.particle), "wall": mat(spec.wall), "roughness": rough}
+    if spec.collision == "particle-particle":
+        labels.pop("wall")
+        labels["particle_b"] = mat(spec.particle_b)
+        rb = spec.roughness_b
+        labels["roughness_b"] = "" if rb is None else (rb.preset or rb.name or "inline")
+    return labels
 
 
 def table_id(spec: TableSpec, registry: Registry | None = None) -> str:

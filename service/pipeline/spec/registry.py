@@ -190,6 +190,8 @@ def to_ensemble_spec(spec: TableSpec, registry: Registry | None = None) -> Ensem
     """The core's :class:`roughcharge.core.ensemble.EnsembleSpec` for this (validated) spec."""
     reg = registry or Registry()
     particle = resolve_material(spec.particle, "particle", reg)
+    if spec.wall is None:
+        raise ParameterError("wall", "field required (collision 'particle-wall')")
     wall = resolve_material(spec.wall, "wall", reg)
     roughness = None
     if spec.model != "smooth" and spec.roughness is not None:

@@ -207,18 +207,41 @@ class ReferenceSpec(BaseModel):
     saturation_charge_C: float
 
 
+class PairReferenceSpec(BaseModel):
+    """One uncharged particle–particle contact: charge Δq_a (C) gained by a of radius r_a (m)
+    hitting b of radius r_b (m) at normal relative speed u (m/s) (PHYSICS.md §9)."""
+
+    model_config = _STRICT
+
+    velocity_m_s: float
+    radius_m: float
+    radius_b_m: float
+    impact_charge_C: float
+
+
 class ChargingSpec(BaseModel):
-    """Charge density σ_q of the material pair, given or calibrated (PHYSICS.md §6)."""
+    """Charge density σ_q of the material pair, given or calibrated (PHYSICS.md §6, §9).
+
+    Particle–wall: ``reference`` or ``charge_density_C_m2`` (non-zero). Particle–particle:
+    ``pair_reference`` or ``charge_density_C_m2`` (σ_ab of the ``pp-condenser`` law; 0 for a
+    same-material pair).
+    """
 
     model_config = _STRICT
 
     reference: ReferenceSpec | None = None
     charge_density_C_m2: float | None = None
+    pair_reference: PairReferenceSpec | None = None
 
     @model_validator(mode="after")
     def _one_form(self) -> ChargingSpec:
-        if (self.reference is None) == (self.charge_density_C_m2 is None):
-            raise ValueError("give exactly one of 'reference' and 'charge_density_C_m2'")
+        given = [
+            v is not None for v in (self.reference, self.charge_density_C_m2, self.pair_reference)
+        ]
+        if sum(given) != 1:
+            raise ValueError(
+                "give exactly one of 'reference', 'charge_density_C_m2' and 'pair_reference'"
+            )
         return self
 
 
@@ -227,8 +250,23 @@ class TableSpec(BaseModel):
 
     model_config = _STRICT
 
+    collision: Literal["particle-wall", "particle-particle"] = Field(
+        "particle-wall",
+        description="collision kind: a particle on a wall (default) or two particles a and b",
+    )
     particle: MaterialSpec = Field(description="particle material (name or inline)")
-    wall: MaterialSpec = Field(description="wall material (name or inline)")
+    wall: MaterialSpec | None = Field(
+        None, description="wall material (name or inline); required for particle-wall"
+    )
+    particle_b: MaterialSpec | None = Field(
+        None, description="particle b's material (particle-particle only)"
+    )
+    roughness_b: RoughnessSpec | None = Field(
+        None, description="particle b's roughness (particle-particle only; omitted: smooth b)"
+    )
+    radius_b_m: Grid | None = Field(
+        None, description="radii of particle b (m), particle-particle only: {min, max, n} or list"
+    )
     roughness: RoughnessSpec | None = Field(
         None, description="particle roughness (preset or inline); not needed for 'smooth'"
     )

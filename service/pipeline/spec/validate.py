@@ -172,6 +172,17 @@ def validate_spec(
             spec = TableSpec.model_validate(data)
         except ValidationError as exc:
             raise from_validation_error(exc) from None
+    if spec.collision == "particle-particle":
+        from roughcharge.service.pipeline.spec.pair import validate_pair_spec
+
+        return validate_pair_spec(spec, lim, reg)
+    if spec.wall is None:
+        raise ParameterError("wall", "field required (collision 'particle-wall')")
+    for name in ("particle_b", "roughness_b", "radius_b_m"):
+        if getattr(spec, name) is not None:
+            raise ParameterError(name, "only for collision 'particle-particle'")
+    if spec.charging.pair_reference is not None:
+        raise ParameterError("charging.pair_reference", "only for collision 'particle-particle'")
     velocity = _check_grid("velocity_m_s", spec.velocity_m_s, lim.velocity_m_s, True, lim)
     radius = _check_grid("radius_m", spec.radius_m, lim.radius_m, False, lim)
     cells = velocity.size * radius.size
