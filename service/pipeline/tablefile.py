@@ -174,7 +174,8 @@ class Table:
 
     @property
     def collision(self) -> str:
-        """``"particle-particle"`` for a table with a ``radius_b_m`` axis, else ``"particle-wall"``."""
+        """``"particle-particle"`` for a table with a ``radius_b_m`` axis, else
+        ``"particle-wall"``."""
         return "particle-particle" if "radius_b_m" in self.arrays else "particle-wall"
 
     def grid_fields(self) -> list[str]:

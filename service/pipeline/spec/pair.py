@@ -123,7 +123,8 @@ def validate_pair_spec(spec: TableSpec, lim: SpecLimits, reg: Registry) -> Table
                 if resolve_roughness(r, reg).micro_rms_slope() is None:
                     raise ParameterError(
                         f"{where}.psd",
-                        f"model {spec.model!r} needs the micro-roughness: give 'psd' or 'rms_slope'",
+                        f"model {spec.model!r} needs the micro-roughness: "
+                        "give 'psd' or 'rms_slope'",
                     )
     ch = spec.charging
     if ch.charge_density_C_m2 is not None and not math.isfinite(ch.charge_density_C_m2):
