@@ -44,6 +44,40 @@ The same as C structs (x86-64 and AArch64 are little-endian; the headers have no
     /* request:  rcq1_header, double u[n], double r[n] (, double q[n] if flags & 1) */
     /* response: rcr1_header, double dq[n], double area[n], double q_after[n]        */
 
+Version 2 (``RCQ2`` / ``RCR2``, issue 11) adds the collision kind and the second particle;
+RCQ1/RCR1 stay valid for wall tables. Request, 32-byte header then the arrays::
+
+    offset  size  type        field
+    0       4     char[4]     magic = "RCQ2"
+    4       4     uint32      n
+    8       4     uint32      mode       0 = mean, 1 = sample
+    12      4     uint32      flags      bit 0: charge_C present, bit 1: charge_b_C present
+                                         (particle-particle only); other bits must be 0
+    16      8     uint64      seed
+    24      4     uint32      collision  0 = particle-wall, 1 = particle-particle
+    28      4     uint32      reserved = 0
+    32      8n    float64[n]  normal_velocity_m_s   (normal relative velocity for PP)
+            8n    float64[n]  radius_m              particle a's radius (m)
+            8n    float64[n]  radius_b_m            particle b's radius (m); only if collision 1
+            8n    float64[n]  charge_C              only if flag bit 0
+            8n    float64[n]  charge_b_C            only if flag bit 1
+
+Response ``RCR2``, 16-byte header then 3 (wall) or 5 (particle-particle) arrays::
+
+    0       4     char[4]     magic = "RCR2"
+    4       4     uint32      n
+    8       4     uint32      collision  as in the request
+    12      4     uint32      reserved = 0
+    16      ...   float64[n]  wall: delta_charge_C, real_contact_area_m2, charge_after_C
+                              PP:   delta_charge_C, delta_charge_b_C, real_contact_area_m2,
+                                    charge_after_C, charge_b_after_C
+
+As C structs::
+
+    struct rcq2_header { char magic[4]; uint32_t n, mode, flags; uint64_t seed;
+                         uint32_t collision, reserved; };
+    struct rcr2_header { char magic[4]; uint32_t n, collision, reserved; };
+
 Errors are never binary: a bad request is answered with a JSON 422/413/404 body
 (service/CONTRACT.md). Decoding errors raise :class:`WireFormatError` naming the header
 field; the service answers them with HTTP 422.
@@ -62,14 +96,23 @@ RESPONSE_MAGIC = b"RCR1"
 REQUEST_HEADER = struct.Struct("<4sIIIQ")
 RESPONSE_HEADER = struct.Struct("<4sIQ")
 FLAG_CHARGE = 1
+FLAG_CHARGE_B = 2
 MODES = ("mean", "sample")
+COLLISIONS = ("particle-wall", "particle-particle")
+REQUEST2_MAGIC = b"RCQ2"
+RESPONSE2_MAGIC = b"RCR2"
+REQUEST2_HEADER = struct.Struct("<4sIIIQII")
+RESPONSE2_HEADER = struct.Struct("<4sIII")
 _F8 = np.dtype("<f8")
 
 FloatArray = npt.NDArray[np.float64]
 
 __all__ = [
+    "COLLISIONS",
     "FLAG_CHARGE",
+    "FLAG_CHARGE_B",
     "MODES",
+    "PAIR_RESULT_KEYS",
     "REQUEST_HEADER",
     "REQUEST_MAGIC",
     "RESPONSE_HEADER",
@@ -78,15 +121,28 @@ __all__ = [
     "ChargeBatch",
     "WireFormatError",
     "pack_request",
+    "pack_request2",
     "pack_response",
+    "pack_response2",
     "pack_response_buffer",
+    "request2_size",
     "request_size",
     "unpack_request",
     "unpack_response",
+    "unpack_response2",
 ]
 
 RESULT_KEYS = ("delta_charge_C", "real_contact_area_m2", "charge_after_C")
 """The response arrays, in wire order."""
+
+PAIR_RESULT_KEYS = (
+    "delta_charge_C",
+    "delta_charge_b_C",
+    "real_contact_area_m2",
+    "charge_after_C",
+    "charge_b_after_C",
+)
+"""The particle-particle response arrays of RCR2, in wire order."""
 
 
 class WireFormatError(ValueError):
@@ -122,6 +178,11 @@ class ChargeBatch:
         Mean table answer or a draw from the ensemble distribution.
     seed : int
         Seed of ``sample`` mode.
+    radius_b_m, charge_b_C : numpy.ndarray or None
+        Particle b's radius (m) and charge (C) of particle-particle collisions.
+    collision : {"particle-wall", "particle-particle"}
+    version : int
+        Wire version the batch came in (1: RCQ1, 2: RCQ2); the answer uses the same.
     """
 
     normal_velocity_m_s: FloatArray
@@ -129,6 +190,10 @@ class ChargeBatch:
     charge_C: FloatArray | None
     mode: str
     seed: int
+    radius_b_m: FloatArray | None = None
+    charge_b_C: FloatArray | None = None
+    collision: str = "particle-wall"
+    version: int = 1
 
     @property
     def n(self) -> int:
@@ -179,7 +244,7 @@ def pack_request(
 
 
 def unpack_request(body: bytes, *, max_batch: int | None = None) -> ChargeBatch:
-    """Decode an RCQ1 request without copying the arrays.
+    """Decode an RCQ1 or RCQ2 request without copying the arrays.
 
     Parameters
     ----------
@@ -200,8 +265,10 @@ def unpack_request(body: bytes, *, max_batch: int | None = None) -> ChargeBatch:
             f"binary request needs a {REQUEST_HEADER.size}-byte RCQ1 header, got {len(body)} bytes",
         )
     magic, n, mode, flags, seed = REQUEST_HEADER.unpack_from(body, 0)
+    if magic == REQUEST2_MAGIC:
+        return _unpack_request2(body, max_batch)
     if magic != REQUEST_MAGIC:
-        raise WireFormatError("magic", f"must be b'RCQ1', got {magic!r}")
+        raise WireFormatError("magic", f"must be b'RCQ1' or b'RCQ2', got {magic!r}")
     if n == 0:
         raise WireFormatError("n", "must be >= 1")
     if max_batch is not None and n > max_batch:
@@ -295,4 +362,162 @@ def unpack_response(body: bytes, *, expected_n: int | None = None) -> dict[str, 
     return {
         name: np.frombuffer(body, dtype=_F8, count=n, offset=h + 8 * n * i)
         for i, name in enumerate(RESULT_KEYS)
+    }
+
+
+def _f8_array(name: str, value: npt.ArrayLike, n: int) -> FloatArray:
+    arr = np.ascontiguousarray(value, dtype=_F8).reshape(-1)
+    if arr.size != n:
+        raise WireFormatError(name, f"must have the length of normal_velocity_m_s ({n})")
+    return arr
+
+
+def pack_request2(
+    normal_velocity_m_s: npt.ArrayLike,
+    radius_m: npt.ArrayLike,
+    charge_C: npt.ArrayLike | None = None,
+    *,
+    radius_b_m: npt.ArrayLike | None = None,
+    charge_b_C: npt.ArrayLike | None = None,
+    mode: str = "mean",
+    seed: int = 0,
+) -> bytes:
+    """Encode a batch as an RCQ2 request; particle-particle when ``radius_b_m`` is given.
+
+    Raises
+    ------
+    WireFormatError
+        Arrays of different lengths, ``charge_b_C`` without ``radius_b_m``, unknown mode or a
+        seed outside uint64.
+    """
+    u = np.ascontiguousarray(normal_velocity_m_s, dtype=_F8).reshape(-1)
+    n = u.size
+    parts = [u.tobytes(), _f8_array("radius_m", radius_m, n).tobytes()]
+    if mode not in MODES:
+        raise WireFormatError("mode", f"must be one of {MODES}, got {mode!r}")
+    if not 0 <= int(seed) < 2**64:
+        raise WireFormatError("seed", "must be in [0, 2**64)")
+    collision = 0 if radius_b_m is None else 1
+    if collision:
+        parts.append(_f8_array("radius_b_m", radius_b_m, n).tobytes())  # type: ignore[arg-type]
+    elif charge_b_C is not None:
+        raise WireFormatError("charge_b_C", "only for particle-particle batches (radius_b_m)")
+    flags = 0
+    if charge_C is not None:
+        parts.append(_f8_array("charge_C", charge_C, n).tobytes())
+        flags |= FLAG_CHARGE
+    if charge_b_C is not None:
+        parts.append(_f8_array("charge_b_C", charge_b_C, n).tobytes())
+        flags |= FLAG_CHARGE_B
+    head = REQUEST2_HEADER.pack(
+        REQUEST2_MAGIC, n, MODES.index(mode), flags, int(seed), collision, 0
+    )
+    return head + b"".join(parts)
+
+
+def request2_size(n: int, collision: int, flags: int) -> int:
+    """Byte size of an RCQ2 request with ``n`` collisions."""
+    arrays = 2 + int(collision == 1) + int(bool(flags & FLAG_CHARGE))
+    arrays += int(bool(flags & FLAG_CHARGE_B))
+    return REQUEST2_HEADER.size + 8 * n * arrays
+
+
+def _unpack_request2(body: bytes, max_batch: int | None) -> ChargeBatch:
+    if len(body) < REQUEST2_HEADER.size:
+        raise WireFormatError(
+            "body", f"RCQ2 needs a {REQUEST2_HEADER.size}-byte header, got {len(body)} bytes"
+        )
+    _, n, mode, flags, seed, collision, reserved = REQUEST2_HEADER.unpack_from(body, 0)
+    if n == 0:
+        raise WireFormatError("n", "must be >= 1")
+    if max_batch is not None and n > max_batch:
+        raise WireFormatError("n", f"batch of {n} collisions exceeds the limit of {max_batch}")
+    if mode >= len(MODES):
+        raise WireFormatError("mode", f"must be 0 (mean) or 1 (sample), got {mode}")
+    if collision >= len(COLLISIONS):
+        raise WireFormatError(
+            "collision", f"must be 0 (particle-wall) or 1 (particle-particle), got {collision}"
+        )
+    known = FLAG_CHARGE | (FLAG_CHARGE_B if collision == 1 else 0)
+    if flags & ~known:
+        raise WireFormatError("flags", f"unknown flag bits {flags & ~known:#x}")
+    if reserved != 0:
+        raise WireFormatError("reserved", "must be 0")
+    expected = request2_size(n, collision, flags)
+    if len(body) != expected:
+        raise WireFormatError(
+            "body",
+            f"length {len(body)} does not match the header (n={n}, flags={flags}, "
+            f"collision={collision}): expected {expected} bytes",
+        )
+    offset = REQUEST2_HEADER.size
+
+    def take() -> FloatArray:
+        nonlocal offset
+        arr = np.frombuffer(body, dtype=_F8, count=n, offset=offset)
+        offset += 8 * n
+        return arr
+
+    u, r = take(), take()
+    rb = take() if collision == 1 else None
+    q = take() if flags & FLAG_CHARGE else None
+    qb = take() if flags & FLAG_CHARGE_B else None
+    return ChargeBatch(u, r, q, MODES[mode], int(seed), rb, qb, COLLISIONS[collision], 2)
+
+
+def pack_response2(collision: str, arrays: dict[str, npt.ArrayLike]) -> memoryview:
+    """Encode answers as an RCR2 response buffer: :data:`RESULT_KEYS` (wall) or
+    :data:`PAIR_RESULT_KEYS` (particle-particle) from ``arrays``, in wire order.
+
+    Raises
+    ------
+    WireFormatError
+        Unknown collision kind, a missing array or arrays of different lengths.
+    """
+    if collision not in COLLISIONS:
+        raise WireFormatError("collision", f"must be one of {COLLISIONS}, got {collision!r}")
+    keys = PAIR_RESULT_KEYS if collision == "particle-particle" else RESULT_KEYS
+    missing = [k for k in keys if k not in arrays]
+    if missing:
+        raise WireFormatError(missing[0], "missing from the response")
+    cols = [np.asarray(arrays[k], dtype=_F8).reshape(-1) for k in keys]
+    n = cols[0].size
+    if any(c.size != n for c in cols):
+        raise WireFormatError("response", "arrays must have equal lengths")
+    words = RESPONSE2_HEADER.size // 8
+    buf = np.empty(words + len(keys) * n, dtype=_F8)
+    raw = buf.view(np.uint8)
+    RESPONSE2_HEADER.pack_into(raw.data, 0, RESPONSE2_MAGIC, n, COLLISIONS.index(collision), 0)
+    for i, c in enumerate(cols):
+        buf[words + i * n : words + (i + 1) * n] = c
+    return raw.data
+
+
+def unpack_response2(body: bytes, *, expected_n: int | None = None) -> dict[str, FloatArray]:
+    """Decode an RCR2 response into its named arrays (read-only views of ``body``).
+
+    Raises
+    ------
+    WireFormatError
+        Wrong magic, collision kind, count or length.
+    """
+    if len(body) < RESPONSE2_HEADER.size:
+        raise WireFormatError("body", "binary response shorter than its 16-byte header")
+    magic, n, collision, _ = RESPONSE2_HEADER.unpack_from(body, 0)
+    if magic != RESPONSE2_MAGIC:
+        raise WireFormatError("magic", f"must be b'RCR2', got {magic!r}")
+    if collision >= len(COLLISIONS):
+        raise WireFormatError("collision", f"unknown collision kind {collision}")
+    if expected_n is not None and n != expected_n:
+        raise WireFormatError("n", f"response holds {n} collisions, {expected_n} were sent")
+    keys = PAIR_RESULT_KEYS if collision == 1 else RESULT_KEYS
+    size = RESPONSE2_HEADER.size + 8 * len(keys) * n
+    if len(body) != size:
+        raise WireFormatError(
+            "body", f"length {len(body)} bytes does not match n={n}: expected {size} bytes"
+        )
+    h = RESPONSE2_HEADER.size
+    return {
+        name: np.frombuffer(body, dtype=_F8, count=n, offset=h + 8 * n * i)
+        for i, name in enumerate(keys)
     }

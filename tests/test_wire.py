@@ -118,3 +118,72 @@ def test_the_yade_example_loads_the_checkout_codec(monkeypatch: pytest.MonkeyPat
     case = CASES["requests"][0]
     u, r, _q = _arrays(case)
     assert module.pack_request(u, r, mode="mean") == (GOLDEN / case["file"]).read_bytes()
+
+
+# --- version 2 (RCQ2/RCR2): collision kind and particle b (issue 11) ---------------------
+
+
+def _opt(case: dict[str, Any], key: str) -> np.ndarray | None:
+    return None if case.get(key) is None else np.array(case[key])
+
+
+@pytest.mark.parametrize("case", CASES["requests_v2"], ids=lambda c: c["file"])
+def test_v2_request_golden_bytes_both_ways(case: dict[str, Any]) -> None:
+    golden = (GOLDEN / case["file"]).read_bytes()
+    u, r = np.array(case["normal_velocity_m_s"]), np.array(case["radius_m"])
+    rb, q, qb = _opt(case, "radius_b_m"), _opt(case, "charge_C"), _opt(case, "charge_b_C")
+    packed = wire.pack_request2(
+        u, r, q, radius_b_m=rb, charge_b_C=qb, mode=case["mode"], seed=case["seed"]
+    )
+    assert packed == golden
+    batch = wire.unpack_request(golden)
+    assert (batch.version, batch.collision, batch.mode, batch.seed) == (
+        2,
+        case["collision"],
+        case["mode"],
+        case["seed"],
+    )
+    for got, want in (
+        (batch.normal_velocity_m_s, u),
+        (batch.radius_m, r),
+        (batch.radius_b_m, rb),
+        (batch.charge_C, q),
+        (batch.charge_b_C, qb),
+    ):
+        if want is None:
+            assert got is None
+        else:
+            assert got is not None
+            assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("case", CASES["responses_v2"], ids=lambda c: c["file"])
+def test_v2_response_golden_round_trip(case: dict[str, Any]) -> None:
+    golden = (GOLDEN / case["file"]).read_bytes()
+    keys = wire.PAIR_RESULT_KEYS if case["collision"] == "particle-particle" else wire.RESULT_KEYS
+    arrays = {k: np.array(case[k]) for k in keys}
+    assert bytes(wire.pack_response2(case["collision"], arrays)) == golden
+    decoded = wire.unpack_response2(golden, expected_n=len(case["delta_charge_C"]))
+    assert tuple(decoded) == keys
+    for k in keys:
+        assert_array_equal(decoded[k], arrays[k])
+
+
+def test_v2_header_errors_name_the_field() -> None:
+    good = (GOLDEN / "rcq2_pp_mean.bin").read_bytes()
+    bad_collision = good[:24] + (7).to_bytes(4, "little") + good[28:]
+    bad_reserved = good[:28] + (1).to_bytes(4, "little") + good[32:]
+    pw = (GOLDEN / "rcq2_pw_charge.bin").read_bytes()
+    bad_flag = pw[:12] + (3).to_bytes(4, "little") + pw[16:]  # charge_b_C on a wall batch
+    for body, field in (
+        (bad_collision, "collision"),
+        (bad_reserved, "reserved"),
+        (bad_flag, "flags"),
+        (good[:-8], "body"),
+        (good[:20], "body"),
+    ):
+        with pytest.raises(wire.WireFormatError) as info:
+            wire.unpack_request(body)
+        assert info.value.field == field
+    with pytest.raises(wire.WireFormatError, match="charge_b_C"):
+        wire.pack_request2([1.0], [1e-4], charge_b_C=[0.0])
