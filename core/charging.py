@@ -418,7 +418,7 @@ class Calibration:
     Parameters
     ----------
     name : str
-        Identifier (letters, digits, ``._-``).
+        Identifier (letters, digits, ``._+-``).
     law : CondenserLaw, LinearLaw or PairCondenserLaw
     relative_humidity : float, optional
         RH of the calibration experiment, in [0, 1].
@@ -435,8 +435,8 @@ class Calibration:
     source: str = ""
 
     def __post_init__(self) -> None:
-        if not self.name or not all(c.isalnum() or c in "._-" for c in self.name):
-            raise ParameterError("name", "must be non-empty: letters, digits, '.', '_', '-'")
+        if not self.name or not all(c.isalnum() or c in "._+-" for c in self.name):
+            raise ParameterError("name", "must be non-empty: letters, digits, '.', '_', '+', '-'")
         if self.relative_humidity is not None and not 0.0 <= self.relative_humidity <= 1.0:
             raise ParameterError("conditions.relative_humidity", "must be in [0, 1]")
         if self.temperature_K is not None:

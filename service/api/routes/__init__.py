@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from roughcharge.service.api.routes import (
+    calibrations,
     charge,
     echo,
     health,
@@ -12,8 +13,18 @@ from roughcharge.service.api.routes import (
     tables,
 )
 
-ALL = (charge, tables, health, metrics, materials, roughness)
+ALL = (charge, tables, health, metrics, materials, roughness, calibrations)
 """Routers always mounted, hottest first (routes are matched in order); ``echo`` only when
 ``enable_echo`` is set."""
 
-__all__ = ["ALL", "charge", "echo", "health", "materials", "metrics", "roughness", "tables"]
+__all__ = [
+    "ALL",
+    "calibrations",
+    "charge",
+    "echo",
+    "health",
+    "materials",
+    "metrics",
+    "roughness",
+    "tables",
+]

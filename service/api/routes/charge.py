@@ -29,6 +29,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from roughcharge.core import wire
 from roughcharge.core.exceptions import ParameterError
 from roughcharge.core.interpolation import InterpolationInputError, charge_collisions
+from roughcharge.service.api import collisions as pp
 from roughcharge.service.api.deps import ServiceState, StateDep, bearer_token, check_write_key
 from roughcharge.service.api.tables import ready_table, submit_spec
 from roughcharge.service.pipeline.spec import TableSpec
@@ -309,11 +310,14 @@ def _check_finite(out: dict[str, np.ndarray], batch: wire.ChargeBatch) -> None:
 
 
 def json_response(
-    out: dict[str, np.ndarray], extra: dict[str, Any] | None = None, status_code: int = 200
+    out: dict[str, np.ndarray],
+    extra: dict[str, Any] | None = None,
+    status_code: int = 200,
+    keys: tuple[str, ...] = RESULT_KEYS,
 ) -> Response:
     """Serialise answers as JSON (strictly finite numbers)."""
     doc: dict[str, Any] = dict(extra or {})
-    for key in RESULT_KEYS:
+    for key in keys:
         doc[key] = out[key].tolist()
     body = json.dumps(doc, allow_nan=False, separators=(",", ":"))
     return Response(body, status_code=status_code, media_type="application/json")
@@ -366,7 +370,14 @@ async def table_charge(table_id: str, request: Request) -> Response:
             batch = wire.unpack_request(body, max_batch=state.settings.max_batch)
         except wire.WireFormatError as exc:
             raise ParameterError(exc.field, exc.reason) from None
-        out = await answer(state, table, batch)
+        calibration = request.query_params.get("calibration")
+        if batch.version == 2 or calibration is not None or pp.is_pair_table(table.arrays):
+            out = await pp.answer_batch(state, table, batch, calibration)
+            if batch.version == 2:
+                payload = wire.pack_response2(batch.collision, out)
+                return Response(payload, media_type="application/octet-stream")
+        else:
+            out = await answer(state, table, batch)
         payload = wire.pack_response_buffer(*(out[k] for k in RESULT_KEYS))
         return Response(payload, media_type="application/octet-stream")
     if ctype not in ("application/json", "") and not ctype.endswith("+json"):
@@ -384,6 +395,21 @@ async def table_charge(table_id: str, request: Request) -> Response:
         raise ParameterError("body", f"invalid JSON: {exc}") from None
     except RecursionError:
         raise ParameterError("body", "invalid JSON: nested too deeply") from None
+    if pp.is_pair_table(table.arrays) or (
+        isinstance(doc, dict) and any(doc.get(k) is not None for k in pp.EXTENDED_FIELDS)
+    ):
+        if pp.is_pair_table(table.arrays):
+            batch = pp.parse_pair_json_batch(doc, state.settings.max_batch)
+        else:
+            for key in ("radius_b_m", "charge_b_C"):
+                if doc.get(key) is not None:
+                    raise ParameterError(key, "not allowed: this table is particle-wall")
+            batch = parse_json_batch(doc, state.settings.max_batch)
+        calibration = doc.get("calibration")
+        if calibration is not None and not isinstance(calibration, str):
+            raise ParameterError("calibration", "must be the name of a stored calibration")
+        out = await pp.answer_batch(state, table, batch, calibration)
+        return json_response(out, keys=pp.result_keys(batch))
     batch = parse_json_batch(doc, state.settings.max_batch)
     return json_response(await answer(state, table, batch))
 
