@@ -673,7 +673,7 @@ def test_binary_errors_are_json_422(client: TestClient, table_id: str) -> None:
     path = f"/v1/tables/{table_id}/charge"
     hdr = {"content-type": "application/octet-stream"}
     good = wire.pack_request([1.0, 2.0], [3e-4, 4e-4])
-    r = client.post(path, content=b"RCQ2" + good[4:], headers=hdr)
+    r = client.post(path, content=b"RCQ9" + good[4:], headers=hdr)  # RCQ2 is version 2
     assert r.status_code == 422 and r.json()["field"] == "magic"
     r = client.post(path, content=good[:-3], headers=hdr)
     assert r.status_code == 422 and r.json()["field"] == "body"
