@@ -1,4 +1,11 @@
-"""``roughcharge impact``: one normal impact, printed as one JSON object (issue 2 contract)."""
+"""``roughcharge impact``: one normal impact, printed as one JSON object (issue 2 contract).
+
+``--collision particle-particle --radius-b-m R --particle-b NAME [--roughness-b NAME]``
+computes a head-on collision of two particles (:mod:`roughcharge.core.pair`) and prints the
+same keys (``radius_m`` is particle a's, ``velocity_m_s`` the normal relative velocity,
+``mass_kg`` the reduced mass), plus ``collision``, ``particle_b``, ``radius_b_m`` and
+``reduced_radius_m``. Without ``--roughness-b`` particle b is smooth.
+"""
 
 from __future__ import annotations
 
@@ -33,6 +40,12 @@ def register(sub: Any) -> None:
     p.add_argument("--surfaces", type=int, default=200, help="ensemble size")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--integrator", choices=("energy", "leapfrog"), default="energy")
+    p.add_argument(
+        "--collision", choices=("particle-wall", "particle-particle"), default="particle-wall"
+    )
+    p.add_argument("--radius-b-m", type=float, help="particle b's radius (m), particle-particle")
+    p.add_argument("--particle-b", help="particle b's material name (particle-particle)")
+    p.add_argument("--roughness-b", help="particle b's roughness preset (default: smooth b)")
     p.set_defaults(func=run)
 
 
@@ -77,6 +90,13 @@ def run(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise ParameterError("--seed", f"must be >= 0, got {args.seed}")
     particle = _particle(args)
+    if args.collision == "particle-particle":
+        return _run_pair(args, particle)
+    for name in ("radius_b_m", "particle_b", "roughness_b"):
+        if getattr(args, name) is not None:
+            raise ParameterError(
+                "--" + name.replace("_", "-"), "only with --collision particle-particle"
+            )
     wall = get_material(args.wall)
     spec = EnsembleSpec(
         particle,
@@ -89,12 +109,18 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
     )
     res = single_impact(spec, integrator=args.integrator)
+    out = _result(args, res, {"particle": particle.name, "wall": wall.name})
+    print(json.dumps(out))
+    return 0
+
+
+def _result(args: argparse.Namespace, res: dict[str, Any], names: dict[str, str]) -> dict[str, Any]:
+    """The printed keys (the same for both collision kinds)."""
     per = res["per_surface"]
     out: dict[str, Any] = {
         "model": args.model,
         "integrator": args.integrator,
-        "particle": particle.name,
-        "wall": wall.name,
+        **names,
         "radius_m": args.radius_m,
         "velocity_m_s": args.velocity_m_s,
         "mass_kg": res["mass_kg"],
@@ -110,5 +136,43 @@ def run(args: argparse.Namespace) -> int:
         out["achieved_ra_m"] = float(np.mean(res["achieved_ra_m"]))
         out["achieved_rq_m"] = float(np.mean(res["achieved_rq_m"]))
         out["macro_contact_area_m2"] = _stats(per["macro_area_m2"])
+    return out
+
+
+def _run_pair(args: argparse.Namespace, particle: Material) -> int:
+    """``--collision particle-particle``: a head-on collision of a and b."""
+    from roughcharge.core.pair_ensemble import PairEnsembleSpec, single_pair_impact
+
+    if args.radius_b_m is None:
+        raise ParameterError("--radius-b-m", "required with --collision particle-particle")
+    if not math.isfinite(args.radius_b_m) or args.radius_b_m <= 0:
+        raise ParameterError("--radius-b-m", f"must be > 0, got {args.radius_b_m}")
+    if args.particle_b is None:
+        raise ParameterError("--particle-b", "required with --collision particle-particle")
+    particle_b = get_material(args.particle_b)
+    rough_b = None
+    if args.model != "smooth" and args.roughness_b is not None:
+        rough_b = get_roughness(args.roughness_b)
+    spec = PairEnsembleSpec(
+        particle,
+        particle_b,
+        _roughness(args),
+        rough_b,
+        args.model,
+        (args.velocity_m_s,),
+        (args.radius_m,),
+        (args.radius_b_m,),
+        surfaces=args.surfaces,
+        seed=args.seed,
+    )
+    res = single_pair_impact(spec, integrator=args.integrator)
+    names = {"collision": "particle-particle", "particle": particle.name}
+    out = _result(args, res, names)
+    out.update(
+        particle_b=particle_b.name,
+        radius_b_m=args.radius_b_m,
+        reduced_radius_m=res["reduced_radius_m"],
+        roughness_b=args.roughness_b if rough_b is not None else None,
+    )
     print(json.dumps(out))
     return 0

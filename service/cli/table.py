@@ -8,6 +8,15 @@
   binary file of the C evaluator (``clients/c``, layout in
   :mod:`roughcharge.service.pipeline.rctable`).
 
+* ``roughcharge table query TABLE.npz --input collisions.csv [-o out.csv] [--mode sample
+  --seed N]``: answers a CSV of collisions offline, exactly as ``POST /v1/tables/{id}/charge``
+  would (the same interpolation). Columns are named like the JSON keys:
+  ``normal_velocity_m_s``, ``radius_m``, optional ``charge_C``; for particle–particle tables
+  also ``radius_b_m`` and optional ``charge_b_C``. The output repeats the input columns and
+  adds ``delta_charge_C``, ``real_contact_area_m2``, ``charge_after_C`` (and for
+  particle–particle ``delta_charge_b_C``, ``charge_b_after_C``); floats written with
+  ``repr`` (exact round trip). Without ``-o`` the CSV goes to stdout.
+
 Every read verifies the checksum; a corrupt file exits with status 2.
 """
 
@@ -55,6 +64,13 @@ def register(sub: Any) -> None:
         help="rctable: out-of-range policy recorded in the file (default clamp)",
     )
     export.set_defaults(func=run)
+    query = actions.add_parser("query", help="answer a CSV of collisions from a table file")
+    query.add_argument("file", metavar="TABLE.npz")
+    query.add_argument("--input", required=True, metavar="CSV", help="collisions, one per row")
+    query.add_argument("-o", "--output", metavar="CSV", help="output file (default stdout)")
+    query.add_argument("--mode", choices=("mean", "sample"), default="mean")
+    query.add_argument("--seed", type=int, default=0, help="seed of --mode sample")
+    query.set_defaults(func=run)
 
 
 def _load(path: str) -> Any:
@@ -111,6 +127,13 @@ def run(args: argparse.Namespace) -> int:
     if args.table_command == "show":
         _show(table, args.json)
         return 0
+    if args.table_command == "query":
+        data = _query(table, args)
+        if args.output:
+            atomic_write_bytes(Path(args.output), data)
+        else:
+            sys.stdout.write(data.decode("utf-8"))
+        return 0
     out = Path(args.output)
     if args.archive and args.format != "openfoam":
         raise UsageError("--archive: only with --format openfoam")
@@ -132,3 +155,84 @@ def run(args: argparse.Namespace) -> int:
             atomic_write_bytes(out / name, data)
         print(f"wrote {len(files)} files to {out}/", file=sys.stderr)
     return 0
+
+
+def _read_collisions(path: str, pair: bool) -> dict[str, Any]:
+    """Columns of a collision CSV as float arrays (missing/bad columns: UsageError)."""
+    import csv
+
+    import numpy as np
+
+    try:
+        text = Path(path).read_text("utf-8")
+    except OSError as exc:
+        raise UsageError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    rows = list(csv.reader(line for line in text.splitlines() if line.strip()))
+    if not rows:
+        raise UsageError(f"{path}: empty CSV (needs a header row)")
+    header = [h.strip() for h in rows[0]]
+    required = ["normal_velocity_m_s", "radius_m"] + (["radius_b_m"] if pair else [])
+    optional = ["charge_C"] + (["charge_b_C"] if pair else [])
+    for name in required:
+        if name not in header:
+            raise UsageError(f"{path}: missing column {name!r} (header: {', '.join(header)})")
+    unknown = [h for h in header if h not in required + optional]
+    if unknown:
+        raise UsageError(f"{path}: unknown column {unknown[0]!r}")
+    cols: dict[str, Any] = {}
+    for j, name in enumerate(header):
+        values = []
+        for i, row in enumerate(rows[1:], start=2):
+            try:
+                values.append(float(row[j]))
+            except (IndexError, ValueError):
+                raise UsageError(f"{path}: line {i}, column {name!r}: not a number") from None
+        cols[name] = np.asarray(values, dtype=np.float64)
+    if not rows[1:]:
+        raise UsageError(f"{path}: no collisions")
+    return cols
+
+
+def _query(table: Any, args: argparse.Namespace) -> bytes:
+    """The answer CSV of ``table query``."""
+    import csv
+    import io
+
+    from roughcharge.core import wire
+    from roughcharge.core.exceptions import ParameterError
+    from roughcharge.core.interpolation import (
+        InterpolationInputError,
+        charge_collisions,
+        charge_pair_collisions,
+    )
+
+    pair = "radius_b_m" in table.arrays
+    cols = _read_collisions(args.input, pair)
+    kwargs = {
+        "normal_velocity_m_s": cols["normal_velocity_m_s"],
+        "radius_m": cols["radius_m"],
+        "charge_C": cols.get("charge_C"),
+        "mode": args.mode,
+        "seed": args.seed,
+    }
+    try:
+        if pair:
+            out = charge_pair_collisions(
+                table.arrays,
+                radius_b_m=cols["radius_b_m"],
+                charge_b_C=cols.get("charge_b_C"),
+                **kwargs,
+            )
+        else:
+            out = charge_collisions(table.arrays, **kwargs)
+    except InterpolationInputError as exc:
+        raise ParameterError(exc.field, exc.message.split(": ", 1)[-1], exc.index) from None
+    keys = wire.PAIR_RESULT_KEYS if pair else wire.RESULT_KEYS
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    names = list(cols) + list(keys)
+    writer.writerow(names)
+    arrays = [cols[k] for k in cols] + [out[k] for k in keys]
+    for i in range(arrays[0].size):
+        writer.writerow([repr(float(a[i])) for a in arrays])
+    return buf.getvalue().encode("utf-8")
