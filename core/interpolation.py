@@ -1015,11 +1015,15 @@ def charge_pair_collisions(
         if charge_density_C_m2 is None
         else float(charge_density_C_m2)
     )
-    axes = [np.asarray(table_arrays[k], dtype=np.float64) for k in PAIR_AXES]
+    ax_a, ax_b, ax_u = (np.asarray(table_arrays[k], dtype=np.float64) for k in PAIR_AXES)
     flag_arr = np.zeros(u.size, dtype=bool) if flags else None
     if mode == "mean":
         interp = PairTableInterpolator(
-            *axes, {"A": table_arrays["real_contact_area_m2_mean"]}, out_of_range=out_of_range
+            ax_a,
+            ax_b,
+            ax_u,
+            {"A": table_arrays["real_contact_area_m2_mean"]},
+            out_of_range=out_of_range,
         )
         base, fr = interp.locate(ra, rb, u, flag_arr)
         area = interp.evaluate("A", base, fr)
@@ -1034,7 +1038,7 @@ def charge_pair_collisions(
         levels = np.asarray(table_arrays["quantile_levels"], dtype=np.float64).reshape(-1)
         quant = np.asarray(table_arrays["real_contact_area_m2_quantiles"], dtype=np.float64)
         fields = {f"q{k}": quant[..., k] for k in range(levels.size)}
-        interp = PairTableInterpolator(*axes, fields, out_of_range=out_of_range)
+        interp = PairTableInterpolator(ax_a, ax_b, ax_u, fields, out_of_range=out_of_range)
         base, fr = interp.locate(ra, rb, u, flag_arr)
         uniform = np.random.default_rng(seed).random(u.size)
         pos = np.interp(uniform, levels, np.arange(levels.size, dtype=np.float64))
@@ -1044,9 +1048,10 @@ def charge_pair_collisions(
         for k in range(levels.size - 1):
             sel = j == k
             if sel.any():
-                sub = (base[sel], tuple(f[sel] for f in fr))
-                lo = interp.evaluate(f"q{k}", sub[0], sub[1])  # type: ignore[arg-type]
-                hi = interp.evaluate(f"q{k + 1}", sub[0], sub[1])  # type: ignore[arg-type]
+                at = base[sel]
+                fr_sel = (fr[0][sel], fr[1][sel], fr[2][sel])
+                lo = interp.evaluate(f"q{k}", at, fr_sel)
+                hi = interp.evaluate(f"q{k + 1}", at, fr_sel)
                 area[sel] = lo + wgt[sel] * (hi - lo)
     dq = pair_charge_transfer(area, sigma, qa, ra, qb, rb)
     out = {

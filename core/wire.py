@@ -86,6 +86,7 @@ field; the service answers them with HTTP 422.
 from __future__ import annotations
 
 import struct
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -465,7 +466,7 @@ def _unpack_request2(body: bytes, max_batch: int | None) -> ChargeBatch:
     return ChargeBatch(u, r, q, MODES[mode], int(seed), rb, qb, COLLISIONS[collision], 2)
 
 
-def pack_response2(collision: str, arrays: dict[str, npt.ArrayLike]) -> memoryview:
+def pack_response2(collision: str, arrays: Mapping[str, npt.ArrayLike]) -> memoryview:
     """Encode answers as an RCR2 response buffer: :data:`RESULT_KEYS` (wall) or
     :data:`PAIR_RESULT_KEYS` (particle-particle) from ``arrays``, in wire order.
 

@@ -129,6 +129,7 @@ def compute_batch(
     try:
         if is_pair_table(arrays):
             sigma = None
+            assert batch.radius_b_m is not None  # check_kind: a PP batch
             if law is not None:
                 if not isinstance(law, PairCondenserLaw):
                     raise ParameterError(
