@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pytest
 from roughcharge.core.charging import (
-    VACUUM_PERMITTIVITY_F_m,
     Calibration,
     CondenserLaw,
     LinearLaw,
     PairCondenserLaw,
+    VACUUM_PERMITTIVITY_F_m,
     breakdown_limit_C,
     charge_law_from_dict,
     impact_charge_C,
@@ -121,9 +121,9 @@ def test_law_registry_and_calibration_resource():
     assert isinstance(law, LinearLaw)
     with pytest.raises(UnknownNameError):
         charge_law_from_dict("ohm", {})
-    with pytest.raises(ParameterError, match="parameters.beta"):
+    with pytest.raises(ParameterError, match=r"parameters\.beta"):
         charge_law_from_dict("linear", {"charge_density_C_m2": 1e-5})
-    with pytest.raises(ParameterError, match="parameters.beta"):
+    with pytest.raises(ParameterError, match=r"parameters\.beta"):
         charge_law_from_dict("condenser", {"charge_density_C_m2": 1e-5, "beta": 1.0})
     cal = Calibration(
         "pe-steel-rh40", law, relative_humidity=0.4, temperature_K=296.0, source="lab"

@@ -206,7 +206,7 @@ def test_calibrations_reuse_contact_mechanics(
     pw_table: tuple[str, dict[str, Any]],
 ) -> None:
     pp_id, pp_arrays = pp_table
-    pw_id, pw_arrays = pw_table
+    pw_id, _ = pw_table
     # pp-condenser fitted on one reference contact against the stored PP table
     r = client.post(
         "/v1/calibrations",

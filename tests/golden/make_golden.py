@@ -1,4 +1,4 @@
-"""Write the golden RCQ1/RCR1 and RCQ2/RCR2 files of ``cases.json`` (run once; the files are committed).
+"""Write the golden RCQ1/RCR1 and RCQ2/RCR2 files of ``cases.json`` (the files are committed).
 
 Independent of the code under test: the bytes are assembled field by field with ``struct``
 from the layout table in ``core/wire.py`` / service/CONTRACT.md, not with the codec.
