@@ -21,7 +21,11 @@ Run::
    favours the reference. The leapfrog is vectorised over surfaces like the builder, so its
    cost per surface-cell falls with the batch width: the default subset uses one full
    builder batch (200 surfaces) to compare like with like.
-3. Prints build seconds (cold, and the best of ``--repeat`` warm builds: other jobs share
+3. Particle–particle case (issue 11, ``--pp``, on by default): PE–PE, both ``pe-nascent``,
+   ``persson``, 2000 surfaces × 40 velocities × 8 radii of a × 8 radii of b (the same grids as
+   the paper case), built the same way (cold, then best of ``--repeat`` warm builds, same
+   checksum each time). Goal ≤ 20 s; the paper case's own goal is unchanged.
+4. Prints build seconds (cold, and the best of ``--repeat`` warm builds: other jobs share
    the machine's cores), CPU seconds per build, peak memory, the speed-up per surface-cell
    (reference seconds per surface-cell ÷ best builder seconds per surface-cell, builder on
    all cores, reference on one)
@@ -47,6 +51,22 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from roughcharge.service.pipeline.spec import PAPER_CASE_SPEC
 
 PAPER_SPEC: dict[str, Any] = dict(PAPER_CASE_SPEC)
+
+PP_SPEC: dict[str, Any] = {
+    "collision": "particle-particle",
+    "particle": {"material": "PE"},
+    "roughness": {"preset": "pe-nascent"},
+    "particle_b": {"material": "PE"},
+    "roughness_b": {"preset": "pe-nascent"},
+    "model": "persson",
+    "velocity_m_s": PAPER_CASE_SPEC["velocity_m_s"],
+    "radius_m": PAPER_CASE_SPEC["radius_m"],
+    "radius_b_m": PAPER_CASE_SPEC["radius_m"],
+    "surfaces": 2000,
+    "seed": 0,
+    "charging": {"charge_density_C_m2": 0.0},
+}
+"""The issue-11 PP case: 2000 surfaces x 40 velocities x 8 x 8 radii, PE-PE."""
 
 
 def _maxrss_bytes(who: int) -> int:
@@ -163,6 +183,9 @@ def main(argv: list[str] | None = None) -> int:
         help="warm builds after the cold one (the best is reported)",
     )
     p.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
+    p.add_argument(
+        "--no-pp", action="store_true", help="skip the particle-particle case (issue 11)"
+    )
     args = p.parse_args(argv)
     spec = {**PAPER_SPEC, "surfaces": args.surfaces}
 
@@ -218,6 +241,29 @@ def main(argv: list[str] | None = None) -> int:
         f"{100 * ref['max_rel_diff']:.2e} %  at r = {r_w:.3g} m, u = {u_w:.3g} m/s   "
         "(goal <= 0.5 %)"
     )
+    pp_numbers: dict[str, Any] = {}
+    if not args.no_pp:
+        pp_spec = {**PP_SPEC, "surfaces": args.surfaces}
+        pp_cold, pp_warm_all, pp_cpu, pp_table = build_paper_table(
+            pp_spec, args.workers, max(1, args.repeat)
+        )
+        n_a, n_b, n_vp = pp_table.arrays["real_contact_area_m2_mean"].shape
+        print(
+            f"PP case: PE-PE, pe-nascent both, persson, {args.surfaces} surfaces x {n_vp} "
+            f"velocities x {n_a} x {n_b} radii; table id {pp_table.table_id}"
+        )
+        print(
+            f"PP build seconds: cold {pp_cold:.2f} s, warm best of {len(pp_warm_all)} "
+            f"{min(pp_warm_all):.2f} s   (goal <= 20 s; all: "
+            f"{', '.join(f'{w:.2f}' for w in pp_warm_all)}); CPU {pp_cpu:.2f} s per build; "
+            f"1-min load {os.getloadavg()[0]:.2f}"
+        )
+        pp_numbers = {
+            "pp_build_seconds_cold": pp_cold,
+            "pp_build_seconds_warm": pp_warm_all,
+            "pp_cpu_seconds": pp_cpu,
+            "pp_table_id": pp_table.table_id,
+        }
     if args.json:
         Path(args.json).write_text(
             json.dumps(
@@ -231,6 +277,7 @@ def main(argv: list[str] | None = None) -> int:
                     "max_rel_diff": ref["max_rel_diff"],
                     "reference_rows": ref["rows"],
                     "table_id": table.table_id,
+                    **pp_numbers,
                 },
                 indent=1,
             )

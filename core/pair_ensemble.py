@@ -38,6 +38,9 @@ from .roughness import Roughness
 
 FloatArray = NDArray[np.float64]
 
+_LEVEL_INDEX = {q: int(np.argmin(np.abs(QUANTILE_LEVELS - q))) for q in (0.05, 0.5, 0.95)}
+"""Index of the stored quantile level nearest to 0.05, 0.5, 0.95."""
+
 
 @dataclass(frozen=True)
 class PairCharging:
@@ -359,9 +362,11 @@ def reduce_pair_batches(
         "radius_b_m": radii_b,
         "real_contact_area_m2_mean": mean(area),
         "real_contact_area_m2_std": std(area),
-        "real_contact_area_m2_q05": np.asarray(np.quantile(area, 0.05, axis=0)),
-        "real_contact_area_m2_q50": np.asarray(np.quantile(area, 0.5, axis=0)),
-        "real_contact_area_m2_q95": np.asarray(np.quantile(area, 0.95, axis=0)),
+        # the stored quantile function's levels 1, 10, 19 (0.05, 0.5, 0.95 up to 1 ulp):
+        # one sort of the ensemble instead of four
+        "real_contact_area_m2_q05": np.ascontiguousarray(quant[_LEVEL_INDEX[0.05]]),
+        "real_contact_area_m2_q50": np.ascontiguousarray(quant[_LEVEL_INDEX[0.5]]),
+        "real_contact_area_m2_q95": np.ascontiguousarray(quant[_LEVEL_INDEX[0.95]]),
         "real_contact_area_m2_quantiles": np.ascontiguousarray(np.moveaxis(quant, 0, -1)),
         "quantile_levels": QUANTILE_LEVELS.copy(),
         "macro_contact_area_m2_mean": mean(arrays["macro_area_m2"]),
