@@ -81,6 +81,13 @@ ProgressCallback = Callable[[float, str], None]
 
 _MODES = ("mean", "sample")
 _RESULT_KEYS = ("delta_charge_C", "real_contact_area_m2", "charge_after_C")
+_PAIR_RESULT_KEYS = (
+    "delta_charge_C",
+    "delta_charge_b_C",
+    "real_contact_area_m2",
+    "charge_after_C",
+    "charge_b_after_C",
+)
 _BINARY_TYPE = "application/octet-stream"
 _RETRY_STATUS = frozenset({502, 503, 504})
 _FINAL_STATES = frozenset({"ready", "failed"})
@@ -444,6 +451,51 @@ class LocalTable:
         )
         return {key: np.asarray(result[key], dtype=np.float64) for key in _RESULT_KEYS}
 
+    def charge_pair(
+        self,
+        *,
+        normal_velocity_m_s: ArrayLike,
+        radius_m: ArrayLike,
+        radius_b_m: ArrayLike,
+        charge_C: ArrayLike | None = None,
+        charge_b_C: ArrayLike | None = None,
+        mode: ChargeMode = "mean",
+        seed: int = 0,
+    ) -> dict[str, NDArray[np.float64]]:
+        """Charge exchanged in particle-particle collisions (a particle-particle table).
+
+        Parameters
+        ----------
+        normal_velocity_m_s : array_like, shape (n,)
+            Normal relative velocity of the two centres (m/s), > 0.
+        radius_m, radius_b_m : array_like, shape (n,) or scalar
+            Radii of particles a and b (m), > 0.
+        charge_C, charge_b_C : array_like, optional
+            Charges of a and b before the collision (C); default 0.
+        mode, seed
+            As for :meth:`charge`.
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``delta_charge_C``, ``delta_charge_b_C`` (= −delta_charge_C), ``real_contact_area_m2``,
+            ``charge_after_C``, ``charge_b_after_C``.
+        """
+        u, r, rb, q, qb = _as_pair_batch(
+            normal_velocity_m_s, radius_m, radius_b_m, charge_C, charge_b_C
+        )
+        result = self._interp.charge_pair_collisions(
+            self.arrays,
+            normal_velocity_m_s=u,
+            radius_m=r,
+            radius_b_m=rb,
+            charge_C=q,
+            charge_b_C=qb,
+            mode=mode,
+            seed=seed,
+        )
+        return {key: np.asarray(result[key], dtype=np.float64) for key in _PAIR_RESULT_KEYS}
+
 
 # --------------------------------------------------------------------------------------------
 # Shared client logic
@@ -566,6 +618,71 @@ class _BaseClient:
         if q is not None:
             payload["charge_C"] = q.tolist()
         return _Request("POST", path, json_body=payload), False
+
+    def _req_charge_pair(
+        self,
+        table_id: str,
+        arrays: tuple[Any, ...],
+        *,
+        mode: str,
+        seed: int,
+        binary: bool | None,
+        calibration: str | None,
+    ) -> tuple[_Request, bool]:
+        """A particle-particle query: JSON, or RCQ2 (``wire.pack_request2``) when binary."""
+        u, r, rb, q, qb = arrays
+        if mode not in _MODES:
+            raise ValueError(f"mode must be 'mean' or 'sample', got {mode!r}")
+        if not 0 <= int(seed) < 2**64:
+            raise ValueError("seed must be in [0, 2**64)")
+        use_binary = u.shape[0] > self.binary_threshold if binary is None else bool(binary)
+        path = f"/v1/tables/{_check_id(table_id)}/charge"
+        params = {} if calibration is None else {"calibration": str(calibration)}
+        if use_binary:
+            wire = load_wire()
+            try:
+                body = wire.pack_request2(
+                    u, r, q, radius_b_m=rb, charge_b_C=qb, mode=mode, seed=int(seed)
+                )
+            except wire.WireFormatError as exc:
+                raise ValueError(str(exc)) from None
+            headers = {"Content-Type": _BINARY_TYPE, "Accept": _BINARY_TYPE}
+            return _Request("POST", path, content=body, headers=headers, params=params), True
+        payload: dict[str, Any] = {
+            "normal_velocity_m_s": u.tolist(),
+            "radius_m": r.tolist(),
+            "radius_b_m": rb.tolist(),
+            "mode": mode,
+            "seed": int(seed),
+        }
+        if q is not None:
+            payload["charge_C"] = q.tolist()
+        if qb is not None:
+            payload["charge_b_C"] = qb.tolist()
+        if calibration is not None:
+            payload["calibration"] = str(calibration)
+        return _Request("POST", path, json_body=payload), False
+
+    @classmethod
+    def _parse_charge_pair(
+        cls, response: httpx.Response, *, n: int, binary: bool
+    ) -> dict[str, NDArray[np.float64]]:
+        cls._raise_for_status(response)
+        if binary and response.headers.get("content-type", "").startswith(_BINARY_TYPE):
+            wire = load_wire()
+            try:
+                raw = wire.unpack_response2(response.content, expected_n=n)
+            except wire.WireFormatError as exc:
+                raise RoughChargeClientError(f"malformed binary response: {exc}") from None
+            return {key: np.asarray(v, dtype=np.float64) for key, v in raw.items()}
+        data = _json(response)
+        try:
+            out = {key: np.asarray(data[key], dtype=np.float64) for key in _PAIR_RESULT_KEYS}
+        except (KeyError, TypeError, ValueError) as exc:
+            raise RoughChargeClientError(f"malformed charge response: {exc}") from exc
+        if any(v.shape != (n,) for v in out.values()):
+            raise RoughChargeClientError(f"charge response does not hold {n} collisions")
+        return out
 
     # -- response parsing --------------------------------------------------------------------
     @staticmethod
@@ -870,6 +987,38 @@ class Client(_BaseClient):
         )
         return {key: float(value[0]) for key, value in out.items()}
 
+    def charge_pair(
+        self,
+        table_id: str,
+        *,
+        normal_velocity_m_s: ArrayLike,
+        radius_m: ArrayLike,
+        radius_b_m: ArrayLike,
+        charge_C: ArrayLike | None = None,
+        charge_b_C: ArrayLike | None = None,
+        mode: ChargeMode = "mean",
+        seed: int = 0,
+        binary: bool | None = None,
+        calibration: str | None = None,
+    ) -> dict[str, NDArray[np.float64]]:
+        """Particle-particle collisions on a particle-particle table (JSON or RCQ2/RCR2).
+
+        Parameters as :meth:`LocalTable.charge_pair`, plus ``binary`` (as :meth:`charge`) and
+        ``calibration`` (name of a stored ``pp-condenser`` calibration, ``/v1/calibrations``).
+
+        Returns
+        -------
+        dict of str to ndarray
+            ``delta_charge_C``, ``delta_charge_b_C``, ``real_contact_area_m2``,
+            ``charge_after_C``, ``charge_b_after_C``.
+        """
+        arrays = _as_pair_batch(normal_velocity_m_s, radius_m, radius_b_m, charge_C, charge_b_C)
+        request, used_binary = self._req_charge_pair(
+            table_id, arrays, mode=mode, seed=seed, binary=binary, calibration=calibration
+        )
+        n = arrays[0].shape[0]
+        return self._parse_charge_pair(self._send(request), n=n, binary=used_binary)
+
     def local_table(self, table_id: str) -> LocalTable:
         """Download the ``.npz`` once and return an in-process :class:`LocalTable`."""
         return LocalTable.from_npz_bytes(self.download(table_id, format="npz"), table_id=table_id)
@@ -1038,6 +1187,28 @@ class AsyncClient(_BaseClient):
         )
         return {key: float(value[0]) for key, value in out.items()}
 
+    async def charge_pair(
+        self,
+        table_id: str,
+        *,
+        normal_velocity_m_s: ArrayLike,
+        radius_m: ArrayLike,
+        radius_b_m: ArrayLike,
+        charge_C: ArrayLike | None = None,
+        charge_b_C: ArrayLike | None = None,
+        mode: ChargeMode = "mean",
+        seed: int = 0,
+        binary: bool | None = None,
+        calibration: str | None = None,
+    ) -> dict[str, NDArray[np.float64]]:
+        """Particle-particle collisions; see :meth:`Client.charge_pair`."""
+        arrays = _as_pair_batch(normal_velocity_m_s, radius_m, radius_b_m, charge_C, charge_b_C)
+        request, used_binary = self._req_charge_pair(
+            table_id, arrays, mode=mode, seed=seed, binary=binary, calibration=calibration
+        )
+        n = arrays[0].shape[0]
+        return self._parse_charge_pair(await self._send(request), n=n, binary=used_binary)
+
     async def local_table(self, table_id: str) -> LocalTable:
         """Download the ``.npz`` once and return an in-process :class:`LocalTable`."""
         data = await self.download(table_id, format="npz")
@@ -1080,6 +1251,22 @@ def _as_batch(
         if q.shape != u.shape:
             raise ValueError(f"charge_C has {q.shape[0]} values, normal_velocity_m_s {u.shape[0]}")
     return u, r, q
+
+
+def _as_pair_batch(
+    normal_velocity_m_s: ArrayLike,
+    radius_m: ArrayLike,
+    radius_b_m: ArrayLike,
+    charge_C: ArrayLike | None,
+    charge_b_C: ArrayLike | None,
+) -> tuple[Any, ...]:
+    """(u, r_a, r_b, q_a, q_b) as float64 arrays of one length (charges may be None)."""
+    u, r, q = _as_batch(normal_velocity_m_s, radius_m, charge_C)
+    try:
+        _, rb, qb = _as_batch(u, radius_b_m, charge_b_C)
+    except ValueError as exc:
+        raise ValueError(str(exc).replace("radius_m", "radius_b_m", 1)) from None
+    return (u, r, rb, q, qb)
 
 
 def _json(response: httpx.Response) -> Any:
