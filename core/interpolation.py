@@ -779,26 +779,119 @@ def pair_charge_transfer(
     area = np.asarray(real_area_m2, dtype=np.float64)
     qa = np.asarray(charge_a_C, dtype=np.float64)
     qb = np.asarray(charge_b_C, dtype=np.float64)
-    ra2 = np.square(np.asarray(radius_a_m, dtype=np.float64))
-    rb2 = np.square(np.asarray(radius_b_m, dtype=np.float64))
     four_pi = 4.0 * np.pi
-    dq = area * (charge_density_C_m2 - (qa / (four_pi * ra2) - qb / (four_pi * rb2)))
-    k = VACUUM_PERMITTIVITY_F_m * AIR_BREAKDOWN_FIELD_V_m * four_pi
-    cap_a, cap_b = k * ra2, k * rb2
+    area_a = np.square(np.asarray(radius_a_m, dtype=np.float64)) * four_pi  # 4π R_a²
+    area_b = np.square(np.asarray(radius_b_m, dtype=np.float64)) * four_pi
+    dq = np.array(qa / area_a, dtype=np.float64)  # a fresh array, also for scalars
+    dq -= qb / area_b  # η_a − η_b
+    np.subtract(charge_density_C_m2, dq, out=dq)
+    dq *= area
+    e_b = VACUUM_PERMITTIVITY_F_m * AIR_BREAKDOWN_FIELD_V_m
+    cap_a = area_a * e_b
+    cap_b = area_b * e_b
     lo = np.maximum(-cap_a - qa, qb - cap_b)
     hi = np.minimum(cap_a - qa, qb + cap_b)
-    return np.asarray(np.minimum(np.maximum(dq, lo), hi))
+    np.maximum(dq, lo, out=dq)
+    np.minimum(dq, hi, out=dq)
+    return np.asarray(dq)
 
 
-def _trilinear_prepare(values: FloatArray) -> tuple[FloatArray, float]:
-    """ln|f| (or f) of a (A, B, V) field, degenerate axes padded, and the field's mode."""
+def _field_sign(f: FloatArray) -> float:
+    """+1 / −1 when every value is positive / negative, else 0 (linear interpolation)."""
+    return 1.0 if bool(np.all(f > 0)) else (-1.0 if bool(np.all(f < 0)) else 0.0)
+
+
+def _trilinear_coefficients(
+    values: FloatArray, sign: float | None = None
+) -> tuple[FloatArray, float]:
+    """Per-cell trilinear coefficients of an (A, B, V) field and the field's mode.
+
+    Returns ``coef`` (8, n_cells) such that inside cell (i, j, k) at fractions (s, t, w)
+    ``g = c0 + s (c1 + t (c4 + w c7) + w c5) + t (c2 + w c6) + w c3``, g being ln|f| (mode ±1,
+    the sign of every value) or f (mode 0: a zero or both signs somewhere; one rule per field
+    as in :func:`_cell_coefficients`; ``sign`` imposes the mode, e.g. one for a whole stack of
+    quantile levels). Degenerate axes (one node) are padded.
+    """
     f = np.asarray(values, dtype=np.float64)
     for axis in range(3):
         if f.shape[axis] == 1:
             f = np.concatenate([f, f], axis=axis)
-    sign = 1.0 if bool(np.all(f > 0)) else (-1.0 if bool(np.all(f < 0)) else 0.0)
+    if sign is None:
+        sign = _field_sign(f)
     g = np.log(np.abs(f)) if sign != 0.0 else f
-    return np.ascontiguousarray(g), sign
+    na, nb, nv = g.shape
+
+    def corner(i: int, j: int, k: int) -> FloatArray:
+        return g[i : na - 1 + i, j : nb - 1 + j, k : nv - 1 + k]
+
+    g000, g100, g010, g001 = corner(0, 0, 0), corner(1, 0, 0), corner(0, 1, 0), corner(0, 0, 1)
+    g110, g101, g011, g111 = corner(1, 1, 0), corner(1, 0, 1), corner(0, 1, 1), corner(1, 1, 1)
+    coef = np.stack(
+        [
+            g000,
+            g100 - g000,
+            g010 - g000,
+            g001 - g000,
+            g110 - g100 - g010 + g000,
+            g101 - g100 - g001 + g000,
+            g011 - g010 - g001 + g000,
+            g111 - g110 - g101 - g011 + g100 + g010 + g001 - g000,
+        ]
+    )
+    return np.ascontiguousarray(coef.reshape(8, -1)), sign
+
+
+def _evaluate_trilinear(
+    coef: FloatArray,
+    sign: float,
+    cell: NDArray[np.intp],
+    s: FloatArray,
+    t: FloatArray,
+    w: FloatArray,
+    out: FloatArray,
+    tmp: FloatArray,
+    tmp2: FloatArray,
+) -> None:
+    """``g`` of cells ``cell`` at (s, t, w) into ``out`` (then exp for a log-mode field).
+
+    Eight 1-D gathers from the small coefficient rows into reused buffers.
+    """
+    take = np.take
+    take(coef[7], cell, out=tmp, mode="clip")
+    tmp *= w
+    tmp += take(coef[4], cell, out=tmp2, mode="clip")
+    tmp *= t
+    tmp += take(coef[1], cell, out=tmp2, mode="clip")
+    take(coef[5], cell, out=tmp2, mode="clip")
+    tmp2 *= w
+    tmp += tmp2
+    tmp *= s  # s (c1 + t (c4 + w c7) + w c5)
+    take(coef[6], cell, out=out, mode="clip")
+    out *= w
+    out += take(coef[2], cell, out=tmp2, mode="clip")
+    out *= t  # t (c2 + w c6)
+    out += tmp
+    take(coef[3], cell, out=tmp2, mode="clip")
+    tmp2 *= w
+    out += tmp2
+    out += take(coef[0], cell, out=tmp2, mode="clip")
+    if sign != 0.0:
+        np.exp(out, out=out)
+        if sign < 0:
+            np.negative(out, out=out)
+
+
+class _PairWork:
+    """Reusable buffers for one chunk of particle-particle queries."""
+
+    def __init__(self, n: int) -> None:
+        self.axes = (_AxisWork(n), _AxisWork(n), _AxisWork(n))
+        self.cell = np.empty(n, dtype=np.intp)
+        self.idx = np.empty(n, dtype=np.intp)
+        self.tmp = np.empty(n)
+        self.tmp2 = np.empty(n)
+        self.lo = np.empty(n)
+        self.hi = np.empty(n)
 
 
 class PairTableInterpolator:
@@ -808,7 +901,7 @@ class PairTableInterpolator:
     sign without zeros (a local power law in each of r_a, r_b and u), else on f; exact at the
     nodes (round-off) and monotone along each axis between nodes whose values are monotone
     (the trilinear weights are non-negative, ``exp`` is increasing). Out-of-range policies as
-    for :class:`TableInterpolator`.
+    for :class:`TableInterpolator`. Queries are processed in cache-sized chunks.
 
     Parameters
     ----------
@@ -837,73 +930,77 @@ class PairTableInterpolator:
             _Axis("radius_b_m", _check_axis("radius_b_m", radius_b_m)),
             _Axis("normal_velocity_m_s", _check_axis("velocity_m_s", velocity_m_s)),
         )
-        shape = tuple(a.n for a in self.axes)
-        self._g: dict[str, FloatArray] = {}
+        self.shape = tuple(axis.n for axis in self.axes)
+        self._coef: dict[str, FloatArray] = {}
         self._sign: dict[str, float] = {}
         for name, values in fields.items():
-            arr = np.asarray(values, dtype=np.float64)
-            if arr.shape != shape:
-                raise InterpolationInputError(
-                    name,
-                    f"must have shape {shape} (radius_m, radius_b_m, velocity), got {arr.shape}",
-                )
-            if not np.all(np.isfinite(arr)):
-                i = int(np.argmax(~np.isfinite(arr.reshape(-1))))
-                raise InterpolationInputError(name, "table values must be finite", i)
-            g, sign = _trilinear_prepare(arr)
-            self._g[name] = g.reshape(-1)
-            self._sign[name] = sign
-        self._strides = (
-            max(shape[1], 2) * max(shape[2], 2),
-            max(shape[2], 2),
-        )
+            self.add_field(name, values)
+        cells = [max(axis.n - 1, 1) for axis in self.axes]
+        self._strides = (cells[1] * cells[2], cells[2])
+        self.n_cells = cells[0] * cells[1] * cells[2]
+
+    def add_field(self, name: str, values: ArrayLike, sign: float | None = None) -> None:
+        """Tabulate one more (A, B, V) field (``sign`` imposes its interpolation rule)."""
+        arr = np.asarray(values, dtype=np.float64)
+        if arr.shape != self.shape:
+            raise InterpolationInputError(
+                name,
+                f"must have shape {self.shape} (radius_m, radius_b_m, velocity), got {arr.shape}",
+            )
+        if not np.all(np.isfinite(arr)):
+            i = int(np.argmax(~np.isfinite(arr.reshape(-1))))
+            raise InterpolationInputError(name, "table values must be finite", i)
+        self._coef[name], self._sign[name] = _trilinear_coefficients(arr, sign)
 
     @property
     def fields(self) -> tuple[str, ...]:
         """Names of the interpolated fields."""
-        return tuple(self._g)
+        return tuple(self._coef)
 
-    def locate(
+    def chunks(
         self,
         radius_m: FloatArray,
         radius_b_m: FloatArray,
         velocity_m_s: FloatArray,
         flags: NDArray[np.bool_] | None = None,
-    ) -> tuple[NDArray[np.intp], tuple[FloatArray, FloatArray, FloatArray]]:
-        """Flat index of each query's cell corner (0, 0, 0) and the fractions (s, t, w)."""
-        parts = []
-        for axis, values in zip(self.axes, (radius_m, radius_b_m, velocity_m_s), strict=True):
-            _check_chunk(axis.name, values, 0)
-            idx, frac = axis.locate(values, self.out_of_range, flags)
-            parts.append((idx.copy(), frac.copy()))
-        (i, s), (j, t), (k, w) = parts
-        base = i * self._strides[0] + j * self._strides[1] + k
-        return base, (s, t, w)
+    ) -> Iterator[tuple[int, int, NDArray[np.intp], tuple[FloatArray, ...], _PairWork]]:
+        """Validated, located chunks ``(a, b, cell, (s, t, w), work)`` of flat query arrays;
+        the buffers are reused between chunks."""
+        n = radius_m.size
+        work = _PairWork(min(n, _CHUNK))
+        for a in range(0, n, _CHUNK):
+            b = min(a + _CHUNK, n)
+            located = []
+            for axis, values, aw in zip(
+                self.axes, (radius_m, radius_b_m, velocity_m_s), work.axes, strict=True
+            ):
+                chunk = values[a:b]
+                _check_chunk(axis.name, chunk, a)
+                part = None if flags is None else flags[a:b]
+                try:
+                    located.append(axis.locate(chunk, self.out_of_range, part, aw))
+                except InterpolationInputError as exc:
+                    raise _reindexed(exc, a) from None
+            (i, s), (j, t), (k, w) = located
+            cell = np.multiply(i, self._strides[0], out=work.cell[: b - a])
+            cell += np.multiply(j, self._strides[1], out=work.idx[: b - a])
+            cell += k
+            yield a, b, cell, (s, t, w), work
 
     def evaluate(
         self,
         name: str,
-        base: NDArray[np.intp],
-        fractions: tuple[FloatArray, FloatArray, FloatArray],
-    ) -> FloatArray:
-        """Field ``name`` at located queries (see :meth:`locate`)."""
-        g = self._g[name]
+        cell: NDArray[np.intp],
+        fractions: tuple[FloatArray, ...],
+        out: FloatArray,
+        work: _PairWork,
+    ) -> None:
+        """Field ``name`` at located queries into ``out`` (see :meth:`chunks`)."""
         s, t, w = fractions
-        sa, sb = self._strides
-        acc = np.zeros(base.size)
-        for di, wi in ((0, 1.0 - s), (1, s)):
-            for dj, wj in ((0, 1.0 - t), (1, t)):
-                wij = wi * wj
-                off = di * sa + dj * sb
-                g0 = np.take(g, base + off, mode="clip")
-                g1 = np.take(g, base + off + 1, mode="clip")
-                acc += wij * (g0 + w * (g1 - g0))
-        sign = self._sign[name]
-        if sign != 0.0:
-            acc = np.exp(acc)
-            if sign < 0:
-                acc = -acc
-        return acc
+        m = cell.size
+        _evaluate_trilinear(
+            self._coef[name], self._sign[name], cell, s, t, w, out, work.tmp[:m], work.tmp2[:m]
+        )
 
     def __call__(
         self,
@@ -923,11 +1020,14 @@ class PairTableInterpolator:
         shape = ra.shape
         wanted = self.fields if names is None else tuple(names)
         for name in wanted:
-            if name not in self._g:
+            if name not in self._coef:
                 raise InterpolationInputError("names", f"unknown field {name!r}")
+        result = {name: np.empty(ra.size) for name in wanted}
         flag_arr = np.zeros(ra.size, dtype=bool) if flags else None
-        base, fr = self.locate(_flat(ra), _flat(rb), _flat(u), flag_arr)
-        out = {name: self.evaluate(name, base, fr).reshape(shape) for name in wanted}
+        for a, b, cell, fr, work in self.chunks(_flat(ra), _flat(rb), _flat(u), flag_arr):
+            for name in wanted:
+                self.evaluate(name, cell, fr, result[name][a:b], work)
+        out = {name: v.reshape(shape) for name, v in result.items()}
         if flag_arr is not None:
             out["out_of_range"] = flag_arr.reshape(shape)
         return out
@@ -1016,50 +1116,72 @@ def charge_pair_collisions(
         else float(charge_density_C_m2)
     )
     ax_a, ax_b, ax_u = (np.asarray(table_arrays[k], dtype=np.float64) for k in PAIR_AXES)
-    flag_arr = np.zeros(u.size, dtype=bool) if flags else None
+    interp = PairTableInterpolator(ax_a, ax_b, ax_u, {}, out_of_range)
     if mode == "mean":
-        interp = PairTableInterpolator(
-            ax_a,
-            ax_b,
-            ax_u,
-            {"A": table_arrays["real_contact_area_m2_mean"]},
-            out_of_range=out_of_range,
-        )
-        base, fr = interp.locate(ra, rb, u, flag_arr)
-        area = interp.evaluate("A", base, fr)
+        interp.add_field("A", table_arrays["real_contact_area_m2_mean"])
+        coef, sign = interp._coef["A"], interp._sign["A"]
     else:
-        if "real_contact_area_m2_quantiles" not in table_arrays or "quantile_levels" not in (
-            table_arrays
-        ):
+        needed = ("real_contact_area_m2_quantiles", "quantile_levels")
+        if any(key not in table_arrays for key in needed):
             raise InterpolationInputError(
                 "mode",
                 "'sample' needs real_contact_area_m2_quantiles and quantile_levels in the table",
             )
         levels = np.asarray(table_arrays["quantile_levels"], dtype=np.float64).reshape(-1)
         quant = np.asarray(table_arrays["real_contact_area_m2_quantiles"], dtype=np.float64)
-        fields = {f"q{k}": quant[..., k] for k in range(levels.size)}
-        interp = PairTableInterpolator(ax_a, ax_b, ax_u, fields, out_of_range=out_of_range)
-        base, fr = interp.locate(ra, rb, u, flag_arr)
+        if levels.size < 2 or not np.all(np.diff(levels) > 0):
+            raise InterpolationInputError("quantile_levels", "need >= 2 strictly ascending levels")
+        if quant.shape != (*interp.shape, levels.size):
+            raise InterpolationInputError(
+                "real_contact_area_m2_quantiles",
+                f"must be (A, B, V, Q) = {(*interp.shape, levels.size)}, got {quant.shape}",
+            )
+        # one interpolation rule for the whole stack (continuity between levels)
+        sign = _field_sign(quant)
+        for k in range(levels.size):
+            interp.add_field(f"q{k}", quant[..., k], sign)
+        # stacked: entry k * n_cells + cell is level k's coefficient of that cell
+        coef = np.ascontiguousarray(
+            np.concatenate([interp._coef[f"q{k}"] for k in range(levels.size)], axis=1)
+        )
         uniform = np.random.default_rng(seed).random(u.size)
-        pos = np.interp(uniform, levels, np.arange(levels.size, dtype=np.float64))
-        j = np.minimum(pos.astype(np.intp), levels.size - 2)
-        wgt = pos - j
-        area = np.empty(u.size)
-        for k in range(levels.size - 1):
-            sel = j == k
-            if sel.any():
-                at = base[sel]
-                fr_sel = (fr[0][sel], fr[1][sel], fr[2][sel])
-                lo = interp.evaluate(f"q{k}", at, fr_sel)
-                hi = interp.evaluate(f"q{k + 1}", at, fr_sel)
-                area[sel] = lo + wgt[sel] * (hi - lo)
-    dq = pair_charge_transfer(area, sigma, qa, ra, qb, rb)
+        level_pos = np.interp(uniform, levels, np.arange(levels.size, dtype=np.float64))
+    flag_arr = np.zeros(u.size, dtype=bool) if flags else None
+    area = np.empty(u.size)
+    dq = np.empty(u.size)
+    dq_b = np.empty(u.size)
+    after = np.empty(u.size)
+    after_b = np.empty(u.size)
+    for a, b, cell, fr, work in interp.chunks(ra, rb, u, flag_arr):
+        m = b - a
+        s, t, w = fr
+        area_c = area[a:b]
+        if mode == "mean":
+            _evaluate_trilinear(coef, sign, cell, s, t, w, area_c, work.tmp[:m], work.tmp2[:m])
+        else:
+            pos = level_pos[a:b]
+            j = np.minimum(pos.astype(np.intp), levels.size - 2)
+            weight = pos - j
+            idx = np.multiply(j, interp.n_cells, out=work.idx[:m])
+            idx += cell
+            lo, hi = work.lo[:m], work.hi[:m]
+            _evaluate_trilinear(coef, sign, idx, s, t, w, lo, work.tmp[:m], work.tmp2[:m])
+            idx += interp.n_cells
+            _evaluate_trilinear(coef, sign, idx, s, t, w, hi, work.tmp[:m], work.tmp2[:m])
+            hi -= lo
+            hi *= weight
+            np.add(lo, hi, out=area_c)
+        dq_c = dq[a:b]
+        dq_c[:] = pair_charge_transfer(area_c, sigma, qa[a:b], ra[a:b], qb[a:b], rb[a:b])
+        np.negative(dq_c, out=dq_b[a:b])
+        np.add(qa[a:b], dq_c, out=after[a:b])
+        np.subtract(qb[a:b], dq_c, out=after_b[a:b])
     out = {
         "delta_charge_C": dq.reshape(shape),
-        "delta_charge_b_C": (-dq).reshape(shape),
+        "delta_charge_b_C": dq_b.reshape(shape),
         "real_contact_area_m2": area.reshape(shape),
-        "charge_after_C": (qa + dq).reshape(shape),
-        "charge_b_after_C": (qb - dq).reshape(shape),
+        "charge_after_C": after.reshape(shape),
+        "charge_b_after_C": after_b.reshape(shape),
     }
     if flag_arr is not None:
         out["out_of_range"] = flag_arr.reshape(shape)
