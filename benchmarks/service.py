@@ -11,6 +11,9 @@ prints, measured side by side in this one run on the same machine:
 * binary batch query of ``--n-batch`` collisions (RCQ1 with charges in, RCR1 out):
   collisions/s, next to a raw echo of the same bytes through the same server
   (``POST /v1/echo``); ratio = echo time / query time (goal ≥ 50 %);
+* the same for particle-particle collisions (issue 11): a PP table (PE-PE, 40 x 8 x 8 grid)
+  and an RCQ2 batch of ``--n-batch`` collisions (u, r_a, r_b, q_a, q_b in; 5 arrays out),
+  next to a raw echo of the same request bytes (goal >= 50 %; ``--no-pp`` skips it);
 * single-collision JSON queries from ``--clients`` concurrent keep-alive connections:
   requests/s, p50 and p99 latency (goal ≥ 2000 req/s, p99 ≤ 5 ms), next to the trivial
   ``GET /health`` of the same app with the same clients;
@@ -55,6 +58,22 @@ SPEC: dict[str, Any] = {
     "charging": {
         "reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4, "saturation_charge_C": -1.0e-11}
     },
+}
+
+
+PP_SPEC: dict[str, Any] = {
+    "collision": "particle-particle",
+    "particle": {"material": "PE"},
+    "roughness": {"preset": "pe-nascent"},
+    "particle_b": {"material": "PE"},
+    "roughness_b": {"preset": "pe-nascent"},
+    "model": "persson",
+    "velocity_m_s": {"min": 0.05, "max": 5.0, "n": 40},
+    "radius_m": {"min": 2e-4, "max": 1e-3, "n": 8},
+    "radius_b_m": {"min": 2e-4, "max": 1e-3, "n": 8},
+    "surfaces": 50,
+    "seed": 0,
+    "charging": {"charge_density_C_m2": 0.0},
 }
 
 
@@ -117,9 +136,10 @@ def request(
     return resp.status, data, dict(resp.getheaders())
 
 
-def build_table(conn: http.client.HTTPConnection) -> str:
+def build_table(conn: http.client.HTTPConnection, spec: dict[str, Any] | None = None) -> str:
+    body = json.dumps(SPEC if spec is None else spec).encode()
     status, data, _ = request(
-        conn, "POST", "/v1/tables", json.dumps(SPEC).encode(), {"Content-Type": "application/json"}
+        conn, "POST", "/v1/tables", body, {"Content-Type": "application/json"}
     )
     if status not in (200, 202):
         raise SystemExit(f"POST /v1/tables: {status} {data[:200]!r}")
@@ -156,6 +176,36 @@ def bench_batch(conn: http.client.HTTPConnection, tid: str, n: int, repeat: int)
     return (
         f"binary batch of {n:.0e} collisions ({len(body) / 1e6:.1f} MB in, "
         f"{(16 + 24 * n) / 1e6:.1f} MB out), median of {repeat}: query {tq * 1e3:.0f} ms "
+        f"= {n / tq:.3g} collisions/s; raw echo of the same bytes {te * 1e3:.0f} ms; "
+        f"query/echo throughput {te / tq:.0%} (goal >= 50%)"
+    )
+
+
+def bench_pair_batch(conn: http.client.HTTPConnection, tid: str, n: int, repeat: int) -> str:
+    """RCQ2 particle-particle batch vs a raw echo of the same bytes (interleaved)."""
+    rng = np.random.default_rng(1)
+    u = rng.uniform(0.05, 5.0, n)
+    r = rng.uniform(2e-4, 1e-3, n)
+    rb = rng.uniform(2e-4, 1e-3, n)
+    q = rng.uniform(-5e-12, 5e-12, n)
+    qb = rng.uniform(-5e-12, 5e-12, n)
+    body = wire.pack_request2(u, r, q, radius_b_m=rb, charge_b_C=qb, mode="mean")
+    hdr = {"Content-Type": "application/octet-stream"}
+    t_query: list[float] = []
+    t_echo: list[float] = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        status, out, _ = request(conn, "POST", f"/v1/tables/{tid}/charge", body, hdr)
+        t_query.append(time.perf_counter() - t0)
+        assert status == 200 and len(out) == 16 + 40 * n, (status, out[:200])
+        t0 = time.perf_counter()
+        status, echo, _ = request(conn, "POST", "/v1/echo", body, hdr)
+        t_echo.append(time.perf_counter() - t0)
+        assert status == 200 and echo == body
+    tq, te = statistics.median(t_query), statistics.median(t_echo)
+    return (
+        f"PP binary batch (RCQ2) of {n:.0e} collisions ({len(body) / 1e6:.1f} MB in, "
+        f"{(16 + 40 * n) / 1e6:.1f} MB out), median of {repeat}: query {tq * 1e3:.0f} ms "
         f"= {n / tq:.3g} collisions/s; raw echo of the same bytes {te * 1e3:.0f} ms; "
         f"query/echo throughput {te / tq:.0%} (goal >= 50%)"
     )
@@ -247,6 +297,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--clients", type=int, default=8)
     ap.add_argument("--seconds", type=float, default=3.0)
+    ap.add_argument("--no-pp", action="store_true", help="skip the particle-particle batch")
     args = ap.parse_args()
     port = free_port()
     with tempfile.TemporaryDirectory(prefix="roughcharge-bench-") as tmp:
@@ -262,6 +313,9 @@ def main() -> None:
                 f"{time.perf_counter() - t0:.1f} s"
             )
             print(bench_batch(conn, tid, args.n_batch, args.repeat))
+            if not args.no_pp:
+                pp_tid = build_table(conn, PP_SPEC)
+                print(bench_pair_batch(conn, pp_tid, args.n_batch, args.repeat))
             single = json.dumps(
                 {"normal_velocity_m_s": [0.91], "radius_m": [4.5e-4], "charge_C": [-2e-12]}
             ).encode()

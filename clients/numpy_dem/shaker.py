@@ -4,8 +4,12 @@ The same physics and client calls as ``clients/yade/shaker.py``, in a few dozen 
 numpy: PE spheres (0.8–1 mm diameter, 970 kg/m³) in a closed stainless-steel box shaken
 vertically, z_box(t) = A (cos 2π f t − 1); linear spring–dashpot wall contacts with a set
 contact time and restitution; gravity; symplectic Euler time stepping. Particle–particle
-collisions are left out (PE on PE does not charge; the gas is dilute): this is a teaching
-example, not a granular-physics code.
+contacts (``--particle-particle``, issue 11) use the same spring–dashpot with the pair's
+reduced mass and are charged from a particle–particle table (PE–PE: the ``pp-condenser`` law
+with σ_ab = 0, so contacts only equalise the two particles' surface charge densities); the
+run then also charges the very same trajectories with wall impacts only (charging exerts no
+force here, so the trajectories are identical) and reports how the final charge distribution
+differs. This is a teaching example, not a granular-physics code.
 
 Each step, a particle whose overlap with a wall was zero in the previous step and is positive
 now has a new impact; its normal impact velocity is the particle–wall relative velocity of the
@@ -61,9 +65,29 @@ DEFAULT_SPEC: dict[str, Any] = {
     },
 }
 
+#: The particle–particle table of ``--particle-particle``: PE–PE, both ``pe-nascent``.
+DEFAULT_PP_SPEC: dict[str, Any] = {
+    "collision": "particle-particle",
+    "particle": {"material": "PE"},
+    "roughness": {"preset": "pe-nascent"},
+    "particle_b": {"material": "PE"},
+    "roughness_b": {"preset": "pe-nascent"},
+    "model": "persson",
+    "velocity_m_s": {"min": 0.02, "max": 5.0, "n": 24},
+    "radius_m": {"min": 3.5e-4, "max": 5.5e-4, "n": 3},
+    "radius_b_m": {"min": 3.5e-4, "max": 5.5e-4, "n": 3},
+    "surfaces": 200,
+    "seed": 0,
+    "charging": {"charge_density_C_m2": 0.0},
+}
+
 FloatArray = NDArray[np.float64]
 #: ``charge(u, r, q) -> {"delta_charge_C", "real_contact_area_m2", "charge_after_C"}``.
 ChargeFunction = Callable[[FloatArray, FloatArray, FloatArray], dict[str, FloatArray]]
+#: ``pair_charge(u, r_a, r_b, q_a, q_b) -> {"delta_charge_C", "delta_charge_b_C", ...}``.
+PairChargeFunction = Callable[
+    [FloatArray, FloatArray, FloatArray, FloatArray, FloatArray], dict[str, FloatArray]
+]
 
 
 @dataclass
@@ -83,6 +107,8 @@ class ShakerSettings:
     batch_steps: int = 400
     snapshot_s: float = 0.05
     min_velocity_m_s: float = 0.05
+    pair_min_velocity_m_s: float = 0.02
+    particle_particle: bool = False
     seed: int = 0
 
     def validate(self) -> None:
@@ -122,6 +148,8 @@ class ShakerResult:
     impacts: list[dict[str, float]] = field(default_factory=list)
     impacts_below_min: int = 0
     initial_position_m: FloatArray = field(default_factory=lambda: np.zeros((0, 3)))
+    pair_contacts: list[dict[str, float]] = field(default_factory=list)
+    pair_contacts_below_min: int = 0
 
     @property
     def mean_impact_velocity_m_s(self) -> float:
@@ -131,16 +159,25 @@ class ShakerResult:
         return float(np.mean([i["normal_velocity_m_s"] for i in self.impacts]))
 
 
-def simulate(settings: ShakerSettings, charge: ChargeFunction) -> ShakerResult:
+def simulate(
+    settings: ShakerSettings,
+    charge: ChargeFunction,
+    pair_charge: PairChargeFunction | None = None,
+) -> ShakerResult:
     """Run the shaker and charge every wall impact through ``charge``.
 
     Parameters
     ----------
     settings : ShakerSettings
-        Geometry, shaking (amplitude A in m, frequency f in Hz), contact and batching settings.
+        Geometry, shaking (amplitude A in m, frequency f in Hz), contact and batching settings;
+        ``particle_particle`` turns particle–particle contacts on (mechanics).
     charge : callable
         ``charge(u_n (m/s), radius (m), charge before (C))`` → dict with ``delta_charge_C``,
         ``real_contact_area_m2``, ``charge_after_C`` (e.g. a bound ``Client.charge``).
+    pair_charge : callable, optional
+        ``pair_charge(u_n, r_a, r_b, q_a, q_b)`` → dict with ``charge_after_C`` and
+        ``charge_b_after_C`` (e.g. a bound ``Client.charge_pair``) to charge the
+        particle–particle contacts; None leaves them uncharged (wall-only charging).
 
     Returns
     -------
@@ -170,6 +207,12 @@ def simulate(settings: ShakerSettings, charge: ChargeFunction) -> ShakerResult:
     walls = [(a, side) for a in range(3) for side in (0, 1)]
     in_contact = np.zeros((n, len(walls)), dtype=bool)
     pending: list[tuple[int, float, int, float]] = []  # step, time, particle, u_n
+    pairs_i, pairs_j = np.triu_indices(n, 1)
+    m_star = mass[pairs_i] * mass[pairs_j] / (mass[pairs_i] + mass[pairs_j])
+    k_pp = m_star * (math.pi**2 + ln_e**2) / s.contact_time_s**2
+    c_pp = -2.0 * m_star * ln_e / s.contact_time_s
+    pair_contact = np.zeros(pairs_i.size, dtype=bool)
+    pending_pairs: list[tuple[int, float, int, int, float]] = []  # step, time, i, j, u_n
     flushes = 0
     for step in range(steps):
         t = step * dt
@@ -194,16 +237,121 @@ def simulate(settings: ShakerSettings, charge: ChargeFunction) -> ShakerResult:
             f = np.where(touching, k_n * overlap - c_n * v_n, 0.0)
             force[:, axis] += normal_sign * np.maximum(f, 0.0)
             in_contact[:, w] = touching
+        if s.particle_particle:
+            _pair_forces(
+                pos,
+                vel,
+                radius,
+                pairs_i,
+                pairs_j,
+                k_pp,
+                c_pp,
+                force,
+                pair_contact,
+                pending_pairs,
+                step,
+                t,
+            )
         vel += force / mass[:, None] * dt
         pos += vel * dt
         if (step + 1) % s.batch_steps == 0 or step == steps - 1:
             _flush(pending, result, charge, s.min_velocity_m_s)
             pending = []
+            _flush_pairs(pending_pairs, result, pair_charge, s.pair_min_velocity_m_s)
+            pending_pairs = []
             flushes += 1
             if flushes % snapshot_every == 0 or step == steps - 1:
                 result.times_s.append((step + 1) * dt)
                 result.charge_history_C.append(result.charge_C.copy())
     return result
+
+
+def _pair_forces(
+    pos: FloatArray,
+    vel: FloatArray,
+    radius: FloatArray,
+    pairs_i: NDArray[np.intp],
+    pairs_j: NDArray[np.intp],
+    k_pp: FloatArray,
+    c_pp: FloatArray,
+    force: FloatArray,
+    in_contact: NDArray[np.bool_],
+    pending: list[tuple[int, float, int, int, float]],
+    step: int,
+    t: float,
+) -> None:
+    """Spring–dashpot forces of touching pairs (added to ``force``); new contacts logged.
+
+    A pair touching now and not in the previous step is a new contact; its normal impact
+    velocity is u_n = (v_i − v_j)·n_ij > 0 (n_ij from i to j) before the contact force acted.
+    """
+    d = pos[pairs_j] - pos[pairs_i]
+    dist = np.sqrt(np.einsum("ij,ij->i", d, d))
+    overlap = radius[pairs_i] + radius[pairs_j] - dist
+    touching = overlap > 0
+    if touching.any() or in_contact.any():
+        idx = np.flatnonzero(touching)
+        nrm = d[idx] / dist[idx, None]
+        v_app = np.einsum("ij,ij->i", vel[pairs_i[idx]] - vel[pairs_j[idx]], nrm)  # > 0: closing
+        for k in np.flatnonzero(~in_contact[idx]):
+            if v_app[k] > 0:
+                pending.append(
+                    (step, t, int(pairs_i[idx[k]]), int(pairs_j[idx[k]]), float(v_app[k]))
+                )
+        f = np.maximum(k_pp[idx] * overlap[idx] + c_pp[idx] * v_app, 0.0)
+        fv = f[:, None] * nrm
+        np.subtract.at(force, pairs_i[idx], fv)
+        np.add.at(force, pairs_j[idx], fv)
+    in_contact[:] = touching
+
+
+def _flush_pairs(
+    pending: list[tuple[int, float, int, int, float]],
+    result: ShakerResult,
+    pair_charge: PairChargeFunction | None,
+    min_velocity_m_s: float,
+) -> None:
+    """Charge the pending particle–particle contacts (after the batch's wall impacts).
+
+    Rounds as in :func:`_flush`: a particle appears at most once per round, so every contact
+    sees the charges its earlier contacts of the batch left.
+    """
+    rounds: list[list[tuple[int, float, int, int, float]]] = []
+    seen: dict[int, int] = {}
+    for item in pending:
+        if item[4] < min_velocity_m_s:
+            result.pair_contacts_below_min += 1
+            continue
+        k = max(seen.get(item[2], 0), seen.get(item[3], 0))
+        seen[item[2]] = seen[item[3]] = k + 1
+        while k >= len(rounds):
+            rounds.append([])
+        rounds[k].append(item)
+    for batch in rounds:
+        ia = np.array([item[2] for item in batch])
+        ib = np.array([item[3] for item in batch])
+        u = np.array([item[4] for item in batch])
+        qa, qb = result.charge_C[ia], result.charge_C[ib]
+        if pair_charge is not None:
+            out = pair_charge(u, result.radius_m[ia], result.radius_m[ib], qa, qb)
+            result.charge_C[ia] = out["charge_after_C"]
+            result.charge_C[ib] = out["charge_b_after_C"]
+            dq = out["delta_charge_C"]
+        else:
+            dq = np.zeros_like(u)
+        for j, item in enumerate(batch):
+            result.pair_contacts.append(
+                {
+                    "step": item[0],
+                    "time_s": item[1],
+                    "particle": item[2],
+                    "particle_b": item[3],
+                    "normal_velocity_m_s": float(u[j]),
+                    "charge_before_C": float(qa[j]),
+                    "charge_b_before_C": float(qb[j]),
+                    "delta_charge_C": float(dq[j]),
+                }
+            )
 
 
 def _flush(
@@ -277,9 +425,37 @@ def write_outputs(result: ShakerResult, out: Path, info: dict[str, Any]) -> None
         "impacts_below_table_min": result.impacts_below_min,
         "mean_impact_velocity_m_s": result.mean_impact_velocity_m_s,
         "final_mean_charge_C": float(result.charge_C.mean()),
+        "final_charge_std_C": float(result.charge_C.std()),
         "final_charge_C": result.charge_C.tolist(),
+        "pair_contacts": len(result.pair_contacts),
+        "pair_contacts_below_table_min": result.pair_contacts_below_min,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=1))
+
+
+def compare_charging(wall_only: ShakerResult, with_pp: ShakerResult) -> dict[str, Any]:
+    """How charging the particle–particle contacts changes the final charge distribution.
+
+    Both runs must share their trajectories (the same settings: charging exerts no force).
+    Reported: mean, standard deviation, min and max of the final charges (C) and the relative
+    change of the standard deviation.
+    """
+
+    def stats(q: FloatArray) -> dict[str, float]:
+        return {
+            "mean_C": float(q.mean()),
+            "std_C": float(q.std()),
+            "min_C": float(q.min()),
+            "max_C": float(q.max()),
+        }
+
+    a, b = stats(wall_only.charge_C), stats(with_pp.charge_C)
+    return {
+        "wall_only": a,
+        "with_pp": b,
+        "pair_contacts": len(with_pp.pair_contacts),
+        "std_change": (b["std_C"] - a["std_C"]) / a["std_C"] if a["std_C"] else 0.0,
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -297,6 +473,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--frequency-hz", type=float, default=30.0)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=Path("numpy_dem_out"))
+    p.add_argument(
+        "--particle-particle",
+        action="store_true",
+        help="collide and charge particle pairs too (and compare with wall-only charging)",
+    )
+    p.add_argument("--pp-spec", type=Path, help="particle-particle table spec JSON")
     args = p.parse_args(argv)
     settings = ShakerSettings(
         particles=args.particles,
@@ -304,8 +486,11 @@ def main(argv: list[str] | None = None) -> int:
         amplitude_m=args.amplitude_m,
         frequency_hz=args.frequency_hz,
         seed=args.seed,
+        particle_particle=args.particle_particle,
     )
     spec = json.loads(args.spec.read_text()) if args.spec else DEFAULT_SPEC
+    pp_spec = json.loads(args.pp_spec.read_text()) if args.pp_spec else DEFAULT_PP_SPEC
+    wall_only: ShakerResult | None = None
     try:
         settings.validate()
         with Client(base_url=args.service, api_key=args.api_key) as rc:
@@ -318,19 +503,51 @@ def main(argv: list[str] | None = None) -> int:
                     return table.charge(normal_velocity_m_s=u, radius_m=r, charge_C=q)
                 return rc.charge(info.id, normal_velocity_m_s=u, radius_m=r, charge_C=q)
 
-            result = simulate(settings, charge)
+            pair_charge: PairChargeFunction | None = None
+            if args.particle_particle:
+                pp_info = rc.build_table(pp_spec)
+                pp_table = rc.local_table(pp_info.id)
+                settings.pair_min_velocity_m_s = float(pp_table.velocity_m_s[0])
+
+                def pair_charge(
+                    u: FloatArray, ra: FloatArray, rb: FloatArray, qa: FloatArray, qb: FloatArray
+                ) -> dict[str, FloatArray]:
+                    kw = {
+                        "normal_velocity_m_s": u,
+                        "radius_m": ra,
+                        "radius_b_m": rb,
+                        "charge_C": qa,
+                        "charge_b_C": qb,
+                    }
+                    if args.local:
+                        return pp_table.charge_pair(**kw)
+                    return rc.charge_pair(pp_info.id, **kw)
+
+                wall_only = simulate(settings, charge)  # the same trajectories, walls only
+            result = simulate(settings, charge, pair_charge)
     except (ValueError, RoughChargeClientError) as exc:
         print(f"numpy_dem: error: {exc}", file=sys.stderr)
         return 2
+    extra: dict[str, Any] = {}
+    if wall_only is not None:
+        extra["comparison"] = compare_charging(wall_only, result)
     write_outputs(
         result,
         args.out,
         {
+            **extra,
             "table_id": info.id,
             "settings": vars(args)
             | {"out": str(args.out), "spec": str(args.spec) if args.spec else None},
         },
     )
+    if wall_only is not None:
+        c = extra["comparison"]
+        print(
+            f"numpy_dem: {c['pair_contacts']} particle-particle contacts; final charge "
+            f"mean/std wall-only {c['wall_only']['mean_C']:.4g}/{c['wall_only']['std_C']:.3g} C, "
+            f"with PP {c['with_pp']['mean_C']:.4g}/{c['with_pp']['std_C']:.3g} C"
+        )
     print(
         f"numpy_dem: {len(result.impacts)} impacts, mean u_n = "
         f"{result.mean_impact_velocity_m_s:.3f} m/s, mean charge "
