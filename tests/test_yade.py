@@ -268,3 +268,62 @@ def test_drop_impact_velocity_is_taken_before_the_contact_force(
     assert u[0] == pytest.approx(np.sqrt(2 * 9.81 * (z0 - r)), rel=0.01)
     assert u[1] / u[0] == pytest.approx(0.8, rel=0.02)
     assert u[2] / u[1] == pytest.approx(0.8, rel=0.02)
+
+
+def test_particle_particle_contacts_are_charged_and_compared(
+    service_url: str, tmp_path: Path
+) -> None:
+    """``--particle-particle``: sphere-sphere contacts charged through RCQ2 (PE-PE: equalising,
+    charge-conserving), replayable, and the wall-only charge of the same run reported."""
+    out = tmp_path / "pp"
+    cmd = [
+        _require_yade(),
+        "-n",
+        "-x",
+        str(SHAKER),
+        "--short",
+        "--duration-s",
+        "1.0",
+        "--surfaces",
+        "16",
+        "--particle-particle",
+        "--service",
+        service_url,
+        "--out",
+        str(out),
+    ]
+    summary = _run_shaker(cmd, tmp_path, out)
+    with (out / "pp_contacts.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert summary["pp_contacts"] == len(rows) > 0
+    by_request: dict[int, list[dict[str, str]]] = defaultdict(list)
+    for row in rows:
+        by_request[int(row["request"])].append(row)
+
+    def col(rs: list[dict[str, str]], name: str) -> np.ndarray:
+        return np.array([float(r[name]) for r in rs])
+
+    with Client(base_url=service_url) as rc:
+        for request, rs in by_request.items():
+            answer = rc.charge_pair(
+                summary["pp_table_id"],
+                normal_velocity_m_s=col(rs, "normal_velocity_m_s"),
+                radius_m=col(rs, "radius_m"),
+                radius_b_m=col(rs, "radius_b_m"),
+                charge_C=col(rs, "charge_before_C"),
+                charge_b_C=col(rs, "charge_b_before_C"),
+            )
+            assert_array_equal(answer["delta_charge_C"], col(rs, "delta_charge_C"), str(request))
+            assert len({int(r["particle"]) for r in rs} | {int(r["particle_b"]) for r in rs}) == (
+                2 * len(rs)
+            )  # no particle twice in one request
+    assert_array_equal(col(rows, "delta_charge_b_C"), -col(rows, "delta_charge_C"))
+    # same material: charge flows from the higher to the lower surface charge density
+    eta = col(rows, "charge_before_C") / col(rows, "radius_m") ** 2
+    eta_b = col(rows, "charge_b_before_C") / col(rows, "radius_b_m") ** 2
+    assert np.all(col(rows, "delta_charge_C") * (eta - eta_b) <= 0)
+    cmp = summary["comparison"]
+    assert cmp["pp_contacts"] == len(rows)
+    assert np.all(np.array(summary["final_charge_wall_only_C"]) < 0)
+    assert cmp["with_pp"]["mean_C"] == pytest.approx(cmp["wall_only"]["mean_C"], rel=0.05)
+    assert cmp["with_pp"]["std_C"] != cmp["wall_only"]["std_C"]

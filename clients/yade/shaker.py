@@ -23,7 +23,17 @@ particle's current charge (``charge_C``); the service answers ``Δq = σ_q A_r (
 (PHYSICS.md §6), so each particle's charge relaxes toward its saturation charge. A particle with
 several impacts in one batch is sent in successive rounds (its k-th impact in round k), so the
 charge before every impact is exact. The walls are grounded: only particle charges are tracked.
-Particle–particle collisions (PE on PE) do not charge.
+
+Particle–particle contacts (``--particle-particle``, issue 11): every sphere–sphere interaction
+made real in a step is a contact with normal relative velocity ``u_n = (v_a − v_b)·n̂_ab``
+(n̂_ab from a's centre to b's, velocities before the contact force, as for walls). They are
+charged from a particle–particle table (default PE–PE, both ``pe-nascent``; the
+``pp-condenser`` law with σ_ab = 0: a same-material contact only equalises the two surface
+charge densities, conserving charge) through RCQ2/RCR2 batches, after each batch's wall
+impacts, in rounds so that no particle appears twice in one request. Because charging exerts
+no force in this model, the same run also tracks a *wall-only* charge for every particle
+(the wall impacts charged with that charge, the particle–particle contacts not charged) and
+``summary.json`` reports how the two final charge distributions differ (``comparison``).
 
 Mechanics: a linear visco-elastic contact (Yade ``ViscElMat``) with contact time ``--contact-time``
 and restitution ``--restitution``: DEM needs a far softer contact than PE's 500 MPa to run with
@@ -42,6 +52,9 @@ Outputs in ``--out``:
   normal_velocity_m_s,charge_before_C,delta_charge_C,charge_after_C,real_contact_area_m2``
   (``request`` numbers the HTTP batches; replaying a request's rows against the service
   reproduces its answers).
+* ``pp_contacts.csv`` (``--particle-particle``) — ``request,iter,time_s,particle,particle_b,
+  radius_m,radius_b_m,normal_velocity_m_s,charge_before_C,charge_b_before_C,delta_charge_C,
+  delta_charge_b_C,real_contact_area_m2``.
 * ``summary.json`` — settings, table id, impact statistics (mean/std normal impact velocity),
   final charges and the *stationary* charge: the charge at which the recorded impacts charge a
   particle no further, ``q* = Σ σA_i / Σ (σA_i / q_∞,i)`` per particle, obtained from two
@@ -94,6 +107,23 @@ DEFAULT_SPEC = {
     "charging": {
         "reference": {"velocity_m_s": 0.91, "radius_m": 4.5e-4, "saturation_charge_C": -1.0e-11}
     },
+}
+
+
+#: Particle–particle table of ``--particle-particle``: PE–PE, same-material (σ_ab = 0).
+DEFAULT_PP_SPEC = {
+    "collision": "particle-particle",
+    "particle": {"material": "PE"},
+    "roughness": {"preset": "pe-nascent"},
+    "particle_b": {"material": "PE"},
+    "roughness_b": {"preset": "pe-nascent"},
+    "model": "persson",
+    "velocity_m_s": {"min": 0.02, "max": 5.0, "n": 24},
+    "radius_m": {"min": 3.5e-4, "max": 5.5e-4, "n": 3},
+    "radius_b_m": {"min": 3.5e-4, "max": 5.5e-4, "n": 3},
+    "surfaces": 200,
+    "seed": 0,
+    "charging": {"charge_density_C_m2": 0.0},
 }
 
 
@@ -211,6 +241,25 @@ class Service:
             raise ServiceError(f"malformed RCR1 answer: {exc}") from None
         return tuple(out[key].copy() for key in wire.RESULT_KEYS)
 
+    def charge_pair(self, table_id, u, ra, rb, qa, qb, mode="mean", seed=0):
+        """One RCQ2 particle-particle batch: returns the RCR2 arrays by name."""
+        n = len(u)
+        body = wire.pack_request2(u, ra, qa, radius_b_m=rb, charge_b_C=qb, mode=mode, seed=seed)
+        _s, ctype, data = self._open(
+            "POST",
+            f"/v1/tables/{table_id}/charge",
+            body,
+            "application/octet-stream",
+            accept="application/octet-stream",
+        )
+        if not ctype.startswith("application/octet-stream"):
+            raise ServiceError(f"expected a binary RCR2 answer, got {ctype}")
+        try:
+            out = wire.unpack_response2(data, expected_n=n)
+        except wire.WireFormatError as exc:
+            raise ServiceError(f"malformed RCR2 answer: {exc}") from None
+        return {key: value.copy() for key, value in out.items()}
+
 
 def _message(payload):
     try:
@@ -263,6 +312,12 @@ def parse_args(argv):
         "--short", action="store_true", help="CI mode: 30 particles, 2 s, 60-surface table"
     )
     p.add_argument("--out", default="shaker_out", help="output directory")
+    p.add_argument(
+        "--particle-particle",
+        action="store_true",
+        help="charge particle-particle contacts too (and report the wall-only comparison)",
+    )
+    p.add_argument("--pp-spec", help="particle-particle table spec JSON (default PE-PE)")
     args = p.parse_args(argv)
     if args.short:
         args.particles = min(args.particles, 30)
@@ -299,19 +354,45 @@ def parse_args(argv):
 class Shaker:
     """Builds the Yade scene, detects wall impacts and charges particles through the service."""
 
-    def __init__(self, args, service, table_id, table_arrays):
+    def __init__(self, args, service, table_id, table_arrays, pp_table_id=None, pp_arrays=None):
+        os.makedirs(args.out, exist_ok=True)
         self.args = args
         self.service = service
         self.table_id = table_id
         v = np.asarray(table_arrays["velocity_m_s"], dtype=float)
         self.v_min, self.v_max = float(v[0]), float(v[-1])
         self.pending = []  # (iter, time, particle, wall, u_n)
+        self.pp_table_id = pp_table_id
+        self.pending_pairs = []  # (iter, time, particle a, particle b, u_n)
+        self.pp_v_min = float(pp_arrays["velocity_m_s"][0]) if pp_arrays is not None else 0.0
+        self.n_pp = 0
+        self.n_pp_slow = 0
+        self._pp = None
+        if pp_table_id is not None:
+            self._pp = open(os.path.join(args.out, "pp_contacts.csv"), "w", newline="")
+            self.pp_csv = csv.writer(self._pp)
+            self.pp_csv.writerow(
+                [
+                    "request",
+                    "iter",
+                    "time_s",
+                    "particle",
+                    "particle_b",
+                    "radius_m",
+                    "radius_b_m",
+                    "normal_velocity_m_s",
+                    "charge_before_C",
+                    "charge_b_before_C",
+                    "delta_charge_C",
+                    "delta_charge_b_C",
+                    "real_contact_area_m2",
+                ]
+            )
         self.error = None  # a ServiceError raised during O.run
         self.n_slow = 0
         self.n_fast = 0
         self.request = 0
         self.flushes = 0
-        os.makedirs(args.out, exist_ok=True)
         self._impacts = open(os.path.join(args.out, "impacts.csv"), "w", newline="")
         self._charges = open(os.path.join(args.out, "charges.csv"), "w", newline="")
         self.impact_csv = csv.writer(self._impacts)
@@ -398,6 +479,7 @@ class Shaker:
         self.radius = np.array([O.bodies[b].shape.radius for b in self.sphere_ids])
         self.initial_position = [list(O.bodies[b].state.pos) for b in self.sphere_ids]
         self.charge = np.zeros(len(self.sphere_ids))
+        self.charge_wall_only = np.zeros(len(self.sphere_ids))  # reference: walls only
 
         O.dt = a.contact_time_s / a.steps_per_contact
         self.snapshot_every = max(1, round(a.snapshot_s / (a.batch_steps * O.dt)))
@@ -443,6 +525,23 @@ class Shaker:
                 if u_n <= 0.0:
                     continue  # touching while separating: no impact
                 self.pending.append((it, O.time, pid, wid, u_n))
+        if self.pp_table_id is not None:
+            self._detect_pairs(it)
+
+    def _detect_pairs(self, it):
+        """Record each sphere–sphere contact made real in this step (u_n before the force)."""
+        index = self.index
+        for i in O.interactions:
+            if i.iterMadeReal != it or i.id1 not in index or i.id2 not in index:
+                continue
+            a, b = O.bodies[i.id1].state, O.bodies[i.id2].state
+            d = b.pos - a.pos
+            dist = d.norm()
+            if dist <= 0:
+                continue
+            u_n = (a.vel - b.vel).dot(d) / dist  # > 0: closing
+            if u_n > 0.0:
+                self.pending_pairs.append((it, O.time, i.id1, i.id2, u_n))
 
     # -- every batch ---------------------------------------------------------------------------
     def guarded_flush(self):
@@ -482,6 +581,11 @@ class Shaker:
             seed = a.seed + self.request
             dq, area, after = self.service.charge(self.table_id, u, r, q, mode=a.mode, seed=seed)
             self.charge[idx] = after
+            if self.pp_table_id is not None:  # the same impacts on the wall-only charges
+                q_ref = self.charge_wall_only[idx]
+                self.charge_wall_only[idx] = self.service.charge(
+                    self.table_id, u, r, q_ref, mode=a.mode, seed=seed
+                )[2]
             for j, item in enumerate(batch):
                 self.impact_csv.writerow(
                     [
@@ -503,9 +607,78 @@ class Shaker:
             self.log_r.extend(r.tolist())
             self.log_p.extend(idx.tolist())
             self.request += 1
+        if self.pp_table_id is not None:
+            self._flush_pairs()
         if final or self.flushes % self.snapshot_every == 0:
             self.snapshot()
         self.flushes += 1
+
+    def _flush_pairs(self):
+        """Charge the pending particle–particle contacts (RCQ2), in rounds."""
+        a = self.args
+        rounds = []
+        seen = {}
+        for item in self.pending_pairs:
+            if item[4] < self.pp_v_min:
+                self.n_pp_slow += 1
+                continue
+            k = max(seen.get(item[2], 0), seen.get(item[3], 0))
+            seen[item[2]] = seen[item[3]] = k + 1
+            while k >= len(rounds):
+                rounds.append([])
+            rounds[k].append(item)
+        self.pending_pairs = []
+        for batch in rounds:
+            ia = np.array([self.index[item[2]] for item in batch])
+            ib = np.array([self.index[item[3]] for item in batch])
+            u = np.array([item[4] for item in batch])
+            qa, qb = self.charge[ia], self.charge[ib]
+            ra, rb = self.radius[ia], self.radius[ib]
+            seed = a.seed + self.request
+            out = self.service.charge_pair(
+                self.pp_table_id, u, ra, rb, qa, qb, mode=a.mode, seed=seed
+            )
+            self.charge[ia] = out["charge_after_C"]
+            self.charge[ib] = out["charge_b_after_C"]
+            for j, item in enumerate(batch):
+                self.pp_csv.writerow(
+                    [
+                        self.request,
+                        item[0],
+                        repr(item[1]),
+                        int(ia[j]),
+                        int(ib[j]),
+                        repr(float(ra[j])),
+                        repr(float(rb[j])),
+                        repr(float(u[j])),
+                        repr(float(qa[j])),
+                        repr(float(qb[j])),
+                        repr(float(out["delta_charge_C"][j])),
+                        repr(float(out["delta_charge_b_C"][j])),
+                        repr(float(out["real_contact_area_m2"][j])),
+                    ]
+                )
+            self.n_pp += len(batch)
+            self.request += 1
+
+    def comparison(self):
+        """Final charge distribution with and without particle–particle charging (C)."""
+
+        def stats(q):
+            return {
+                "mean_C": float(q.mean()),
+                "std_C": float(q.std()),
+                "min_C": float(q.min()),
+                "max_C": float(q.max()),
+            }
+
+        wall, both = stats(self.charge_wall_only), stats(self.charge)
+        return {
+            "wall_only": wall,
+            "with_pp": both,
+            "pp_contacts": self.n_pp,
+            "std_change": (both["std_C"] - wall["std_C"]) / wall["std_C"] if wall["std_C"] else 0.0,
+        }
 
     def snapshot(self):
         t = repr(O.time)
@@ -544,6 +717,8 @@ class Shaker:
         self.flush(final=True)
         self._impacts.close()
         self._charges.close()
+        if self._pp is not None:
+            self._pp.close()
         a = self.args
         u = np.array(self.log_u)
         q_star = self.stationary_charge()
@@ -582,6 +757,12 @@ class Shaker:
             if np.isfinite(q_star).any()
             else None,
         }
+        if self.pp_table_id is not None:
+            summary["pp_table_id"] = self.pp_table_id
+            summary["pp_contacts"] = self.n_pp
+            summary["pp_contacts_below_table_min"] = self.n_pp_slow
+            summary["final_charge_wall_only_C"] = self.charge_wall_only.tolist()
+            summary["comparison"] = self.comparison()
         with open(os.path.join(a.out, "summary.json"), "w") as fh:
             json.dump(summary, fh, indent=1)
         return summary
@@ -608,8 +789,21 @@ def main(argv):
             table_id = service.table(spec)["id"]
             print(f"shaker: table {table_id} ready ({time.time() - t0:.1f} s)", flush=True)
         arrays = service.download_npz(table_id)
+        pp_id, pp_arrays = None, None
+        if args.particle_particle:
+            if args.pp_spec:
+                with open(args.pp_spec) as fh:
+                    pp_spec = json.load(fh)
+            else:
+                pp_spec = json.loads(json.dumps(DEFAULT_PP_SPEC))
+            if args.surfaces is not None:
+                pp_spec["surfaces"] = args.surfaces
+            t0 = time.time()
+            pp_id = service.table(pp_spec)["id"]
+            print(f"shaker: particle-particle table {pp_id} ready ({time.time() - t0:.1f} s)")
+            pp_arrays = service.download_npz(pp_id)
         global shaker
-        shaker = Shaker(args, service, table_id, arrays)
+        shaker = Shaker(args, service, table_id, arrays, pp_id, pp_arrays)
         steps = math.ceil(args.duration_s / O.dt)
         print(
             f"shaker: {len(shaker.sphere_ids)} particles, dt = {O.dt:.3g} s, {steps} steps, "
@@ -626,6 +820,15 @@ def main(argv):
         print(f"shaker: error: {exc}", file=sys.stderr, flush=True)
         return 2
     nan = float("nan")
+    if "comparison" in summary:
+        c = summary["comparison"]
+        print(
+            f"shaker: {c['pp_contacts']} particle-particle contacts charged; final charge "
+            f"mean/std wall-only {c['wall_only']['mean_C']:.4g}/{c['wall_only']['std_C']:.3g} C, "
+            f"with PP {c['with_pp']['mean_C']:.4g}/{c['with_pp']['std_C']:.3g} C "
+            f"(std {100 * c['std_change']:+.2f} %)",
+            flush=True,
+        )
     print(
         f"shaker: {summary['impacts']} impacts ({summary['impacts_below_table_min']} below "
         f"{shaker.v_min:.3g} m/s not charged), "
