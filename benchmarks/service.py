@@ -154,12 +154,10 @@ def build_table(conn: http.client.HTTPConnection, spec: dict[str, Any] | None = 
         time.sleep(0.2)
 
 
-def bench_batch(conn: http.client.HTTPConnection, tid: str, n: int, repeat: int) -> str:
-    rng = np.random.default_rng(0)
-    u = rng.uniform(0.05, 5.0, n)
-    r = rng.uniform(2e-4, 1e-3, n)
-    q = rng.uniform(-5e-12, 0.0, n)
-    body = wire.pack_request(u, r, q, mode="mean")
+def _time_against_echo(
+    conn: http.client.HTTPConnection, tid: str, body: bytes, out_size: int, repeat: int
+) -> tuple[float, float]:
+    """Median seconds of the charge query and of a raw echo of the same bytes (interleaved)."""
     hdr = {"Content-Type": "application/octet-stream"}
     t_query: list[float] = []
     t_echo: list[float] = []
@@ -167,22 +165,37 @@ def bench_batch(conn: http.client.HTTPConnection, tid: str, n: int, repeat: int)
         t0 = time.perf_counter()
         status, out, _ = request(conn, "POST", f"/v1/tables/{tid}/charge", body, hdr)
         t_query.append(time.perf_counter() - t0)
-        assert status == 200 and len(out) == 16 + 24 * n, (status, out[:200])
+        assert status == 200 and len(out) == out_size, (status, out[:200])
         t0 = time.perf_counter()
         status, echo, _ = request(conn, "POST", "/v1/echo", body, hdr)
         t_echo.append(time.perf_counter() - t0)
         assert status == 200 and echo == body
-    tq, te = statistics.median(t_query), statistics.median(t_echo)
+    return statistics.median(t_query), statistics.median(t_echo)
+
+
+def _batch_line(
+    label: str, n: int, body: bytes, out_size: int, tq: float, te: float, repeat: int
+) -> str:
     return (
-        f"binary batch of {n:.0e} collisions ({len(body) / 1e6:.1f} MB in, "
-        f"{(16 + 24 * n) / 1e6:.1f} MB out), median of {repeat}: query {tq * 1e3:.0f} ms "
+        f"{label} of {n:.0e} collisions ({len(body) / 1e6:.1f} MB in, "
+        f"{out_size / 1e6:.1f} MB out), median of {repeat}: query {tq * 1e3:.0f} ms "
         f"= {n / tq:.3g} collisions/s; raw echo of the same bytes {te * 1e3:.0f} ms; "
         f"query/echo throughput {te / tq:.0%} (goal >= 50%)"
     )
 
 
+def bench_batch(conn: http.client.HTTPConnection, tid: str, n: int, repeat: int) -> str:
+    rng = np.random.default_rng(0)
+    u = rng.uniform(0.05, 5.0, n)
+    r = rng.uniform(2e-4, 1e-3, n)
+    q = rng.uniform(-5e-12, 0.0, n)
+    body = wire.pack_request(u, r, q, mode="mean")
+    tq, te = _time_against_echo(conn, tid, body, 16 + 24 * n, repeat)
+    return _batch_line("binary batch", n, body, 16 + 24 * n, tq, te, repeat)
+
+
 def bench_pair_batch(conn: http.client.HTTPConnection, tid: str, n: int, repeat: int) -> str:
-    """RCQ2 particle-particle batch vs a raw echo of the same bytes (interleaved)."""
+    """RCQ2 particle-particle batch vs a raw echo of the same bytes."""
     rng = np.random.default_rng(1)
     u = rng.uniform(0.05, 5.0, n)
     r = rng.uniform(2e-4, 1e-3, n)
@@ -190,25 +203,8 @@ def bench_pair_batch(conn: http.client.HTTPConnection, tid: str, n: int, repeat:
     q = rng.uniform(-5e-12, 5e-12, n)
     qb = rng.uniform(-5e-12, 5e-12, n)
     body = wire.pack_request2(u, r, q, radius_b_m=rb, charge_b_C=qb, mode="mean")
-    hdr = {"Content-Type": "application/octet-stream"}
-    t_query: list[float] = []
-    t_echo: list[float] = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        status, out, _ = request(conn, "POST", f"/v1/tables/{tid}/charge", body, hdr)
-        t_query.append(time.perf_counter() - t0)
-        assert status == 200 and len(out) == 16 + 40 * n, (status, out[:200])
-        t0 = time.perf_counter()
-        status, echo, _ = request(conn, "POST", "/v1/echo", body, hdr)
-        t_echo.append(time.perf_counter() - t0)
-        assert status == 200 and echo == body
-    tq, te = statistics.median(t_query), statistics.median(t_echo)
-    return (
-        f"PP binary batch (RCQ2) of {n:.0e} collisions ({len(body) / 1e6:.1f} MB in, "
-        f"{(16 + 40 * n) / 1e6:.1f} MB out), median of {repeat}: query {tq * 1e3:.0f} ms "
-        f"= {n / tq:.3g} collisions/s; raw echo of the same bytes {te * 1e3:.0f} ms; "
-        f"query/echo throughput {te / tq:.0%} (goal >= 50%)"
-    )
+    tq, te = _time_against_echo(conn, tid, body, 16 + 40 * n, repeat)
+    return _batch_line("PP binary batch (RCQ2)", n, body, 16 + 40 * n, tq, te, repeat)
 
 
 async def _load(

@@ -29,7 +29,7 @@ from .charging import (
     calibrate_charge_density,
 )
 from .contact import MODELS, contact_state, micro_model, wrap_on_core
-from .exceptions import ParameterError, UnknownNameError
+from .exceptions import ParameterError, UnknownNameError, check_grid
 from .impact import impact_state, leapfrog_impact
 from .materials import Material, effective_modulus_Pa
 from .reconstruction import calibrate_size_model, cap_radius_for, reconstruct
@@ -82,15 +82,7 @@ class EnsembleSpec:
         if self.model != "smooth" and self.roughness is None:
             raise ParameterError("roughness", f"model {self.model!r} needs roughness")
         for name in ("velocity_m_s", "radius_m"):
-            grid = np.asarray(getattr(self, name), dtype=float)
-            if grid.ndim != 1 or grid.size < 1:
-                raise ParameterError(name, "must be a non-empty list")
-            if not np.all(np.isfinite(grid)) or np.any(grid <= 0):
-                i = int(np.argmax(~np.isfinite(grid) | (grid <= 0)))
-                raise ParameterError(name, f"must be finite and > 0, got {grid[i]}", i)
-            if np.any(np.diff(grid) <= 0):
-                i = int(np.argmax(np.diff(grid) <= 0)) + 1
-                raise ParameterError(name, "must be strictly ascending", i)
+            check_grid(name, getattr(self, name))
         if int(self.surfaces) < 1:
             raise ParameterError("surfaces", f"must be >= 1, got {self.surfaces}")
         if int(self.seed) < 0:

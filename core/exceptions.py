@@ -125,3 +125,17 @@ def check_range(
         hb = "]" if high_inclusive else ")"
         raise ParameterError(name, f"must be in {lb}{low}, {high}{hb}, got {value}")
     return v
+
+
+def check_grid(name: str, values: Any) -> None:
+    """Raise :class:`ParameterError` naming ``name`` (and the index) unless ``values`` is a
+    non-empty, finite, positive, strictly ascending 1-D grid."""
+    grid = np.asarray(values, dtype=float)
+    if grid.ndim != 1 or grid.size < 1:
+        raise ParameterError(name, "must be a non-empty list")
+    if not np.all(np.isfinite(grid)) or np.any(grid <= 0):
+        i = int(np.argmax(~np.isfinite(grid) | (grid <= 0)))
+        raise ParameterError(name, f"must be finite and > 0, got {grid[i]}", i)
+    if np.any(np.diff(grid) <= 0):
+        i = int(np.argmax(np.diff(grid) <= 0)) + 1
+        raise ParameterError(name, "must be strictly ascending", i)

@@ -796,6 +796,45 @@ def pair_charge_transfer(
     return np.asarray(dq)
 
 
+def _pair_transfer_into(
+    area: FloatArray,
+    sigma: float,
+    qa: FloatArray,
+    ra: FloatArray,
+    qb: FloatArray,
+    rb: FloatArray,
+    out: FloatArray,
+    scratch: tuple[FloatArray, FloatArray, FloatArray],
+) -> None:
+    """:func:`pair_charge_transfer` of one chunk into ``out``, in three scratch buffers.
+
+    The same operations in the same order (so bit-identical answers; max/min are exact), without
+    temporaries.
+    """
+    area_a, area_b, tmp = scratch
+    four_pi = 4.0 * np.pi
+    np.square(ra, out=area_a)
+    area_a *= four_pi
+    np.square(rb, out=area_b)
+    area_b *= four_pi
+    np.divide(qa, area_a, out=out)
+    out -= np.divide(qb, area_b, out=tmp)  # η_a − η_b
+    np.subtract(sigma, out, out=out)
+    out *= area
+    e_b = VACUUM_PERMITTIVITY_F_m * AIR_BREAKDOWN_FIELD_V_m
+    area_a *= e_b  # cap_a
+    area_b *= e_b  # cap_b
+    np.negative(area_a, out=tmp)
+    tmp -= qa
+    np.maximum(out, tmp, out=out)  # −cap_a − q_a
+    np.subtract(qb, area_b, out=tmp)
+    np.maximum(out, tmp, out=out)  # q_b − cap_b
+    np.subtract(area_a, qa, out=tmp)
+    np.minimum(out, tmp, out=out)  # cap_a − q_a
+    np.add(qb, area_b, out=tmp)
+    np.minimum(out, tmp, out=out)  # q_b + cap_b
+
+
 def _field_sign(f: FloatArray) -> float:
     """+1 / −1 when every value is positive / negative, else 0 (linear interpolation)."""
     return 1.0 if bool(np.all(f > 0)) else (-1.0 if bool(np.all(f < 0)) else 0.0)
@@ -1064,6 +1103,7 @@ def charge_pair_collisions(
     out_of_range: str = "clamp",
     flags: bool = False,
     charge_density_C_m2: float | None = None,
+    out: Mapping[str, FloatArray] | None = None,
 ) -> dict[str, FloatArray]:
     """Charge exchanged in particle-particle collisions, from a particle-particle table.
 
@@ -1089,6 +1129,9 @@ def charge_pair_collisions(
         As for :func:`charge_collisions`.
     charge_density_C_m2 : float, optional
         σ_ab overriding the table's (a stored calibration: the contact mechanics are reused).
+    out : mapping of str to ndarray, optional
+        Preallocated float64 arrays of n elements for the five results (e.g. views into a
+        response buffer): written in place and returned.
 
     Returns
     -------
@@ -1147,11 +1190,22 @@ def charge_pair_collisions(
         uniform = np.random.default_rng(seed).random(u.size)
         level_pos = np.interp(uniform, levels, np.arange(levels.size, dtype=np.float64))
     flag_arr = np.zeros(u.size, dtype=bool) if flags else None
-    area = np.empty(u.size)
-    dq = np.empty(u.size)
-    dq_b = np.empty(u.size)
-    after = np.empty(u.size)
-    after_b = np.empty(u.size)
+    names = (
+        "delta_charge_C",
+        "delta_charge_b_C",
+        "real_contact_area_m2",
+        "charge_after_C",
+        "charge_b_after_C",
+    )
+    if out is None:
+        buffers = {name: np.empty(u.size) for name in names}
+    else:
+        buffers = {name: out[name].reshape(-1) for name in names}
+        if any(b.size != u.size or b.dtype != np.float64 for b in buffers.values()):
+            raise InterpolationInputError("out", f"needs five float64 arrays of {u.size} elements")
+    dq, dq_b = buffers["delta_charge_C"], buffers["delta_charge_b_C"]
+    area = buffers["real_contact_area_m2"]
+    after, after_b = buffers["charge_after_C"], buffers["charge_b_after_C"]
     for a, b, cell, fr, work in interp.chunks(ra, rb, u, flag_arr):
         m = b - a
         s, t, w = fr
@@ -1172,17 +1226,12 @@ def charge_pair_collisions(
             hi *= weight
             np.add(lo, hi, out=area_c)
         dq_c = dq[a:b]
-        dq_c[:] = pair_charge_transfer(area_c, sigma, qa[a:b], ra[a:b], qb[a:b], rb[a:b])
+        scratch = (work.tmp[:m], work.tmp2[:m], work.lo[:m])
+        _pair_transfer_into(area_c, sigma, qa[a:b], ra[a:b], qb[a:b], rb[a:b], dq_c, scratch)
         np.negative(dq_c, out=dq_b[a:b])
         np.add(qa[a:b], dq_c, out=after[a:b])
         np.subtract(qb[a:b], dq_c, out=after_b[a:b])
-    out = {
-        "delta_charge_C": dq.reshape(shape),
-        "delta_charge_b_C": dq_b.reshape(shape),
-        "real_contact_area_m2": area.reshape(shape),
-        "charge_after_C": after.reshape(shape),
-        "charge_b_after_C": after_b.reshape(shape),
-    }
+    result = {name: buffers[name].reshape(shape) for name in names}
     if flag_arr is not None:
-        out["out_of_range"] = flag_arr.reshape(shape)
-    return out
+        result["out_of_range"] = flag_arr.reshape(shape)
+    return result

@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 from . import hertz
 from .contact import MODELS, micro_model, wrap_on_core
 from .ensemble import _KEYS, CHUNK_SURFACES, QUANTILE_LEVELS, BatchResult
-from .exceptions import ParameterError, UnknownNameError
+from .exceptions import ParameterError, UnknownNameError, check_grid
 from .impact import impact_state
 from .materials import Material, effective_modulus_Pa
 from .pair import combined_roughness, reduced_mass_kg, reduced_radius_m
@@ -127,15 +127,7 @@ class PairEnsembleSpec:
         if self.model != "smooth" and self.equivalent_roughness is None:
             raise ParameterError("roughness", f"model {self.model!r} needs roughness")
         for name in ("velocity_m_s", "radius_m", "radius_b_m"):
-            grid = np.asarray(getattr(self, name), dtype=float)
-            if grid.ndim != 1 or grid.size < 1:
-                raise ParameterError(name, "must be a non-empty list")
-            if not np.all(np.isfinite(grid)) or np.any(grid <= 0):
-                i = int(np.argmax(~np.isfinite(grid) | (grid <= 0)))
-                raise ParameterError(name, f"must be finite and > 0, got {grid[i]}", i)
-            if np.any(np.diff(grid) <= 0):
-                i = int(np.argmax(np.diff(grid) <= 0)) + 1
-                raise ParameterError(name, "must be strictly ascending", i)
+            check_grid(name, getattr(self, name))
         if int(self.surfaces) < 1:
             raise ParameterError("surfaces", f"must be >= 1, got {self.surfaces}")
         if int(self.seed) < 0:

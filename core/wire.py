@@ -128,6 +128,7 @@ __all__ = [
     "pack_response_buffer",
     "request2_size",
     "request_size",
+    "response2_buffer",
     "unpack_request",
     "unpack_response",
     "unpack_response2",
@@ -312,13 +313,21 @@ def pack_response_buffer(
     n = arrays[0].size
     if any(a.size != n for a in arrays):
         raise WireFormatError("response", "arrays must have equal lengths")
-    words = RESPONSE_HEADER.size // 8
-    buf = np.empty(words + 3 * n, dtype=_F8)
+    raw, views = _response_buffer(RESPONSE_HEADER, (RESPONSE_MAGIC, n, 0), n, len(arrays))
+    for view, a in zip(views, arrays, strict=True):
+        view[:] = a
+    return raw
+
+
+def _response_buffer(
+    header: struct.Struct, values: tuple[object, ...], n: int, count: int
+) -> tuple[memoryview, list[FloatArray]]:
+    """One fresh buffer: the packed header, then ``count`` float64 arrays of ``n`` (views)."""
+    words = header.size // 8
+    buf = np.empty(words + count * n, dtype=_F8)
     raw = buf.view(np.uint8)
-    RESPONSE_HEADER.pack_into(raw.data, 0, RESPONSE_MAGIC, n, 0)
-    for i, a in enumerate(arrays):
-        buf[words + i * n : words + (i + 1) * n] = a
-    return raw.data
+    header.pack_into(raw.data, 0, *values)
+    return raw.data, [buf[words + i * n : words + (i + 1) * n] for i in range(count)]
 
 
 def pack_response(
@@ -485,13 +494,24 @@ def pack_response2(collision: str, arrays: Mapping[str, npt.ArrayLike]) -> memor
     n = cols[0].size
     if any(c.size != n for c in cols):
         raise WireFormatError("response", "arrays must have equal lengths")
-    words = RESPONSE2_HEADER.size // 8
-    buf = np.empty(words + len(keys) * n, dtype=_F8)
-    raw = buf.view(np.uint8)
-    RESPONSE2_HEADER.pack_into(raw.data, 0, RESPONSE2_MAGIC, n, COLLISIONS.index(collision), 0)
-    for i, c in enumerate(cols):
-        buf[words + i * n : words + (i + 1) * n] = c
-    return raw.data
+    raw, views = response2_buffer(collision, n)
+    for k, c in zip(keys, cols, strict=True):
+        views[k][:] = c
+    return raw
+
+
+def response2_buffer(collision: str, n: int) -> tuple[memoryview, dict[str, FloatArray]]:
+    """An RCR2 response of ``n`` collisions with its header written and its arrays to fill.
+
+    Returns the buffer (the response body) and writable float64 views of its arrays by name
+    (:data:`RESULT_KEYS` or :data:`PAIR_RESULT_KEYS`), so answers can be computed in place.
+    """
+    if collision not in COLLISIONS:
+        raise WireFormatError("collision", f"must be one of {COLLISIONS}, got {collision!r}")
+    keys = PAIR_RESULT_KEYS if collision == "particle-particle" else RESULT_KEYS
+    values = (RESPONSE2_MAGIC, n, COLLISIONS.index(collision), 0)
+    raw, views = _response_buffer(RESPONSE2_HEADER, values, n, len(keys))
+    return raw, dict(zip(keys, views, strict=True))
 
 
 def unpack_response2(body: bytes, *, expected_n: int | None = None) -> dict[str, FloatArray]:

@@ -205,3 +205,23 @@ def test_pair_interpolator_exact_at_nodes_and_monotone():
             assert np.all(np.diff(v["f"]) >= 0) and np.all(np.diff(v["g"]) >= 0)
     v = interp(np.geomspace(2e-4, 7e-4, 300), 2e-4, 0.5)
     assert np.all(np.diff(v["f"]) >= 0)
+
+
+def test_chunked_pair_transfer_equals_the_law_bitwise():
+    """The table query's in-place transfer is the law's arithmetic, also at the breakdown limit."""
+    area, qa, ra, qb, rb = _random_pairs(n=40_000, seed=21)
+    ra_ax = np.array([1e-4, 1e-3])
+    u_ax = np.array([0.1, 10.0])
+    for sigma, scale in ((3e-5, 1.0), (1.0, 1e3), (-1.0, 1e3)):
+        table = {
+            "radius_m": ra_ax,
+            "radius_b_m": ra_ax,
+            "velocity_m_s": u_ax,
+            "real_contact_area_m2_mean": np.full((2, 2, 2), 2e-9 * scale),
+            "charge_density_C_m2": np.asarray(sigma),
+        }
+        out = charge_pair_collisions(
+            table, normal_velocity_m_s=1.0, radius_m=ra, radius_b_m=rb, charge_C=qa, charge_b_C=qb
+        )
+        want, _ = PairCondenserLaw(sigma).transfer(out["real_contact_area_m2"], qa, ra, qb, rb)
+        assert np.array_equal(out["delta_charge_C"], want)

@@ -114,9 +114,15 @@ def _scaled_saturation(arrays: Any, sigma: float) -> np.ndarray:
 
 
 def compute_batch(
-    arrays: Any, batch: wire.ChargeBatch, calibration: Calibration | None = None
+    arrays: Any,
+    batch: wire.ChargeBatch,
+    calibration: Calibration | None = None,
+    out: dict[str, np.ndarray] | None = None,
 ) -> dict[str, np.ndarray]:
     """Answers of a batch on a table's arrays, with the table's law or a stored calibration.
+
+    ``out`` (particle–particle only): preallocated answer arrays, e.g. the views of
+    :func:`roughcharge.core.wire.response2_buffer`, filled in place.
 
     Raises
     ------
@@ -146,6 +152,7 @@ def compute_batch(
                 mode=batch.mode,
                 seed=batch.seed,
                 charge_density_C_m2=sigma,
+                out=out,
             )
         if isinstance(law, PairCondenserLaw):
             raise ParameterError(
@@ -319,18 +326,25 @@ def check_finite(out: dict[str, np.ndarray], batch: wire.ChargeBatch) -> None:
 
 
 async def answer_batch(
-    state: Any, table: Any, batch: wire.ChargeBatch, calibration: str | None
+    state: Any,
+    table: Any,
+    batch: wire.ChargeBatch,
+    calibration: str | None,
+    out: dict[str, np.ndarray] | None = None,
 ) -> dict[str, np.ndarray]:
     """:func:`compute_batch` on a loaded table (in a worker thread when large), counted in the
-    metrics. ``calibration`` names a stored calibration (None: the table's own law)."""
+    metrics. ``calibration`` names a stored calibration (None: the table's own law); ``out`` as
+    for :func:`compute_batch`."""
     from fastapi.concurrency import run_in_threadpool
 
     cal = None if calibration is None else load_calibration(state.store, calibration)
     arrays = state.prepared(table)
+    if not is_pair_table(arrays):
+        out = None
     if batch.n > 20_000:
-        out = await run_in_threadpool(compute_batch, arrays, batch, cal)
+        out = await run_in_threadpool(compute_batch, arrays, batch, cal, out)
     else:
-        out = compute_batch(arrays, batch, cal)
+        out = compute_batch(arrays, batch, cal, out)
     check_finite(out, batch)
     state.metrics.collisions_answered(batch.mode, batch.n)
     return out

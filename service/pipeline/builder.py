@@ -25,6 +25,7 @@ from typing import Any
 
 from roughcharge.core import MODEL_VERSION
 from roughcharge.core.ensemble import build_ensemble
+from roughcharge.core.pair_ensemble import build_pair_ensemble
 from roughcharge.service.pipeline.pool import BatchPool
 from roughcharge.service.pipeline.spec import (
     Registry,
@@ -35,6 +36,7 @@ from roughcharge.service.pipeline.spec import (
     to_ensemble_spec,
     validate_spec,
 )
+from roughcharge.service.pipeline.spec.pair import to_pair_ensemble_spec
 from roughcharge.service.pipeline.tablefile import FORMAT_VERSION, Table, identity_hash, make_table
 
 __all__ = ["build_table", "pool_map_batches", "shutdown_pool", "table_versions"]
@@ -147,11 +149,7 @@ def build_table(
     ensemble = to_ensemble_spec(parsed, reg)
     spec_json = normalized_spec_json(parsed, reg)
     tid = identity_hash(spec_json, MODEL_VERSION)
-    n_workers = max(1, int(workers if workers is not None else (os.cpu_count() or 1)))
-    mapper = map_batches
-    if mapper is None and n_workers > 1 and parsed.model != "smooth":
-        mapper = pool_map_batches(n_workers, progress)
-    size = batch_size or default_batch_size(parsed.surfaces, n_workers)
+    mapper, size = _mapping(parsed, workers, map_batches, batch_size, progress)
     arrays = build_ensemble(ensemble, progress=progress, map_batches=mapper, batch_size=size)
     return make_table(arrays, spec_json, tid, table_versions(), spec_labels(parsed))
 
@@ -165,18 +163,26 @@ def _build_pair_table(
     batch_size: int | None,
 ) -> Table:
     """:func:`build_table` for ``"collision": "particle-particle"`` (same pool and batching)."""
-    from roughcharge.core.pair_ensemble import build_pair_ensemble
-    from roughcharge.service.pipeline.spec.pair import to_pair_ensemble_spec
-
     ensemble = to_pair_ensemble_spec(parsed, reg)
     spec_json = normalized_spec_json(parsed, reg)
     tid = identity_hash(spec_json, MODEL_VERSION)
-    n_workers = max(1, int(workers if workers is not None else (os.cpu_count() or 1)))
-    mapper = map_batches
-    if mapper is None and n_workers > 1 and parsed.model != "smooth":
-        mapper = pool_map_batches(n_workers, progress)
-    size = batch_size or default_batch_size(parsed.surfaces, n_workers)
+    mapper, size = _mapping(parsed, workers, map_batches, batch_size, progress)
     arrays = build_pair_ensemble(ensemble, map_batches=mapper, batch_size=size)
     if progress is not None:
         progress(1.0, "done")
     return make_table(arrays, spec_json, tid, table_versions(), spec_labels(parsed))
+
+
+def _mapping(
+    parsed: TableSpec,
+    workers: int | None,
+    map_batches: MapBatches | None,
+    batch_size: int | None,
+    progress: ProgressFn | None,
+) -> tuple[MapBatches | None, int]:
+    """The batch mapper (the given one, the shared pool, or None: in process) and batch size."""
+    n_workers = max(1, int(workers if workers is not None else (os.cpu_count() or 1)))
+    mapper = map_batches
+    if mapper is None and n_workers > 1 and parsed.model != "smooth":
+        mapper = pool_map_batches(n_workers, progress)
+    return mapper, batch_size or default_batch_size(parsed.surfaces, n_workers)

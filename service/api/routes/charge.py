@@ -372,6 +372,12 @@ async def table_charge(table_id: str, request: Request) -> Response:
             raise ParameterError(exc.field, exc.reason) from None
         calibration = request.query_params.get("calibration")
         if batch.version == 2 or calibration is not None or pp.is_pair_table(table.arrays):
+            pp.check_kind(table.arrays, batch)
+            if batch.version == 2 and batch.collision == "particle-particle":
+                # answers computed straight into the RCR2 body
+                body_out, views = wire.response2_buffer(batch.collision, batch.n)
+                await pp.answer_batch(state, table, batch, calibration, views)
+                return Response(body_out, media_type="application/octet-stream")
             out = await pp.answer_batch(state, table, batch, calibration)
             if batch.version == 2:
                 payload = wire.pack_response2(batch.collision, out)
