@@ -209,7 +209,7 @@ def test_pair_interpolator_exact_at_nodes_and_monotone():
 
 def test_chunked_pair_transfer_equals_the_law_bitwise():
     """The table query's in-place transfer is the law's arithmetic, also at the breakdown limit."""
-    area, qa, ra, qb, rb = _random_pairs(n=40_000, seed=21)
+    _, qa, ra, qb, rb = _random_pairs(n=40_000, seed=21)
     ra_ax = np.array([1e-4, 1e-3])
     u_ax = np.array([0.1, 10.0])
     for sigma, scale in ((3e-5, 1.0), (1.0, 1e3), (-1.0, 1e3)):

@@ -10,11 +10,16 @@ from typing import Any
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
-from roughcharge.core import wire
+from roughcharge.core import MODEL_VERSION, wire
 from roughcharge.core.interpolation import charge_collisions, charge_pair_collisions
 from roughcharge.service.api.app import create_app
 from roughcharge.service.api.settings import Settings
-from roughcharge.service.pipeline.spec import PAPER_CASE_SPEC, table_id, validate_spec
+from roughcharge.service.pipeline.spec import (
+    PAPER_CASE_SPEC,
+    normalized_spec,
+    table_id,
+    validate_spec,
+)
 from roughcharge.service.pipeline.tablefile import table_from_npz_bytes
 
 from tests.helpers import wait_ready
@@ -87,7 +92,21 @@ def _batch(n: int = 50, seed: int = 1) -> dict[str, np.ndarray]:
 def test_particle_wall_ids_unchanged_and_collision_default() -> None:
     """Today's specs keep their ids; an explicit default collision is the same table."""
     paper = validate_spec(copy.deepcopy(PAPER_CASE_SPEC))
-    assert table_id(paper) == "250e7de19e12950bb0d115192bb290e6"
+    # the canonical form of a wall spec has exactly the keys it had before issue 11
+    assert set(normalized_spec(paper)) == {
+        "particle",
+        "wall",
+        "roughness",
+        "model",
+        "velocity_m_s",
+        "radius_m",
+        "surfaces",
+        "seed",
+        "charging",
+    }
+    assert set(normalized_spec(paper)["charging"]) == {"reference"}
+    if MODEL_VERSION == "1.1.0":  # the id main had before this change
+        assert table_id(paper) == "250e7de19e12950bb0d115192bb290e6"
     explicit = validate_spec({**copy.deepcopy(PAPER_CASE_SPEC), "collision": "particle-wall"})
     assert table_id(explicit) == table_id(paper)
     pp = validate_spec(copy.deepcopy(PP_SPEC))
