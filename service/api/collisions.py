@@ -2,8 +2,6 @@
 
 Kept apart from :mod:`roughcharge.service.api.routes.charge` (the wall hot path):
 
-- :func:`parse_pair_json_batch`: a JSON batch of PP collisions (``radius_b_m``,
-  ``charge_b_C``), errors naming the field and index;
 - :func:`compute_batch`: answers for any batch on any table: particle–wall with the table's
   condenser law (exactly :func:`~roughcharge.core.interpolation.charge_collisions`) or a stored
   calibration's law, particle–particle with
@@ -45,44 +43,6 @@ KIND = "calibrations"
 def is_pair_table(arrays: Any) -> bool:
     """True for a particle–particle table (it has a ``radius_b_m`` axis)."""
     return "radius_b_m" in arrays
-
-
-def parse_pair_json_batch(doc: dict[str, Any], max_batch: int) -> wire.ChargeBatch:
-    """Decode a JSON particle–particle batch (``radius_b_m`` required, ``charge_b_C`` optional).
-
-    Raises
-    ------
-    ParameterError
-        Naming the field (and the index of a bad element).
-    """
-    from roughcharge.service.api.routes.charge import _float_array, parse_json_batch
-
-    base = parse_json_batch(doc, max_batch)
-    if doc.get("radius_b_m") is None:
-        raise ParameterError("radius_b_m", "field required for a particle-particle table")
-    rb = _float_array("radius_b_m", doc["radius_b_m"])
-    if rb.size != base.n:
-        raise ParameterError(
-            "radius_b_m", f"has {rb.size} values, normal_velocity_m_s has {base.n}"
-        )
-    qb = None
-    if doc.get("charge_b_C") is not None:
-        qb = _float_array("charge_b_C", doc["charge_b_C"])
-        if qb.size != base.n:
-            raise ParameterError(
-                "charge_b_C", f"has {qb.size} values, normal_velocity_m_s has {base.n}"
-            )
-    return wire.ChargeBatch(
-        base.normal_velocity_m_s,
-        base.radius_m,
-        base.charge_C,
-        base.mode,
-        base.seed,
-        rb,
-        qb,
-        "particle-particle",
-        2,
-    )
 
 
 def check_kind(arrays: Any, batch: wire.ChargeBatch) -> None:

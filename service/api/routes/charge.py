@@ -182,6 +182,42 @@ def parse_json_batch(doc: Any, max_batch: int) -> wire.ChargeBatch:
     return wire.ChargeBatch(u, r, q, str(mode), int(seed))
 
 
+def parse_pair_json_batch(doc: dict[str, Any], max_batch: int) -> wire.ChargeBatch:
+    """Decode a JSON particle–particle batch (``radius_b_m`` required, ``charge_b_C`` optional).
+
+    Raises
+    ------
+    ParameterError
+        Naming the field (and the index of a bad element).
+    """
+    base = parse_json_batch(doc, max_batch)
+    if doc.get("radius_b_m") is None:
+        raise ParameterError("radius_b_m", "field required for a particle-particle table")
+    rb = _float_array("radius_b_m", doc["radius_b_m"])
+    if rb.size != base.n:
+        raise ParameterError(
+            "radius_b_m", f"has {rb.size} values, normal_velocity_m_s has {base.n}"
+        )
+    qb = None
+    if doc.get("charge_b_C") is not None:
+        qb = _float_array("charge_b_C", doc["charge_b_C"])
+        if qb.size != base.n:
+            raise ParameterError(
+                "charge_b_C", f"has {qb.size} values, normal_velocity_m_s has {base.n}"
+            )
+    return wire.ChargeBatch(
+        base.normal_velocity_m_s,
+        base.radius_m,
+        base.charge_C,
+        base.mode,
+        base.seed,
+        rb,
+        qb,
+        "particle-particle",
+        2,
+    )
+
+
 def compute(arrays: Any, batch: wire.ChargeBatch) -> dict[str, np.ndarray]:
     """:func:`roughcharge.core.interpolation.charge_collisions` on a table's arrays (errors →
     ParameterError)."""
@@ -405,7 +441,7 @@ async def table_charge(table_id: str, request: Request) -> Response:
         isinstance(doc, dict) and any(doc.get(k) is not None for k in pp.EXTENDED_FIELDS)
     ):
         if pp.is_pair_table(table.arrays):
-            batch = pp.parse_pair_json_batch(doc, state.settings.max_batch)
+            batch = parse_pair_json_batch(doc, state.settings.max_batch)
         else:
             for key in ("radius_b_m", "charge_b_C"):
                 if doc.get(key) is not None:
