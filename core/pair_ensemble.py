@@ -27,10 +27,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import hertz
-from .contact import MODELS, micro_model, wrap_on_core
+from .contact import MODELS, contact_state, micro_model, wrap_on_core
 from .ensemble import _KEYS, CHUNK_SURFACES, QUANTILE_LEVELS, BatchResult
 from .exceptions import ParameterError, UnknownNameError, check_grid
-from .impact import impact_state
+from .impact import impact_state, leapfrog_impact
 from .materials import Material, effective_modulus_Pa
 from .pair import combined_roughness, reduced_mass_kg, reduced_radius_m
 from .reconstruction import calibrate_size_model, cap_radius_for, reconstruct
@@ -421,9 +421,6 @@ def single_pair_impact(spec: PairEnsembleSpec, *, integrator: str = "energy") ->
     approach m* δ'' = −F, the reference; compression and contact time from the trajectory,
     areas and force at its maximum).
     """
-    from .contact import contact_state
-    from .impact import leapfrog_impact
-
     if len(spec.radius_m) != 1 or len(spec.radius_b_m) != 1 or len(spec.velocity_m_s) != 1:
         raise ParameterError("radius_m", "single_pair_impact needs one radius, radius_b, velocity")
     if integrator not in ("energy", "leapfrog"):

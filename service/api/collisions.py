@@ -18,6 +18,7 @@ import math
 from typing import Any
 
 import numpy as np
+from fastapi.concurrency import run_in_threadpool
 from roughcharge.core import wire
 from roughcharge.core.charging import (
     Calibration,
@@ -295,8 +296,6 @@ async def answer_batch(
     """:func:`compute_batch` on a loaded table (in a worker thread when large), counted in the
     metrics. ``calibration`` names a stored calibration (None: the table's own law); ``out`` as
     for :func:`compute_batch`."""
-    from fastapi.concurrency import run_in_threadpool
-
     cal = None if calibration is None else load_calibration(state.store, calibration)
     arrays = state.prepared(table)
     if not is_pair_table(arrays):

@@ -14,6 +14,8 @@ import numpy as np
 from pydantic import ValidationError
 from roughcharge.core.ensemble import cap_radius_m
 from roughcharge.core.exceptions import ParameterError
+from roughcharge.core.pair_ensemble import pair_cap_radius_m
+from roughcharge.service.pipeline.spec.pair import to_pair_ensemble_spec
 from roughcharge.service.pipeline.spec.registry import (
     Registry,
     from_validation_error,
@@ -173,8 +175,6 @@ def validate_spec(
         except ValidationError as exc:
             raise from_validation_error(exc) from None
     if spec.collision == "particle-particle":
-        from roughcharge.service.pipeline.spec.pair import validate_pair_spec
-
         return validate_pair_spec(spec, lim, reg)
     if spec.wall is None:
         raise ParameterError("wall", "field required (collision 'particle-wall')")
@@ -228,3 +228,58 @@ def validate_spec(
 # ---------------------------------------------------------------------------
 # canonical form and identity
 # ---------------------------------------------------------------------------
+
+
+def validate_pair_spec(spec: TableSpec, lim: SpecLimits, reg: Registry) -> TableSpec:
+    """Checks of a particle–particle spec (called by :func:`validate_spec`).
+
+    Raises
+    ------
+    ParameterError
+        Naming the field path.
+    """
+    if spec.wall is not None:
+        raise ParameterError("wall", "not used by collision 'particle-particle' (use particle_b)")
+    if spec.particle_b is None:
+        raise ParameterError("particle_b", "required for collision 'particle-particle'")
+    if spec.radius_b_m is None:
+        raise ParameterError("radius_b_m", "required for collision 'particle-particle'")
+    velocity = _check_grid("velocity_m_s", spec.velocity_m_s, lim.velocity_m_s, True, lim)
+    radius = _check_grid("radius_m", spec.radius_m, lim.radius_m, False, lim)
+    radius_b = _check_grid("radius_b_m", spec.radius_b_m, lim.radius_m, False, lim)
+    cells = velocity.size * radius.size * radius_b.size
+    if cells > lim.max_cells * lim.max_n:
+        raise ParameterError(
+            "radius_b_m", f"grid has {cells} cells, at most {lim.max_cells * lim.max_n}"
+        )
+    if not 1 <= spec.surfaces <= lim.max_surfaces:
+        raise ParameterError("surfaces", f"must be in [1, {lim.max_surfaces}], got {spec.surfaces}")
+    if spec.surfaces * cells > lim.max_surface_cells * 16:
+        raise ParameterError(
+            "surfaces",
+            f"surfaces x cells = {spec.surfaces * cells} exceeds {lim.max_surface_cells * 16}",
+        )
+    if not 0 <= spec.seed <= lim.max_seed:
+        raise ParameterError("seed", f"must be in [0, {lim.max_seed}], got {spec.seed}")
+    for where, m in (("particle", spec.particle), ("particle_b", spec.particle_b)):
+        mat = resolve_material(m, where, reg)
+        if mat.rigid or math.isinf(mat.density_kg_m3):
+            raise ParameterError(where, "must be deformable with a finite density")
+    if spec.model != "smooth":
+        if spec.roughness is None and spec.roughness_b is None:
+            raise ParameterError("roughness", f"required for model {spec.model!r}")
+        for where, r in (("roughness", spec.roughness), ("roughness_b", spec.roughness_b)):
+            if r is not None and spec.model in ("pastewka", "persson"):
+                if resolve_roughness(r, reg).micro_rms_slope() is None:
+                    raise ParameterError(
+                        f"{where}.psd",
+                        f"model {spec.model!r} needs the micro-roughness: "
+                        "give 'psd' or 'rms_slope'",
+                    )
+    ch = spec.charging
+    if ch.charge_density_C_m2 is not None and not math.isfinite(ch.charge_density_C_m2):
+        raise ParameterError("charging.charge_density_C_m2", "must be finite")
+    ensemble = to_pair_ensemble_spec(spec, reg)
+    if spec.model != "smooth":
+        pair_cap_radius_m(ensemble)
+    return spec
