@@ -36,6 +36,8 @@ from roughcharge.core.interpolation import (
     charge_collisions,
     charge_pair_collisions,
 )
+from roughcharge.service.api.deps import ServiceState
+from roughcharge.service.pipeline.tablefile import Table
 
 KIND = "calibrations"
 """Store kind of the calibration documents."""
@@ -287,8 +289,8 @@ def check_finite(out: dict[str, np.ndarray], batch: wire.ChargeBatch) -> None:
 
 
 async def answer_batch(
-    state: Any,
-    table: Any,
+    state: ServiceState,
+    table: Table,
     batch: wire.ChargeBatch,
     calibration: str | None,
     out: dict[str, np.ndarray] | None = None,
@@ -297,7 +299,7 @@ async def answer_batch(
     metrics. ``calibration`` names a stored calibration (None: the table's own law); ``out`` as
     for :func:`compute_batch`."""
     cal = None if calibration is None else load_calibration(state.store, calibration)
-    arrays = state.prepared(table)
+    arrays = state.prepared_table(table)
     if not is_pair_table(arrays):
         out = None
     if batch.n > 20_000:
