@@ -751,7 +751,10 @@ def pair_charge_transfer(
     as given in PHYSICS.md §9, Δq_a = (ε₀ A/δ_c)[(φ_b − φ_a)/e − E·n δ_c], with
     σ_ab = ε₀ (φ_b − φ_a)/(e δ_c) (C/m², calibrated) and the charges' own field at the contact
     E·n = (q_a/R_a² − q_b/R_b²)/(4π ε₀) (normal n from a to b): ε₀ A E·n = A (η_a − η_b), so δ_c
-    cancels from the field term. Same material (σ_ab = 0) only equalises surface charge
+    cancels from the field term (this reduction and the sign convention are derived here; the
+    original papers were not at hand offline, so the form is PHYSICS.md §9's; electrons go to
+    the higher work function, so φ_b > φ_a charges a positively). Same material (σ_ab = 0) only
+    equalises surface charge
     density; an uncharged same-material pair transfers nothing. The real contact area A_r is
     the one at maximum compression (charge flows while the area grows).
 
