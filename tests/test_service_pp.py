@@ -146,6 +146,9 @@ def test_pp_json_query_equals_offline_interpolation(
     s1 = client.post(f"/v1/tables/{tid}/charge", json=body).json()
     s2 = client.post(f"/v1/tables/{tid}/charge", json=body).json()
     assert s1 == s2 and s1["real_contact_area_m2"] != doc["real_contact_area_m2"]
+    offline = charge_pair_collisions(arrays, mode="sample", seed=3, **b)
+    for key in wire.PAIR_RESULT_KEYS:
+        np.testing.assert_array_equal(np.array(s1[key]), offline[key], err_msg=key)
     # missing radius_b_m on a PP table, radius_b_m on a PW table
     r = client.post(
         f"/v1/tables/{tid}/charge", json={"normal_velocity_m_s": [1], "radius_m": [4e-4]}
