@@ -60,6 +60,22 @@ class ChargeRequest(BaseModel):
     seed: int = Field(default=0, ge=0, lt=2**64, description="seed of mode 'sample'")
 
 
+class PairChargeRequest(ChargeRequest):
+    """A batch on ``POST /v1/tables/{id}/charge``: wall collisions, or particle-particle ones
+    on a particle-particle table (``radius_b_m`` required there), optionally with a stored
+    calibration's charge law (issue 11)."""
+
+    radius_b_m: list[float] | None = Field(
+        default=None, description="particle b's radius (m), > 0: particle-particle tables only"
+    )
+    charge_b_C: list[float] | None = Field(
+        default=None, description="particle b's charge before the collision (C); default 0"
+    )
+    calibration: str | None = Field(
+        default=None, description="name of a stored calibration (GET /v1/calibrations)"
+    )
+
+
 class ChargeResponse(BaseModel):
     """Answers, one per collision."""
 
@@ -108,6 +124,7 @@ _ELEMENT_TYPES = frozenset({int, float, type(None)})
 """JSON element types of a collision array: numbers, and null (answered 422 by index later,
 as NaN); strings and booleans are not numbers."""
 REQUEST_FIELDS = frozenset(ChargeRequest.model_fields)
+PAIR_REQUEST_FIELDS = frozenset(PairChargeRequest.model_fields)
 
 
 def _float_array(name: str, value: Any) -> np.ndarray:
@@ -135,8 +152,11 @@ def _float_array(name: str, value: Any) -> np.ndarray:
         raise ParameterError(name, "number too large") from None
 
 
-def parse_json_batch(doc: Any, max_batch: int) -> wire.ChargeBatch:
-    """Decode a JSON charge request (already ``json.loads``-ed) into a batch.
+def parse_json_batch(
+    doc: Any, max_batch: int, fields: frozenset[str] = REQUEST_FIELDS
+) -> wire.ChargeBatch:
+    """Decode a JSON charge request (already ``json.loads``-ed) into a batch; keys outside
+    ``fields`` are refused (the table route also takes :class:`PairChargeRequest`'s).
 
     Raises
     ------
@@ -146,7 +166,7 @@ def parse_json_batch(doc: Any, max_batch: int) -> wire.ChargeBatch:
     if not isinstance(doc, dict):
         raise ParameterError("body", "must be a JSON object")
     for key in doc:
-        if key not in REQUEST_FIELDS:
+        if key not in fields:
             raise ParameterError(
                 str(key) or '""', "unknown field (see ChargeRequest in /openapi.json)"
             )
@@ -190,7 +210,7 @@ def parse_pair_json_batch(doc: dict[str, Any], max_batch: int) -> wire.ChargeBat
     ParameterError
         Naming the field (and the index of a bad element).
     """
-    base = parse_json_batch(doc, max_batch)
+    base = parse_json_batch(doc, max_batch, PAIR_REQUEST_FIELDS)
     if doc.get("radius_b_m") is None:
         raise ParameterError("radius_b_m", "field required for a particle-particle table")
     rb = _float_array("radius_b_m", doc["radius_b_m"])
@@ -372,7 +392,7 @@ def json_response(
         "requestBody": {
             "required": True,
             "content": {
-                "application/json": {"schema": _schema(ChargeRequest)},
+                "application/json": {"schema": _schema(PairChargeRequest)},
                 "application/octet-stream": {
                     "schema": {"type": "string", "format": "binary", "description": _BINARY_DOC}
                 },
@@ -446,7 +466,7 @@ async def table_charge(table_id: str, request: Request) -> Response:
             for key in ("radius_b_m", "charge_b_C"):
                 if doc.get(key) is not None:
                     raise ParameterError(key, "not allowed: this table is particle-wall")
-            batch = parse_json_batch(doc, state.settings.max_batch)
+            batch = parse_json_batch(doc, state.settings.max_batch, PAIR_REQUEST_FIELDS)
         calibration = doc.get("calibration")
         if calibration is not None and not isinstance(calibration, str):
             raise ParameterError("calibration", "must be the name of a stored calibration")
