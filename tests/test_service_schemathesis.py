@@ -52,10 +52,12 @@ CROSS_FIELD_OPERATIONS = (
     "POST /v1/roughness",
     "POST /v1/roughness/analyze",
     "POST /v1/tables/{table_id}/charge",
+    "POST /v1/calibrations",
 )
 """Operations whose bodies have rules JSON Schema cannot state (grid min < max, Rq > Ra,
 exactly one of spec/table_id, the roughness against the smallest radius, the contents of an
-instrument file, the RCQ1 layout of a binary body): there a schema-valid request may be
+instrument file, the RCQ1 layout of a binary body, a calibration's parameters by law or its
+reference experiment against a stored table): there a schema-valid request may be
 answered 422 (naming the field), so ``positive_data_acceptance`` also accepts 422 on them.
 Every other check runs with its defaults."""
 
