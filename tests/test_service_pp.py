@@ -149,6 +149,10 @@ def test_pp_json_query_equals_offline_interpolation(
     offline = charge_pair_collisions(arrays, mode="sample", seed=3, **b)
     for key in wire.PAIR_RESULT_KEYS:
         np.testing.assert_array_equal(np.array(s1[key]), offline[key], err_msg=key)
+    # wall-only exports of a PP table: 422 naming the format
+    for fmt in ("csv", "openfoam", "rctable"):
+        r = client.get(f"/v1/tables/{tid}/download", params={"format": fmt})
+        assert r.status_code == 422 and "format" in r.text, (fmt, r.text)
     # missing radius_b_m on a PP table, radius_b_m on a PW table
     r = client.post(
         f"/v1/tables/{tid}/charge", json={"normal_velocity_m_s": [1], "radius_m": [4e-4]}

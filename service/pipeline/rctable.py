@@ -45,7 +45,7 @@ from typing import Any
 
 import numpy as np
 from roughcharge.core.interpolation import OUT_OF_RANGE_POLICIES
-from roughcharge.service.pipeline.tablefile import Table, TableCorruptError
+from roughcharge.service.pipeline.tablefile import Table, TableCorruptError, check_wall_table
 
 __all__ = ["MAGIC", "RCTABLE_VERSION", "RcTable", "export_rctable", "read_rctable"]
 
@@ -88,6 +88,7 @@ def export_rctable(table: Table, out_of_range: str = "clamp") -> bytes:
     """
     if out_of_range not in OUT_OF_RANGE_POLICIES:
         raise ValueError(f"out_of_range: must be one of {OUT_OF_RANGE_POLICIES}")
+    check_wall_table(table, "rctable")  # particle-particle tables (issue 11): npz/json only for now
     if "charge_density_C_m2" not in table.arrays:
         raise ValueError("table lacks charge_density_C_m2")
     sigma = float(np.asarray(table.arrays["charge_density_C_m2"], dtype=np.float64).reshape(-1)[0])

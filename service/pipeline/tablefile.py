@@ -45,6 +45,7 @@ __all__ = [
     "FORMAT_VERSION",
     "Table",
     "TableCorruptError",
+    "check_wall_table",
     "compute_checksum",
     "export_csv",
     "export_json",
@@ -450,7 +451,7 @@ def table_from_json(data: bytes | str) -> Table:
 # ---------------------------------------------------------------------------
 
 
-def _wall_only(table: Table, fmt: str) -> None:
+def check_wall_table(table: Table, fmt: str) -> None:
     """Refuse a wall-only export of a particle–particle table (naming the format)."""
     if table.collision == "particle-particle":
         raise ParameterError(
@@ -465,7 +466,7 @@ def export_csv(table: Table) -> bytes:
     (SI units as in the names). Floats are written with ``repr`` (exact round trip).
     Per-surface arrays and the quantile cube are not included (use JSON or ``.npz``).
     """
-    _wall_only(table, "csv")
+    check_wall_table(table, "csv")
     names = table.grid_fields()
     r, u = table.radius_m, table.velocity_m_s
     columns = [np.asarray(table.arrays[k], dtype=float) for k in names]
@@ -571,7 +572,7 @@ def export_openfoam(table: Table) -> dict[str, bytes]:
     ``charge_density_C_m2``, the axes, the units and the table id. Quantities containing
     non-finite values are left out and listed under ``skipped``.
     """
-    _wall_only(table, "openfoam")
+    check_wall_table(table, "openfoam")
     x, y = table.radius_m, table.velocity_m_s
     files: dict[str, bytes] = {}
     skipped: list[str] = []
