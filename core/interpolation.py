@@ -44,10 +44,14 @@ from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
     "OUT_OF_RANGE_POLICIES",
+    "PAIR_AXES",
     "InterpolationInputError",
+    "PairTableInterpolator",
     "PreparedTable",
     "TableInterpolator",
     "charge_collisions",
+    "charge_pair_collisions",
+    "pair_charge_transfer",
 ]
 
 OUT_OF_RANGE_POLICIES = ("clamp", "error", "extrapolate")
@@ -716,3 +720,521 @@ def charge_collisions(
     if flag_arr is not None:
         out["out_of_range"] = flag_arr.reshape(shape)
     return out
+
+
+# ---------------------------------------------------------------------------
+# particle-particle tables: (radius a, radius b, velocity) and the pair charge rule
+# ---------------------------------------------------------------------------
+
+VACUUM_PERMITTIVITY_F_m = 8.8541878128e-12
+"""ε₀ (F/m), CODATA 2018."""
+
+AIR_BREAKDOWN_FIELD_V_m = 3.0e6
+"""Dielectric strength of air at ambient conditions (V/m)."""
+
+PAIR_AXES = ("radius_m", "radius_b_m", "velocity_m_s")
+"""Axes of a particle-particle table, in array order (axis 0, 1, 2)."""
+
+
+def pair_charge_transfer(
+    real_area_m2: ArrayLike,
+    charge_density_C_m2: float,
+    charge_a_C: ArrayLike,
+    radius_a_m: ArrayLike,
+    charge_b_C: ArrayLike,
+    radius_b_m: ArrayLike,
+) -> FloatArray:
+    """Charge Δq_a (C) gained by particle a in a contact with b (``pp-condenser`` law).
+
+    Δq_a = A_r [σ_ab − (η_a − η_b)], η = q / (4π R²), and Δq_b = −Δq_a. This is the
+    condenser / work-function form of Laurentie et al. (2013) and Kolehmainen et al. (2018)
+    as given in PHYSICS.md §9, Δq_a = (ε₀ A/δ_c)[(φ_b − φ_a)/e − E·n δ_c], with
+    σ_ab = ε₀ (φ_b − φ_a)/(e δ_c) (C/m², calibrated) and the charges' own field at the contact
+    E·n = (q_a/R_a² − q_b/R_b²)/(4π ε₀) (normal n from a to b): ε₀ A E·n = A (η_a − η_b), so δ_c
+    cancels from the field term (this reduction and the sign convention are derived here; the
+    original papers were not at hand offline, so the form is PHYSICS.md §9's; electrons go to
+    the higher work function, so φ_b > φ_a charges a positively). Same material (σ_ab = 0) only
+    equalises surface charge
+    density; an uncharged same-material pair transfers nothing. The real contact area A_r is
+    the one at maximum compression (charge flows while the area grows).
+
+    Air breakdown bounds both particles, |q| ≤ ε₀ E_b 4π R² (PHYSICS.md §6): Δq_a is clipped
+    to the interval that keeps both post-contact charges within their limits, so conservation
+    Δq_a + Δq_b = 0 holds exactly. (A particle that already exceeds its limit gets the end of
+    that interval nearest to it.)
+
+    Parameters
+    ----------
+    real_area_m2 : array_like
+        A_r of the contact (m²).
+    charge_density_C_m2 : float
+        σ_ab (C/m²): charge per real contact area gained by an uncharged a from an uncharged b.
+    charge_a_C, charge_b_C : array_like
+        Charges before the contact (C).
+    radius_a_m, radius_b_m : array_like
+        Particle radii (m).
+
+    Returns
+    -------
+    ndarray
+        Δq_a (C); Δq_b is its negation.
+    """
+    area = np.asarray(real_area_m2, dtype=np.float64)
+    qa = np.asarray(charge_a_C, dtype=np.float64)
+    qb = np.asarray(charge_b_C, dtype=np.float64)
+    four_pi = 4.0 * np.pi
+    area_a = np.square(np.asarray(radius_a_m, dtype=np.float64)) * four_pi  # 4π R_a²
+    area_b = np.square(np.asarray(radius_b_m, dtype=np.float64)) * four_pi
+    dq = np.array(qa / area_a, dtype=np.float64)  # a fresh array, also for scalars
+    dq -= qb / area_b  # η_a − η_b
+    np.subtract(charge_density_C_m2, dq, out=dq)
+    dq *= area
+    e_b = VACUUM_PERMITTIVITY_F_m * AIR_BREAKDOWN_FIELD_V_m
+    cap_a = area_a * e_b
+    cap_b = area_b * e_b
+    lo = np.maximum(-cap_a - qa, qb - cap_b)
+    hi = np.minimum(cap_a - qa, qb + cap_b)
+    np.maximum(dq, lo, out=dq)
+    np.minimum(dq, hi, out=dq)
+    return np.asarray(dq)
+
+
+def _pair_transfer_into(
+    area: FloatArray,
+    sigma: float,
+    qa: FloatArray,
+    ra: FloatArray,
+    qb: FloatArray,
+    rb: FloatArray,
+    out: FloatArray,
+    scratch: tuple[FloatArray, FloatArray, FloatArray],
+) -> None:
+    """:func:`pair_charge_transfer` of one chunk into ``out``, in three scratch buffers.
+
+    The same operations in the same order (so bit-identical answers; max/min are exact), without
+    temporaries.
+    """
+    area_a, area_b, tmp = scratch
+    four_pi = 4.0 * np.pi
+    np.square(ra, out=area_a)
+    area_a *= four_pi
+    np.square(rb, out=area_b)
+    area_b *= four_pi
+    np.divide(qa, area_a, out=out)
+    out -= np.divide(qb, area_b, out=tmp)  # η_a − η_b
+    np.subtract(sigma, out, out=out)
+    out *= area
+    e_b = VACUUM_PERMITTIVITY_F_m * AIR_BREAKDOWN_FIELD_V_m
+    area_a *= e_b  # cap_a
+    area_b *= e_b  # cap_b
+    np.negative(area_a, out=tmp)
+    tmp -= qa
+    np.maximum(out, tmp, out=out)  # −cap_a − q_a
+    np.subtract(qb, area_b, out=tmp)
+    np.maximum(out, tmp, out=out)  # q_b − cap_b
+    np.subtract(area_a, qa, out=tmp)
+    np.minimum(out, tmp, out=out)  # cap_a − q_a
+    np.add(qb, area_b, out=tmp)
+    np.minimum(out, tmp, out=out)  # q_b + cap_b
+
+
+def _field_sign(f: FloatArray) -> float:
+    """+1 / −1 when every value is positive / negative, else 0 (linear interpolation)."""
+    return 1.0 if bool(np.all(f > 0)) else (-1.0 if bool(np.all(f < 0)) else 0.0)
+
+
+def _trilinear_coefficients(
+    values: FloatArray, sign: float | None = None
+) -> tuple[FloatArray, float]:
+    """Per-cell trilinear coefficients of an (A, B, V) field and the field's mode.
+
+    Returns ``coef`` (8, n_cells) such that inside cell (i, j, k) at fractions (s, t, w)
+    ``g = c0 + s (c1 + t (c4 + w c7) + w c5) + t (c2 + w c6) + w c3``, g being ln|f| (mode ±1,
+    the sign of every value) or f (mode 0: a zero or both signs somewhere; one rule per field
+    as in :func:`_cell_coefficients`; ``sign`` imposes the mode, e.g. one for a whole stack of
+    quantile levels). Degenerate axes (one node) are padded.
+    """
+    f = np.asarray(values, dtype=np.float64)
+    for axis in range(3):
+        if f.shape[axis] == 1:
+            f = np.concatenate([f, f], axis=axis)
+    if sign is None:
+        sign = _field_sign(f)
+    g = np.log(np.abs(f)) if sign != 0.0 else f
+    na, nb, nv = g.shape
+
+    def corner(i: int, j: int, k: int) -> FloatArray:
+        return g[i : na - 1 + i, j : nb - 1 + j, k : nv - 1 + k]
+
+    g000, g100, g010, g001 = corner(0, 0, 0), corner(1, 0, 0), corner(0, 1, 0), corner(0, 0, 1)
+    g110, g101, g011, g111 = corner(1, 1, 0), corner(1, 0, 1), corner(0, 1, 1), corner(1, 1, 1)
+    coef = np.stack(
+        [
+            g000,
+            g100 - g000,
+            g010 - g000,
+            g001 - g000,
+            g110 - g100 - g010 + g000,
+            g101 - g100 - g001 + g000,
+            g011 - g010 - g001 + g000,
+            g111 - g110 - g101 - g011 + g100 + g010 + g001 - g000,
+        ]
+    )
+    return np.ascontiguousarray(coef.reshape(8, -1)), sign
+
+
+def _evaluate_trilinear(
+    coef: FloatArray,
+    sign: float,
+    cell: NDArray[np.intp],
+    s: FloatArray,
+    t: FloatArray,
+    w: FloatArray,
+    out: FloatArray,
+    tmp: FloatArray,
+    tmp2: FloatArray,
+) -> None:
+    """``g`` of cells ``cell`` at (s, t, w) into ``out`` (then exp for a log-mode field).
+
+    Eight 1-D gathers from the small coefficient rows into reused buffers.
+    """
+    take = np.take
+    take(coef[7], cell, out=tmp, mode="clip")
+    tmp *= w
+    tmp += take(coef[4], cell, out=tmp2, mode="clip")
+    tmp *= t
+    tmp += take(coef[1], cell, out=tmp2, mode="clip")
+    take(coef[5], cell, out=tmp2, mode="clip")
+    tmp2 *= w
+    tmp += tmp2
+    tmp *= s  # s (c1 + t (c4 + w c7) + w c5)
+    take(coef[6], cell, out=out, mode="clip")
+    out *= w
+    out += take(coef[2], cell, out=tmp2, mode="clip")
+    out *= t  # t (c2 + w c6)
+    out += tmp
+    take(coef[3], cell, out=tmp2, mode="clip")
+    tmp2 *= w
+    out += tmp2
+    out += take(coef[0], cell, out=tmp2, mode="clip")
+    if sign != 0.0:
+        np.exp(out, out=out)
+        if sign < 0:
+            np.negative(out, out=out)
+
+
+class _PairWork:
+    """Reusable buffers for one chunk of particle-particle queries."""
+
+    def __init__(self, n: int) -> None:
+        self.axes = (_AxisWork(n), _AxisWork(n), _AxisWork(n))
+        self.cell = np.empty(n, dtype=np.intp)
+        self.idx = np.empty(n, dtype=np.intp)
+        self.tmp = np.empty(n)
+        self.tmp2 = np.empty(n)
+        self.lo = np.empty(n)
+        self.hi = np.empty(n)
+
+
+class PairTableInterpolator:
+    """Trilinear interpolation in (ln r_a, ln r_b, ln u) of a particle-particle table.
+
+    The same rules as :class:`TableInterpolator`, one axis more: on ln|f| for a field of one
+    sign without zeros (a local power law in each of r_a, r_b and u), else on f; exact at the
+    nodes (round-off) and monotone along each axis between nodes whose values are monotone
+    (the trilinear weights are non-negative, ``exp`` is increasing). Out-of-range policies as
+    for :class:`TableInterpolator`. Queries are processed in cache-sized chunks.
+
+    Parameters
+    ----------
+    radius_m, radius_b_m, velocity_m_s : array_like
+        Strictly ascending axes: radius of a (m), radius of b (m), normal relative velocity
+        (m/s).
+    fields : mapping of str to array_like of shape (A, B, V)
+    out_of_range : {"clamp", "error", "extrapolate"}
+    """
+
+    def __init__(
+        self,
+        radius_m: ArrayLike,
+        radius_b_m: ArrayLike,
+        velocity_m_s: ArrayLike,
+        fields: Mapping[str, ArrayLike],
+        out_of_range: str = "clamp",
+    ) -> None:
+        if out_of_range not in OUT_OF_RANGE_POLICIES:
+            raise InterpolationInputError(
+                "out_of_range", f"must be one of {OUT_OF_RANGE_POLICIES}, got {out_of_range!r}"
+            )
+        self.out_of_range = out_of_range
+        self.axes = (
+            _Axis("radius_m", _check_axis("radius_m", radius_m)),
+            _Axis("radius_b_m", _check_axis("radius_b_m", radius_b_m)),
+            _Axis("normal_velocity_m_s", _check_axis("velocity_m_s", velocity_m_s)),
+        )
+        self.shape = tuple(axis.n for axis in self.axes)
+        self._coef: dict[str, FloatArray] = {}
+        self._sign: dict[str, float] = {}
+        for name, values in fields.items():
+            self.add_field(name, values)
+        cells = [max(axis.n - 1, 1) for axis in self.axes]
+        self._strides = (cells[1] * cells[2], cells[2])
+        self.n_cells = cells[0] * cells[1] * cells[2]
+
+    def add_field(self, name: str, values: ArrayLike, sign: float | None = None) -> None:
+        """Tabulate one more (A, B, V) field (``sign`` imposes its interpolation rule)."""
+        arr = np.asarray(values, dtype=np.float64)
+        if arr.shape != self.shape:
+            raise InterpolationInputError(
+                name,
+                f"must have shape {self.shape} (radius_m, radius_b_m, velocity), got {arr.shape}",
+            )
+        if not np.all(np.isfinite(arr)):
+            i = int(np.argmax(~np.isfinite(arr.reshape(-1))))
+            raise InterpolationInputError(name, "table values must be finite", i)
+        self._coef[name], self._sign[name] = _trilinear_coefficients(arr, sign)
+
+    @property
+    def fields(self) -> tuple[str, ...]:
+        """Names of the interpolated fields."""
+        return tuple(self._coef)
+
+    def chunks(
+        self,
+        radius_m: FloatArray,
+        radius_b_m: FloatArray,
+        velocity_m_s: FloatArray,
+        flags: NDArray[np.bool_] | None = None,
+    ) -> Iterator[tuple[int, int, NDArray[np.intp], tuple[FloatArray, ...], _PairWork]]:
+        """Validated, located chunks ``(a, b, cell, (s, t, w), work)`` of flat query arrays;
+        the buffers are reused between chunks."""
+        n = radius_m.size
+        work = _PairWork(min(n, _CHUNK))
+        for a in range(0, n, _CHUNK):
+            b = min(a + _CHUNK, n)
+            located = []
+            for axis, values, aw in zip(
+                self.axes, (radius_m, radius_b_m, velocity_m_s), work.axes, strict=True
+            ):
+                chunk = values[a:b]
+                _check_chunk(axis.name, chunk, a)
+                part = None if flags is None else flags[a:b]
+                try:
+                    located.append(axis.locate(chunk, self.out_of_range, part, aw))
+                except InterpolationInputError as exc:
+                    raise _reindexed(exc, a) from None
+            (i, s), (j, t), (k, w) = located
+            cell = np.multiply(i, self._strides[0], out=work.cell[: b - a])
+            cell += np.multiply(j, self._strides[1], out=work.idx[: b - a])
+            cell += k
+            yield a, b, cell, (s, t, w), work
+
+    def evaluate(
+        self,
+        name: str,
+        cell: NDArray[np.intp],
+        fractions: tuple[FloatArray, ...],
+        out: FloatArray,
+        work: _PairWork,
+    ) -> None:
+        """Field ``name`` at located queries into ``out`` (see :meth:`chunks`)."""
+        s, t, w = fractions
+        m = cell.size
+        _evaluate_trilinear(
+            self._coef[name], self._sign[name], cell, s, t, w, out, work.tmp[:m], work.tmp2[:m]
+        )
+
+    def __call__(
+        self,
+        radius_m: ArrayLike,
+        radius_b_m: ArrayLike,
+        normal_velocity_m_s: ArrayLike,
+        names: tuple[str, ...] | list[str] | None = None,
+        *,
+        flags: bool = False,
+    ) -> dict[str, FloatArray]:
+        """Interpolate fields at query points (broadcast inputs; see :class:`TableInterpolator`)."""
+        ra, rb, u = np.broadcast_arrays(
+            np.asarray(radius_m, dtype=np.float64),
+            np.asarray(radius_b_m, dtype=np.float64),
+            np.asarray(normal_velocity_m_s, dtype=np.float64),
+        )
+        shape = ra.shape
+        wanted = self.fields if names is None else tuple(names)
+        for name in wanted:
+            if name not in self._coef:
+                raise InterpolationInputError("names", f"unknown field {name!r}")
+        result = {name: np.empty(ra.size) for name in wanted}
+        flag_arr = np.zeros(ra.size, dtype=bool) if flags else None
+        for a, b, cell, fr, work in self.chunks(_flat(ra), _flat(rb), _flat(u), flag_arr):
+            for name in wanted:
+                self.evaluate(name, cell, fr, result[name][a:b], work)
+        out = {name: v.reshape(shape) for name, v in result.items()}
+        if flag_arr is not None:
+            out["out_of_range"] = flag_arr.reshape(shape)
+        return out
+
+
+def _flat_charge(name: str, value: ArrayLike | None, shape: tuple[int, ...]) -> FloatArray:
+    """A finite charge array broadcast to ``shape`` (zeros if None), flattened."""
+    if value is None:
+        return np.zeros(int(np.prod(shape)))
+    arr = np.asarray(value, dtype=np.float64)
+    try:
+        flat = _flat(np.broadcast_to(arr, shape))
+    except ValueError:
+        raise InterpolationInputError(
+            name, f"shape {arr.shape} does not match the velocities' {shape}"
+        ) from None
+    bad = ~np.isfinite(flat)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise InterpolationInputError(name, f"must be finite, got {flat[i]}", i)
+    return flat
+
+
+def charge_pair_collisions(
+    table_arrays: Mapping[str, Any],
+    *,
+    normal_velocity_m_s: ArrayLike,
+    radius_m: ArrayLike,
+    radius_b_m: ArrayLike,
+    charge_C: ArrayLike | None = None,
+    charge_b_C: ArrayLike | None = None,
+    mode: str = "mean",
+    seed: int = 0,
+    out_of_range: str = "clamp",
+    flags: bool = False,
+    charge_density_C_m2: float | None = None,
+    out: Mapping[str, FloatArray] | None = None,
+) -> dict[str, FloatArray]:
+    """Charge exchanged in particle-particle collisions, from a particle-particle table.
+
+    Δq_a = −Δq_b by :func:`pair_charge_transfer` (``pp-condenser``), A_r interpolated by
+    :class:`PairTableInterpolator` from ``real_contact_area_m2_mean`` (``mode="mean"``) or
+    drawn per collision from ``real_contact_area_m2_quantiles`` (``mode="sample"``: one
+    uniform number per collision from ``numpy.random.default_rng(seed)``, piecewise-linear
+    inverse CDF between the tabulated levels, as for wall tables).
+
+    Parameters
+    ----------
+    table_arrays : mapping
+        Arrays of a particle-particle table: ``radius_m``, ``radius_b_m``, ``velocity_m_s``,
+        ``real_contact_area_m2_mean`` (A, B, V), ``charge_density_C_m2``; for ``"sample"``
+        also ``real_contact_area_m2_quantiles`` (A, B, V, Q) and ``quantile_levels``.
+    normal_velocity_m_s : array_like
+        Normal relative velocity of the two centres (m/s), > 0.
+    radius_m, radius_b_m : array_like
+        Radii of particles a and b (m), > 0.
+    charge_C, charge_b_C : array_like, optional
+        Charges of a and b before the collision (C); default uncharged.
+    mode, seed, out_of_range, flags
+        As for :func:`charge_collisions`.
+    charge_density_C_m2 : float, optional
+        σ_ab overriding the table's (a stored calibration: the contact mechanics are reused).
+    out : mapping of str to ndarray, optional
+        Preallocated float64 arrays of n elements for the five results (e.g. views into a
+        response buffer): written in place and returned.
+
+    Returns
+    -------
+    dict of str to ndarray
+        ``delta_charge_C`` (of a), ``delta_charge_b_C`` (= −delta_charge_C),
+        ``real_contact_area_m2``, ``charge_after_C``, ``charge_b_after_C``.
+    """
+    if mode not in ("mean", "sample"):
+        raise InterpolationInputError("mode", f"must be 'mean' or 'sample', got {mode!r}")
+    for key in (*PAIR_AXES, "real_contact_area_m2_mean", "charge_density_C_m2"):
+        if key not in table_arrays:
+            raise InterpolationInputError("table", f"missing array {key!r}")
+    u_in, ra_in, rb_in = np.broadcast_arrays(
+        np.asarray(normal_velocity_m_s, dtype=np.float64),
+        np.asarray(radius_m, dtype=np.float64),
+        np.asarray(radius_b_m, dtype=np.float64),
+    )
+    shape = u_in.shape
+    u, ra, rb = _flat(u_in), _flat(ra_in), _flat(rb_in)
+    qa = _flat_charge("charge_C", charge_C, shape)
+    qb = _flat_charge("charge_b_C", charge_b_C, shape)
+    sigma = (
+        float(np.asarray(table_arrays["charge_density_C_m2"], dtype=np.float64).reshape(-1)[0])
+        if charge_density_C_m2 is None
+        else float(charge_density_C_m2)
+    )
+    ax_a, ax_b, ax_u = (np.asarray(table_arrays[k], dtype=np.float64) for k in PAIR_AXES)
+    interp = PairTableInterpolator(ax_a, ax_b, ax_u, {}, out_of_range)
+    if mode == "mean":
+        interp.add_field("A", table_arrays["real_contact_area_m2_mean"])
+        coef, sign = interp._coef["A"], interp._sign["A"]
+    else:
+        needed = ("real_contact_area_m2_quantiles", "quantile_levels")
+        if any(key not in table_arrays for key in needed):
+            raise InterpolationInputError(
+                "mode",
+                "'sample' needs real_contact_area_m2_quantiles and quantile_levels in the table",
+            )
+        levels = np.asarray(table_arrays["quantile_levels"], dtype=np.float64).reshape(-1)
+        quant = np.asarray(table_arrays["real_contact_area_m2_quantiles"], dtype=np.float64)
+        if levels.size < 2 or not np.all(np.diff(levels) > 0):
+            raise InterpolationInputError("quantile_levels", "need >= 2 strictly ascending levels")
+        if quant.shape != (*interp.shape, levels.size):
+            raise InterpolationInputError(
+                "real_contact_area_m2_quantiles",
+                f"must be (A, B, V, Q) = {(*interp.shape, levels.size)}, got {quant.shape}",
+            )
+        # one interpolation rule for the whole stack (continuity between levels)
+        sign = _field_sign(quant)
+        for k in range(levels.size):
+            interp.add_field(f"q{k}", quant[..., k], sign)
+        # stacked: entry k * n_cells + cell is level k's coefficient of that cell
+        coef = np.ascontiguousarray(
+            np.concatenate([interp._coef[f"q{k}"] for k in range(levels.size)], axis=1)
+        )
+        uniform = np.random.default_rng(seed).random(u.size)
+        level_pos = np.interp(uniform, levels, np.arange(levels.size, dtype=np.float64))
+    flag_arr = np.zeros(u.size, dtype=bool) if flags else None
+    names = (
+        "delta_charge_C",
+        "delta_charge_b_C",
+        "real_contact_area_m2",
+        "charge_after_C",
+        "charge_b_after_C",
+    )
+    if out is None:
+        buffers = {name: np.empty(u.size) for name in names}
+    else:
+        buffers = {name: out[name].reshape(-1) for name in names}
+        if any(b.size != u.size or b.dtype != np.float64 for b in buffers.values()):
+            raise InterpolationInputError("out", f"needs five float64 arrays of {u.size} elements")
+    dq, dq_b = buffers["delta_charge_C"], buffers["delta_charge_b_C"]
+    area = buffers["real_contact_area_m2"]
+    after, after_b = buffers["charge_after_C"], buffers["charge_b_after_C"]
+    for a, b, cell, fr, work in interp.chunks(ra, rb, u, flag_arr):
+        m = b - a
+        s, t, w = fr
+        area_c = area[a:b]
+        if mode == "mean":
+            _evaluate_trilinear(coef, sign, cell, s, t, w, area_c, work.tmp[:m], work.tmp2[:m])
+        else:
+            pos = level_pos[a:b]
+            j = np.minimum(pos.astype(np.intp), levels.size - 2)
+            weight = pos - j
+            idx = np.multiply(j, interp.n_cells, out=work.idx[:m])
+            idx += cell
+            lo, hi = work.lo[:m], work.hi[:m]
+            _evaluate_trilinear(coef, sign, idx, s, t, w, lo, work.tmp[:m], work.tmp2[:m])
+            idx += interp.n_cells
+            _evaluate_trilinear(coef, sign, idx, s, t, w, hi, work.tmp[:m], work.tmp2[:m])
+            hi -= lo
+            hi *= weight
+            np.add(lo, hi, out=area_c)
+        dq_c = dq[a:b]
+        scratch = (work.tmp[:m], work.tmp2[:m], work.lo[:m])
+        _pair_transfer_into(area_c, sigma, qa[a:b], ra[a:b], qb[a:b], rb[a:b], dq_c, scratch)
+        np.negative(dq_c, out=dq_b[a:b])
+        np.add(qa[a:b], dq_c, out=after[a:b])
+        np.subtract(qb[a:b], dq_c, out=after_b[a:b])
+    result = {name: buffers[name].reshape(shape) for name in names}
+    if flag_arr is not None:
+        result["out_of_range"] = flag_arr.reshape(shape)
+    return result

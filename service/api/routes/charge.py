@@ -29,6 +29,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from roughcharge.core import wire
 from roughcharge.core.exceptions import ParameterError
 from roughcharge.core.interpolation import InterpolationInputError, charge_collisions
+from roughcharge.service.api import collisions as pp
 from roughcharge.service.api.deps import ServiceState, StateDep, bearer_token, check_write_key
 from roughcharge.service.api.tables import ready_table, submit_spec
 from roughcharge.service.pipeline.spec import TableSpec
@@ -57,6 +58,22 @@ class ChargeRequest(BaseModel):
         default="mean", description="mean table answer, or a draw from the ensemble"
     )
     seed: int = Field(default=0, ge=0, lt=2**64, description="seed of mode 'sample'")
+
+
+class PairChargeRequest(ChargeRequest):
+    """A batch on ``POST /v1/tables/{id}/charge``: wall collisions, or particle-particle ones
+    on a particle-particle table (``radius_b_m`` required there), optionally with a stored
+    calibration's charge law (issue 11)."""
+
+    radius_b_m: list[float] | None = Field(
+        default=None, description="particle b's radius (m), > 0: particle-particle tables only"
+    )
+    charge_b_C: list[float] | None = Field(
+        default=None, description="particle b's charge before the collision (C); default 0"
+    )
+    calibration: str | None = Field(
+        default=None, description="name of a stored calibration (GET /v1/calibrations)"
+    )
 
 
 class ChargeResponse(BaseModel):
@@ -107,6 +124,7 @@ _ELEMENT_TYPES = frozenset({int, float, type(None)})
 """JSON element types of a collision array: numbers, and null (answered 422 by index later,
 as NaN); strings and booleans are not numbers."""
 REQUEST_FIELDS = frozenset(ChargeRequest.model_fields)
+PAIR_REQUEST_FIELDS = frozenset(PairChargeRequest.model_fields)
 
 
 def _float_array(name: str, value: Any) -> np.ndarray:
@@ -134,8 +152,11 @@ def _float_array(name: str, value: Any) -> np.ndarray:
         raise ParameterError(name, "number too large") from None
 
 
-def parse_json_batch(doc: Any, max_batch: int) -> wire.ChargeBatch:
-    """Decode a JSON charge request (already ``json.loads``-ed) into a batch.
+def parse_json_batch(
+    doc: Any, max_batch: int, fields: frozenset[str] = REQUEST_FIELDS
+) -> wire.ChargeBatch:
+    """Decode a JSON charge request (already ``json.loads``-ed) into a batch; keys outside
+    ``fields`` are refused (the table route also takes :class:`PairChargeRequest`'s).
 
     Raises
     ------
@@ -145,7 +166,7 @@ def parse_json_batch(doc: Any, max_batch: int) -> wire.ChargeBatch:
     if not isinstance(doc, dict):
         raise ParameterError("body", "must be a JSON object")
     for key in doc:
-        if key not in REQUEST_FIELDS:
+        if key not in fields:
             raise ParameterError(
                 str(key) or '""', "unknown field (see ChargeRequest in /openapi.json)"
             )
@@ -179,6 +200,42 @@ def parse_json_batch(doc: Any, max_batch: int) -> wire.ChargeBatch:
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64:
         raise ParameterError("seed", f"must be an integer in [0, 2**64), got {seed!r}")
     return wire.ChargeBatch(u, r, q, str(mode), int(seed))
+
+
+def parse_pair_json_batch(doc: dict[str, Any], max_batch: int) -> wire.ChargeBatch:
+    """Decode a JSON particle–particle batch (``radius_b_m`` required, ``charge_b_C`` optional).
+
+    Raises
+    ------
+    ParameterError
+        Naming the field (and the index of a bad element).
+    """
+    base = parse_json_batch(doc, max_batch, PAIR_REQUEST_FIELDS)
+    if doc.get("radius_b_m") is None:
+        raise ParameterError("radius_b_m", "field required for a particle-particle table")
+    rb = _float_array("radius_b_m", doc["radius_b_m"])
+    if rb.size != base.n:
+        raise ParameterError(
+            "radius_b_m", f"has {rb.size} values, normal_velocity_m_s has {base.n}"
+        )
+    qb = None
+    if doc.get("charge_b_C") is not None:
+        qb = _float_array("charge_b_C", doc["charge_b_C"])
+        if qb.size != base.n:
+            raise ParameterError(
+                "charge_b_C", f"has {qb.size} values, normal_velocity_m_s has {base.n}"
+            )
+    return wire.ChargeBatch(
+        base.normal_velocity_m_s,
+        base.radius_m,
+        base.charge_C,
+        base.mode,
+        base.seed,
+        rb,
+        qb,
+        "particle-particle",
+        2,
+    )
 
 
 def compute(arrays: Any, batch: wire.ChargeBatch) -> dict[str, np.ndarray]:
@@ -309,11 +366,14 @@ def _check_finite(out: dict[str, np.ndarray], batch: wire.ChargeBatch) -> None:
 
 
 def json_response(
-    out: dict[str, np.ndarray], extra: dict[str, Any] | None = None, status_code: int = 200
+    out: dict[str, np.ndarray],
+    extra: dict[str, Any] | None = None,
+    status_code: int = 200,
+    keys: tuple[str, ...] = RESULT_KEYS,
 ) -> Response:
     """Serialise answers as JSON (strictly finite numbers)."""
     doc: dict[str, Any] = dict(extra or {})
-    for key in RESULT_KEYS:
+    for key in keys:
         doc[key] = out[key].tolist()
     body = json.dumps(doc, allow_nan=False, separators=(",", ":"))
     return Response(body, status_code=status_code, media_type="application/json")
@@ -332,7 +392,7 @@ def json_response(
         "requestBody": {
             "required": True,
             "content": {
-                "application/json": {"schema": _schema(ChargeRequest)},
+                "application/json": {"schema": _schema(PairChargeRequest)},
                 "application/octet-stream": {
                     "schema": {"type": "string", "format": "binary", "description": _BINARY_DOC}
                 },
@@ -366,7 +426,20 @@ async def table_charge(table_id: str, request: Request) -> Response:
             batch = wire.unpack_request(body, max_batch=state.settings.max_batch)
         except wire.WireFormatError as exc:
             raise ParameterError(exc.field, exc.reason) from None
-        out = await answer(state, table, batch)
+        calibration = request.query_params.get("calibration")
+        if batch.version == 2 or calibration is not None or pp.is_pair_table(table.arrays):
+            pp.check_kind(table.arrays, batch)
+            if batch.version == 2 and batch.collision == "particle-particle":
+                # answers computed straight into the RCR2 body
+                body_out, views = wire.response2_buffer(batch.collision, batch.n)
+                await pp.answer_batch(state, table, batch, calibration, views)
+                return Response(body_out, media_type="application/octet-stream")
+            out = await pp.answer_batch(state, table, batch, calibration)
+            if batch.version == 2:
+                payload = wire.pack_response2(batch.collision, out)
+                return Response(payload, media_type="application/octet-stream")
+        else:
+            out = await answer(state, table, batch)
         payload = wire.pack_response_buffer(*(out[k] for k in RESULT_KEYS))
         return Response(payload, media_type="application/octet-stream")
     if ctype not in ("application/json", "") and not ctype.endswith("+json"):
@@ -384,6 +457,21 @@ async def table_charge(table_id: str, request: Request) -> Response:
         raise ParameterError("body", f"invalid JSON: {exc}") from None
     except RecursionError:
         raise ParameterError("body", "invalid JSON: nested too deeply") from None
+    if pp.is_pair_table(table.arrays) or (
+        isinstance(doc, dict) and any(doc.get(k) is not None for k in pp.EXTENDED_FIELDS)
+    ):
+        if pp.is_pair_table(table.arrays):
+            batch = parse_pair_json_batch(doc, state.settings.max_batch)
+        else:
+            for key in ("radius_b_m", "charge_b_C"):
+                if doc.get(key) is not None:
+                    raise ParameterError(key, "not allowed: this table is particle-wall")
+            batch = parse_json_batch(doc, state.settings.max_batch, PAIR_REQUEST_FIELDS)
+        calibration = doc.get("calibration")
+        if calibration is not None and not isinstance(calibration, str):
+            raise ParameterError("calibration", "must be the name of a stored calibration")
+        out = await pp.answer_batch(state, table, batch, calibration)
+        return json_response(out, keys=pp.result_keys(batch))
     batch = parse_json_batch(doc, state.settings.max_batch)
     return json_response(await answer(state, table, batch))
 
