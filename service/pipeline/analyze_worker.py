@@ -15,7 +15,7 @@ import resource
 from multiprocessing.connection import Connection
 from typing import Any
 
-from roughcharge.core.exceptions import ParameterError, RoughChargeError
+from roughcharge.core.exceptions import MissingExtraError, ParameterError, RoughChargeError
 from roughcharge.service.pipeline.topography_io import UploadTooLargeError
 
 _PRELOAD = [
@@ -56,6 +56,8 @@ def _child(conn: Connection, memory_bytes: int, args: tuple[Any, ...], kwargs: A
         outcome = ("too_large", _reason(exc))
     except ParameterError as exc:
         outcome = ("parameter", _reason(exc))
+    except MissingExtraError as exc:
+        outcome = ("missing_extra", (exc.feature, exc.extra, exc.package))
     except RoughChargeError as exc:
         outcome = ("topography", str(exc))
     except Exception as exc:  # a reader failing on a foreign file in an unforeseen way
@@ -99,6 +101,8 @@ def analyze_upload(
         Beyond the size, point, memory or time limits (``parameter`` names the cause).
     ParameterError
         As the analysis raises them; its topography errors name ``file``.
+    MissingExtraError
+        The server lacks the ``topography`` extra an instrument file needs.
     """
     from roughcharge.service.pipeline import topography_io
 
@@ -134,4 +138,6 @@ def analyze_upload(
         raise UploadTooLargeError(*payload)
     if kind == "parameter":
         raise ParameterError(*payload)
+    if kind == "missing_extra":
+        raise MissingExtraError(*payload)
     raise ParameterError("file", str(payload).removeprefix("file: "))

@@ -35,9 +35,11 @@ procedure) the default is the sphere.
 from __future__ import annotations
 
 import csv
+import importlib.util
 import io
 import math
 import os
+import sys
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -112,17 +114,21 @@ def check_points(n: int, what: str, limit: int = MAX_POINTS) -> None:
 
 
 def check_upload(data: bytes, filename: str) -> None:
-    """Bounds of an upload known before reading it: CSV rows, zip members' sizes.
+    """Bounds of an upload known before reading it: CSV rows, zip members' sizes, and the
+    ``topography`` extra for instrument files.
 
     Raises
     ------
     UploadTooLargeError
         Over :data:`MAX_PROFILE_POINTS` rows or :data:`MAX_UNCOMPRESSED_BYTES`.
+    MissingExtraError
+        An instrument file on a server without SurfaceTopography.
     """
     if Path(safe_filename(filename)).suffix.lower() in CSV_SUFFIXES:
         lines = data.count(b"\n") + 1 - int(data.endswith(b"\n"))
         check_points(lines, "the CSV profile", MAX_PROFILE_POINTS + 1)  # + a header line
     else:
+        require_surface_topography()
         check_zip_container(data)
 
 
@@ -276,6 +282,20 @@ def parse_profile_csv(text: str, spacing_m: float | None = None) -> LoadedTopogr
 # ---------------------------------------------------------------------------
 # instrument files through SurfaceTopography
 # ---------------------------------------------------------------------------
+
+
+def require_surface_topography() -> None:
+    """Raise :class:`MissingExtraError` when the ``topography`` extra is not installed.
+
+    Cheap (no import): lets a caller refuse an instrument file before handing it to a worker
+    process.
+    """
+    if "SurfaceTopography" in sys.modules:
+        available = sys.modules["SurfaceTopography"] is not None
+    else:
+        available = importlib.util.find_spec("SurfaceTopography") is not None
+    if not available:
+        raise MissingExtraError("reading instrument files", "topography", "SurfaceTopography")
 
 
 def _surface_topography() -> Any:
