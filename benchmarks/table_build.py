@@ -25,7 +25,15 @@ Run::
    ``persson``, 2000 surfaces × 40 velocities × 8 radii of a × 8 radii of b (the same grids as
    the paper case), built the same way (cold, then best of ``--repeat`` warm builds, same
    checksum each time). Goal ≤ 20 s; the paper case's own goal is unchanged.
-4. Prints build seconds (cold, and the best of ``--repeat`` warm builds: other jobs share
+4. Scaling (issue 16): CPU seconds per surface-cell of one warm in-process build (one worker,
+   ``time.process_time``) for the paper grid, a 4x denser velocity axis and a 2x larger
+   ensemble; with ``--compare-numpy`` (default on) the paper grid again with the pure-numpy
+   kernels (``ROUGHCHARGE_KERNELS=numpy``, the code path before issue 16), side by side, and
+   both checksums must agree (the compiled kernels are bit-identical).
+5. CPU seconds per pool build are those of this process and of every pool process (psutil;
+   the forkserver's workers are not this process's children), peak memory the workers'
+   ``VmHWM``.
+6. Prints build seconds (cold, and the best of ``--repeat`` warm builds: other jobs share
    the machine's cores), CPU seconds per build, peak memory, the speed-up per surface-cell
    (reference seconds per surface-cell ÷ best builder seconds per surface-cell, builder on
    all cores, reference on one)
@@ -78,31 +86,89 @@ def _cpu_seconds(who: int) -> float:
     return float(ru.ru_utime + ru.ru_stime)
 
 
+def _descendants() -> list[Any]:
+    """The live descendant processes (the pool's forkserver and workers), via psutil."""
+    import psutil
+
+    return list(psutil.Process().children(recursive=True))
+
+
+def _tree_cpu_seconds() -> tuple[float, dict[int, float]]:
+    """CPU seconds of this process and per live descendant (the workers are children of the
+    forkserver, not of this process: ``getrusage(RUSAGE_CHILDREN)`` does not see them)."""
+    import psutil
+
+    per: dict[int, float] = {}
+    for proc in _descendants():
+        try:
+            t = proc.cpu_times()
+            per[proc.pid] = float(t.user + t.system)
+        except psutil.Error:
+            continue
+    return _cpu_seconds(resource.RUSAGE_SELF), per
+
+
+def _cpu_since(before: tuple[float, dict[int, float]]) -> float:
+    self0, per0 = before
+    self1, per1 = _tree_cpu_seconds()
+    return self1 - self0 + sum(t - per0.get(pid, 0.0) for pid, t in per1.items())
+
+
+def _peak_rss_descendants() -> int:
+    """Largest peak resident set (VmHWM, Linux) of the live descendants (bytes)."""
+    peak = 0
+    for proc in _descendants():
+        try:
+            status = Path(f"/proc/{proc.pid}/status").read_text()
+        except OSError:
+            continue
+        for line in status.splitlines():
+            if line.startswith("VmHWM:"):
+                peak = max(peak, int(line.split()[1]) * 1024)
+    return peak
+
+
 def build_paper_table(
     spec: dict[str, Any], workers: int, repeat: int
-) -> tuple[float, list[float], float, Any]:
-    """(cold seconds, warm seconds of each repeat, CPU seconds per build, table).
+) -> tuple[float, list[float], float, list[float], int, Any]:
+    """(cold s, warm s of each repeat, cold CPU s, warm CPU s of each, worker peak RSS, table).
 
-    The pool is shut down afterwards so that the workers' CPU time and peak RSS are
-    accounted (``getrusage(RUSAGE_CHILDREN)`` covers reaped children only).
+    CPU seconds are those of this process and of every pool process (psutil), per build; the
+    cold build includes starting the pool (and loading the compiled kernels in each worker).
     """
     from roughcharge.service.pipeline.builder import build_table, shutdown_pool
 
     shutdown_pool()
-    cpu0 = _cpu_seconds(resource.RUSAGE_SELF) + _cpu_seconds(resource.RUSAGE_CHILDREN)
+    c0 = _tree_cpu_seconds()
     t0 = time.perf_counter()
     table = build_table(spec, workers=workers)
     cold = time.perf_counter() - t0
-    warm = []
+    cold_cpu = _cpu_since(c0)
+    warm, warm_cpu = [], []
     for _ in range(repeat):
+        c0 = _tree_cpu_seconds()
         t0 = time.perf_counter()
         again = build_table(spec, workers=workers)
         warm.append(time.perf_counter() - t0)
+        warm_cpu.append(_cpu_since(c0))
         if again.checksum != table.checksum:
             raise SystemExit("non-deterministic build: checksums differ between two runs")
+    peak_worker = _peak_rss_descendants()
     shutdown_pool()
-    cpu1 = _cpu_seconds(resource.RUSAGE_SELF) + _cpu_seconds(resource.RUSAGE_CHILDREN)
-    return cold, warm, (cpu1 - cpu0) / (1 + repeat), table
+    return cold, warm, cold_cpu, warm_cpu, peak_worker, table
+
+
+def cpu_per_surface_cell(spec: dict[str, Any]) -> tuple[float, str]:
+    """(CPU seconds per surface-cell, checksum) of one warm build in this process."""
+    from roughcharge.service.pipeline.builder import build_table
+
+    small = {**spec, "surfaces": 4}
+    build_table(small, workers=1)  # compiled kernels loaded, caches warm
+    t0 = time.process_time()
+    table = build_table(spec, workers=1)
+    cpu = time.process_time() - t0
+    n_r, n_v = table.arrays["real_contact_area_m2_mean"].shape
+    return cpu / (int(spec["surfaces"]) * n_r * n_v), str(table.checksum)
 
 
 def leapfrog_reference(
@@ -129,6 +195,7 @@ def leapfrog_reference(
     micro = micro_model(ens.model, ens.roughness)
     e_star = ens.e_star_Pa
     seconds = 0.0
+    cpu_seconds = 0.0
     worst = (0.0, 0, 0)
     rows = []
     for ir in radius_idx:
@@ -138,11 +205,13 @@ def leapfrog_reference(
         for iv in velocity_idx:
             u = ens.velocity_m_s[iv]
             t0 = time.perf_counter()
+            c0 = time.process_time()
             lf = leapfrog_impact(geom, m, float(u), e_star)
             st = contact_state(
                 geom, lf["plane_max_m"], e_star, micro, n_rows=geom.lowest_m.shape[0]
             )
             seconds += time.perf_counter() - t0
+            cpu_seconds += time.process_time() - c0
             ref_mean = float(np.mean(st["real_area_m2"]))
             fast_mean = float(np.mean(fast[:, ir, iv]))
             rel = abs(fast_mean - ref_mean) / abs(ref_mean)
@@ -152,6 +221,7 @@ def leapfrog_reference(
     cells = len(radius_idx) * len(velocity_idx)
     return {
         "seconds": seconds,
+        "cpu_seconds": cpu_seconds,
         "surface_cells": n_surfaces * cells,
         "max_rel_diff": worst[0],
         "worst_cell": (float(ens.radius_m[worst[1]]), float(ens.velocity_m_s[worst[2]])),
@@ -182,6 +252,18 @@ def main(argv: list[str] | None = None) -> int:
         default=3,
         help="warm builds after the cold one (the best is reported)",
     )
+    p.add_argument(
+        "--compare-numpy",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="also build with the pure-numpy kernels, side by side (checksums must agree)",
+    )
+    p.add_argument(
+        "--scaling",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="CPU s per surface-cell for the paper grid, 4x velocities, 2x surfaces",
+    )
     p.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
     p.add_argument(
         "--no-pp", action="store_true", help="skip the particle-particle case (issue 11)"
@@ -189,14 +271,40 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     spec = {**PAPER_SPEC, "surfaces": args.surfaces}
 
+    from roughcharge.core import kernels
+
     load_before = os.getloadavg()[0]
-    cold, warm_all, cpu, table = build_paper_table(spec, args.workers, max(1, args.repeat))
+    backend = kernels.backend()
+    cold, warm_all, cold_cpu, warm_cpu, rss_child, table = build_paper_table(
+        spec, args.workers, max(1, args.repeat)
+    )
     warm = min(warm_all)
     rss_self = _maxrss_bytes(resource.RUSAGE_SELF)
-    rss_child = _maxrss_bytes(resource.RUSAGE_CHILDREN)
     peak_total = rss_self + args.workers * rss_child
     n_r, n_v = table.arrays["real_contact_area_m2_mean"].shape
     build_cells = args.surfaces * n_r * n_v
+    scaling = []
+    if args.scaling:
+        v = spec["velocity_m_s"]
+        for label, variant in (
+            ("paper grid", spec),
+            ("4x velocities", {**spec, "velocity_m_s": {**v, "n": 4 * int(v["n"])}}),
+            ("2x surfaces", {**spec, "surfaces": 2 * int(spec["surfaces"])}),
+        ):
+            scaling.append((label, cpu_per_surface_cell(variant)[0]))
+    numpy_per_cell = None
+    if args.compare_numpy and backend != "numpy":
+        before = os.environ.get(kernels.KERNELS_ENV)
+        os.environ[kernels.KERNELS_ENV] = "numpy"  # read at each call; in-process build
+        try:
+            numpy_per_cell, numpy_checksum = cpu_per_surface_cell(spec)
+        finally:
+            if before is None:
+                os.environ.pop(kernels.KERNELS_ENV)
+            else:
+                os.environ[kernels.KERNELS_ENV] = before
+        if numpy_checksum != table.checksum:
+            raise SystemExit("compiled and numpy kernels disagree: checksums differ")
 
     ref = leapfrog_reference(
         spec,
@@ -207,34 +315,48 @@ def main(argv: list[str] | None = None) -> int:
     per_cell_build = warm / build_cells
     per_cell_ref = ref["seconds"] / ref["surface_cells"]
     speedup = per_cell_ref / per_cell_build
+    cpu_speedup = (ref["cpu_seconds"] / ref["surface_cells"]) / (min(warm_cpu) / build_cells)
 
     gib = 1024.0**3
     print(
         f"case: PE / rigid, pe-nascent, persson, {args.surfaces} surfaces x {n_v} velocities "
         f"x {n_r} radii, {args.workers} worker processes on {os.cpu_count()} cores"
     )
+    print(f"kernels: {backend}")
     print(f"table id: {table.table_id}  checksum {table.checksum[:16]}")
     print(f"build seconds (cold, pool start included): {cold:.2f} s")
     print(
-        f"build seconds (warm pool, best of {len(warm_all)}): {warm:.2f} s   (goal <= 3 s; "
+        f"build seconds (warm pool, best of {len(warm_all)}): {warm:.2f} s   (goal <= 2 s; "
         f"all: {', '.join(f'{w:.2f}' for w in warm_all)})"
     )
     print(
-        f"CPU seconds per build, all processes: {cpu:.2f} s;  1-min load average "
-        f"before/after: {load_before:.2f}/{os.getloadavg()[0]:.2f} (other jobs share the "
-        "cores)"
+        f"CPU seconds per build, all processes: warm {min(warm_cpu):.2f} s (goal <= 4 s; all: "
+        f"{', '.join(f'{c:.2f}' for c in warm_cpu)}), cold {cold_cpu:.2f} s;  1-min load "
+        f"average before/after: {load_before:.2f}/{os.getloadavg()[0]:.2f} (other jobs share "
+        "the cores)"
     )
     print(
         f"peak memory: main process {rss_self / gib:.2f} GiB, largest worker "
         f"{rss_child / gib:.2f} GiB, bound main + {args.workers} x worker "
-        f"{peak_total / gib:.2f} GiB   (goal < 2 GiB)"
+        f"{peak_total / gib:.2f} GiB   (goal < 1 GiB)"
     )
+    for label, per_cell in scaling:
+        print(f"CPU seconds per surface-cell, one process, {label}: {per_cell * 1e6:.3f} us")
+    if numpy_per_cell is not None and scaling:
+        print(
+            f"same, paper grid, pure-numpy kernels (the code before issue 16): "
+            f"{numpy_per_cell * 1e6:.3f} us; compiled kernels {numpy_per_cell / scaling[0][1]:.2f}x"
+            " fewer CPU seconds, same table checksum (tests/test_kernels.py: same bits)"
+        )
     print(
         f"leapfrog reference: {ref['surface_cells']} surface-cells in {ref['seconds']:.2f} s "
         f"(1 process; {per_cell_ref * 1e3:.3f} ms per surface-cell) vs builder "
         f"{per_cell_build * 1e6:.3f} us per surface-cell"
     )
-    print(f"speed-up over the leapfrog reference per surface-cell: {speedup:.0f}x   (goal >= 300x)")
+    print(
+        f"speed-up over the leapfrog reference per surface-cell: {speedup:.0f}x wall (builder "
+        f"on all cores), {cpu_speedup:.0f}x CPU seconds   (goal >= 300x)"
+    )
     r_w, u_w = ref["worst_cell"]
     print(
         f"max relative difference of mean real contact area (subset): "
@@ -244,9 +366,10 @@ def main(argv: list[str] | None = None) -> int:
     pp_numbers: dict[str, Any] = {}
     if not args.no_pp:
         pp_spec = {**PP_SPEC, "surfaces": args.surfaces}
-        pp_cold, pp_warm_all, pp_cpu, pp_table = build_paper_table(
+        pp_cold, pp_warm_all, _, pp_warm_cpu, _, pp_table = build_paper_table(
             pp_spec, args.workers, max(1, args.repeat)
         )
+        pp_cpu = min(pp_warm_cpu)
         n_a, n_b, n_vp = pp_table.arrays["real_contact_area_m2_mean"].shape
         print(
             f"PP case: PE-PE, pe-nascent both, persson, {args.surfaces} surfaces x {n_vp} "
@@ -270,13 +393,18 @@ def main(argv: list[str] | None = None) -> int:
                 {
                     "build_seconds_cold": cold,
                     "build_seconds_warm": warm_all,
-                    "cpu_seconds": cpu,
+                    "cpu_seconds_cold": cold_cpu,
+                    "cpu_seconds_warm": warm_cpu,
                     "peak_rss_main_bytes": rss_self,
                     "peak_rss_worker_bytes": rss_child,
                     "speedup": speedup,
+                    "cpu_speedup": cpu_speedup,
                     "max_rel_diff": ref["max_rel_diff"],
                     "reference_rows": ref["rows"],
                     "table_id": table.table_id,
+                    "kernels": backend,
+                    "cpu_per_surface_cell_numpy": numpy_per_cell,
+                    "cpu_per_surface_cell": dict(scaling),
                     **pp_numbers,
                 },
                 indent=1,

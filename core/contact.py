@@ -43,6 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.special import erf
 
+from . import kernels
 from .exceptions import ParameterError, UnknownNameError, check_positive
 from .reconstruction import SurfaceSet
 from .roughness import Roughness, persson_slope_integral, psd_amplitude_from_rq
@@ -227,8 +228,9 @@ def wrap_on_core(
     """
     b = surfaces.base_radius_m
     a = surfaces.height_m
-    rho = np.hypot(surfaces.x_m, surfaces.y_m)
+    rho = np.hypot(surfaces.x_m, surfaces.y_m) if surfaces.rho_m is None else surfaces.rho_m
     valid = surfaces.valid
+    count = kernels.get("count_within")
     if max_plane_m is not None and dem_radius_m is not None and b.shape[0]:
         core_min = float(np.min(dem_radius_m - surfaces.mean_height_m))
         need = max_plane_m + float(np.max(a))
@@ -237,7 +239,10 @@ def wrap_on_core(
             if (need < 2 * core_min)
             else math.inf
         )
-        rows = int(np.max(np.sum(np.where(valid, rho, np.inf) <= reach_rho, axis=0)))
+        if count is not None:
+            rows = int(count(rho, valid, reach_rho))
+        else:
+            rows = int(np.max(np.sum(np.where(valid, rho, np.inf) <= reach_rho, axis=0)))
         b, a, rho, valid = b[:rows], a[:rows], rho[:rows], valid[:rows]
     if dem_radius_m is None:
         core = np.full(surfaces.n_surfaces, np.inf)
@@ -249,12 +254,22 @@ def wrap_on_core(
         if np.any(core <= 0):
             raise ParameterError("radius_m", f"{dem_radius_m} m is smaller than the roughness")
         theta = rho / core[None, :]
-        reach = theta < 1.2  # beyond ~70° from the pole an asperity cannot touch a plane
         ct, st = np.cos(theta), np.sin(theta)
-        support = np.sqrt(a * a * ct * ct + b * b * st * st)
-        low = np.where(valid & reach, core[None, :] * (1.0 - ct) - support, np.inf)
+        lowest = kernels.get("lowest_points")
+        if lowest is not None:
+            low = lowest(theta, ct, st, a, b, valid, core)
+        else:
+            reach = theta < 1.2  # beyond ~70° from the pole an asperity cannot touch a plane
+            support = np.sqrt(a * a * ct * ct + b * b * st * st)
+            low = np.where(valid & reach, core[None, :] * (1.0 - ct) - support, np.inf)
         dem = float(dem_radius_m)
     order = np.argsort(low, axis=0)
+    gather = kernels.get("gather_geometry")
+    if gather is not None:
+        lo, tip_k, sq_k, b_k, a_k, rho_k = gather(
+            np.ascontiguousarray(low), order, b, a, rho, surfaces.shape == "hemisphere"
+        )
+        return ContactGeometry(lo, tip_k, sq_k, b_k, a_k, rho_k, core, dem, surfaces.shape)
     low = np.take_along_axis(low, order, axis=0)
     keep = int(np.max(np.sum(np.isfinite(low), axis=0))) if low.size else 0
     take = order[:keep]
@@ -312,6 +327,17 @@ def load_sums(
         Subset of surfaces.
     """
     n = geom.lowest_m.shape[0] if n_rows is None else n_rows
+    kernel = kernels.get("load_sums")
+    if kernel is not None:
+        cols = np.arange(geom.core_radius_m.size) if columns is None else columns
+        w_k = np.empty(cols.size)
+        f_k = np.empty(cols.size)
+        kernel(
+            geom.lowest_m, geom.sqrt_tip_m, geom.core_radius_m,
+            np.ascontiguousarray(plane_m, dtype=np.float64), cols.astype(np.int64, copy=False),
+            min(n, geom.lowest_m.shape[0]), float(e_star_Pa), geom.flat, w_k, f_k,
+        )  # fmt: skip
+        return w_k, f_k
     low = geom.lowest_m[:n]
     sq = geom.sqrt_tip_m[:n]
     core = geom.core_radius_m
@@ -336,6 +362,15 @@ def elastic_energy_J(
 ) -> FloatArray:
     """Elastic energy W (J) alone at plane positions ``plane_m`` (see :func:`load_sums`)."""
     n = geom.lowest_m.shape[0] if n_rows is None else n_rows
+    kernel = kernels.get("energy_sum")
+    if kernel is not None:
+        w_k = np.empty(geom.core_radius_m.size)
+        kernel(
+            geom.lowest_m, geom.sqrt_tip_m, geom.core_radius_m,
+            np.ascontiguousarray(plane_m, dtype=np.float64), min(n, geom.lowest_m.shape[0]),
+            float(e_star_Pa), geom.flat, w_k,
+        )  # fmt: skip
+        return w_k
     d = np.maximum(plane_m[None, :] - geom.lowest_m[:n], 0.0)
     w = (8.0 / 15.0 * e_star_Pa) * _colsum(geom.sqrt_tip_m[:n] * (d * d * np.sqrt(d)))
     if not geom.flat:
@@ -380,13 +415,47 @@ def contact_state(
         :math:`A_r ≤ A_{app}`), ``n_contacts``, ``n_flattened`` (δ_i > a_i) per surface.
     """
     n = geom.lowest_m.shape[0] if n_rows is None else n_rows
+    terms = kernels.get("contact_terms")
+    if terms is not None and columns is None and not per_asperity:
+        out, rho_out = _asperity_sums_compiled(geom, plane_m, e_star_Pa, micro, n)
+        extra: dict[str, FloatArray] = {}
+    else:
+        out, rho_out, extra = _asperity_sums(geom, plane_m, e_star_Pa, micro, n, columns)
+    core = geom.core_radius_m if columns is None else geom.core_radius_m[columns]
+    if not geom.flat:
+        dp = np.maximum(plane_m, 0.0)
+        fp = (4.0 / 3.0) * e_star_Pa * np.sqrt(core) * dp * np.sqrt(dp)
+        ap = math.pi * core * dp
+        pp = np.where(dp > 0, fp / np.where(ap > 0, ap, 1.0), 0.0)
+        rp = np.where(dp > 0, micro.ratio(pp, e_star_Pa), 0.0)
+        out["force_N"] = out["force_N"] + fp
+        out["energy_J"] = out["energy_J"] + (8.0 / 15.0) * e_star_Pa * np.sqrt(core) * dp**2.5
+        out["macro_area_m2"] = out["macro_area_m2"] + ap
+        out["real_area_m2"] = out["real_area_m2"] + rp * ap
+        out["core_force_N"] = fp
+        out["core_area_m2"] = ap
+        rho_out = np.maximum(rho_out, np.sqrt(ap / math.pi))
+    out["apparent_area_m2"] = math.pi * rho_out**2
+    if per_asperity:
+        out.update(extra)
+    return out
+
+
+def _asperity_sums(
+    geom: ContactGeometry,
+    plane_m: FloatArray,
+    e_star_Pa: float,
+    micro: MicroModel,
+    n: int,
+    columns: NDArray[np.intp] | None,
+) -> tuple[dict[str, FloatArray], FloatArray, dict[str, FloatArray]]:
+    """Sums over the asperities of :func:`contact_state` (numpy), ρ_out, per-asperity arrays."""
     sl = (slice(0, n), slice(None) if columns is None else columns)
     low = geom.lowest_m[sl]
     tip = geom.tip_radius_m[sl]
     b = geom.base_radius_m[sl]
     a = geom.height_m[sl]
     rho = geom.rho_m[sl]
-    core = geom.core_radius_m if columns is None else geom.core_radius_m[columns]
     d = np.maximum(plane_m[None, :] - low, 0.0)
     touching = d > 0
     force = (4.0 / 3.0) * e_star_Pa * np.sqrt(tip) * d * np.sqrt(d)
@@ -409,20 +478,33 @@ def contact_state(
         "n_contacts": _colsum(touching.astype(float)),
         "n_flattened": _colsum((touching & (d > a)).astype(float)),
     }
-    if not geom.flat:
-        dp = np.maximum(plane_m, 0.0)
-        fp = (4.0 / 3.0) * e_star_Pa * np.sqrt(core) * dp * np.sqrt(dp)
-        ap = math.pi * core * dp
-        pp = np.where(dp > 0, fp / np.where(ap > 0, ap, 1.0), 0.0)
-        rp = np.where(dp > 0, micro.ratio(pp, e_star_Pa), 0.0)
-        out["force_N"] = out["force_N"] + fp
-        out["energy_J"] = out["energy_J"] + (8.0 / 15.0) * e_star_Pa * np.sqrt(core) * dp**2.5
-        out["macro_area_m2"] = out["macro_area_m2"] + ap
-        out["real_area_m2"] = out["real_area_m2"] + rp * ap
-        out["core_force_N"] = fp
-        out["core_area_m2"] = ap
-        rho_out = np.maximum(rho_out, np.sqrt(ap / math.pi))
-    out["apparent_area_m2"] = math.pi * rho_out**2
-    if per_asperity:
-        out.update(delta_m=d, asperity_force_N=force, asperity_macro_area_m2=area, area_ratio=ratio)
-    return out
+    extra = {"delta_m": d, "asperity_force_N": force, "asperity_macro_area_m2": area}
+    extra["area_ratio"] = ratio
+    return out, rho_out, extra
+
+
+def _asperity_sums_compiled(
+    geom: ContactGeometry, plane_m: FloatArray, e_star_Pa: float, micro: MicroModel, n: int
+) -> tuple[dict[str, FloatArray], FloatArray]:
+    """:func:`_asperity_sums` by the compiled kernels (same bits); erf stays in scipy."""
+    terms = kernels.get("contact_terms")
+    sums_k = kernels.get("contact_sums")
+    assert terms is not None and sums_k is not None
+    n = min(n, geom.lowest_m.shape[0])
+    m = plane_m.shape[0]
+    plane = np.ascontiguousarray(plane_m, dtype=np.float64)
+    d = np.empty((n, m))
+    force = np.empty((n, m))
+    area = np.empty((n, m))
+    pressure = np.empty(n * m)
+    n_touch = terms(
+        geom.lowest_m, geom.tip_radius_m, geom.base_radius_m, geom.height_m, plane, n,
+        float(e_star_Pa), geom.shape == "hemisphere", d, force, area, pressure,
+    )  # fmt: skip
+    # the micro-roughness ratio is elementwise: evaluated for the touching asperities only
+    ratio = np.ascontiguousarray(micro.ratio(pressure[:n_touch], e_star_Pa), dtype=np.float64)
+    sums = np.empty((6, m))
+    rho_out = np.empty(m)
+    sums_k(d, force, area, ratio, geom.height_m, geom.rho_m, n, sums, rho_out)
+    keys = ("force_N", "energy_J", "macro_area_m2", "real_area_m2", "n_contacts", "n_flattened")
+    return {k: sums[q] for q, k in enumerate(keys)}, rho_out

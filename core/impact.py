@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from . import kernels
 from .contact import ContactGeometry, MicroModel, contact_state, elastic_energy_J, load_sums
 
 FloatArray = NDArray[np.float64]
@@ -32,6 +33,9 @@ def _rows_below(geom: ContactGeometry, plane_m: FloatArray) -> int:
     low = geom.lowest_m
     if low.shape[0] == 0:
         return 0
+    kernel = kernels.get("rows_below")
+    if kernel is not None:
+        return int(kernel(low, np.ascontiguousarray(plane_m, dtype=np.float64)))
     n = low.shape[0]
     k = 16
     while k < n and np.any(low[k - 1] < plane_m):
@@ -74,15 +78,22 @@ def solve_max_plane(
     n_s = geom.core_radius_m.shape[0]
     head = min(geom.lowest_m.shape[0], 64)
     k = 8.0 / 15.0 * e_star_Pa
+    p = np.full(n_s, np.inf)
     if head:
-        bound = (
-            geom.lowest_m[:head]
-            + (kinetic_energy_J / (k * np.sqrt(np.maximum(geom.tip_radius_m[:head], 1e-300))))
-            ** 0.4
-        )
-        p = np.min(bound, axis=0)
-    else:
-        p = np.full(n_s, np.inf)
+        c = k * np.sqrt(np.maximum(geom.tip_radius_m[:head], 1e-300))
+        cols = np.arange(n_s)
+        if upper_m is not None:
+            # the single-term bound is ≥ l_0 + (E / max c)^0.4 (rows sorted by l): where the
+            # given upper bound is already below that, it cannot tighten p (exact skip; 1e-9
+            # margin for the rounding of the power)
+            lb = geom.lowest_m[0] + (kinetic_energy_J / np.max(c, axis=0)) ** 0.4
+            cols = np.nonzero(~(upper_m <= lb - 1e-9 * np.abs(lb)))[0]
+        if cols.size == n_s:
+            p = np.min(geom.lowest_m[:head] + (kinetic_energy_J / c) ** 0.4, axis=0)
+        elif cols.size:
+            p[cols] = np.min(
+                geom.lowest_m[:head, cols] + (kinetic_energy_J / c[:, cols]) ** 0.4, axis=0
+            )
     if not geom.flat:
         p = np.minimum(p, (kinetic_energy_J / (k * np.sqrt(geom.core_radius_m))) ** 0.4)
     if upper_m is not None:
@@ -91,6 +102,22 @@ def solve_max_plane(
     todo = np.arange(n_s)
     # p only decreases (monotone Newton from above): the rows touching at the start bound all
     n_rows = _rows_below(geom, p)
+    update = kernels.get("newton_update")
+    if update is not None and max_iter > 0 and n_s:
+        # the same steps by the compiled kernel: only (E/W)^0.4 is evaluated here (numpy)
+        p = np.ascontiguousarray(p, dtype=np.float64)
+        n_todo = n_s
+        w, f = load_sums(geom, p, e_star_Pa, n_rows=n_rows, columns=todo)
+        for _ in range(max_iter):
+            if n_todo == 0:
+                break
+            pw = (kinetic_energy_J / w[:n_todo]) ** 0.4
+            n_todo = update(
+                geom.lowest_m, geom.sqrt_tip_m, geom.core_radius_m, p, todo, n_todo, w, f, pw,
+                first, float(rtol), min(n_rows, geom.lowest_m.shape[0]), float(e_star_Pa),
+                geom.flat,
+            )  # fmt: skip
+        return p
     for _ in range(max_iter):
         if todo.size == 0:
             break
@@ -118,6 +145,16 @@ def contact_time_s(
     at the turning point; 4-point Gauss-Legendre in s (within 6e-4 of a fine leapfrog run).
     """
     first = geom.first_contact_m()
+    kernel = kernels.get("contact_time")
+    if kernel is not None:
+        out = np.empty(plane_max_m.shape[0])
+        kernel(
+            geom.lowest_m, geom.sqrt_tip_m, geom.core_radius_m,
+            np.ascontiguousarray(plane_max_m, dtype=np.float64), np.ascontiguousarray(first),
+            min(_rows_below(geom, plane_max_m), geom.lowest_m.shape[0]), float(mass_kg),
+            velocity_m_s**2, float(e_star_Pa), geom.flat, _S_NODES, _S_WEIGHTS, out,
+        )  # fmt: skip
+        return out
     span = plane_max_m - first
     n_rows = _rows_below(geom, plane_max_m)
     total = np.zeros_like(plane_max_m)

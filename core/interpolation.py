@@ -677,6 +677,7 @@ def charge_collisions(
     after = np.empty(n)
     flag_arr = np.zeros(n, dtype=bool) if flags else None
     q_sat = np.empty(min(n, _CHUNK)) if q0 is not None else None
+    factor_buf = np.empty(min(n, _CHUNK)) if q0 is not None else None
     for a, b, cell, s, t, tmp in interp._chunks(r, u, flag_arr):
         area_c = area[a:b]
         if sampler is None:
@@ -691,18 +692,26 @@ def charge_collisions(
             hi *= w
             np.add(lo, hi, out=area_c)
         dq_c = np.multiply(area_c, sigma, out=dq[a:b])
-        if q0 is not None and q_sat is not None:
+        if q0 is not None and q_sat is not None and factor_buf is not None:
             qs = q_sat[: b - a]
             interp._evaluate("Q", cell, s, t, qs, tmp)
             q_c = q0[a:b]
-            factor = np.ones(b - a)
-            nonzero = qs != 0
+            factor = factor_buf[: b - a]
+            after_c = after[a:b]
             with np.errstate(over="ignore", invalid="ignore"):
-                np.divide(q_c, qs, out=factor, where=nonzero)
-                np.subtract(1.0, factor, out=factor, where=nonzero)
+                if qs.all():  # no q_inf = 0 (the usual case): the same values without masks
+                    np.divide(q_c, qs, out=factor)
+                    np.subtract(1.0, factor, out=factor)
+                else:
+                    nonzero = qs != 0
+                    factor.fill(1.0)
+                    np.divide(q_c, qs, out=factor, where=nonzero)
+                    np.subtract(1.0, factor, out=factor, where=nonzero)
                 dq_c *= factor
-                np.add(q_c, dq_c, out=after[a:b])
-            bad = ~np.isfinite(after[a:b])
+                np.add(q_c, dq_c, out=after_c)
+                # one reduction detects any inf/nan (their sum is not finite), then locate
+                finite = bool(np.isfinite(np.add.reduce(after_c)))
+            bad = np.zeros(0, dtype=bool) if finite else ~np.isfinite(after_c)
             if bad.any():
                 k = int(np.argmax(bad))
                 raise InterpolationInputError(

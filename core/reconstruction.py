@@ -47,6 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.special import ndtr, ndtri
 
+from . import kernels
 from .exceptions import ParameterError, ReconstructionError, check_positive, check_range
 from .roughness import Roughness
 
@@ -57,6 +58,11 @@ FloatArray = NDArray[np.float64]
 TRUNCATION = 2.5
 _F32_MARGIN = np.float32(1.0 + 1e-4)
 MIN_SIZE_FRACTION = 0.1
+#: Asperities a grid cell holds; a dart into a full cell is rejected (conservative: never an
+#: overlap, the asperity retries).
+CELL_SLOTS = 4
+#: Surfaces the compiled placement works on between two angle requests.
+PLACE_GROUP = 50
 
 
 @dataclass(frozen=True)
@@ -329,6 +335,9 @@ class SurfaceSet:
         "hemisphere" or "spheroid".
     first_index : int
         Index of the first surface in the ensemble.
+    rho_m : ndarray or None
+        Distance of each centre from the pole, ``hypot(x_m, y_m)`` (m; 0 for padding), as
+        computed for the row order; None: computed where needed.
     """
 
     x_m: FloatArray
@@ -344,6 +353,7 @@ class SurfaceSet:
     coverage: FloatArray
     shape: str
     first_index: int
+    rho_m: FloatArray | None = None
 
     @property
     def n_surfaces(self) -> int:
@@ -443,9 +453,58 @@ def reconstruct(
     a = np.take_along_axis(a, rank, axis=1)
 
     # --- placement with a cell grid (cell ≥ largest diameter: 3×3 neighbourhood suffices) ----
-    cell = 2.0 * b_hi
+    place = _place_numpy if kernels.get("place") is None else _place_numba
+    px, py, placed = place(b, darts, n_take, cap_radius_m, 2.0 * b_hi, block)
+
+    b = np.where(placed, b, 0.0)
+    a = np.where(placed, a, 0.0)
+    px = np.where(placed, px, 0.0)
+    py = np.where(placed, py, 0.0)
+    mean_h, ra, rq = layer_moments(b, a, area, axis=1)
+    coverage = np.sum(math.pi * b * b, axis=1) / area
+    seeded = np.where(placed, np.cumsum(placed, axis=1) - 1, -1)
+    # rows sorted by distance from the pole (padding last): callers slice the reachable rows
+    dist = np.where(placed, np.hypot(px, py), np.inf)
+    by_dist = np.argsort(dist, axis=1, kind="stable")
+    px, py, b, a, placed, seeded, dist = (
+        np.take_along_axis(v, by_dist, axis=1) for v in (px, py, b, a, placed, seeded, dist)
+    )
+    order = seeded
+    return SurfaceSet(
+        x_m=np.ascontiguousarray(px.T),
+        y_m=np.ascontiguousarray(py.T),
+        base_radius_m=np.ascontiguousarray(b.T),
+        height_m=np.ascontiguousarray(a.T),
+        valid=np.ascontiguousarray(placed.T),
+        order=np.ascontiguousarray(order.T),
+        cap_radius_m=float(cap_radius_m),
+        mean_height_m=mean_h,
+        achieved_ra_m=ra,
+        achieved_rq_m=rq,
+        coverage=coverage,
+        shape=roughness.shape,
+        first_index=int(first_index),
+        rho_m=np.ascontiguousarray(np.where(placed, dist, 0.0).T),
+    )
+
+
+def _place_numpy(
+    b: FloatArray,
+    darts: NDArray[np.float32],
+    n_take: NDArray[np.int64],
+    cap_radius_m: float,
+    cell: float,
+    block: int,
+) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """Place asperities (largest first, ``b`` sorted descending per surface) by darts.
+
+    ``darts`` (S, tries, n_max, 2) are the uniforms of each asperity's darts. Returns the
+    centres (x, y) (m) and the placed mask, each (S, n_max). See :func:`reconstruct`, step 2.
+    """
+    S, n_max = b.shape
+    tries = darts.shape[1]
     g = math.ceil(2.0 * cap_radius_m / cell) + 2  # one padding ring
-    slots = 4  # a full cell rejects the dart (conservative: never an overlap)
+    slots = CELL_SLOTS
     # occupants of every cell: (x, y, b) per slot, flattened over (surface, cell) for fast takes
     # float32 halves the memory traffic of the neighbour checks; the checks then use a relative
     # safety margin of 1e-4 on the contact distance (float32 rounding of positions ≤ 3e-11 m),
@@ -533,32 +592,56 @@ def reconstruct(
                 placed[sa, k0 + ka] = True
                 pending[sa, ka] = False
 
-    b = np.where(placed, b, 0.0)
-    a = np.where(placed, a, 0.0)
-    px = np.where(placed, px, 0.0)
-    py = np.where(placed, py, 0.0)
-    mean_h, ra, rq = layer_moments(b, a, area, axis=1)
-    coverage = np.sum(math.pi * b * b, axis=1) / area
-    seeded = np.where(placed, np.cumsum(placed, axis=1) - 1, -1)
-    # rows sorted by distance from the pole (padding last): callers slice the reachable rows
-    dist = np.where(placed, np.hypot(px, py), np.inf)
-    by_dist = np.argsort(dist, axis=1, kind="stable")
-    px, py, b, a, placed, seeded = (
-        np.take_along_axis(v, by_dist, axis=1) for v in (px, py, b, a, placed, seeded)
-    )
-    order = seeded
-    return SurfaceSet(
-        x_m=np.ascontiguousarray(px.T),
-        y_m=np.ascontiguousarray(py.T),
-        base_radius_m=np.ascontiguousarray(b.T),
-        height_m=np.ascontiguousarray(a.T),
-        valid=np.ascontiguousarray(placed.T),
-        order=np.ascontiguousarray(order.T),
-        cap_radius_m=float(cap_radius_m),
-        mean_height_m=mean_h,
-        achieved_ra_m=ra,
-        achieved_rq_m=rq,
-        coverage=coverage,
-        shape=roughness.shape,
-        first_index=int(first_index),
-    )
+    return px, py, placed
+
+
+def _place_numba(
+    b: FloatArray,
+    darts: NDArray[np.float32],
+    n_take: NDArray[np.int64],
+    cap_radius_m: float,
+    cell: float,
+    block: int,
+) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
+    """:func:`_place_numpy` by the compiled kernel: the same darts, checks and bits.
+
+    The kernel places surface by surface (no blocks of surfaces); the cos/sin of the dart
+    angles stay in numpy (bit-identical to :func:`_place_numpy`): the kernel stops a surface
+    where an angle is missing and asks for that try of all its pending darts up to its last
+    asperity, numpy evaluates all asked angles at once, and the kernel resumes.
+    """
+    kernel = kernels.get("place")
+    assert kernel is not None
+    S, n_max = b.shape
+    tries = darts.shape[1]
+    g = math.ceil(2.0 * cap_radius_m / cell) + 2
+    px = np.zeros((S, n_max))
+    py = np.zeros((S, n_max))
+    placed = np.zeros((S, n_max), dtype=bool)
+    n_take = n_take.astype(np.int64)
+    # surfaces in groups: bounded scratch memory, a group's grids stay in cache
+    for lo in range(0, S, PLACE_GROUP):
+        hi = min(lo + PLACE_GROUP, S)
+        n = hi - lo
+        cphi = np.empty((n, tries, n_max))
+        sphi = np.empty((n, tries, n_max))
+        filled = np.zeros((n, tries, n_max), dtype=bool)
+        # (x, y, b, unused) per slot: one cell is one 64-byte cache line
+        grid = np.empty((n, g * g, CELL_SLOTS, 4), dtype=np.float32)
+        gcount = np.zeros((n, g * g), dtype=np.int64)
+        state = np.zeros((2, n), dtype=np.int64)
+        dest = np.zeros(n * n_max, dtype=np.int64)
+        phi = np.zeros(n * n_max)
+        cos_in = np.zeros(0)
+        sin_in = np.zeros(0)
+        while True:
+            n_req = kernel(
+                b[lo:hi], darts[lo:hi], cphi, sphi, filled, n_take[lo:hi], state[0], state[1],
+                float(cap_radius_m), float(cell), g, block, _F32_MARGIN, grid, gcount,
+                px[lo:hi], py[lo:hi], placed[lo:hi], cos_in.size, dest, cos_in, sin_in, phi,
+            )  # fmt: skip
+            if n_req == 0:
+                break
+            cos_in = np.cos(phi[:n_req])
+            sin_in = np.sin(phi[:n_req])
+    return px, py, placed

@@ -1,0 +1,531 @@
+"""numba kernels, bit-identical to the numpy code they replace (see :mod:`.kernels`).
+
+Importing this module needs numba; :func:`roughcharge.core.kernels.get` imports it lazily.
+Every function mirrors a numpy expression operation by operation (same order, same precision);
+the comment above each names the numpy code it must match.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numba
+import numpy as np
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _jit(fn: F) -> F:
+    # no fastmath: IEEE semantics, no reassociation, no FMA contraction
+    return cast(F, numba.njit(cache=True, nogil=True)(fn))
+
+
+@_jit
+def _max0(x: float) -> float:
+    # np.maximum(x, 0.0): the first argument when x >= 0 or NaN
+    return x if (x >= 0.0 or x != x) else 0.0
+
+
+@_jit
+def place_surfaces(
+    b: Any,
+    darts: Any,
+    cphi: Any,
+    sphi: Any,
+    filled: Any,
+    n_take: Any,
+    state_blk: Any,
+    state_try: Any,
+    cap: float,
+    cell: float,
+    g: int,
+    block: int,
+    margin: Any,
+    grid: Any,
+    gcount: Any,
+    px: Any,
+    py: Any,
+    placed: Any,
+    n_in: int,
+    dest: Any,
+    cos_in: Any,
+    sin_in: Any,
+    phi_out: Any,
+) -> int:
+    """Dart placement of :func:`roughcharge.core.reconstruction._place_numpy`, surface by surface.
+
+    The cos/sin of the dart angles come from the caller (numpy): the first ``n_in`` entries of
+    ``cos_in``/``sin_in`` are scattered to the flat indices ``dest`` of ``cphi``/``sphi``. Each
+    surface resumes at (``state_blk``, ``state_try``) and runs until it is done or a pending dart
+    lacks its angle; it then asks for try t of every pending dart from there to the surface's
+    last asperity (at most ``tries`` stops per surface), writing φ = 2π u to ``phi_out`` and the
+    flat index to ``dest``, and stops. Returns the number of
+    angles asked for (0: all surfaces done).
+    """
+    n_s = b.shape[0]
+    n_max = b.shape[1]
+    tries = darts.shape[1]
+    slots = grid.shape[2]
+    two_pi = 2.0 * np.pi
+    cflat = cphi.reshape(-1)
+    sflat = sphi.reshape(-1)
+    for i in range(n_in):
+        cflat[dest[i]] = cos_in[i]
+        sflat[dest[i]] = sin_in[i]
+    n_req = 0
+    pk = np.empty(block, dtype=np.int64)
+    pc = np.empty(block, dtype=np.int64)
+    pcx = np.empty(block, dtype=np.float64)
+    pcy = np.empty(block, dtype=np.float64)
+    pfx = np.empty(block, dtype=np.float32)
+    pfy = np.empty(block, dtype=np.float32)
+    pfr = np.empty(block, dtype=np.float32)
+    keep = np.empty(block, dtype=np.bool_)
+    for s in range(n_s):
+        n_blocks = (n_take[s] + block - 1) // block
+        blk = state_blk[s]
+        t = state_try[s]
+        stopped = False
+        while blk < n_blocks:
+            k0 = blk * block
+            k1 = min(k0 + block, n_max)
+            while t < tries:
+                pending = False
+                missing = False
+                for k in range(k0, k1):
+                    if b[s, k] > 0 and not placed[s, k]:
+                        pending = True
+                        if not filled[s, t, k]:
+                            missing = True
+                if not pending:
+                    break
+                if missing:
+                    # try t of every pending dart from here to the surface's last asperity
+                    for k in range(k0, min(n_take[s], n_max)):
+                        if b[s, k] > 0 and not placed[s, k] and not filled[s, t, k]:
+                            phi_out[n_req] = two_pi * np.float64(darts[s, t, k, 1])
+                            dest[n_req] = (s * tries + t) * n_max + k
+                            filled[s, t, k] = True
+                            n_req += 1
+                    stopped = True
+                    break
+                # 1. darts against the placed set (state at the start of this try)
+                npass = 0
+                for k in range(k0, k1):
+                    rad = b[s, k]
+                    if not (rad > 0) or placed[s, k]:
+                        continue
+                    rho = (cap - rad) * np.sqrt(np.float64(darts[s, t, k, 0]))
+                    cx = rho * cphi[s, t, k]
+                    cy = rho * sphi[s, t, k]
+                    ix = np.int64((cx + cap) / cell) + 1
+                    iy = np.int64((cy + cap) / cell) + 1
+                    c = iy * g + ix
+                    if gcount[s, c] >= slots:
+                        continue
+                    fcx = np.float32(cx)
+                    fcy = np.float32(cy)
+                    frad = np.float32(rad)
+                    free = True
+                    for dy in range(-1, 2):
+                        for dx in range(-1, 2):
+                            cc = c + dy * g + dx
+                            for sl in range(gcount[s, cc]):
+                                ddx = grid[s, cc, sl, 0] - fcx
+                                ddy = grid[s, cc, sl, 1] - fcy
+                                reach = grid[s, cc, sl, 2] + frad
+                                if ddx * ddx + ddy * ddy < reach * reach * margin:
+                                    free = False
+                                    break
+                            if not free:
+                                break
+                        if not free:
+                            break
+                    if free:
+                        pk[npass] = k
+                        pc[npass] = c
+                        pcx[npass] = cx
+                        pcy[npass] = cy
+                        pfx[npass] = fcx
+                        pfy[npass] = fcy
+                        pfr[npass] = frad
+                        npass += 1
+                # 2. a passing dart loses to an earlier-ranked passing dart it overlaps
+                for i in range(npass):
+                    keep[i] = True
+                    for j in range(i):
+                        dxx = pfx[i] - pfx[j]
+                        dyy = pfy[i] - pfy[j]
+                        rr = pfr[i] + pfr[j]
+                        if dxx * dxx + dyy * dyy < rr * rr * margin:
+                            keep[i] = False
+                            break
+                # 3. accept in rank order while the cell has a free slot
+                for i in range(npass):
+                    if not keep[i]:
+                        continue
+                    c = pc[i]
+                    sl = gcount[s, c]
+                    if sl >= slots:
+                        continue
+                    grid[s, c, sl, 0] = pfx[i]
+                    grid[s, c, sl, 1] = pfy[i]
+                    grid[s, c, sl, 2] = pfr[i]
+                    gcount[s, c] = sl + 1
+                    k = pk[i]
+                    px[s, k] = pcx[i]
+                    py[s, k] = pcy[i]
+                    placed[s, k] = True
+                t += 1
+            if stopped:
+                break
+            blk += 1
+            t = 0
+        state_blk[s] = blk
+        state_try[s] = t
+    return n_req
+
+
+@_jit
+def load_sums(
+    low: Any,
+    sq: Any,
+    core: Any,
+    plane: Any,
+    columns: Any,
+    n_rows: int,
+    e_star: float,
+    flat: bool,
+    w_out: Any,
+    f_out: Any,
+) -> None:
+    """:func:`roughcharge.core.contact.load_sums` of ``columns`` into ``w_out``, ``f_out``."""
+    m = columns.shape[0]
+    acc_f = np.zeros(m)
+    acc_w = np.zeros(m)
+    for i in range(n_rows):
+        for j in range(m):
+            d = _max0(plane[j] - low[i, columns[j]])
+            cd = sq[i, columns[j]] * (d * np.sqrt(d))
+            if i == 0:
+                acc_f[j] = cd
+                acc_w[j] = cd * d
+            else:
+                acc_f[j] += cd
+                acc_w[j] += cd * d
+    kf = 4.0 / 3.0 * e_star
+    kw = 8.0 / 15.0 * e_star
+    for j in range(m):
+        f = kf * acc_f[j]
+        w = kw * acc_w[j]
+        if not flat:
+            dp = _max0(plane[j])
+            cc = e_star * np.sqrt(core[columns[j]]) * dp * np.sqrt(dp)
+            f = f + (4.0 / 3.0) * cc
+            w = w + (8.0 / 15.0) * cc * dp
+        f_out[j] = f
+        w_out[j] = w
+
+
+@_jit
+def energy_sum(
+    low: Any, sq: Any, core: Any, plane: Any, n_rows: int, e_star: float, flat: bool, w_out: Any
+) -> None:
+    """:func:`roughcharge.core.contact.elastic_energy_J` into ``w_out``."""
+    m = plane.shape[0]
+    acc = np.zeros(m)
+    for i in range(n_rows):
+        for j in range(m):
+            d = _max0(plane[j] - low[i, j])
+            x = sq[i, j] * (d * d * np.sqrt(d))
+            if i == 0:
+                acc[j] = x
+            else:
+                acc[j] += x
+    kw = 8.0 / 15.0 * e_star
+    for j in range(m):
+        w = kw * acc[j]
+        if not flat:
+            dp = _max0(plane[j])
+            w = w + (8.0 / 15.0) * e_star * np.sqrt(core[j]) * dp * dp * np.sqrt(dp)
+        w_out[j] = w
+
+
+@_jit
+def rows_below(low: Any, plane: Any) -> int:
+    """:func:`roughcharge.core.impact._rows_below`, the same doubling of the row window,
+    scanned row by row (contiguous)."""
+    n, m = low.shape
+    counts = np.zeros(m, dtype=np.int64)
+    done = 0
+    k = 16
+    while True:
+        kk = min(k, n)
+        for i in range(done, kk):
+            for j in range(m):
+                if low[i, j] < plane[j]:
+                    counts[j] += 1
+        done = kk
+        if kk >= n:
+            break
+        more = False
+        for j in range(m):
+            if low[k - 1, j] < plane[j]:
+                more = True
+                break
+        if not more:
+            break
+        k *= 2
+    best = 0
+    for j in range(m):
+        if counts[j] > best:
+            best = counts[j]
+    return best
+
+
+@_jit
+def contact_terms(
+    low: Any,
+    tip: Any,
+    b: Any,
+    a: Any,
+    plane: Any,
+    n_rows: int,
+    e_star: float,
+    hemisphere: bool,
+    d_out: Any,
+    force_out: Any,
+    area_out: Any,
+    pressure_out: Any,
+) -> int:
+    """Per-asperity δ, force, macro area of :func:`roughcharge.core.contact.contact_state`
+    (rows ``n_rows``, all columns) and the mean pressures of the touching ones, packed in
+    row-major order into ``pressure_out``. Returns their number."""
+    m = plane.shape[0]
+    n_touch = 0
+    kf = (4.0 / 3.0) * e_star
+    for i in range(n_rows):
+        for j in range(m):
+            d = _max0(plane[j] - low[i, j])
+            force = kf * np.sqrt(tip[i, j]) * d * np.sqrt(d)
+            if hemisphere:
+                area = np.pi * tip[i, j] * d
+            else:
+                aa = a[i, j]
+                x = d / (aa if aa > 0 else 1.0)
+                x = x if x <= 1.0 or x != x else 1.0
+                y = 1.0 - x
+                area = np.pi * b[i, j] * b[i, j] * (1.0 - y * y)
+            d_out[i, j] = d
+            force_out[i, j] = force
+            area_out[i, j] = area
+            if d > 0:
+                pressure_out[n_touch] = force / (area if area > 0 else 1.0)
+                n_touch += 1
+    return n_touch
+
+
+@_jit
+def contact_sums(
+    d: Any,
+    force: Any,
+    area: Any,
+    ratio: Any,
+    a: Any,
+    rho: Any,
+    n_rows: int,
+    sums: Any,
+    rho_out: Any,
+) -> None:
+    """Sums over asperities of :func:`roughcharge.core.contact.contact_state` into ``sums``
+    (6, m): force, energy, macro area, real area, contacts, flattened; and ``rho_out`` (m,).
+    ``ratio`` holds A_r/A_c of the touching asperities, packed as by :func:`contact_terms`."""
+    m = d.shape[1]
+    q_touch = 0
+    for j in range(m):
+        rho_out[j] = 0.0
+        for q in range(6):
+            sums[q, j] = 0.0
+    for i in range(n_rows):
+        for j in range(m):
+            dd = d[i, j]
+            touching = dd > 0
+            f = force[i, j]
+            ar = area[i, j]
+            r = 0.0
+            if touching:
+                r = ratio[q_touch]
+                q_touch += 1
+            e = 0.4 * f * dd
+            fl = 1.0 if (touching and dd > a[i, j]) else 0.0
+            tc = 1.0 if touching else 0.0
+            if i == 0:
+                sums[0, j] = f
+                sums[1, j] = e
+                sums[2, j] = ar
+                sums[3, j] = r * ar
+                sums[4, j] = tc
+                sums[5, j] = fl
+            else:
+                sums[0, j] += f
+                sums[1, j] += e
+                sums[2, j] += ar
+                sums[3, j] += r * ar
+                sums[4, j] += tc
+                sums[5, j] += fl
+            edge = (rho[i, j] + np.sqrt(ar / np.pi)) if touching else 0.0
+            if edge > rho_out[j]:
+                rho_out[j] = edge
+
+
+@_jit
+def count_within(rho: Any, valid: Any, reach: float) -> int:
+    """Max over columns of #(valid and ρ ≤ reach), as in ``wrap_on_core``."""
+    best = 0
+    n, m = rho.shape
+    for j in range(m):
+        c = 0
+        for i in range(n):
+            if valid[i, j] and rho[i, j] <= reach:
+                c += 1
+        if c > best:
+            best = c
+    return best
+
+
+@_jit
+def lowest_points(theta: Any, ct: Any, st: Any, a: Any, b: Any, valid: Any, core: Any) -> Any:
+    """l_i = r_core (1 - cos θ) - √(a² cos²θ + b² sin²θ), +inf where invalid or θ ≥ 1.2."""
+    n, m = theta.shape
+    low = np.empty((n, m))
+    for i in range(n):
+        for j in range(m):
+            c = ct[i, j]
+            s = st[i, j]
+            aa = a[i, j]
+            bb = b[i, j]
+            support = np.sqrt(aa * aa * c * c + bb * bb * s * s)
+            if valid[i, j] and theta[i, j] < 1.2:
+                low[i, j] = core[j] * (1.0 - c) - support
+            else:
+                low[i, j] = np.inf
+    return low
+
+
+@_jit
+def gather_geometry(
+    low: Any, order: Any, b: Any, a: Any, rho: Any, hemisphere: bool
+) -> tuple[Any, Any, Any, Any, Any, Any]:
+    """Rows of :func:`~roughcharge.core.contact.wrap_on_core` sorted by ``order`` (argsort of l)."""
+    n, m = low.shape
+    keep = 0
+    for j in range(m):
+        c = 0
+        for i in range(n):
+            if np.isfinite(low[i, j]):
+                c += 1
+        if c > keep:
+            keep = c
+    lowest = np.empty((keep, m))
+    tip_out = np.empty((keep, m))
+    sqrt_tip = np.empty((keep, m))
+    base = np.empty((keep, m))
+    height = np.empty((keep, m))
+    rho_out = np.empty((keep, m))
+    for i in range(keep):
+        for j in range(m):
+            k = order[i, j]
+            lo = low[k, j]
+            lowest[i, j] = lo
+            if np.isfinite(lo):
+                bs = b[k, j]
+                as_ = a[k, j]
+                tip = bs if hemisphere else bs * bs / (as_ if as_ > 0 else 1.0)
+                tip_out[i, j] = tip
+                sqrt_tip[i, j] = np.sqrt(tip)
+                base[i, j] = bs
+                height[i, j] = as_
+                rho_out[i, j] = rho[k, j]
+            else:
+                tip_out[i, j] = 0.0
+                sqrt_tip[i, j] = 0.0
+                base[i, j] = 0.0
+                height[i, j] = 0.0
+                rho_out[i, j] = 0.0
+    return lowest, tip_out, sqrt_tip, base, height, rho_out
+
+
+@_jit
+def newton_update(
+    low: Any,
+    sq: Any,
+    core: Any,
+    p: Any,
+    todo: Any,
+    n_todo: int,
+    w: Any,
+    f: Any,
+    pw: Any,
+    first: Any,
+    rtol: float,
+    n_rows: int,
+    e_star: float,
+    flat: bool,
+) -> int:
+    """One Newton step of :func:`roughcharge.core.impact.solve_max_plane` for the columns
+    ``todo[:n_todo]`` (``w``, ``f`` their W, F; ``pw`` = (E/W)^0.4 from numpy): updates ``p``,
+    drops converged columns from ``todo`` (order kept) and puts W, F of the rest in ``w``,
+    ``f``. Returns the number of columns left."""
+    kept = 0
+    for j in range(n_todo):
+        c = todo[j]
+        pt = p[c]
+        step = 2.5 * w[j] * (1.0 - pw[j]) / f[j]
+        scale = pt - first[c]
+        scale = scale if (scale >= 1e-300 or scale != scale) else 1e-300
+        p[c] = pt - step
+        if not (np.abs(step) <= rtol * scale):
+            todo[kept] = c
+            kept += 1
+    if kept:
+        load_sums(low, sq, core, p[todo[:kept]], todo[:kept], n_rows, e_star, flat, w, f)
+    return kept
+
+
+@_jit
+def contact_time(
+    low: Any,
+    sq: Any,
+    core: Any,
+    plane_max: Any,
+    first: Any,
+    n_rows: int,
+    mass: float,
+    u2: float,
+    e_star: float,
+    flat: bool,
+    nodes: Any,
+    weights: Any,
+    out: Any,
+) -> None:
+    """:func:`roughcharge.core.impact.contact_time_s` (Gauss-Legendre in s) into ``out``."""
+    m = plane_max.shape[0]
+    span = np.empty(m)
+    total = np.zeros(m)
+    p = np.empty(m)
+    w = np.empty(m)
+    for j in range(m):
+        span[j] = plane_max[j] - first[j]
+    for q in range(nodes.shape[0]):
+        s = nodes[q]
+        wgt = weights[q]
+        for j in range(m):
+            p[j] = plane_max[j] - span[j] * s * s
+        energy_sum(low, sq, core, p, n_rows, e_star, flat, w)
+        for j in range(m):
+            x = u2 - 2.0 * w[j] / mass
+            x = x if (x >= 1e-300 or x != x) else 1e-300
+            total[j] += wgt * s / np.sqrt(x)
+    for j in range(m):
+        out[j] = 4.0 * span[j] * total[j]
