@@ -146,3 +146,23 @@ def test_kernel_selection(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv(kernels.KERNELS_ENV, "numba")
     with pytest.raises(RuntimeError, match="numba is not installed"):
         kernels.get("place")
+
+
+def test_pair_batch_is_bit_identical(monkeypatch: pytest.MonkeyPatch) -> None:
+    from roughcharge.core.pair_ensemble import PairCharging, PairEnsembleSpec, simulate_pair_batch
+
+    spec = PairEnsembleSpec(
+        get_material("PE"),
+        get_material("PTFE"),
+        PE_NASCENT,
+        Roughness(ra_m=1.0e-6, rq_m=1.2e-6, name="b", rms_slope=0.05),
+        "persson",
+        (0.1, 0.91, 3.0),
+        (3e-4, 6e-4),
+        (4e-4, 8e-4),
+        surfaces=5,
+        seed=3,
+        charging=PairCharging(charge_density_C_m2=-1e-5),
+    )
+    fast, slow = _both(monkeypatch, lambda: simulate_pair_batch(spec, 0, 5))
+    _assert_same(fast.arrays, slow.arrays)
