@@ -50,8 +50,21 @@ from .roughness import Roughness, persson_slope_integral, psd_amplitude_from_rq
 
 FloatArray = NDArray[np.float64]
 
-MODELS = ("smooth", "macro", "pastewka", "persson")
-"""Contact models selectable by name."""
+MODELS = (
+    "smooth",
+    "macro",
+    "pastewka",
+    "persson",
+    "macro-coupled",
+    "pastewka-coupled",
+    "persson-coupled",
+)
+"""Contact models selectable by name; ``*-coupled`` use :mod:`roughcharge.core.coupled` for the
+macro contact mechanics and the prefix's micro-roughness correction."""
+
+HERTZ_RANGE_LIMIT = 0.15
+"""δ/r_tip above which an asperity counts as beyond the Hertz range: there the exact sphere's
+contact area (Sneddon 1965, Int. J. Eng. Sci. 3, 47) is 5 % below Hertz's (4.9 % at 0.15)."""
 
 PASTEWKA_KAPPA = 2.0
 """κ of Pastewka & Robbins (2016) in the hard-wall limit."""
@@ -140,6 +153,7 @@ def micro_model(name: str, roughness: Roughness | None) -> MicroModel:
     """
     if name not in MODELS:
         raise UnknownNameError("contact model", name, MODELS)
+    name = name.removesuffix("-coupled")
     if name in ("smooth", "macro"):
         return MicroModel(name)
     if roughness is None:
@@ -412,7 +426,9 @@ def contact_state(
         ``force_N``, ``energy_J``, ``macro_area_m2`` (A_p + Σ A_c,i), ``real_area_m2``
         (Σ ratio × A_c including the core), ``apparent_area_m2`` (π ρ_out², ρ_out the largest
         distance from the pole of any contact patch edge, or the core contact radius;
-        :math:`A_r ≤ A_{app}`), ``n_contacts``, ``n_flattened`` (δ_i > a_i) per surface.
+        :math:`A_r ≤ A_{app}`), ``n_contacts``, ``n_flattened`` (δ_i > a_i),
+        ``beyond_hertz_force_N`` (load of the asperities with δ_i/r_tip >
+        :data:`HERTZ_RANGE_LIMIT` or δ_i > a_i) per surface.
     """
     n = geom.lowest_m.shape[0] if n_rows is None else n_rows
     terms = kernels.get("contact_terms")
@@ -477,6 +493,10 @@ def _asperity_sums(
         "real_area_m2": _colsum(real),
         "n_contacts": _colsum(touching.astype(float)),
         "n_flattened": _colsum((touching & (d > a)).astype(float)),
+        # load beyond the Hertz range: δ/r_tip > HERTZ_RANGE_LIMIT or flattened (δ > a)
+        "beyond_hertz_force_N": _colsum(
+            np.where(touching & ((d > HERTZ_RANGE_LIMIT * tip) | (d > a)), force, 0.0)
+        ),
     }
     extra = {"delta_m": d, "asperity_force_N": force, "asperity_macro_area_m2": area}
     extra["area_ratio"] = ratio

@@ -28,11 +28,12 @@ from .charging import (
     breakdown_limit_C,
     calibrate_charge_density,
 )
-from .contact import MODELS, contact_state, micro_model, wrap_on_core
+from .contact import MODELS, MicroModel, contact_state, micro_model, wrap_on_core
+from .coupled import CapGeometry, coupled_impact
 from .exceptions import ParameterError, UnknownNameError, check_grid
 from .impact import impact_state, leapfrog_impact
 from .materials import Material, effective_modulus_Pa
-from .reconstruction import calibrate_size_model, cap_radius_for, reconstruct
+from .reconstruction import SurfaceSet, calibrate_size_model, cap_radius_for, reconstruct
 from .roughness import Roughness
 
 FloatArray = NDArray[np.float64]
@@ -57,7 +58,9 @@ class EnsembleSpec:
     particle, wall : Material
     roughness : Roughness or None
         None only for ``model="smooth"``.
-    model : {"smooth", "macro", "pastewka", "persson"}
+    model : str
+        One of :data:`roughcharge.core.contact.MODELS` (``smooth``, ``macro``, ``pastewka``,
+        ``persson`` and their ``*-coupled`` variants, :mod:`roughcharge.core.coupled`).
     velocity_m_s, radius_m : sequence of float
         Strictly ascending grids (m/s, m); radius is the DEM (mean-surface) radius.
     surfaces : int
@@ -161,7 +164,40 @@ _KEYS = (
     "max_force_N",
     "contact_time_s",
     "n_flattened",
+    "beyond_hertz_fraction",
 )
+
+
+def _coupled_cells(
+    surf: SurfaceSet,
+    radius_m: float,
+    mass_kg: float,
+    velocities_m_s: FloatArray,
+    e_star_Pa: float,
+    micro: MicroModel,
+    *,
+    with_time: bool = True,
+) -> dict[str, FloatArray]:
+    """:func:`roughcharge.core.coupled.coupled_impact` per surface and velocity, as arrays
+    (n_surfaces, n_velocities) with the keys of :func:`roughcharge.core.impact.impact_state`."""
+    names = {
+        "real_area_m2": "real_area_m2",
+        "macro_area_m2": "macro_area_m2",
+        "apparent_area_m2": "apparent_area_m2",
+        "max_compression_m": "max_compression_m",
+        "max_force_N": "force_N",
+        "contact_time_s": "contact_time_s",
+        "n_flattened": "n_flattened",
+        "beyond_hertz_fraction": "beyond_hertz_fraction",
+    }
+    out = {k: np.zeros((surf.n_surfaces, velocities_m_s.size)) for k in names}
+    for k in range(surf.n_surfaces):
+        cap = CapGeometry.from_surface_set(surf, k, radius_m)
+        for j, u in enumerate(velocities_m_s):
+            res = coupled_impact(cap, mass_kg, float(u), e_star_Pa, micro, with_time=with_time)
+            for key, src in names.items():
+                out[key][k, j] = res[src]
+    return out
 
 
 def simulate_batch(
@@ -193,6 +229,7 @@ def simulate_batch(
     ra = np.zeros(n)
     rq = np.zeros(n)
     ref = _calibration_point(spec)
+    coupled = spec.model.endswith("-coupled")
     chunks = list(range(start, stop, CHUNK_SURFACES))
     for ci, c0 in enumerate(chunks):
         c1 = min(c0 + CHUNK_SURFACES, stop)
@@ -204,10 +241,13 @@ def simulate_batch(
         rq[sl] = surf.achieved_rq_m
         for ir, r in enumerate(radii):
             m = float(hertz.mass_kg(r, spec.particle.density_kg_m3))
-            geom = wrap_on_core(
-                surf, float(r), max_plane_m=_plane_bound(spec, float(r), m, float(vels[-1]))
-            )
-            res = impact_state(geom, m, vels, e_star, micro)
+            if coupled:
+                res = _coupled_cells(surf, float(r), m, vels, e_star, micro)
+            else:
+                geom = wrap_on_core(
+                    surf, float(r), max_plane_m=_plane_bound(spec, float(r), m, float(vels[-1]))
+                )
+                res = impact_state(geom, m, vels, e_star, micro)
             for k in _KEYS:
                 arrays[k][sl, ir, :] = res[k]
             if progress is not None:
@@ -217,8 +257,13 @@ def simulate_batch(
                 )
         if ref is not None:
             m = float(hertz.mass_kg(ref[0], spec.particle.density_kg_m3))
-            geom = wrap_on_core(surf, ref[0], max_plane_m=_plane_bound(spec, ref[0], m, ref[1]))
-            res = impact_state(geom, m, np.array([ref[1]]), e_star, micro, with_time=False)
+            if coupled:
+                res = _coupled_cells(
+                    surf, ref[0], m, np.array([ref[1]]), e_star, micro, with_time=False
+                )
+            else:
+                geom = wrap_on_core(surf, ref[0], max_plane_m=_plane_bound(spec, ref[0], m, ref[1]))
+                res = impact_state(geom, m, np.array([ref[1]]), e_star, micro, with_time=False)
             ref_ratio[sl] = res["real_area_m2"][:, 0] / res["apparent_area_m2"][:, 0]
         if progress is not None:
             progress((ci + 1) / len(chunks), f"surfaces {c0}-{c1 - 1} done")
@@ -241,6 +286,7 @@ def _smooth_arrays(spec: EnsembleSpec) -> dict[str, FloatArray]:
         "max_force_N": hertz.force_N(delta, r, e)[None] * ones,
         "contact_time_s": hertz.contact_time_s(m, u, r, e)[None] * ones,
         "n_flattened": np.zeros_like(ones),
+        "beyond_hertz_fraction": np.zeros_like(ones),
     }
 
 
@@ -255,7 +301,9 @@ def reduce_batches(spec: EnsembleSpec, results: Sequence[BatchResult]) -> dict[s
         ``macro_contact_area_m2_mean``, ``apparent_contact_area_m2_mean``,
         ``max_compression_m_mean``, ``max_force_N_mean``, ``contact_time_s_mean``,
         ``impact_charge_C_mean|_std``, ``saturation_charge_C_mean|_std``,
-        ``smooth_contact_area_m2``, ``flattened_asperities_mean``, ``charge_density_C_m2``,
+        ``smooth_contact_area_m2``, ``beyond_hertz_load_fraction_mean`` (per cell, the mean
+        fraction of the peak load carried by asperities beyond the Hertz range: δ/r_tip >
+        :data:`roughcharge.core.contact.HERTZ_RANGE_LIMIT` or δ > a), ``charge_density_C_m2``,
         ``reference_area_ratio_mean``, ``achieved_ra_m``, ``achieved_rq_m``.
     """
     radii = np.asarray(spec.radius_m, dtype=float)
@@ -330,7 +378,7 @@ def reduce_batches(spec: EnsembleSpec, results: Sequence[BatchResult]) -> dict[s
         "saturation_charge_C_mean": mean(sat),
         "saturation_charge_C_std": std(sat),
         "breakdown_limited_fraction": mean(limited.astype(float)),
-        "flattened_asperities_mean": mean(arrays["n_flattened"]),
+        "beyond_hertz_load_fraction_mean": mean(arrays["beyond_hertz_fraction"]),
         "smooth_contact_area_m2": np.asarray(smooth_area),
         "charge_density_C_m2": np.asarray(sigma),
         "reference_area_ratio_mean": np.asarray(float(np.mean(ref_ratio))),
@@ -438,7 +486,12 @@ def single_impact(spec: EnsembleSpec, *, integrator: str = "energy") -> dict[str
     )
     geom = wrap_on_core(surf, r)
     micro = micro_model(spec.model, spec.roughness)
-    out = impact_state(geom, m, np.array([u]), e, micro)
+    if spec.model.endswith("-coupled"):
+        if integrator != "energy":
+            raise ParameterError("integrator", "the coupled models use the energy solve only")
+        out = _coupled_cells(surf, r, m, np.array([u]), e, micro)
+    else:
+        out = impact_state(geom, m, np.array([u]), e, micro)
     res = {k: v[:, 0] for k, v in out.items()}
     if integrator == "leapfrog":
         lf = leapfrog_impact(geom, m, u, e)

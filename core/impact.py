@@ -183,7 +183,8 @@ def impact_state(
     dict of ndarray (n_surfaces, n_velocities)
         ``real_area_m2``, ``macro_area_m2``, ``apparent_area_m2``, ``max_compression_m``,
         ``max_force_N``, ``contact_time_s`` (if ``with_time``), ``plane_max_m``,
-        ``n_flattened``.
+        ``n_flattened``, ``beyond_hertz_fraction`` (of the load at p_max, carried by asperities
+        beyond the Hertz range, see :func:`roughcharge.core.contact.contact_state`).
     """
     n_s = geom.core_radius_m.shape[0]
     keys = (
@@ -195,6 +196,7 @@ def impact_state(
         "contact_time_s",
         "plane_max_m",
         "n_flattened",
+        "beyond_hertz_fraction",
     )
     out = {key: np.zeros((n_s, len(velocity_m_s))) for key in keys}
     first = geom.first_contact_m()
@@ -216,6 +218,10 @@ def impact_state(
         out["apparent_area_m2"][:, j] = st["apparent_area_m2"]
         out["max_force_N"][:, j] = st["force_N"]
         out["n_flattened"][:, j] = st["n_flattened"]
+        fz = st["force_N"]
+        out["beyond_hertz_fraction"][:, j] = np.where(
+            fz > 0, st["beyond_hertz_force_N"] / np.where(fz > 0, fz, 1.0), 0.0
+        )
         out["plane_max_m"][:, j] = p
         out["max_compression_m"][:, j] = p - first
         if with_time:

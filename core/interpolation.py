@@ -11,7 +11,7 @@ Tables are sampled on a grid of particle radius r (m, axis 0) × normal impact v
   a local power law ``f ∝ r^a u^b`` per cell — contact areas and charges of Hertz-like
   contacts are power laws, so this is exact for them;
 * linear in f (still over ln r, ln u) for a field with a zero or with both signs anywhere
-  (counts and fractions such as ``flattened_asperities_mean``). The choice is made per
+  (counts and fractions such as ``beyond_hertz_load_fraction_mean``). The choice is made per
   field, not per cell: mixing the two across a shared cell edge would make the interpolant
   jump there (geometric vs. arithmetic mean along the edge). A cell with a zero corner is
   therefore always linear.

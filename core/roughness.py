@@ -133,6 +133,24 @@ def persson_slope_integral(psd: PowerSpectrum, amplitude: float) -> float:
     return amplitude * _power_integral(3.0 - 2.0 * (psd.hurst + 1.0), ql, qh)
 
 
+def paper_literal_rms_slope(psd: PowerSpectrum, k: float) -> float:
+    """h'_rms (2D) with the printed fit prefactor k inserted as C0 (SI) into Persson's integral.
+
+    Reading (b) of PHYSICS.md §1: h'_rms² = 2π k ∫_{q_l}^{ξ q_l} q^(3-2(H+1)) dq over the micro
+    band; for the paper's PE values (k = 28.9, H = 1.13, 2π/10 µm … π/691 nm) the integral is
+    ≈ 1.4 and h'_rms ≈ 2.9 (against ≈ 0.03 when C0 is calibrated from Rq, reading (a)).
+
+    Parameters
+    ----------
+    psd : PowerSpectrum
+        Exponent and micro band.
+    k : float
+        The printed prefactor, taken as C0 in SI units (m^(2H+4) · m^-2 …, as printed).
+    """
+    check_positive("k", k)
+    return math.sqrt(2.0 * math.pi * persson_slope_integral(psd, k))
+
+
 @dataclass(frozen=True)
 class AsperityStatistics:
     """Measured macro-asperity statistics (from mean-line crossings, PHYSICS.md §1).
@@ -244,18 +262,24 @@ class Roughness:
         return replace(self, **changes)  # type: ignore[arg-type]
 
 
+PE_REPORTED_K = 28.9
+"""The paper's printed PSD prefactor for nascent PE (§2.1), convention not stated."""
+
+PE_PSD = PowerSpectrum(
+    hurst=1.13,
+    q_min_m_inv=2 * math.pi / 500e-6,
+    q_max_m_inv=math.pi / 0.691e-6,
+    micro_q_min_m_inv=2 * math.pi / 10e-6,
+    reported_k=PE_REPORTED_K,
+)
+"""The paper's PE PSD fit (H = 1.13) over the scan band, micro band from 2π/10 µm."""
+
 PE_NASCENT = Roughness(
     ra_m=1.8e-6,
     rq_m=2.1e-6,
     name="pe-nascent",
     shape="hemisphere",
-    psd=PowerSpectrum(
-        hurst=1.13,
-        q_min_m_inv=2 * math.pi / 500e-6,
-        q_max_m_inv=math.pi / 0.691e-6,
-        micro_q_min_m_inv=2 * math.pi / 10e-6,
-        reported_k=28.9,
-    ),
+    psd=PE_PSD,
     notes=(
         "Nascent PE reactor powder, paper §2.1: Ra 1.8 µm, Rq 2.1 µm (Keyence VK-X3000, "
         "10x, 691 nm pixels), PSD fit H = 1.13, k = 28.9 (k's convention unknown: unused). "
@@ -264,7 +288,23 @@ PE_NASCENT = Roughness(
     ),
 )
 
-BUILTIN_ROUGHNESS: dict[str, Roughness] = {PE_NASCENT.name: PE_NASCENT}
+PE_PAPER_LITERAL = PE_NASCENT.with_updates(
+    name="pe-paper-literal",
+    rms_slope=paper_literal_rms_slope(PE_PSD, PE_REPORTED_K),
+    notes=(
+        "Nascent PE as pe-nascent (same Ra, Rq, sizes, PSD band), but the micro-roughness read "
+        "paper-literally (PHYSICS.md §1, reading b): the printed k = 28.9 inserted as C0 in SI "
+        "into Persson's integral over the micro band 2π/10 µm … π/691 nm with H = 1.13, giving "
+        "∫q³C dq ≈ 1.4 and h'_rms ≈ 2.9; stored as rms_slope, so Pastewka uses h'_rms and "
+        "Persson h'_rms²/(2π) = that integral."
+    ),
+)
+"""Reading (b) of the paper's PSD (PHYSICS.md §1), next to the Rq-calibrated ``pe-nascent``."""
+
+BUILTIN_ROUGHNESS: dict[str, Roughness] = {
+    PE_NASCENT.name: PE_NASCENT,
+    PE_PAPER_LITERAL.name: PE_PAPER_LITERAL,
+}
 """Built-in roughness presets by name."""
 
 

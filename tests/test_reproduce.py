@@ -18,6 +18,7 @@ FIGURES = (
     "fig4_roughness_charge.png",
     "fig5a_reconstruction.png",
     "fig5b_force_maps.png",
+    "fig6_area_ratio_vs_slope.png",
 )
 CLAIM_IDS = (
     "area_ratio",
@@ -28,6 +29,10 @@ CLAIM_IDS = (
     "models_agree",
     "plates",
     "reconstruction",
+    "area_ratio@paper-literal",
+    "smooth_error@paper-literal",
+    "models_agree@paper-literal",
+    "area_ratio_vs_slope",
 )
 
 
@@ -124,3 +129,24 @@ def test_output_must_be_a_folder(tmp_path: Path, capsys: pytest.CaptureFixture[s
     f.write_text("x")
     assert main(["reproduce", "-o", str(f), "--surfaces", "1"]) == 2
     assert "--output" in capsys.readouterr().err
+
+
+def test_both_psd_readings_are_reported(claims: dict[str, Any]) -> None:
+    """PHYSICS.md §1: the paper-literal reading raises the smooth/rough ratio ~10x at 0.05 m/s."""
+    entries = {c["id"]: c for c in claims["claims"]}
+    slope = entries["area_ratio_vs_slope"]["values"]
+    assert slope["rq-calibrated"]["rms_slope"] == pytest.approx(0.0297, abs=5e-4)
+    assert slope["paper-literal"]["rms_slope"] == pytest.approx(2.95, abs=0.01)
+    low = slope["rq-calibrated"]["persson_ratio"]["0.05"]
+    high = slope["paper-literal"]["persson_ratio"]["0.05"]
+    assert high > 5 * low
+    sweep = claims["data"]["slope_sweep"]
+    ratio = np.array(sweep["persson_ratio"])  # (slopes, velocities): grows with h'_rms
+    assert np.all(np.diff(ratio, axis=0) >= -1e-9 * ratio[1:])
+    lit = entries["area_ratio@paper-literal"]["values"]["persson"]["max"]
+    assert lit == pytest.approx(high, rel=0.05)
+    # the macro model does not depend on the reading
+    assert (
+        entries["area_ratio@paper-literal"]["values"]["macro"]
+        == entries["area_ratio"]["values"]["macro"]
+    )

@@ -366,3 +366,12 @@ def test_smooth_table_reproduces_the_physics_check_values() -> None:
     a = math.sqrt(table.arrays["real_contact_area_m2_mean"][0, 0] / math.pi)
     assert a == pytest.approx(35.2e-6, rel=2e-3)
     assert table.arrays["contact_time_s_mean"][0, 0] == pytest.approx(10.04e-6, rel=5e-4)
+
+
+def test_summary_reports_where_the_table_leaves_the_hertz_range() -> None:
+    from roughcharge.service.pipeline.tablefile import validity_summary
+
+    v = validity_summary(np.array([[0.0, 0.2, 0.9], [0.4, 0.6, 1.0]]))
+    assert v["beyond_hertz_load_fraction_max"] == 1.0
+    assert v["cells_beyond_half_load"] == 3 and v["cells"] == 6
+    assert "0.15" in v["criterion"]

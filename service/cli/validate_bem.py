@@ -1,4 +1,9 @@
-"""``roughcharge validate-bem``: macro contact model vs a boundary-element solve (Tamaas)."""
+"""``roughcharge validate-bem``: the macro and coupled contact models vs a boundary-element solve.
+
+Solvers: Tamaas (periodic) or ContactMechanics (free half-space); drawings: the exact geometry
+of the model or its Hertz paraboloids; surfaces: reconstructed or read from a surface file
+(format in :mod:`roughcharge.service.validation.bem`).
+"""
 
 from __future__ import annotations
 
@@ -13,6 +18,10 @@ from roughcharge.service.validation.bem import (
     DEFAULT_DOMAIN_FACTOR,
     DEFAULT_GRIDS,
     DEFAULT_VELOCITIES_M_S,
+    DRAWINGS,
+    SOLVERS,
+    case_json,
+    markdown_rows,
     report_lines,
     validate_bem,
 )
@@ -22,8 +31,28 @@ def register(sub: Any) -> None:
     """Add the ``validate-bem`` subcommand."""
     p = sub.add_parser(
         "validate-bem",
-        help="compare the macro model's contact area with a BEM solve (needs the "
-        "'validation' extra, tamaas)",
+        help="compare the macro and coupled models with a BEM solve (needs the "
+        "'validation' extra: tamaas, ContactMechanics)",
+    )
+    p.add_argument("--solver", choices=SOLVERS, default="tamaas", help="BEM code (default tamaas)")
+    p.add_argument(
+        "--drawing",
+        choices=DRAWINGS,
+        default="exact",
+        help="exact spheres/spheroids (default) or their Hertz paraboloids",
+    )
+    p.add_argument(
+        "--surface-file",
+        help="JSON or CSV surface (asperity centres, radii, heights, core radius) instead of "
+        "reconstructed surfaces",
+    )
+    p.add_argument(
+        "--first-surface", type=int, default=0, help="index of the first reconstructed surface"
+    )
+    p.add_argument(
+        "--no-curve",
+        action="store_true",
+        help="skip the equal-velocity comparison (the BEM force-approach curve)",
     )
     p.add_argument("--surfaces", type=int, default=3, help="reconstructed surfaces (default 3)")
     p.add_argument(
@@ -40,7 +69,7 @@ def register(sub: Any) -> None:
         default=list(DEFAULT_GRIDS),
         help="BEM grid sizes n (n × n) of the resolution study (default 256 512)",
     )
-    p.add_argument("--radius-m", type=float, default=400e-6, help="particle radius (m)")
+    p.add_argument("--radius-m", type=float, nargs="+", default=[400e-6], help="particle radii (m)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--domain-factor",
@@ -49,12 +78,17 @@ def register(sub: Any) -> None:
         help="BEM box side / contact-zone diameter (> 1)",
     )
     p.add_argument("--json", action="store_true", help="print the cases as JSON lines too")
+    p.add_argument(
+        "--markdown",
+        action="store_true",
+        help="print the errors as Markdown table rows too (the README's model-vs-BEM table)",
+    )
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the cross-check and print one line per velocity plus the grid convergence."""
-    if not args.radius_m > 0:
+    if not all(r > 0 for r in args.radius_m):
         raise ParameterError("--radius-m", f"must be > 0, got {args.radius_m}")
     t0 = time.perf_counter()
 
@@ -65,36 +99,39 @@ def run(args: argparse.Namespace) -> int:
             flush=True,
         )
 
-    cases = validate_bem(
-        surfaces=args.surfaces,
-        velocities_m_s=args.velocities,
-        grids=args.grid,
-        seed=args.seed,
-        radius_m=args.radius_m,
-        domain_factor=args.domain_factor,
-        progress=progress,
-    )
-    print(
-        f"BEM cross-check (Tamaas PolonskyKeerRey, periodic half-space E = E*, ν = 0) vs the "
-        f"macro model at the same force (its maximum impact force): PE on stainless steel, "
-        f"r = {args.radius_m * 1e6:.0f} µm, pe-nascent, no micro-roughness"
-    )
-    for line in report_lines(cases):
-        print(line)
-    if args.json:
-        for c in cases:
-            print(
-                json.dumps(
-                    {
-                        "velocity_m_s": c.velocity_m_s,
-                        "surface": c.surface,
-                        "force_N": c.force_N,
-                        "macro_area_m2": c.macro_area_m2,
-                        "bem_area_m2": c.bem_area_m2,
-                        "bem_time_s": c.bem_time_s,
-                        "macro_time_s": c.macro_time_s,
-                        "side_m": c.side_m,
-                    }
-                )
-            )
+    code = {
+        "tamaas": "Tamaas PolonskyKeerRey, periodic half-space",
+        "contactmechanics": "ContactMechanics Polonsky-Keer CG, free half-space",
+    }[args.solver]
+    what = args.surface_file or f"pe-nascent surfaces {args.first_surface}+"
+    for radius in args.radius_m:
+        cases = validate_bem(
+            surfaces=args.surfaces,
+            velocities_m_s=args.velocities,
+            grids=args.grid,
+            seed=args.seed,
+            radius_m=radius,
+            domain_factor=args.domain_factor,
+            solver=args.solver,
+            drawing=args.drawing,
+            surface_file=args.surface_file,
+            curve=not args.no_curve,
+            first_surface=args.first_surface,
+            progress=progress,
+        )
+        print(
+            f"BEM cross-check ({code}, E = E*, ν = 0, {args.drawing} drawing) vs the macro and "
+            f"coupled models at equal force (the macro model's peak impact force) and at equal "
+            f"impact velocity: PE on stainless steel, r = {radius * 1e6:.0f} µm, {what}, "
+            f"no micro-roughness; errors model/BEM - 1 against the Richardson estimate"
+        )
+        for line in report_lines(cases):
+            print(line, flush=True)
+        if args.markdown:
+            label = f"{args.solver}, {args.drawing}, {max(args.grid)}²"
+            for row in markdown_rows(cases, radius, label):
+                print(row, flush=True)
+        if args.json:
+            for c in cases:
+                print(json.dumps({"radius_m": radius, **case_json(c)}), flush=True)
     return 0

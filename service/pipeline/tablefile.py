@@ -234,11 +234,35 @@ class Table:
             out["axes"]["layout"] = "arrays are (radius_m, radius_b_m, velocity)"
         if "charge_density_C_m2" in self.arrays:
             out["charge_density_C_m2"] = float(np.asarray(self.arrays["charge_density_C_m2"]))
+        if "beyond_hertz_load_fraction_mean" in self.arrays:
+            out["validity"] = validity_summary(self.arrays["beyond_hertz_load_fraction_mean"])
         for key in ("achieved_ra_m", "achieved_rq_m"):
             if key in self.arrays and np.size(self.arrays[key]):
                 a = np.asarray(self.arrays[key], dtype=float)
                 out[key] = {"mean": float(a.mean()), "std": float(a.std()), "n": int(a.size)}
         return out
+
+
+VALIDITY_WARN_FRACTION = 0.5
+"""Cells where more than this fraction of the load is beyond the Hertz range are listed."""
+
+
+def validity_summary(fraction: Any) -> dict[str, Any]:
+    """Where a table leaves the Hertz range: from ``beyond_hertz_load_fraction_mean`` (R, V).
+
+    Returns the largest fraction, the number of cells above :data:`VALIDITY_WARN_FRACTION`
+    and the criterion (δ/r_tip > :data:`roughcharge.core.contact.HERTZ_RANGE_LIMIT` or δ > a,
+    issue 15).
+    """
+    from roughcharge.core.contact import HERTZ_RANGE_LIMIT
+
+    f = np.asarray(fraction, dtype=float)
+    return {
+        "beyond_hertz_load_fraction_max": float(np.max(f)) if f.size else 0.0,
+        "cells_beyond_half_load": int(np.sum(f > VALIDITY_WARN_FRACTION)),
+        "cells": int(f.size),
+        "criterion": f"asperity delta/r_tip > {HERTZ_RANGE_LIMIT} or delta > height",
+    }
 
 
 def make_table(

@@ -38,12 +38,14 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, model_validator
+from roughcharge.core.contact import MODELS as CORE_MODELS
 from roughcharge.core.materials import DENSITY_RANGE_KG_M3, YOUNGS_MODULUS_RANGE_PA
 from roughcharge.core.roughness import WAVEVECTOR_RANGE_M_INV
 
-MODELS = ("smooth", "macro", "pastewka", "persson")
+MODELS = CORE_MODELS
 """Contact models (PHYSICS.md §3-§4): smooth Hertz, macro-asperities, and the two
-micro-roughness corrections."""
+micro-roughness corrections; ``*-coupled``: the same with exact asperity profiles and the
+elastic coupling through the bulk (``roughcharge.core.coupled``, issue 15)."""
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
 
@@ -270,7 +272,15 @@ class TableSpec(BaseModel):
     roughness: RoughnessSpec | None = Field(
         None, description="particle roughness (preset or inline); not needed for 'smooth'"
     )
-    model: Literal["smooth", "macro", "pastewka", "persson"] = Field(
+    model: Literal[
+        "smooth",
+        "macro",
+        "pastewka",
+        "persson",
+        "macro-coupled",
+        "pastewka-coupled",
+        "persson-coupled",
+    ] = Field(
         description="contact model: smooth Hertz, macro-asperities, or with the Pastewka & "
         "Robbins / Persson micro-roughness correction"
     )

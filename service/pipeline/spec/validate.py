@@ -208,7 +208,7 @@ def validate_spec(
         if spec.roughness is None:
             raise ParameterError("roughness", f"required for model {spec.model!r}")
         rough = resolve_roughness(spec.roughness, reg)
-        if spec.model in ("pastewka", "persson") and rough.micro_rms_slope() is None:
+        if spec.model.split("-")[0] in ("pastewka", "persson") and rough.micro_rms_slope() is None:
             raise ParameterError(
                 "roughness.psd",
                 f"model {spec.model!r} needs the micro-roughness: give 'psd' or 'rms_slope'",

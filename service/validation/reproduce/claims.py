@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +23,7 @@ from .experiments import (
     ImpactStudy,
     PlateStudy,
     RoughnessStudy,
+    SlopeStudy,
 )
 
 FloatArray = NDArray[np.float64]
@@ -299,6 +300,58 @@ def reconstruction_claim(imp: ImpactStudy, target_ra_m: float, target_rq_m: floa
         "|ΔRa|, |ΔRq| ≤ 15 % (ensemble mean)",
         "Ra, Rq are exact layer moments over the seeded cap (core/reconstruction.py).",
         {"ra_m": imp.achieved_ra_m, "rq_m": imp.achieved_rq_m},
+    )
+
+
+def under_reading(claim: Claim, reading: str, rms_slope: float) -> Claim:
+    """A claim measured under another PSD reading (PHYSICS.md §1): id ``<id>@<reading>``."""
+    return replace(
+        claim,
+        id=f"{claim.id}@{reading}",
+        claim=f"[{reading} PSD reading, h'_rms = {rms_slope:.3g}] {claim.claim}",
+        note=(
+            f"Same ensembles as '{claim.id}' with the {reading} micro-roughness (preset "
+            f"pe-{'paper-literal' if reading == 'paper-literal' else 'nascent'}); the note of "
+            f"'{claim.id}' on h'_rms ≈ 0.03 applies to the Rq-calibrated reading only. "
+            "The macro model does not depend on the reading."
+        ),
+    )
+
+
+def slope_claim(ss: SlopeStudy) -> Claim:
+    """What the headline smooth/rough area ratio depends on: h'_rms (both PSD readings)."""
+    vals: dict[str, Any] = {}
+    parts = []
+    for name, s in ss.readings.items():
+        per_u = {
+            f"{u:.3g}": float(np.exp(np.interp(math.log(s), np.log(ss.rms_slope), np.log(r))))
+            for u, r in zip(ss.velocity_m_s, ss.ratio["persson"].T, strict=True)
+        }
+        vals[name] = {"rms_slope": s, "persson_ratio": per_u}
+        parts.append(
+            f"{name} (h'_rms = {s:.3g}): "
+            + ", ".join(f"{v:.3g} at {u} m/s" for u, v in per_u.items())
+        )
+    lo, hi = ss.readings.values()
+    hi_ratio = vals["paper-literal"]["persson_ratio"]
+    holds = bool(
+        min(hi_ratio.values()) >= 3.0 / 2 and 1000.0 / 2 <= max(hi_ratio.values()) <= 2000.0
+    )
+    return Claim(
+        "area_ratio_vs_slope",
+        "The smooth/rough area ratio (Persson, 0.05–5 m/s) under both readings of the "
+        "paper's PSD (fig6_area_ratio_vs_slope.png)",
+        "3–1000",
+        "; ".join(parts),
+        holds,
+        "paper-literal reading: both ends within a factor 2 of 3 and 1000",
+        f"Interpolated (log-log) in a sweep of h'_rms = "
+        f"{', '.join(f'{s:g}' for s in ss.rms_slope)} ({ss.surfaces} surfaces, the macro "
+        f"asperities of pe-nascent in every case). The micro factor grows with h'_rms; the "
+        f"Rq-calibrated reading (h'_rms = {lo:.2g}) leaves it ≈ 1, the paper-literal one "
+        f"(h'_rms = {hi:.2g}) brings the ratio at 0.05 m/s to "
+        f"{hi_ratio[f'{ss.velocity_m_s[0]:.3g}']:.3g}, towards but not at the paper's 1000.",
+        vals,
     )
 
 

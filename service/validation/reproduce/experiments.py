@@ -38,7 +38,7 @@ from roughcharge.core.exceptions import ParameterError
 from roughcharge.core.impact import impact_state, solve_plane_for_load
 from roughcharge.core.materials import Material, effective_modulus_Pa, get_material
 from roughcharge.core.reconstruction import SurfaceSet, reconstruct
-from roughcharge.core.roughness import PE_NASCENT, Roughness
+from roughcharge.core.roughness import PE_NASCENT, PE_PAPER_LITERAL, Roughness
 
 FloatArray = NDArray[np.float64]
 ProgressFn = Callable[[float, str], None]
@@ -55,6 +55,15 @@ SHAKER_RADIUS_M = 400e-6
 
 ILLUSTRATIVE_REFERENCE_CHARGE_C = -1.0e-11
 """q_∞ at the reference point used to fix σ_q (C); only ratios are compared with the paper."""
+
+PSD_READINGS = {"rq-calibrated": PE_NASCENT, "paper-literal": PE_PAPER_LITERAL}
+"""The two readings of the paper's PE PSD (PHYSICS.md §1): presets by reading."""
+
+SLOPE_SWEEP = (0.01, 0.03, 0.1, 0.3, 1.0, 2.95)
+"""Micro h'_rms of the smooth/rough area-ratio sweep (the two readings give ≈ 0.03 and 2.95)."""
+
+SLOPE_VELOCITIES_M_S = (0.05, 0.91, 5.0)
+"""Velocities of the h'_rms sweep (m/s)."""
 
 ROUGH_MODELS = ("macro", "pastewka", "persson")
 """The rough contact models of the paper's Fig. "Impact_Area"."""
@@ -103,14 +112,18 @@ def _pe_steel() -> tuple[Material, Material]:
 
 
 def shaker_spec(
-    model: str, surfaces: int, seed: int, velocities: Sequence[float] | None = None
+    model: str,
+    surfaces: int,
+    seed: int,
+    velocities: Sequence[float] | None = None,
+    roughness: Roughness = PE_NASCENT,
 ) -> EnsembleSpec:
     """The ensemble of the paper's Figs. "Impact_Area" and "Mc" for one contact model."""
     particle, wall = _pe_steel()
     return EnsembleSpec(
         particle,
         wall,
-        None if model == "smooth" else PE_NASCENT,
+        None if model == "smooth" else roughness,
         model,
         tuple(velocities) if velocities is not None else impact_velocities(),
         (SHAKER_RADIUS_M,),
@@ -176,8 +189,13 @@ def impact_study(
     pool: PoolFactory | None = None,
     batch_size: int | None = None,
     progress: ProgressFn | None = None,
+    roughness: Roughness = PE_NASCENT,
 ) -> ImpactStudy:
-    """Run the smooth and the three rough ensembles of the shaker figures (paper §3.1)."""
+    """Run the smooth and the three rough ensembles of the shaker figures (paper §3.1).
+
+    ``roughness`` selects the PSD reading (:data:`PSD_READINGS`); the macro ensemble does not
+    depend on it (same sizes, no micro-roughness).
+    """
     models = ("smooth", *ROUGH_MODELS)
     area_mean: dict[str, FloatArray] = {}
     area_std: dict[str, FloatArray] = {}
@@ -189,7 +207,7 @@ def impact_study(
     vel = np.zeros(0)
     smooth = np.zeros(0)
     for k, model in enumerate(models):
-        spec = shaker_spec(model, surfaces, seed)
+        spec = shaker_spec(model, surfaces, seed, roughness=roughness)
         sub = _sub(
             progress,
             k / len(models),
@@ -215,6 +233,67 @@ def impact_study(
             rq = float(np.mean(out["achieved_rq_m"]))
     return ImpactStudy(
         vel, area_mean, area_std, sat_mean, sat_std, smooth, sigma, force, surfaces, ra, rq
+    )
+
+
+@dataclass(frozen=True)
+class SlopeStudy:
+    """Smooth/rough real-area ratio vs the micro-roughness slope h'_rms (r = 400 µm).
+
+    Attributes
+    ----------
+    rms_slope : ndarray (S,)
+    velocity_m_s : ndarray (V,)
+    ratio : dict model -> ndarray (S, V)
+        Smooth Hertz area / ensemble-mean real area, for ``pastewka`` and ``persson``.
+    macro_ratio : ndarray (V,)
+        Smooth / macro (no micro-roughness) area ratio.
+    readings : dict reading -> float
+        h'_rms of each PSD reading.
+    surfaces : int
+    """
+
+    rms_slope: FloatArray
+    velocity_m_s: FloatArray
+    ratio: dict[str, FloatArray]
+    macro_ratio: FloatArray
+    readings: dict[str, float]
+    surfaces: int
+
+
+def slope_study(
+    surfaces: int,
+    seed: int,
+    *,
+    slopes: Sequence[float] = SLOPE_SWEEP,
+    velocities: Sequence[float] = SLOPE_VELOCITIES_M_S,
+    progress: ProgressFn | None = None,
+) -> SlopeStudy:
+    """What the paper's headline (smooth/rough area 3–1000) depends on: h'_rms of the PSD.
+
+    pe-nascent's asperities with the micro slope set to each value of ``slopes`` (Pastewka:
+    h'_rms; Persson: ∫q³C dq = h'_rms²/(2π)), PE on steel, r = 400 µm.
+    """
+    vel = tuple(float(v) for v in velocities)
+    ratio = {m: np.zeros((len(slopes), len(vel))) for m in ("pastewka", "persson")}
+    macro = build_ensemble(shaker_spec("macro", surfaces, seed, vel))
+    smooth = macro["smooth_contact_area_m2"][0]
+    steps = len(slopes) * 2
+    for i, s in enumerate(slopes):
+        rough = PE_NASCENT.with_updates(name="", rms_slope=float(s))
+        for k, m in enumerate(("pastewka", "persson")):
+            out = build_ensemble(shaker_spec(m, surfaces, seed, vel, roughness=rough))
+            ratio[m][i] = smooth / out["real_contact_area_m2_mean"][0]
+            if progress is not None:
+                progress((2 * i + k + 1) / steps, f"h'_rms = {s:.3g}: {m}")
+    readings = {k: float(r.micro_rms_slope() or math.nan) for k, r in PSD_READINGS.items()}
+    return SlopeStudy(
+        np.asarray(slopes, dtype=float),
+        np.asarray(vel),
+        ratio,
+        np.asarray(smooth / macro["real_contact_area_m2_mean"][0]),
+        readings,
+        surfaces,
     )
 
 

@@ -19,6 +19,7 @@ from .experiments import (
     ImpactStudy,
     PlateStudy,
     RoughnessStudy,
+    SlopeStudy,
     SurfaceMaps,
 )
 
@@ -280,3 +281,26 @@ def force_maps(maps: SurfaceMaps, path: Path) -> Path:
     fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path
+
+
+def area_ratio_vs_slope(ss: SlopeStudy, path: Path) -> Path:
+    """Smooth/rough area ratio against the micro slope h'_rms, both PSD readings marked."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    styles = ("-", "--", ":")
+    for j, u in enumerate(ss.velocity_m_s):
+        ls = styles[j % len(styles)]
+        for m in ("pastewka", "persson"):
+            ax.loglog(
+                ss.rms_slope, ss.ratio[m][:, j], color=COLORS[m], ls=ls, label=f"{m}, {u:.3g} m/s"
+            )
+        ax.axhline(ss.macro_ratio[j], color=COLORS["macro"], ls=ls, lw=0.8)
+    for name, s in ss.readings.items():
+        ax.axvline(s, color="0.5", lw=0.8)
+        ax.text(s, ax.get_ylim()[1], f" {name}", rotation=90, va="top", fontsize=7)
+    ax.axhspan(3, 1000, color="0.9", zorder=0, label="paper: 3–1000")
+    ax.set_xlabel("micro-roughness h'_rms (2D)")
+    ax.set_ylabel("A_smooth / A_rough")
+    ax.set_title(f"PE on steel, r = 400 µm, {ss.surfaces} surfaces (macro: thin lines)")
+    ax.legend(fontsize=6, ncol=2)
+    return _save(fig, path)

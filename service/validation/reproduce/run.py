@@ -26,7 +26,14 @@ ProgressFn = Callable[[float, str], None]
 DEFAULT_SURFACES = {"shaker": 2000, "sweep": 500, "plates": 500}
 
 #: Share of the total run time of each stage (progress reporting only).
-_STAGES = (("impact", 0.12), ("sweep", 0.5), ("plates", 0.23), ("maps", 0.15))
+_STAGES = (
+    ("impact", 0.12),
+    ("literal", 0.1),
+    ("slopes", 0.05),
+    ("sweep", 0.4),
+    ("plates", 0.2),
+    ("maps", 0.13),
+)
 
 
 @dataclass(frozen=True)
@@ -113,6 +120,15 @@ def reproduce(
         batch_size=batch(sizes["shaker"]),
         progress=_stage(progress, "impact"),
     )
+    literal = ex.impact_study(
+        sizes["shaker"],
+        seed,
+        pool=pool,
+        batch_size=batch(sizes["shaker"]),
+        progress=_stage(progress, "literal"),
+        roughness=ex.PSD_READINGS["paper-literal"],
+    )
+    slopes = ex.slope_study(min(sizes["shaker"], 200), seed, progress=_stage(progress, "slopes"))
     rs = ex.roughness_study(
         sizes["sweep"],
         seed,
@@ -144,7 +160,9 @@ def reproduce(
         "roughness_charge": fg.roughness_charge(rs, out / "fig4_roughness_charge.png"),
         "reconstruction": fg.reconstruction(maps, out / "fig5a_reconstruction.png"),
         "force_maps": fg.force_maps(maps, out / "fig5b_force_maps.png"),
+        "area_ratio_vs_slope": fg.area_ratio_vs_slope(slopes, out / "fig6_area_ratio_vs_slope.png"),
     }
+    s_lit = slopes.readings["paper-literal"]
     claims = [
         cl.area_ratio_claim(imp),
         cl.smooth_error_claim(imp),
@@ -152,6 +170,12 @@ def reproduce(
         cl.models_agree_claim(imp),
         cl.plate_claim(ps, scale, disks),
         cl.reconstruction_claim(imp, PE_NASCENT.ra_m, PE_NASCENT.rq_m),
+        # the PSD-dependent claims again under the paper-literal reading (PHYSICS.md §1); the
+        # others use the macro model or the Rq sweep and are the same under both readings
+        cl.under_reading(cl.area_ratio_claim(literal), "paper-literal", s_lit),
+        cl.under_reading(cl.smooth_error_claim(literal), "paper-literal", s_lit),
+        cl.under_reading(cl.models_agree_claim(literal), "paper-literal", s_lit),
+        cl.slope_claim(slopes),
     ]
     elapsed = time.perf_counter() - t0
     meta: dict[str, Any] = {
@@ -161,7 +185,8 @@ def reproduce(
         "workers": n_workers,
         "particle": "PE (E = 500 MPa, ν = 0.40, ρ = 970 kg/m³) on stainless steel, r = 400 µm",
         "roughness": "pe-nascent (Ra 1.8 µm, Rq 2.1 µm, hemispheres, Gaussian sizes); "
-        f"micro h'_rms = {PE_NASCENT.micro_rms_slope():.3g}",
+        f"micro h'_rms = {PE_NASCENT.micro_rms_slope():.3g} (Rq-calibrated PSD reading); "
+        f"claims marked @paper-literal use pe-paper-literal, h'_rms = {s_lit:.3g}",
         "calibration": "σ_q per model from q∞ = -10 pC at 0.91 m/s (illustrative; ratios only)",
         "elapsed_s": round(elapsed, 1),
     }
@@ -190,6 +215,16 @@ def reproduce(
             "rq_m": _json_list(ps.rq_m),
             "normalised_mean": _json_list(ps.normalised_mean),
             "normalised_std": _json_list(ps.normalised_std),
+        },
+        "slope_sweep": {
+            "rms_slope": _json_list(slopes.rms_slope),
+            "velocity_m_s": _json_list(slopes.velocity_m_s),
+            **{f"{m}_ratio": _json_list(v) for m, v in slopes.ratio.items()},
+            "macro_ratio": _json_list(slopes.macro_ratio),
+            "readings": slopes.readings,
+        },
+        "impact_paper_literal": {
+            f"{m}_area_mean_m2": _json_list(literal.area_mean_m2[m]) for m in ex.ROUGH_MODELS
         },
         "figures": {k: v.name for k, v in figs.items()},
     }
