@@ -124,6 +124,10 @@ class PairEnsembleSpec:
     def __post_init__(self) -> None:
         if self.model not in MODELS:
             raise UnknownNameError("contact model", self.model, MODELS)
+        if self.model.endswith("-coupled"):
+            raise ParameterError(
+                "model", f"{self.model!r}: the coupled variants are for particle-wall impacts"
+            )
         if self.model != "smooth" and self.equivalent_roughness is None:
             raise ParameterError("roughness", f"model {self.model!r} needs roughness")
         for name in ("velocity_m_s", "radius_m", "radius_b_m"):
@@ -295,7 +299,7 @@ def reduce_pair_batches(
         (A, B, V): ``real_contact_area_m2_mean|_std|_q05|_q50|_q95``,
         ``macro_contact_area_m2_mean``, ``apparent_contact_area_m2_mean``,
         ``max_compression_m_mean|_std``, ``max_force_N_mean``, ``contact_time_s_mean``,
-        ``flattened_asperities_mean``, ``impact_charge_C_mean|_std`` (charge gained by an
+        ``beyond_hertz_load_fraction_mean``, ``impact_charge_C_mean|_std`` (charge gained by an
         uncharged a from an uncharged b), ``smooth_contact_area_m2``; (A, B):
         ``reduced_radius_m``, ``reduced_mass_kg``; (A, B, V, Q):
         ``real_contact_area_m2_quantiles`` with ``quantile_levels`` (Q); scalars
@@ -367,7 +371,7 @@ def reduce_pair_batches(
         "max_compression_m_std": std(arrays["max_compression_m"]),
         "max_force_N_mean": mean(arrays["max_force_N"]),
         "contact_time_s_mean": mean(arrays["contact_time_s"]),
-        "flattened_asperities_mean": mean(arrays["n_flattened"]),
+        "beyond_hertz_load_fraction_mean": mean(arrays["beyond_hertz_fraction"]),
         "impact_charge_C_mean": mean(dq),
         "impact_charge_C_std": std(dq),
         "smooth_contact_area_m2": np.asarray(smooth_area),

@@ -146,3 +146,12 @@ def test_newton_converges_with_the_core_deep_in_contact() -> None:
     # at 12 µm the core's contact radius (≈ 65 µm) covers the ring of asperities at 40 µm
     assert math.sqrt(395e-6 * st.delta_m[0]) > 45e-6
     assert np.all(st.delta_m[1:] > 0)
+
+
+def test_pair_tables_refuse_the_coupled_variants() -> None:
+    from roughcharge.core.exceptions import ParameterError
+    from roughcharge.core.pair_ensemble import PairEnsembleSpec
+
+    pe = get_material("PE")
+    with pytest.raises(ParameterError, match="particle-wall"):
+        PairEnsembleSpec(pe, pe, PE_NASCENT, None, "macro-coupled", (1.0,), (4e-4,), (4e-4,))
