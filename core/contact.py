@@ -527,4 +527,9 @@ def _asperity_sums_compiled(
     rho_out = np.empty(m)
     sums_k(d, force, area, ratio, geom.height_m, geom.rho_m, n, sums, rho_out)
     keys = ("force_N", "energy_J", "macro_area_m2", "real_area_m2", "n_contacts", "n_flattened")
-    return {k: sums[q] for q, k in enumerate(keys)}, rho_out
+    out = {k: sums[q] for q, k in enumerate(keys)}
+    # load beyond the Hertz range (issue 15), as in the numpy path (same order of summation)
+    tip, a = geom.tip_radius_m[:n], geom.height_m[:n]
+    beyond = (d > 0) & ((d > HERTZ_RANGE_LIMIT * tip) | (d > a))
+    out["beyond_hertz_force_N"] = _colsum(np.where(beyond, force, 0.0))
+    return out, rho_out
