@@ -5,7 +5,7 @@ Reference: Jantač et al., "Triboelectric Charging Model for Particles with Roug
 Surfaces", Advanced Powder Technology (``shared/paper``); corrections in ``PHYSICS.md``.
 """
 
-MODEL_VERSION = "1.1.0"
+MODEL_VERSION = "1.2.0"
 """Version of the physics model; part of every table's identity.
 
 Bump it with every change that alters computed results (``tests/test_model_version.py``

@@ -105,7 +105,7 @@ def test_particle_wall_ids_unchanged_and_collision_default() -> None:
         "charging",
     }
     assert set(normalized_spec(paper)["charging"]) == {"reference"}
-    if MODEL_VERSION == "1.1.0":  # the id main had before this change
+    if MODEL_VERSION == "1.1.0":  # the id this spec had before issue 15 bumped the version
         assert table_id(paper) == "250e7de19e12950bb0d115192bb290e6"
     explicit = validate_spec({**copy.deepcopy(PAPER_CASE_SPEC), "collision": "particle-wall"})
     assert table_id(explicit) == table_id(paper)
