@@ -10,17 +10,18 @@ from typing import Any
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
-from roughcharge.core import MODEL_VERSION, wire
+from roughcharge.core import wire
 from roughcharge.core.interpolation import charge_collisions, charge_pair_collisions
 from roughcharge.service.api.app import create_app
 from roughcharge.service.api.settings import Settings
 from roughcharge.service.pipeline.spec import (
     PAPER_CASE_SPEC,
     normalized_spec,
+    normalized_spec_json,
     table_id,
     validate_spec,
 )
-from roughcharge.service.pipeline.tablefile import table_from_npz_bytes
+from roughcharge.service.pipeline.tablefile import identity_hash, table_from_npz_bytes
 
 from tests.helpers import wait_ready
 
@@ -105,8 +106,9 @@ def test_particle_wall_ids_unchanged_and_collision_default() -> None:
         "charging",
     }
     assert set(normalized_spec(paper)["charging"]) == {"reference"}
-    if MODEL_VERSION == "1.1.0":  # the id this spec had before issue 15 bumped the version
-        assert table_id(paper) == "250e7de19e12950bb0d115192bb290e6"
+    # the canonical form is byte-identical to main's before issue 11: hashed with the model
+    # version of that time it gives that time's id
+    assert identity_hash(normalized_spec_json(paper), "1.1.0") == "250e7de19e12950bb0d115192bb290e6"
     explicit = validate_spec({**copy.deepcopy(PAPER_CASE_SPEC), "collision": "particle-wall"})
     assert table_id(explicit) == table_id(paper)
     pp = validate_spec(copy.deepcopy(PP_SPEC))
