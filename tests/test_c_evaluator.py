@@ -20,10 +20,15 @@ import struct
 import subprocess
 import zlib
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
-from roughcharge.core.interpolation import InterpolationInputError, charge_collisions
+from roughcharge.core.interpolation import (
+    InterpolationInputError,
+    charge_collisions,
+    charge_pair_collisions,
+)
 from roughcharge.service.cli import main
 from roughcharge.service.pipeline.rctable import export_rctable, read_rctable
 from roughcharge.service.pipeline.tablefile import (
@@ -328,3 +333,315 @@ def test_fortran_binding(tmp_path: Path) -> None:
     np.testing.assert_allclose(rows[:, 5], want["charge_after_C"], rtol=1e-12, atol=0)
     assert "error: normal_velocity_m_s[1]: must be finite and > 0" in proc.stdout
     assert "open failed:" in proc.stdout and "cannot open" in proc.stdout
+
+
+# ---------------------------------------------------------------------------------------------
+# particle-particle tables (collision kind 1): rc_table_charge_pp
+# ---------------------------------------------------------------------------------------------
+
+E_B_C_M2 = 8.8541878128e-12 * 3.0e6  # ε₀ E_b: breakdown surface charge density (C/m²)
+
+
+def _pp_table(
+    radius_m: np.ndarray, radius_b_m: np.ndarray, velocity_m_s: np.ndarray, zero: bool = False
+) -> Table:
+    aa, bb, uu = np.meshgrid(radius_m, radius_b_m, velocity_m_s, indexing="ij")
+    rng = np.random.default_rng(11)
+    reduced = aa * bb / (aa + bb)
+    area = 3e-2 * reduced**1.6 * uu**0.8 * np.exp(0.2 * rng.standard_normal(aa.shape))
+    if zero:  # a zero anywhere: A_r interpolates linearly
+        area[0, 0, 0] = 0.0
+    levels = np.array([0.1, 0.5, 0.9])
+    arrays = {
+        "radius_m": radius_m,
+        "radius_b_m": radius_b_m,
+        "velocity_m_s": velocity_m_s,
+        "real_contact_area_m2_mean": area,
+        "real_contact_area_m2_quantiles": area[..., None] * (0.5 + levels),
+        "quantile_levels": levels,
+        "flattened_asperities_mean": np.round(area * 1e9),
+        "reduced_radius_m": reduced[:, :, 0],
+        "charge_density_C_m2": np.array(-1.5e-5),
+    }
+    return make_table(arrays, "{}", identity_hash("{}", "test"), {"model_version": "test"})
+
+
+PP_TABLES = {
+    "uniform": (np.geomspace(1e-4, 1e-3, 5), np.geomspace(1e-4, 2e-3, 6), np.geomspace(0.1, 5, 7)),
+    "nonuniform-zero": (
+        np.array([1e-4, 1.3e-4, 2.9e-4, 8e-4]),
+        np.array([1e-4, 1.1e-4, 5e-4]),
+        np.array([0.05, 0.1, 0.7, 0.75, 6.0]),
+    ),
+    "one-radius-b": (np.geomspace(2e-4, 1e-3, 3), np.array([5e-4]), np.geomspace(0.2, 2, 4)),
+}
+
+
+def _pp_queries(table: Table, n: int, seed: int) -> dict[str, np.ndarray]:
+    """Random PP collisions: a third inside, on nodes, out of range per axis; charges up to
+    ±1.2× the breakdown limit (so the clip acts), a tenth uncharged."""
+    rng = np.random.default_rng(seed)
+
+    def axis(nodes: np.ndarray) -> np.ndarray:
+        lo, hi = np.log(nodes[0]), np.log(nodes[-1])
+        inside = np.exp(rng.uniform(lo, hi, n))
+        on = rng.choice(nodes, n)
+        out = np.exp(rng.uniform(lo - 1.5, hi + 1.5, n))
+        return np.choose(rng.integers(0, 3, n), [inside, on, out])
+
+    ra, rb = axis(table.radius_m), axis(table.arrays["radius_b_m"])
+    u = axis(table.velocity_m_s)
+    qa = E_B_C_M2 * 4 * np.pi * ra**2 * rng.uniform(-1.2, 1.2, n)
+    qb = E_B_C_M2 * 4 * np.pi * rb**2 * rng.uniform(-1.2, 1.2, n)
+    qa[rng.random(n) < 0.1] = 0.0
+    qb[rng.random(n) < 0.1] = 0.0
+    return {
+        "normal_velocity_m_s": u,
+        "radius_m": ra,
+        "radius_b_m": rb,
+        "charge_C": qa,
+        "charge_b_C": qb,
+    }
+
+
+PP_KEYS = (
+    "delta_charge_C",
+    "delta_charge_b_C",
+    "real_contact_area_m2",
+    "charge_after_C",
+    "charge_b_after_C",
+)
+
+
+def _run_pp(driver: Path, table_file: Path, tmp: Path, b: dict[str, np.ndarray | None]) -> Any:
+    u = b["normal_velocity_m_s"]
+    assert u is not None
+    qa, qb = b.get("charge_C"), b.get("charge_b_C")
+    flags = 4 | (qa is not None) | (qb is not None) << 1
+    inp = struct.pack("<QQ", u.size, flags)
+    for key in ("normal_velocity_m_s", "radius_m", "radius_b_m", "charge_C", "charge_b_C"):
+        if b.get(key) is not None:
+            inp += np.ascontiguousarray(b[key], dtype="<f8").tobytes()
+    (tmp / "in.bin").write_bytes(inp)
+    return subprocess.run(
+        [str(driver), str(table_file), str(tmp / "in.bin"), str(tmp / "out.bin")],
+        capture_output=True,
+        text=True,
+        env=SAN_ENV,
+        timeout=120,
+    )
+
+
+def _charge_pp_c(
+    driver: Path, table_file: Path, tmp: Path, b: dict[str, np.ndarray | None]
+) -> dict[str, np.ndarray]:
+    proc = _run_pp(driver, table_file, tmp, b)
+    assert proc.returncode == 0, proc.stderr
+    n = np.size(b["normal_velocity_m_s"])
+    return dict(zip(PP_KEYS, np.fromfile(tmp / "out.bin").reshape(5, n), strict=True))
+
+
+def test_rctable_pp_round_trip_and_cli(tmp_path: Path) -> None:
+    """Kind 1 with the axes (radius_m, radius_b_m, velocity_m_s) and the (A, B, V) fields."""
+    table = _pp_table(*PP_TABLES["nonuniform-zero"], zero=True)
+    data = export_rctable(table, "error")
+    back = read_rctable(data)
+    assert struct.unpack_from("<II", data, 24) == (1, 1)  # kind, policy
+    assert struct.unpack_from("<I", data, 32) == (3,)  # axes
+    assert (back.collision_kind, back.out_of_range) == ("particle-particle", "error")
+    assert set(back.arrays) == {
+        "radius_m",
+        "radius_b_m",
+        "velocity_m_s",
+        "charge_density_C_m2",
+        "real_contact_area_m2_mean",
+        "flattened_asperities_mean",
+    }  # the quantile stack and the (A, B) arrays are not grid fields
+    for key in back.arrays:
+        np.testing.assert_array_equal(back.arrays[key], table.arrays[key])
+    (tmp_path / "t.npz").write_bytes(table_to_npz_bytes(table))
+    out = tmp_path / "t.rctable"
+    args = ["table", "export", str(tmp_path / "t.npz"), "--format", "rctable", "-o", str(out)]
+    assert main([*args, "--out-of-range", "error"]) == 0
+    assert out.read_bytes() == data
+
+    def forged(offset: int, fmt: str, value: int) -> bytes:
+        body = bytearray(data[:-8])
+        struct.pack_into(fmt, body, offset, value)
+        return bytes(body) + struct.pack("<II", zlib.crc32(bytes(body)), 0)
+
+    for bad in (data[:-8], forged(32, "<I", 2), forged(24, "<I", 0), forged(24, "<I", 2)):
+        with pytest.raises(TableCorruptError):
+            read_rctable(bad)
+
+
+@pytest.mark.parametrize("name", sorted(PP_TABLES))
+@pytest.mark.parametrize("policy", ["clamp", "extrapolate"])
+def test_c_pp_equals_python(driver: Path, tmp_path: Path, name: str, policy: str) -> None:
+    """10⁵ PP collisions per table and policy (with charges, with one, without): equal to
+    Python to 1e-12 relative; Δq_b = −Δq_a exactly and q_a + q_b conserved to round-off."""
+    table = _pp_table(*PP_TABLES[name], zero=name.endswith("zero"))
+    f = _write(tmp_path / "t.rctable", table, policy)
+    b = _pp_queries(table, 100_000, seed=len(name))
+    clipped = 0
+    variants = (b, {**b, "charge_b_C": None}, {**b, "charge_C": None, "charge_b_C": None})
+    for batch in variants:
+        want = charge_pair_collisions(table.arrays, out_of_range=policy, **batch)
+        got = _charge_pp_c(driver, f, tmp_path, batch)
+        for key in PP_KEYS[:3]:
+            np.testing.assert_allclose(got[key], want[key], rtol=1e-12, atol=0, err_msg=key)
+        np.testing.assert_array_equal(got["delta_charge_b_C"], -got["delta_charge_C"])
+        qa = np.zeros(b["radius_m"].size) if batch["charge_C"] is None else batch["charge_C"]
+        qb = np.zeros(b["radius_m"].size) if batch["charge_b_C"] is None else batch["charge_b_C"]
+        # q + Δq can cancel (equalising charges): 1e-12 relative to |q| + |Δq|, the size of
+        # the terms (libm's and numpy's log/exp may differ by an ulp in A_r)
+        scale = np.abs(want["delta_charge_C"])
+        for key, q in (("charge_after_C", qa), ("charge_b_after_C", qb)):
+            err = np.abs(got[key] - want[key])
+            assert np.all(err <= 1e-12 * (np.abs(q) + scale)), key
+        total = got["charge_after_C"] + got["charge_b_after_C"]
+        np.testing.assert_allclose(total, qa + qb, rtol=0, atol=1e-15 * np.max(np.abs(qa) + 1e-12))
+        # the breakdown clip acted on some collisions (Δq differs from the unclipped law)
+        eta = qa / (4 * np.pi * b["radius_m"] ** 2) - qb / (4 * np.pi * b["radius_b_m"] ** 2)
+        free = got["real_contact_area_m2"] * (-1.5e-5 - eta)
+        clipped += int(np.sum(np.abs(got["delta_charge_C"] - free) > 1e-9 * np.abs(free)))
+    assert clipped > 100
+    # the nodes themselves: the tabulated area (to round-off)
+    aa, bb, uu = np.meshgrid(
+        table.radius_m, table.arrays["radius_b_m"], table.velocity_m_s, indexing="ij"
+    )
+    nodes = {"normal_velocity_m_s": uu.ravel(), "radius_m": aa.ravel(), "radius_b_m": bb.ravel()}
+    got = _charge_pp_c(driver, f, tmp_path, nodes)
+    np.testing.assert_allclose(
+        got["real_contact_area_m2"],
+        table.arrays["real_contact_area_m2_mean"].ravel(),
+        rtol=1e-13,
+        atol=1e-300,
+    )
+
+
+def test_pp_bad_queries_name_the_same_field_and_index_as_python(
+    driver: Path, tmp_path: Path
+) -> None:
+    """NaN / zero / negative / out of range (policy error) on each PP input: status 3, the
+    message naming what Python names; a PW table refuses PP batches and vice versa."""
+    table = _pp_table(*PP_TABLES["uniform"])
+    clamp = _write(tmp_path / "c.rctable", table, "clamp")
+    strict = _write(tmp_path / "e.rctable", table, "error")
+    n = 40_000  # beyond one 16384-element chunk
+    rng = np.random.default_rng(3)
+    base = {
+        "normal_velocity_m_s": np.exp(rng.uniform(np.log(0.1), np.log(5.0), n)),
+        "radius_m": np.exp(rng.uniform(np.log(1e-4), np.log(1e-3), n)),
+        "radius_b_m": np.exp(rng.uniform(np.log(1e-4), np.log(2e-3), n)),
+        "charge_C": np.zeros(n),
+        "charge_b_C": np.zeros(n),
+    }
+    cases = [
+        ("clamp", clamp, "normal_velocity_m_s", 30_000, np.nan),
+        ("clamp", clamp, "radius_m", 20_000, 0.0),
+        ("clamp", clamp, "radius_b_m", 5, -1.0),
+        ("clamp", clamp, "charge_C", 7, np.inf),
+        ("clamp", clamp, "charge_b_C", 9, np.nan),
+        ("error", strict, "normal_velocity_m_s", 17_000, 50.0),
+        ("error", strict, "radius_b_m", 33_333, 1e-6),
+        ("error", strict, "radius_m", 100, 1.0),
+    ]
+    for policy, f, key, k, value in cases:
+        b = {name: v.copy() for name, v in base.items()}
+        b[key][k] = value
+        if key != "normal_velocity_m_s":  # a later bad velocity must not be reported first
+            b["normal_velocity_m_s"][k + 1] = np.nan
+        proc = _run_pp(driver, f, tmp_path, b)
+        assert proc.returncode == 3, proc.stderr
+        with pytest.raises(InterpolationInputError) as info:
+            charge_pair_collisions(table.arrays, out_of_range=policy, **b)
+        assert f"{info.value.field}[{info.value.index}]" in proc.stderr, proc.stderr
+    # a PW table never answers PP batches, a PP table never PW batches
+    pw = _write(tmp_path / "pw.rctable", _table(*TABLES["uniform"]))
+    proc = _run_pp(driver, pw, tmp_path, {**base, "charge_C": None, "charge_b_C": None})
+    assert proc.returncode == 3 and "a particle-wall table; use rc_table_charge" in proc.stderr
+    proc = _run(driver, clamp, tmp_path, base["normal_velocity_m_s"], base["radius_m"], None)
+    assert proc.returncode == 3 and "particle-particle table; use rc_table_charge_pp" in proc.stderr
+
+
+def test_pp_corrupt_and_truncated_files_fail_cleanly(driver: Path, tmp_path: Path) -> None:
+    """PP files: every truncation, bit flips and forged headers give status 2, never a crash."""
+    table = _pp_table(*PP_TABLES["nonuniform-zero"], zero=True)
+    data = export_rctable(table)
+    b = _pp_queries(table, 64, seed=1)
+    ok = _write(tmp_path / "ok.rctable", table)
+    assert _run_pp(driver, ok, tmp_path, b).returncode == 0
+    bad = tmp_path / "bad.rctable"
+    variants: list[bytes] = [data[:k] for k in range(0, len(data), 29)] + [data + b"\0" * 8]
+    rng = np.random.default_rng(6)
+    for pos in rng.integers(0, len(data), 60):
+        flipped = bytearray(data)
+        flipped[pos] ^= 1 << int(rng.integers(0, 8))
+        variants.append(bytes(flipped))
+
+    def forged(offset: int, fmt: str, value: int | bytes) -> bytes:
+        body = bytearray(data[:-8])
+        struct.pack_into(fmt, body, offset, value)
+        return bytes(body) + struct.pack("<II", zlib.crc32(bytes(body)), 0)
+
+    axis0 = 64 + -(-len(table.table_id) // 8) * 8  # the first axis name
+    axis1 = axis0 + 32 + 8 + 8 * table.radius_m.size
+    variants += [
+        forged(32, "<I", 2),  # a PP table with 2 axes
+        forged(36, "<I", 1000),  # quantities beyond the end
+        forged(36, "<I", 0),  # no area
+        forged(24, "<I", 2),  # unknown kind
+        forged(axis1 + 32, "<Q", 1 << 60),  # radius_b count
+        forged(axis1 + 32, "<Q", 0),
+        forged(axis1, "<8s", b"velocity"),  # axis 1 misnamed
+        forged(axis0 + 32, "<Q", (1 << 62) // 3),  # radius count
+    ]
+    for k, blob in enumerate(variants):
+        bad.write_bytes(blob)
+        proc = _run_pp(driver, bad, tmp_path, b)
+        assert proc.returncode == 2, (k, proc.returncode, proc.stderr[-2000:])
+        assert proc.stderr.startswith("rc_charge: ") and "ERROR" not in proc.stderr, proc.stderr
+
+
+def test_fortran_binding_pp(tmp_path: Path) -> None:
+    """rc_table_charge_pp through the iso_c_binding module charges like Python; a PP table
+    through rc_table_charge and a bad radius_b give the messages."""
+    gfortran = _require("gfortran")
+    gcc = _require("gcc")
+    table = _pp_table(*PP_TABLES["uniform"])
+    f = _write(tmp_path / "t.rctable", table)
+    obj = tmp_path / "roughcharge_table.o"
+    subprocess.run(
+        [gcc, "-std=c99", "-O2", "-ffp-contract=off", "-c", "-o", str(obj)]
+        + [str(CDIR / "roughcharge_table.c")],
+        check=True,
+    )
+    exe = tmp_path / "fortran_example_pp"
+    subprocess.run(
+        [
+            gfortran,
+            *("-std=f2018", "-Wall", "-Werror", "-J", tmp_path, "-o", exe),
+            *(CDIR / "roughcharge_table.f90", CDIR / "examples" / "fortran_example_pp.f90", obj),
+            "-lm",
+        ],
+        check=True,
+    )
+    proc = subprocess.run([str(exe), str(f)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr + proc.stdout
+    rows = np.array(
+        [[float(x) for x in line.split()] for line in proc.stdout.split("\n") if line[:1] == " "]
+    )
+    assert rows.shape == (4, 10)
+    want = charge_pair_collisions(
+        table.arrays,
+        normal_velocity_m_s=rows[:, 0],
+        radius_m=rows[:, 1],
+        radius_b_m=rows[:, 2],
+        charge_C=rows[:, 3],
+        charge_b_C=rows[:, 4],
+    )
+    for col, key in zip(range(5, 10), PP_KEYS, strict=True):
+        np.testing.assert_allclose(rows[:, col], want[key], rtol=1e-12, atol=0, err_msg=key)
+    np.testing.assert_array_equal(rows[:, 5], -rows[:, 6])
+    assert "error: radius_b_m[2]: must be finite and > 0" in proc.stdout

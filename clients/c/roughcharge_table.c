@@ -58,10 +58,21 @@ typedef struct {
     double sign;               /* +1 / -1: g = ln|f| with that sign; 0: g = f */
 } rc_field;
 
+/* a particle-particle (A, B, V) field: _trilinear_coefficients, c[k] of every cell */
+typedef struct {
+    size_t n_cells;
+    double *c[8]; /* g = c0 + s (c1 + t (c4 + w c7) + w c5) + t (c2 + w c6) + w c3 */
+    double sign;
+} rc_field3;
+
 struct rc_table {
+    int kind; /* 0 particle-wall, 1 particle-particle */
     rc_axis radius, velocity;
-    size_t n_v_cells;
+    rc_axis radius_b;  /* particle-particle only */
+    size_t n_v_cells;  /* cells along velocity */
+    size_t n_b_cells;  /* cells along radius_b (particle-particle) */
     rc_field area, saturation;
+    rc_field3 area3; /* particle-particle */
     int has_saturation;
     int policy;
     double sigma;
@@ -133,6 +144,10 @@ static void field_free(rc_field *f) {
     free(f->c1);
     free(f->c2);
     free(f->c3);
+}
+
+static void field3_free(rc_field3 *f) {
+    for (int k = 0; k < 8; ++k) free(f->c[k]);
 }
 
 /* ------------------------------------------------------------------ axis */
@@ -261,6 +276,54 @@ static int field_init(rc_field *f, const double *values, size_t nr, size_t nv, c
     return 0;
 }
 
+/* _trilinear_coefficients of values[(i * nb + j) * nv + k] (radius a i, radius b j,
+ * velocity k); degenerate axes (one node) are padded as there. */
+static int field3_init(rc_field3 *f, const double *values, size_t na, size_t nb, size_t nv,
+                       char *err, size_t errlen) {
+    const size_t pa = na > 1 ? na : 2, pb = nb > 1 ? nb : 2, pv = nv > 1 ? nv : 2;
+    f->n_cells = (pa - 1) * (pb - 1) * (pv - 1);
+    for (int k = 0; k < 8; ++k) {
+        f->c[k] = malloc(f->n_cells * sizeof(double));
+        if (f->c[k] == NULL) {
+            set_err(err, errlen, "out of memory");
+            return -1;
+        }
+    }
+    int positive = 1, negative = 1;
+    for (size_t k = 0; k < na * nb * nv; ++k) {
+        positive = positive && values[k] > 0;
+        negative = negative && values[k] < 0;
+    }
+    f->sign = positive ? 1.0 : (negative ? -1.0 : 0.0);
+    size_t cell = 0;
+    for (size_t i = 0; i + 1 < pa; ++i) {
+        const size_t i0 = i < na - 1 ? i : na - 1, i1 = i + 1 < na - 1 ? i + 1 : na - 1;
+        for (size_t j = 0; j + 1 < pb; ++j) {
+            const size_t j0 = j < nb - 1 ? j : nb - 1, j1 = j + 1 < nb - 1 ? j + 1 : nb - 1;
+            for (size_t k = 0; k + 1 < pv; ++k, ++cell) {
+                const size_t k0 = k < nv - 1 ? k : nv - 1, k1 = k + 1 < nv - 1 ? k + 1 : nv - 1;
+#define RC_AT(a, b, v) values[((a) * nb + (b)) * nv + (v)]
+                double g[8] = {RC_AT(i0, j0, k0), RC_AT(i1, j0, k0), RC_AT(i0, j1, k0),
+                               RC_AT(i0, j0, k1), RC_AT(i1, j1, k0), RC_AT(i1, j0, k1),
+                               RC_AT(i0, j1, k1), RC_AT(i1, j1, k1)};
+#undef RC_AT
+                if (f->sign != 0.0)
+                    for (int q = 0; q < 8; ++q) g[q] = log(fabs(g[q]));
+                /* g000 g100 g010 g001 g110 g101 g011 g111 = g[0] ... g[7] */
+                f->c[0][cell] = g[0];
+                f->c[1][cell] = g[1] - g[0];
+                f->c[2][cell] = g[2] - g[0];
+                f->c[3][cell] = g[3] - g[0];
+                f->c[4][cell] = g[4] - g[1] - g[2] + g[0];
+                f->c[5][cell] = g[5] - g[1] - g[3] + g[0];
+                f->c[6][cell] = g[6] - g[2] - g[3] + g[0];
+                f->c[7][cell] = g[7] - g[4] - g[5] - g[6] + g[1] + g[2] + g[3] - g[0];
+            }
+        }
+    }
+    return 0;
+}
+
 /* _evaluate_cells for one query. */
 static inline double field_eval(const rc_field *f, size_t cell, double s, double t) {
     double tmp = f->c3[cell];
@@ -367,6 +430,36 @@ RC_KERNEL static void block_poly(const rc_field *f, size_t m, const int *restric
     }
 }
 
+/* trilinear polynomial of _evaluate_trilinear, before exp, in its operation order */
+RC_KERNEL static void block_poly3(const rc_field3 *f, size_t m, const int *restrict cell,
+                                  const double *restrict s, const double *restrict t,
+                                  const double *restrict w, double *restrict out) {
+    const double *c0 = f->c[0], *c1 = f->c[1], *c2 = f->c[2], *c3 = f->c[3];
+    const double *c4 = f->c[4], *c5 = f->c[5], *c6 = f->c[6], *c7 = f->c[7];
+    for (size_t k = 0; k < m; ++k) {
+        const int c = cell[k];
+        double tmp = c7[c];
+        tmp *= w[k];
+        tmp += c4[c];
+        tmp *= t[k];
+        tmp += c1[c];
+        double tmp2 = c5[c];
+        tmp2 *= w[k];
+        tmp += tmp2;
+        tmp *= s[k]; /* s (c1 + t (c4 + w c7) + w c5) */
+        double o = c6[c];
+        o *= w[k];
+        o += c2[c];
+        o *= t[k]; /* t (c2 + w c6) */
+        o += tmp;
+        tmp2 = c3[c];
+        tmp2 *= w[k];
+        o += tmp2;
+        o += c0[c];
+        out[k] = o;
+    }
+}
+
 /* locate one axis for a block: values x -> cell index and fractional position */
 static void block_axis(const rc_axis *a, int policy, size_t m, const double *x, double *pos,
                        int *idx) {
@@ -428,6 +521,58 @@ static void charge_block(const rc_table *t, size_t m, const double *u, const dou
         d *= factor;
         dq[k] = d;
         after[k] = q[k] + d;
+    }
+}
+
+/* np.maximum / np.minimum: a NaN in either argument is the result */
+static inline double np_max(double a, double b) { return (a >= b || a != a) ? a : b; }
+static inline double np_min(double a, double b) { return (a <= b || a != a) ? a : b; }
+
+/* charge_pair_collisions (mean mode) for m <= RC_BLOCK validated queries: the area by
+ * _evaluate_trilinear, then _pair_transfer_into (pp-condenser law with the breakdown
+ * clip), in the same operation order */
+static void charge_block_pp(const rc_table *t, size_t m, const double *u, const double *ra,
+                            const double *rb, const double *qa, const double *qb, double *dq,
+                            double *dq_b, double *area, double *after, double *after_b) {
+    double s[RC_BLOCK], tt[RC_BLOCK], w[RC_BLOCK];
+    int ia[RC_BLOCK], ib[RC_BLOCK], iu[RC_BLOCK], cell[RC_BLOCK];
+    block_axis(&t->radius, t->policy, m, ra, s, ia);
+    block_axis(&t->radius_b, t->policy, m, rb, tt, ib);
+    block_axis(&t->velocity, t->policy, m, u, w, iu);
+    const int stride_a = (int)(t->n_b_cells * t->n_v_cells), stride_b = (int)t->n_v_cells;
+    for (size_t k = 0; k < m; ++k) {
+        int c = ia[k] * stride_a;
+        c += ib[k] * stride_b;
+        c += iu[k];
+        cell[k] = c;
+    }
+    block_poly3(&t->area3, m, cell, s, tt, w, area);
+    if (t->area3.sign != 0.0) block_exp(m, t->area3.sign, area);
+    const double four_pi = 4.0 * 3.141592653589793; /* 4.0 * np.pi */
+    const double e_b = 8.8541878128e-12 * 3.0e6;   /* VACUUM_PERMITTIVITY * AIR_BREAKDOWN */
+    const double sigma = t->sigma;
+    for (size_t k = 0; k < m; ++k) {
+        const double q_a = qa ? qa[k] : 0.0, q_b = qb ? qb[k] : 0.0;
+        double area_a = ra[k] * ra[k];
+        area_a *= four_pi;
+        double area_b = rb[k] * rb[k];
+        area_b *= four_pi;
+        double d = q_a / area_a;
+        d -= q_b / area_b; /* eta_a - eta_b */
+        d = sigma - d;
+        d *= area[k];
+        area_a *= e_b; /* cap_a */
+        area_b *= e_b; /* cap_b */
+        double lim = -area_a;
+        lim -= q_a;
+        d = np_max(d, lim);
+        d = np_max(d, q_b - area_b);
+        d = np_min(d, area_a - q_a);
+        d = np_min(d, q_b + area_b);
+        dq[k] = d;
+        dq_b[k] = -d;
+        after[k] = q_a + d;
+        after_b[k] = q_b - d;
     }
 }
 
@@ -508,21 +653,25 @@ static int parse(rc_table *t, const unsigned char *data, size_t size, const char
     uint32_t kind = get_u32(data + 24), policy = get_u32(data + 28);
     uint32_t n_axes = get_u32(data + 32), n_fields = get_u32(data + 36);
     uint32_t id_len = get_u32(data + 48);
-    if (kind != 0) {
+    if (kind > 1) {
         set_err(err, errlen,
-                "%s: collision kind %u is not supported (this reader: 0 = particle-wall)", path,
-                (unsigned)kind);
+                "%s: collision kind %u is not supported (this reader: 0 = particle-wall, "
+                "1 = particle-particle)",
+                path, (unsigned)kind);
         return -1;
     }
     if (policy > POLICY_EXTRAPOLATE) {
         set_err(err, errlen, "%s: unknown out-of-range policy %u", path, (unsigned)policy);
         return -1;
     }
-    if (n_axes != 2) {
-        set_err(err, errlen, "%s: a particle-wall table needs 2 axes, file has %u", path,
+    const uint32_t want_axes = kind == 0 ? 2u : 3u;
+    if (n_axes != want_axes) {
+        set_err(err, errlen, "%s: a %s table needs %u axes, file has %u", path,
+                kind == 0 ? "particle-wall" : "particle-particle", (unsigned)want_axes,
                 (unsigned)n_axes);
         return -1;
     }
+    t->kind = (int)kind;
     t->policy = (int)policy;
     t->sigma = get_f64(data + 40);
     if (!isfinite(t->sigma)) {
@@ -537,10 +686,16 @@ static int parse(rc_table *t, const unsigned char *data, size_t size, const char
         memcpy(t->id, p, keep);
         t->id[keep] = '\0';
     }
-    static const char *const axis_names[2] = {"radius_m", "velocity_m_s"};
-    static const char *const query_names[2] = {"radius_m", "normal_velocity_m_s"};
-    rc_axis *axes[2] = {&t->radius, &t->velocity};
-    for (int k = 0; k < 2; ++k) {
+    static const char *const names_pw[2] = {"radius_m", "velocity_m_s"};
+    static const char *const names_pp[3] = {"radius_m", "radius_b_m", "velocity_m_s"};
+    static const char *const query_pw[2] = {"radius_m", "normal_velocity_m_s"};
+    static const char *const query_pp[3] = {"radius_m", "radius_b_m", "normal_velocity_m_s"};
+    const char *const *axis_names = kind == 0 ? names_pw : names_pp;
+    const char *const *query_names = kind == 0 ? query_pw : query_pp;
+    rc_axis *axes_pw[2] = {&t->radius, &t->velocity};
+    rc_axis *axes_pp[3] = {&t->radius, &t->radius_b, &t->velocity};
+    rc_axis *const *axes = kind == 0 ? axes_pw : axes_pp;
+    for (int k = 0; k < (int)want_axes; ++k) {
         const unsigned char *name = take(&c, RC_AXIS_NAME);
         const unsigned char *np = take(&c, 8);
         if (name == NULL || np == NULL) goto truncated;
@@ -555,8 +710,11 @@ static int parse(rc_table *t, const unsigned char *data, size_t size, const char
         if (axis_init(axes[k], query_names[k], axis_names[k], nodes, (size_t)n, err, errlen))
             return -1;
     }
-    const size_t nr = t->radius.n, nv = t->velocity.n, count = nr * nv;
+    const size_t nr = t->radius.n, nv = t->velocity.n, nb = kind == 0 ? 1 : t->radius_b.n;
+    if (nb > SIZE_MAX / 8 / nr / nv) goto truncated;
+    const size_t count = nr * nb * nv;
     t->n_v_cells = nv > 1 ? nv - 1 : 1;
+    t->n_b_cells = nb > 1 ? nb - 1 : 1;
     double *values = malloc(count * sizeof(double));
     if (values == NULL) {
         set_err(err, errlen, "%s: out of memory", path);
@@ -579,7 +737,7 @@ static int parse(rc_table *t, const unsigned char *data, size_t size, const char
         if (strcmp((const char *)name, "real_contact_area_m2_mean") == 0 && !have_area) {
             target = &t->area;
             have_area = 1;
-        } else if (strcmp((const char *)name, "saturation_charge_C_mean") == 0 &&
+        } else if (kind == 0 && strcmp((const char *)name, "saturation_charge_C_mean") == 0 &&
                    !t->has_saturation) {
             target = &t->saturation;
             t->has_saturation = 1;
@@ -594,7 +752,8 @@ static int parse(rc_table *t, const unsigned char *data, size_t size, const char
                 return -1;
             }
         }
-        if (field_init(target, values, nr, nv, err, errlen)) {
+        if (kind == 1 ? field3_init(&t->area3, values, nr, nb, nv, err, errlen)
+                      : field_init(target, values, nr, nv, err, errlen)) {
             free(values);
             return -1;
         }
@@ -642,6 +801,8 @@ void rc_table_close(rc_table *t) {
     if (t == NULL) return;
     axis_free(&t->radius);
     axis_free(&t->velocity);
+    axis_free(&t->radius_b);
+    field3_free(&t->area3);
     field_free(&t->area);
     field_free(&t->saturation);
     free(t);
@@ -653,6 +814,10 @@ const char *rc_table_out_of_range(const rc_table *t) { return policy_names[t->po
 const char *rc_table_id(const rc_table *t) { return t->id; }
 size_t rc_table_n_radius(const rc_table *t) { return t->radius.n; }
 size_t rc_table_n_velocity(const rc_table *t) { return t->velocity.n; }
+size_t rc_table_n_radius_b(const rc_table *t) { return t->kind == 1 ? t->radius_b.n : 0; }
+const char *rc_table_collision(const rc_table *t) {
+    return t->kind == 1 ? "particle-particle" : "particle-wall";
+}
 
 /* ------------------------------------------------------------------ charge */
 
@@ -709,6 +874,8 @@ int rc_table_charge(const rc_table *t, size_t n, const double *normal_velocity_m
     if (!normal_velocity_m_s || !radius_m || !delta_charge_C || !real_contact_area_m2 ||
         !charge_after_C)
         return fail(t, "rc_table_charge: NULL array");
+    if (t->kind != 0)
+        return fail(t, "rc_table_charge: a particle-particle table; use rc_table_charge_pp");
     const double *u = normal_velocity_m_s, *r = radius_m, *q = charge_C;
     if (q != NULL) {
         if (!t->has_saturation) return fail(t, "table: missing array 'saturation_charge_C_mean'");
@@ -736,6 +903,51 @@ int rc_table_charge(const rc_table *t, size_t n, const double *normal_velocity_m
                     return fail(t, "charge_C[%zu]: %.17g C overflows the charge rule "
                                    "(|q/q_inf| too large)",
                                 k, q[k]);
+    }
+    return 0;
+}
+
+/* _flat_charge: every element finite (x may be NULL: uncharged). */
+static int check_finite(const rc_table *t, const char *name, const double *x, size_t n) {
+    if (x == NULL || count_bad_finite(x, 0, n) == 0) return 0;
+    for (size_t k = 0; k < n; ++k)
+        if (!isfinite(x[k])) return fail(t, "%s[%zu]: must be finite, got %.17g", name, k, x[k]);
+    return 0;
+}
+
+int rc_table_charge_pp(const rc_table *t, size_t n, const double *normal_velocity_m_s,
+                       const double *radius_m, const double *radius_b_m, const double *charge_C,
+                       const double *charge_b_C, double *delta_charge_C,
+                       double *delta_charge_b_C, double *real_contact_area_m2,
+                       double *charge_after_C, double *charge_b_after_C) {
+    if (t == NULL) return 1;
+    ((rc_table *)t)->err[0] = '\0';
+    if (n == 0) return 0;
+    if (!normal_velocity_m_s || !radius_m || !radius_b_m || !delta_charge_C ||
+        !delta_charge_b_C || !real_contact_area_m2 || !charge_after_C || !charge_b_after_C)
+        return fail(t, "rc_table_charge_pp: NULL array");
+    if (t->kind != 1)
+        return fail(t, "rc_table_charge_pp: a particle-wall table; use rc_table_charge");
+    const double *u = normal_velocity_m_s, *ra = radius_m, *rb = radius_b_m;
+    const double *qa = charge_C, *qb = charge_b_C;
+    if (check_finite(t, "charge_C", qa, n) || check_finite(t, "charge_b_C", qb, n)) return 1;
+    /* charge_pair_collisions checks chunk by chunk, axis by axis: validity, then range */
+    const int strict = t->policy == POLICY_ERROR;
+    for (size_t a = 0; a < n; a += RC_CHUNK) {
+        const size_t b = n - a < RC_CHUNK ? n : a + RC_CHUNK;
+        if (check_positive(t, "radius_m", ra, a, b) ||
+            (strict && check_range(t, &t->radius, ra, a, b)) ||
+            check_positive(t, "radius_b_m", rb, a, b) ||
+            (strict && check_range(t, &t->radius_b, rb, a, b)) ||
+            check_positive(t, "normal_velocity_m_s", u, a, b) ||
+            (strict && check_range(t, &t->velocity, u, a, b)))
+            return 1;
+        for (size_t k = a; k < b; k += RC_BLOCK) {
+            const size_t m = b - k < RC_BLOCK ? b - k : RC_BLOCK;
+            charge_block_pp(t, m, u + k, ra + k, rb + k, qa ? qa + k : NULL, qb ? qb + k : NULL,
+                            delta_charge_C + k, delta_charge_b_C + k, real_contact_area_m2 + k,
+                            charge_after_C + k, charge_b_after_C + k);
+        }
     }
     return 0;
 }

@@ -9,7 +9,9 @@
  *     dq = sigma_q * A_r * (1 - q/q_inf)      (Matsusaka et al. 2010; PHYSICS.md section 6)
  *
  * with A_r = real_contact_area_m2_mean, q_inf = saturation_charge_C_mean and
- * sigma_q = charge_density_C_m2; where q_inf == 0 the factor is 1. Compile with
+ * sigma_q = charge_density_C_m2; where q_inf == 0 the factor is 1. Particle-particle tables
+ * (collision kind 1, a second radius axis) are answered by rc_table_charge_pp, which computes
+ * what charge_pair_collisions computes in mean mode. Compile with
  * -ffp-contract=off (no fused multiply-add) for bit-level agreement with numpy.
  *
  * The file: `roughcharge table export TABLE.npz --format rctable -o FILE` or
@@ -17,7 +19,7 @@
  * service/pipeline/rctable.py (magic "RCTABLE\0", version 1, axes, quantities, CRC-32,
  * verified by rc_table_open). Units: SI (m, m/s, m^2, C).
  *
- * Thread safety: an open table is read-only; rc_table_charge may be called concurrently on
+ * Thread safety: an open table is read-only; rc_table_charge(_pp) may be called concurrently on
  * one table, except that the message returned by rc_table_error belongs to the table
  * (concurrent failing calls overwrite it).
  */
@@ -45,6 +47,25 @@ int rc_table_charge(const rc_table *t, size_t n, const double *normal_velocity_m
                     const double *radius_m, const double *charge_C, double *delta_charge_C,
                     double *real_contact_area_m2, double *charge_after_C);
 
+/* Charge of n particle-particle collisions (a table of collision kind particle-particle):
+ * normal relative velocity of the centres (m/s, > 0), radii of a and b (m, > 0) and their
+ * charges before the contact (C; NULL: uncharged) in; charge gained by a and by b (C,
+ * delta_charge_b_C = -delta_charge_C exactly), real contact area (m^2) and both charges
+ * after (C) out. Computes what roughcharge.core.interpolation.charge_pair_collisions
+ * computes in mean mode: trilinear interpolation of A_r in (ln r_a, ln r_b, ln u), then the
+ * pp-condenser law (PHYSICS.md section 9; Laurentie et al. 2013, Kolehmainen et al. 2018)
+ *
+ *     dq_a = A_r [sigma_ab - (q_a/(4 pi R_a^2) - q_b/(4 pi R_b^2))],   dq_b = -dq_a,
+ *
+ * clipped so that both charges stay within air breakdown, |q| <= eps0 E_b 4 pi R^2.
+ * 0 on success; nonzero on bad input with rc_table_error(t) naming the field and index as
+ * the Python error does (also when t is a particle-wall table). */
+int rc_table_charge_pp(const rc_table *t, size_t n, const double *normal_velocity_m_s,
+                       const double *radius_m, const double *radius_b_m, const double *charge_C,
+                       const double *charge_b_C, double *delta_charge_C,
+                       double *delta_charge_b_C, double *real_contact_area_m2,
+                       double *charge_after_C, double *charge_b_after_C);
+
 /* Message of the last failing call on t ("" if none). */
 const char *rc_table_error(const rc_table *t);
 
@@ -55,6 +76,9 @@ const char *rc_table_out_of_range(const rc_table *t);
 const char *rc_table_id(const rc_table *t);
 size_t rc_table_n_radius(const rc_table *t);
 size_t rc_table_n_velocity(const rc_table *t);
+/* "particle-wall" or "particle-particle"; nodes on the radius_b axis (0 for particle-wall) */
+const char *rc_table_collision(const rc_table *t);
+size_t rc_table_n_radius_b(const rc_table *t);
 
 void rc_table_close(rc_table *t);
 

@@ -13,9 +13,9 @@ offset      type       content
 8           u32        format version (1)
 12          u32        header size in bytes (64)
 16          u64        file size in bytes, trailer included
-24          u32        collision kind: 0 particle–wall, 1 particle–particle (reserved)
+24          u32        collision kind: 0 particle–wall, 1 particle–particle
 28          u32        out-of-range policy: 0 ``clamp``, 1 ``error``, 2 ``extrapolate``
-32          u32        number of axes A (2 for particle–wall)
+32          u32        number of axes A (2 for particle–wall, 3 for particle–particle)
 36          u32        number of quantities Q
 40          f64        charge density σ_q (C/m²), ``charge_density_C_m2``
 48          u32        length L of the table id in bytes
@@ -29,11 +29,17 @@ end − 8     u32, u32   CRC-32 (zlib/IEEE 802.3) of every byte before it, then 
 
 Axes of a particle–wall table (kind 0): ``radius_m`` (particle radius, m) then
 ``velocity_m_s`` (normal impact velocity, m/s), as in the ``.npz``. A particle–particle table
-(kind 1) will add a second radius axis ``radius_b_m`` between them (A = 3); version 1 readers
-reject kinds they do not know. The quantities are every finite (radius, velocity) array of
-the table (``real_contact_area_m2_mean`` and ``saturation_charge_C_mean`` at least, for the
-charge rule). The out-of-range policy is the one of
-:func:`~roughcharge.core.interpolation.charge_collisions`, chosen at export time.
+(kind 1) has a second radius axis ``radius_b_m`` (radius of particle b, m) between them
+(A = 3: ``radius_m``, ``radius_b_m``, ``velocity_m_s``, the axes of
+:data:`~roughcharge.core.interpolation.PAIR_AXES`) and its quantities are (A, B, V) arrays;
+σ_q is then σ_ab of the ``pp-condenser`` law. Kind 1 only fills the kind reserved in
+version 1 (the layout is the same), so particle–wall files are unchanged and readers that
+know only kind 0 reject kind-1 files by the kind. The quantities are every finite grid
+array of the table (``real_contact_area_m2_mean``, and ``saturation_charge_C_mean`` for
+particle–wall, at least, for the charge rule; quantile stacks are not exported). The
+out-of-range policy is the one of
+:func:`~roughcharge.core.interpolation.charge_collisions` /
+:func:`~roughcharge.core.interpolation.charge_pair_collisions`, chosen at export time.
 """
 
 from __future__ import annotations
@@ -44,8 +50,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from roughcharge.core.interpolation import OUT_OF_RANGE_POLICIES
-from roughcharge.service.pipeline.tablefile import Table, TableCorruptError, check_wall_table
+from roughcharge.core.interpolation import OUT_OF_RANGE_POLICIES, PAIR_AXES
+from roughcharge.service.pipeline.tablefile import Table, TableCorruptError
 
 __all__ = ["MAGIC", "RCTABLE_VERSION", "RcTable", "export_rctable", "read_rctable"]
 
@@ -56,6 +62,8 @@ AXIS_NAME_LEN = 32
 FIELD_NAME_LEN = 64
 TRAILER_SIZE = 8
 COLLISION_KINDS = ("particle-wall", "particle-particle")
+AXES = (("radius_m", "velocity_m_s"), PAIR_AXES)
+"""Axis names of each collision kind, in file (and array) order."""
 _HEADER = struct.Struct("<8sIIQIIIIdIIQ")
 assert _HEADER.size == HEADER_SIZE
 
@@ -72,7 +80,7 @@ def _name(name: str, size: int) -> bytes:
 
 
 def export_rctable(table: Table, out_of_range: str = "clamp") -> bytes:
-    """The table as an ``rctable`` file (module docstring), particle–wall kind.
+    """The table as an ``rctable`` file (module docstring), of the table's collision kind.
 
     Parameters
     ----------
@@ -88,11 +96,11 @@ def export_rctable(table: Table, out_of_range: str = "clamp") -> bytes:
     """
     if out_of_range not in OUT_OF_RANGE_POLICIES:
         raise ValueError(f"out_of_range: must be one of {OUT_OF_RANGE_POLICIES}")
-    check_wall_table(table, "rctable")  # particle-particle tables (issue 11): npz/json only for now
     if "charge_density_C_m2" not in table.arrays:
         raise ValueError("table lacks charge_density_C_m2")
     sigma = float(np.asarray(table.arrays["charge_density_C_m2"], dtype=np.float64).reshape(-1)[0])
-    axes = [("radius_m", table.radius_m), ("velocity_m_s", table.velocity_m_s)]
+    kind = COLLISION_KINDS.index(table.collision)
+    axes = [(name, table.arrays[name]) for name in AXES[kind]]
     fields = []
     for name in table.grid_fields():
         values = np.asarray(table.arrays[name], dtype="<f8")
@@ -110,7 +118,7 @@ def export_rctable(table: Table, out_of_range: str = "clamp") -> bytes:
         RCTABLE_VERSION,
         HEADER_SIZE,
         size,
-        0,
+        kind,
         OUT_OF_RANGE_POLICIES.index(out_of_range),
         len(axes),
         len(fields),
@@ -169,6 +177,8 @@ def read_rctable(data: bytes) -> RcTable:
         raise TableCorruptError("rctable: checksum mismatch")
     if kind >= len(COLLISION_KINDS) or policy >= len(OUT_OF_RANGE_POLICIES):
         raise TableCorruptError("rctable: unknown collision kind or out-of-range policy")
+    if n_axes != len(AXES[kind]):
+        raise TableCorruptError(f"rctable: a {COLLISION_KINDS[kind]} table has {len(AXES[kind])} axes")
     pos = HEADER_SIZE
     table_id = data[pos : pos + id_len].decode("ascii")
     pos += id_len + (-id_len % 8)
@@ -179,6 +189,8 @@ def read_rctable(data: bytes) -> RcTable:
             name = data[pos : pos + AXIS_NAME_LEN].rstrip(b"\0").decode("ascii")
             (n,) = struct.unpack_from("<Q", data, pos + AXIS_NAME_LEN)
             pos += AXIS_NAME_LEN + 8
+            if name != AXES[kind][len(shape)]:
+                raise ValueError(f"axis {len(shape)} must be {AXES[kind][len(shape)]}")
             arrays[name] = np.frombuffer(data, "<f8", n, pos).astype(np.float64)
             shape.append(n)
             pos += 8 * n
