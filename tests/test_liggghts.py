@@ -10,7 +10,11 @@ Builds a small table with the CLI, exports it as ``rctable``, runs
   the same impact, replayed in order from uncharged beads (1e-12 relative);
 * the dumped per-bead charges (``fix property/atom``) change only at logged impacts and
   end at the replayed values; beads + walls hold zero net charge; particle–particle
-  contacts conserve charge (with a particle–wall table they exchange nothing).
+  contacts conserve charge (with a particle–wall table they exchange nothing);
+* with a particle–particle table (``fix roughcharge ... pair FILE``, PE against PE from
+  ``case/roughchargePairSpec.json``) bead–bead contacts exchange charge, equal to
+  :func:`roughcharge.core.interpolation.charge_pair_collisions` replayed from the log, and
+  beads + walls still hold zero net charge.
 
 Skipped without liggghts-roughcharge, except in CI (``CI`` set), where that is a failure.
 """
@@ -23,7 +27,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from roughcharge.core.interpolation import charge_collisions
+from roughcharge.core.interpolation import charge_collisions, charge_pair_collisions
 from roughcharge.service.cli import main
 from roughcharge.service.pipeline.rctable import read_rctable
 
@@ -36,14 +40,26 @@ RUN_CASE = ROOT / "clients" / "liggghts" / "run_case.py"
 rc = load_script(RUN_CASE, "roughcharge_liggghts_run_case")
 
 
-@pytest.fixture(scope="module")
-def run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    """The case (30 beads, 10⁴ steps of 5 µs) with the fix, its log and a dump per step."""
+def _skip_without_liggghts() -> None:
     if not rc.available():
         why = f"{rc.binary()} missing; run .ci/install-liggghts.sh"
         if os.environ.get("CI"):
             pytest.fail(f"CI: {why}")
         pytest.skip(why)
+
+
+def _export(spec: Path, d: Path) -> Path:
+    """Build the spec's table with the CLI and export it as ``rctable``."""
+    npz, out = d / f"{spec.stem}.npz", d / f"{spec.stem}.rctable"
+    assert main(["build-table", str(spec), "-o", str(npz), "--workers", "1", "--quiet"]) == 0
+    assert main(["table", "export", str(npz), "--format", "rctable", "-o", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """The case (30 beads, 10⁴ steps of 5 µs) with the fix, its log and a dump per step."""
+    _skip_without_liggghts()
     d = tmp_path_factory.mktemp("liggghts")
     spec = rc.CASE / "roughchargeSpec.json"
     assert (
@@ -158,3 +174,74 @@ def test_dumped_charge_changes_only_at_impacts(run: dict[str, Any]) -> None:
     np.testing.assert_allclose(summary["particle_charge_C"], total, rtol=1e-12)
     assert abs(summary["particle_charge_C"] + summary["wall_charge_C"]) <= 1e-12 * abs(total)
     assert total < 0
+
+
+@pytest.fixture(scope="module")
+def pair_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """The same case with a particle–particle table for bead–bead contacts (``pair FILE``);
+    the beads dumped at the start and the end only."""
+    _skip_without_liggghts()
+    d = tmp_path_factory.mktemp("liggghts-pair")
+    wall = _export(rc.CASE / "roughchargeSpec.json", d)
+    pair = _export(rc.CASE / "roughchargePairSpec.json", d)
+    summary = rc.run_case(
+        d / "run", table=wall, pair_table=pair, steps=10_000, beads=30, dump_every=10_000
+    )
+    _, atoms = rc.read_dump(Path(summary["dump_file"]))
+    return {
+        "summary": summary,
+        "wall": read_rctable(wall.read_bytes()),
+        "pair": read_rctable(pair.read_bytes()),
+        "log": rc.read_impacts(Path(summary["impacts_file"])),
+        "final": atoms[-1],
+    }
+
+
+def test_pair_table_charges_bead_contacts_like_python(pair_run: dict[str, Any]) -> None:
+    """Replaying the log in order from uncharged beads: every bead–bead Δq_a, Δq_b equals
+    charge_pair_collisions (1e-12 relative), Δq_a + Δq_b = 0 exactly, wall impacts equal
+    charge_collisions; the final dumped charges are the replayed ones; beads + walls hold
+    zero net charge."""
+    log, summary = pair_run["log"], pair_run["summary"]
+    wall, pair = pair_run["wall"], pair_run["pair"]
+    assert (wall.collision_kind, pair.collision_kind) == ("particle-wall", "particle-particle")
+    assert summary["n_not_charged"] == 0 and summary["n_pair_contacts"] == log["P_step"].size
+    q: dict[int, float] = {int(t): 0.0 for t in pair_run["final"][:, 0]}
+    exchanged = 0
+    for kind, k in zip(log["order_kind"], log["order_index"], strict=True):
+        if kind == "W":
+            tag = int(log["W_tag"][k])
+            assert log["W_q_before"][k] == q[tag]
+            ref = charge_collisions(
+                wall.arrays,
+                normal_velocity_m_s=log["W_u_n"][k],
+                radius_m=log["W_radius"][k],
+                charge_C=q[tag],
+            )
+            np.testing.assert_allclose(log["W_dq"][k], ref["delta_charge_C"], rtol=1e-12, atol=0)
+            q[tag] = float(log["W_q_after"][k])
+            continue
+        a, b = int(log["P_tag_a"][k]), int(log["P_tag_b"][k])
+        assert (log["P_q_a"][k], log["P_q_b"][k]) == (q[a], q[b])
+        ref = charge_pair_collisions(
+            pair.arrays,
+            normal_velocity_m_s=log["P_u_n"][k],
+            radius_m=log["P_radius_a"][k],
+            radius_b_m=log["P_radius_b"][k],
+            charge_C=q[a],
+            charge_b_C=q[b],
+        )
+        dq_a, dq_b = log["P_dq_a"][k], log["P_dq_b"][k]
+        np.testing.assert_allclose(dq_a, ref["delta_charge_C"], rtol=1e-12, atol=0)
+        assert dq_b == -dq_a
+        exchanged += dq_a != 0.0
+        q[a], q[b] = q[a] + dq_a, q[b] - dq_a  # as rc_table_charge_pp (and the fix) do
+    # PE against PE only equalises: contacts between beads of different charge exchange
+    assert exchanged >= 20
+    final = {
+        int(t): v for t, v in zip(pair_run["final"][:, 0], pair_run["final"][:, 5], strict=True)
+    }
+    assert final == q
+    total = float(np.sum(pair_run["final"][:, 5]))
+    np.testing.assert_allclose(summary["particle_charge_C"], total, rtol=1e-12)
+    assert abs(summary["particle_charge_C"] + summary["wall_charge_C"]) <= 1e-12 * abs(total)

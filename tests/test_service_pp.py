@@ -20,6 +20,7 @@ from roughcharge.service.pipeline.spec import (
     table_id,
     validate_spec,
 )
+from roughcharge.service.pipeline.rctable import read_rctable
 from roughcharge.service.pipeline.tablefile import table_from_npz_bytes
 
 from tests.helpers import wait_ready
@@ -150,9 +151,19 @@ def test_pp_json_query_equals_offline_interpolation(
     for key in wire.PAIR_RESULT_KEYS:
         np.testing.assert_array_equal(np.array(s1[key]), offline[key], err_msg=key)
     # wall-only exports of a PP table: 422 naming the format
-    for fmt in ("csv", "openfoam", "rctable"):
+    for fmt in ("csv", "openfoam"):
         r = client.get(f"/v1/tables/{tid}/download", params={"format": fmt})
         assert r.status_code == 422 and "format" in r.text, (fmt, r.text)
+    # rctable: collision kind particle-particle, the table's axes and (A, B, V) fields
+    r = client.get(f"/v1/tables/{tid}/download", params={"format": "rctable"})
+    assert r.status_code == 200, r.text
+    back = read_rctable(r.content)
+    assert (back.table_id, back.collision_kind) == (tid, "particle-particle")
+    for key in ("radius_m", "radius_b_m", "velocity_m_s", "real_contact_area_m2_mean"):
+        np.testing.assert_array_equal(back.arrays[key], arrays[key], err_msg=key)
+    offline = charge_pair_collisions(back.arrays, **b)
+    for key in wire.PAIR_RESULT_KEYS:
+        np.testing.assert_array_equal(np.array(doc[key]), offline[key], err_msg=key)
     # missing radius_b_m on a PP table, radius_b_m on a PW table
     r = client.post(
         f"/v1/tables/{tid}/charge", json={"normal_velocity_m_s": [1], "radius_m": [4e-4]}

@@ -7,7 +7,10 @@ evaluator of ``clients/c`` on an ``rctable`` file (``roughcharge table export TA
 --format rctable -o FILE`` or ``GET /v1/tables/{id}/download?format=rctable``).
 
     python3 clients/liggghts/run_case.py --table T.rctable --workdir RUN [--steps N]
-        [--beads N] [--dump-every N] [--no-charge]
+        [--beads N] [--dump-every N] [--no-charge] [--pair-table PP.rctable]
+
+With ``--pair-table`` (a particle–particle ``rctable``, e.g. ``case/roughchargePairSpec.json``:
+PE against PE) bead–bead contacts are charged too; without it they exchange nothing.
 
 Prints one JSON object: CPU (loop) time, impacts charged, charges. Needs
 ``clients/liggghts/build/liggghts-roughcharge`` (``.ci/install-liggghts.sh``) or
@@ -73,6 +76,7 @@ def run_case(
     workdir: Path,
     *,
     table: Path | None,
+    pair_table: Path | None = None,
     steps: int = 10_000,
     beads: int = 30,
     dump_every: int = 0,
@@ -80,6 +84,9 @@ def run_case(
     timeout_s: float = 600.0,
 ) -> dict[str, Any]:
     """Run the case in ``workdir`` (replaced); ``table=None`` runs it without the fix.
+
+    ``pair_table``: a particle–particle ``rctable`` file charging bead–bead contacts
+    (``fix roughcharge ... pair FILE``); without it beads exchange no charge.
 
     Returns LIGGGHTS' loop (wall) time and the process's CPU time (user + system, s), the
     last thermo values and the output paths.
@@ -94,6 +101,7 @@ def run_case(
     log = workdir / "impacts.dat"
     variables = {
         "table": str(table.resolve()) if table else "none",
+        "pair": str(pair_table.resolve()) if pair_table else "none",
         "charge": "1" if table else "0",
         "impacts": str(log) if impacts else "none",
         "dumpevery": str(dump_every),
@@ -188,6 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     """Command line (module docstring)."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     p.add_argument("--table", type=Path, help="rctable file (omit with --no-charge)")
+    p.add_argument("--pair-table", type=Path, help="particle-particle rctable (bead-bead contacts)")
     p.add_argument("--workdir", type=Path, required=True, help="run directory (replaced)")
     p.add_argument("--steps", type=int, default=10_000)
     p.add_argument("--beads", type=int, default=30)
@@ -201,6 +210,7 @@ def main(argv: list[str] | None = None) -> int:
         summary = run_case(
             args.workdir,
             table=None if args.no_charge else args.table,
+            pair_table=args.pair_table,
             steps=args.steps,
             beads=args.beads,
             dump_every=args.dump_every,

@@ -25,7 +25,7 @@ using namespace LAMMPS_NS;
 using namespace FixConst;
 
 FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
-    : Fix(lmp, narg, arg), table_(NULL), property_(NULL), log_(NULL), n_wall_(0), n_pair_(0),
+    : Fix(lmp, narg, arg), table_(NULL), pair_table_(NULL), property_(NULL), log_(NULL), n_wall_(0), n_pair_(0),
       n_skipped_(0), wall_charge_(0) {
   std::string log_path;
   for (int k = 3; k < narg; ++k) {
@@ -35,12 +35,15 @@ FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
       property_name_ = arg[++k];
     } else if (strcmp(arg[k], "log") == 0 && k + 1 < narg) {
       log_path = arg[++k];
+    } else if (strcmp(arg[k], "pair") == 0 && k + 1 < narg) {
+      pair_path_ = arg[++k];
     } else if (strcmp(arg[k], "wall") == 0 && k + 1 < narg) {
       while (k + 1 < narg && strcmp(arg[k + 1], "table") && strcmp(arg[k + 1], "property") &&
-             strcmp(arg[k + 1], "log"))
+             strcmp(arg[k + 1], "log") && strcmp(arg[k + 1], "pair"))
         wall_ids_.push_back(arg[++k]);
     } else {
-      error->fix_error(FLERR, this, "expected: table FILE property NAME wall WFIX... [log FILE]");
+      error->fix_error(FLERR, this,
+                       "expected: table FILE property NAME wall WFIX... [pair FILE] [log FILE]");
     }
   }
   if (table_path_.empty()) error->fix_error(FLERR, this, "keyword table FILE.rctable is required");
@@ -51,14 +54,22 @@ FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
   char err[512];
   table_ = rc_table_open(table_path_.c_str(), err, sizeof err);
   if (table_ == NULL) error->fix_error(FLERR, this, err);
+  if (strcmp(rc_table_collision(table_), "particle-wall") != 0)
+    error->fix_error(FLERR, this, "table: not a particle-wall table (use pair FILE for that)");
+  if (!pair_path_.empty() && pair_path_ != "none") {
+    pair_table_ = rc_table_open(pair_path_.c_str(), err, sizeof err);
+    if (pair_table_ == NULL) error->fix_error(FLERR, this, err);
+    if (strcmp(rc_table_collision(pair_table_), "particle-particle") != 0)
+      error->fix_error(FLERR, this, "pair: not a particle-particle table");
+  }
   if (!log_path.empty() && log_path != "none") {
     log_ = fopen(log_path.c_str(), "w");
     if (log_ == NULL) error->fix_error(FLERR, this, "cannot open the log file");
     fprintf(log_,
-            "# roughcharge impacts (SI units); table %s\n"
+            "# roughcharge impacts (SI units); table %s; pair table %s\n"
             "# W step tag wall u_n_m_s radius_m q_before_C dq_C area_m2 q_after_C\n"
             "# P step tag_a tag_b u_n_m_s radius_a_m radius_b_m q_a_C q_b_C dq_a_C dq_b_C\n",
-            rc_table_id(table_));
+            rc_table_id(table_), pair_table_ ? rc_table_id(pair_table_) : "none");
   }
   vector_flag = 1;
   size_vector = 5;
@@ -69,6 +80,7 @@ FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
 FixRoughCharge::~FixRoughCharge() {
   if (log_) fclose(log_);
   rc_table_close(table_);
+  rc_table_close(pair_table_);
 }
 
 int FixRoughCharge::setmask() { return POST_FORCE; }
@@ -191,12 +203,27 @@ void FixRoughCharge::charge_pair(int a, int b, double un) {
     n_skipped_ += 1;
     return;
   }
-  // A particle-wall table: particles of one material exchange no charge.
   double *q = property_->vector_atom;
-  const double dq_a = 0.0, dq_b = -dq_a;
   const double qa = q[a], qb = q[b];
+  if (pair_table_ != NULL) {
+    double ra = atom->radius[a], rb = atom->radius[b], dq_a, dq_b, area, qa_after, qb_after;
+    if (rc_table_charge_pp(pair_table_, 1, &un, &ra, &rb, &qa, &qb, &dq_a, &dq_b, &area,
+                           &qa_after, &qb_after) != 0)
+      error->one(FLERR, rc_table_error(pair_table_));
+    q[a] = qa_after;
+    q[b] = qb_after;
+    log_pair(a, b, un, qa, qb, dq_a, dq_b);
+    return;
+  }
+  // Without a particle-particle table: particles of one material exchange no charge.
+  const double dq_a = 0.0, dq_b = -dq_a;
   q[a] = qa + dq_a;
   q[b] = qb + dq_b;
+  log_pair(a, b, un, qa, qb, dq_a, dq_b);
+}
+
+void FixRoughCharge::log_pair(int a, int b, double un, double qa, double qb, double dq_a,
+                              double dq_b) {
   n_pair_ += 1;
   if (log_)
     fprintf(log_, "P " BIGINT_FORMAT " %d %d %.17g %.17g %.17g %.17g %.17g %.17g %.17g\n",

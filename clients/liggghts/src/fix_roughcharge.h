@@ -2,7 +2,7 @@
    roughcharge LIGGGHTS client: triboelectric charging at impacts.
 
    fix ID group roughcharge table FILE.rctable property NAME wall WFIX [WFIX ...] &
-       [log FILE]
+       [pair PP.rctable|none] [log FILE|none]
 
    Each time step (post_force: positions of the new step, forces computed but
    velocities not yet changed by them, i.e. the half-step velocity before the
@@ -20,8 +20,14 @@
    The particle's charge (C) is the per-atom value of the fix property/atom
    whose variable name is NAME (scalar; dump it as f_<its fix ID>); the wall
    keeps -dq (charge conservation).
-   Particle-particle contacts with a particle-wall table: the particles are of
-   one material, so they exchange no charge (dq = 0 for both; counted and
+   Particle-particle contacts: with `pair PP.rctable` (a particle-particle
+   table, collision kind 1, e.g. the beads' material against itself) through
+   rc_table_charge_pp, the same numbers as
+   roughcharge.core.interpolation.charge_pair_collisions (mean mode):
+       dq_a = A_r(r_a, r_b, u_n) [sigma_ab - (q_a/4 pi r_a^2 - q_b/4 pi r_b^2)],
+       dq_b = -dq_a   (pp-condenser law, PHYSICS.md section 9)
+   with a the lower tag; without `pair`, the particles are taken to be of one
+   uncharged-equal material and exchange no charge (dq = 0 for both; counted and
    logged). Impacts with u_n <= 0 are not charged (counted).
 
    Global vector (thermo f_ID[k]): 1 wall impacts charged, 2 particle-particle
@@ -67,9 +73,10 @@ class FixRoughCharge : public Fix {
   void detect(bool charge);
   void charge_wall(int i, int wall, double un);
   void charge_pair(int i, int j, double un);
+  void log_pair(int a, int b, double un, double qa, double qb, double dq_a, double dq_b);
 
-  rc_table *table_;
-  std::string table_path_, property_name_;
+  rc_table *table_, *pair_table_;
+  std::string table_path_, pair_path_, property_name_;
   std::vector<std::string> wall_ids_;
   std::vector<class PrimitiveWall *> walls_;
   class Fix *property_;
