@@ -351,3 +351,37 @@ def test_condenser_recalibration_equals_a_table_built_with_that_reference(
     assert r.status_code == 201, r.text
     fitted = r.json()["parameters"]["charge_density_C_m2"]
     assert fitted == pytest.approx(float(built["charge_density_C_m2"]), rel=1e-12)
+
+
+def test_inline_charge_answers_pp_queries(
+    client: TestClient,
+    pp_table: tuple[str, dict[str, Any]],
+    pw_table: tuple[str, dict[str, Any]],
+) -> None:
+    """POST /v1/charge takes PP collisions like POST /v1/tables/{id}/charge: by table id or
+    inline spec, lists or one collision; radius_b_m missing on a PP table or given on a PW
+    table is a 422 naming it."""
+    tid, arrays = pp_table
+    b = _batch(n=20, seed=8)
+    query = {k: v.tolist() for k, v in b.items()}
+    want = charge_pair_collisions(arrays, **b)
+    for where in ({"table_id": tid}, {"spec": PP_SPEC}):
+        r = client.post("/v1/charge", json={**where, **query})
+        assert r.status_code == 200, r.text
+        doc = r.json()
+        assert doc["table_id"] == tid
+        for key in wire.PAIR_RESULT_KEYS:
+            np.testing.assert_array_equal(np.array(doc[key]), want[key], err_msg=key)
+    same = client.post(f"/v1/tables/{tid}/charge", json=query).json()
+    assert {k: same[k] for k in wire.PAIR_RESULT_KEYS} == {k: doc[k] for k in wire.PAIR_RESULT_KEYS}
+    one = {k: v[3] for k, v in query.items()}
+    r = client.post("/v1/charge", json={"table_id": tid, **one})
+    assert r.status_code == 200, r.text
+    assert r.json()["delta_charge_b_C"] == [want["delta_charge_b_C"][3]]
+    missing = {k: v for k, v in query.items() if k != "radius_b_m"}
+    r = client.post("/v1/charge", json={"table_id": tid, **missing})
+    assert r.status_code == 422 and r.json()["field"] == "radius_b_m", r.text
+    r = client.post("/v1/charge", json={"table_id": tid, **query, "radius_b_m": [-1.0] * 20})
+    assert r.status_code == 422 and (r.json()["field"], r.json()["index"]) == ("radius_b_m", 0)
+    r = client.post("/v1/charge", json={"table_id": pw_table[0], **query})
+    assert r.status_code == 422 and r.json()["field"] == "radius_b_m", r.text

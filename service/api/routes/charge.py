@@ -86,7 +86,8 @@ class ChargeResponse(BaseModel):
 
 class InlineChargeRequest(ChargeRequest):
     """A small batch (or one collision: plain numbers) with its table given inline
-    (``spec``) or by ``table_id``."""
+    (``spec``) or by ``table_id``; particle–particle collisions (``radius_b_m``) on a
+    particle–particle table, as on ``POST /v1/tables/{id}/charge``."""
 
     normal_velocity_m_s: list[float] | float = Field(  # type: ignore[assignment]
         description="normal impact velocity (m/s), > 0: one number or a list"
@@ -96,6 +97,15 @@ class InlineChargeRequest(ChargeRequest):
     )
     charge_C: list[float] | float | None = Field(  # type: ignore[assignment]
         default=None, description="charge before the impact (C); default 0"
+    )
+    radius_b_m: list[float] | float | None = Field(
+        default=None, description="particle b's radius (m), > 0: particle-particle tables only"
+    )
+    charge_b_C: list[float] | float | None = Field(
+        default=None, description="particle b's charge before the collision (C); default 0"
+    )
+    calibration: str | None = Field(
+        default=None, description="name of a stored calibration (GET /v1/calibrations)"
     )
     spec: TableSpec | None = Field(default=None, description="table spec (as POST /v1/tables)")
     table_id: str | None = Field(default=None, description="id of a table already built")
@@ -457,6 +467,15 @@ async def table_charge(table_id: str, request: Request) -> Response:
         raise ParameterError("body", f"invalid JSON: {exc}") from None
     except RecursionError:
         raise ParameterError("body", "invalid JSON: nested too deeply") from None
+    out, keys = await answer_json(state, table, doc)
+    return json_response(out, keys=keys)
+
+
+async def answer_json(
+    state: ServiceState, table: Any, doc: Any
+) -> tuple[dict[str, np.ndarray], tuple[str, ...]]:
+    """Answers and their keys for a JSON batch on a table: particle–particle on a
+    particle–particle table, a stored calibration's law when named, else the wall hot path."""
     if pp.is_pair_table(table.arrays) or (
         isinstance(doc, dict) and any(doc.get(k) is not None for k in pp.EXTENDED_FIELDS)
     ):
@@ -471,9 +490,9 @@ async def table_charge(table_id: str, request: Request) -> Response:
         if calibration is not None and not isinstance(calibration, str):
             raise ParameterError("calibration", "must be the name of a stored calibration")
         out = await pp.answer_batch(state, table, batch, calibration)
-        return json_response(out, keys=pp.result_keys(batch))
+        return out, pp.result_keys(batch)
     batch = parse_json_batch(doc, state.settings.max_batch)
-    return json_response(await answer(state, table, batch))
+    return await answer(state, table, batch), RESULT_KEYS
 
 
 @router.post(
@@ -492,13 +511,13 @@ async def inline_charge(body: InlineChargeRequest, request: Request, state: Stat
     table first when needed, waiting up to ``wait_s`` (≤ the server's ``charge_wait_s``)."""
     if (body.spec is None) == (body.table_id is None):
         raise ParameterError("spec", "give exactly one of 'spec' and 'table_id'")
-    batch = parse_json_batch(
-        body.model_dump(include=set(ChargeRequest.model_fields)), state.settings.max_batch
-    )
+    query = body.model_dump(include=set(PAIR_REQUEST_FIELDS), exclude_none=True)
+    # the batch checked before any build; the collision kind once the table is known
+    parse_json_batch(query, state.settings.max_batch, PAIR_REQUEST_FIELDS)
     if body.table_id is not None:
         table = await ready_table(state, body.table_id)
-        out = await answer(state, table, batch)
-        return json_response(out, {"table_id": body.table_id})
+        out, keys = await answer_json(state, table, query)
+        return json_response(out, {"table_id": body.table_id}, keys=keys)
     doc, _ready = await submit_spec(
         state, body.spec, authorize=lambda: check_write_key(state, bearer_token(request))
     )
@@ -531,5 +550,5 @@ async def inline_charge(body: InlineChargeRequest, request: Request, state: Stat
             media_type="application/json",
             headers={"Location": f"/v1/tables/{table_id}"},
         )
-    out = await answer(state, table, batch)
-    return json_response(out, {"table_id": table_id})
+    out, keys = await answer_json(state, table, query)
+    return json_response(out, {"table_id": table_id}, keys=keys)
