@@ -613,8 +613,12 @@ def test_fortran_binding_pp(tmp_path: Path) -> None:
     f = _write(tmp_path / "t.rctable", table)
     obj = tmp_path / "roughcharge_table.o"
     subprocess.run(
-        [gcc, "-std=c99", "-O2", "-ffp-contract=off", "-c", "-o", str(obj)]
-        + [str(CDIR / "roughcharge_table.c")],
+        [
+            gcc,
+            *("-std=c99", "-O2", "-ffp-contract=off", "-c", "-o"),
+            obj,
+            CDIR / "roughcharge_table.c",
+        ],
         check=True,
     )
     exe = tmp_path / "fortran_example_pp"

@@ -14,13 +14,13 @@ from roughcharge.core import MODEL_VERSION, wire
 from roughcharge.core.interpolation import charge_collisions, charge_pair_collisions
 from roughcharge.service.api.app import create_app
 from roughcharge.service.api.settings import Settings
+from roughcharge.service.pipeline.rctable import read_rctable
 from roughcharge.service.pipeline.spec import (
     PAPER_CASE_SPEC,
     normalized_spec,
     table_id,
     validate_spec,
 )
-from roughcharge.service.pipeline.rctable import read_rctable
 from roughcharge.service.pipeline.tablefile import table_from_npz_bytes
 
 from tests.helpers import wait_ready

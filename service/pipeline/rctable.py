@@ -178,7 +178,8 @@ def read_rctable(data: bytes) -> RcTable:
     if kind >= len(COLLISION_KINDS) or policy >= len(OUT_OF_RANGE_POLICIES):
         raise TableCorruptError("rctable: unknown collision kind or out-of-range policy")
     if n_axes != len(AXES[kind]):
-        raise TableCorruptError(f"rctable: a {COLLISION_KINDS[kind]} table has {len(AXES[kind])} axes")
+        want = len(AXES[kind])
+        raise TableCorruptError(f"rctable: a {COLLISION_KINDS[kind]} table has {want} axes")
     pos = HEADER_SIZE
     table_id = data[pos : pos + id_len].decode("ascii")
     pos += id_len + (-id_len % 8)

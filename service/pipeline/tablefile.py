@@ -20,7 +20,8 @@ is (A, B, V, Q); ``reduced_radius_m`` and ``reduced_mass_kg`` are (A, B); scalar
 field list is :func:`roughcharge.core.pair_ensemble.reduce_pair_batches`; the interpolation is
 :class:`roughcharge.core.interpolation.PairTableInterpolator` (trilinear in the logarithms).
 A table is particle–particle exactly when it has a ``radius_b_m`` array. They are exported as
-``.npz`` and JSON; CSV and OpenFOAM exports are wall-only (OpenFOAM has no per-pair hook).
+``.npz``, JSON and ``rctable`` (:mod:`roughcharge.service.pipeline.rctable`, collision kind 1);
+CSV and OpenFOAM exports are wall-only (OpenFOAM has no per-pair hook).
 """
 
 from __future__ import annotations
