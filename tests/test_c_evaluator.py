@@ -123,20 +123,20 @@ def _write(path: Path, table: Table, policy: str = "clamp") -> Path:
     return path
 
 
+def _axis_queries(rng: np.random.Generator, nodes: np.ndarray, n: int) -> np.ndarray:
+    """n values of one axis: a third inside, a third on nodes, a third out of range."""
+    lo, hi = np.log(nodes[0]), np.log(nodes[-1])
+    inside = np.exp(rng.uniform(lo, hi, n))
+    on = rng.choice(nodes, n)
+    out = np.exp(rng.uniform(lo - 1.5, hi + 1.5, n))
+    pick = rng.integers(0, 3, n)
+    return np.choose(pick, [inside, on, out])
+
+
 def _queries(table: Table, n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Random collisions: a third inside, a third on nodes, a third out of range."""
     rng = np.random.default_rng(seed)
-    r_nodes, u_nodes = table.radius_m, table.velocity_m_s
-
-    def axis(nodes: np.ndarray) -> np.ndarray:
-        lo, hi = np.log(nodes[0]), np.log(nodes[-1])
-        inside = np.exp(rng.uniform(lo, hi, n))
-        on = rng.choice(nodes, n)
-        out = np.exp(rng.uniform(lo - 1.5, hi + 1.5, n))
-        pick = rng.integers(0, 3, n)
-        return np.choose(pick, [inside, on, out])
-
-    r, u = axis(r_nodes), axis(u_nodes)
+    r, u = _axis_queries(rng, table.radius_m, n), _axis_queries(rng, table.velocity_m_s, n)
     q_sat = -2e-5 * 4 * np.pi * r**2 * 0.45
     q = q_sat * rng.uniform(-1.0, 0.8, n)
     q[rng.random(n) < 0.1] = 0.0
@@ -150,6 +150,13 @@ def _run(
     inp = struct.pack("<QQ", n, 0 if q is None else 1) + u.tobytes() + r.tobytes()
     if q is not None:
         inp += q.tobytes()
+    return _drive(driver, table_file, tmp, inp)
+
+
+def _drive(
+    driver: Path, table_file: Path, tmp: Path, inp: bytes
+) -> subprocess.CompletedProcess[str]:
+    """rc_charge on the IN.bin bytes ``inp`` (answers in ``tmp/out.bin``)."""
     (tmp / "in.bin").write_bytes(inp)
     return subprocess.run(
         [str(driver), str(table_file), str(tmp / "in.bin"), str(tmp / "out.bin")],
@@ -169,6 +176,15 @@ def _charge_c(
     return {"delta_charge_C": out[0], "real_contact_area_m2": out[1], "charge_after_C": out[2]}
 
 
+def _cli_export(tmp_path: Path, table: Table, policy: str) -> bytes:
+    """``roughcharge table export T.npz --format rctable --out-of-range POLICY``: the file."""
+    (tmp_path / "t.npz").write_bytes(table_to_npz_bytes(table))
+    out = tmp_path / "t.rctable"
+    args = ["table", "export", str(tmp_path / "t.npz"), "--format", "rctable", "-o", str(out)]
+    assert main([*args, "--out-of-range", policy]) == 0
+    return out.read_bytes()
+
+
 def test_rctable_round_trip_and_cli(tmp_path: Path) -> None:
     """The Python reader gets back the axes, quantities and policy; the CLI writes the same."""
     table = _table(*TABLES["nonuniform"])
@@ -182,11 +198,7 @@ def test_rctable_round_trip_and_cli(tmp_path: Path) -> None:
     )
     for key in [*table.grid_fields(), "radius_m", "velocity_m_s", "charge_density_C_m2"]:
         np.testing.assert_array_equal(back.arrays[key], table.arrays[key])
-    (tmp_path / "t.npz").write_bytes(table_to_npz_bytes(table))
-    out = tmp_path / "t.rctable"
-    args = ["table", "export", str(tmp_path / "t.npz"), "--format", "rctable", "-o", str(out)]
-    assert main([*args, "--out-of-range", "extrapolate"]) == 0
-    assert out.read_bytes() == data
+    assert _cli_export(tmp_path, table, "extrapolate") == data
     for bad in (data[:-1], data[:20], data[:8] + b"\x02" + data[9:]):
         with pytest.raises(TableCorruptError):
             read_rctable(bad)
@@ -251,6 +263,44 @@ def test_bad_queries_name_the_same_field_and_index_as_python(driver: Path, tmp_p
         assert _python_error(table, policy, u, r, q) in proc.stderr, proc.stderr
 
 
+def _forged(data: bytes, offset: int, fmt: str, value: int | bytes) -> bytes:
+    """A header field changed and the CRC recomputed: the parser itself must hold."""
+    body = bytearray(data[:-8])
+    struct.pack_into(fmt, body, offset, value)
+    return bytes(body) + struct.pack("<II", zlib.crc32(bytes(body)), 0)
+
+
+def _damaged(data: bytes, step: int, seed: int) -> list[bytes]:
+    """Truncations every ``step`` bytes, the file padded, 60 random bit flips."""
+    variants = [data[:k] for k in range(0, len(data), step)] + [data + b"\0" * 8]
+    rng = np.random.default_rng(seed)
+    for pos in rng.integers(0, len(data), 60):
+        flipped = bytearray(data)
+        flipped[pos] ^= 1 << int(rng.integers(0, 8))
+        variants.append(bytes(flipped))
+    return variants
+
+
+def _fortran_program(tmp_path: Path, example: str) -> Path:
+    """``examples/<example>.f90`` with the binding module, linked to the C evaluator."""
+    gfortran = _require("gfortran")
+    gcc = _require("gcc")
+    obj = tmp_path / "roughcharge_table.o"
+    c_flags = ("-std=c99", "-O2", "-ffp-contract=off", "-c", "-o")
+    subprocess.run([gcc, *c_flags, obj, CDIR / "roughcharge_table.c"], check=True)
+    exe = tmp_path / example
+    subprocess.run(
+        [
+            gfortran,
+            *("-std=f2018", "-Wall", "-Werror", "-J", tmp_path, "-o", exe),
+            *(CDIR / "roughcharge_table.f90", CDIR / "examples" / f"{example}.f90", obj),
+            "-lm",
+        ],
+        check=True,
+    )
+    return exe
+
+
 def test_corrupt_and_truncated_files_fail_cleanly(driver: Path, tmp_path: Path) -> None:
     """Every truncation, bit flips all over the file and forged headers: status 2, a message."""
     table = _table(*TABLES["nonuniform"])
@@ -259,18 +309,10 @@ def test_corrupt_and_truncated_files_fail_cleanly(driver: Path, tmp_path: Path) 
     ok = _write(tmp_path / "ok.rctable", table)
     assert _run(driver, ok, tmp_path, u, r, q).returncode == 0
     bad = tmp_path / "bad.rctable"
-    variants: list[bytes] = [data[:k] for k in range(0, len(data), 37)] + [data + b"\0" * 8]
-    rng = np.random.default_rng(5)
-    for pos in rng.integers(0, len(data), 60):
-        flipped = bytearray(data)
-        flipped[pos] ^= 1 << int(rng.integers(0, 8))
-        variants.append(bytes(flipped))
+    variants = _damaged(data, 37, seed=5)
 
     def forged(offset: int, fmt: str, value: int) -> bytes:
-        """A header field changed and the CRC recomputed: the parser itself must hold."""
-        body = bytearray(data[:-8])
-        struct.pack_into(fmt, body, offset, value)
-        return bytes(body) + struct.pack("<II", zlib.crc32(bytes(body)), 0)
+        return _forged(data, offset, fmt, value)
 
     count_at = 64 + -(-len(table.table_id) // 8) * 8 + 32  # after the id and the axis name
     variants += [
@@ -278,7 +320,7 @@ def test_corrupt_and_truncated_files_fail_cleanly(driver: Path, tmp_path: Path) 
         forged(36, "<I", 1000),  # quantities beyond the end
         forged(36, "<I", 0),  # no area
         forged(48, "<I", 0xFFFFFFF0),  # table id length
-        forged(24, "<I", 1),  # particle-particle kind
+        forged(24, "<I", 1),  # particle-particle kind with two axes
         forged(28, "<I", 9),  # policy
         forged(count_at, "<Q", 1 << 60),  # radius count
         forged(count_at, "<Q", 0),
@@ -294,34 +336,9 @@ def test_corrupt_and_truncated_files_fail_cleanly(driver: Path, tmp_path: Path) 
 
 def test_fortran_binding(tmp_path: Path) -> None:
     """The iso_c_binding module, compiled with gfortran, charges like Python."""
-    gfortran = _require("gfortran")
-    gcc = _require("gcc")
+    exe = _fortran_program(tmp_path, "fortran_example")
     table = _table(*TABLES["uniform"])
     f = _write(tmp_path / "t.rctable", table)
-    obj = tmp_path / "roughcharge_table.o"
-    subprocess.run(
-        [
-            gcc,
-            "-std=c99",
-            "-O2",
-            "-ffp-contract=off",
-            "-c",
-            "-o",
-            str(obj),
-            CDIR / "roughcharge_table.c",
-        ],
-        check=True,
-    )
-    exe = tmp_path / "fortran_example"
-    subprocess.run(
-        [
-            gfortran,
-            *("-std=f2018", "-Wall", "-Werror", "-J", tmp_path, "-o", exe),
-            *(CDIR / "roughcharge_table.f90", CDIR / "examples" / "fortran_example.f90", obj),
-            "-lm",
-        ],
-        check=True,
-    )
     proc = subprocess.run([str(exe), str(f)], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr + proc.stdout
     lines = proc.stdout.split("\n")
@@ -381,16 +398,9 @@ def _pp_queries(table: Table, n: int, seed: int) -> dict[str, np.ndarray]:
     """Random PP collisions: a third inside, on nodes, out of range per axis; charges up to
     ±1.2× the breakdown limit (so the clip acts), a tenth uncharged."""
     rng = np.random.default_rng(seed)
-
-    def axis(nodes: np.ndarray) -> np.ndarray:
-        lo, hi = np.log(nodes[0]), np.log(nodes[-1])
-        inside = np.exp(rng.uniform(lo, hi, n))
-        on = rng.choice(nodes, n)
-        out = np.exp(rng.uniform(lo - 1.5, hi + 1.5, n))
-        return np.choose(rng.integers(0, 3, n), [inside, on, out])
-
-    ra, rb = axis(table.radius_m), axis(table.arrays["radius_b_m"])
-    u = axis(table.velocity_m_s)
+    ra = _axis_queries(rng, table.radius_m, n)
+    rb = _axis_queries(rng, table.arrays["radius_b_m"], n)
+    u = _axis_queries(rng, table.velocity_m_s, n)
     qa = E_B_C_M2 * 4 * np.pi * ra**2 * rng.uniform(-1.2, 1.2, n)
     qb = E_B_C_M2 * 4 * np.pi * rb**2 * rng.uniform(-1.2, 1.2, n)
     qa[rng.random(n) < 0.1] = 0.0
@@ -422,14 +432,7 @@ def _run_pp(driver: Path, table_file: Path, tmp: Path, b: dict[str, np.ndarray |
     for key in ("normal_velocity_m_s", "radius_m", "radius_b_m", "charge_C", "charge_b_C"):
         if b.get(key) is not None:
             inp += np.ascontiguousarray(b[key], dtype="<f8").tobytes()
-    (tmp / "in.bin").write_bytes(inp)
-    return subprocess.run(
-        [str(driver), str(table_file), str(tmp / "in.bin"), str(tmp / "out.bin")],
-        capture_output=True,
-        text=True,
-        env=SAN_ENV,
-        timeout=120,
-    )
+    return _drive(driver, table_file, tmp, inp)
 
 
 def _charge_pp_c(
@@ -459,18 +462,14 @@ def test_rctable_pp_round_trip_and_cli(tmp_path: Path) -> None:
     }  # the quantile stack and the (A, B) arrays are not grid fields
     for key in back.arrays:
         np.testing.assert_array_equal(back.arrays[key], table.arrays[key])
-    (tmp_path / "t.npz").write_bytes(table_to_npz_bytes(table))
-    out = tmp_path / "t.rctable"
-    args = ["table", "export", str(tmp_path / "t.npz"), "--format", "rctable", "-o", str(out)]
-    assert main([*args, "--out-of-range", "error"]) == 0
-    assert out.read_bytes() == data
+    assert _cli_export(tmp_path, table, "error") == data
 
-    def forged(offset: int, fmt: str, value: int) -> bytes:
-        body = bytearray(data[:-8])
-        struct.pack_into(fmt, body, offset, value)
-        return bytes(body) + struct.pack("<II", zlib.crc32(bytes(body)), 0)
-
-    for bad in (data[:-8], forged(32, "<I", 2), forged(24, "<I", 0), forged(24, "<I", 2)):
+    for bad in (
+        data[:-8],
+        _forged(data, 32, "<I", 2),
+        _forged(data, 24, "<I", 0),
+        _forged(data, 24, "<I", 2),
+    ):
         with pytest.raises(TableCorruptError):
             read_rctable(bad)
 
@@ -573,17 +572,10 @@ def test_pp_corrupt_and_truncated_files_fail_cleanly(driver: Path, tmp_path: Pat
     ok = _write(tmp_path / "ok.rctable", table)
     assert _run_pp(driver, ok, tmp_path, b).returncode == 0
     bad = tmp_path / "bad.rctable"
-    variants: list[bytes] = [data[:k] for k in range(0, len(data), 29)] + [data + b"\0" * 8]
-    rng = np.random.default_rng(6)
-    for pos in rng.integers(0, len(data), 60):
-        flipped = bytearray(data)
-        flipped[pos] ^= 1 << int(rng.integers(0, 8))
-        variants.append(bytes(flipped))
+    variants = _damaged(data, 29, seed=6)
 
     def forged(offset: int, fmt: str, value: int | bytes) -> bytes:
-        body = bytearray(data[:-8])
-        struct.pack_into(fmt, body, offset, value)
-        return bytes(body) + struct.pack("<II", zlib.crc32(bytes(body)), 0)
+        return _forged(data, offset, fmt, value)
 
     axis0 = 64 + -(-len(table.table_id) // 8) * 8  # the first axis name
     axis1 = axis0 + 32 + 8 + 8 * table.radius_m.size
@@ -607,31 +599,10 @@ def test_pp_corrupt_and_truncated_files_fail_cleanly(driver: Path, tmp_path: Pat
 def test_fortran_binding_pp(tmp_path: Path) -> None:
     """rc_table_charge_pp through the iso_c_binding module charges like Python; a PP table
     through rc_table_charge and a bad radius_b give the messages."""
-    gfortran = _require("gfortran")
-    gcc = _require("gcc")
+    exe = _fortran_program(tmp_path, "fortran_example")
     table = _pp_table(*PP_TABLES["uniform"])
     f = _write(tmp_path / "t.rctable", table)
-    obj = tmp_path / "roughcharge_table.o"
-    subprocess.run(
-        [
-            gcc,
-            *("-std=c99", "-O2", "-ffp-contract=off", "-c", "-o"),
-            obj,
-            CDIR / "roughcharge_table.c",
-        ],
-        check=True,
-    )
-    exe = tmp_path / "fortran_example_pp"
-    subprocess.run(
-        [
-            gfortran,
-            *("-std=f2018", "-Wall", "-Werror", "-J", tmp_path, "-o", exe),
-            *(CDIR / "roughcharge_table.f90", CDIR / "examples" / "fortran_example_pp.f90", obj),
-            "-lm",
-        ],
-        check=True,
-    )
-    proc = subprocess.run([str(exe), str(f)], capture_output=True, text=True, timeout=60)
+    proc = subprocess.run([str(exe), str(f), "pp"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr + proc.stdout
     rows = np.array(
         [[float(x) for x in line.split()] for line in proc.stdout.split("\n") if line[:1] == " "]
@@ -649,3 +620,6 @@ def test_fortran_binding_pp(tmp_path: Path) -> None:
         np.testing.assert_allclose(rows[:, col], want[key], rtol=1e-12, atol=0, err_msg=key)
     np.testing.assert_array_equal(rows[:, 5], -rows[:, 6])
     assert "error: radius_b_m[2]: must be finite and > 0" in proc.stdout
+    assert (
+        "error: rc_table_charge: a particle-particle table; use rc_table_charge_pp" in proc.stdout
+    )
