@@ -43,7 +43,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CDIR = ROOT / "clients" / "c"
 SAN_ENV = {
     **os.environ,
-    "ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0:exitcode=99",
+    "ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0:exitcode=99:max_allocation_size_mb=1024",
     "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1:exitcode=98",
 }
 
@@ -564,6 +564,18 @@ def test_pp_bad_queries_name_the_same_field_and_index_as_python(
     assert proc.returncode == 3 and "particle-particle table; use rc_table_charge_pp" in proc.stderr
 
 
+def _pp_axes_only(table: Table, n: int) -> bytes:
+    """A PP file of ``table``'s header whose three axes have n nodes each and no quantity."""
+    data = export_rctable(table)
+    head = bytearray(data[: 64 + -(-len(table.table_id) // 8) * 8])
+    struct.pack_into("<I", head, 36, 0)
+    nodes = np.geomspace(1e-4, 1.0, n).astype("<f8").tobytes()
+    for name in ("radius_m", "radius_b_m", "velocity_m_s"):
+        head += name.encode().ljust(32, b"\0") + struct.pack("<Q", n) + nodes
+    struct.pack_into("<Q", head, 16, len(head) + 8)
+    return bytes(head) + struct.pack("<II", zlib.crc32(bytes(head)), 0)
+
+
 def test_pp_corrupt_and_truncated_files_fail_cleanly(driver: Path, tmp_path: Path) -> None:
     """PP files: every truncation, bit flips and forged headers give status 2, never a crash."""
     table = _pp_table(*PP_TABLES["nonuniform-zero"], zero=True)
@@ -588,6 +600,8 @@ def test_pp_corrupt_and_truncated_files_fail_cleanly(driver: Path, tmp_path: Pat
         forged(axis1 + 32, "<Q", 0),
         forged(axis1, "<8s", b"velocity"),  # axis 1 misnamed
         forged(axis0 + 32, "<Q", (1 << 62) // 3),  # radius count
+        # a consistent layout whose axes promise 2**30 grid values: refused before allocating
+        _forged(_pp_axes_only(table, 1024), 36, "<I", 1),
     ]
     for k, blob in enumerate(variants):
         bad.write_bytes(blob)

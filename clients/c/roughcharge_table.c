@@ -713,6 +713,8 @@ static int parse(rc_table *t, const unsigned char *data, size_t size, const char
     const size_t nr = t->radius.n, nv = t->velocity.n, nb = kind == 0 ? 1 : t->radius_b.n;
     if (nb > SIZE_MAX / 8 / nr / nv) goto truncated;
     const size_t count = nr * nb * nv;
+    /* the area quantity at least must fit in what is left (before allocating count values) */
+    if (count > (c.size - c.pos) / 8) goto truncated;
     t->n_v_cells = nv > 1 ? nv - 1 : 1;
     t->n_b_cells = nb > 1 ? nb - 1 : 1;
     double *values = malloc(count * sizeof(double));
