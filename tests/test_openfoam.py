@@ -418,18 +418,36 @@ def _sorted_impacts(case: Path) -> dict[str, np.ndarray]:
     return {k: v[order] for k, v in imp.items()}
 
 
+def _parcel_steps_on_two_ranks(case: Path) -> int:
+    """(parcel, time step) pairs of a decomposed run with impacts recorded on more than one
+    rank: the parcel hit a wall, moved to another processor and hit again within the step."""
+    ranks: dict[tuple[str, str, str], set[str]] = {}
+    for path in rc.output_dir(case).glob("impacts_processor*.dat"):
+        for line in path.read_text().splitlines():
+            if line.strip() and not line.startswith("#"):
+                t, proc, ident = line.split()[:3]
+                ranks.setdefault((t, proc, ident), set()).add(path.name)
+    return sum(len(r) > 1 for r in ranks.values())
+
+
 @pytest.mark.openfoam
 @pytest.mark.parametrize("mode", ["service", "table"])
 def test_decomposed_run_charges_like_the_serial_run(
     runs: dict[str, Any], tmp_path: Path, mode: str
 ) -> None:
     """decomposePar + mpirun -np 2: the same impacts (time, u_n, d) and the same Δq, charges
-    and total charge as the serial run, in service and table mode."""
+    and total charge as the serial run, in service (asynchronous) and table mode.
+
+    Time steps of 0.1 s (the tracking is still sub-stepped by maxCo) make a parcel hit a wall
+    on one rank, cross to the other and hit again within one step dozens of times: each such
+    impact must start from the charge its first impact left (one impact per parcel per batch
+    across ranks, batches in lockstep), not from the charge before it."""
     common = {
         "mode": mode,
         "service_url": runs["url"],
         "table_id": runs["service"]["table_id"],
-        "end_time_s": 0.3,
+        "end_time_s": 0.4,
+        "delta_t_s": 0.1,
         "diameter_m": 9e-4,  # the random size distribution is seeded per rank
     }
     serial = rc.run_case(tmp_path / "serial", **common)
@@ -443,6 +461,7 @@ def test_decomposed_run_charges_like_the_serial_run(
     assert s["time"].size > 100 and p["time"].size == s["time"].size
     # impacts happen on both ranks' walls
     assert np.unique(p["origProc"]).size == 2
+    assert _parcel_steps_on_two_ranks(Path(par["workdir"])) >= 20
     for key in ("time", "u_n_m_s", "d_m", "nParticle"):
         np.testing.assert_allclose(p[key], s[key], rtol=1e-12, atol=0, err_msg=key)
     for key in ("q_before_C", "dq_C", "area_m2", "q_after_C"):

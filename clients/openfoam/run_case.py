@@ -321,6 +321,7 @@ def run_case(
     spec_path: Path | None = None,
     spacing_m: float | None = None,
     end_time_s: float | None = None,
+    delta_t_s: float | None = None,
     write_impacts: bool = True,
     asynchronous: bool = True,
     timeout_s: float = 10.0,
@@ -332,7 +333,8 @@ def run_case(
 
     ``n_procs > 1`` decomposes the case (``decomposePar``, slabs along x) and runs the solver
     with ``mpirun -np n_procs ... -parallel``; ``diameter_m`` replaces the random parcel
-    size distribution by one fixed diameter (m).
+    size distribution by one fixed diameter (m); ``end_time_s`` and ``delta_t_s`` set
+    ``endTime`` and ``deltaT`` (s).
     """
     if mode not in MODES:
         raise CaseError(f"mode must be one of {MODES}, got {mode!r}")
@@ -362,6 +364,8 @@ def run_case(
     n_parcels = write_positions(workdir, spacing_m) if spacing_m is not None else None
     if end_time_s is not None:
         set_control(workdir, "endTime", repr(float(end_time_s)))
+    if delta_t_s is not None:
+        set_control(workdir, "deltaT", repr(float(delta_t_s)))
 
     if diameter_m is not None:
         set_fixed_diameter(workdir, diameter_m)
@@ -407,6 +411,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--workdir", type=Path, required=True, help="run directory (replaced)")
     p.add_argument("--spacing", type=float, help="initial parcel spacing (m), default 0.01")
     p.add_argument("--end-time", type=float, help="endTime (s), default 0.6")
+    p.add_argument("--delta-t", type=float, help="deltaT (s), default 0.001")
     p.add_argument("--no-impacts", action="store_true", help="do not write impacts.dat")
     p.add_argument("--synchronous", action="store_true",
                    help="wait for each step's service answer (asynchronous false)")
@@ -425,7 +430,7 @@ def main(argv: list[str] | None = None) -> int:
         summary = run_case(
             args.workdir, mode=args.mode, service_url=args.service_url,
             table_id=args.table_id, spec_path=args.spec, spacing_m=args.spacing,
-            end_time_s=args.end_time, write_impacts=not args.no_impacts,
+            end_time_s=args.end_time, delta_t_s=args.delta_t, write_impacts=not args.no_impacts,
             asynchronous=not args.synchronous, timeout_s=args.timeout,
             n_procs=args.n_procs, diameter_m=args.diameter,
         )

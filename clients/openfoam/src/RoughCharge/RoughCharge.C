@@ -12,6 +12,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <unordered_set>
 #include <vector>
 
 // * * * * * * * * * * * * * Private Member Functions * * * * * * * * * * * //
@@ -164,21 +165,137 @@ void Foam::RoughCharge<CloudType>::makeFiles()
 
 
 template<class CloudType>
+Foam::label Foam::RoughCharge<CloudType>::localBatchLength() const
+{
+    std::unordered_set<uint64_t> seen(2*waiting_.size() + 1);
+    label n = 0;
+    for (const impact& imp : waiting_)
+    {
+        if (!seen.insert(parcelKey(imp.origProc, imp.origId)).second)
+        {
+            break;  // a second impact of this parcel: next batch
+        }
+        ++n;
+    }
+    return n;
+}
+
+
+template<class CloudType>
+Foam::label Foam::RoughCharge<CloudType>::globalBatchLength() const
+{
+    // The first waiting impact of each parcel on this rank (waiting_ is in
+    // the order of occurrence for each parcel): index into waiting_, and
+    // (origProc, origId, timeIndex, stepFraction) sent to every rank
+    List<scalarList> all(Pstream::nProcs());
+    std::unordered_map<uint64_t, label> first(2*waiting_.size() + 1);
+    {
+        std::vector<double> mine;
+        label i = 0;
+        for (const impact& imp : waiting_)
+        {
+            if (first.emplace(parcelKey(imp.origProc, imp.origId), i).second)
+            {
+                mine.push_back(imp.origProc);
+                mine.push_back(imp.origId);
+                mine.push_back(imp.timeIndex);
+                mine.push_back(imp.stepFraction);
+            }
+            ++i;
+        }
+        scalarList& list = all[Pstream::myProcNo()];
+        list.setSize(label(mine.size()));
+        forAll(list, k)
+        {
+            list[k] = mine[k];
+        }
+    }
+    Pstream::gatherList(all);
+    Pstream::scatterList(all);
+
+    // Parcels of this rank with an earlier impact waiting on another rank
+    // (a tie, the parcel at the same step fraction on two ranks, goes to
+    // the lower rank)
+    std::unordered_set<uint64_t> blocked;
+    const label me = Pstream::myProcNo();
+    forAll(all, proc)
+    {
+        if (proc == me)
+        {
+            continue;
+        }
+        const scalarList& theirs = all[proc];
+        for (label k = 0; k + 3 < theirs.size(); k += 4)
+        {
+            // origProc, origId and timeIndex are exact in a double
+            const uint64_t key =
+                parcelKey(label(theirs[k]), label(theirs[k + 1]));
+            const auto it = first.find(key);
+            if (it == first.end())
+            {
+                continue;
+            }
+            const impact& imp = waiting_[it->second];
+            const label theirStep = label(theirs[k + 2]);
+            const scalar theirFraction = theirs[k + 3];
+            const bool theirsFirst =
+                theirStep < imp.timeIndex
+             || (
+                    theirStep == imp.timeIndex
+                 && (
+                        theirFraction < imp.stepFraction
+                     || (theirFraction == imp.stepFraction && proc < me)
+                    )
+                );
+            if (theirsFirst)
+            {
+                blocked.insert(key);
+            }
+        }
+    }
+
+    std::unordered_set<uint64_t> seen(2*waiting_.size() + 1);
+    label n = 0;
+    for (const impact& imp : waiting_)
+    {
+        const uint64_t key = parcelKey(imp.origProc, imp.origId);
+        if (blocked.count(key) || !seen.insert(key).second)
+        {
+            break;  // charged after the other rank's impact / next batch
+        }
+        ++n;
+    }
+
+    // The rule cannot block every rank (each parcel's impacts are ordered
+    // along its path); should rounding in the step fractions ever make it
+    // do so, fall back to the rank-local rule rather than stall
+    if (returnReduce(n, sumOp<label>()) == 0)
+    {
+        n = localBatchLength();
+    }
+    return n;
+}
+
+
+template<class CloudType>
+bool Foam::RoughCharge<CloudType>::anyWaiting() const
+{
+    return
+        Pstream::parRun()
+      ? returnReduce(!waiting_.empty(), orOp<bool>())
+      : !waiting_.empty();
+}
+
+
+template<class CloudType>
 std::unique_ptr<typename Foam::RoughCharge<CloudType>::batch>
 Foam::RoughCharge<CloudType>::takeBatch()
 {
     std::unique_ptr<batch> b(new batch);
-    std::unordered_map<uint64_t, bool> seen(2*waiting_.size() + 1);
-    while (!waiting_.empty())
-    {
-        const impact& imp = waiting_.front();
-        if (!seen.emplace(parcelKey(imp.origProc, imp.origId), true).second)
-        {
-            break;  // a second impact of this parcel: next batch
-        }
-        b->impacts.push_back(imp);
-        waiting_.pop_front();
-    }
+    const label n =
+        Pstream::parRun() ? globalBatchLength() : localBatchLength();
+    b->impacts.assign(waiting_.begin(), waiting_.begin() + n);
+    waiting_.erase(waiting_.begin(), waiting_.begin() + n);
 
     const label m = b->impacts.size();
     b->u.resize(m); b->r.resize(m); b->q.resize(m);
@@ -807,6 +924,8 @@ void Foam::RoughCharge<CloudType>::postPatch
 
     impact imp;
     imp.time = this->owner().mesh().time().value();
+    imp.timeIndex = this->owner().mesh().time().timeIndex();
+    imp.stepFraction = p.stepFraction();
     imp.origProc = p.origProc();
     imp.origId = p.origId();
     imp.patchi = patchi;
@@ -874,16 +993,21 @@ void Foam::RoughCharge<CloudType>::postEvolve()
     {
         if (!overlap)
         {
-            while (!waiting_.empty())
+            // In parallel, rounds in lockstep: each starts from the charges
+            // of all ranks' earlier rounds
+            while (anyWaiting())
             {
                 std::unique_ptr<batch> b(takeBatch());
                 chargeNow(*b);
                 apply(*b);
+                syncCharges();
             }
-            syncCharges();
         }
-        else if (returnReduce(!waiting_.empty(), orOp<bool>()))
+        else if (anyWaiting())
         {
+            // No request is in flight on any rank (collected together), and
+            // takeBatch leaves impacts whose parcel has an earlier impact on
+            // another rank for a later batch
             inflight_ = takeBatch();
             launch(*inflight_);
         }

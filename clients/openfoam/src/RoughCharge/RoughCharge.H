@@ -33,7 +33,13 @@ Description
                         identical numbers;
         a parcel that hits several times within one step is charged in
         successive batches, so the rule is applied sequentially (a batch
-        never holds two impacts of one parcel);
+        never holds two impacts of one parcel); in a decomposed run this
+        holds across ranks: a rank's batch stops before an impact of a parcel
+        that has an earlier impact (time step, then step fraction) waiting on
+        another rank, and the ranks charge their batches in rounds, in
+        lockstep, exchanging the new charges after each round, so a parcel
+        that hits a wall, moves to another processor and hits again starts
+        from the charge of its first impact, as in the serial run;
         with `asynchronous true;` (default, mean sampling) the request runs
         on a worker thread while the solver goes on: each step checks without
         waiting whether the answer is in, applies it, and sends every impact
@@ -131,6 +137,8 @@ class RoughCharge
         struct impact
         {
             scalar time;
+            label timeIndex;        //!< time step of the impact
+            scalar stepFraction;    //!< fraction of that step tracked
             label origProc;
             label origId;
             label patchi;
@@ -262,9 +270,21 @@ class RoughCharge
         //- Open the output files
         void makeFiles();
 
-        //- Move the longest run of waiting impacts without a repeated
-        //  parcel into a new batch, with its charges before
+        //- Length of the longest run at the front of waiting_ without a
+        //  repeated parcel
+        label localBatchLength() const;
+
+        //- Parallel runs (collective): that run, cut before the first
+        //  impact of a parcel with an earlier impact waiting on another
+        //  rank (by time step, then step fraction, then rank)
+        label globalBatchLength() const;
+
+        //- Move the next batch from the front of waiting_ into a new batch,
+        //  with its charges before (collective in parallel runs)
         std::unique_ptr<batch> takeBatch();
+
+        //- Whether impacts wait on any rank (collective in parallel runs)
+        bool anyWaiting() const;
 
         //- Charge a batch now (service or table)
         void chargeNow(batch& b);
