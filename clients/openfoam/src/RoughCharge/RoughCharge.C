@@ -186,7 +186,7 @@ Foam::label Foam::RoughCharge<CloudType>::globalBatchLength() const
 {
     // The first waiting impact of each parcel on this rank (waiting_ is in
     // the order of occurrence for each parcel): index into waiting_, and
-    // (origProc, origId, timeIndex, stepFraction) sent to every rank
+    // (origProc, origId, timeIndex, age) sent to every rank
     List<scalarList> all(Pstream::nProcs());
     std::unordered_map<uint64_t, label> first(2*waiting_.size() + 1);
     {
@@ -199,7 +199,7 @@ Foam::label Foam::RoughCharge<CloudType>::globalBatchLength() const
                 mine.push_back(imp.origProc);
                 mine.push_back(imp.origId);
                 mine.push_back(imp.timeIndex);
-                mine.push_back(imp.stepFraction);
+                mine.push_back(imp.age);
             }
             ++i;
         }
@@ -214,8 +214,8 @@ Foam::label Foam::RoughCharge<CloudType>::globalBatchLength() const
     Pstream::scatterList(all);
 
     // Parcels of this rank with an earlier impact waiting on another rank
-    // (a tie, the parcel at the same step fraction on two ranks, goes to
-    // the lower rank)
+    // (a tie, the parcel at the same age on two ranks, goes to the lower
+    // rank)
     std::unordered_set<uint64_t> blocked;
     const label me = Pstream::myProcNo();
     forAll(all, proc)
@@ -237,14 +237,14 @@ Foam::label Foam::RoughCharge<CloudType>::globalBatchLength() const
             }
             const impact& imp = waiting_[it->second];
             const label theirStep = label(theirs[k + 2]);
-            const scalar theirFraction = theirs[k + 3];
+            const scalar theirAge = theirs[k + 3];
             const bool theirsFirst =
                 theirStep < imp.timeIndex
              || (
                     theirStep == imp.timeIndex
                  && (
-                        theirFraction < imp.stepFraction
-                     || (theirFraction == imp.stepFraction && proc < me)
+                        theirAge < imp.age
+                     || (theirAge == imp.age && proc < me)
                     )
                 );
             if (theirsFirst)
@@ -267,7 +267,7 @@ Foam::label Foam::RoughCharge<CloudType>::globalBatchLength() const
     }
 
     // The rule cannot block every rank (each parcel's impacts are ordered
-    // along its path); should rounding in the step fractions ever make it
+    // along its path); should rounding in the ages ever make it
     // do so, fall back to the rank-local rule rather than stall
     if (returnReduce(n, sumOp<label>()) == 0)
     {
@@ -925,7 +925,7 @@ void Foam::RoughCharge<CloudType>::postPatch
     impact imp;
     imp.time = this->owner().mesh().time().value();
     imp.timeIndex = this->owner().mesh().time().timeIndex();
-    imp.stepFraction = p.stepFraction();
+    imp.age = p.age();
     imp.origProc = p.origProc();
     imp.origId = p.origId();
     imp.patchi = patchi;

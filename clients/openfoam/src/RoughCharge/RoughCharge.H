@@ -35,7 +35,7 @@ Description
         successive batches, so the rule is applied sequentially (a batch
         never holds two impacts of one parcel); in a decomposed run this
         holds across ranks: a rank's batch stops before an impact of a parcel
-        that has an earlier impact (time step, then step fraction) waiting on
+        that has an earlier impact (time step, then parcel age) waiting on
         another rank, and the ranks charge their batches in rounds, in
         lockstep, exchanging the new charges after each round, so a parcel
         that hits a wall, moves to another processor and hits again starts
@@ -138,7 +138,9 @@ class RoughCharge
         {
             scalar time;
             label timeIndex;        //!< time step of the impact
-            scalar stepFraction;    //!< fraction of that step tracked
+            scalar age;             //!< parcel age (s): grows along the
+                                    //!  parcel's path, through collision
+                                    //!  sub-cycles and processor changes
             label origProc;
             label origId;
             label patchi;
@@ -276,7 +278,7 @@ class RoughCharge
 
         //- Parallel runs (collective): that run, cut before the first
         //  impact of a parcel with an earlier impact waiting on another
-        //  rank (by time step, then step fraction, then rank)
+        //  rank (by time step, then parcel age, then rank)
         label globalBatchLength() const;
 
         //- Move the next batch from the front of waiting_ into a new batch,
