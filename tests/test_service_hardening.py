@@ -168,6 +168,25 @@ def test_analyze_bounds_decompressed_size_and_points(
     assert "points" in _error(r, 413)["detail"]
 
 
+def test_concurrent_analyses_are_bounded_with_a_429(tmp_path: Path) -> None:
+    """Each analysis may use ``analyze_memory_bytes``: at most ``max_concurrent_analyses`` run
+    at once (memory bounded by their product); one more is a 429 with ``Retry-After``."""
+    upload = {"file": ("p.csv", _profile_csv(), "text/csv")}
+    with make_client(tmp_path, max_concurrent_analyses=1) as c:
+        slots = c.app.state.rc.analyses  # type: ignore[attr-defined]
+        assert slots.acquire(blocking=False)  # an analysis in flight holds the only slot
+        try:
+            r = c.post("/v1/roughness/analyze", files=upload)
+            assert "1 analyses are running" in _error(r, 429)["detail"]
+            assert r.headers["retry-after"] == "5"
+        finally:
+            slots.release()
+        r = c.post("/v1/roughness/analyze", files=upload)
+        assert r.status_code == 200, r.text
+        assert slots.acquire(blocking=False)  # the slot was given back after the analysis
+        slots.release()
+
+
 # 5 -------------------------------------------------------------------------------------
 
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import threading
 import time
 from collections.abc import AsyncIterator, Awaitable, Callable, MutableMapping, Sequence
 from contextlib import asynccontextmanager
@@ -377,6 +378,7 @@ def create_app(
         prepared=LRU(settings.table_cache),
         coalescers=LRU(settings.table_cache),
         downloads=LRU(settings.download_cache_bytes, getsizeof=lambda entry: len(entry[0])),
+        analyses=threading.BoundedSemaphore(settings.max_concurrent_analyses),
     )
 
     @asynccontextmanager

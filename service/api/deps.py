@@ -100,6 +100,8 @@ class ServiceState:
         Request coalescers of ``POST /v1/tables/{id}/charge`` by table id.
     downloads : LRU
         Rendered downloads by (id, format, archive), bounded in bytes.
+    analyses : threading.BoundedSemaphore
+        Slots of ``POST /v1/roughness/analyze`` (``max_concurrent_analyses``).
     """
 
     settings: Settings
@@ -111,6 +113,9 @@ class ServiceState:
     prepared: LRU
     coalescers: LRU
     downloads: LRU
+    analyses: threading.BoundedSemaphore = field(
+        default_factory=lambda: threading.BoundedSemaphore(2)
+    )
     _registry: Registry | None = None
     _registry_lock: threading.Lock = field(default_factory=threading.Lock)
     _registry_loaded: float = 0.0

@@ -29,7 +29,7 @@ _STATUS_TEXT = {
     "413": "request body or upload too large",
     "415": "unsupported content type",
     "422": "invalid input (field and index named)",
-    "429": "build queue full: retry after Retry-After seconds",
+    "429": "build queue full, or every analysis slot busy: retry after Retry-After seconds",
     "501": "a feature whose optional extra the server lacks (the extra is named)",
     "503": "shutting down or the store is not writable: retry later",
     "507": "the store is full: nothing was saved",
@@ -105,7 +105,7 @@ def _documented_errors(method: str, path: str, op: dict[str, Any]) -> set[str]:
     if (method, path) in _STORE_WRITES:
         statuses |= {"503", "507"}
     if (method, path) in _UPLOADS:
-        statuses |= {"413", "501"}
+        statuses |= {"413", "429", "501"}
     if path.endswith("/charge") and "{" in path:
         statuses.add("415")
     return statuses

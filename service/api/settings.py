@@ -75,6 +75,10 @@ class Settings(BaseSettings):
         gives it back when done (413 above).
     analyze_timeout_s : float
         Wall-clock limit (s) of one analysis (413 above).
+    max_concurrent_analyses : int
+        Most analyses running at once (each may use ``analyze_memory_bytes``, so together
+        they use at most this many times that); one more is answered 429 with
+        ``Retry-After``.
     table_cache : int
         Number of loaded tables (and of their prepared interpolators and request
         coalescers, each in its own cache) kept in memory for queries.
@@ -113,6 +117,7 @@ class Settings(BaseSettings):
     max_queued_cost: int = Field(default=40_000_000, ge=1)
     analyze_memory_bytes: int = Field(default=1 << 30, ge=64 << 20)
     analyze_timeout_s: float = Field(default=60.0, gt=0.0, le=3600.0)
+    max_concurrent_analyses: int = Field(default=2, ge=1, le=64)
     table_cache: int = Field(default=16, ge=1)
     download_cache_bytes: int = Field(default=256 * 1024 * 1024, ge=0)
     max_finished_jobs: int = Field(default=1024, ge=0)

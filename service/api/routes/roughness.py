@@ -30,6 +30,9 @@ from roughcharge.service.pipeline.spec import Registry
 
 router = APIRouter(prefix="/v1/roughness", tags=["roughness"])
 
+ANALYSIS_RETRY_AFTER_S = 5
+"""``Retry-After`` (s) of a 429 when every analysis slot is busy."""
+
 _Q = WAVEVECTOR_RANGE_M_INV
 _RA = ROUGHNESS_RANGE_M
 Size = Annotated[float, Field(ge=ASPERITY_SIZE_RANGE_M[0], le=ASPERITY_SIZE_RANGE_M[1])]
@@ -258,6 +261,16 @@ async def analyze(
         else max_undefined_fraction,
     )
     settings = state.settings
+    if not state.analyses.acquire(blocking=False):  # memory: slots × analyze_memory_bytes
+        raise HTTPException(
+            429,
+            detail={
+                "detail": f"{settings.max_concurrent_analyses} analyses are running; "
+                f"retry after {ANALYSIS_RETRY_AFTER_S} s",
+                "field": "file",
+            },
+            headers={"Retry-After": str(ANALYSIS_RETRY_AFTER_S)},
+        )
     try:  # in a child process with a memory and a time limit (issue 17)
         result: dict[str, Any] = await run_in_threadpool(
             lambda: analyze_upload(
@@ -273,6 +286,8 @@ async def analyze(
         )
     except UploadTooLargeError as exc:
         raise HTTPException(413, detail={"detail": exc.message, "field": exc.parameter}) from None
+    finally:
+        state.analyses.release()
     if name is not None:
         source = result["profiles"] if profiles is not None else result
         rough = source.get("roughness")
