@@ -290,6 +290,66 @@ def _smooth_arrays(spec: EnsembleSpec) -> dict[str, FloatArray]:
     }
 
 
+def concatenate_batches(
+    results: Sequence[BatchResult], surfaces: int
+) -> tuple[dict[str, FloatArray], FloatArray, FloatArray, FloatArray]:
+    """Join surface batches in surface order, checking that they cover ``[0, surfaces)``.
+
+    Shared by the particle–wall and particle–particle reductions; the order of the surfaces,
+    not of the batches, fixes the result, so any batch split gives the same bits.
+
+    Returns
+    -------
+    (dict, ndarray, ndarray, ndarray)
+        Per-surface arrays (``_KEYS``, surface axis first), the reference-cell area ratios,
+        and the achieved Ra and Rq (m) per surface.
+
+    Raises
+    ------
+    ParameterError
+        A gap or a missing tail in the batches (field ``batches``).
+    """
+    ordered = sorted(results, key=lambda b: b.start)
+    pos = 0
+    for b in ordered:
+        if b.start != pos:
+            raise ParameterError("batches", f"missing surfaces [{pos}, {b.start})")
+        pos = b.stop
+    if pos != surfaces:
+        raise ParameterError("batches", f"missing surfaces [{pos}, {surfaces})")
+    arrays = {k: np.concatenate([b.arrays[k] for b in ordered]) for k in _KEYS}
+    ref_ratio = np.concatenate([b.reference_ratio for b in ordered])
+    ra = np.concatenate([b.achieved_ra_m for b in ordered])
+    rq = np.concatenate([b.achieved_rq_m for b in ordered])
+    return arrays, ref_ratio, ra, rq
+
+
+def contact_statistics(
+    arrays: dict[str, FloatArray], dq: FloatArray, ddof: int
+) -> dict[str, FloatArray]:
+    """Ensemble means/stds over the surface axis of the contact quantities both collision
+    kinds tabulate (PHYSICS.md §7): macro and apparent areas, compression, force, contact time,
+    the beyond-Hertz load fraction and the impact charge ``dq`` (C)."""
+
+    def mean(x: FloatArray) -> FloatArray:
+        return np.asarray(np.mean(x, axis=0))
+
+    def std(x: FloatArray) -> FloatArray:
+        return np.asarray(np.std(x, axis=0, ddof=ddof))
+
+    return {
+        "macro_contact_area_m2_mean": mean(arrays["macro_area_m2"]),
+        "apparent_contact_area_m2_mean": mean(arrays["apparent_area_m2"]),
+        "max_compression_m_mean": mean(arrays["max_compression_m"]),
+        "max_compression_m_std": std(arrays["max_compression_m"]),
+        "max_force_N_mean": mean(arrays["max_force_N"]),
+        "contact_time_s_mean": mean(arrays["contact_time_s"]),
+        "beyond_hertz_load_fraction_mean": mean(arrays["beyond_hertz_fraction"]),
+        "impact_charge_C_mean": mean(dq),
+        "impact_charge_C_std": std(dq),
+    }
+
+
 def reduce_batches(spec: EnsembleSpec, results: Sequence[BatchResult]) -> dict[str, FloatArray]:
     """Combine batch results (any order, must tile [0, surfaces)) into the table arrays.
 
@@ -314,18 +374,7 @@ def reduce_batches(spec: EnsembleSpec, results: Sequence[BatchResult]) -> dict[s
         ra = np.zeros(0)
         rq = np.zeros(0)
     else:
-        ordered = sorted(results, key=lambda b: b.start)
-        pos = 0
-        for b in ordered:
-            if b.start != pos:
-                raise ParameterError("batches", f"missing surfaces [{pos}, {b.start})")
-            pos = b.stop
-        if pos != spec.surfaces:
-            raise ParameterError("batches", f"missing surfaces [{pos}, {spec.surfaces})")
-        arrays = {k: np.concatenate([b.arrays[k] for b in ordered]) for k in _KEYS}
-        ref_ratio = np.concatenate([b.reference_ratio for b in ordered])
-        ra = np.concatenate([b.achieved_ra_m for b in ordered])
-        rq = np.concatenate([b.achieved_rq_m for b in ordered])
+        arrays, ref_ratio, ra, rq = concatenate_batches(results, spec.surfaces)
 
     cal = spec.charging
     if cal.is_reference:
@@ -367,18 +416,10 @@ def reduce_batches(spec: EnsembleSpec, results: Sequence[BatchResult]) -> dict[s
         "real_contact_area_m2_q95": np.asarray(np.quantile(area, 0.95, axis=0)),
         "real_contact_area_m2_quantiles": np.ascontiguousarray(np.moveaxis(quant, 0, -1)),
         "quantile_levels": QUANTILE_LEVELS.copy(),
-        "macro_contact_area_m2_mean": mean(arrays["macro_area_m2"]),
-        "apparent_contact_area_m2_mean": mean(arrays["apparent_area_m2"]),
-        "max_compression_m_mean": mean(arrays["max_compression_m"]),
-        "max_compression_m_std": std(arrays["max_compression_m"]),
-        "max_force_N_mean": mean(arrays["max_force_N"]),
-        "contact_time_s_mean": mean(arrays["contact_time_s"]),
-        "impact_charge_C_mean": mean(dq),
-        "impact_charge_C_std": std(dq),
+        **contact_statistics(arrays, dq, ddof),
         "saturation_charge_C_mean": mean(sat),
         "saturation_charge_C_std": std(sat),
         "breakdown_limited_fraction": mean(limited.astype(float)),
-        "beyond_hertz_load_fraction_mean": mean(arrays["beyond_hertz_fraction"]),
         "smooth_contact_area_m2": np.asarray(smooth_area),
         "charge_density_C_m2": np.asarray(sigma),
         "reference_area_ratio_mean": np.asarray(float(np.mean(ref_ratio))),

@@ -28,7 +28,14 @@ from numpy.typing import NDArray
 
 from . import hertz
 from .contact import MODELS, contact_state, micro_model, wrap_on_core
-from .ensemble import _KEYS, CHUNK_SURFACES, QUANTILE_LEVELS, BatchResult
+from .ensemble import (
+    _KEYS,
+    CHUNK_SURFACES,
+    QUANTILE_LEVELS,
+    BatchResult,
+    concatenate_batches,
+    contact_statistics,
+)
 from .exceptions import ParameterError, UnknownNameError, check_grid
 from .impact import impact_state, leapfrog_impact
 from .materials import Material, effective_modulus_Pa
@@ -313,18 +320,8 @@ def reduce_pair_batches(
         arrays, ref_mean = _smooth_pair_arrays(spec)
         ra = rq = np.zeros(0)
     else:
-        ordered = sorted(results, key=lambda b: b.start)
-        pos = 0
-        for b in ordered:
-            if b.start != pos:
-                raise ParameterError("batches", f"missing surfaces [{pos}, {b.start})")
-            pos = b.stop
-        if pos != spec.surfaces:
-            raise ParameterError("batches", f"missing surfaces [{pos}, {spec.surfaces})")
-        arrays = {k: np.concatenate([b.arrays[k] for b in ordered]) for k in _KEYS}
-        ref_mean = float(np.mean(np.concatenate([b.reference_ratio for b in ordered])))
-        ra = np.concatenate([b.achieved_ra_m for b in ordered])
-        rq = np.concatenate([b.achieved_rq_m for b in ordered])
+        arrays, ref_ratio, ra, rq = concatenate_batches(results, spec.surfaces)
+        ref_mean = float(np.mean(ref_ratio))
     c = spec.charging
     if c.is_reference:
         if not ref_mean > 0:
@@ -365,15 +362,7 @@ def reduce_pair_batches(
         "real_contact_area_m2_q95": np.ascontiguousarray(quant[_LEVEL_INDEX[0.95]]),
         "real_contact_area_m2_quantiles": np.ascontiguousarray(np.moveaxis(quant, 0, -1)),
         "quantile_levels": QUANTILE_LEVELS.copy(),
-        "macro_contact_area_m2_mean": mean(arrays["macro_area_m2"]),
-        "apparent_contact_area_m2_mean": mean(arrays["apparent_area_m2"]),
-        "max_compression_m_mean": mean(arrays["max_compression_m"]),
-        "max_compression_m_std": std(arrays["max_compression_m"]),
-        "max_force_N_mean": mean(arrays["max_force_N"]),
-        "contact_time_s_mean": mean(arrays["contact_time_s"]),
-        "beyond_hertz_load_fraction_mean": mean(arrays["beyond_hertz_fraction"]),
-        "impact_charge_C_mean": mean(dq),
-        "impact_charge_C_std": std(dq),
+        **contact_statistics(arrays, dq, ddof),
         "smooth_contact_area_m2": np.asarray(smooth_area),
         "reduced_radius_m": r_star,
         "reduced_mass_kg": m_star,
