@@ -495,6 +495,24 @@ def build_ensemble(
     return out
 
 
+def smooth_impact_per_surface(
+    mass_kg: float, velocity_m_s: float, radius_m: float, e_star_Pa: float
+) -> dict[str, FloatArray]:
+    """One smooth Hertz impact (PHYSICS.md §5) as the one-surface ``per_surface`` arrays of
+    :func:`single_impact`: max compression (m), contact time (s), real = apparent area (m²)
+    and peak force (N). For a pair, pass the reduced mass and radius."""
+    d = float(hertz.max_compression_m(mass_kg, velocity_m_s, radius_m, e_star_Pa))
+    a = float(hertz.contact_area_m2(d, radius_m))
+    t_c = float(hertz.contact_time_s(mass_kg, velocity_m_s, radius_m, e_star_Pa))
+    return {
+        "max_compression_m": np.array([d]),
+        "contact_time_s": np.array([t_c]),
+        "real_area_m2": np.array([a]),
+        "apparent_area_m2": np.array([a]),
+        "max_force_N": np.array([float(hertz.force_N(d, radius_m, e_star_Pa))]),
+    }
+
+
 def single_impact(spec: EnsembleSpec, *, integrator: str = "energy") -> dict[str, Any]:
     """Per-surface results of one (radius, velocity) impact — the ``roughcharge impact`` CLI.
 
@@ -511,15 +529,7 @@ def single_impact(spec: EnsembleSpec, *, integrator: str = "energy") -> dict[str
     m = float(hertz.mass_kg(r, spec.particle.density_kg_m3))
     e = spec.e_star_Pa
     if spec.model == "smooth":
-        d = float(hertz.max_compression_m(m, u, r, e))
-        a = float(hertz.contact_area_m2(d, r))
-        res = {
-            "max_compression_m": np.array([d]),
-            "contact_time_s": np.array([float(hertz.contact_time_s(m, u, r, e))]),
-            "real_area_m2": np.array([a]),
-            "apparent_area_m2": np.array([a]),
-            "max_force_N": np.array([float(hertz.force_N(d, r, e))]),
-        }
+        res = smooth_impact_per_surface(m, u, r, e)
         return {"per_surface": res, "mass_kg": m, "e_star_Pa": e}
     assert spec.roughness is not None
     surf = reconstruct(

@@ -35,6 +35,7 @@ from .ensemble import (
     BatchResult,
     concatenate_batches,
     contact_statistics,
+    smooth_impact_per_surface,
 )
 from .exceptions import ParameterError, UnknownNameError, check_grid
 from .impact import impact_state, leapfrog_impact
@@ -423,16 +424,7 @@ def single_pair_impact(spec: PairEnsembleSpec, *, integrator: str = "energy") ->
     e = spec.e_star_Pa
     base: dict[str, object] = {"mass_kg": m_star, "e_star_Pa": e, "reduced_radius_m": r_star}
     if spec.model == "smooth":
-        d = float(hertz.max_compression_m(m_star, u, r_star, e))
-        a = float(hertz.contact_area_m2(d, r_star))
-        res = {
-            "max_compression_m": np.array([d]),
-            "contact_time_s": np.array([float(hertz.contact_time_s(m_star, u, r_star, e))]),
-            "real_area_m2": np.array([a]),
-            "apparent_area_m2": np.array([a]),
-            "max_force_N": np.array([float(hertz.force_N(d, r_star, e))]),
-        }
-        return {"per_surface": res, **base}
+        return {"per_surface": smooth_impact_per_surface(m_star, u, r_star, e), **base}
     rough = spec.equivalent_roughness
     assert rough is not None
     surf = reconstruct(

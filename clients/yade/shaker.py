@@ -225,26 +225,12 @@ class Service:
 
     def charge(self, table_id, u, r, q, mode="mean", seed=0):
         """One binary batch: returns (delta_charge_C, real_contact_area_m2, charge_after_C)."""
-        n = len(u)
-        _s, ctype, data = self._open(
-            "POST",
-            f"/v1/tables/{table_id}/charge",
-            wire.pack_request(u, r, q, mode=mode, seed=seed),
-            "application/octet-stream",
-            accept="application/octet-stream",
-        )
-        if not ctype.startswith("application/octet-stream"):
-            raise ServiceError(f"expected a binary RCR1 answer, got {ctype}")
-        try:
-            out = wire.unpack_response(data, expected_n=n)
-        except wire.WireFormatError as exc:
-            raise ServiceError(f"malformed RCR1 answer: {exc}") from None
+        body = wire.pack_request(u, r, q, mode=mode, seed=seed)
+        out = self._binary(table_id, body, "RCR1", wire.unpack_response, len(u))
         return tuple(out[key].copy() for key in wire.RESULT_KEYS)
 
-    def charge_pair(self, table_id, u, ra, rb, qa, qb, mode="mean", seed=0):
-        """One RCQ2 particle-particle batch: returns the RCR2 arrays by name."""
-        n = len(u)
-        body = wire.pack_request2(u, ra, qa, radius_b_m=rb, charge_b_C=qb, mode=mode, seed=seed)
+    def _binary(self, table_id, body, answer, unpack, n):
+        """POST one binary batch; decode the ``answer`` (RCR1/RCR2) with ``unpack``."""
         _s, ctype, data = self._open(
             "POST",
             f"/v1/tables/{table_id}/charge",
@@ -253,11 +239,16 @@ class Service:
             accept="application/octet-stream",
         )
         if not ctype.startswith("application/octet-stream"):
-            raise ServiceError(f"expected a binary RCR2 answer, got {ctype}")
+            raise ServiceError(f"expected a binary {answer} answer, got {ctype}")
         try:
-            out = wire.unpack_response2(data, expected_n=n)
+            return unpack(data, expected_n=n)
         except wire.WireFormatError as exc:
-            raise ServiceError(f"malformed RCR2 answer: {exc}") from None
+            raise ServiceError(f"malformed {answer} answer: {exc}") from None
+
+    def charge_pair(self, table_id, u, ra, rb, qa, qb, mode="mean", seed=0):
+        """One RCQ2 particle-particle batch: returns the RCR2 arrays by name."""
+        body = wire.pack_request2(u, ra, qa, radius_b_m=rb, charge_b_C=qb, mode=mode, seed=seed)
+        out = self._binary(table_id, body, "RCR2", wire.unpack_response2, len(u))
         return {key: value.copy() for key, value in out.items()}
 
 
