@@ -31,12 +31,7 @@ def _max0(x: float) -> float:
 def place_surfaces(
     b: Any,
     darts: Any,
-    cphi: Any,
-    sphi: Any,
-    filled: Any,
     n_take: Any,
-    state_blk: Any,
-    state_try: Any,
     cap: float,
     cell: float,
     g: int,
@@ -47,33 +42,19 @@ def place_surfaces(
     px: Any,
     py: Any,
     placed: Any,
-    n_in: int,
-    dest: Any,
-    cos_in: Any,
-    sin_in: Any,
-    phi_out: Any,
-) -> int:
+) -> None:
     """Dart placement of :func:`roughcharge.core.reconstruction._place_numpy`, surface by surface.
 
-    The cos/sin of the dart angles come from the caller (numpy): the first ``n_in`` entries of
-    ``cos_in``/``sin_in`` are scattered to the flat indices ``dest`` of ``cphi``/``sphi``. Each
-    surface resumes at (``state_blk``, ``state_try``) and runs until it is done or a pending dart
-    lacks its angle; it then asks for try t of every pending dart from there to the surface's
-    last asperity (at most ``tries`` stops per surface), writing φ = 2π u to ``phi_out`` and the
-    flat index to ``dest``, and stops. Returns the number of
-    angles asked for (0: all surfaces done).
+    The same darts, checks and bits as the numpy code, including the dart angles: φ = 2π u in
+    float64 and ``np.cos(φ)``/``np.sin(φ)``, which numba lowers to the C library's cos/sin, the
+    functions numpy's float64 loops call (checked at load, see :func:`trig_matches`). ``grid``
+    (g², slots, 4) float32 and ``gcount`` (g²,) are scratch, reset per surface.
     """
     n_s = b.shape[0]
     n_max = b.shape[1]
     tries = darts.shape[1]
-    slots = grid.shape[2]
+    slots = grid.shape[1]
     two_pi = 2.0 * np.pi
-    cflat = cphi.reshape(-1)
-    sflat = sphi.reshape(-1)
-    for i in range(n_in):
-        cflat[dest[i]] = cos_in[i]
-        sflat[dest[i]] = sin_in[i]
-    n_req = 0
     pk = np.empty(block, dtype=np.int64)
     pc = np.empty(block, dtype=np.int64)
     pcx = np.empty(block, dtype=np.float64)
@@ -83,46 +64,28 @@ def place_surfaces(
     pfr = np.empty(block, dtype=np.float32)
     keep = np.empty(block, dtype=np.bool_)
     for s in range(n_s):
+        gcount[:] = 0
         n_blocks = (n_take[s] + block - 1) // block
-        blk = state_blk[s]
-        t = state_try[s]
-        stopped = False
-        while blk < n_blocks:
+        for blk in range(n_blocks):
             k0 = blk * block
             k1 = min(k0 + block, n_max)
-            while t < tries:
-                pending = False
-                missing = False
-                for k in range(k0, k1):
-                    if b[s, k] > 0 and not placed[s, k]:
-                        pending = True
-                        if not filled[s, t, k]:
-                            missing = True
-                if not pending:
-                    break
-                if missing:
-                    # try t of every pending dart from here to the surface's last asperity
-                    for k in range(k0, min(n_take[s], n_max)):
-                        if b[s, k] > 0 and not placed[s, k] and not filled[s, t, k]:
-                            phi_out[n_req] = two_pi * np.float64(darts[s, t, k, 1])
-                            dest[n_req] = (s * tries + t) * n_max + k
-                            filled[s, t, k] = True
-                            n_req += 1
-                    stopped = True
-                    break
+            for t in range(tries):
                 # 1. darts against the placed set (state at the start of this try)
                 npass = 0
+                pending = False
                 for k in range(k0, k1):
                     rad = b[s, k]
                     if not (rad > 0) or placed[s, k]:
                         continue
+                    pending = True
                     rho = (cap - rad) * np.sqrt(np.float64(darts[s, t, k, 0]))
-                    cx = rho * cphi[s, t, k]
-                    cy = rho * sphi[s, t, k]
+                    phi = two_pi * np.float64(darts[s, t, k, 1])
+                    cx = rho * np.cos(phi)
+                    cy = rho * np.sin(phi)
                     ix = np.int64((cx + cap) / cell) + 1
                     iy = np.int64((cy + cap) / cell) + 1
                     c = iy * g + ix
-                    if gcount[s, c] >= slots:
+                    if gcount[c] >= slots:
                         continue
                     fcx = np.float32(cx)
                     fcy = np.float32(cy)
@@ -131,10 +94,10 @@ def place_surfaces(
                     for dy in range(-1, 2):
                         for dx in range(-1, 2):
                             cc = c + dy * g + dx
-                            for sl in range(gcount[s, cc]):
-                                ddx = grid[s, cc, sl, 0] - fcx
-                                ddy = grid[s, cc, sl, 1] - fcy
-                                reach = grid[s, cc, sl, 2] + frad
+                            for sl in range(gcount[cc]):
+                                ddx = grid[cc, sl, 0] - fcx
+                                ddy = grid[cc, sl, 1] - fcy
+                                reach = grid[cc, sl, 2] + frad
                                 if ddx * ddx + ddy * ddy < reach * reach * margin:
                                     free = False
                                     break
@@ -151,6 +114,8 @@ def place_surfaces(
                         pfy[npass] = fcy
                         pfr[npass] = frad
                         npass += 1
+                if not pending:
+                    break
                 # 2. a passing dart loses to an earlier-ranked passing dart it overlaps
                 for i in range(npass):
                     keep[i] = True
@@ -166,25 +131,25 @@ def place_surfaces(
                     if not keep[i]:
                         continue
                     c = pc[i]
-                    sl = gcount[s, c]
+                    sl = gcount[c]
                     if sl >= slots:
                         continue
-                    grid[s, c, sl, 0] = pfx[i]
-                    grid[s, c, sl, 1] = pfy[i]
-                    grid[s, c, sl, 2] = pfr[i]
-                    gcount[s, c] = sl + 1
+                    grid[c, sl, 0] = pfx[i]
+                    grid[c, sl, 1] = pfy[i]
+                    grid[c, sl, 2] = pfr[i]
+                    gcount[c] = sl + 1
                     k = pk[i]
                     px[s, k] = pcx[i]
                     py[s, k] = pcy[i]
                     placed[s, k] = True
-                t += 1
-            if stopped:
-                break
-            blk += 1
-            t = 0
-        state_blk[s] = blk
-        state_try[s] = t
-    return n_req
+
+
+@_jit
+def cos_sin(phi: Any, cos_out: Any, sin_out: Any) -> None:
+    """``np.cos(phi)``, ``np.sin(phi)`` element by element, as :func:`place_surfaces` has them."""
+    for i in range(phi.size):
+        cos_out[i] = np.cos(phi[i])
+        sin_out[i] = np.sin(phi[i])
 
 
 @_jit

@@ -15,7 +15,15 @@ whether numba is installed (table ids hash only the spec and ``MODEL_VERSION``):
 - they use only IEEE-754 correctly rounded operations (+, -, *, /, sqrt, comparisons) in the
   same order and precision as the numpy code (float32 where the numpy code uses float32);
   numba compiles without fast-math, so no reassociation and no fused multiply-add;
-- every transcendental (cos, sin, pow, erf) stays in numpy/scipy, between kernel calls;
+- every transcendental (pow, erf, exp, the wrap's cos/sin) stays in numpy/scipy, between kernel
+  calls, with one checked exception: the placement's dart angles. The kernel calls cos/sin
+  itself (numba lowers them to the C library's ``cos``/``sin``, which numpy's float64 loops
+  call too), so the dart loop runs in one call instead of stopping for numpy to evaluate
+  angles. Where numpy's and numba's cos/sin are not the same functions (a numpy built with its
+  own SIMD float64 trigonometry, numba with Intel SVML), they differ on a large share of
+  arguments; :func:`trig_matches` compares both on 65 536 of the 2²⁴ possible angles
+  (float32 darts: φ = 2π k 2⁻²⁴) when the kernels load, and the numpy placement runs where they
+  differ. ``tests/test_kernels.py`` compares them on all 2²⁴;
 - sums over asperities run row after row, as :func:`roughcharge.core.contact._colsum` does.
 
 ``tests/test_kernels.py`` asserts bit equality of both paths.
@@ -51,7 +59,7 @@ def _compiled() -> dict[str, Callable[..., Any]] | None:
     except (ImportError, RuntimeError, OSError):
         # no numba, or no writable place for its cache: the numpy code (same results)
         return None
-    return {
+    found: dict[str, Callable[..., Any]] = {
         "place": nk.place_surfaces,
         "load_sums": nk.load_sums,
         "energy_sum": nk.energy_sum,
@@ -64,6 +72,36 @@ def _compiled() -> dict[str, Callable[..., Any]] | None:
         "newton_update": nk.newton_update,
         "contact_time": nk.contact_time,
     }
+    if not trig_matches(nk.cos_sin):
+        del found["place"]
+    return found
+
+
+def dart_angles(stride: int = 1) -> Any:
+    """Every ``stride``-th dart angle φ = 2π u (rad); u = k 2⁻²⁴ are float32 ``random``'s values."""
+    import numpy as np
+
+    u = np.arange(0, 1 << 24, stride, dtype=np.float32) * np.float32(2.0**-24)
+    return 2.0 * np.pi * u.astype(np.float64)
+
+
+def trig_matches(cos_sin: Callable[..., Any], stride: int = 256) -> bool:
+    """Whether the compiled ``cos_sin`` gives numpy's bits on every ``stride``-th dart angle.
+
+    Parameters
+    ----------
+    cos_sin : callable
+        ``cos_sin(phi, cos_out, sin_out)``, the kernel's cos/sin (:mod:`._numba_kernels`).
+    stride : int
+        1 checks all 2²⁴ angles the placement can draw (about a second).
+    """
+    import numpy as np
+
+    phi = dart_angles(stride)
+    c = np.empty_like(phi)
+    s = np.empty_like(phi)
+    cos_sin(phi, c, s)
+    return bool(np.array_equal(c, np.cos(phi)) and np.array_equal(s, np.sin(phi)))
 
 
 def get(name: str) -> Callable[..., Any] | None:
@@ -82,9 +120,9 @@ def get(name: str) -> Callable[..., Any] | None:
         if mode == "numba":
             raise RuntimeError(f"{KERNELS_ENV}=numba but numba is not installed (extra 'fast')")
         return None
-    return kernels[name]
+    return kernels.get(name)
 
 
 def backend() -> str:
     """Name of the kernels that run now: ``numba`` or ``numpy``."""
-    return "numpy" if get("place") is None else "numba"
+    return "numpy" if get("load_sums") is None else "numba"

@@ -61,8 +61,6 @@ MIN_SIZE_FRACTION = 0.1
 #: Asperities a grid cell holds; a dart into a full cell is rejected (conservative: never an
 #: overlap, the asperity retries).
 CELL_SLOTS = 4
-#: Surfaces the compiled placement works on between two angle requests.
-PLACE_GROUP = 50
 
 
 @dataclass(frozen=True)
@@ -605,43 +603,22 @@ def _place_numba(
 ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
     """:func:`_place_numpy` by the compiled kernel: the same darts, checks and bits.
 
-    The kernel places surface by surface (no blocks of surfaces); the cos/sin of the dart
-    angles stay in numpy (bit-identical to :func:`_place_numpy`): the kernel stops a surface
-    where an angle is missing and asks for that try of all its pending darts up to its last
-    asperity, numpy evaluates all asked angles at once, and the kernel resumes.
+    The kernel places surface by surface in one call, the dart angles included (the C
+    library's cos/sin, which numpy's float64 loops call too; :func:`roughcharge.core.kernels.get`
+    offers the kernel only where both agree, see :func:`roughcharge.core.kernels.trig_matches`).
     """
     kernel = kernels.get("place")
     assert kernel is not None
     S, n_max = b.shape
-    tries = darts.shape[1]
     g = math.ceil(2.0 * cap_radius_m / cell) + 2
     px = np.zeros((S, n_max))
     py = np.zeros((S, n_max))
     placed = np.zeros((S, n_max), dtype=bool)
-    n_take = n_take.astype(np.int64)
-    # surfaces in groups: bounded scratch memory, a group's grids stay in cache
-    for lo in range(0, S, PLACE_GROUP):
-        hi = min(lo + PLACE_GROUP, S)
-        n = hi - lo
-        cphi = np.empty((n, tries, n_max))
-        sphi = np.empty((n, tries, n_max))
-        filled = np.zeros((n, tries, n_max), dtype=bool)
-        # (x, y, b, unused) per slot: one cell is one 64-byte cache line
-        grid = np.empty((n, g * g, CELL_SLOTS, 4), dtype=np.float32)
-        gcount = np.zeros((n, g * g), dtype=np.int64)
-        state = np.zeros((2, n), dtype=np.int64)
-        dest = np.zeros(n * n_max, dtype=np.int64)
-        phi = np.zeros(n * n_max)
-        cos_in = np.zeros(0)
-        sin_in = np.zeros(0)
-        while True:
-            n_req = kernel(
-                b[lo:hi], darts[lo:hi], cphi, sphi, filled, n_take[lo:hi], state[0], state[1],
-                float(cap_radius_m), float(cell), g, block, _F32_MARGIN, grid, gcount,
-                px[lo:hi], py[lo:hi], placed[lo:hi], cos_in.size, dest, cos_in, sin_in, phi,
-            )  # fmt: skip
-            if n_req == 0:
-                break
-            cos_in = np.cos(phi[:n_req])
-            sin_in = np.sin(phi[:n_req])
+    # (x, y, b, unused) per slot: one cell is one 64-byte cache line; reused surface by surface
+    grid = np.empty((g * g, CELL_SLOTS, 4), dtype=np.float32)
+    gcount = np.zeros(g * g, dtype=np.int64)
+    kernel(
+        np.ascontiguousarray(b), darts, n_take.astype(np.int64), float(cap_radius_m), float(cell),
+        g, block, _F32_MARGIN, grid, gcount, px, py, placed,
+    )  # fmt: skip
     return px, py, placed
