@@ -166,3 +166,39 @@ def test_pair_batch_is_bit_identical(monkeypatch: pytest.MonkeyPatch) -> None:
     )
     fast, slow = _both(monkeypatch, lambda: simulate_pair_batch(spec, 0, 5))
     _assert_same(fast.arrays, slow.arrays)
+
+
+def test_compiled_dart_trig_is_numpys_on_every_angle() -> None:
+    """The placement kernel's own cos/sin equal numpy's on all 2²⁴ angles a float32 dart draws."""
+    from roughcharge.core import _numba_kernels as nk
+
+    phi = kernels.dart_angles(1)
+    assert phi.size == 1 << 24 and phi[0] == 0.0 and phi[-1] < 2.0 * np.pi
+    assert kernels.trig_matches(nk.cos_sin, stride=1)
+
+
+def test_placement_falls_back_to_numpy_where_trig_differs(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A numba whose cos/sin differ from numpy's (e.g. SVML) keeps every kernel but placement."""
+    from roughcharge.core import _numba_kernels as nk
+
+    def off_by_an_ulp(phi, c, s):  # type: ignore[no-untyped-def]
+        nk.cos_sin(phi, c, s)
+        c[123] = np.nextafter(c[123], 2.0)
+
+    assert not kernels.trig_matches(off_by_an_ulp)
+    monkeypatch.setenv(kernels.KERNELS_ENV, "numba")
+    monkeypatch.setattr(kernels, "trig_matches", lambda fn: False)
+    kernels._compiled.cache_clear()
+    try:
+        assert kernels.get("place") is None
+        assert kernels.get("load_sums") is not None
+        assert kernels.backend() == "numba"
+        surf = reconstruct(PE_NASCENT, cap_radius_m=2.5e-4, surfaces=2, seed=3)
+    finally:
+        kernels._compiled.cache_clear()
+    monkeypatch.undo()
+    assert kernels.get("place") is not None
+    again = reconstruct(PE_NASCENT, cap_radius_m=2.5e-4, surfaces=2, seed=3)
+    _assert_same(surf, again)
