@@ -153,6 +153,56 @@ def cos_sin(phi: Any, cos_out: Any, sin_out: Any) -> None:
 
 
 @_jit
+def rank_by_size(b: Any, a: Any, b_out: Any, a_out: Any) -> None:
+    """``rank = np.argsort(-b, axis=1, kind="stable")``; ``b``, ``a`` taken along it, row by row.
+
+    A stable sort's permutation is fixed by the keys alone (ties by index), so numba's
+    merge sort gives numpy's.
+    """
+    for s in range(b.shape[0]):
+        rank = np.argsort(-b[s], kind="mergesort")
+        for j in range(rank.size):
+            b_out[s, j] = b[s, rank[j]]
+            a_out[s, j] = a[s, rank[j]]
+
+
+@_jit
+def order_by_distance(
+    dist: Any,
+    px: Any,
+    py: Any,
+    b: Any,
+    a: Any,
+    placed: Any,
+    seeded: Any,
+    x_out: Any,
+    y_out: Any,
+    b_out: Any,
+    a_out: Any,
+    valid_out: Any,
+    order_out: Any,
+    rho_out: Any,
+) -> None:
+    """Rows of each surface sorted by ``dist`` (stable), written transposed (n_max, S).
+
+    Mirrors ``np.argsort(dist, axis=1, kind="stable")``, ``np.take_along_axis`` and
+    ``np.ascontiguousarray(v.T)`` of :func:`roughcharge.core.reconstruction.reconstruct`;
+    ``rho_out`` is ``np.where(placed, dist, 0.0)``.
+    """
+    for s in range(dist.shape[0]):
+        by_dist = np.argsort(dist[s], kind="mergesort")
+        for j in range(by_dist.size):
+            k = by_dist[j]
+            x_out[j, s] = px[s, k]
+            y_out[j, s] = py[s, k]
+            b_out[j, s] = b[s, k]
+            a_out[j, s] = a[s, k]
+            valid_out[j, s] = placed[s, k]
+            order_out[j, s] = seeded[s, k]
+            rho_out[j, s] = dist[s, k] if placed[s, k] else 0.0
+
+
+@_jit
 def load_sums(
     low: Any,
     sq: Any,
@@ -299,18 +349,21 @@ def contact_sums(
     ratio: Any,
     a: Any,
     rho: Any,
+    tip: Any,
+    hertz_limit: float,
     n_rows: int,
     sums: Any,
     rho_out: Any,
 ) -> None:
     """Sums over asperities of :func:`roughcharge.core.contact.contact_state` into ``sums``
-    (6, m): force, energy, macro area, real area, contacts, flattened; and ``rho_out`` (m,).
+    (7, m): force, energy, macro area, real area, contacts, flattened, force beyond the Hertz
+    range (δ > ``hertz_limit`` r_tip or δ > a); and ``rho_out`` (m,).
     ``ratio`` holds A_r/A_c of the touching asperities, packed as by :func:`contact_terms`."""
     m = d.shape[1]
     q_touch = 0
     for j in range(m):
         rho_out[j] = 0.0
-        for q in range(6):
+        for q in range(7):
             sums[q, j] = 0.0
     for i in range(n_rows):
         for j in range(m):
@@ -325,6 +378,7 @@ def contact_sums(
             e = 0.4 * f * dd
             fl = 1.0 if (touching and dd > a[i, j]) else 0.0
             tc = 1.0 if touching else 0.0
+            bf = f if (touching and (dd > hertz_limit * tip[i, j] or dd > a[i, j])) else 0.0
             if i == 0:
                 sums[0, j] = f
                 sums[1, j] = e
@@ -332,6 +386,7 @@ def contact_sums(
                 sums[3, j] = r * ar
                 sums[4, j] = tc
                 sums[5, j] = fl
+                sums[6, j] = bf
             else:
                 sums[0, j] += f
                 sums[1, j] += e
@@ -339,6 +394,7 @@ def contact_sums(
                 sums[3, j] += r * ar
                 sums[4, j] += tc
                 sums[5, j] += fl
+                sums[6, j] += bf
             edge = (rho[i, j] + np.sqrt(ar / np.pi)) if touching else 0.0
             if edge > rho_out[j]:
                 rho_out[j] = edge

@@ -523,13 +523,15 @@ def _asperity_sums_compiled(
     )  # fmt: skip
     # the micro-roughness ratio is elementwise: evaluated for the touching asperities only
     ratio = np.ascontiguousarray(micro.ratio(pressure[:n_touch], e_star_Pa), dtype=np.float64)
-    sums = np.empty((6, m))
+    sums = np.empty((7, m))
     rho_out = np.empty(m)
-    sums_k(d, force, area, ratio, geom.height_m, geom.rho_m, n, sums, rho_out)
-    keys = ("force_N", "energy_J", "macro_area_m2", "real_area_m2", "n_contacts", "n_flattened")
-    out = {k: sums[q] for q, k in enumerate(keys)}
-    # load beyond the Hertz range (issue 15), as in the numpy path (same order of summation)
-    tip, a = geom.tip_radius_m[:n], geom.height_m[:n]
-    beyond = (d > 0) & ((d > HERTZ_RANGE_LIMIT * tip) | (d > a))
-    out["beyond_hertz_force_N"] = _colsum(np.where(beyond, force, 0.0))
-    return out, rho_out
+    sums_k(
+        d, force, area, ratio, geom.height_m, geom.rho_m, geom.tip_radius_m,
+        float(HERTZ_RANGE_LIMIT), n, sums, rho_out,
+    )  # fmt: skip
+    # the last: load beyond the Hertz range (issue 15), summed in the numpy path's order
+    keys = (
+        "force_N", "energy_J", "macro_area_m2", "real_area_m2", "n_contacts", "n_flattened",
+        "beyond_hertz_force_N",
+    )  # fmt: skip
+    return {k: sums[q] for q, k in enumerate(keys)}, rho_out

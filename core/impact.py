@@ -44,6 +44,25 @@ def _rows_below(geom: ContactGeometry, plane_m: FloatArray) -> int:
     return int(np.max(np.sum(low[:k] < plane_m[None, :], axis=0)))
 
 
+def single_term_coefficients(
+    geom: ContactGeometry, e_star_Pa: float
+) -> tuple[FloatArray, FloatArray]:
+    """c_j = 8/15 E* √R_j of the first (up to 64) rows, and their maximum per surface.
+
+    One asperity alone stores W = c_j (p - l_j)^(5/2) (Hertz, PHYSICS.md §4), which bounds
+    the root of :func:`solve_max_plane` from above.
+
+    Returns
+    -------
+    c : ndarray (head, n_surfaces)
+        (N/m^(3/2)).
+    c_max : ndarray (n_surfaces,)
+    """
+    head = min(geom.lowest_m.shape[0], 64)
+    c = 8.0 / 15.0 * e_star_Pa * np.sqrt(np.maximum(geom.tip_radius_m[:head], 1e-300))
+    return c, np.max(c, axis=0)
+
+
 def solve_max_plane(
     geom: ContactGeometry,
     kinetic_energy_J: float,
@@ -52,6 +71,7 @@ def solve_max_plane(
     rtol: float = 1e-12,
     max_iter: int = 60,
     upper_m: FloatArray | None = None,
+    single_terms: tuple[FloatArray, FloatArray] | None = None,
 ) -> FloatArray:
     """Plane position p_max (m) where the stored elastic energy equals the kinetic energy.
 
@@ -70,6 +90,9 @@ def solve_max_plane(
     upper_m : ndarray, optional
         A known upper bound of the root per surface (e.g. from a lower velocity, see
         :func:`impact_state`); the tighter of it and the single-term bound is used.
+    single_terms : tuple of ndarray, optional
+        ``single_term_coefficients(geom, e_star_Pa)``, which do not depend on the energy (for
+        many energies on one geometry).
 
     Returns
     -------
@@ -80,13 +103,13 @@ def solve_max_plane(
     k = 8.0 / 15.0 * e_star_Pa
     p = np.full(n_s, np.inf)
     if head:
-        c = k * np.sqrt(np.maximum(geom.tip_radius_m[:head], 1e-300))
+        c, c_max = single_terms or single_term_coefficients(geom, e_star_Pa)
         cols = np.arange(n_s)
         if upper_m is not None:
             # the single-term bound is ≥ l_0 + (E / max c)^0.4 (rows sorted by l): where the
             # given upper bound is already below that, it cannot tighten p (exact skip; 1e-9
             # margin for the rounding of the power)
-            lb = geom.lowest_m[0] + (kinetic_energy_J / np.max(c, axis=0)) ** 0.4
+            lb = geom.lowest_m[0] + (kinetic_energy_J / c_max) ** 0.4
             cols = np.nonzero(~(upper_m <= lb - 1e-9 * np.abs(lb)))[0]
         if cols.size == n_s:
             p = np.min(geom.lowest_m[:head] + (kinetic_energy_J / c) ** 0.4, axis=0)
@@ -202,6 +225,7 @@ def impact_state(
     first = geom.first_contact_m()
     p_prev: FloatArray | None = None
     e_prev = 0.0
+    terms = single_term_coefficients(geom, e_star_Pa) if geom.lowest_m.shape[0] else None
     for j, u in enumerate(np.asarray(velocity_m_s, dtype=float)):
         ek = 0.5 * mass_kg * u * u
         upper = None
@@ -209,7 +233,7 @@ def impact_state(
             # W^(2/5) is convex with W(first) = 0: the chord through the previous root,
             # extended, lies below it, so this is an upper bound of the new root.
             upper = first + (p_prev - first) * (ek / e_prev) ** 0.4
-        p = solve_max_plane(geom, ek, e_star_Pa, upper_m=upper)
+        p = solve_max_plane(geom, ek, e_star_Pa, upper_m=upper, single_terms=terms)
         p_prev, e_prev = p, ek
         n_rows = _rows_below(geom, p)
         st = contact_state(geom, p, e_star_Pa, micro, n_rows=n_rows)

@@ -61,6 +61,8 @@ def _compiled() -> dict[str, Callable[..., Any]] | None:
         return None
     found: dict[str, Callable[..., Any]] = {
         "place": nk.place_surfaces,
+        "rank_by_size": nk.rank_by_size,
+        "order_by_distance": nk.order_by_distance,
         "load_sums": nk.load_sums,
         "energy_sum": nk.energy_sum,
         "rows_below": nk.rows_below,

@@ -446,9 +446,15 @@ def reconstruct(
     b = np.where(take, b, 0.0)
     a = np.where(take, a, 0.0)
     # largest first
-    rank = np.argsort(-b, axis=1, kind="stable")
-    b = np.take_along_axis(b, rank, axis=1)
-    a = np.take_along_axis(a, rank, axis=1)
+    ranker = kernels.get("rank_by_size")
+    if ranker is None:
+        rank = np.argsort(-b, axis=1, kind="stable")
+        b = np.take_along_axis(b, rank, axis=1)
+        a = np.take_along_axis(a, rank, axis=1)
+    else:
+        b_sorted, a_sorted = np.empty_like(b), np.empty_like(a)
+        ranker(b, a, b_sorted, a_sorted)
+        b, a = b_sorted, a_sorted
 
     # --- placement with a cell grid (cell ≥ largest diameter: 3×3 neighbourhood suffices) ----
     place = _place_numpy if kernels.get("place") is None else _place_numba
@@ -463,18 +469,28 @@ def reconstruct(
     seeded = np.where(placed, np.cumsum(placed, axis=1) - 1, -1)
     # rows sorted by distance from the pole (padding last): callers slice the reachable rows
     dist = np.where(placed, np.hypot(px, py), np.inf)
-    by_dist = np.argsort(dist, axis=1, kind="stable")
-    px, py, b, a, placed, seeded, dist = (
-        np.take_along_axis(v, by_dist, axis=1) for v in (px, py, b, a, placed, seeded, dist)
-    )
-    order = seeded
+    sorter = kernels.get("order_by_distance")
+    if sorter is None:
+        by_dist = np.argsort(dist, axis=1, kind="stable")
+        px, py, b, a, placed, seeded, dist = (
+            np.take_along_axis(v, by_dist, axis=1) for v in (px, py, b, a, placed, seeded, dist)
+        )
+        cols = {
+            "x_m": px.T, "y_m": py.T, "base_radius_m": b.T, "height_m": a.T,
+            "valid": placed.T, "order": seeded.T, "rho_m": np.where(placed, dist, 0.0).T,
+        }  # fmt: skip
+        rows = {k: np.ascontiguousarray(v) for k, v in cols.items()}
+    else:
+        rows = {
+            k: np.empty((n_max, S), dtype=v.dtype)
+            for k, v in (
+                ("x_m", px), ("y_m", py), ("base_radius_m", b), ("height_m", a),
+                ("valid", placed), ("order", seeded), ("rho_m", dist),
+            )
+        }  # fmt: skip
+        sorter(dist, px, py, b, a, placed, seeded, *rows.values())
     return SurfaceSet(
-        x_m=np.ascontiguousarray(px.T),
-        y_m=np.ascontiguousarray(py.T),
-        base_radius_m=np.ascontiguousarray(b.T),
-        height_m=np.ascontiguousarray(a.T),
-        valid=np.ascontiguousarray(placed.T),
-        order=np.ascontiguousarray(order.T),
+        **rows,
         cap_radius_m=float(cap_radius_m),
         mean_height_m=mean_h,
         achieved_ra_m=ra,
@@ -482,7 +498,6 @@ def reconstruct(
         coverage=coverage,
         shape=roughness.shape,
         first_index=int(first_index),
-        rho_m=np.ascontiguousarray(np.where(placed, dist, 0.0).T),
     )
 
 
