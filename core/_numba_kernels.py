@@ -153,21 +153,8 @@ def cos_sin(phi: Any, cos_out: Any, sin_out: Any) -> None:
 
 
 @_jit
-def rank_by_size(b: Any, a: Any, b_out: Any, a_out: Any) -> None:
-    """``rank = np.argsort(-b, axis=1, kind="stable")``; ``b``, ``a`` taken along it, row by row.
-
-    A stable sort's permutation is fixed by the keys alone (ties by index), so numba's
-    merge sort gives numpy's.
-    """
-    for s in range(b.shape[0]):
-        rank = np.argsort(-b[s], kind="mergesort")
-        for j in range(rank.size):
-            b_out[s, j] = b[s, rank[j]]
-            a_out[s, j] = a[s, rank[j]]
-
-
-@_jit
 def order_by_distance(
+    by_dist: Any,
     dist: Any,
     px: Any,
     py: Any,
@@ -183,16 +170,15 @@ def order_by_distance(
     order_out: Any,
     rho_out: Any,
 ) -> None:
-    """Rows of each surface sorted by ``dist`` (stable), written transposed (n_max, S).
+    """Rows of each surface in the order ``by_dist`` (S, n_max), written transposed (n_max, S).
 
-    Mirrors ``np.argsort(dist, axis=1, kind="stable")``, ``np.take_along_axis`` and
-    ``np.ascontiguousarray(v.T)`` of :func:`roughcharge.core.reconstruction.reconstruct`;
-    ``rho_out`` is ``np.where(placed, dist, 0.0)``.
+    Mirrors ``np.take_along_axis(v, by_dist, axis=1)`` and ``np.ascontiguousarray(v.T)`` of
+    :func:`roughcharge.core.reconstruction.reconstruct`; ``rho_out`` is
+    ``np.where(placed, dist, 0.0)`` in that order.
     """
     for s in range(dist.shape[0]):
-        by_dist = np.argsort(dist[s], kind="mergesort")
-        for j in range(by_dist.size):
-            k = by_dist[j]
+        for j in range(by_dist.shape[1]):
+            k = by_dist[s, j]
             x_out[j, s] = px[s, k]
             y_out[j, s] = py[s, k]
             b_out[j, s] = b[s, k]

@@ -61,7 +61,6 @@ def _compiled() -> dict[str, Callable[..., Any]] | None:
         return None
     found: dict[str, Callable[..., Any]] = {
         "place": nk.place_surfaces,
-        "rank_by_size": nk.rank_by_size,
         "order_by_distance": nk.order_by_distance,
         "load_sums": nk.load_sums,
         "energy_sum": nk.energy_sum,

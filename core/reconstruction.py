@@ -432,9 +432,9 @@ def reconstruct(
     darts = np.empty((S, tries, n_max, 2), dtype=np.float32)
     for j in range(S):
         rng = np.random.default_rng([int(seed), first_index + j])
-        u_size[j] = rng.random(n_max)
-        u_pair[j] = rng.random(n_max)
-        darts[j] = rng.random((tries, n_max, 2), dtype=np.float32)
+        rng.random(out=u_size[j])
+        rng.random(out=u_pair[j])
+        rng.random(dtype=np.float32, out=darts[j])
 
     b, a = model.sample(u_size, u_pair)
     # sample until the footprints cover the target fraction (in draw order)
@@ -446,15 +446,9 @@ def reconstruct(
     b = np.where(take, b, 0.0)
     a = np.where(take, a, 0.0)
     # largest first
-    ranker = kernels.get("rank_by_size")
-    if ranker is None:
-        rank = np.argsort(-b, axis=1, kind="stable")
-        b = np.take_along_axis(b, rank, axis=1)
-        a = np.take_along_axis(a, rank, axis=1)
-    else:
-        b_sorted, a_sorted = np.empty_like(b), np.empty_like(a)
-        ranker(b, a, b_sorted, a_sorted)
-        b, a = b_sorted, a_sorted
+    rank = np.argsort(-b, axis=1, kind="stable")
+    b = np.take_along_axis(b, rank, axis=1)
+    a = np.take_along_axis(a, rank, axis=1)
 
     # --- placement with a cell grid (cell ≥ largest diameter: 3×3 neighbourhood suffices) ----
     place = _place_numpy if kernels.get("place") is None else _place_numba
@@ -469,9 +463,9 @@ def reconstruct(
     seeded = np.where(placed, np.cumsum(placed, axis=1) - 1, -1)
     # rows sorted by distance from the pole (padding last): callers slice the reachable rows
     dist = np.where(placed, np.hypot(px, py), np.inf)
+    by_dist = np.argsort(dist, axis=1, kind="stable")
     sorter = kernels.get("order_by_distance")
     if sorter is None:
-        by_dist = np.argsort(dist, axis=1, kind="stable")
         px, py, b, a, placed, seeded, dist = (
             np.take_along_axis(v, by_dist, axis=1) for v in (px, py, b, a, placed, seeded, dist)
         )
@@ -488,7 +482,7 @@ def reconstruct(
                 ("valid", placed), ("order", seeded), ("rho_m", dist),
             )
         }  # fmt: skip
-        sorter(dist, px, py, b, a, placed, seeded, *rows.values())
+        sorter(by_dist, dist, px, py, b, a, placed, seeded, *rows.values())
     return SurfaceSet(
         **rows,
         cap_radius_m=float(cap_radius_m),
