@@ -45,7 +45,12 @@ KERNELS_ENV = "ROUGHCHARGE_KERNELS"
 
 
 def _mode() -> str:
-    mode = os.environ.get(KERNELS_ENV, "auto").strip().lower() or "auto"
+    return _parse_mode(os.environ.get(KERNELS_ENV))
+
+
+@lru_cache(maxsize=8)
+def _parse_mode(raw: str | None) -> str:
+    mode = (raw or "auto").strip().lower() or "auto"
     if mode not in ("auto", "numba", "numpy"):
         raise ValueError(f"{KERNELS_ENV} must be auto, numba or numpy, got {mode!r}")
     return mode
