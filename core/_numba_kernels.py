@@ -301,29 +301,32 @@ def contact_terms(
     pressure_out: Any,
 ) -> int:
     """Per-asperity δ, force, macro area of :func:`roughcharge.core.contact.contact_state`
-    (rows ``n_rows``, all columns) and the mean pressures of the touching ones, packed in
-    row-major order into ``pressure_out``. Returns their number."""
-    m = plane.shape[0]
+    (rows ``n_rows``, all columns) for each row of planes ``plane`` (G, m), into (G, n, m)
+    arrays, and the mean pressures of the touching ones, packed in (g, row, column) order into
+    ``pressure_out``. Returns their number."""
+    n_g = plane.shape[0]
+    m = plane.shape[1]
     n_touch = 0
     kf = (4.0 / 3.0) * e_star
-    for i in range(n_rows):
-        for j in range(m):
-            d = _max0(plane[j] - low[i, j])
-            force = kf * np.sqrt(tip[i, j]) * d * np.sqrt(d)
-            if hemisphere:
-                area = np.pi * tip[i, j] * d
-            else:
-                aa = a[i, j]
-                x = d / (aa if aa > 0 else 1.0)
-                x = x if x <= 1.0 or x != x else 1.0
-                y = 1.0 - x
-                area = np.pi * b[i, j] * b[i, j] * (1.0 - y * y)
-            d_out[i, j] = d
-            force_out[i, j] = force
-            area_out[i, j] = area
-            if d > 0:
-                pressure_out[n_touch] = force / (area if area > 0 else 1.0)
-                n_touch += 1
+    for g in range(n_g):
+        for i in range(n_rows):
+            for j in range(m):
+                d = _max0(plane[g, j] - low[i, j])
+                force = kf * np.sqrt(tip[i, j]) * d * np.sqrt(d)
+                if hemisphere:
+                    area = np.pi * tip[i, j] * d
+                else:
+                    aa = a[i, j]
+                    x = d / (aa if aa > 0 else 1.0)
+                    x = x if x <= 1.0 or x != x else 1.0
+                    y = 1.0 - x
+                    area = np.pi * b[i, j] * b[i, j] * (1.0 - y * y)
+                d_out[g, i, j] = d
+                force_out[g, i, j] = force
+                area_out[g, i, j] = area
+                if d > 0:
+                    pressure_out[n_touch] = force / (area if area > 0 else 1.0)
+                    n_touch += 1
     return n_touch
 
 
@@ -342,48 +345,51 @@ def contact_sums(
     rho_out: Any,
 ) -> None:
     """Sums over asperities of :func:`roughcharge.core.contact.contact_state` into ``sums``
-    (7, m): force, energy, macro area, real area, contacts, flattened, force beyond the Hertz
-    range (δ > ``hertz_limit`` r_tip or δ > a); and ``rho_out`` (m,).
-    ``ratio`` holds A_r/A_c of the touching asperities, packed as by :func:`contact_terms`."""
-    m = d.shape[1]
+    (G, 7, m): force, energy, macro area, real area, contacts, flattened, force beyond the
+    Hertz range (δ > ``hertz_limit`` r_tip or δ > a); and ``rho_out`` (G, m), for each row g of
+    the (G, n, m) terms of :func:`contact_terms`. ``ratio`` holds A_r/A_c of the touching
+    asperities, packed as by :func:`contact_terms`."""
+    n_g = d.shape[0]
+    m = d.shape[2]
     q_touch = 0
-    for j in range(m):
-        rho_out[j] = 0.0
-        for q in range(7):
-            sums[q, j] = 0.0
-    for i in range(n_rows):
+    for g in range(n_g):
         for j in range(m):
-            dd = d[i, j]
-            touching = dd > 0
-            f = force[i, j]
-            ar = area[i, j]
-            r = 0.0
-            if touching:
-                r = ratio[q_touch]
-                q_touch += 1
-            e = 0.4 * f * dd
-            fl = 1.0 if (touching and dd > a[i, j]) else 0.0
-            tc = 1.0 if touching else 0.0
-            bf = f if (touching and (dd > hertz_limit * tip[i, j] or dd > a[i, j])) else 0.0
-            if i == 0:
-                sums[0, j] = f
-                sums[1, j] = e
-                sums[2, j] = ar
-                sums[3, j] = r * ar
-                sums[4, j] = tc
-                sums[5, j] = fl
-                sums[6, j] = bf
-            else:
-                sums[0, j] += f
-                sums[1, j] += e
-                sums[2, j] += ar
-                sums[3, j] += r * ar
-                sums[4, j] += tc
-                sums[5, j] += fl
-                sums[6, j] += bf
-            edge = (rho[i, j] + np.sqrt(ar / np.pi)) if touching else 0.0
-            if edge > rho_out[j]:
-                rho_out[j] = edge
+            rho_out[g, j] = 0.0
+            for q in range(7):
+                sums[g, q, j] = 0.0
+        for i in range(n_rows):
+            for j in range(m):
+                dd = d[g, i, j]
+                touching = dd > 0
+                f = force[g, i, j]
+                ar = area[g, i, j]
+                r = 0.0
+                if touching:
+                    r = ratio[q_touch]
+                    q_touch += 1
+                e = 0.4 * f * dd
+                fl = 1.0 if (touching and dd > a[i, j]) else 0.0
+                tc = 1.0 if touching else 0.0
+                bf = f if (touching and (dd > hertz_limit * tip[i, j] or dd > a[i, j])) else 0.0
+                if i == 0:
+                    sums[g, 0, j] = f
+                    sums[g, 1, j] = e
+                    sums[g, 2, j] = ar
+                    sums[g, 3, j] = r * ar
+                    sums[g, 4, j] = tc
+                    sums[g, 5, j] = fl
+                    sums[g, 6, j] = bf
+                else:
+                    sums[g, 0, j] += f
+                    sums[g, 1, j] += e
+                    sums[g, 2, j] += ar
+                    sums[g, 3, j] += r * ar
+                    sums[g, 4, j] += tc
+                    sums[g, 5, j] += fl
+                    sums[g, 6, j] += bf
+                edge = (rho[i, j] + np.sqrt(ar / np.pi)) if touching else 0.0
+                if edge > rho_out[g, j]:
+                    rho_out[g, j] = edge
 
 
 @_jit
@@ -509,30 +515,34 @@ def contact_time(
     first: Any,
     n_rows: int,
     mass: float,
-    u2: float,
+    u2: Any,
     e_star: float,
     flat: bool,
     nodes: Any,
     weights: Any,
     out: Any,
 ) -> None:
-    """:func:`roughcharge.core.impact.contact_time_s` (Gauss-Legendre in s) into ``out``."""
-    m = plane_max.shape[0]
+    """:func:`roughcharge.core.impact.contact_time_s` (Gauss-Legendre in s) into ``out``, for
+    each row g of ``plane_max`` (G, m) with the squared speed ``u2[g]``."""
+    n_g = plane_max.shape[0]
+    m = plane_max.shape[1]
     span = np.empty(m)
-    total = np.zeros(m)
+    total = np.empty(m)
     p = np.empty(m)
     w = np.empty(m)
-    for j in range(m):
-        span[j] = plane_max[j] - first[j]
-    for q in range(nodes.shape[0]):
-        s = nodes[q]
-        wgt = weights[q]
+    for g in range(n_g):
         for j in range(m):
-            p[j] = plane_max[j] - span[j] * s * s
-        energy_sum(low, sq, core, p, n_rows, e_star, flat, w)
+            span[j] = plane_max[g, j] - first[j]
+            total[j] = 0.0
+        for q in range(nodes.shape[0]):
+            s = nodes[q]
+            wgt = weights[q]
+            for j in range(m):
+                p[j] = plane_max[g, j] - span[j] * s * s
+            energy_sum(low, sq, core, p, n_rows, e_star, flat, w)
+            for j in range(m):
+                x = u2[g] - 2.0 * w[j] / mass
+                x = x if (x >= 1e-300 or x != x) else 1e-300
+                total[j] += wgt * s / np.sqrt(x)
         for j in range(m):
-            x = u2 - 2.0 * w[j] / mass
-            x = x if (x >= 1e-300 or x != x) else 1e-300
-            total[j] += wgt * s / np.sqrt(x)
-    for j in range(m):
-        out[j] = 4.0 * span[j] * total[j]
+            out[g, j] = 4.0 * span[j] * total[j]

@@ -433,11 +433,53 @@ def contact_state(
     n = geom.lowest_m.shape[0] if n_rows is None else n_rows
     terms = kernels.get("contact_terms")
     if terms is not None and columns is None and not per_asperity:
-        out, rho_out = _asperity_sums_compiled(geom, plane_m, e_star_Pa, micro, n)
-        extra: dict[str, FloatArray] = {}
-    else:
-        out, rho_out, extra = _asperity_sums(geom, plane_m, e_star_Pa, micro, n, columns)
+        many = contact_states(geom, np.asarray(plane_m)[None, :], e_star_Pa, micro, n_rows=n)
+        return {k: v[0] for k, v in many.items()}
+    out, rho_out, extra = _asperity_sums(geom, plane_m, e_star_Pa, micro, n, columns)
     core = geom.core_radius_m if columns is None else geom.core_radius_m[columns]
+    out = _with_core(geom, plane_m, core, e_star_Pa, micro, out, rho_out)
+    if per_asperity:
+        out.update(extra)
+    return out
+
+
+def contact_states(
+    geom: ContactGeometry,
+    planes_m: FloatArray,
+    e_star_Pa: float,
+    micro: MicroModel,
+    *,
+    n_rows: int | None = None,
+) -> dict[str, FloatArray]:
+    """:func:`contact_state` at each row of plane positions ``planes_m`` (G, n_surfaces) (m).
+
+    With the compiled kernels all G rows are evaluated in one pass (the same bits as G calls of
+    :func:`contact_state`); ``n_rows`` must bound the touching rows of every plane row.
+
+    Returns
+    -------
+    dict of ndarray (G, n_surfaces)
+        The quantities of :func:`contact_state`.
+    """
+    n = geom.lowest_m.shape[0] if n_rows is None else n_rows
+    planes = np.ascontiguousarray(planes_m, dtype=np.float64)
+    if kernels.get("contact_terms") is None:
+        rows = [contact_state(geom, p, e_star_Pa, micro, n_rows=n) for p in planes]
+        return {k: np.stack([r[k] for r in rows]) for k in rows[0]}
+    out, rho_out = _asperity_sums_compiled(geom, planes, e_star_Pa, micro, n)
+    return _with_core(geom, planes, geom.core_radius_m, e_star_Pa, micro, out, rho_out)
+
+
+def _with_core(
+    geom: ContactGeometry,
+    plane_m: FloatArray,
+    core: FloatArray,
+    e_star_Pa: float,
+    micro: MicroModel,
+    out: dict[str, FloatArray],
+    rho_out: FloatArray,
+) -> dict[str, FloatArray]:
+    """Add the core's Hertz contact to the asperity sums (elementwise: any shape of planes)."""
     if not geom.flat:
         dp = np.maximum(plane_m, 0.0)
         fp = (4.0 / 3.0) * e_star_Pa * np.sqrt(core) * dp * np.sqrt(dp)
@@ -452,8 +494,6 @@ def contact_state(
         out["core_area_m2"] = ap
         rho_out = np.maximum(rho_out, np.sqrt(ap / math.pi))
     out["apparent_area_m2"] = math.pi * rho_out**2
-    if per_asperity:
-        out.update(extra)
     return out
 
 
@@ -504,27 +544,28 @@ def _asperity_sums(
 
 
 def _asperity_sums_compiled(
-    geom: ContactGeometry, plane_m: FloatArray, e_star_Pa: float, micro: MicroModel, n: int
+    geom: ContactGeometry, planes_m: FloatArray, e_star_Pa: float, micro: MicroModel, n: int
 ) -> tuple[dict[str, FloatArray], FloatArray]:
-    """:func:`_asperity_sums` by the compiled kernels (same bits); erf stays in scipy."""
+    """:func:`_asperity_sums` by the compiled kernels (same bits) for each row of ``planes_m``
+    (G, m): (G, m) sums and ρ_out; erf stays in scipy."""
     terms = kernels.get("contact_terms")
     sums_k = kernels.get("contact_sums")
     assert terms is not None and sums_k is not None
     n = min(n, geom.lowest_m.shape[0])
-    m = plane_m.shape[0]
-    plane = np.ascontiguousarray(plane_m, dtype=np.float64)
-    d = np.empty((n, m))
-    force = np.empty((n, m))
-    area = np.empty((n, m))
-    pressure = np.empty(n * m)
+    n_g, m = planes_m.shape
+    plane = np.ascontiguousarray(planes_m, dtype=np.float64)
+    d = np.empty((n_g, n, m))
+    force = np.empty((n_g, n, m))
+    area = np.empty((n_g, n, m))
+    pressure = np.empty(n_g * n * m)
     n_touch = terms(
         geom.lowest_m, geom.tip_radius_m, geom.base_radius_m, geom.height_m, plane, n,
         float(e_star_Pa), geom.shape == "hemisphere", d, force, area, pressure,
     )  # fmt: skip
     # the micro-roughness ratio is elementwise: evaluated for the touching asperities only
     ratio = np.ascontiguousarray(micro.ratio(pressure[:n_touch], e_star_Pa), dtype=np.float64)
-    sums = np.empty((7, m))
-    rho_out = np.empty(m)
+    sums = np.empty((n_g, 7, m))
+    rho_out = np.empty((n_g, m))
     sums_k(
         d, force, area, ratio, geom.height_m, geom.rho_m, geom.tip_radius_m,
         float(HERTZ_RANGE_LIMIT), n, sums, rho_out,
@@ -534,4 +575,4 @@ def _asperity_sums_compiled(
         "force_N", "energy_J", "macro_area_m2", "real_area_m2", "n_contacts", "n_flattened",
         "beyond_hertz_force_N",
     )  # fmt: skip
-    return {k: sums[q] for q, k in enumerate(keys)}, rho_out
+    return {k: np.ascontiguousarray(sums[:, q]) for q, k in enumerate(keys)}, rho_out

@@ -19,7 +19,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import kernels
-from .contact import ContactGeometry, MicroModel, contact_state, elastic_energy_J, load_sums
+from .contact import (
+    ContactGeometry,
+    MicroModel,
+    contact_state,
+    contact_states,
+    elastic_energy_J,
+    load_sums,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -170,14 +177,15 @@ def contact_time_s(
     first = geom.first_contact_m()
     kernel = kernels.get("contact_time")
     if kernel is not None:
-        out = np.empty(plane_max_m.shape[0])
+        out = np.empty((1, plane_max_m.shape[0]))
         kernel(
             geom.lowest_m, geom.sqrt_tip_m, geom.core_radius_m,
-            np.ascontiguousarray(plane_max_m, dtype=np.float64), np.ascontiguousarray(first),
+            np.ascontiguousarray(plane_max_m, dtype=np.float64)[None, :],
+            np.ascontiguousarray(first),
             min(_rows_below(geom, plane_max_m), geom.lowest_m.shape[0]), float(mass_kg),
-            velocity_m_s**2, float(e_star_Pa), geom.flat, _S_NODES, _S_WEIGHTS, out,
+            np.array([velocity_m_s**2]), float(e_star_Pa), geom.flat, _S_NODES, _S_WEIGHTS, out,
         )  # fmt: skip
-        return out
+        return out[0]
     span = plane_max_m - first
     n_rows = _rows_below(geom, plane_max_m)
     total = np.zeros_like(plane_max_m)
@@ -188,6 +196,31 @@ def contact_time_s(
         v = np.sqrt(np.maximum(u2 - 2.0 * w / mass_kg, 1e-300))
         total += wgt * s / v
     return np.asarray(4.0 * span * total)
+
+
+#: Velocities whose contact states one compiled pass evaluates (bounded scratch memory).
+_VELOCITY_GROUP = 8
+
+
+def _store_states(
+    out: dict[str, FloatArray],
+    cols: slice,
+    st: dict[str, FloatArray],
+    planes: FloatArray,
+    first: FloatArray,
+) -> None:
+    """Write (G, n_surfaces) contact states into the (n_surfaces, n_velocities) results."""
+    out["real_area_m2"][:, cols] = st["real_area_m2"].T
+    out["macro_area_m2"][:, cols] = st["macro_area_m2"].T
+    out["apparent_area_m2"][:, cols] = st["apparent_area_m2"].T
+    out["max_force_N"][:, cols] = st["force_N"].T
+    out["n_flattened"][:, cols] = st["n_flattened"].T
+    fz = st["force_N"]
+    out["beyond_hertz_fraction"][:, cols] = np.where(
+        fz > 0, st["beyond_hertz_force_N"] / np.where(fz > 0, fz, 1.0), 0.0
+    ).T
+    out["plane_max_m"][:, cols] = planes.T
+    out["max_compression_m"][:, cols] = (planes - first).T
 
 
 def impact_state(
@@ -226,28 +259,41 @@ def impact_state(
     p_prev: FloatArray | None = None
     e_prev = 0.0
     terms = single_term_coefficients(geom, e_star_Pa) if geom.lowest_m.shape[0] else None
-    for j, u in enumerate(np.asarray(velocity_m_s, dtype=float)):
+    vels = np.asarray(velocity_m_s, dtype=float)
+    planes = np.empty((vels.size, n_s))
+    for j, u in enumerate(vels):
         ek = 0.5 * mass_kg * u * u
         upper = None
         if p_prev is not None and ek > e_prev:
             # W^(2/5) is convex with W(first) = 0: the chord through the previous root,
             # extended, lies below it, so this is an upper bound of the new root.
             upper = first + (p_prev - first) * (ek / e_prev) ** 0.4
-        p = solve_max_plane(geom, ek, e_star_Pa, upper_m=upper, single_terms=terms)
-        p_prev, e_prev = p, ek
-        n_rows = _rows_below(geom, p)
-        st = contact_state(geom, p, e_star_Pa, micro, n_rows=n_rows)
-        out["real_area_m2"][:, j] = st["real_area_m2"]
-        out["macro_area_m2"][:, j] = st["macro_area_m2"]
-        out["apparent_area_m2"][:, j] = st["apparent_area_m2"]
-        out["max_force_N"][:, j] = st["force_N"]
-        out["n_flattened"][:, j] = st["n_flattened"]
-        fz = st["force_N"]
-        out["beyond_hertz_fraction"][:, j] = np.where(
-            fz > 0, st["beyond_hertz_force_N"] / np.where(fz > 0, fz, 1.0), 0.0
-        )
-        out["plane_max_m"][:, j] = p
-        out["max_compression_m"][:, j] = p - first
+        planes[j] = p_prev = solve_max_plane(geom, ek, e_star_Pa, upper_m=upper, single_terms=terms)
+        e_prev = ek
+    if kernels.get("contact_terms") is not None and kernels.get("contact_time") is not None:
+        # compiled: the states (and contact times) of several velocities per kernel pass
+        for g0 in range(0, vels.size, _VELOCITY_GROUP):
+            g1 = min(g0 + _VELOCITY_GROUP, vels.size)
+            group = planes[g0:g1]
+            n_rows = _rows_below(geom, np.max(group, axis=0))
+            st = contact_states(geom, group, e_star_Pa, micro, n_rows=n_rows)
+            _store_states(out, slice(g0, g1), st, group, first)
+            if with_time:
+                t = np.empty(group.shape)
+                time_kernel = kernels.get("contact_time")
+                assert time_kernel is not None
+                time_kernel(
+                    geom.lowest_m, geom.sqrt_tip_m, geom.core_radius_m, group,
+                    np.ascontiguousarray(first), min(n_rows, geom.lowest_m.shape[0]),
+                    float(mass_kg), np.array([float(u) ** 2 for u in vels[g0:g1]]),
+                    float(e_star_Pa), geom.flat, _S_NODES, _S_WEIGHTS, t,
+                )  # fmt: skip
+                out["contact_time_s"][:, g0:g1] = t.T
+        return out
+    for j, u in enumerate(vels):
+        p = planes[j]
+        st = contact_state(geom, p, e_star_Pa, micro, n_rows=_rows_below(geom, p))
+        _store_states(out, slice(j, j + 1), {k: v[None] for k, v in st.items()}, p[None], first)
         if with_time:
             out["contact_time_s"][:, j] = contact_time_s(geom, p, mass_kg, float(u), e_star_Pa)
     return out
