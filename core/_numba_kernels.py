@@ -153,6 +153,27 @@ def cos_sin(phi: Any, cos_out: Any, sin_out: Any) -> None:
 
 
 @_jit
+def stable_ties(keys: Any, perm: Any) -> None:
+    """Turn ``perm`` = an (unstable) ``np.argsort(keys, axis=1)`` into the stable one, in place.
+
+    A sort orders distinct keys uniquely; only runs of equal keys can differ, and a stable sort
+    orders each run by index: sorting the indices of every run gives
+    ``np.argsort(keys, axis=1, kind="stable")`` exactly.
+    """
+    n = keys.shape[1]
+    for s in range(keys.shape[0]):
+        i = 0
+        while i < n:
+            v = keys[s, perm[s, i]]
+            j = i + 1
+            while j < n and keys[s, perm[s, j]] == v:
+                j += 1
+            if j - i > 1:
+                perm[s, i:j] = np.sort(perm[s, i:j])
+            i = j
+
+
+@_jit
 def order_by_distance(
     by_dist: Any,
     dist: Any,

@@ -67,6 +67,7 @@ def _compiled() -> dict[str, Callable[..., Any]] | None:
     found: dict[str, Callable[..., Any]] = {
         "place": nk.place_surfaces,
         "order_by_distance": nk.order_by_distance,
+        "stable_ties": nk.stable_ties,
         "load_sums": nk.load_sums,
         "energy_sum": nk.energy_sum,
         "rows_below": nk.rows_below,

@@ -446,7 +446,7 @@ def reconstruct(
     b = np.where(take, b, 0.0)
     a = np.where(take, a, 0.0)
     # largest first
-    rank = np.argsort(-b, axis=1, kind="stable")
+    rank = _stable_argsort_rows(-b)
     b = np.take_along_axis(b, rank, axis=1)
     a = np.take_along_axis(a, rank, axis=1)
 
@@ -463,7 +463,7 @@ def reconstruct(
     seeded = np.where(placed, np.cumsum(placed, axis=1) - 1, -1)
     # rows sorted by distance from the pole (padding last): callers slice the reachable rows
     dist = np.where(placed, np.hypot(px, py), np.inf)
-    by_dist = np.argsort(dist, axis=1, kind="stable")
+    by_dist = _stable_argsort_rows(dist)
     sorter = kernels.get("order_by_distance")
     if sorter is None:
         px, py, b, a, placed, seeded, dist = (
@@ -493,6 +493,17 @@ def reconstruct(
         shape=roughness.shape,
         first_index=int(first_index),
     )
+
+
+def _stable_argsort_rows(keys: FloatArray) -> NDArray[np.intp]:
+    """``np.argsort(keys, axis=1, kind="stable")``; compiled: numpy's faster unstable sort with
+    the ties put in index order (the same permutation)."""
+    fix = kernels.get("stable_ties")
+    if fix is None:
+        return np.argsort(keys, axis=1, kind="stable")
+    perm = np.argsort(keys, axis=1)
+    fix(keys, perm)
+    return perm
 
 
 def _place_numpy(

@@ -202,3 +202,18 @@ def test_placement_falls_back_to_numpy_where_trig_differs(
     assert kernels.get("place") is not None
     again = reconstruct(PE_NASCENT, cap_radius_m=2.5e-4, surfaces=2, seed=3)
     _assert_same(surf, again)
+
+
+def test_stable_ties_gives_the_stable_argsort() -> None:
+    """numpy's unstable row sort + the compiled tie fix = ``kind="stable"`` (ties, ±0 too)."""
+    from roughcharge.core import _numba_kernels as nk
+
+    rng = np.random.default_rng(11)
+    keys = rng.integers(0, 6, size=(40, 300)).astype(float)  # long runs of equal keys
+    keys[:, ::7] = np.inf
+    keys[keys == 0.0] = -0.0
+    keys[::3, ::5] = 0.0
+    keys = np.concatenate([keys, rng.random((5, 300))])  # and rows without ties
+    perm = np.argsort(keys, axis=1)
+    nk.stable_ties(keys, perm)
+    assert np.array_equal(perm, np.argsort(keys, axis=1, kind="stable"))
