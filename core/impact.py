@@ -185,7 +185,7 @@ def contact_time_s(
             min(_rows_below(geom, plane_max_m), geom.lowest_m.shape[0]), float(mass_kg),
             np.array([velocity_m_s**2]), float(e_star_Pa), geom.flat, _S_NODES, _S_WEIGHTS, out,
         )  # fmt: skip
-        return out[0]
+        return np.asarray(out[0], dtype=np.float64)
     span = plane_max_m - first
     n_rows = _rows_below(geom, plane_max_m)
     total = np.zeros_like(plane_max_m)
