@@ -24,7 +24,9 @@ whether numba is installed (table ids hash only the spec and ``MODEL_VERSION``):
   arguments; :func:`trig_matches` compares both on 65 536 of the 2²⁴ possible angles
   (float32 darts: φ = 2π k 2⁻²⁴) when the kernels load, and the numpy placement runs where they
   differ. ``tests/test_kernels.py`` compares them on all 2²⁴;
-- sums over asperities run row after row, as :func:`roughcharge.core.contact._colsum` does.
+- sums over asperities run row after row, as :func:`roughcharge.core.contact._colsum` does;
+- stable row sorts use numpy's (faster) unstable sort and put each run of equal keys back in
+  index order, which is the stable permutation exactly.
 
 ``tests/test_kernels.py`` asserts bit equality of both paths.
 
