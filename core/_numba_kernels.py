@@ -31,12 +31,7 @@ def _max0(x: float) -> float:
 def place_surfaces(
     b: Any,
     darts: Any,
-    cphi: Any,
-    sphi: Any,
-    filled: Any,
     n_take: Any,
-    state_blk: Any,
-    state_try: Any,
     cap: float,
     cell: float,
     g: int,
@@ -47,33 +42,19 @@ def place_surfaces(
     px: Any,
     py: Any,
     placed: Any,
-    n_in: int,
-    dest: Any,
-    cos_in: Any,
-    sin_in: Any,
-    phi_out: Any,
-) -> int:
+) -> None:
     """Dart placement of :func:`roughcharge.core.reconstruction._place_numpy`, surface by surface.
 
-    The cos/sin of the dart angles come from the caller (numpy): the first ``n_in`` entries of
-    ``cos_in``/``sin_in`` are scattered to the flat indices ``dest`` of ``cphi``/``sphi``. Each
-    surface resumes at (``state_blk``, ``state_try``) and runs until it is done or a pending dart
-    lacks its angle; it then asks for try t of every pending dart from there to the surface's
-    last asperity (at most ``tries`` stops per surface), writing φ = 2π u to ``phi_out`` and the
-    flat index to ``dest``, and stops. Returns the number of
-    angles asked for (0: all surfaces done).
+    The same darts, checks and bits as the numpy code, including the dart angles: φ = 2π u in
+    float64 and ``np.cos(φ)``/``np.sin(φ)``, which numba lowers to the C library's cos/sin, the
+    functions numpy's float64 loops call (checked at load, see :func:`trig_matches`). ``grid``
+    (g², slots, 4) float32 and ``gcount`` (g²,) are scratch, reset per surface.
     """
     n_s = b.shape[0]
     n_max = b.shape[1]
     tries = darts.shape[1]
-    slots = grid.shape[2]
+    slots = grid.shape[1]
     two_pi = 2.0 * np.pi
-    cflat = cphi.reshape(-1)
-    sflat = sphi.reshape(-1)
-    for i in range(n_in):
-        cflat[dest[i]] = cos_in[i]
-        sflat[dest[i]] = sin_in[i]
-    n_req = 0
     pk = np.empty(block, dtype=np.int64)
     pc = np.empty(block, dtype=np.int64)
     pcx = np.empty(block, dtype=np.float64)
@@ -83,46 +64,28 @@ def place_surfaces(
     pfr = np.empty(block, dtype=np.float32)
     keep = np.empty(block, dtype=np.bool_)
     for s in range(n_s):
+        gcount[:] = 0
         n_blocks = (n_take[s] + block - 1) // block
-        blk = state_blk[s]
-        t = state_try[s]
-        stopped = False
-        while blk < n_blocks:
+        for blk in range(n_blocks):
             k0 = blk * block
             k1 = min(k0 + block, n_max)
-            while t < tries:
-                pending = False
-                missing = False
-                for k in range(k0, k1):
-                    if b[s, k] > 0 and not placed[s, k]:
-                        pending = True
-                        if not filled[s, t, k]:
-                            missing = True
-                if not pending:
-                    break
-                if missing:
-                    # try t of every pending dart from here to the surface's last asperity
-                    for k in range(k0, min(n_take[s], n_max)):
-                        if b[s, k] > 0 and not placed[s, k] and not filled[s, t, k]:
-                            phi_out[n_req] = two_pi * np.float64(darts[s, t, k, 1])
-                            dest[n_req] = (s * tries + t) * n_max + k
-                            filled[s, t, k] = True
-                            n_req += 1
-                    stopped = True
-                    break
+            for t in range(tries):
                 # 1. darts against the placed set (state at the start of this try)
                 npass = 0
+                pending = False
                 for k in range(k0, k1):
                     rad = b[s, k]
                     if not (rad > 0) or placed[s, k]:
                         continue
+                    pending = True
                     rho = (cap - rad) * np.sqrt(np.float64(darts[s, t, k, 0]))
-                    cx = rho * cphi[s, t, k]
-                    cy = rho * sphi[s, t, k]
+                    phi = two_pi * np.float64(darts[s, t, k, 1])
+                    cx = rho * np.cos(phi)
+                    cy = rho * np.sin(phi)
                     ix = np.int64((cx + cap) / cell) + 1
                     iy = np.int64((cy + cap) / cell) + 1
                     c = iy * g + ix
-                    if gcount[s, c] >= slots:
+                    if gcount[c] >= slots:
                         continue
                     fcx = np.float32(cx)
                     fcy = np.float32(cy)
@@ -131,10 +94,10 @@ def place_surfaces(
                     for dy in range(-1, 2):
                         for dx in range(-1, 2):
                             cc = c + dy * g + dx
-                            for sl in range(gcount[s, cc]):
-                                ddx = grid[s, cc, sl, 0] - fcx
-                                ddy = grid[s, cc, sl, 1] - fcy
-                                reach = grid[s, cc, sl, 2] + frad
+                            for sl in range(gcount[cc]):
+                                ddx = grid[cc, sl, 0] - fcx
+                                ddy = grid[cc, sl, 1] - fcy
+                                reach = grid[cc, sl, 2] + frad
                                 if ddx * ddx + ddy * ddy < reach * reach * margin:
                                     free = False
                                     break
@@ -151,6 +114,8 @@ def place_surfaces(
                         pfy[npass] = fcy
                         pfr[npass] = frad
                         npass += 1
+                if not pending:
+                    break
                 # 2. a passing dart loses to an earlier-ranked passing dart it overlaps
                 for i in range(npass):
                     keep[i] = True
@@ -166,25 +131,82 @@ def place_surfaces(
                     if not keep[i]:
                         continue
                     c = pc[i]
-                    sl = gcount[s, c]
+                    sl = gcount[c]
                     if sl >= slots:
                         continue
-                    grid[s, c, sl, 0] = pfx[i]
-                    grid[s, c, sl, 1] = pfy[i]
-                    grid[s, c, sl, 2] = pfr[i]
-                    gcount[s, c] = sl + 1
+                    grid[c, sl, 0] = pfx[i]
+                    grid[c, sl, 1] = pfy[i]
+                    grid[c, sl, 2] = pfr[i]
+                    gcount[c] = sl + 1
                     k = pk[i]
                     px[s, k] = pcx[i]
                     py[s, k] = pcy[i]
                     placed[s, k] = True
-                t += 1
-            if stopped:
-                break
-            blk += 1
-            t = 0
-        state_blk[s] = blk
-        state_try[s] = t
-    return n_req
+
+
+@_jit
+def cos_sin(phi: Any, cos_out: Any, sin_out: Any) -> None:
+    """``np.cos(phi)``, ``np.sin(phi)`` element by element, as :func:`place_surfaces` has them."""
+    for i in range(phi.size):
+        cos_out[i] = np.cos(phi[i])
+        sin_out[i] = np.sin(phi[i])
+
+
+@_jit
+def stable_ties(keys: Any, perm: Any) -> None:
+    """Turn ``perm`` = an (unstable) ``np.argsort(keys, axis=1)`` into the stable one, in place.
+
+    A sort orders distinct keys uniquely; only runs of equal keys can differ, and a stable sort
+    orders each run by index: sorting the indices of every run gives
+    ``np.argsort(keys, axis=1, kind="stable")`` exactly.
+    """
+    n = keys.shape[1]
+    for s in range(keys.shape[0]):
+        i = 0
+        while i < n:
+            v = keys[s, perm[s, i]]
+            j = i + 1
+            while j < n and keys[s, perm[s, j]] == v:
+                j += 1
+            if j - i > 1:
+                perm[s, i:j] = np.sort(perm[s, i:j])
+            i = j
+
+
+@_jit
+def order_by_distance(
+    by_dist: Any,
+    dist: Any,
+    px: Any,
+    py: Any,
+    b: Any,
+    a: Any,
+    placed: Any,
+    seeded: Any,
+    x_out: Any,
+    y_out: Any,
+    b_out: Any,
+    a_out: Any,
+    valid_out: Any,
+    order_out: Any,
+    rho_out: Any,
+) -> None:
+    """Rows of each surface in the order ``by_dist`` (S, n_max), written transposed (n_max, S).
+
+    Mirrors ``np.take_along_axis(v, by_dist, axis=1)`` and ``np.ascontiguousarray(v.T)`` of
+    :func:`roughcharge.core.reconstruction.reconstruct`; ``rho_out`` is
+    ``np.where(placed, dist, 0.0)`` in that order.
+    """
+    for s in range(dist.shape[0]):
+        for j in range(by_dist.shape[1]):
+            k = by_dist[s, j]
+            x_out[j, s] = px[s, k]
+            y_out[j, s] = py[s, k]
+            b_out[j, s] = b[s, k]
+            a_out[j, s] = a[s, k]
+            valid_out[j, s] = placed[s, k]
+            order_out[j, s] = seeded[s, k]
+            rho_out[j, s] = dist[s, k] if placed[s, k] else 0.0
 
 
 @_jit
@@ -300,29 +322,32 @@ def contact_terms(
     pressure_out: Any,
 ) -> int:
     """Per-asperity δ, force, macro area of :func:`roughcharge.core.contact.contact_state`
-    (rows ``n_rows``, all columns) and the mean pressures of the touching ones, packed in
-    row-major order into ``pressure_out``. Returns their number."""
-    m = plane.shape[0]
+    (rows ``n_rows``, all columns) for each row of planes ``plane`` (G, m), into (G, n, m)
+    arrays, and the mean pressures of the touching ones, packed in (g, row, column) order into
+    ``pressure_out``. Returns their number."""
+    n_g = plane.shape[0]
+    m = plane.shape[1]
     n_touch = 0
     kf = (4.0 / 3.0) * e_star
-    for i in range(n_rows):
-        for j in range(m):
-            d = _max0(plane[j] - low[i, j])
-            force = kf * np.sqrt(tip[i, j]) * d * np.sqrt(d)
-            if hemisphere:
-                area = np.pi * tip[i, j] * d
-            else:
-                aa = a[i, j]
-                x = d / (aa if aa > 0 else 1.0)
-                x = x if x <= 1.0 or x != x else 1.0
-                y = 1.0 - x
-                area = np.pi * b[i, j] * b[i, j] * (1.0 - y * y)
-            d_out[i, j] = d
-            force_out[i, j] = force
-            area_out[i, j] = area
-            if d > 0:
-                pressure_out[n_touch] = force / (area if area > 0 else 1.0)
-                n_touch += 1
+    for g in range(n_g):
+        for i in range(n_rows):
+            for j in range(m):
+                d = _max0(plane[g, j] - low[i, j])
+                force = kf * np.sqrt(tip[i, j]) * d * np.sqrt(d)
+                if hemisphere:
+                    area = np.pi * tip[i, j] * d
+                else:
+                    aa = a[i, j]
+                    x = d / (aa if aa > 0 else 1.0)
+                    x = x if x <= 1.0 or x != x else 1.0
+                    y = 1.0 - x
+                    area = np.pi * b[i, j] * b[i, j] * (1.0 - y * y)
+                d_out[g, i, j] = d
+                force_out[g, i, j] = force
+                area_out[g, i, j] = area
+                if d > 0:
+                    pressure_out[n_touch] = force / (area if area > 0 else 1.0)
+                    n_touch += 1
     return n_touch
 
 
@@ -334,49 +359,58 @@ def contact_sums(
     ratio: Any,
     a: Any,
     rho: Any,
+    tip: Any,
+    hertz_limit: float,
     n_rows: int,
     sums: Any,
     rho_out: Any,
 ) -> None:
     """Sums over asperities of :func:`roughcharge.core.contact.contact_state` into ``sums``
-    (6, m): force, energy, macro area, real area, contacts, flattened; and ``rho_out`` (m,).
-    ``ratio`` holds A_r/A_c of the touching asperities, packed as by :func:`contact_terms`."""
-    m = d.shape[1]
+    (G, 7, m): force, energy, macro area, real area, contacts, flattened, force beyond the
+    Hertz range (δ > ``hertz_limit`` r_tip or δ > a); and ``rho_out`` (G, m), for each row g of
+    the (G, n, m) terms of :func:`contact_terms`. ``ratio`` holds A_r/A_c of the touching
+    asperities, packed as by :func:`contact_terms`."""
+    n_g = d.shape[0]
+    m = d.shape[2]
     q_touch = 0
-    for j in range(m):
-        rho_out[j] = 0.0
-        for q in range(6):
-            sums[q, j] = 0.0
-    for i in range(n_rows):
+    for g in range(n_g):
         for j in range(m):
-            dd = d[i, j]
-            touching = dd > 0
-            f = force[i, j]
-            ar = area[i, j]
-            r = 0.0
-            if touching:
-                r = ratio[q_touch]
-                q_touch += 1
-            e = 0.4 * f * dd
-            fl = 1.0 if (touching and dd > a[i, j]) else 0.0
-            tc = 1.0 if touching else 0.0
-            if i == 0:
-                sums[0, j] = f
-                sums[1, j] = e
-                sums[2, j] = ar
-                sums[3, j] = r * ar
-                sums[4, j] = tc
-                sums[5, j] = fl
-            else:
-                sums[0, j] += f
-                sums[1, j] += e
-                sums[2, j] += ar
-                sums[3, j] += r * ar
-                sums[4, j] += tc
-                sums[5, j] += fl
-            edge = (rho[i, j] + np.sqrt(ar / np.pi)) if touching else 0.0
-            if edge > rho_out[j]:
-                rho_out[j] = edge
+            rho_out[g, j] = 0.0
+            for q in range(7):
+                sums[g, q, j] = 0.0
+        for i in range(n_rows):
+            for j in range(m):
+                dd = d[g, i, j]
+                touching = dd > 0
+                f = force[g, i, j]
+                ar = area[g, i, j]
+                r = 0.0
+                if touching:
+                    r = ratio[q_touch]
+                    q_touch += 1
+                e = 0.4 * f * dd
+                fl = 1.0 if (touching and dd > a[i, j]) else 0.0
+                tc = 1.0 if touching else 0.0
+                bf = f if (touching and (dd > hertz_limit * tip[i, j] or dd > a[i, j])) else 0.0
+                if i == 0:
+                    sums[g, 0, j] = f
+                    sums[g, 1, j] = e
+                    sums[g, 2, j] = ar
+                    sums[g, 3, j] = r * ar
+                    sums[g, 4, j] = tc
+                    sums[g, 5, j] = fl
+                    sums[g, 6, j] = bf
+                else:
+                    sums[g, 0, j] += f
+                    sums[g, 1, j] += e
+                    sums[g, 2, j] += ar
+                    sums[g, 3, j] += r * ar
+                    sums[g, 4, j] += tc
+                    sums[g, 5, j] += fl
+                    sums[g, 6, j] += bf
+                edge = (rho[i, j] + np.sqrt(ar / np.pi)) if touching else 0.0
+                if edge > rho_out[g, j]:
+                    rho_out[g, j] = edge
 
 
 @_jit
@@ -502,30 +536,34 @@ def contact_time(
     first: Any,
     n_rows: int,
     mass: float,
-    u2: float,
+    u2: Any,
     e_star: float,
     flat: bool,
     nodes: Any,
     weights: Any,
     out: Any,
 ) -> None:
-    """:func:`roughcharge.core.impact.contact_time_s` (Gauss-Legendre in s) into ``out``."""
-    m = plane_max.shape[0]
+    """:func:`roughcharge.core.impact.contact_time_s` (Gauss-Legendre in s) into ``out``, for
+    each row g of ``plane_max`` (G, m) with the squared speed ``u2[g]``."""
+    n_g = plane_max.shape[0]
+    m = plane_max.shape[1]
     span = np.empty(m)
-    total = np.zeros(m)
+    total = np.empty(m)
     p = np.empty(m)
     w = np.empty(m)
-    for j in range(m):
-        span[j] = plane_max[j] - first[j]
-    for q in range(nodes.shape[0]):
-        s = nodes[q]
-        wgt = weights[q]
+    for g in range(n_g):
         for j in range(m):
-            p[j] = plane_max[j] - span[j] * s * s
-        energy_sum(low, sq, core, p, n_rows, e_star, flat, w)
+            span[j] = plane_max[g, j] - first[j]
+            total[j] = 0.0
+        for q in range(nodes.shape[0]):
+            s = nodes[q]
+            wgt = weights[q]
+            for j in range(m):
+                p[j] = plane_max[g, j] - span[j] * s * s
+            energy_sum(low, sq, core, p, n_rows, e_star, flat, w)
+            for j in range(m):
+                x = u2[g] - 2.0 * w[j] / mass
+                x = x if (x >= 1e-300 or x != x) else 1e-300
+                total[j] += wgt * s / np.sqrt(x)
         for j in range(m):
-            x = u2 - 2.0 * w[j] / mass
-            x = x if (x >= 1e-300 or x != x) else 1e-300
-            total[j] += wgt * s / np.sqrt(x)
-    for j in range(m):
-        out[j] = 4.0 * span[j] * total[j]
+            out[g, j] = 4.0 * span[j] * total[j]

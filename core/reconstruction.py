@@ -61,8 +61,6 @@ MIN_SIZE_FRACTION = 0.1
 #: Asperities a grid cell holds; a dart into a full cell is rejected (conservative: never an
 #: overlap, the asperity retries).
 CELL_SLOTS = 4
-#: Surfaces the compiled placement works on between two angle requests.
-PLACE_GROUP = 50
 
 
 @dataclass(frozen=True)
@@ -434,9 +432,9 @@ def reconstruct(
     darts = np.empty((S, tries, n_max, 2), dtype=np.float32)
     for j in range(S):
         rng = np.random.default_rng([int(seed), first_index + j])
-        u_size[j] = rng.random(n_max)
-        u_pair[j] = rng.random(n_max)
-        darts[j] = rng.random((tries, n_max, 2), dtype=np.float32)
+        rng.random(out=u_size[j])
+        rng.random(out=u_pair[j])
+        rng.random(dtype=np.float32, out=darts[j])
 
     b, a = model.sample(u_size, u_pair)
     # sample until the footprints cover the target fraction (in draw order)
@@ -448,7 +446,7 @@ def reconstruct(
     b = np.where(take, b, 0.0)
     a = np.where(take, a, 0.0)
     # largest first
-    rank = np.argsort(-b, axis=1, kind="stable")
+    rank = _stable_argsort_rows(-b)
     b = np.take_along_axis(b, rank, axis=1)
     a = np.take_along_axis(a, rank, axis=1)
 
@@ -465,18 +463,28 @@ def reconstruct(
     seeded = np.where(placed, np.cumsum(placed, axis=1) - 1, -1)
     # rows sorted by distance from the pole (padding last): callers slice the reachable rows
     dist = np.where(placed, np.hypot(px, py), np.inf)
-    by_dist = np.argsort(dist, axis=1, kind="stable")
-    px, py, b, a, placed, seeded, dist = (
-        np.take_along_axis(v, by_dist, axis=1) for v in (px, py, b, a, placed, seeded, dist)
-    )
-    order = seeded
+    by_dist = _stable_argsort_rows(dist)
+    sorter = kernels.get("order_by_distance")
+    if sorter is None:
+        px, py, b, a, placed, seeded, dist = (
+            np.take_along_axis(v, by_dist, axis=1) for v in (px, py, b, a, placed, seeded, dist)
+        )
+        cols = {
+            "x_m": px.T, "y_m": py.T, "base_radius_m": b.T, "height_m": a.T,
+            "valid": placed.T, "order": seeded.T, "rho_m": np.where(placed, dist, 0.0).T,
+        }  # fmt: skip
+        rows = {k: np.ascontiguousarray(v) for k, v in cols.items()}
+    else:
+        rows = {
+            k: np.empty((n_max, S), dtype=v.dtype)
+            for k, v in (
+                ("x_m", px), ("y_m", py), ("base_radius_m", b), ("height_m", a),
+                ("valid", placed), ("order", seeded), ("rho_m", dist),
+            )
+        }  # fmt: skip
+        sorter(by_dist, dist, px, py, b, a, placed, seeded, *rows.values())
     return SurfaceSet(
-        x_m=np.ascontiguousarray(px.T),
-        y_m=np.ascontiguousarray(py.T),
-        base_radius_m=np.ascontiguousarray(b.T),
-        height_m=np.ascontiguousarray(a.T),
-        valid=np.ascontiguousarray(placed.T),
-        order=np.ascontiguousarray(order.T),
+        **rows,
         cap_radius_m=float(cap_radius_m),
         mean_height_m=mean_h,
         achieved_ra_m=ra,
@@ -484,8 +492,18 @@ def reconstruct(
         coverage=coverage,
         shape=roughness.shape,
         first_index=int(first_index),
-        rho_m=np.ascontiguousarray(np.where(placed, dist, 0.0).T),
     )
+
+
+def _stable_argsort_rows(keys: FloatArray) -> NDArray[np.intp]:
+    """``np.argsort(keys, axis=1, kind="stable")``; compiled: numpy's faster unstable sort with
+    the ties put in index order (the same permutation)."""
+    fix = kernels.get("stable_ties")
+    if fix is None:
+        return np.argsort(keys, axis=1, kind="stable")
+    perm = np.argsort(keys, axis=1)
+    fix(keys, perm)
+    return perm
 
 
 def _place_numpy(
@@ -605,43 +623,22 @@ def _place_numba(
 ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
     """:func:`_place_numpy` by the compiled kernel: the same darts, checks and bits.
 
-    The kernel places surface by surface (no blocks of surfaces); the cos/sin of the dart
-    angles stay in numpy (bit-identical to :func:`_place_numpy`): the kernel stops a surface
-    where an angle is missing and asks for that try of all its pending darts up to its last
-    asperity, numpy evaluates all asked angles at once, and the kernel resumes.
+    The kernel places surface by surface in one call, the dart angles included (the C
+    library's cos/sin, which numpy's float64 loops call too; :func:`roughcharge.core.kernels.get`
+    offers the kernel only where both agree, see :func:`roughcharge.core.kernels.trig_matches`).
     """
     kernel = kernels.get("place")
     assert kernel is not None
     S, n_max = b.shape
-    tries = darts.shape[1]
     g = math.ceil(2.0 * cap_radius_m / cell) + 2
     px = np.zeros((S, n_max))
     py = np.zeros((S, n_max))
     placed = np.zeros((S, n_max), dtype=bool)
-    n_take = n_take.astype(np.int64)
-    # surfaces in groups: bounded scratch memory, a group's grids stay in cache
-    for lo in range(0, S, PLACE_GROUP):
-        hi = min(lo + PLACE_GROUP, S)
-        n = hi - lo
-        cphi = np.empty((n, tries, n_max))
-        sphi = np.empty((n, tries, n_max))
-        filled = np.zeros((n, tries, n_max), dtype=bool)
-        # (x, y, b, unused) per slot: one cell is one 64-byte cache line
-        grid = np.empty((n, g * g, CELL_SLOTS, 4), dtype=np.float32)
-        gcount = np.zeros((n, g * g), dtype=np.int64)
-        state = np.zeros((2, n), dtype=np.int64)
-        dest = np.zeros(n * n_max, dtype=np.int64)
-        phi = np.zeros(n * n_max)
-        cos_in = np.zeros(0)
-        sin_in = np.zeros(0)
-        while True:
-            n_req = kernel(
-                b[lo:hi], darts[lo:hi], cphi, sphi, filled, n_take[lo:hi], state[0], state[1],
-                float(cap_radius_m), float(cell), g, block, _F32_MARGIN, grid, gcount,
-                px[lo:hi], py[lo:hi], placed[lo:hi], cos_in.size, dest, cos_in, sin_in, phi,
-            )  # fmt: skip
-            if n_req == 0:
-                break
-            cos_in = np.cos(phi[:n_req])
-            sin_in = np.sin(phi[:n_req])
+    # (x, y, b, unused) per slot: one cell is one 64-byte cache line; reused surface by surface
+    grid = np.empty((g * g, CELL_SLOTS, 4), dtype=np.float32)
+    gcount = np.zeros(g * g, dtype=np.int64)
+    kernel(
+        np.ascontiguousarray(b), darts, n_take.astype(np.int64), float(cap_radius_m), float(cell),
+        g, block, _F32_MARGIN, grid, gcount, px, py, placed,
+    )  # fmt: skip
     return px, py, placed
