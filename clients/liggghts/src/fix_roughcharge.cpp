@@ -10,6 +10,7 @@
 #include "force.h"
 #include "modify.h"
 #include "neigh_list.h"
+#include "neighbor.h"
 #include "pair.h"
 #include "primitive_wall.h"
 #include "update.h"
@@ -18,6 +19,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <mpi.h>
 
@@ -25,8 +27,10 @@ using namespace LAMMPS_NS;
 using namespace FixConst;
 
 FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
-    : Fix(lmp, narg, arg), table_(NULL), pair_table_(NULL), property_(NULL), log_(NULL), n_wall_(0), n_pair_(0),
-      n_skipped_(0), wall_charge_(0) {
+    : Fix(lmp, narg, arg), table_(NULL), pair_table_(NULL), property_(NULL), log_(NULL),
+      built_ncalls_(-1), built_nlocal_(-1), built_nall_(-1), built_(false), record_(false), margin_(-1),
+      margin_used_(0), n_wall_(0), n_pair_(0), n_skipped_(0), wall_charge_(0), n_refresh_(0),
+      n_builds_(0) {
   std::string log_path;
   for (int k = 3; k < narg; ++k) {
     if (strcmp(arg[k], "table") == 0 && k + 1 < narg) {
@@ -37,13 +41,19 @@ FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
       log_path = arg[++k];
     } else if (strcmp(arg[k], "pair") == 0 && k + 1 < narg) {
       pair_path_ = arg[++k];
+    } else if (strcmp(arg[k], "margin") == 0 && k + 1 < narg) {
+      char *end = NULL;
+      margin_ = strtod(arg[++k], &end);
+      if (end == arg[k] || *end != '\0' || !(margin_ >= 0))
+        error->fix_error(FLERR, this, "margin: expected a length >= 0 (m)");
     } else if (strcmp(arg[k], "wall") == 0 && k + 1 < narg) {
       while (k + 1 < narg && strcmp(arg[k + 1], "table") && strcmp(arg[k + 1], "property") &&
-             strcmp(arg[k + 1], "log") && strcmp(arg[k + 1], "pair"))
+             strcmp(arg[k + 1], "log") && strcmp(arg[k + 1], "pair") &&
+             strcmp(arg[k + 1], "margin"))
         wall_ids_.push_back(arg[++k]);
     } else {
       error->fix_error(FLERR, this,
-                       "expected: table FILE property NAME wall WFIX... [pair FILE] [log FILE]");
+                       "expected: table FILE property NAME wall WFIX... [pair FILE] [log FILE] [margin M]");
     }
   }
   if (table_path_.empty()) error->fix_error(FLERR, this, "keyword table FILE.rctable is required");
@@ -72,7 +82,7 @@ FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
             rc_table_id(table_), pair_table_ ? rc_table_id(pair_table_) : "none");
   }
   vector_flag = 1;
-  size_vector = 5;
+  size_vector = 7;
   global_freq = 1;
   extvector = 0;
 }
@@ -102,32 +112,143 @@ void FixRoughCharge::init() {
     if (walls_.size() > 32) error->fix_error(FLERR, this, "at most 32 walls");
   }
   if (force->pair == NULL) error->fix_error(FLERR, this, "needs a granular pair style");
+  // the candidates are built again for each run (walls, group or skin may have changed)
+  margin_used_ = margin_ >= 0 ? margin_ : 0.25 * neighbor->skin;
+  built_ = false;
 }
 
 void FixRoughCharge::setup(int) { detect(false); }
 
 void FixRoughCharge::post_force(int) { detect(true); }
 
-void FixRoughCharge::grow(int max_tag) {
-  const size_t need = (size_t)max_tag + 1;
-  if (wall_prev_.size() >= need) return;
-  wall_prev_.resize(need, 0);
-  wall_now_.resize(need, 0);
-  pair_prev_.resize(need);
-  pair_now_.resize(need);
+/* Finding the new contacts without a second pair loop each step.
+
+   A contact is new at step n if its overlap test (a wall: resolveContact(x_i, r_i) < 0; a
+   pair: |x_a - x_b|^2 < (r_a + r_b)^2) holds at step n and did not at step n - 1. What can
+   touch are the atoms of each wall's neighbour list and the pairs of the pair style's
+   neighbour list (LIGGGHTS' lists hold all of them until it re-neighbours); testing all of
+   them each step, as the fix first did, costs as much as the pair style's own loop.
+
+   So each atom keeps a reference position x0_i, and each entry (pair or atom-wall) is
+   classified at the reference positions with the margin M: a pair with
+   |x0_a - x0_b| >= r_a + r_b + M is apart, one with |x0_a - x0_b| <= r_a + r_b - M touches,
+   the others are candidates; an atom-wall entry is apart for resolveContact(x0_i) >= M/2,
+   touches for <= -M/2. Each step, the atoms that moved by d_i >= M/2 (1 - 1e-6) from x0_i
+   take x_i as their reference and their entries are classified again; every other atom has
+   d_i < M/2, so the distance of an entry not classified again has changed by less than M
+   (a pair: d_a + d_b; a wall: d_i, since the distance to a plane or a cylinder changes by at
+   most the displacement, and primitive walls do not move): an entry that is apart is still
+   apart, one that touches still touches, and only the candidates need the overlap test. The
+   1e-6 M kept back is orders of magnitude above the rounding of these distances. An entry's
+   state at the previous step is kept (a candidate's in it, the others' by their class); a
+   contact is new when an entry that did not touch then touches now, whether the candidates'
+   test or a new class says so. All entries are built again (x0 = x, the states carried over
+   by tag) when LIGGGHTS has re-neighboured, the atom counts or a radius changed, and at the
+   start of each run. The new contacts are charged in the order of the neighbour lists
+   (walls first), as the full pass did: the tests, the contacts found and the logged values
+   are those of the full pass. */
+
+void FixRoughCharge::classify_pair(int e) {
+  PairEntry &p = pairs_[e];
+  const double *xa = &x0_[3 * (size_t)p.a], *xb = &x0_[3 * (size_t)p.b];
+  const double dx = xa[0] - xb[0], dy = xa[1] - xb[1], dz = xa[2] - xb[2];
+  const double rsq = dx * dx + dy * dy + dz * dz, radsum = r0_[p.a] + r0_[p.b];
+  const double hi = radsum + margin_used_, lo = radsum - margin_used_;
+  const int cls = rsq >= hi * hi ? 0 : (lo > 0 && rsq < lo * lo ? 1 : -1);  // -1: candidate
+  int before = p.state;
+  if (p.cand >= 0) {
+    if (cls < 0) return;
+    before = pair_cands_[p.cand].touching;
+    pair_cands_[p.cand] = pair_cands_.back();
+    pairs_[pair_cands_[p.cand].entry].cand = p.cand;
+    pair_cands_.pop_back();
+    p.cand = -1;
+  }
+  if (cls < 0) {
+    p.cand = (int)pair_cands_.size();
+    const PairCand c = {p.a, p.b, radsum, e, before};
+    pair_cands_.push_back(c);
+    return;
+  }
+  p.state = cls;
+  if (cls && !before && record_) new_pairs_.push_back(e);
 }
 
-void FixRoughCharge::detect(bool charge) {
-  double **x = atom->x, **v = atom->v, *radius = atom->radius;
+void FixRoughCharge::classify_wall(int e) {
+  WallEntry &w = wall_entries_[e];
+  double delta[3];
+  const double dn = walls_[w.wall]->resolveContact(&x0_[3 * (size_t)w.i], r0_[w.i], delta);
+  const double h = 0.5 * margin_used_;
+  const int cls = dn >= h ? 0 : (dn <= -h ? 1 : -1);  // -1: candidate
+  int before = w.state;
+  if (w.cand >= 0) {
+    if (cls < 0) return;
+    before = wall_cands_[w.cand].touching;
+    wall_cands_[w.cand] = wall_cands_.back();
+    wall_entries_[wall_cands_[w.cand].entry].cand = w.cand;
+    wall_cands_.pop_back();
+    w.cand = -1;
+  }
+  if (cls < 0) {
+    w.cand = (int)wall_cands_.size();
+    const WallCand c = {w.i, w.wall, e, before};
+    wall_cands_.push_back(c);
+    return;
+  }
+  w.state = cls;
+  if (cls && !before && record_) new_walls_.push_back(e);
+}
+
+void FixRoughCharge::refresh(int i) {
+  double **x = atom->x;
+  x0_[3 * (size_t)i] = x[i][0];
+  x0_[3 * (size_t)i + 1] = x[i][1];
+  x0_[3 * (size_t)i + 2] = x[i][2];
+}
+
+void FixRoughCharge::build_all() {
+  double *radius = atom->radius;
   int *tag = atom->tag, *mask = atom->mask;
   const int nlocal = atom->nlocal, nall = nlocal + atom->nghost;
+  n_builds_ += 1;
+
+  // the states of the previous step, by tag
   int max_tag = 0;
   for (int i = 0; i < nall; ++i) max_tag = tag[i] > max_tag ? tag[i] : max_tag;
-  grow(max_tag);
+  for (size_t e = 0; e < wall_entries_.size(); ++e)
+    max_tag = wall_entries_[e].tag > max_tag ? wall_entries_[e].tag : max_tag;
+  wall_by_tag_.assign((size_t)max_tag + 1, 0u);
+  for (size_t e = 0; e < wall_entries_.size(); ++e) {
+    const WallEntry &w = wall_entries_[e];
+    if (w.cand >= 0 ? wall_cands_[w.cand].touching : w.state)
+      wall_by_tag_[w.tag] |= 1u << w.wall;
+  }
+  // touching pairs: a chain of the partners' tags per tag_a
+  for (size_t e = 0; e < pairs_.size(); ++e)
+    max_tag = pairs_[e].tag_a > max_tag ? pairs_[e].tag_a : max_tag;
+  touch_head_.assign((size_t)max_tag + 1, -1);
+  touch_next_.clear();
+  touch_partner_.clear();
+  for (size_t e = 0; e < pairs_.size(); ++e) {
+    const PairEntry &p = pairs_[e];
+    if (!(p.cand >= 0 ? pair_cands_[p.cand].touching : p.state)) continue;
+    touch_next_.push_back(touch_head_[p.tag_a]);
+    touch_partner_.push_back(p.tag_b);
+    touch_head_[p.tag_a] = (int)touch_partner_.size() - 1;
+  }
 
-  const int nwalls = (int)walls_.size();
-  std::fill(wall_now_.begin(), wall_now_.end(), 0u);
-  for (int w = 0; w < nwalls; ++w) {
+  if (nall > 0 && atom->x[nall - 1] != atom->x[0] + 3 * (nall - 1))
+    error->one(FLERR, "fix roughcharge: atom->x is not one contiguous block");
+  x0_.resize(3 * (size_t)nall);
+  r0_.resize((size_t)nall);
+  for (int i = 0; i < nall; ++i) {
+    refresh(i);
+    r0_[i] = radius[i];
+  }
+
+  // the entries, in the order of the neighbour lists, with their states of the previous step
+  wall_entries_.clear();
+  for (int w = 0; w < (int)walls_.size(); ++w) {
     // the wall's own neighbour list (atoms within radius + skin, rebuilt by its fix
     // wall/gran in pre_force whenever LIGGGHTS re-neighbours)
     int *near = NULL;
@@ -135,21 +256,11 @@ void FixRoughCharge::detect(bool charge) {
     for (int k = 0; k < n_near; ++k) {
       const int i = near[k];
       if (i >= nlocal || !(mask[i] & groupbit)) continue;
-      double delta[3];
-      const double dn = walls_[w]->resolveContact(x[i], radius[i], delta);
-      if (!(dn < 0)) continue;
-      const int ti = tag[i];
-      wall_now_[ti] |= 1u << w;
-      if (!charge || (wall_prev_[ti] >> w & 1u)) continue;
-      // delta points from the centre to the wall: u_n = v . delta/|delta|
-      const double d = std::sqrt(delta[0] * delta[0] + delta[1] * delta[1] + delta[2] * delta[2]);
-      const double un = (v[i][0] * delta[0] + v[i][1] * delta[1] + v[i][2] * delta[2]) / d;
-      charge_wall(i, w, un);
+      const WallEntry c = {i, tag[i], w, -1, (int)(wall_by_tag_[tag[i]] >> w & 1u)};
+      wall_entries_.push_back(c);
     }
   }
-  wall_prev_.swap(wall_now_);
-
-  for (size_t t = 0; t < pair_now_.size(); ++t) pair_now_[t].clear();
+  pairs_.clear();
   NeighList *list = force->pair->list;
   if (list != NULL) {
     for (int ii = 0; ii < list->inum; ++ii) {
@@ -159,26 +270,136 @@ void FixRoughCharge::detect(bool charge) {
       for (int jj = 0; jj < list->numneigh[i]; ++jj) {
         const int j = jlist[jj] & NEIGHMASK;
         if (!(mask[j] & groupbit)) continue;
-        const double dx = x[i][0] - x[j][0], dy = x[i][1] - x[j][1], dz = x[i][2] - x[j][2];
-        const double rsq = dx * dx + dy * dy + dz * dz, radsum = radius[i] + radius[j];
-        if (!(rsq < radsum * radsum)) continue;
         const int a = tag[i] < tag[j] ? i : j, b = tag[i] < tag[j] ? j : i;
-        pair_now_[tag[a]].push_back(tag[b]);
-        if (!charge) continue;
-        const std::vector<int> &before = pair_prev_[tag[a]];
-        bool known = false;
-        for (size_t k = 0; k < before.size() && !known; ++k) known = before[k] == tag[b];
-        if (known) continue;
-        // approach speed along the line of centres, a towards b
-        const double r = std::sqrt(rsq);
-        const double sx = x[b][0] - x[a][0], sy = x[b][1] - x[a][1], sz = x[b][2] - x[a][2];
-        const double un = ((v[a][0] - v[b][0]) * sx + (v[a][1] - v[b][1]) * sy +
-                           (v[a][2] - v[b][2]) * sz) / r;
-        charge_pair(a, b, un);
+        int before = 0;
+        for (int t = touch_head_[tag[a]]; t >= 0 && !before; t = touch_next_[t])
+          before = touch_partner_[t] == tag[b];
+        const PairEntry p = {a, b, tag[a], tag[b], -1, before};
+        pairs_.push_back(p);
       }
     }
   }
-  pair_prev_.swap(pair_now_);
+
+  // each atom's entries (CSR)
+  pair_start_.assign((size_t)nall + 1, 0);
+  for (size_t e = 0; e < pairs_.size(); ++e) {
+    pair_start_[pairs_[e].a + 1] += 1;
+    pair_start_[pairs_[e].b + 1] += 1;
+  }
+  for (int i = 0; i < nall; ++i) pair_start_[i + 1] += pair_start_[i];
+  pair_of_.resize(2 * pairs_.size());
+  moved_.assign(pair_start_.begin(), pair_start_.end() - 1);  // fill positions
+  for (size_t e = 0; e < pairs_.size(); ++e) {
+    pair_of_[moved_[pairs_[e].a]++] = (int)e;
+    pair_of_[moved_[pairs_[e].b]++] = (int)e;
+  }
+  wall_start_.assign((size_t)nall + 1, 0);
+  for (size_t e = 0; e < wall_entries_.size(); ++e) wall_start_[wall_entries_[e].i + 1] += 1;
+  for (int i = 0; i < nall; ++i) wall_start_[i + 1] += wall_start_[i];
+  wall_of_.resize(wall_entries_.size());
+  moved_.assign(wall_start_.begin(), wall_start_.end() - 1);
+  for (size_t e = 0; e < wall_entries_.size(); ++e)
+    wall_of_[moved_[wall_entries_[e].i]++] = (int)e;
+  moved_.clear();
+
+  pair_cands_.clear();
+  wall_cands_.clear();
+  for (size_t e = 0; e < wall_entries_.size(); ++e) classify_wall((int)e);
+  for (size_t e = 0; e < pairs_.size(); ++e) classify_pair((int)e);
+
+  built_ncalls_ = neighbor->ncalls;
+  built_nlocal_ = nlocal;
+  built_nall_ = nall;
+  built_ = true;
+}
+
+void FixRoughCharge::detect(bool charge) {
+  double **x = atom->x, **v = atom->v, *radius = atom->radius;
+  const int nlocal = atom->nlocal, nall = nlocal + atom->nghost;
+  record_ = charge;
+  bool rebuild = !built_ || neighbor->ncalls != built_ncalls_ || nlocal != built_nlocal_ ||
+                 nall != built_nall_;
+  if (!rebuild) {
+    const double h = 0.5 * margin_used_ * (1.0 - 1e-6), hsq = h * h;
+    // atom->x is one block of 3 nmax doubles (checked in build_all)
+    const double *x0 = x0_.data(), *xs = nall > 0 ? x[0] : NULL;
+    for (int i = 0; i < nall; ++i) {
+      const double dx = xs[3 * i] - x0[3 * i], dy = xs[3 * i + 1] - x0[3 * i + 1],
+                   dz = xs[3 * i + 2] - x0[3 * i + 2];
+      if (dx * dx + dy * dy + dz * dz >= hsq) moved_.push_back(i);
+    }
+    // any change of a radius (bitwise) rebuilds
+    rebuild = nall > 0 && std::memcmp(radius, r0_.data(), (size_t)nall * sizeof(double)) != 0;
+  }
+  if (rebuild) {
+    moved_.clear();
+    build_all();
+  } else if (!moved_.empty()) {
+    n_refresh_ += (double)moved_.size();
+    for (size_t k = 0; k < moved_.size(); ++k) refresh(moved_[k]);
+    for (size_t k = 0; k < moved_.size(); ++k) {
+      const int i = moved_[k];
+      for (int m = pair_start_[i]; m < pair_start_[i + 1]; ++m) classify_pair(pair_of_[m]);
+      for (int m = wall_start_[i]; m < wall_start_[i + 1]; ++m) classify_wall(wall_of_[m]);
+    }
+    moved_.clear();
+  }
+
+  // the candidates' overlap tests, branch-free (the entries of new contacts are written to
+  // found_ and kept by advancing its count)
+  const int record = charge ? 1 : 0;
+  const size_t nw = wall_cands_.size(), np = pair_cands_.size();
+  if (found_.size() < std::max(nw, np)) found_.resize(std::max(nw, np));
+  int *found = found_.data();
+  size_t n_found = 0;
+  WallCand *wc = wall_cands_.data();
+  for (size_t k = 0; k < nw; ++k) {
+    double delta[3];
+    const int now = walls_[wc[k].wall]->resolveContact(x[wc[k].i], radius[wc[k].i], delta) < 0;
+    found[n_found] = wc[k].entry;
+    n_found += now & (wc[k].touching ^ 1) & record;
+    wc[k].touching = now;
+  }
+  new_walls_.insert(new_walls_.end(), found, found + n_found);
+  n_found = 0;
+  const double *xs = np ? x[0] : NULL;
+  PairCand *pc = pair_cands_.data();
+  for (size_t k = 0; k < np; ++k) {
+    const double *xa = xs + 3 * pc[k].a, *xb = xs + 3 * pc[k].b;
+    const double dx = xa[0] - xb[0], dy = xa[1] - xb[1], dz = xa[2] - xb[2];
+    const double radsum = pc[k].radsum;  // r_a + r_b: radii are constant between builds
+    const int now = dx * dx + dy * dy + dz * dz < radsum * radsum;
+    found[n_found] = pc[k].entry;
+    n_found += now & (pc[k].touching ^ 1) & record;
+    pc[k].touching = now;
+  }
+  new_pairs_.insert(new_pairs_.end(), found, found + n_found);
+
+  // charge in the order of the neighbour lists: walls (in the fix's order) first
+  std::sort(new_walls_.begin(), new_walls_.end());
+  for (size_t k = 0; k < new_walls_.size(); ++k) {
+    const WallEntry &c = wall_entries_[new_walls_[k]];
+    const int i = c.i;
+    double delta[3];
+    walls_[c.wall]->resolveContact(x[i], radius[i], delta);
+    // delta points from the centre to the wall: u_n = v . delta/|delta|
+    const double d = std::sqrt(delta[0] * delta[0] + delta[1] * delta[1] + delta[2] * delta[2]);
+    const double un = (v[i][0] * delta[0] + v[i][1] * delta[1] + v[i][2] * delta[2]) / d;
+    charge_wall(i, c.wall, un);
+  }
+  new_walls_.clear();
+  std::sort(new_pairs_.begin(), new_pairs_.end());
+  for (size_t k = 0; k < new_pairs_.size(); ++k) {
+    const int a = pairs_[new_pairs_[k]].a, b = pairs_[new_pairs_[k]].b;
+    // approach speed along the line of centres, a towards b
+    const double dx = x[a][0] - x[b][0], dy = x[a][1] - x[b][1], dz = x[a][2] - x[b][2];
+    const double r = std::sqrt(dx * dx + dy * dy + dz * dz);
+    const double sx = x[b][0] - x[a][0], sy = x[b][1] - x[a][1], sz = x[b][2] - x[a][2];
+    const double un =
+        ((v[a][0] - v[b][0]) * sx + (v[a][1] - v[b][1]) * sy + (v[a][2] - v[b][2]) * sz) / r;
+    charge_pair(a, b, un);
+  }
+  new_pairs_.clear();
 }
 
 void FixRoughCharge::charge_wall(int i, int wall, double un) {
@@ -236,6 +457,8 @@ double FixRoughCharge::compute_vector(int k) {
   if (k == 1) return n_pair_;
   if (k == 3) return wall_charge_;
   if (k == 4) return n_skipped_;
+  if (k == 5) return n_builds_;
+  if (k == 6) return n_refresh_;
   double local = 0, total = 0;
   const double *q = property_ ? property_->vector_atom : NULL;
   for (int i = 0; q && i < atom->nlocal; ++i)

@@ -71,6 +71,10 @@ class FixRoughCharge : public Fix {
 
  private:
   void detect(bool charge);
+  void build_all();
+  void refresh(int i);
+  void classify_pair(int e);
+  void classify_wall(int e);
   void charge_wall(int i, int wall, double un);
   void charge_pair(int i, int j, double un);
   void log_pair(int a, int b, double un, double qa, double qb, double dq_a, double dq_b);
@@ -82,13 +86,45 @@ class FixRoughCharge : public Fix {
   class Fix *property_;
   FILE *log_;
 
-  // contacts, indexed by atom tag: bit w of walls_[tag] = touching wall w; partners of the
-  // previous step / of this step (tags of the other atom, both directions)
-  std::vector<uint32_t> wall_prev_, wall_now_;
-  std::vector<std::vector<int> > pair_prev_, pair_now_;
-  void grow(int max_tag);
+  // Contact candidates (see detect() in the .cpp). Entries: the pairs of the pair style's
+  // neighbour list and the atoms of each wall's neighbour list, in the order of those lists
+  // (a = the lower tag); cand: the entry's place in pair_cands_ / wall_cands_, or -1 while it
+  // provably touches or is apart (state: 1 or 0). A candidate holds its atoms, its entry and
+  // its contact state at the last step it was tested.
+  struct PairEntry {
+    int a, b, tag_a, tag_b, cand, state;
+  };
+  struct WallEntry {
+    int i, tag, wall, cand, state;
+  };
+  struct PairCand {
+    int a, b;
+    double radsum;
+    int entry, touching;
+  };
+  struct WallCand {
+    int i, wall, entry, touching;
+  };
+  std::vector<PairEntry> pairs_;
+  std::vector<WallEntry> wall_entries_;
+  std::vector<PairCand> pair_cands_;
+  std::vector<WallCand> wall_cands_;
+  // per local atom: its pair and wall entries (CSR: atom i owns [start[i], start[i + 1]))
+  std::vector<int> pair_start_, pair_of_, wall_start_, wall_of_;
+  // reference position and radius of each atom (set when its entries were last classified),
+  // and the neighbour build and atom counts the entries were built for
+  std::vector<double> x0_, r0_;
+  bigint built_ncalls_;
+  int built_nlocal_, built_nall_;
+  bool built_, record_;
+  double margin_;       // keyword margin (m); < 0: not given (a quarter of the skin)
+  double margin_used_;  // m
+  // scratch (empty or zero between calls)
+  std::vector<int> moved_, new_pairs_, new_walls_, found_;
+  std::vector<uint32_t> wall_by_tag_;
+  std::vector<int> touch_head_, touch_next_, touch_partner_;
 
-  double n_wall_, n_pair_, n_skipped_, wall_charge_;
+  double n_wall_, n_pair_, n_skipped_, wall_charge_, n_refresh_, n_builds_;
 };
 
 }
