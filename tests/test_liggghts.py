@@ -71,6 +71,7 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     steps, atoms = rc.read_dump(Path(summary["dump_file"]))
     return {
         "summary": summary,
+        "table": table,
         "arrays": read_rctable(table.read_bytes()).arrays,
         "log": rc.read_impacts(Path(summary["impacts_file"])),
         "steps": steps,
@@ -174,6 +175,33 @@ def test_dumped_charge_changes_only_at_impacts(run: dict[str, Any]) -> None:
     np.testing.assert_allclose(summary["particle_charge_C"], total, rtol=1e-12)
     assert abs(summary["particle_charge_C"] + summary["wall_charge_C"]) <= 1e-12 * abs(total)
     assert total < 0
+
+
+def test_candidate_margins_find_the_contacts_of_the_full_pass(
+    run: dict[str, Any], tmp_path: Path
+) -> None:
+    """The fix tests each step only the entries within its margin of contact (re-classified
+    when an atom moves by half the margin); margin 0 tests every neighbour-list entry each
+    step (the full pass). From 0 to 10x the default (1e-4 m), through a margin below the
+    overlaps (entries classified as touching), the impact logs are byte-identical."""
+    logs, summaries = {}, {}
+    for margin in (0.0, 2e-6, None, 1e-3):
+        out = rc.run_case(
+            tmp_path / f"m{margin}", table=run["table"], steps=10_000, beads=30, margin_m=margin
+        )
+        logs[margin] = Path(out["impacts_file"]).read_bytes()
+        summaries[margin] = out
+    full = logs[0.0]
+    assert full.count(b"\nW ") > 80 and full.count(b"\nP ") > 10
+    assert all(log == full for log in logs.values())
+    assert logs[None] == Path(run["summary"]["impacts_file"]).read_bytes()
+    # margin 0 re-classifies every atom each step; the default far fewer; 1e-3 m (more than
+    # the skin, 4e-4 m) none between re-neighbourings
+    moved = {m: s["n_atoms_reclassified"] for m, s in summaries.items()}
+    assert moved[0.0] >= 30 * 9_000
+    assert 0 < moved[None] < moved[2e-6] < moved[0.0] and moved[1e-3] == 0
+    builds = {s["n_candidate_builds"] for s in summaries.values()}
+    assert len(builds) == 1 and builds.pop() > 10
 
 
 @pytest.fixture(scope="module")

@@ -81,12 +81,15 @@ def run_case(
     beads: int = 30,
     dump_every: int = 0,
     impacts: bool = True,
+    margin_m: float | None = None,
     timeout_s: float = 600.0,
 ) -> dict[str, Any]:
     """Run the case in ``workdir`` (replaced); ``table=None`` runs it without the fix.
 
     ``pair_table``: a particle–particle ``rctable`` file charging bead–bead contacts
     (``fix roughcharge ... pair FILE``); without it beads exchange no charge.
+    ``margin_m``: the fix's ``margin`` (m; ``None``: its default, a quarter of the skin;
+    0 tests every neighbour-list entry each step).
 
     Returns LIGGGHTS' loop (wall) time and the process's CPU time (user + system, s), the
     last thermo values and the output paths.
@@ -103,6 +106,7 @@ def run_case(
         "table": str(table.resolve()) if table else "none",
         "pair": str(pair_table.resolve()) if pair_table else "none",
         "charge": "1" if table else "0",
+        "rcopts": "" if margin_m is None else f"margin {margin_m!r}",
         "impacts": str(log) if impacts else "none",
         "dumpevery": str(dump_every),
         "steps": str(steps),
@@ -142,6 +146,8 @@ def run_case(
             particle_charge_C=float(last[5]),
             wall_charge_C=float(last[6]),
             n_not_charged=int(float(last[7])),
+            n_candidate_builds=int(float(last[8])),
+            n_atoms_reclassified=int(float(last[9])),
         )
     if impacts and table is not None:
         summary["impacts_file"] = str(log)

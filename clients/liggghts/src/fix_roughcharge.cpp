@@ -131,15 +131,17 @@ void FixRoughCharge::post_force(int) { detect(true); }
 
    So each atom keeps a reference position x0_i, and each entry (pair or atom-wall) is
    classified at the reference positions with the margin M: a pair with
-   |x0_a - x0_b| >= r_a + r_b + M is apart, one with |x0_a - x0_b| <= r_a + r_b - M touches,
+   |x0_a - x0_b| >= r_a + r_b + M is apart, one with |x0_a - x0_b| < r_a + r_b - M touches,
    the others are candidates; an atom-wall entry is apart for resolveContact(x0_i) >= M/2,
-   touches for <= -M/2. Each step, the atoms that moved by d_i >= M/2 (1 - 1e-6) from x0_i
+   touches for < -M/2. Each step, the atoms that moved by d_i >= M/2 (1 - 1e-6) from x0_i
    take x_i as their reference and their entries are classified again; every other atom has
-   d_i < M/2, so the distance of an entry not classified again has changed by less than M
-   (a pair: d_a + d_b; a wall: d_i, since the distance to a plane or a cylinder changes by at
-   most the displacement, and primitive walls do not move): an entry that is apart is still
-   apart, one that touches still touches, and only the candidates need the overlap test. The
-   1e-6 M kept back is orders of magnitude above the rounding of these distances. An entry's
+   d_i < M/2, so the distance of an entry not classified again has changed by less than the
+   margin of its class (a pair: by d_a + d_b < M; a wall: by d_i < M/2, since the distance to
+   a plane or a cylinder changes by at most the displacement, and primitive walls do not
+   move): an entry that is apart is still apart, one that touches still touches, and only the
+   candidates need the overlap test. The 1e-6 M kept back is orders of magnitude above the
+   rounding of these distances. With M = 0 every atom is classified again each step, with
+   the overlap tests themselves: the full pass. An entry's
    state at the previous step is kept (a candidate's in it, the others' by their class); a
    contact is new when an entry that did not touch then touches now, whether the candidates'
    test or a new class says so. All entries are built again (x0 = x, the states carried over
@@ -179,7 +181,7 @@ void FixRoughCharge::classify_wall(int e) {
   double delta[3];
   const double dn = walls_[w.wall]->resolveContact(&x0_[3 * (size_t)w.i], r0_[w.i], delta);
   const double h = 0.5 * margin_used_;
-  const int cls = dn >= h ? 0 : (dn <= -h ? 1 : -1);  // -1: candidate
+  const int cls = dn >= h ? 0 : (dn < -h ? 1 : -1);  // -1: candidate
   int before = w.state;
   if (w.cand >= 0) {
     if (cls < 0) return;

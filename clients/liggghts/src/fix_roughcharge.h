@@ -2,7 +2,7 @@
    roughcharge LIGGGHTS client: triboelectric charging at impacts.
 
    fix ID group roughcharge table FILE.rctable property NAME wall WFIX [WFIX ...] &
-       [pair PP.rctable|none] [log FILE|none]
+       [pair PP.rctable|none] [log FILE|none] [margin M]
 
    Each time step (post_force: positions of the new step, forces computed but
    velocities not yet changed by them, i.e. the half-step velocity before the
@@ -13,6 +13,11 @@
        wall's neighbour list);
      - particle-particle: overlap of a pair in the granular pair style's
        neighbour list;
+   only the wall atoms and pairs within M of contact at per-atom reference
+   positions are tested each step, which finds exactly the contacts of a test
+   of every neighbour-list entry (see detect() in the .cpp); margin M (m,
+   default a quarter of the neighbour skin) trades fewer tests for more
+   re-classification;
    takes the pre-contact normal velocity u_n (approach speed, m/s) and charges
    through the roughcharge C evaluator (clients/c, the same numbers as
    roughcharge.core.interpolation.charge_collisions):
@@ -32,7 +37,8 @@
 
    Global vector (thermo f_ID[k]): 1 wall impacts charged, 2 particle-particle
    contacts, 3 total particle charge (C), 4 wall charge (C), 5 contacts not
-   charged (u_n <= 0).
+   charged (u_n <= 0), 6 builds of the contact candidates (at each re-neighbouring),
+   7 atoms re-classified (moved by M/2 from their reference position).
    log FILE (or none): one line per new contact:
      W step tag wall u_n_m_s radius_m q_before_C dq_C area_m2 q_after_C
      P step tag_a tag_b u_n_m_s radius_a_m radius_b_m q_a_C q_b_C dq_a_C dq_b_C
