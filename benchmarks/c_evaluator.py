@@ -16,7 +16,9 @@ One command::
 3. LIGGGHTS (needs ``.ci/install-liggghts.sh``): the box case (``--beads`` beads, ``--steps``)
    without and with ``fix roughcharge`` (no impact log, no dump), interleaved ``--repeats``
    times; prints the median CPU times (user + system of the LIGGGHTS process, so robust against
-   other load) and their ratio. Goal: ≤ 5 %.
+   other load) and their ratio (and that of the fastest runs, which other load inflates least),
+   and how often the fix rebuilt and re-classified its contact
+   candidates. Goal: ≤ 5 %.
 
 The OpenFOAM function object's overhead (table mode now evaluates through this library) is
 measured by ``benchmarks/openfoam_overhead.py``. Timings on a shared machine are noisy:
@@ -187,9 +189,17 @@ def _liggghts(table: Path, tmp: Path, beads: int, steps: int, repeats: int) -> N
     for mode in ("without", "with"):
         runs = ", ".join(f"{x:.3f}" for x in times[mode])
         print(f"  CPU time {mode + ' fix:':13s} median {med[mode]:.3f} s  (runs {runs})")
+    best = {m: min(v) for m, v in times.items()}
+    overhead = 100 * (med["with"] / med["without"] - 1)
     print(
-        f"  overhead of charging:  {100 * (med['with'] / med['without'] - 1):+.1f} %  (goal <= 5 %)"
+        f"  overhead of charging:  {overhead:+.1f} %  (goal <= 5 %); "
+        f"of the fastest runs: {100 * (best['with'] / best['without'] - 1):+.1f} %"
     )
+    if "n_candidate_builds" in summary:
+        print(
+            f"  fix's contact candidates: built {summary['n_candidate_builds']} times "
+            f"(each re-neighbouring), {summary['n_atoms_reclassified']} atoms re-classified"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
