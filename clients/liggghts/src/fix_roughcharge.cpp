@@ -150,55 +150,55 @@ void FixRoughCharge::post_force(int) { detect(true); }
    (walls first), as the full pass did: the tests, the contacts found and the logged values
    are those of the full pass. */
 
+namespace {
+
+// Give entry e the class cls (-1: candidate, 0: apart, 1: touching): it enters the candidates
+// as `made` (with its state of the previous step) or leaves them; a new contact (touching now,
+// not at the previous step) is added to `found` when `record`.
+template <class Entry, class Cand>
+void set_class(std::vector<Entry> &entries, std::vector<Cand> &cands, int e, int cls, Cand made,
+               bool record, std::vector<int> &found) {
+  Entry &entry = entries[e];
+  int before = entry.state;
+  if (entry.cand >= 0) {
+    if (cls < 0) return;
+    before = cands[entry.cand].touching;
+    cands[entry.cand] = cands.back();
+    entries[cands[entry.cand].entry].cand = entry.cand;
+    cands.pop_back();
+    entry.cand = -1;
+  }
+  if (cls < 0) {
+    entry.cand = (int)cands.size();
+    made.touching = before;
+    cands.push_back(made);
+    return;
+  }
+  entry.state = cls;
+  if (cls && !before && record) found.push_back(e);
+}
+
+}  // namespace
+
 void FixRoughCharge::classify_pair(int e) {
-  PairEntry &p = pairs_[e];
+  const PairEntry &p = pairs_[e];
   const double *xa = &x0_[3 * (size_t)p.a], *xb = &x0_[3 * (size_t)p.b];
   const double dx = xa[0] - xb[0], dy = xa[1] - xb[1], dz = xa[2] - xb[2];
   const double rsq = dx * dx + dy * dy + dz * dz, radsum = r0_[p.a] + r0_[p.b];
   const double hi = radsum + margin_used_, lo = radsum - margin_used_;
-  const int cls = rsq >= hi * hi ? 0 : (lo > 0 && rsq < lo * lo ? 1 : -1);  // -1: candidate
-  int before = p.state;
-  if (p.cand >= 0) {
-    if (cls < 0) return;
-    before = pair_cands_[p.cand].touching;
-    pair_cands_[p.cand] = pair_cands_.back();
-    pairs_[pair_cands_[p.cand].entry].cand = p.cand;
-    pair_cands_.pop_back();
-    p.cand = -1;
-  }
-  if (cls < 0) {
-    p.cand = (int)pair_cands_.size();
-    const PairCand c = {p.a, p.b, radsum, e, before};
-    pair_cands_.push_back(c);
-    return;
-  }
-  p.state = cls;
-  if (cls && !before && record_) new_pairs_.push_back(e);
+  const int cls = rsq >= hi * hi ? 0 : (lo > 0 && rsq < lo * lo ? 1 : -1);
+  const PairCand made = {p.a, p.b, radsum, e, 0};
+  set_class(pairs_, pair_cands_, e, cls, made, record_, new_pairs_);
 }
 
 void FixRoughCharge::classify_wall(int e) {
-  WallEntry &w = wall_entries_[e];
+  const WallEntry &w = wall_entries_[e];
   double delta[3];
   const double dn = walls_[w.wall]->resolveContact(&x0_[3 * (size_t)w.i], r0_[w.i], delta);
   const double h = 0.5 * margin_used_;
-  const int cls = dn >= h ? 0 : (dn < -h ? 1 : -1);  // -1: candidate
-  int before = w.state;
-  if (w.cand >= 0) {
-    if (cls < 0) return;
-    before = wall_cands_[w.cand].touching;
-    wall_cands_[w.cand] = wall_cands_.back();
-    wall_entries_[wall_cands_[w.cand].entry].cand = w.cand;
-    wall_cands_.pop_back();
-    w.cand = -1;
-  }
-  if (cls < 0) {
-    w.cand = (int)wall_cands_.size();
-    const WallCand c = {w.i, w.wall, e, before};
-    wall_cands_.push_back(c);
-    return;
-  }
-  w.state = cls;
-  if (cls && !before && record_) new_walls_.push_back(e);
+  const int cls = dn >= h ? 0 : (dn < -h ? 1 : -1);
+  const WallCand made = {w.i, w.wall, e, 0};
+  set_class(wall_entries_, wall_cands_, e, cls, made, record_, new_walls_);
 }
 
 void FixRoughCharge::refresh(int i) {
