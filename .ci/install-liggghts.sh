@@ -44,7 +44,7 @@ case "$SRC_VERSION" in
        exit 1 ;;
 esac
 UPSTREAM="${SRC_VERSION%-*}"          # 3.8.0+repack1
-CXXFLAGS_RC=(-std=c++11 -O2 -ffp-contract=off -Wall)
+CXXFLAGS_RC=(-std=c++11 -O3 -ffp-contract=off -Wall)  # -O3: the fix's candidate loops (IEEE-exact: no fast-math)
 CFLAGS_RC=(-std=c99 -O2 -ffp-contract=off -Wall -Wextra)
 HASH=$( { echo "liggghts=$SRC_VERSION"; echo "cxx=${CXXFLAGS_RC[*]} c=${CFLAGS_RC[*]}";
           sha256sum "$0" clients/c/roughcharge_table.c clients/c/roughcharge_table.h \

@@ -356,7 +356,7 @@ void FixRoughCharge::detect(bool charge) {
   size_t n_found = 0;
   WallCand *wc = wall_cands_.data();
   for (size_t k = 0; k < nw; ++k) {
-    double delta[3];
+    double delta[3] = {0.0, 0.0, 0.0};
     const int now = walls_[wc[k].wall]->resolveContact(x[wc[k].i], radius[wc[k].i], delta) < 0;
     found[n_found] = wc[k].entry;
     n_found += now & (wc[k].touching ^ 1) & record;
@@ -382,7 +382,7 @@ void FixRoughCharge::detect(bool charge) {
   for (size_t k = 0; k < new_walls_.size(); ++k) {
     const WallEntry &c = wall_entries_[new_walls_[k]];
     const int i = c.i;
-    double delta[3];
+    double delta[3] = {0.0, 0.0, 0.0};
     walls_[c.wall]->resolveContact(x[i], radius[i], delta);
     // delta points from the centre to the wall: u_n = v . delta/|delta|
     const double d = std::sqrt(delta[0] * delta[0] + delta[1] * delta[1] + delta[2] * delta[2]);
