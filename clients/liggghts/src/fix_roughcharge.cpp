@@ -186,7 +186,8 @@ void FixRoughCharge::classify_pair(int e) {
   const double dx = xa[0] - xb[0], dy = xa[1] - xb[1], dz = xa[2] - xb[2];
   const double rsq = dx * dx + dy * dy + dz * dz, radsum = r0_[p.a] + r0_[p.b];
   const double hi = radsum + margin_used_, lo = radsum - margin_used_;
-  const int cls = rsq >= hi * hi ? 0 : (lo > 0 && rsq < lo * lo ? 1 : -1);
+  // branch-free: -1 (candidate) + 1 if apart + 2 if touching
+  const int cls = -1 + (rsq >= hi * hi) + 2 * ((lo > 0) & (rsq < lo * lo));
   const PairCand made = {p.a, p.b, radsum, e, 0};
   set_class(pairs_, pair_cands_, e, cls, made, record_, new_pairs_);
 }
@@ -196,7 +197,7 @@ void FixRoughCharge::classify_wall(int e) {
   double delta[3];
   const double dn = walls_[w.wall]->resolveContact(&x0_[3 * (size_t)w.i], r0_[w.i], delta);
   const double h = 0.5 * margin_used_;
-  const int cls = dn >= h ? 0 : (dn < -h ? 1 : -1);
+  const int cls = -1 + (dn >= h) + 2 * (dn < -h);
   const WallCand made = {w.i, w.wall, e, 0};
   set_class(wall_entries_, wall_cands_, e, cls, made, record_, new_walls_);
 }
@@ -302,7 +303,6 @@ void FixRoughCharge::build_all() {
   moved_.assign(wall_start_.begin(), wall_start_.end() - 1);
   for (size_t e = 0; e < wall_entries_.size(); ++e)
     wall_of_[moved_[wall_entries_[e].i]++] = (int)e;
-  moved_.clear();
 
   pair_cands_.clear();
   wall_cands_.clear();
@@ -321,30 +321,33 @@ void FixRoughCharge::detect(bool charge) {
   record_ = charge;
   bool rebuild = !built_ || neighbor->ncalls != built_ncalls_ || nlocal != built_nlocal_ ||
                  nall != built_nall_;
+  int n_moved = 0;  // atoms moved by M/2 from their reference: moved_[0, n_moved)
   if (!rebuild) {
     const double h = 0.5 * margin_used_ * (1.0 - 1e-6), hsq = h * h;
     // atom->x is one block of 3 nmax doubles (checked in build_all)
     const double *x0 = x0_.data(), *xs = nall > 0 ? x[0] : NULL;
-    for (int i = 0; i < nall; ++i) {
+    if (moved_.size() < (size_t)nall) moved_.resize((size_t)nall);
+    int *moved = moved_.data();
+    for (int i = 0; i < nall; ++i) {  // branch-free, as the candidates' tests below
       const double dx = xs[3 * i] - x0[3 * i], dy = xs[3 * i + 1] - x0[3 * i + 1],
                    dz = xs[3 * i + 2] - x0[3 * i + 2];
-      if (dx * dx + dy * dy + dz * dz >= hsq) moved_.push_back(i);
+      moved[n_moved] = i;
+      n_moved += dx * dx + dy * dy + dz * dz >= hsq;
     }
     // any change of a radius (bitwise) rebuilds
     rebuild = nall > 0 && std::memcmp(radius, r0_.data(), (size_t)nall * sizeof(double)) != 0;
   }
   if (rebuild) {
-    moved_.clear();
     build_all();
-  } else if (!moved_.empty()) {
-    n_refresh_ += (double)moved_.size();
-    for (size_t k = 0; k < moved_.size(); ++k) refresh(moved_[k]);
-    for (size_t k = 0; k < moved_.size(); ++k) {
-      const int i = moved_[k];
+  } else if (n_moved > 0) {
+    n_refresh_ += n_moved;
+    const int *moved = moved_.data();
+    for (int k = 0; k < n_moved; ++k) refresh(moved[k]);
+    for (int k = 0; k < n_moved; ++k) {
+      const int i = moved[k];
       for (int m = pair_start_[i]; m < pair_start_[i + 1]; ++m) classify_pair(pair_of_[m]);
       for (int m = wall_start_[i]; m < wall_start_[i + 1]; ++m) classify_wall(wall_of_[m]);
     }
-    moved_.clear();
   }
 
   // the candidates' overlap tests, branch-free (the entries of new contacts are written to

@@ -125,7 +125,7 @@ class FixRoughCharge : public Fix {
   bool built_, record_;
   double margin_;       // keyword margin (m); < 0: not given (a quarter of the skin)
   double margin_used_;  // m
-  // scratch (empty or zero between calls)
+  // scratch
   std::vector<int> moved_, new_pairs_, new_walls_, found_;
   std::vector<uint32_t> wall_by_tag_;
   std::vector<int> touch_head_, touch_next_, touch_partner_;
