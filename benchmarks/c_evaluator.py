@@ -17,8 +17,9 @@ One command::
    without and with ``fix roughcharge`` (no impact log, no dump), interleaved ``--repeats``
    times; prints the median CPU times (user + system of the LIGGGHTS process, so robust against
    other load) and their ratio (and that of the fastest runs, which other load inflates least),
-   and how often the fix rebuilt and re-classified its contact
-   candidates. Goal: ≤ 5 %.
+   the time spent inside the fix (its own clock around ``post_force``: the robust figure on a
+   shared machine, where the difference of two runs' CPU times swings by ±15 %), and how often
+   the fix rebuilt and re-classified its contact candidates. Goal: ≤ 5 %.
 
 The OpenFOAM function object's overhead (table mode now evaluates through this library) is
 measured by ``benchmarks/openfoam_overhead.py``. Timings on a shared machine are noisy:
@@ -167,6 +168,7 @@ def _liggghts(table: Path, tmp: Path, beads: int, steps: int, repeats: int) -> N
         print("LIGGGHTS: liggghts-roughcharge missing (run .ci/install-liggghts.sh): skipped")
         return
     times: dict[str, list[float]] = {"without": [], "with": []}
+    inside: list[float] = []
     summary = {}
     for k in range(repeats):
         for mode in ("without", "with"):
@@ -180,6 +182,7 @@ def _liggghts(table: Path, tmp: Path, beads: int, steps: int, repeats: int) -> N
             times[mode].append(out["cpu_time_s"])
             if mode == "with":
                 summary = out
+                inside.append(out.get("fix_time_s", float("nan")))
     med = {m: statistics.median(v) for m, v in times.items()}
     print(
         f"LIGGGHTS box case, {beads} beads, {steps} steps, serial: "
@@ -194,6 +197,11 @@ def _liggghts(table: Path, tmp: Path, beads: int, steps: int, repeats: int) -> N
     print(
         f"  overhead of charging:  {overhead:+.1f} %  (goal <= 5 %); "
         f"of the fastest runs: {100 * (best['with'] / best['without'] - 1):+.1f} %"
+    )
+    t_fix = statistics.median(inside)
+    print(
+        f"  time inside the fix:   median {t_fix:.3f} s = {100 * t_fix / med['without']:.1f} % "
+        f"of the CPU time without it  (runs {', '.join(f'{x:.3f}' for x in inside)})"
     )
     if "n_candidate_builds" in summary:
         print(

@@ -202,6 +202,8 @@ def test_candidate_margins_find_the_contacts_of_the_full_pass(
     assert 0 < moved[None] < moved[2e-6] < moved[0.0] and moved[1e-3] == 0
     builds = {s["n_candidate_builds"] for s in summaries.values()}
     assert len(builds) == 1 and builds.pop() > 10
+    # the fix's own clock (post_force): a part of the run
+    assert all(0 < s["fix_time_s"] < s["loop_time_s"] for s in summaries.values())
 
 
 @pytest.fixture(scope="module")

@@ -92,7 +92,8 @@ def run_case(
     0 tests every neighbour-list entry each step).
 
     Returns LIGGGHTS' loop (wall) time and the process's CPU time (user + system, s), the
-    last thermo values and the output paths.
+    last thermo values (with the fix: ``fix_time_s``, the wall-clock time spent in its
+    ``post_force``) and the output paths.
     """
     if not available():
         raise CaseError(f"{binary()} missing: run .ci/install-liggghts.sh")
@@ -148,6 +149,7 @@ def run_case(
             n_not_charged=int(float(last[7])),
             n_candidate_builds=int(float(last[8])),
             n_atoms_reclassified=int(float(last[9])),
+            fix_time_s=float(last[10]),
         )
     if impacts and table is not None:
         summary["impacts_file"] = str(log)

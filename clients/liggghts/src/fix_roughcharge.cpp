@@ -18,6 +18,7 @@
 #include "roughcharge_table.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -30,7 +31,7 @@ FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
     : Fix(lmp, narg, arg), table_(NULL), pair_table_(NULL), property_(NULL), log_(NULL),
       built_ncalls_(-1), built_nlocal_(-1), built_nall_(-1), built_(false), record_(false), margin_(-1),
       margin_used_(0), n_wall_(0), n_pair_(0), n_skipped_(0), wall_charge_(0), n_refresh_(0),
-      n_builds_(0) {
+      n_builds_(0), time_s_(0) {
   std::string log_path;
   for (int k = 3; k < narg; ++k) {
     if (strcmp(arg[k], "table") == 0 && k + 1 < narg) {
@@ -82,7 +83,7 @@ FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
             rc_table_id(table_), pair_table_ ? rc_table_id(pair_table_) : "none");
   }
   vector_flag = 1;
-  size_vector = 7;
+  size_vector = 8;
   global_freq = 1;
   extvector = 0;
 }
@@ -119,7 +120,13 @@ void FixRoughCharge::init() {
 
 void FixRoughCharge::setup(int) { detect(false); }
 
-void FixRoughCharge::post_force(int) { detect(true); }
+void FixRoughCharge::post_force(int) {
+  // the time spent here: the fix's cost, robust against other load (a few microseconds a
+  // step, rarely pre-empted), unlike the difference of two runs' CPU times
+  const std::chrono::steady_clock::time_point t0 = std::chrono::steady_clock::now();
+  detect(true);
+  time_s_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
 
 /* Finding the new contacts without a second pair loop each step.
 
@@ -464,6 +471,7 @@ double FixRoughCharge::compute_vector(int k) {
   if (k == 4) return n_skipped_;
   if (k == 5) return n_builds_;
   if (k == 6) return n_refresh_;
+  if (k == 7) return time_s_;
   double local = 0, total = 0;
   const double *q = property_ ? property_->vector_atom : NULL;
   for (int i = 0; q && i < atom->nlocal; ++i)

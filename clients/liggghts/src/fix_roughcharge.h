@@ -38,7 +38,8 @@
    Global vector (thermo f_ID[k]): 1 wall impacts charged, 2 particle-particle
    contacts, 3 total particle charge (C), 4 wall charge (C), 5 contacts not
    charged (u_n <= 0), 6 builds of the contact candidates (at each re-neighbouring),
-   7 atoms re-classified (moved by M/2 from their reference position).
+   7 atoms re-classified (moved by M/2 from their reference position), 8 wall-clock
+   time spent in the fix's post_force (s: finding and charging the new contacts).
    log FILE (or none): one line per new contact:
      W step tag wall u_n_m_s radius_m q_before_C dq_C area_m2 q_after_C
      P step tag_a tag_b u_n_m_s radius_a_m radius_b_m q_a_C q_b_C dq_a_C dq_b_C
@@ -130,7 +131,7 @@ class FixRoughCharge : public Fix {
   std::vector<uint32_t> wall_by_tag_;
   std::vector<int> touch_head_, touch_next_, touch_partner_;
 
-  double n_wall_, n_pair_, n_skipped_, wall_charge_, n_refresh_, n_builds_;
+  double n_wall_, n_pair_, n_skipped_, wall_charge_, n_refresh_, n_builds_, time_s_;
 };
 
 }
