@@ -13,10 +13,11 @@
        wall's neighbour list);
      - particle-particle: overlap of a pair in the granular pair style's
        neighbour list;
-   only the wall atoms and pairs within M of contact at per-atom reference
-   positions are tested each step, which finds exactly the contacts of a test
-   of every neighbour-list entry (see detect() in the .cpp); margin M (m,
-   default a quarter of the neighbour skin) trades fewer tests for more
+   only the pairs within M of contact (atom-wall entries: within M/2) at
+   per-atom reference positions are tested each step, which finds exactly the
+   contacts of a test of every neighbour-list entry (see "Finding the new
+   contacts" in the .cpp); margin M (m, default a quarter of the neighbour
+   skin; 0: test every entry each step) trades fewer tests for more
    re-classification;
    takes the pre-contact normal velocity u_n (approach speed, m/s) and charges
    through the roughcharge C evaluator (clients/c, the same numbers as
