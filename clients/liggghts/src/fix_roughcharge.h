@@ -2,7 +2,7 @@
    roughcharge LIGGGHTS client: triboelectric charging at impacts.
 
    fix ID group roughcharge table FILE.rctable property NAME wall WFIX [WFIX ...] &
-       [pair PP.rctable|none] [log FILE|none]
+       [pair PP.rctable|none] [log FILE|none] [margin M]
 
    Each time step (post_force: positions of the new step, forces computed but
    velocities not yet changed by them, i.e. the half-step velocity before the
@@ -13,6 +13,12 @@
        wall's neighbour list);
      - particle-particle: overlap of a pair in the granular pair style's
        neighbour list;
+   only the pairs within M of contact (atom-wall entries: within M/2) at
+   per-atom reference positions are tested each step, which finds exactly the
+   contacts of a test of every neighbour-list entry (see "Finding the new
+   contacts" in the .cpp); margin M (m, default a quarter of the neighbour
+   skin; 0: test every entry each step) trades fewer tests for more
+   re-classification;
    takes the pre-contact normal velocity u_n (approach speed, m/s) and charges
    through the roughcharge C evaluator (clients/c, the same numbers as
    roughcharge.core.interpolation.charge_collisions):
@@ -32,7 +38,9 @@
 
    Global vector (thermo f_ID[k]): 1 wall impacts charged, 2 particle-particle
    contacts, 3 total particle charge (C), 4 wall charge (C), 5 contacts not
-   charged (u_n <= 0).
+   charged (u_n <= 0), 6 builds of the contact candidates (at each re-neighbouring),
+   7 atoms re-classified (moved by M/2 from their reference position), 8 wall-clock
+   time spent in the fix's post_force (s: finding and charging the new contacts).
    log FILE (or none): one line per new contact:
      W step tag wall u_n_m_s radius_m q_before_C dq_C area_m2 q_after_C
      P step tag_a tag_b u_n_m_s radius_a_m radius_b_m q_a_C q_b_C dq_a_C dq_b_C
@@ -71,6 +79,10 @@ class FixRoughCharge : public Fix {
 
  private:
   void detect(bool charge);
+  void build_all();
+  void refresh(int i);
+  void classify_pair(int e);
+  void classify_wall(int e);
   void charge_wall(int i, int wall, double un);
   void charge_pair(int i, int j, double un);
   void log_pair(int a, int b, double un, double qa, double qb, double dq_a, double dq_b);
@@ -82,13 +94,45 @@ class FixRoughCharge : public Fix {
   class Fix *property_;
   FILE *log_;
 
-  // contacts, indexed by atom tag: bit w of walls_[tag] = touching wall w; partners of the
-  // previous step / of this step (tags of the other atom, both directions)
-  std::vector<uint32_t> wall_prev_, wall_now_;
-  std::vector<std::vector<int> > pair_prev_, pair_now_;
-  void grow(int max_tag);
+  // Contact candidates (see detect() in the .cpp). Entries: the pairs of the pair style's
+  // neighbour list and the atoms of each wall's neighbour list, in the order of those lists
+  // (a = the lower tag); cand: the entry's place in pair_cands_ / wall_cands_, or -1 while it
+  // provably touches or is apart (state: 1 or 0). A candidate holds its atoms, its entry and
+  // its contact state at the last step it was tested.
+  struct PairEntry {
+    int a, b, tag_a, tag_b, cand, state;
+  };
+  struct WallEntry {
+    int i, tag, wall, cand, state;
+  };
+  struct PairCand {
+    int a, b;
+    double radsum;
+    int entry, touching;
+  };
+  struct WallCand {
+    int i, wall, entry, touching;
+  };
+  std::vector<PairEntry> pairs_;
+  std::vector<WallEntry> wall_entries_;
+  std::vector<PairCand> pair_cands_;
+  std::vector<WallCand> wall_cands_;
+  // per local atom: its pair and wall entries (CSR: atom i owns [start[i], start[i + 1]))
+  std::vector<int> pair_start_, pair_of_, wall_start_, wall_of_;
+  // reference position and radius of each atom (set when its entries were last classified),
+  // and the neighbour build and atom counts the entries were built for
+  std::vector<double> x0_, r0_;
+  bigint built_ncalls_;
+  int built_nlocal_, built_nall_;
+  bool built_, record_;
+  double margin_;       // keyword margin (m); < 0: not given (a quarter of the skin)
+  double margin_used_;  // m
+  // scratch
+  std::vector<int> moved_, new_pairs_, new_walls_, found_;
+  std::vector<uint32_t> wall_by_tag_;
+  std::vector<int> touch_head_, touch_next_, touch_partner_;
 
-  double n_wall_, n_pair_, n_skipped_, wall_charge_;
+  double n_wall_, n_pair_, n_skipped_, wall_charge_, n_refresh_, n_builds_, time_s_;
 };
 
 }
