@@ -14,7 +14,12 @@ Builds a small table with the CLI, exports it as ``rctable``, runs
 * with a particle–particle table (``fix roughcharge ... pair FILE``, PE against PE from
   ``case/roughchargePairSpec.json``) bead–bead contacts exchange charge, equal to
   :func:`roughcharge.core.interpolation.charge_pair_collisions` replayed from the log, and
-  beads + walls still hold zero net charge.
+  beads + walls still hold zero net charge;
+* periodic in x (no x walls; ``run_case(..., periodic=True)``), with both tables: a pair
+  touching across the boundary (one bead with the other's periodic image) is charged once,
+  each (step, tag pair) is logged once and the log holds exactly the new contacts of the
+  dumped positions (minimum image in x); the replay gives the final dumped charges and beads
+  + walls hold zero net charge.
 
 Skipped without liggghts-roughcharge, except in CI (``CI`` set), where that is a failure.
 """
@@ -79,20 +84,36 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     }
 
 
-def _new_contacts(steps: np.ndarray, atoms: np.ndarray) -> tuple[set[Any], set[Any]]:
-    """(step, tag, wall) and (step, tag_a, tag_b) of contacts that are new at that step."""
+def _new_contacts(
+    steps: np.ndarray,
+    atoms: np.ndarray,
+    planes: tuple[tuple[int, float], ...] = rc.WALL_PLANES,
+    period_x_m: float | None = None,
+) -> tuple[set[Any], set[Any]]:
+    """(step, tag, wall) and (step, tag_a, tag_b) of contacts that are new at that step.
+
+    ``planes``: (axis, position) of the walls in the fix's order; ``period_x_m``: the period
+    of a box periodic in x (a pair also touches through the image x_b ± period, computed as
+    LIGGGHTS' ghosts: x_b + shift), or ``None``.
+    """
     tags = atoms[0, :, 0].astype(int)
     assert np.all(atoms[:, :, 0] == tags)
     x, r = atoms[:, :, 1:4], atoms[:, :, 4]
     wall_overlap = np.stack(
-        [np.abs(x[:, :, axis] - pos) - r < 0 for axis, pos in rc.WALL_PLANES], axis=-1
+        [np.abs(x[:, :, axis] - pos) - r < 0 for axis, pos in planes], axis=-1
     )  # (S, N, W), as LIGGGHTS' PrimitiveWall: |x - plane| - r < 0
+    shifts = (0.0,) if period_x_m is None else (0.0, -period_x_m, period_x_m)
 
     def pair_overlap(k: int) -> np.ndarray:
-        diff = x[k, :, None, :] - x[k, None, :, :]
-        rsq = np.einsum("ijk,ijk->ij", diff, diff)
         radsum = r[k, :, None] + r[k, None, :]
-        return np.triu(rsq < radsum * radsum, k=1)
+        touching = np.zeros(radsum.shape, dtype=bool)
+        for shift in shifts:
+            image = x[k].copy()
+            image[:, 0] += shift
+            diff = x[k, :, None, :] - image[None, :, :]
+            rsq = np.einsum("ijk,ijk->ij", diff, diff)
+            touching |= rsq < radsum * radsum
+        return np.triu(touching, k=1)
 
     walls, pairs = set(), set()
     before = pair_overlap(0)
@@ -207,13 +228,22 @@ def test_candidate_margins_find_the_contacts_of_the_full_pass(
 
 
 @pytest.fixture(scope="module")
-def pair_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+def tables(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """The particle–wall and the particle–particle (PE against PE) ``rctable`` files."""
+    _skip_without_liggghts()
+    d = tmp_path_factory.mktemp("liggghts-tables")
+    return (
+        _export(rc.CASE / "roughchargeSpec.json", d),
+        _export(rc.CASE / "roughchargePairSpec.json", d),
+    )
+
+
+@pytest.fixture(scope="module")
+def pair_run(tmp_path_factory: pytest.TempPathFactory, tables: tuple[Path, Path]) -> dict[str, Any]:
     """The same case with a particle–particle table for bead–bead contacts (``pair FILE``);
     the beads dumped at the start and the end only."""
-    _skip_without_liggghts()
     d = tmp_path_factory.mktemp("liggghts-pair")
-    wall = _export(rc.CASE / "roughchargeSpec.json", d)
-    pair = _export(rc.CASE / "roughchargePairSpec.json", d)
+    wall, pair = tables
     summary = rc.run_case(
         d / "run", table=wall, pair_table=pair, steps=10_000, beads=30, dump_every=10_000
     )
@@ -227,16 +257,14 @@ def pair_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     }
 
 
-def test_pair_table_charges_bead_contacts_like_python(pair_run: dict[str, Any]) -> None:
-    """Replaying the log in order from uncharged beads: every bead–bead Δq_a, Δq_b equals
-    charge_pair_collisions (1e-12 relative), Δq_a + Δq_b = 0 exactly, wall impacts equal
-    charge_collisions; the final dumped charges are the replayed ones; beads + walls hold
-    zero net charge."""
-    log, summary = pair_run["log"], pair_run["summary"]
-    wall, pair = pair_run["wall"], pair_run["pair"]
-    assert (wall.collision_kind, pair.collision_kind) == ("particle-wall", "particle-particle")
-    assert summary["n_not_charged"] == 0 and summary["n_pair_contacts"] == log["P_step"].size
-    q: dict[int, float] = {int(t): 0.0 for t in pair_run["final"][:, 0]}
+def _replay_with_pair_table(
+    log: dict[str, np.ndarray], wall: Any, pair: Any, tags: np.ndarray
+) -> tuple[dict[int, float], int]:
+    """Replay the log in order from uncharged beads (``tags``): each logged q_before (q_a,
+    q_b) is the replayed charge, each wall Δq equals charge_collisions and each bead–bead
+    Δq_a charge_pair_collisions (1e-12 relative), Δq_b = −Δq_a exactly. Returns the replayed
+    charges (C) by tag and the number of bead–bead contacts with Δq_a ≠ 0."""
+    q: dict[int, float] = {int(t): 0.0 for t in tags}
     exchanged = 0
     for kind, k in zip(log["order_kind"], log["order_index"], strict=True):
         if kind == "W":
@@ -266,6 +294,19 @@ def test_pair_table_charges_bead_contacts_like_python(pair_run: dict[str, Any]) 
         assert dq_b == -dq_a
         exchanged += dq_a != 0.0
         q[a], q[b] = q[a] + dq_a, q[b] - dq_a  # as rc_table_charge_pp (and the fix) do
+    return q, exchanged
+
+
+def test_pair_table_charges_bead_contacts_like_python(pair_run: dict[str, Any]) -> None:
+    """Replaying the log in order from uncharged beads: every bead–bead Δq_a, Δq_b equals
+    charge_pair_collisions (1e-12 relative), Δq_a + Δq_b = 0 exactly, wall impacts equal
+    charge_collisions; the final dumped charges are the replayed ones; beads + walls hold
+    zero net charge."""
+    log, summary = pair_run["log"], pair_run["summary"]
+    wall, pair = pair_run["wall"], pair_run["pair"]
+    assert (wall.collision_kind, pair.collision_kind) == ("particle-wall", "particle-particle")
+    assert summary["n_not_charged"] == 0 and summary["n_pair_contacts"] == log["P_step"].size
+    q, exchanged = _replay_with_pair_table(log, wall, pair, pair_run["final"][:, 0])
     # PE against PE only equalises: contacts between beads of different charge exchange
     assert exchanged >= 20
     final = {
@@ -275,3 +316,75 @@ def test_pair_table_charges_bead_contacts_like_python(pair_run: dict[str, Any]) 
     total = float(np.sum(pair_run["final"][:, 5]))
     np.testing.assert_allclose(summary["particle_charge_C"], total, rtol=1e-12)
     assert abs(summary["particle_charge_C"] + summary["wall_charge_C"]) <= 1e-12 * abs(total)
+
+
+@pytest.fixture(scope="module")
+def periodic_run(
+    tmp_path_factory: pytest.TempPathFactory, tables: tuple[Path, Path]
+) -> dict[str, Any]:
+    """The case periodic in x (walls in y and z only) with both tables, dumped every step."""
+    d = tmp_path_factory.mktemp("liggghts-periodic")
+    wall, pair = tables
+    summary = rc.run_case(
+        d / "run",
+        table=wall,
+        pair_table=pair,
+        steps=10_000,
+        beads=30,
+        dump_every=1,
+        periodic=True,
+    )
+    steps, atoms = rc.read_dump(Path(summary["dump_file"]))
+    return {
+        "summary": summary,
+        "wall": read_rctable(wall.read_bytes()),
+        "pair": read_rctable(pair.read_bytes()),
+        "log": rc.read_impacts(Path(summary["impacts_file"])),
+        "steps": steps,
+        "atoms": atoms,
+    }
+
+
+def test_periodic_contacts_are_charged_once(periodic_run: dict[str, Any]) -> None:
+    """Periodic in x, a pair touching across the boundary is one contact, although the
+    neighbour list holds it twice (each bead with the other's image): every (step, tag pair)
+    is logged once, the log holds exactly the new contacts of the dumped positions (minimum
+    image), replaying it with charge_collisions / charge_pair_collisions (1e-12) gives the
+    final dumped charges, and beads + walls hold zero net charge."""
+    log, summary, atoms = periodic_run["log"], periodic_run["summary"], periodic_run["atoms"]
+    logged_pairs = [
+        (int(st), int(a), int(b))
+        for st, a, b in zip(log["P_step"], log["P_tag_a"], log["P_tag_b"], strict=True)
+    ]
+    logged_walls = [
+        (int(st), int(t), int(w))
+        for st, t, w in zip(log["W_step"], log["W_tag"], log["W_wall"], strict=True)
+    ]
+    repeated = sorted(c for c in set(logged_pairs) if logged_pairs.count(c) > 1)
+    assert repeated == [], f"{len(repeated)} pair contacts logged more than once"
+    assert len(set(logged_walls)) == len(logged_walls)
+    walls, pairs = _new_contacts(
+        periodic_run["steps"], atoms, rc.PERIODIC_WALL_PLANES, period_x_m=rc.BOX_X_M
+    )
+    assert set(logged_pairs) == pairs
+    assert set(logged_walls) == walls
+    assert summary["n_not_charged"] == 0 and summary["n_pair_contacts"] == len(pairs)
+    # beads do cross the boundary and touch across it (the pair's x distance in the dump
+    # is more than half the period)
+    index = {int(t): k for k, t in enumerate(atoms[0, :, 0])}
+    step_row = {int(st): k for k, st in enumerate(periodic_run["steps"])}
+    across = sum(
+        abs(atoms[step_row[st], index[a], 1] - atoms[step_row[st], index[b], 1]) > rc.BOX_X_M / 2
+        for st, a, b in logged_pairs
+    )
+    assert across >= 3
+    q, exchanged = _replay_with_pair_table(
+        log, periodic_run["wall"], periodic_run["pair"], atoms[0, :, 0]
+    )
+    assert exchanged >= 10
+    final = {int(t): v for t, v in zip(atoms[-1, :, 0], atoms[-1, :, 5], strict=True)}
+    assert final == q
+    total = float(np.sum(atoms[-1, :, 5]))
+    np.testing.assert_allclose(summary["particle_charge_C"], total, rtol=1e-12)
+    assert abs(summary["particle_charge_C"] + summary["wall_charge_C"]) <= 1e-12 * abs(total)
+    assert total < 0

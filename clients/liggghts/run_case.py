@@ -7,7 +7,7 @@ evaluator of ``clients/c`` on an ``rctable`` file (``roughcharge table export TA
 --format rctable -o FILE`` or ``GET /v1/tables/{id}/download?format=rctable``).
 
     python3 clients/liggghts/run_case.py --table T.rctable --workdir RUN [--steps N]
-        [--beads N] [--dump-every N] [--no-charge] [--pair-table PP.rctable]
+        [--beads N] [--dump-every N] [--no-charge] [--pair-table PP.rctable] [--periodic]
 
 With ``--pair-table`` (a particle–particle ``rctable``, e.g. ``case/roughchargePairSpec.json``:
 PE against PE) bead–bead contacts are charged too; without it they exchange nothing.
@@ -39,6 +39,10 @@ WALLS = ("xplane 0", "xplane 0.02", "yplane 0", "yplane 0.02", "zplane 0", "zpla
 """The box's walls in the order of the fix's ``wall`` list (index in the impact log)."""
 WALL_PLANES = ((0, 0.0), (0, 0.02), (1, 0.0), (1, 0.02), (2, 0.0), (2, 0.05))
 """(axis, position in m) of each wall."""
+PERIODIC_WALL_PLANES = WALL_PLANES[2:]
+"""(axis, position in m) of each wall of the case periodic in x (``periodic=True``)."""
+BOX_X_M = 0.02
+"""The box's length in x (m): the period of the case periodic in x."""
 TIMESTEP_S = 5e-6
 WALL_COLUMNS = ("step", "tag", "wall", "u_n", "radius", "q_before", "dq", "area", "q_after")
 """Columns of a ``W`` (particle–wall) line of the impact log, after the ``W``."""
@@ -82,6 +86,7 @@ def run_case(
     dump_every: int = 0,
     impacts: bool = True,
     margin_m: float | None = None,
+    periodic: bool = False,
     timeout_s: float = 600.0,
 ) -> dict[str, Any]:
     """Run the case in ``workdir`` (replaced); ``table=None`` runs it without the fix.
@@ -90,6 +95,8 @@ def run_case(
     (``fix roughcharge ... pair FILE``); without it beads exchange no charge.
     ``margin_m``: the fix's ``margin`` (m; ``None``: its default, a quarter of the skin;
     0 tests every neighbour-list entry each step).
+    ``periodic``: the box periodic in x, without its walls at x = 0 and ``BOX_X_M``
+    (the fix's walls, in the log's order: :data:`PERIODIC_WALL_PLANES`).
 
     Returns LIGGGHTS' loop (wall) time and the process's CPU time (user + system, s), the
     last thermo values (with the fix: ``fix_time_s``, the wall-clock time spent in its
@@ -113,6 +120,7 @@ def run_case(
         "steps": str(steps),
         "nbeads": str(beads),
         "out": str(workdir),
+        "periodic": "1" if periodic else "0",
     }
     cmd = [str(binary()), "-in", "in.box", "-log", "log.liggghts"]  # "-screen none" crashes dump
     for key, value in variables.items():
@@ -210,6 +218,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--beads", type=int, default=30)
     p.add_argument("--dump-every", type=int, default=0)
     p.add_argument("--no-charge", action="store_true", help="the case without the fix")
+    p.add_argument("--periodic", action="store_true", help="the box periodic in x (no x walls)")
     args = p.parse_args(argv)
     if not args.no_charge and args.table is None:
         print("run_case: error: --table is required (or --no-charge)", file=sys.stderr)
@@ -222,6 +231,7 @@ def main(argv: list[str] | None = None) -> int:
             steps=args.steps,
             beads=args.beads,
             dump_every=args.dump_every,
+            periodic=args.periodic,
         )
     except (CaseError, OSError) as exc:
         print(f"run_case: error: {str(exc).splitlines()[0]}", file=sys.stderr)
