@@ -272,6 +272,19 @@ void FixRoughCharge::build_all() {
   }
   pairs_.clear();
   NeighList *list = force->pair->list;
+  // Periodic images: in a serial run the partner j of a pair that touches across a periodic
+  // boundary is a ghost (j >= nlocal, the image of a local atom). With newton off (the
+  // granular default, in.box) the half list holds such a pair both ways, local i with the
+  // image of j and local j with the image of i, so each physical pair is taken once: from the
+  // entry whose local atom has the lower tag. With newton on the half list already holds it
+  // once (LAMMPS keeps a local-ghost pair on one side by coordinates; taking it from the
+  // lower tag's side instead would drop the half whose local atom has the higher tag), so
+  // every entry is kept. A ghost that is the image of the local atom itself (tags equal: a
+  // box narrower than a diameter) is no contact. The pair's positions are the entry's (the
+  // ghost's are the image's); its charges, radii and velocities are the local owners' (found
+  // by tag through atom->map in charge_pair and detect). Without ghosts (fixed boundaries,
+  // one rank) every entry is kept as before: the same entries, order and log.
+  const bool both_ways = force->newton_pair == 0;
   if (list != NULL) {
     for (int ii = 0; ii < list->inum; ++ii) {
       const int i = list->ilist[ii];
@@ -280,6 +293,11 @@ void FixRoughCharge::build_all() {
       for (int jj = 0; jj < list->numneigh[i]; ++jj) {
         const int j = jlist[jj] & NEIGHMASK;
         if (!(mask[j] & groupbit)) continue;
+        if (j >= nlocal || i >= nlocal) {
+          if (tag[i] == tag[j] || (both_ways && tag[i] > tag[j])) continue;
+          if (atom->map_style == 0)
+            error->one(FLERR, "fix roughcharge: periodic images need atom_modify map array");
+        }
         const int a = tag[i] < tag[j] ? i : j, b = tag[i] < tag[j] ? j : i;
         int before = 0;
         for (int t = touch_head_[tag[a]]; t >= 0 && !before; t = touch_next_[t])
@@ -403,15 +421,26 @@ void FixRoughCharge::detect(bool charge) {
   std::sort(new_pairs_.begin(), new_pairs_.end());
   for (size_t k = 0; k < new_pairs_.size(); ++k) {
     const int a = pairs_[new_pairs_[k]].a, b = pairs_[new_pairs_[k]].b;
-    // approach speed along the line of centres, a towards b
+    // approach speed along the line of centres (the entry's positions: a ghost's are its
+    // image's), a towards b, with the owners' velocities
+    const int oa = owner(a), ob = owner(b);
     const double dx = x[a][0] - x[b][0], dy = x[a][1] - x[b][1], dz = x[a][2] - x[b][2];
     const double r = std::sqrt(dx * dx + dy * dy + dz * dz);
     const double sx = x[b][0] - x[a][0], sy = x[b][1] - x[a][1], sz = x[b][2] - x[a][2];
     const double un =
-        ((v[a][0] - v[b][0]) * sx + (v[a][1] - v[b][1]) * sy + (v[a][2] - v[b][2]) * sz) / r;
-    charge_pair(a, b, un);
+        ((v[oa][0] - v[ob][0]) * sx + (v[oa][1] - v[ob][1]) * sy + (v[oa][2] - v[ob][2]) * sz) /
+        r;
+    charge_pair(oa, ob, un);
   }
   new_pairs_.clear();
+}
+
+int FixRoughCharge::owner(int i) {
+  if (i < atom->nlocal) return i;
+  const int o = atom->map(atom->tag[i]);
+  if (o < 0 || o >= atom->nlocal)
+    error->one(FLERR, "fix roughcharge: a ghost atom without a local owner (one MPI rank only)");
+  return o;
 }
 
 void FixRoughCharge::charge_wall(int i, int wall, double un) {

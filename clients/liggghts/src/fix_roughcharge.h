@@ -35,6 +35,10 @@
    with a the lower tag; without `pair`, the particles are taken to be of one
    uncharged-equal material and exchange no charge (dq = 0 for both; counted and
    logged). Impacts with u_n <= 0 are not charged (counted).
+   Periodic boundaries: a pair touching across one is charged once (with newton
+   off the neighbour list holds it twice, each local atom with the other's
+   periodic image: the entry of the lower tag's local atom is kept), its charge
+   going to the two local atoms.
 
    Global vector (thermo f_ID[k]): 1 wall impacts charged, 2 particle-particle
    contacts, 3 total particle charge (C), 4 wall charge (C), 5 contacts not
@@ -84,7 +88,8 @@ class FixRoughCharge : public Fix {
   void classify_pair(int e);
   void classify_wall(int e);
   void charge_wall(int i, int wall, double un);
-  void charge_pair(int i, int j, double un);
+  int owner(int i);
+  void charge_pair(int a, int b, double un);
   void log_pair(int a, int b, double un, double qa, double qb, double dq_a, double dq_b);
 
   rc_table *table_, *pair_table_;
@@ -95,10 +100,11 @@ class FixRoughCharge : public Fix {
   FILE *log_;
 
   // Contact candidates (see detect() in the .cpp). Entries: the pairs of the pair style's
-  // neighbour list and the atoms of each wall's neighbour list, in the order of those lists
-  // (a = the lower tag); cand: the entry's place in pair_cands_ / wall_cands_, or -1 while it
-  // provably touches or is apart (state: 1 or 0). A candidate holds its atoms, its entry and
-  // its contact state at the last step it was tested.
+  // neighbour list (each physical pair once: see build_all) and the atoms of each wall's
+  // neighbour list, in the order of those lists (a = the lower tag; a or b may be a ghost, the
+  // periodic image of a local atom); cand: the entry's place in pair_cands_ / wall_cands_, or
+  // -1 while it provably touches or is apart (state: 1 or 0). A candidate holds its atoms, its
+  // entry and its contact state at the last step it was tested.
   struct PairEntry {
     int a, b, tag_a, tag_b, cand, state;
   };
