@@ -273,17 +273,17 @@ void FixRoughCharge::build_all() {
   pairs_.clear();
   NeighList *list = force->pair->list;
   // Periodic images: in a serial run the partner j of a pair that touches across a periodic
-  // boundary is a ghost (j >= nlocal, the image of a local atom). With newton off (the
-  // granular default, in.box) the half list holds such a pair both ways, local i with the
-  // image of j and local j with the image of i, so each physical pair is taken once: from the
-  // entry whose local atom has the lower tag. With newton on the half list already holds it
-  // once (LAMMPS keeps a local-ghost pair on one side by coordinates; taking it from the
-  // lower tag's side instead would drop the half whose local atom has the higher tag), so
-  // every entry is kept. A ghost that is the image of the local atom itself (tags equal: a
-  // box narrower than a diameter) is no contact. The pair's positions are the entry's (the
-  // ghost's are the image's); its charges, radii and velocities are the local owners' (found
-  // by tag through atom->map in charge_pair and detect). Without ghosts (fixed boundaries,
-  // one rank) every entry is kept as before: the same entries, order and log.
+  // boundary is a ghost (j >= nlocal, the image of a local atom). With newton off (in.box;
+  // pair gran with tangential history requires it) the half list holds such a pair both
+  // ways, local i with the image of j and local j with the image of i, so each physical pair
+  // is taken once: from the entry whose local atom has the lower tag. With newton on the
+  // half list already holds it once (LAMMPS keeps a local-ghost pair on one side by
+  // coordinates; taking it from the lower tag's side instead would drop the pairs kept on
+  // the higher tag's side), so every entry is kept. A ghost that is the image of the local
+  // atom itself (equal tags) is no contact. The pair's positions are the entry's (a ghost's
+  // are its image's); its charges, radii and velocities are the local owners' (found by tag
+  // through atom->map, see owner()). Without ghosts (fixed boundaries, one rank) every entry
+  // is kept as before: the same entries, order and log.
   const bool both_ways = force->newton_pair == 0;
   if (list != NULL) {
     for (int ii = 0; ii < list->inum; ++ii) {
