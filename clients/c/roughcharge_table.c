@@ -23,13 +23,20 @@
  * their libmvec variants, so that the vectorizer may call those */
 extern double rc_vlog(double) __asm__("log") __attribute__((simd("notinbranch"), const, nothrow));
 extern double rc_vexp(double) __asm__("exp") __attribute__((simd("notinbranch"), const, nothrow));
-#define RC_KERNEL __attribute__((target_clones("avx2", "default"), optimize("tree-vectorize")))
+#define RC_KERNEL                                                                          \
+    __attribute__((target_clones("avx512f", "avx2", "default"),                           \
+                   optimize("tree-vectorize", "vect-cost-model=dynamic", "fp-contract=off", \
+                            "no-trapping-math")))
+/* no dependence between iterations: lets the loops over the caller's arrays vectorize
+ * without versioning for aliasing (an output may still be the same array as an input) */
+#define RC_IVDEP _Pragma("GCC ivdep")
 #else
 #define rc_vlog log
 #define rc_vexp exp
 #define RC_KERNEL
+#define RC_IVDEP
 #endif
-#define RC_BLOCK 256
+#define RC_BLOCK 512
 #define RC_COUNT_MAX 34 /* non-uniform axes up to this many nodes: branch-free location */
 
 #define RC_MAGIC "RCTABLE"
@@ -324,120 +331,175 @@ static int field3_init(rc_field3 *f, const double *values, size_t na, size_t nb,
     return 0;
 }
 
-/* _evaluate_cells for one query. */
-static inline double field_eval(const rc_field *f, size_t cell, double s, double t) {
-    double tmp = f->c3[cell];
-    tmp *= s;
-    tmp += f->c2[cell];
-    tmp *= t;
-    tmp += f->c0[cell];
-    double out = f->c1[cell];
-    out *= s;
-    out += tmp;
-    if (f->sign != 0.0) {
-        out = exp(out);
-        if (f->sign < 0) out = -out;
-    }
-    return out;
-}
-
 /* ------------------------------------------------------------------ block kernels */
 
-/* y[k] = log(x[k]) */
-RC_KERNEL static void block_log(size_t m, const double *restrict x, double *restrict y) {
-    for (size_t k = 0; k < m; ++k) y[k] = rc_vlog(x[k]);
+/* The kernels work on blocks of at most RC_BLOCK queries, so that their scratch arrays stay
+ * in L1, in few passes (logarithm and cell location of one axis; interpolation, exp and
+ * charge rule of all fields), each a loop that GCC vectorizes. Queries are not validated
+ * before: every kernel is safe on any double (a NaN, an infinity, zero or a negative value
+ * gives some cell inside the table, never an index out of bounds) and the block reports
+ * whether an input was invalid, so that the caller runs the exact checks, in the order of
+ * the Python code, only for a chunk that holds one. The clamps are written so that a NaN
+ * gives the lower end (np.clip and the limits below are unchanged on numbers). */
+
+/* y[k] = log(x[k]); returns the number of x[k] that are not finite and > 0 */
+RC_KERNEL static int block_log(size_t m, const double *restrict x, double *restrict y) {
+    int bad = 0;
+    for (size_t k = 0; k < m; ++k) {
+        const double v = x[k];
+        y[k] = rc_vlog(v);
+        bad += !((v > 0) & (v < INFINITY));
+    }
+    return bad;
 }
 
-/* axis_locate on a block of logarithms (lv is overwritten by t) */
-RC_KERNEL static void block_locate_uniform(const rc_axis *a, int policy, size_t m,
-                                           double *restrict lv, int *restrict idx) {
-    const double lo = a->lo, hi = a->hi, inv = a->inv_step, top = (double)(a->n - 2);
+/* axis_locate of log(x[k]) on a uniform axis: cell idx[k] and fractional position pos[k];
+ * returns the number of x[k] that are not finite and > 0 */
+RC_KERNEL static int block_locate_uniform(const rc_axis *a, int policy, size_t m,
+                                          const double *restrict x, double *restrict pos,
+                                          int *restrict idx) {
+    const double lo = a->lo, inv = a->inv_step, top = (double)(a->n - 2);
     const int clip = policy != POLICY_EXTRAPOLATE;
+    const double clip_lo = clip ? lo : -INFINITY, clip_hi = clip ? a->hi : INFINITY;
+    int bad = 0;
     for (size_t k = 0; k < m; ++k) {
-        double v = lv[k];
-        if (clip) {
-            v = v < lo ? lo : v;
-            v = v > hi ? hi : v;
-        }
-        double pos = v;
-        pos -= lo;
-        pos *= inv;
-        /* floor(pos), then min(., top) [and max(., 0) when extrapolating]: pos is first
-           limited to [-1, top + 1] so the integer conversion is exact and defined */
-        double p = pos < -1.0 ? -1.0 : pos;
-        p = p > top + 1.0 ? top + 1.0 : p;
-        double cellf = (double)(int)p;
-        cellf = cellf > p ? cellf - 1.0 : cellf;
+        const double xv = x[k];
+        bad += !((xv > 0) & (xv < INFINITY));
+        double v = rc_vlog(xv);
+        v = v > clip_lo ? v : clip_lo;
+        v = v < clip_hi ? v : clip_hi;
+        double p = v;
+        p -= lo;
+        p *= inv;
+        /* floor(p), then min(., top) [and max(., 0) when extrapolating]; p is first limited
+           to [-1, top + 1] (a NaN to -1) so that the integer conversion is defined */
+        double cellf = p > -1.0 ? p : -1.0;
+        cellf = cellf < top + 1.0 ? cellf : top + 1.0;
+        cellf = floor(cellf);
         cellf = cellf < top ? cellf : top;
-        cellf = clip ? cellf : (cellf > 0.0 ? cellf : 0.0);
-        pos -= cellf;
-        lv[k] = pos;
+        cellf = cellf > 0.0 ? cellf : 0.0; /* a no-op when clipped */
+        p -= cellf;
+        pos[k] = p;
         idx[k] = (int)cellf;
     }
+    return bad;
 }
 
-/* axis_locate on a block of logarithms of a non-uniform axis of at most RC_COUNT_MAX nodes:
- * searchsorted(log_nodes, lv, "right") - 1 clipped to [0, n - 2] is the number of inner nodes
- * 1 ... n-2 that are <= lv (lv is overwritten by t) */
+/* axis_locate on a block of logarithms of a non-uniform axis of at most RC_COUNT_MAX nodes
+ * (lv is overwritten by the fractional position): searchsorted(log_nodes, lv, "right") - 1
+ * clipped to [0, n - 2] is the number of inner nodes 1 ... n-2 that are <= lv; the node and
+ * the inverse cell width are selected along, without gathers */
 RC_KERNEL static void block_locate_count(const rc_axis *a, int policy, size_t m,
                                          double *restrict lv, int *restrict idx) {
-    const double lo = a->lo, hi = a->hi;
+    const int clip = policy != POLICY_EXTRAPOLATE;
+    const double clip_lo = clip ? a->lo : -INFINITY, clip_hi = clip ? a->hi : INFINITY;
     const double *ln = a->log_nodes, *iw = a->inv_width;
-    if (policy != POLICY_EXTRAPOLATE)
-        for (size_t k = 0; k < m; ++k) {
-            double v = lv[k];
-            v = v < lo ? lo : v;
-            lv[k] = v > hi ? hi : v;
-        }
-    for (size_t k = 0; k < m; ++k) idx[k] = 0;
+    double base[RC_BLOCK], width[RC_BLOCK];
+    for (size_t k = 0; k < m; ++k) {
+        double v = lv[k];
+        v = v > clip_lo ? v : clip_lo;
+        lv[k] = v < clip_hi ? v : clip_hi;
+        idx[k] = 0;
+        base[k] = ln[0];
+        width[k] = iw[0];
+    }
     for (size_t j = 1; j + 1 < a->n; ++j) {
-        const double node = ln[j];
-        for (size_t k = 0; k < m; ++k) idx[k] += lv[k] >= node;
+        const double node = ln[j], w = iw[j];
+        for (size_t k = 0; k < m; ++k) {
+            const int above = lv[k] >= node;
+            idx[k] += above;
+            base[k] = above ? node : base[k];
+            width[k] = above ? w : width[k];
+        }
     }
     for (size_t k = 0; k < m; ++k) {
-        double pos = lv[k];
-        pos -= ln[idx[k]];
-        pos *= iw[idx[k]];
-        lv[k] = pos;
+        double p = lv[k];
+        p -= base[k];
+        p *= width[k];
+        lv[k] = p;
     }
 }
 
-/* sign * exp(g) of a one-signed field, in place */
-RC_KERNEL static void block_exp(size_t m, double sign, double *restrict g) {
-    if (sign > 0) {
-        for (size_t k = 0; k < m; ++k) g[k] = rc_vexp(g[k]);
+/* _evaluate_cells of one field at cell c, before exp: ((c3 s + c2) t + c0) + c1 s */
+#define RC_BILINEAR(f, c, s, t, out)                                                        \
+    do {                                                                                    \
+        double tmp_ = (f)->c3[c];                                                           \
+        tmp_ *= (s);                                                                        \
+        tmp_ += (f)->c2[c];                                                                 \
+        tmp_ *= (t);                                                                        \
+        tmp_ += (f)->c0[c];                                                                 \
+        double o_ = (f)->c1[c];                                                             \
+        o_ *= (s);                                                                          \
+        o_ += tmp_;                                                                         \
+        (out) = o_;                                                                         \
+    } while (0)
+
+/* the values of field f at the cells ir * nvc + iu: sign * exp(g) of a one-signed field
+ * (sign +-1: exact), g otherwise (two loops: a call under a condition does not vectorize) */
+RC_KERNEL static void block_field(const rc_field *f, size_t m, int nvc, const int *restrict ir,
+                                  const int *restrict iu, const double *restrict s,
+                                  const double *restrict t, double *restrict out) {
+    const double sign = f->sign;
+    if (sign != 0.0) {
+        for (size_t k = 0; k < m; ++k) {
+            const int c = ir[k] * nvc + iu[k];
+            double g;
+            RC_BILINEAR(f, c, s[k], t[k], g);
+            out[k] = sign * rc_vexp(g);
+        }
     } else {
-        for (size_t k = 0; k < m; ++k) g[k] = -rc_vexp(g[k]);
+        for (size_t k = 0; k < m; ++k) {
+            const int c = ir[k] * nvc + iu[k];
+            RC_BILINEAR(f, c, s[k], t[k], out[k]);
+        }
     }
 }
 
-/* bilinear polynomial of _evaluate_cells, before exp */
-RC_KERNEL static void block_poly(const rc_field *f, size_t m, const int *restrict cell,
-                                 const double *restrict s, const double *restrict t,
-                                 double *restrict out) {
-    const double *c0 = f->c0, *c1 = f->c1, *c2 = f->c2, *c3 = f->c3;
+/* the charge rule of charge_collisions: dq = sigma A (1 - q/q_inf) (the factor is 1 where
+ * q_inf == 0) and q + dq; returns the number of non-finite q + dq (q non-finite included) */
+RC_KERNEL static int block_rule(size_t m, double sigma, const double *area,
+                                const double *restrict qs, const double *q, double *dq,
+                                double *after) {
+    int bad = 0;
+    RC_IVDEP
     for (size_t k = 0; k < m; ++k) {
-        const int c = cell[k];
-        double tmp = c3[c];
-        tmp *= s[k];
-        tmp += c2[c];
-        tmp *= t[k];
-        tmp += c0[c];
-        double o = c1[c];
-        o *= s[k];
-        o += tmp;
-        out[k] = o;
+        double d = area[k] * sigma;
+        double factor = q[k] / qs[k];
+        factor = 1.0 - factor;
+        factor = qs[k] != 0 ? factor : 1.0;
+        d *= factor;
+        const double a = q[k] + d;
+        dq[k] = d;
+        after[k] = a;
+        bad += !(a - a == 0);
+    }
+    return bad;
+}
+
+/* uncharged: dq = q + dq = sigma A */
+RC_KERNEL static void block_rule0(size_t m, double sigma, const double *area, double *dq,
+                                  double *after) {
+    RC_IVDEP
+    for (size_t k = 0; k < m; ++k) {
+        const double d = area[k] * sigma;
+        dq[k] = d;
+        after[k] = d;
     }
 }
 
-/* trilinear polynomial of _evaluate_trilinear, before exp, in its operation order */
-RC_KERNEL static void block_poly3(const rc_field3 *f, size_t m, const int *restrict cell,
-                                  const double *restrict s, const double *restrict t,
-                                  const double *restrict w, double *restrict out) {
+/* trilinear polynomial of _evaluate_trilinear, in its operation order, of the cells
+ * ia * stride_a + ib * stride_b + iu, and its sign * exp */
+RC_KERNEL static void block_area3(const rc_field3 *f, size_t m, int stride_a, int stride_b,
+                                  const int *restrict ia, const int *restrict ib,
+                                  const int *restrict iu, const double *restrict s,
+                                  const double *restrict t, const double *restrict w,
+                                  double *restrict out) {
     const double *c0 = f->c[0], *c1 = f->c[1], *c2 = f->c[2], *c3 = f->c[3];
     const double *c4 = f->c[4], *c5 = f->c[5], *c6 = f->c[6], *c7 = f->c[7];
     for (size_t k = 0; k < m; ++k) {
-        const int c = cell[k];
+        int c = ia[k] * stride_a;
+        c += ib[k] * stride_b;
+        c += iu[k];
         double tmp = c7[c];
         tmp *= w[k];
         tmp += c4[c];
@@ -458,101 +520,29 @@ RC_KERNEL static void block_poly3(const rc_field3 *f, size_t m, const int *restr
         o += c0[c];
         out[k] = o;
     }
+    const double sign = f->sign;
+    if (sign != 0.0)
+        for (size_t k = 0; k < m; ++k) out[k] = sign * rc_vexp(out[k]);
 }
 
-/* locate one axis for a block: values x -> cell index and fractional position */
-static void block_axis(const rc_axis *a, int policy, size_t m, const double *x, double *pos,
-                       int *idx) {
-    if (a->n == 1) {
-        for (size_t k = 0; k < m; ++k) {
-            idx[k] = 0;
-            pos[k] = 0.0;
-        }
-        return;
-    }
-    block_log(m, x, pos);
-    if (a->uniform) {
-        block_locate_uniform(a, policy, m, pos, idx);
-        return;
-    }
-    if (a->n <= RC_COUNT_MAX) {
-        block_locate_count(a, policy, m, pos, idx);
-        return;
-    }
-    for (size_t k = 0; k < m; ++k) {
-        size_t i;
-        axis_locate(a, policy, pos[k], &i, &pos[k]);
-        idx[k] = (int)i;
-    }
-}
+/* np.maximum / np.minimum of two variables: a NaN in either argument is the result (macros:
+ * an inline function compiled without the kernels' options would not vectorize) */
+#define RC_NP_MAX(a, b) ((a) >= (b) ? (a) : ((a) != (a) ? (a) : (b)))
+#define RC_NP_MIN(a, b) ((a) <= (b) ? (a) : ((a) != (a) ? (a) : (b)))
 
-/* charge_collisions for m <= RC_BLOCK validated queries */
-static void charge_block(const rc_table *t, size_t m, const double *u, const double *r,
-                         const double *q, double *dq, double *area, double *after) {
-    double s[RC_BLOCK], tt[RC_BLOCK], qs[RC_BLOCK];
-    int ir[RC_BLOCK], iu[RC_BLOCK], cell[RC_BLOCK];
-    block_axis(&t->radius, t->policy, m, r, s, ir);
-    block_axis(&t->velocity, t->policy, m, u, tt, iu);
-    const int nvc = (int)t->n_v_cells;
-    for (size_t k = 0; k < m; ++k) {
-        int c = ir[k] * nvc;
-        c += iu[k];
-        cell[k] = c;
-    }
-    block_poly(&t->area, m, cell, s, tt, area);
-    if (t->area.sign != 0.0) block_exp(m, t->area.sign, area);
-    const double sigma = t->sigma;
-    if (q == NULL) {
-        for (size_t k = 0; k < m; ++k) {
-            dq[k] = area[k] * sigma;
-            after[k] = dq[k];
-        }
-        return;
-    }
-    block_poly(&t->saturation, m, cell, s, tt, qs);
-    if (t->saturation.sign != 0.0) block_exp(m, t->saturation.sign, qs);
-    for (size_t k = 0; k < m; ++k) {
-        double d = area[k] * sigma;
-        double factor = 1.0;
-        if (qs[k] != 0) {
-            factor = q[k] / qs[k];
-            factor = 1.0 - factor;
-        }
-        d *= factor;
-        dq[k] = d;
-        after[k] = q[k] + d;
-    }
-}
-
-/* np.maximum / np.minimum: a NaN in either argument is the result */
-static inline double np_max(double a, double b) { return (a >= b || a != a) ? a : b; }
-static inline double np_min(double a, double b) { return (a <= b || a != a) ? a : b; }
-
-/* charge_pair_collisions (mean mode) for m <= RC_BLOCK validated queries: the area by
- * _evaluate_trilinear, then _pair_transfer_into (pp-condenser law with the breakdown
- * clip), in the same operation order */
-static void charge_block_pp(const rc_table *t, size_t m, const double *u, const double *ra,
-                            const double *rb, const double *qa, const double *qb, double *dq,
-                            double *dq_b, double *area, double *after, double *after_b) {
-    double s[RC_BLOCK], tt[RC_BLOCK], w[RC_BLOCK];
-    int ia[RC_BLOCK], ib[RC_BLOCK], iu[RC_BLOCK], cell[RC_BLOCK];
-    block_axis(&t->radius, t->policy, m, ra, s, ia);
-    block_axis(&t->radius_b, t->policy, m, rb, tt, ib);
-    block_axis(&t->velocity, t->policy, m, u, w, iu);
-    const int stride_a = (int)(t->n_b_cells * t->n_v_cells), stride_b = (int)t->n_v_cells;
-    for (size_t k = 0; k < m; ++k) {
-        int c = ia[k] * stride_a;
-        c += ib[k] * stride_b;
-        c += iu[k];
-        cell[k] = c;
-    }
-    block_poly3(&t->area3, m, cell, s, tt, w, area);
-    if (t->area3.sign != 0.0) block_exp(m, t->area3.sign, area);
+/* _pair_transfer_into (pp-condenser law with the breakdown clip) in its operation order;
+ * returns the number of non-finite charges before (qa, qb: never NULL) */
+RC_KERNEL static int block_rule_pp(size_t m, double sigma, const double *restrict area,
+                                   const double *ra, const double *rb, const double *qa,
+                                   const double *qb, double *dq, double *dq_b, double *after,
+                                   double *after_b) {
     const double four_pi = 4.0 * 3.141592653589793; /* 4.0 * np.pi */
     const double e_b = 8.8541878128e-12 * 3.0e6;   /* VACUUM_PERMITTIVITY * AIR_BREAKDOWN */
-    const double sigma = t->sigma;
+    int bad = 0;
+    RC_IVDEP
     for (size_t k = 0; k < m; ++k) {
-        const double q_a = qa ? qa[k] : 0.0, q_b = qb ? qb[k] : 0.0;
+        const double q_a = qa[k], q_b = qb[k];
+        bad += !(q_a - q_a == 0) + !(q_b - q_b == 0);
         double area_a = ra[k] * ra[k];
         area_a *= four_pi;
         double area_b = rb[k] * rb[k];
@@ -565,15 +555,77 @@ static void charge_block_pp(const rc_table *t, size_t m, const double *u, const 
         area_b *= e_b; /* cap_b */
         double lim = -area_a;
         lim -= q_a;
-        d = np_max(d, lim);
-        d = np_max(d, q_b - area_b);
-        d = np_min(d, area_a - q_a);
-        d = np_min(d, q_b + area_b);
+        d = RC_NP_MAX(d, lim);
+        lim = q_b - area_b;
+        d = RC_NP_MAX(d, lim);
+        lim = area_a - q_a;
+        d = RC_NP_MIN(d, lim);
+        lim = q_b + area_b;
+        d = RC_NP_MIN(d, lim);
         dq[k] = d;
         dq_b[k] = -d;
         after[k] = q_a + d;
         after_b[k] = q_b - d;
     }
+    return bad;
+}
+
+/* locate one axis for a block: values x -> cell index and fractional position; returns the
+ * number of x that are not finite and > 0 */
+static int block_axis(const rc_axis *a, int policy, size_t m, const double *x, double *pos,
+                      int *idx) {
+    if (a->n > 1 && a->uniform) return block_locate_uniform(a, policy, m, x, pos, idx);
+    const int bad = block_log(m, x, pos);
+    if (a->n == 1) {
+        memset(idx, 0, m * sizeof *idx);
+        memset(pos, 0, m * sizeof *pos);
+    } else if (a->n <= RC_COUNT_MAX) {
+        block_locate_count(a, policy, m, pos, idx);
+    } else {
+        for (size_t k = 0; k < m; ++k) {
+            size_t i;
+            axis_locate(a, policy, pos[k], &i, &pos[k]);
+            idx[k] = (int)i;
+        }
+    }
+    return bad;
+}
+
+/* charge_collisions for m <= RC_BLOCK queries; returns nonzero if a radius or a velocity is
+ * not finite and > 0 or a charge after is not finite (the outputs are then unspecified) */
+static int charge_block(const rc_table *t, size_t m, const double *u, const double *r,
+                        const double *q, double *dq, double *area, double *after) {
+    double s[RC_BLOCK], tt[RC_BLOCK];
+    int ir[RC_BLOCK], iu[RC_BLOCK];
+    int bad = block_axis(&t->radius, t->policy, m, r, s, ir);
+    bad += block_axis(&t->velocity, t->policy, m, u, tt, iu);
+    const int nvc = (int)t->n_v_cells;
+    block_field(&t->area, m, nvc, ir, iu, s, tt, area);
+    if (q == NULL) {
+        block_rule0(m, t->sigma, area, dq, after);
+        return bad;
+    }
+    double qs[RC_BLOCK];
+    block_field(&t->saturation, m, nvc, ir, iu, s, tt, qs);
+    return bad + block_rule(m, t->sigma, area, qs, q, dq, after);
+}
+
+/* charge_pair_collisions (mean mode) for m <= RC_BLOCK queries: the area by
+ * _evaluate_trilinear, then _pair_transfer_into; returns nonzero if a radius or velocity is
+ * not finite and > 0 or a charge before is not finite (the outputs are then unspecified) */
+static int charge_block_pp(const rc_table *t, size_t m, const double *u, const double *ra,
+                           const double *rb, const double *qa, const double *qb, double *dq,
+                           double *dq_b, double *area, double *after, double *after_b) {
+    static const double zero[RC_BLOCK]; /* the charge of an uncharged body */
+    double s[RC_BLOCK], tt[RC_BLOCK], w[RC_BLOCK];
+    int ia[RC_BLOCK], ib[RC_BLOCK], iu[RC_BLOCK];
+    int bad = block_axis(&t->radius, t->policy, m, ra, s, ia);
+    bad += block_axis(&t->radius_b, t->policy, m, rb, tt, ib);
+    bad += block_axis(&t->velocity, t->policy, m, u, w, iu);
+    const int stride_a = (int)(t->n_b_cells * t->n_v_cells), stride_b = (int)t->n_v_cells;
+    block_area3(&t->area3, m, stride_a, stride_b, ia, ib, iu, s, tt, w, area);
+    return bad + block_rule_pp(m, t->sigma, area, ra, rb, qa ? qa : zero, qb ? qb : zero, dq,
+                               dq_b, after, after_b);
 }
 
 /* ------------------------------------------------------------------ open / close */
@@ -835,7 +887,7 @@ static int fail(const rc_table *t, const char *fmt, ...) {
 /* Number of elements of x[a:b] that are not finite and > 0 (a branch-free pass). */
 RC_KERNEL static size_t count_bad_positive(const double *restrict x, size_t a, size_t b) {
     size_t bad = 0;
-    for (size_t k = a; k < b; ++k) bad += !(x[k] > 0 && x[k] < INFINITY);
+    for (size_t k = a; k < b; ++k) bad += !((x[k] > 0) & (x[k] < INFINITY));
     return bad;
 }
 
@@ -856,6 +908,14 @@ static int check_positive(const rc_table *t, const char *name, const double *x, 
     return 0;
 }
 
+/* _flat_charge: every element finite (x may be NULL: uncharged). */
+static int check_finite(const rc_table *t, const char *name, const double *x, size_t n) {
+    if (x == NULL || count_bad_finite(x, 0, n) == 0) return 0;
+    for (size_t k = 0; k < n; ++k)
+        if (!isfinite(x[k])) return fail(t, "%s[%zu]: must be finite, got %.17g", name, k, x[k]);
+    return 0;
+}
+
 /* The "error" policy of _Axis.locate: ln x outside [ln x_0, ln x_(n-1)]. */
 static int check_range(const rc_table *t, const rc_axis *ax, const double *x, size_t a, size_t b) {
     for (size_t k = a; k < b; ++k) {
@@ -867,6 +927,18 @@ static int check_range(const rc_table *t, const rc_axis *ax, const double *x, si
     return 0;
 }
 
+/* charge_collisions' checks of the chunk [a, b), in its order */
+static int check_chunk(const rc_table *t, const double *u, const double *r, size_t a, size_t b) {
+    return check_positive(t, "radius_m", r, a, b) ||
+           check_positive(t, "normal_velocity_m_s", u, a, b) ||
+           (t->policy == POLICY_ERROR &&
+            (check_range(t, &t->radius, r, a, b) || check_range(t, &t->velocity, u, a, b)));
+}
+
+/* Under the policy "error" the checks precede the computing of each chunk, as in Python.
+ * Otherwise a chunk is computed first and its blocks report whether an input was invalid (or
+ * a charge after not finite); only then the exact checks run, in Python's order: the charges
+ * before of the whole batch, then the chunk's radii and velocities, then the charge rule. */
 int rc_table_charge(const rc_table *t, size_t n, const double *normal_velocity_m_s,
                     const double *radius_m, const double *charge_C, double *delta_charge_C,
                     double *real_contact_area_m2, double *charge_after_C) {
@@ -879,44 +951,45 @@ int rc_table_charge(const rc_table *t, size_t n, const double *normal_velocity_m
     if (t->kind != 0)
         return fail(t, "rc_table_charge: a particle-particle table; use rc_table_charge_pp");
     const double *u = normal_velocity_m_s, *r = radius_m, *q = charge_C;
-    if (q != NULL) {
-        if (!t->has_saturation) return fail(t, "table: missing array 'saturation_charge_C_mean'");
-        if (count_bad_finite(q, 0, n) != 0)
-            for (size_t k = 0; k < n; ++k)
-                if (!isfinite(q[k]))
-                    return fail(t, "charge_C[%zu]: must be finite, got %.17g", k, q[k]);
-    }
+    if (q != NULL && !t->has_saturation)
+        return fail(t, "table: missing array 'saturation_charge_C_mean'");
+    const int strict = t->policy == POLICY_ERROR;
+    if (strict && check_finite(t, "charge_C", q, n)) return 1;
     for (size_t a = 0; a < n; a += RC_CHUNK) {
         const size_t b = n - a < RC_CHUNK ? n : a + RC_CHUNK;
-        if (check_positive(t, "radius_m", r, a, b) ||
-            check_positive(t, "normal_velocity_m_s", u, a, b))
-            return 1;
-        if (t->policy == POLICY_ERROR &&
-            (check_range(t, &t->radius, r, a, b) || check_range(t, &t->velocity, u, a, b)))
-            return 1;
+        if (strict && check_chunk(t, u, r, a, b)) return 1;
+        int bad = 0;
         for (size_t k = a; k < b; k += RC_BLOCK) {
             const size_t m = b - k < RC_BLOCK ? b - k : RC_BLOCK;
-            charge_block(t, m, u + k, r + k, q ? q + k : NULL, delta_charge_C + k,
-                         real_contact_area_m2 + k, charge_after_C + k);
+            bad |= charge_block(t, m, u + k, r + k, q ? q + k : NULL, delta_charge_C + k,
+                                real_contact_area_m2 + k, charge_after_C + k);
         }
-        if (q != NULL && count_bad_finite(charge_after_C, a, b) != 0)
-            for (size_t k = a; k < b; ++k)
-                if (!isfinite(charge_after_C[k]))
-                    return fail(t, "charge_C[%zu]: %.17g C overflows the charge rule "
-                                   "(|q/q_inf| too large)",
-                                k, q[k]);
+        if (bad == 0) continue;
+        if (check_finite(t, "charge_C", q, n) || check_chunk(t, u, r, a, b)) return 1;
+        for (size_t k = a; k < b; ++k)
+            if (!isfinite(charge_after_C[k]))
+                return fail(t, "charge_C[%zu]: %.17g C overflows the charge rule "
+                               "(|q/q_inf| too large)",
+                            k, q[k]);
     }
     return 0;
 }
 
-/* _flat_charge: every element finite (x may be NULL: uncharged). */
-static int check_finite(const rc_table *t, const char *name, const double *x, size_t n) {
-    if (x == NULL || count_bad_finite(x, 0, n) == 0) return 0;
-    for (size_t k = 0; k < n; ++k)
-        if (!isfinite(x[k])) return fail(t, "%s[%zu]: must be finite, got %.17g", name, k, x[k]);
-    return 0;
+/* charge_pair_collisions' checks of the chunk [a, b): axis by axis, validity then range */
+static int check_chunk_pp(const rc_table *t, const double *u, const double *ra, const double *rb,
+                          size_t a, size_t b) {
+    const int strict = t->policy == POLICY_ERROR;
+    return check_positive(t, "radius_m", ra, a, b) ||
+           (strict && check_range(t, &t->radius, ra, a, b)) ||
+           check_positive(t, "radius_b_m", rb, a, b) ||
+           (strict && check_range(t, &t->radius_b, rb, a, b)) ||
+           check_positive(t, "normal_velocity_m_s", u, a, b) ||
+           (strict && check_range(t, &t->velocity, u, a, b));
 }
 
+/* As rc_table_charge: the checks first under the policy "error", otherwise only for a chunk
+ * whose blocks report an invalid input (the charges before of the whole batch, then the
+ * chunk's axes). */
 int rc_table_charge_pp(const rc_table *t, size_t n, const double *normal_velocity_m_s,
                        const double *radius_m, const double *radius_b_m, const double *charge_C,
                        const double *charge_b_C, double *delta_charge_C,
@@ -932,24 +1005,24 @@ int rc_table_charge_pp(const rc_table *t, size_t n, const double *normal_velocit
         return fail(t, "rc_table_charge_pp: a particle-wall table; use rc_table_charge");
     const double *u = normal_velocity_m_s, *ra = radius_m, *rb = radius_b_m;
     const double *qa = charge_C, *qb = charge_b_C;
-    if (check_finite(t, "charge_C", qa, n) || check_finite(t, "charge_b_C", qb, n)) return 1;
-    /* charge_pair_collisions checks chunk by chunk, axis by axis: validity, then range */
     const int strict = t->policy == POLICY_ERROR;
+    if (strict && (check_finite(t, "charge_C", qa, n) || check_finite(t, "charge_b_C", qb, n)))
+        return 1;
     for (size_t a = 0; a < n; a += RC_CHUNK) {
         const size_t b = n - a < RC_CHUNK ? n : a + RC_CHUNK;
-        if (check_positive(t, "radius_m", ra, a, b) ||
-            (strict && check_range(t, &t->radius, ra, a, b)) ||
-            check_positive(t, "radius_b_m", rb, a, b) ||
-            (strict && check_range(t, &t->radius_b, rb, a, b)) ||
-            check_positive(t, "normal_velocity_m_s", u, a, b) ||
-            (strict && check_range(t, &t->velocity, u, a, b)))
-            return 1;
+        if (strict && check_chunk_pp(t, u, ra, rb, a, b)) return 1;
+        int bad = 0;
         for (size_t k = a; k < b; k += RC_BLOCK) {
             const size_t m = b - k < RC_BLOCK ? b - k : RC_BLOCK;
-            charge_block_pp(t, m, u + k, ra + k, rb + k, qa ? qa + k : NULL, qb ? qb + k : NULL,
-                            delta_charge_C + k, delta_charge_b_C + k, real_contact_area_m2 + k,
-                            charge_after_C + k, charge_b_after_C + k);
+            bad |= charge_block_pp(t, m, u + k, ra + k, rb + k, qa ? qa + k : NULL,
+                                   qb ? qb + k : NULL, delta_charge_C + k, delta_charge_b_C + k,
+                                   real_contact_area_m2 + k, charge_after_C + k,
+                                   charge_b_after_C + k);
         }
+        if (bad != 0 &&
+            (check_finite(t, "charge_C", qa, n) || check_finite(t, "charge_b_C", qb, n) ||
+             check_chunk_pp(t, u, ra, rb, a, b)))
+            return 1;
     }
     return 0;
 }
