@@ -36,7 +36,9 @@ extern double rc_vexp(double) __asm__("exp") __attribute__((simd("notinbranch"),
 #define RC_KERNEL
 #define RC_IVDEP
 #endif
-#define RC_BLOCK 512
+#define RC_BLOCK 256
+#define RC_PREFETCH_MIN 65536u /* batches beyond L2: prefetch the arrays RC_AHEAD blocks on */
+#define RC_AHEAD 2
 #define RC_COUNT_MAX 34 /* non-uniform axes up to this many nodes: branch-free location */
 
 #define RC_MAGIC "RCTABLE"
@@ -385,20 +387,24 @@ RC_KERNEL static int block_locate_uniform(const rc_axis *a, int policy, size_t m
     return bad;
 }
 
-/* axis_locate on a block of logarithms of a non-uniform axis of at most RC_COUNT_MAX nodes
- * (lv is overwritten by the fractional position): searchsorted(log_nodes, lv, "right") - 1
- * clipped to [0, n - 2] is the number of inner nodes 1 ... n-2 that are <= lv; the node and
- * the inverse cell width are selected along, without gathers */
-RC_KERNEL static void block_locate_count(const rc_axis *a, int policy, size_t m,
-                                         double *restrict lv, int *restrict idx) {
+/* axis_locate of log(x[k]) on a non-uniform axis of at most RC_COUNT_MAX nodes:
+ * searchsorted(log_nodes, lv, "right") - 1 clipped to [0, n - 2] is the number of inner
+ * nodes 1 ... n-2 that are <= lv; the node and the inverse cell width are selected along,
+ * without gathers; returns the number of x[k] that are not finite and > 0 */
+RC_KERNEL static int block_locate_count(const rc_axis *a, int policy, size_t m,
+                                        const double *restrict x, double *restrict pos,
+                                        int *restrict idx) {
     const int clip = policy != POLICY_EXTRAPOLATE;
     const double clip_lo = clip ? a->lo : -INFINITY, clip_hi = clip ? a->hi : INFINITY;
     const double *ln = a->log_nodes, *iw = a->inv_width;
     double base[RC_BLOCK], width[RC_BLOCK];
+    int bad = 0;
     for (size_t k = 0; k < m; ++k) {
-        double v = lv[k];
+        const double xv = x[k];
+        bad += !((xv > 0) & (xv < INFINITY));
+        double v = rc_vlog(xv);
         v = v > clip_lo ? v : clip_lo;
-        lv[k] = v < clip_hi ? v : clip_hi;
+        pos[k] = v < clip_hi ? v : clip_hi;
         idx[k] = 0;
         base[k] = ln[0];
         width[k] = iw[0];
@@ -406,18 +412,19 @@ RC_KERNEL static void block_locate_count(const rc_axis *a, int policy, size_t m,
     for (size_t j = 1; j + 1 < a->n; ++j) {
         const double node = ln[j], w = iw[j];
         for (size_t k = 0; k < m; ++k) {
-            const int above = lv[k] >= node;
+            const int above = pos[k] >= node;
             idx[k] += above;
             base[k] = above ? node : base[k];
             width[k] = above ? w : width[k];
         }
     }
     for (size_t k = 0; k < m; ++k) {
-        double p = lv[k];
+        double p = pos[k];
         p -= base[k];
         p *= width[k];
-        lv[k] = p;
+        pos[k] = p;
     }
+    return bad;
 }
 
 /* _evaluate_cells of one field at cell c, before exp: ((c3 s + c2) t + c0) + c1 s */
@@ -575,12 +582,11 @@ RC_KERNEL static int block_rule_pp(size_t m, double sigma, const double *restric
 static int block_axis(const rc_axis *a, int policy, size_t m, const double *x, double *pos,
                       int *idx) {
     if (a->n > 1 && a->uniform) return block_locate_uniform(a, policy, m, x, pos, idx);
+    if (a->n > 1 && a->n <= RC_COUNT_MAX) return block_locate_count(a, policy, m, x, pos, idx);
     const int bad = block_log(m, x, pos);
     if (a->n == 1) {
         memset(idx, 0, m * sizeof *idx);
         memset(pos, 0, m * sizeof *pos);
-    } else if (a->n <= RC_COUNT_MAX) {
-        block_locate_count(a, policy, m, pos, idx);
     } else {
         for (size_t k = 0; k < m; ++k) {
             size_t i;
@@ -927,6 +933,24 @@ static int check_range(const rc_table *t, const rc_axis *ax, const double *x, si
     return 0;
 }
 
+/* Prefetch the block at k + RC_AHEAD * RC_BLOCK of the n_in input and n_out output arrays
+ * (outputs for writing: the stores then do not wait for their cache lines); a no-op near the
+ * end of the batch and for batches that fit in cache (where it would only cost). */
+static void prefetch_ahead(size_t n, size_t k, const double *const *in, int n_in,
+                           double *const *out, int n_out) {
+#if defined(__GNUC__)
+    const size_t at = k + RC_AHEAD * RC_BLOCK;
+    if (n < RC_PREFETCH_MIN || at + RC_BLOCK > n) return;
+    for (size_t j = 0; j < RC_BLOCK; j += 64 / sizeof(double)) {
+        for (int i = 0; i < n_in; ++i)
+            if (in[i] != NULL) __builtin_prefetch(in[i] + at + j, 0);
+        for (int i = 0; i < n_out; ++i) __builtin_prefetch(out[i] + at + j, 1);
+    }
+#else
+    (void)n, (void)k, (void)in, (void)n_in, (void)out, (void)n_out;
+#endif
+}
+
 /* charge_collisions' checks of the chunk [a, b), in its order */
 static int check_chunk(const rc_table *t, const double *u, const double *r, size_t a, size_t b) {
     return check_positive(t, "radius_m", r, a, b) ||
@@ -955,12 +979,15 @@ int rc_table_charge(const rc_table *t, size_t n, const double *normal_velocity_m
         return fail(t, "table: missing array 'saturation_charge_C_mean'");
     const int strict = t->policy == POLICY_ERROR;
     if (strict && check_finite(t, "charge_C", q, n)) return 1;
+    const double *const in[3] = {u, r, q};
+    double *const out[3] = {delta_charge_C, real_contact_area_m2, charge_after_C};
     for (size_t a = 0; a < n; a += RC_CHUNK) {
         const size_t b = n - a < RC_CHUNK ? n : a + RC_CHUNK;
         if (strict && check_chunk(t, u, r, a, b)) return 1;
         int bad = 0;
         for (size_t k = a; k < b; k += RC_BLOCK) {
             const size_t m = b - k < RC_BLOCK ? b - k : RC_BLOCK;
+            prefetch_ahead(n, k, in, 3, out, 3);
             bad |= charge_block(t, m, u + k, r + k, q ? q + k : NULL, delta_charge_C + k,
                                 real_contact_area_m2 + k, charge_after_C + k);
         }
@@ -1008,12 +1035,16 @@ int rc_table_charge_pp(const rc_table *t, size_t n, const double *normal_velocit
     const int strict = t->policy == POLICY_ERROR;
     if (strict && (check_finite(t, "charge_C", qa, n) || check_finite(t, "charge_b_C", qb, n)))
         return 1;
+    const double *const in[5] = {u, ra, rb, qa, qb};
+    double *const out[5] = {delta_charge_C, delta_charge_b_C, real_contact_area_m2,
+                            charge_after_C, charge_b_after_C};
     for (size_t a = 0; a < n; a += RC_CHUNK) {
         const size_t b = n - a < RC_CHUNK ? n : a + RC_CHUNK;
         if (strict && check_chunk_pp(t, u, ra, rb, a, b)) return 1;
         int bad = 0;
         for (size_t k = a; k < b; k += RC_BLOCK) {
             const size_t m = b - k < RC_BLOCK ? b - k : RC_BLOCK;
+            prefetch_ahead(n, k, in, 5, out, 5);
             bad |= charge_block_pp(t, m, u + k, ra + k, rb + k, qa ? qa + k : NULL,
                                    qb ? qb + k : NULL, delta_charge_C + k, delta_charge_b_C + k,
                                    real_contact_area_m2 + k, charge_after_C + k,
