@@ -15,6 +15,7 @@ them, except in CI (``CI`` set), where their absence is a failure.
 from __future__ import annotations
 
 import os
+import platform
 import shutil
 import struct
 import subprocess
@@ -58,11 +59,9 @@ def _require(tool: str) -> str:
     pytest.skip(why)
 
 
-@pytest.fixture(scope="module")
-def driver(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """rc_charge built with -fsanitize=address,undefined."""
+def _build_driver(exe: Path, *defines: str) -> Path:
+    """rc_charge built with -fsanitize=address,undefined (and the given -D options)."""
     gcc = _require("gcc")
-    exe = tmp_path_factory.mktemp("c") / "rc_charge"
     subprocess.run(
         [
             gcc,
@@ -76,6 +75,7 @@ def driver(tmp_path_factory: pytest.TempPathFactory) -> Path:
             "-ffp-contract=off",
             "-fsanitize=address,undefined",
             "-fno-sanitize-recover=all",
+            *defines,
             f"-I{CDIR}",
             "-o",
             str(exe),
@@ -86,6 +86,37 @@ def driver(tmp_path_factory: pytest.TempPathFactory) -> Path:
         check=True,
     )
     return exe
+
+
+@pytest.fixture(scope="module")
+def driver(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """rc_charge built with -fsanitize=address,undefined."""
+    return _build_driver(tmp_path_factory.mktemp("c") / "rc_charge")
+
+
+def _cpu_flags() -> set[str]:
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return set()
+    return {f for line in text.splitlines() if line.startswith("flags") for f in line.split()}
+
+
+@pytest.fixture(scope="module", params=["clones", "avx2", "arch=x86-64"])
+def kernel_driver(
+    request: pytest.FixtureRequest, driver: Path, tmp_path_factory: pytest.TempPathFactory
+) -> Path:
+    """The driver with the kernels' load-time choice ("clones": AVX-512F where the CPU has
+    it), and built with each x86-64 variant forced (-DRC_TARGET): AVX2 and baseline SSE2."""
+    target = str(request.param)
+    if target == "clones":
+        return driver
+    if platform.machine() != "x86_64":
+        pytest.skip("the kernel variants are x86-64 only")
+    if target == "avx2" and "avx2" not in _cpu_flags():
+        pytest.skip("this CPU has no AVX2")
+    exe = tmp_path_factory.mktemp("c") / f"rc_charge_{target.replace('=', '_')}"
+    return _build_driver(exe, f'-DRC_TARGET="{target}"')
 
 
 def _table(radius_m: np.ndarray, velocity_m_s: np.ndarray, saturation_zero: bool = False) -> Table:
@@ -206,7 +237,7 @@ def test_rctable_round_trip_and_cli(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("name", sorted(TABLES))
 @pytest.mark.parametrize("policy", ["clamp", "extrapolate"])
-def test_c_equals_python(driver: Path, tmp_path: Path, name: str, policy: str) -> None:
+def test_c_equals_python(kernel_driver: Path, tmp_path: Path, name: str, policy: str) -> None:
     """10⁵ collisions per table and policy, with and without charges: equal to 1e-12."""
     table = _table(*TABLES[name])
     f = _write(tmp_path / "t.rctable", table, policy)
@@ -215,12 +246,12 @@ def test_c_equals_python(driver: Path, tmp_path: Path, name: str, policy: str) -
         want = charge_collisions(
             table.arrays, normal_velocity_m_s=u, radius_m=r, charge_C=charge, out_of_range=policy
         )
-        got = _charge_c(driver, f, tmp_path, u, r, charge)
+        got = _charge_c(kernel_driver, f, tmp_path, u, r, charge)
         for key, value in want.items():
             np.testing.assert_allclose(got[key], value, rtol=1e-12, atol=0, err_msg=key)
     # the nodes themselves: the tabulated area exactly (to round-off)
     rr, uu = np.meshgrid(table.radius_m, table.velocity_m_s, indexing="ij")
-    got = _charge_c(driver, f, tmp_path, uu.ravel(), rr.ravel(), None)
+    got = _charge_c(kernel_driver, f, tmp_path, uu.ravel(), rr.ravel(), None)
     np.testing.assert_allclose(
         got["real_contact_area_m2"], table.arrays["real_contact_area_m2_mean"].ravel(), rtol=1e-13
     )
@@ -234,8 +265,14 @@ def _python_error(table: Table, policy: str, u: np.ndarray, r: np.ndarray, q: np
     return f"{info.value.field}[{info.value.index}]"
 
 
-def test_bad_queries_name_the_same_field_and_index_as_python(driver: Path, tmp_path: Path) -> None:
-    """NaN, zero, negative, out-of-range (policy error) and overflowing charges: status 3."""
+def test_bad_queries_name_the_same_field_and_index_as_python(
+    kernel_driver: Path, tmp_path: Path
+) -> None:
+    """NaN, zero, negative, out-of-range (policy error) and overflowing charges: status 3.
+
+    The C code computes a chunk before it checks it (the exact checks run only for a chunk
+    that holds a bad value), so the cases also pair bad values whose order Python fixes: the
+    charges of the whole batch first, then chunk by chunk radius, velocity, charge rule."""
     table = _table(*TABLES["uniform"])
     clamp = _write(tmp_path / "c.rctable", table, "clamp")
     strict = _write(tmp_path / "e.rctable", table, "error")
@@ -244,23 +281,36 @@ def test_bad_queries_name_the_same_field_and_index_as_python(driver: Path, tmp_p
     base_u = np.exp(rng.uniform(np.log(0.1), np.log(5.0), n))
     base_r = np.exp(rng.uniform(np.log(1e-4), np.log(1e-3), n))
     base_q = np.zeros(n)
-    cases = [
-        ("clamp", clamp, "u", 30_000, np.nan),
-        ("clamp", clamp, "r", 20_000, 0.0),
-        ("clamp", clamp, "u", 5, -1.0),
-        ("clamp", clamp, "q", 7, np.inf),
-        ("clamp", clamp, "q", 9, 1e308),
-        ("error", strict, "u", 17_000, 50.0),
-        ("error", strict, "r", 33_333, 1e-6),
+    nan, inf = np.nan, np.inf
+    cases: list[tuple[str, Path, list[tuple[str, int, float]]]] = [
+        ("clamp", clamp, [("u", 30_000, nan)]),
+        ("clamp", clamp, [("r", 20_000, 0.0), ("u", 20_001, nan)]),
+        ("clamp", clamp, [("u", 5, -1.0)]),
+        ("clamp", clamp, [("u", 12, inf), ("r", 13, -0.0)]),
+        ("clamp", clamp, [("r", n - 1, -0.0)]),
+        ("clamp", clamp, [("q", 7, inf)]),
+        ("clamp", clamp, [("q", 9, 1e308)]),
+        ("clamp", clamp, [("r", 100, -1.0), ("q", 35_000, nan)]),  # the charges first
+        ("clamp", clamp, [("q", 3, 1e308), ("r", 20_000, nan)]),  # an earlier chunk first
+        ("clamp", clamp, [("q", 20_005, 1e308), ("r", 20_010, inf)]),  # radius, then rule
+        ("error", strict, [("u", 17_000, 50.0)]),
+        ("error", strict, [("r", 33_333, 1e-6), ("u", 33_334, nan)]),
+        ("error", strict, [("u", 5, 50.0), ("q", 39_000, nan)]),
     ]
-    for policy, f, which, k, value in cases:
+    for policy, f, changes in cases:
         u, r, q = base_u.copy(), base_r.copy(), base_q.copy()
-        {"u": u, "r": r, "q": q}[which][k] = value
-        if which == "r":  # a later bad velocity must not be reported first
-            u[k + 1] = np.nan
-        proc = _run(driver, f, tmp_path, u, r, q)
-        assert proc.returncode == 3, proc.stderr
-        assert _python_error(table, policy, u, r, q) in proc.stderr, proc.stderr
+        for which, k, value in changes:
+            {"u": u, "r": r, "q": q}[which][k] = value
+        proc = _run(kernel_driver, f, tmp_path, u, r, q)
+        assert proc.returncode == 3, (changes, proc.stderr)
+        assert _python_error(table, policy, u, r, q) in proc.stderr, (changes, proc.stderr)
+    # extreme but valid values (a subnormal radius, a huge velocity) are no error
+    u, r = base_u.copy(), base_r.copy()
+    r[[4, 30_000]], u[[6, 30_001]] = 5e-324, 1e300
+    want = charge_collisions(table.arrays, normal_velocity_m_s=u, radius_m=r, charge_C=base_q)
+    got = _charge_c(kernel_driver, clamp, tmp_path, u, r, base_q)
+    for key, value in want.items():
+        np.testing.assert_allclose(got[key], value, rtol=1e-12, atol=0, err_msg=key)
 
 
 def _forged(data: bytes, offset: int, fmt: str, value: int | bytes) -> bytes:
@@ -476,7 +526,7 @@ def test_rctable_pp_round_trip_and_cli(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("name", sorted(PP_TABLES))
 @pytest.mark.parametrize("policy", ["clamp", "extrapolate"])
-def test_c_pp_equals_python(driver: Path, tmp_path: Path, name: str, policy: str) -> None:
+def test_c_pp_equals_python(kernel_driver: Path, tmp_path: Path, name: str, policy: str) -> None:
     """10⁵ PP collisions per table and policy (with charges, with one, without): equal to
     Python to 1e-12 relative; Δq_b = −Δq_a exactly and q_a + q_b conserved to round-off."""
     table = _pp_table(*PP_TABLES[name], zero=name.endswith("zero"))
@@ -486,7 +536,7 @@ def test_c_pp_equals_python(driver: Path, tmp_path: Path, name: str, policy: str
     variants = (b, {**b, "charge_b_C": None}, {**b, "charge_C": None, "charge_b_C": None})
     for batch in variants:
         want = charge_pair_collisions(table.arrays, out_of_range=policy, **batch)
-        got = _charge_pp_c(driver, f, tmp_path, batch)
+        got = _charge_pp_c(kernel_driver, f, tmp_path, batch)
         for key in PP_KEYS[:3]:
             np.testing.assert_allclose(got[key], want[key], rtol=1e-12, atol=0, err_msg=key)
         np.testing.assert_array_equal(got["delta_charge_b_C"], -got["delta_charge_C"])
@@ -510,7 +560,7 @@ def test_c_pp_equals_python(driver: Path, tmp_path: Path, name: str, policy: str
         table.radius_m, table.arrays["radius_b_m"], table.velocity_m_s, indexing="ij"
     )
     nodes = {"normal_velocity_m_s": uu.ravel(), "radius_m": aa.ravel(), "radius_b_m": bb.ravel()}
-    got = _charge_pp_c(driver, f, tmp_path, nodes)
+    got = _charge_pp_c(kernel_driver, f, tmp_path, nodes)
     np.testing.assert_allclose(
         got["real_contact_area_m2"],
         table.arrays["real_contact_area_m2_mean"].ravel(),
@@ -520,7 +570,7 @@ def test_c_pp_equals_python(driver: Path, tmp_path: Path, name: str, policy: str
 
 
 def test_pp_bad_queries_name_the_same_field_and_index_as_python(
-    driver: Path, tmp_path: Path
+    kernel_driver: Path, tmp_path: Path
 ) -> None:
     """NaN / zero / negative / out of range (policy error) on each PP input: status 3, the
     message naming what Python names; a PW table refuses PP batches and vice versa."""
@@ -551,16 +601,16 @@ def test_pp_bad_queries_name_the_same_field_and_index_as_python(
         b[key][k] = value
         if key != "normal_velocity_m_s":  # a later bad velocity must not be reported first
             b["normal_velocity_m_s"][k + 1] = np.nan
-        proc = _run_pp(driver, f, tmp_path, b)
+        proc = _run_pp(kernel_driver, f, tmp_path, b)
         assert proc.returncode == 3, proc.stderr
         with pytest.raises(InterpolationInputError) as info:
             charge_pair_collisions(table.arrays, out_of_range=policy, **b)
         assert f"{info.value.field}[{info.value.index}]" in proc.stderr, proc.stderr
     # a PW table never answers PP batches, a PP table never PW batches
     pw = _write(tmp_path / "pw.rctable", _table(*TABLES["uniform"]))
-    proc = _run_pp(driver, pw, tmp_path, {**base, "charge_C": None, "charge_b_C": None})
+    proc = _run_pp(kernel_driver, pw, tmp_path, {**base, "charge_C": None, "charge_b_C": None})
     assert proc.returncode == 3 and "a particle-wall table; use rc_table_charge" in proc.stderr
-    proc = _run(driver, clamp, tmp_path, base["normal_velocity_m_s"], base["radius_m"], None)
+    proc = _run(kernel_driver, clamp, tmp_path, base["normal_velocity_m_s"], base["radius_m"], None)
     assert proc.returncode == 3 and "particle-particle table; use rc_table_charge_pp" in proc.stderr
 
 

@@ -15,18 +15,26 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* Vector maths: with GCC on x86-64 glibc the block kernels below are compiled twice (AVX2 and
- * baseline SSE2, chosen at load time) and their loops over log/exp call glibc's libmvec
- * (_ZGV*_log/_exp, linked through libm; < 4 ulp). Other compilers: plain C99 loops. */
+/* Vector maths: with GCC on x86-64 glibc the block kernels below are compiled three times
+ * (AVX-512F, AVX2 and baseline SSE2, chosen at load time), with the vectorizer on (whatever
+ * -O level the caller compiles with), no fused multiply-add and -fno-trapping-math (it lets
+ * selects between computed values vectorize; the values are those of IEEE arithmetic all
+ * the same), and their loops over log/exp call glibc's libmvec (_ZGV*_log/_exp, linked
+ * through libm; < 4 ulp). -DRC_TARGET='"avx2"' (or any GCC target) builds that one variant
+ * only: the tests check each against Python. Other compilers: plain C99 loops. */
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
 /* libm's log and exp under other names, declared pure (as with -fno-math-errno) and with
  * their libmvec variants, so that the vectorizer may call those */
 extern double rc_vlog(double) __asm__("log") __attribute__((simd("notinbranch"), const, nothrow));
 extern double rc_vexp(double) __asm__("exp") __attribute__((simd("notinbranch"), const, nothrow));
+#ifdef RC_TARGET
+#define RC_TARGETS target(RC_TARGET)
+#else
+#define RC_TARGETS target_clones("avx512f", "avx2", "default")
+#endif
 #define RC_KERNEL                                                                          \
-    __attribute__((target_clones("avx512f", "avx2", "default"),                           \
-                   optimize("tree-vectorize", "vect-cost-model=dynamic", "fp-contract=off", \
-                            "no-trapping-math")))
+    __attribute__((RC_TARGETS, optimize("tree-vectorize", "vect-cost-model=dynamic",      \
+                                        "fp-contract=off", "no-trapping-math")))
 /* no dependence between iterations: lets the loops over the caller's arrays vectorize
  * without versioning for aliasing (an output may still be the same array as an input) */
 #define RC_IVDEP _Pragma("GCC ivdep")
@@ -39,6 +47,7 @@ extern double rc_vexp(double) __asm__("exp") __attribute__((simd("notinbranch"),
 #define RC_BLOCK 256
 #define RC_PREFETCH_MIN 65536u /* batches beyond L2: prefetch the arrays RC_AHEAD blocks on */
 #define RC_AHEAD 2
+#define RC_ROUND 6755399441055744.0 /* 1.5 * 2^52: x + RC_ROUND - RC_ROUND rounds x */
 #define RC_COUNT_MAX 34 /* non-uniform axes up to this many nodes: branch-free location */
 
 #define RC_MAGIC "RCTABLE"
@@ -344,45 +353,68 @@ static int field3_init(rc_field3 *f, const double *values, size_t na, size_t nb,
  * the Python code, only for a chunk that holds one. The clamps are written so that a NaN
  * gives the lower end (np.clip and the limits below are unchanged on numbers). */
 
-/* y[k] = log(x[k]); returns the number of x[k] that are not finite and > 0 */
-RC_KERNEL static int block_log(size_t m, const double *restrict x, double *restrict y) {
-    int bad = 0;
+/* Flags of invalid values, ORed into a uint64_t (integer operations on the bits vectorize
+ * on every target, a count of compares does not with SSE2). RC_FLAG_NONFINITE: the bits of
+ * x - x, 0 where x is finite, those of a NaN otherwise. RC_FLAG_NOT_POSITIVE: also the sign
+ * bit of bits(x) | (bits(x) - 1), set where x <= 0 (-0 and +0 included); so the flag is 0 if
+ * and only if x is finite and > 0. */
+#define RC_FLAG_NONFINITE(bad, x)                                                           \
+    do {                                                                                    \
+        const double f_ = (x) - (x);                                                        \
+        uint64_t b_;                                                                        \
+        memcpy(&b_, &f_, sizeof b_);                                                        \
+        (bad) |= b_;                                                                        \
+    } while (0)
+#define RC_FLAG_NOT_POSITIVE(bad, x)                                                        \
+    do {                                                                                    \
+        const double x_ = (x), f_ = x_ - x_;                                                \
+        uint64_t b_, xb_;                                                                   \
+        memcpy(&b_, &f_, sizeof b_);                                                        \
+        memcpy(&xb_, &x_, sizeof xb_);                                                      \
+        (bad) |= b_ | ((xb_ | (xb_ - 1u)) & 0x8000000000000000u);                           \
+    } while (0)
+
+/* y[k] = log(x[k]); returns nonzero if an x[k] is not finite and > 0 */
+RC_KERNEL static uint64_t block_log(size_t m, const double *restrict x, double *restrict y) {
+    uint64_t bad = 0;
     for (size_t k = 0; k < m; ++k) {
-        const double v = x[k];
-        y[k] = rc_vlog(v);
-        bad += !((v > 0) & (v < INFINITY));
+        RC_FLAG_NOT_POSITIVE(bad, x[k]);
+        y[k] = rc_vlog(x[k]);
     }
     return bad;
 }
 
 /* axis_locate of log(x[k]) on a uniform axis: cell idx[k] and fractional position pos[k];
- * returns the number of x[k] that are not finite and > 0 */
-RC_KERNEL static int block_locate_uniform(const rc_axis *a, int policy, size_t m,
+ * returns nonzero if an x[k] is not finite and > 0 */
+RC_KERNEL static uint64_t block_locate_uniform(const rc_axis *a, int policy, size_t m,
                                           const double *restrict x, double *restrict pos,
-                                          int *restrict idx) {
+                                          double *restrict idx) {
     const double lo = a->lo, inv = a->inv_step, top = (double)(a->n - 2);
     const int clip = policy != POLICY_EXTRAPOLATE;
     const double clip_lo = clip ? lo : -INFINITY, clip_hi = clip ? a->hi : INFINITY;
-    int bad = 0;
+    uint64_t bad = 0;
     for (size_t k = 0; k < m; ++k) {
-        const double xv = x[k];
-        bad += !((xv > 0) & (xv < INFINITY));
-        double v = rc_vlog(xv);
+        RC_FLAG_NOT_POSITIVE(bad, x[k]);
+        double v = rc_vlog(x[k]);
         v = v > clip_lo ? v : clip_lo;
         v = v < clip_hi ? v : clip_hi;
         double p = v;
         p -= lo;
         p *= inv;
         /* floor(p), then min(., top) [and max(., 0) when extrapolating]; p is first limited
-           to [-1, top + 1] (a NaN to -1) so that the integer conversion is defined */
-        double cellf = p > -1.0 ? p : -1.0;
-        cellf = cellf < top + 1.0 ? cellf : top + 1.0;
-        cellf = floor(cellf);
+           to [-1, top + 1] (a NaN to -1) so that the integer conversion is defined; floor by
+           rounding to an integer with 1.5 * 2^52 (exact in that range), then one down if
+           above (the baseline SSE2 has no vector floor) */
+        double lim = p > -1.0 ? p : -1.0;
+        lim = lim < top + 1.0 ? lim : top + 1.0;
+        double cellf = lim + RC_ROUND;
+        cellf -= RC_ROUND;
+        cellf -= cellf > lim ? 1.0 : 0.0;
         cellf = cellf < top ? cellf : top;
         cellf = cellf > 0.0 ? cellf : 0.0; /* a no-op when clipped */
         p -= cellf;
         pos[k] = p;
-        idx[k] = (int)cellf;
+        idx[k] = cellf;
     }
     return bad;
 }
@@ -390,22 +422,21 @@ RC_KERNEL static int block_locate_uniform(const rc_axis *a, int policy, size_t m
 /* axis_locate of log(x[k]) on a non-uniform axis of at most RC_COUNT_MAX nodes:
  * searchsorted(log_nodes, lv, "right") - 1 clipped to [0, n - 2] is the number of inner
  * nodes 1 ... n-2 that are <= lv; the node and the inverse cell width are selected along,
- * without gathers; returns the number of x[k] that are not finite and > 0 */
-RC_KERNEL static int block_locate_count(const rc_axis *a, int policy, size_t m,
+ * without gathers; returns nonzero if an x[k] is not finite and > 0 */
+RC_KERNEL static uint64_t block_locate_count(const rc_axis *a, int policy, size_t m,
                                         const double *restrict x, double *restrict pos,
-                                        int *restrict idx) {
+                                        double *restrict idx) {
     const int clip = policy != POLICY_EXTRAPOLATE;
     const double clip_lo = clip ? a->lo : -INFINITY, clip_hi = clip ? a->hi : INFINITY;
     const double *ln = a->log_nodes, *iw = a->inv_width;
     double base[RC_BLOCK], width[RC_BLOCK];
-    int bad = 0;
+    uint64_t bad = 0;
     for (size_t k = 0; k < m; ++k) {
-        const double xv = x[k];
-        bad += !((xv > 0) & (xv < INFINITY));
-        double v = rc_vlog(xv);
+        RC_FLAG_NOT_POSITIVE(bad, x[k]);
+        double v = rc_vlog(x[k]);
         v = v > clip_lo ? v : clip_lo;
         pos[k] = v < clip_hi ? v : clip_hi;
-        idx[k] = 0;
+        idx[k] = 0.0;
         base[k] = ln[0];
         width[k] = iw[0];
     }
@@ -413,7 +444,7 @@ RC_KERNEL static int block_locate_count(const rc_axis *a, int policy, size_t m,
         const double node = ln[j], w = iw[j];
         for (size_t k = 0; k < m; ++k) {
             const int above = pos[k] >= node;
-            idx[k] += above;
+            idx[k] += above ? 1.0 : 0.0;
             base[k] = above ? node : base[k];
             width[k] = above ? w : width[k];
         }
@@ -443,31 +474,33 @@ RC_KERNEL static int block_locate_count(const rc_axis *a, int policy, size_t m,
 
 /* the values of field f at the cells ir * nvc + iu: sign * exp(g) of a one-signed field
  * (sign +-1: exact), g otherwise (two loops: a call under a condition does not vectorize) */
-RC_KERNEL static void block_field(const rc_field *f, size_t m, int nvc, const int *restrict ir,
-                                  const int *restrict iu, const double *restrict s,
+RC_KERNEL static void block_field(const rc_field *f, size_t m, double nvc,
+                                  const double *restrict ir, const double *restrict iu,
+                                  const double *restrict s,
                                   const double *restrict t, double *restrict out) {
     const double sign = f->sign;
     if (sign != 0.0) {
         for (size_t k = 0; k < m; ++k) {
-            const int c = ir[k] * nvc + iu[k];
+            const int c = (int)(ir[k] * nvc + iu[k]);
             double g;
             RC_BILINEAR(f, c, s[k], t[k], g);
             out[k] = sign * rc_vexp(g);
         }
     } else {
         for (size_t k = 0; k < m; ++k) {
-            const int c = ir[k] * nvc + iu[k];
+            const int c = (int)(ir[k] * nvc + iu[k]);
             RC_BILINEAR(f, c, s[k], t[k], out[k]);
         }
     }
 }
 
 /* the charge rule of charge_collisions: dq = sigma A (1 - q/q_inf) (the factor is 1 where
- * q_inf == 0) and q + dq; returns the number of non-finite q + dq (q non-finite included) */
-RC_KERNEL static int block_rule(size_t m, double sigma, const double *area,
+ * q_inf == 0) and q + dq; returns nonzero if a q + dq is not finite (a non-finite q
+ * included) */
+RC_KERNEL static uint64_t block_rule(size_t m, double sigma, const double *area,
                                 const double *restrict qs, const double *q, double *dq,
                                 double *after) {
-    int bad = 0;
+    uint64_t bad = 0;
     RC_IVDEP
     for (size_t k = 0; k < m; ++k) {
         double d = area[k] * sigma;
@@ -478,7 +511,7 @@ RC_KERNEL static int block_rule(size_t m, double sigma, const double *area,
         const double a = q[k] + d;
         dq[k] = d;
         after[k] = a;
-        bad += !(a - a == 0);
+        RC_FLAG_NONFINITE(bad, a);
     }
     return bad;
 }
@@ -496,17 +529,15 @@ RC_KERNEL static void block_rule0(size_t m, double sigma, const double *area, do
 
 /* trilinear polynomial of _evaluate_trilinear, in its operation order, of the cells
  * ia * stride_a + ib * stride_b + iu, and its sign * exp */
-RC_KERNEL static void block_area3(const rc_field3 *f, size_t m, int stride_a, int stride_b,
-                                  const int *restrict ia, const int *restrict ib,
-                                  const int *restrict iu, const double *restrict s,
+RC_KERNEL static void block_area3(const rc_field3 *f, size_t m, double stride_a,
+                                  double stride_b, const double *restrict ia,
+                                  const double *restrict ib, const double *restrict iu, const double *restrict s,
                                   const double *restrict t, const double *restrict w,
                                   double *restrict out) {
     const double *c0 = f->c[0], *c1 = f->c[1], *c2 = f->c[2], *c3 = f->c[3];
     const double *c4 = f->c[4], *c5 = f->c[5], *c6 = f->c[6], *c7 = f->c[7];
     for (size_t k = 0; k < m; ++k) {
-        int c = ia[k] * stride_a;
-        c += ib[k] * stride_b;
-        c += iu[k];
+        const int c = (int)(ia[k] * stride_a + ib[k] * stride_b + iu[k]);
         double tmp = c7[c];
         tmp *= w[k];
         tmp += c4[c];
@@ -538,18 +569,19 @@ RC_KERNEL static void block_area3(const rc_field3 *f, size_t m, int stride_a, in
 #define RC_NP_MIN(a, b) ((a) <= (b) ? (a) : ((a) != (a) ? (a) : (b)))
 
 /* _pair_transfer_into (pp-condenser law with the breakdown clip) in its operation order;
- * returns the number of non-finite charges before (qa, qb: never NULL) */
-RC_KERNEL static int block_rule_pp(size_t m, double sigma, const double *restrict area,
+ * returns nonzero if a charge before is not finite (qa, qb: never NULL) */
+RC_KERNEL static uint64_t block_rule_pp(size_t m, double sigma, const double *restrict area,
                                    const double *ra, const double *rb, const double *qa,
                                    const double *qb, double *dq, double *dq_b, double *after,
                                    double *after_b) {
     const double four_pi = 4.0 * 3.141592653589793; /* 4.0 * np.pi */
     const double e_b = 8.8541878128e-12 * 3.0e6;   /* VACUUM_PERMITTIVITY * AIR_BREAKDOWN */
-    int bad = 0;
+    uint64_t bad = 0;
     RC_IVDEP
     for (size_t k = 0; k < m; ++k) {
         const double q_a = qa[k], q_b = qb[k];
-        bad += !(q_a - q_a == 0) + !(q_b - q_b == 0);
+        RC_FLAG_NONFINITE(bad, q_a);
+        RC_FLAG_NONFINITE(bad, q_b);
         double area_a = ra[k] * ra[k];
         area_a *= four_pi;
         double area_b = rb[k] * rb[k];
@@ -577,13 +609,13 @@ RC_KERNEL static int block_rule_pp(size_t m, double sigma, const double *restric
     return bad;
 }
 
-/* locate one axis for a block: values x -> cell index and fractional position; returns the
- * number of x that are not finite and > 0 */
-static int block_axis(const rc_axis *a, int policy, size_t m, const double *x, double *pos,
-                      int *idx) {
+/* locate one axis for a block: values x -> cell index and fractional position; returns nonzero if
+ * an x is not finite and > 0 */
+static uint64_t block_axis(const rc_axis *a, int policy, size_t m, const double *x,
+                           double *pos, double *idx) {
     if (a->n > 1 && a->uniform) return block_locate_uniform(a, policy, m, x, pos, idx);
     if (a->n > 1 && a->n <= RC_COUNT_MAX) return block_locate_count(a, policy, m, x, pos, idx);
-    const int bad = block_log(m, x, pos);
+    const uint64_t bad = block_log(m, x, pos);
     if (a->n == 1) {
         memset(idx, 0, m * sizeof *idx);
         memset(pos, 0, m * sizeof *pos);
@@ -591,7 +623,7 @@ static int block_axis(const rc_axis *a, int policy, size_t m, const double *x, d
         for (size_t k = 0; k < m; ++k) {
             size_t i;
             axis_locate(a, policy, pos[k], &i, &pos[k]);
-            idx[k] = (int)i;
+            idx[k] = (double)i;
         }
     }
     return bad;
@@ -602,18 +634,19 @@ static int block_axis(const rc_axis *a, int policy, size_t m, const double *x, d
 static int charge_block(const rc_table *t, size_t m, const double *u, const double *r,
                         const double *q, double *dq, double *area, double *after) {
     double s[RC_BLOCK], tt[RC_BLOCK];
-    int ir[RC_BLOCK], iu[RC_BLOCK];
-    int bad = block_axis(&t->radius, t->policy, m, r, s, ir);
-    bad += block_axis(&t->velocity, t->policy, m, u, tt, iu);
-    const int nvc = (int)t->n_v_cells;
+    double ir[RC_BLOCK], iu[RC_BLOCK]; /* cell indices (as doubles: they vectorize along) */
+    uint64_t bad = block_axis(&t->radius, t->policy, m, r, s, ir);
+    bad |= block_axis(&t->velocity, t->policy, m, u, tt, iu);
+    const double nvc = (double)t->n_v_cells;
     block_field(&t->area, m, nvc, ir, iu, s, tt, area);
     if (q == NULL) {
         block_rule0(m, t->sigma, area, dq, after);
-        return bad;
+        return bad != 0;
     }
     double qs[RC_BLOCK];
     block_field(&t->saturation, m, nvc, ir, iu, s, tt, qs);
-    return bad + block_rule(m, t->sigma, area, qs, q, dq, after);
+    bad |= block_rule(m, t->sigma, area, qs, q, dq, after);
+    return bad != 0;
 }
 
 /* charge_pair_collisions (mean mode) for m <= RC_BLOCK queries: the area by
@@ -624,14 +657,16 @@ static int charge_block_pp(const rc_table *t, size_t m, const double *u, const d
                            double *dq_b, double *area, double *after, double *after_b) {
     static const double zero[RC_BLOCK]; /* the charge of an uncharged body */
     double s[RC_BLOCK], tt[RC_BLOCK], w[RC_BLOCK];
-    int ia[RC_BLOCK], ib[RC_BLOCK], iu[RC_BLOCK];
-    int bad = block_axis(&t->radius, t->policy, m, ra, s, ia);
-    bad += block_axis(&t->radius_b, t->policy, m, rb, tt, ib);
-    bad += block_axis(&t->velocity, t->policy, m, u, w, iu);
-    const int stride_a = (int)(t->n_b_cells * t->n_v_cells), stride_b = (int)t->n_v_cells;
+    double ia[RC_BLOCK], ib[RC_BLOCK], iu[RC_BLOCK]; /* cell indices */
+    uint64_t bad = block_axis(&t->radius, t->policy, m, ra, s, ia);
+    bad |= block_axis(&t->radius_b, t->policy, m, rb, tt, ib);
+    bad |= block_axis(&t->velocity, t->policy, m, u, w, iu);
+    const double stride_a = (double)(t->n_b_cells * t->n_v_cells);
+    const double stride_b = (double)t->n_v_cells;
     block_area3(&t->area3, m, stride_a, stride_b, ia, ib, iu, s, tt, w, area);
-    return bad + block_rule_pp(m, t->sigma, area, ra, rb, qa ? qa : zero, qb ? qb : zero, dq,
-                               dq_b, after, after_b);
+    bad |= block_rule_pp(m, t->sigma, area, ra, rb, qa ? qa : zero, qb ? qb : zero, dq, dq_b,
+                         after, after_b);
+    return bad != 0;
 }
 
 /* ------------------------------------------------------------------ open / close */
@@ -897,10 +932,10 @@ RC_KERNEL static size_t count_bad_positive(const double *restrict x, size_t a, s
     return bad;
 }
 
-/* Number of non-finite elements of x[a:b]. */
-RC_KERNEL static size_t count_bad_finite(const double *restrict x, size_t a, size_t b) {
-    size_t bad = 0;
-    for (size_t k = a; k < b; ++k) bad += !(x[k] - x[k] == 0);
+/* Nonzero if an element of x[a:b] is not finite. */
+RC_KERNEL static uint64_t any_bad_finite(const double *restrict x, size_t a, size_t b) {
+    uint64_t bad = 0;
+    for (size_t k = a; k < b; ++k) RC_FLAG_NONFINITE(bad, x[k]);
     return bad;
 }
 
@@ -916,7 +951,7 @@ static int check_positive(const rc_table *t, const char *name, const double *x, 
 
 /* _flat_charge: every element finite (x may be NULL: uncharged). */
 static int check_finite(const rc_table *t, const char *name, const double *x, size_t n) {
-    if (x == NULL || count_bad_finite(x, 0, n) == 0) return 0;
+    if (x == NULL || any_bad_finite(x, 0, n) == 0) return 0;
     for (size_t k = 0; k < n; ++k)
         if (!isfinite(x[k])) return fail(t, "%s[%zu]: must be finite, got %.17g", name, k, x[k]);
     return 0;
