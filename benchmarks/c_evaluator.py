@@ -10,7 +10,8 @@ One command::
 2. Draws ``--n`` random collisions (log-uniform over the grid and 30 % beyond it, charges
    between −q_∞ and 0.8 q_∞), then times, on one core, in this one run:
    the C evaluator (``rc_table_charge``, compiled ``-O2 -ffp-contract=off`` into a small timing
-   program) and :func:`roughcharge.core.interpolation.charge_collisions` on a
+   program; the kernel variant the CPU runs is printed) and
+   :func:`roughcharge.core.interpolation.charge_collisions` on a
    :class:`~roughcharge.core.interpolation.PreparedTable` — with and without charges before —
    and checks that both agree (1e-12 relative). Goal: ≥ 2·10⁸ collisions/s for C.
 3. LIGGGHTS (needs ``.ci/install-liggghts.sh``): the box case (``--beads`` beads, ``--steps``)
@@ -149,6 +150,17 @@ def _bench_c(table: Path, tmp: Path, u: np.ndarray, r: np.ndarray, q: np.ndarray
     return times, out
 
 
+def _kernel_variant() -> str:
+    """Which clone of the C kernels this CPU runs (gcc on x86-64 Linux: AVX-512F, AVX2 or the
+    SSE2 baseline, chosen at load time like GCC's target_clones resolver does)."""
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return "unknown"
+    flags = {f for line in text.splitlines() if line.startswith("flags") for f in line.split()}
+    return "AVX-512F" if "avx512f" in flags else "AVX2" if "avx2" in flags else "SSE2"
+
+
 def _bench_numpy(arrays: dict[str, np.ndarray], u, r, q, repeats: int):
     prepared = PreparedTable(arrays)
     charge_collisions(prepared, normal_velocity_m_s=u[:1000], radius_m=r[:1000], charge_C=q[:1000])
@@ -219,7 +231,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=20_000, help="LIGGGHTS steps (5 us)")
     p.add_argument("--skip-liggghts", action="store_true")
     args = p.parse_args(argv)
-    print("load:", os.getloadavg(), "cpus:", os.cpu_count())
+    print("load:", os.getloadavg(), "cpus:", os.cpu_count(), "C kernels:", _kernel_variant())
     with tempfile.TemporaryDirectory(prefix="rc-c-bench-") as d:
         tmp = Path(d)
         spec = ROOT / "clients" / "liggghts" / "case" / "roughchargeSpec.json"

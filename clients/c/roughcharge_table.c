@@ -387,8 +387,8 @@ RC_KERNEL static uint64_t block_log(size_t m, const double *restrict x, double *
 /* axis_locate of log(x[k]) on a uniform axis: cell idx[k] and fractional position pos[k];
  * returns nonzero if an x[k] is not finite and > 0 */
 RC_KERNEL static uint64_t block_locate_uniform(const rc_axis *a, int policy, size_t m,
-                                          const double *restrict x, double *restrict pos,
-                                          double *restrict idx) {
+                                               const double *restrict x, double *restrict pos,
+                                               double *restrict idx) {
     const double lo = a->lo, inv = a->inv_step, top = (double)(a->n - 2);
     const int clip = policy != POLICY_EXTRAPOLATE;
     const double clip_lo = clip ? lo : -INFINITY, clip_hi = clip ? a->hi : INFINITY;
@@ -424,8 +424,8 @@ RC_KERNEL static uint64_t block_locate_uniform(const rc_axis *a, int policy, siz
  * nodes 1 ... n-2 that are <= lv; the node and the inverse cell width are selected along,
  * without gathers; returns nonzero if an x[k] is not finite and > 0 */
 RC_KERNEL static uint64_t block_locate_count(const rc_axis *a, int policy, size_t m,
-                                        const double *restrict x, double *restrict pos,
-                                        double *restrict idx) {
+                                             const double *restrict x, double *restrict pos,
+                                             double *restrict idx) {
     const int clip = policy != POLICY_EXTRAPOLATE;
     const double clip_lo = clip ? a->lo : -INFINITY, clip_hi = clip ? a->hi : INFINITY;
     const double *ln = a->log_nodes, *iw = a->inv_width;
@@ -476,8 +476,8 @@ RC_KERNEL static uint64_t block_locate_count(const rc_axis *a, int policy, size_
  * (sign +-1: exact), g otherwise (two loops: a call under a condition does not vectorize) */
 RC_KERNEL static void block_field(const rc_field *f, size_t m, double nvc,
                                   const double *restrict ir, const double *restrict iu,
-                                  const double *restrict s,
-                                  const double *restrict t, double *restrict out) {
+                                  const double *restrict s, const double *restrict t,
+                                  double *restrict out) {
     const double sign = f->sign;
     if (sign != 0.0) {
         for (size_t k = 0; k < m; ++k) {
@@ -498,8 +498,8 @@ RC_KERNEL static void block_field(const rc_field *f, size_t m, double nvc,
  * q_inf == 0) and q + dq; returns nonzero if a q + dq is not finite (a non-finite q
  * included) */
 RC_KERNEL static uint64_t block_rule(size_t m, double sigma, const double *area,
-                                const double *restrict qs, const double *q, double *dq,
-                                double *after) {
+                                     const double *restrict qs, const double *q, double *dq,
+                                     double *after) {
     uint64_t bad = 0;
     RC_IVDEP
     for (size_t k = 0; k < m; ++k) {
@@ -531,9 +531,9 @@ RC_KERNEL static void block_rule0(size_t m, double sigma, const double *area, do
  * ia * stride_a + ib * stride_b + iu, and its sign * exp */
 RC_KERNEL static void block_area3(const rc_field3 *f, size_t m, double stride_a,
                                   double stride_b, const double *restrict ia,
-                                  const double *restrict ib, const double *restrict iu, const double *restrict s,
-                                  const double *restrict t, const double *restrict w,
-                                  double *restrict out) {
+                                  const double *restrict ib, const double *restrict iu,
+                                  const double *restrict s, const double *restrict t,
+                                  const double *restrict w, double *restrict out) {
     const double *c0 = f->c[0], *c1 = f->c[1], *c2 = f->c[2], *c3 = f->c[3];
     const double *c4 = f->c[4], *c5 = f->c[5], *c6 = f->c[6], *c7 = f->c[7];
     for (size_t k = 0; k < m; ++k) {
@@ -571,9 +571,9 @@ RC_KERNEL static void block_area3(const rc_field3 *f, size_t m, double stride_a,
 /* _pair_transfer_into (pp-condenser law with the breakdown clip) in its operation order;
  * returns nonzero if a charge before is not finite (qa, qb: never NULL) */
 RC_KERNEL static uint64_t block_rule_pp(size_t m, double sigma, const double *restrict area,
-                                   const double *ra, const double *rb, const double *qa,
-                                   const double *qb, double *dq, double *dq_b, double *after,
-                                   double *after_b) {
+                                        const double *ra, const double *rb, const double *qa,
+                                        const double *qb, double *dq, double *dq_b,
+                                        double *after, double *after_b) {
     const double four_pi = 4.0 * 3.141592653589793; /* 4.0 * np.pi */
     const double e_b = 8.8541878128e-12 * 3.0e6;   /* VACUUM_PERMITTIVITY * AIR_BREAKDOWN */
     uint64_t bad = 0;
@@ -609,8 +609,8 @@ RC_KERNEL static uint64_t block_rule_pp(size_t m, double sigma, const double *re
     return bad;
 }
 
-/* locate one axis for a block: values x -> cell index and fractional position; returns nonzero if
- * an x is not finite and > 0 */
+/* locate one axis for a block: values x -> cell index and fractional position; returns
+ * nonzero if an x is not finite and > 0 */
 static uint64_t block_axis(const rc_axis *a, int policy, size_t m, const double *x,
                            double *pos, double *idx) {
     if (a->n > 1 && a->uniform) return block_locate_uniform(a, policy, m, x, pos, idx);
