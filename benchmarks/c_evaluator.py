@@ -4,6 +4,7 @@ CPU overhead of charging in LIGGGHTS.
 One command::
 
     .venv/bin/python benchmarks/c_evaluator.py [--n 10000000] [--repeats 3] [--beads 400]
+        [--steps 20000] [--skip-liggghts] [--baseline-c OTHER/roughcharge_table.c]
 
 1. Builds the LIGGGHTS example's table (``clients/liggghts/case/roughchargeSpec.json``) with the
    CLI and exports it as ``rctable``.
@@ -13,7 +14,9 @@ One command::
    program; the kernel variant the CPU runs is printed) and
    :func:`roughcharge.core.interpolation.charge_collisions` on a
    :class:`~roughcharge.core.interpolation.PreparedTable` — with and without charges before —
-   and checks that both agree (1e-12 relative). Goal: ≥ 2·10⁸ collisions/s for C.
+   and checks that both agree (1e-12 relative). Goal: ≥ 2·10⁸ collisions/s for C. With
+   ``--baseline-c`` another version of the evaluator is timed too, interleaved with this
+   tree's, and the speed-up printed (a ratio of one run, robust to the load).
 3. LIGGGHTS (needs ``.ci/install-liggghts.sh``): the box case (``--beads`` beads, ``--steps``)
    without and with ``fix roughcharge`` (no impact log, no dump), interleaved ``--repeats``
    times; prints the median CPU times (user + system of the LIGGGHTS process, so robust against
@@ -55,6 +58,7 @@ TIMER_C = r"""
 #include "roughcharge_table.h"
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 #include <time.h>
 
 static double now(void) {
@@ -77,6 +81,7 @@ int main(int argc, char **argv) {
     fclose(in);
     /* out: 6 n doubles, the first 3 n written to OUT, the rest scratch of the cached runs */
     double *u = buf, *r = buf + n, *q = buf + 2 * n, *out = buf + 3 * n;
+    memset(out, 0, 6 * n * sizeof(double)); /* first touch (page faults) before the timing */
     int repeats = atoi(argv[4]);
     double best[2] = {1e30, 1e30};
     for (int k = 0; k < repeats; ++k) {
@@ -129,25 +134,49 @@ def _queries(arrays: dict[str, np.ndarray], n: int) -> tuple[np.ndarray, ...]:
     return u, r, q
 
 
-def _bench_c(table: Path, tmp: Path, u: np.ndarray, r: np.ndarray, q: np.ndarray, repeats: int):
+def _build_c(tmp: Path, source: Path, name: str) -> Path:
+    """The timing program linked with the evaluator ``source``."""
     src = tmp / "bench.c"
     src.write_text(TIMER_C)
-    exe = tmp / "bench"
+    exe = tmp / name
     flags = ["-std=c99", "-O2", "-ffp-contract=off", f"-I{CDIR}"]
-    subprocess.run(["gcc", *flags, "-o", exe, src, CDIR / "roughcharge_table.c", "-lm"], check=True)
+    subprocess.run(["gcc", *flags, "-o", exe, src, source, "-lm"], check=True)
+    return exe
+
+
+def _bench_c(
+    table: Path,
+    tmp: Path,
+    u: np.ndarray,
+    r: np.ndarray,
+    q: np.ndarray,
+    repeats: int,
+    baseline: Path | None = None,
+) -> tuple[list[float], np.ndarray, list[float] | None]:
+    """Best CPU times (plain, charged, plain cached, charged cached) of this tree's C and the
+    answers of its charged call; with ``baseline`` (another roughcharge_table.c) that one's
+    times too, the two runs interleaved ``repeats`` times."""
+    exes = [_build_c(tmp, CDIR / "roughcharge_table.c", "bench")]
+    if baseline is not None:
+        exes.append(_build_c(tmp, baseline, "bench-baseline"))
     (tmp / "in.bin").write_bytes(
         struct.pack("<Q", u.size) + u.tobytes() + r.tobytes() + q.tobytes()
     )
     cmd = ["taskset", "-c", "0"] if shutil.which("taskset") else []
-    proc = subprocess.run(
-        [*cmd, exe, table, tmp / "in.bin", tmp / "out.bin", str(repeats)],
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    times = [float(x) for x in proc.stdout.split()]
-    out = np.fromfile(tmp / "out.bin").reshape(3, u.size)
-    return times, out
+    rounds, inner = (repeats, 1) if baseline is not None else (1, repeats)
+    best: list[list[float]] = [[1e30] * 4 for _ in exes]
+    for _ in range(rounds):
+        for i, exe in enumerate(exes):
+            proc = subprocess.run(
+                [*cmd, exe, table, tmp / "in.bin", tmp / f"out{i}.bin", str(inner)],
+                capture_output=True,
+                text=True,
+                check=True,
+            )
+            times = [float(x) for x in proc.stdout.split()]
+            best[i] = [min(a, b) for a, b in zip(best[i], times, strict=True)]
+    out = np.fromfile(tmp / "out0.bin").reshape(3, u.size)
+    return best[0], out, best[1] if baseline is not None else None
 
 
 def _kernel_variant() -> str:
@@ -230,6 +259,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--beads", type=int, default=400, help="LIGGGHTS beads")
     p.add_argument("--steps", type=int, default=20_000, help="LIGGGHTS steps (5 us)")
     p.add_argument("--skip-liggghts", action="store_true")
+    p.add_argument(
+        "--baseline-c",
+        type=Path,
+        help="another roughcharge_table.c (e.g. `git show main:clients/c/roughcharge_table.c`)"
+        " timed in the same run, interleaved with this tree's",
+    )
     args = p.parse_args(argv)
     print("load:", os.getloadavg(), "cpus:", os.cpu_count(), "C kernels:", _kernel_variant())
     with tempfile.TemporaryDirectory(prefix="rc-c-bench-") as d:
@@ -240,9 +275,8 @@ def main(argv: list[str] | None = None) -> int:
         cli(["table", "export", str(tmp / "t.npz"), "--format", "rctable", "-o", str(table)])
         arrays = read_rctable(table.read_bytes()).arrays
         u, r, q = _queries(arrays, args.n)
-        (c_plain, c_charge, c_plain_cached, c_charge_cached), c_out = _bench_c(
-            table, tmp, u, r, q, args.repeats
-        )
+        c_times, c_out, base_times = _bench_c(table, tmp, u, r, q, args.repeats, args.baseline_c)
+        c_plain, c_charge, c_plain_cached, c_charge_cached = c_times
         n_plain, n_charge, ref = _bench_numpy(arrays, u, r, q, args.repeats)
         # Δq = σA(1 − q/q_∞) cancels near saturation: compare it relative to σA, the
         # uncharged Δq (numpy's and libm's exp may differ in the last bit)
@@ -270,6 +304,17 @@ def main(argv: list[str] | None = None) -> int:
             f"  C, batches of 8192 (in cache): {n / c_plain_cached:.3e} /s uncharged, "
             f"{n / c_charge_cached:.3e} /s with charge_C"
         )
+        if base_times is not None:
+            rates = ", ".join(
+                f"{label} {n / tb:.3e} /s (this tree {tb / tc:.2f}x)"
+                for label, tb, tc in zip(
+                    ("uncharged", "charge_C", "uncharged in cache", "charge_C in cache"),
+                    base_times,
+                    c_times,
+                    strict=True,
+                )
+            )
+            print(f"  baseline C ({args.baseline_c}), interleaved with it: {rates}")
         print(
             "  C vs numpy, max difference relative to the uncharged Δq / area / |q|+|q_after|: "
             + ", ".join(f"{k} {v:.1e}" for k, v in worst.items())
