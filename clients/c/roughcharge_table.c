@@ -374,6 +374,13 @@ static int field3_init(rc_field3 *f, const double *values, size_t na, size_t nb,
         (bad) |= b_ | ((xb_ | (xb_ - 1u)) & 0x8000000000000000u);                           \
     } while (0)
 
+/* Nonzero if an element of x[a:b] is not finite. */
+RC_KERNEL static uint64_t any_bad_finite(const double *restrict x, size_t a, size_t b) {
+    uint64_t bad = 0;
+    for (size_t k = a; k < b; ++k) RC_FLAG_NONFINITE(bad, x[k]);
+    return bad;
+}
+
 /* y[k] = log(x[k]); returns nonzero if an x[k] is not finite and > 0 */
 RC_KERNEL static uint64_t block_log(size_t m, const double *restrict x, double *restrict y) {
     uint64_t bad = 0;
@@ -516,16 +523,33 @@ RC_KERNEL static uint64_t block_rule(size_t m, double sigma, const double *area,
     return bad;
 }
 
-/* uncharged: dq = q + dq = sigma A */
-RC_KERNEL static void block_rule0(size_t m, double sigma, const double *area, double *dq,
-                                  double *after) {
-    RC_IVDEP
-    for (size_t k = 0; k < m; ++k) {
-        const double d = area[k] * sigma;
-        dq[k] = d;
-        after[k] = d;
+/* uncharged: block_field of the area and dq = q + dq = sigma A, in one pass (measured
+ * faster than two; with charges, one pass is not) */
+#define RC_AREA_RULE0(value)                                                                \
+    for (size_t k = 0; k < m; ++k) {                                                        \
+        const int c = (int)(ir[k] * nvc + iu[k]);                                           \
+        double g;                                                                           \
+        RC_BILINEAR(f, c, s[k], t[k], g);                                                   \
+        const double ar = (value);                                                          \
+        const double d = ar * sigma;                                                        \
+        area[k] = ar;                                                                       \
+        dq[k] = d;                                                                          \
+        after[k] = d;                                                                       \
+    }
+RC_KERNEL static void block_area_rule0(const rc_field *f, size_t m, double nvc, double sigma,
+                                       const double *restrict ir, const double *restrict iu,
+                                       const double *restrict s, const double *restrict t,
+                                       double *area, double *dq, double *after) {
+    const double sign = f->sign;
+    if (sign != 0.0) {
+        RC_IVDEP
+        RC_AREA_RULE0(sign * rc_vexp(g))
+    } else {
+        RC_IVDEP
+        RC_AREA_RULE0(g)
     }
 }
+#undef RC_AREA_RULE0
 
 /* trilinear polynomial of _evaluate_trilinear, in its operation order, of the cells
  * ia * stride_a + ib * stride_b + iu, and its sign * exp */
@@ -563,25 +587,24 @@ RC_KERNEL static void block_area3(const rc_field3 *f, size_t m, double stride_a,
         for (size_t k = 0; k < m; ++k) out[k] = sign * rc_vexp(out[k]);
 }
 
-/* np.maximum / np.minimum of two variables: a NaN in either argument is the result (macros:
- * an inline function compiled without the kernels' options would not vectorize) */
-#define RC_NP_MAX(a, b) ((a) >= (b) ? (a) : ((a) != (a) ? (a) : (b)))
-#define RC_NP_MIN(a, b) ((a) <= (b) ? (a) : ((a) != (a) ? (a) : (b)))
+/* np.maximum(d, lim) / np.minimum(d, lim) where lim is not a NaN (a NaN d is the result):
+ * the limits below are NaN only for a non-finite charge or radius, which fails the call
+ * anyway (macros: the vectorizer takes neither an inline function compiled without the
+ * kernels' options nor the full NaN rule of either argument) */
+#define RC_NP_MAX(d, lim) ((d) < (lim) ? (lim) : (d))
+#define RC_NP_MIN(d, lim) ((d) > (lim) ? (lim) : (d))
 
-/* _pair_transfer_into (pp-condenser law with the breakdown clip) in its operation order;
- * returns nonzero if a charge before is not finite (qa, qb: never NULL) */
-RC_KERNEL static uint64_t block_rule_pp(size_t m, double sigma, const double *restrict area,
-                                        const double *ra, const double *rb, const double *qa,
-                                        const double *qb, double *dq, double *dq_b,
-                                        double *after, double *after_b) {
+/* _pair_transfer_into (pp-condenser law with the breakdown clip) in its operation order
+ * (qa, qb: never NULL) */
+RC_KERNEL static void block_rule_pp(size_t m, double sigma, const double *restrict area,
+                                    const double *ra, const double *rb, const double *qa,
+                                    const double *qb, double *dq, double *dq_b, double *after,
+                                    double *after_b) {
     const double four_pi = 4.0 * 3.141592653589793; /* 4.0 * np.pi */
     const double e_b = 8.8541878128e-12 * 3.0e6;   /* VACUUM_PERMITTIVITY * AIR_BREAKDOWN */
-    uint64_t bad = 0;
     RC_IVDEP
     for (size_t k = 0; k < m; ++k) {
         const double q_a = qa[k], q_b = qb[k];
-        RC_FLAG_NONFINITE(bad, q_a);
-        RC_FLAG_NONFINITE(bad, q_b);
         double area_a = ra[k] * ra[k];
         area_a *= four_pi;
         double area_b = rb[k] * rb[k];
@@ -606,7 +629,6 @@ RC_KERNEL static uint64_t block_rule_pp(size_t m, double sigma, const double *re
         after[k] = q_a + d;
         after_b[k] = q_b - d;
     }
-    return bad;
 }
 
 /* locate one axis for a block: values x -> cell index and fractional position; returns
@@ -638,11 +660,11 @@ static int charge_block(const rc_table *t, size_t m, const double *u, const doub
     uint64_t bad = block_axis(&t->radius, t->policy, m, r, s, ir);
     bad |= block_axis(&t->velocity, t->policy, m, u, tt, iu);
     const double nvc = (double)t->n_v_cells;
-    block_field(&t->area, m, nvc, ir, iu, s, tt, area);
     if (q == NULL) {
-        block_rule0(m, t->sigma, area, dq, after);
+        block_area_rule0(&t->area, m, nvc, t->sigma, ir, iu, s, tt, area, dq, after);
         return bad != 0;
     }
+    block_field(&t->area, m, nvc, ir, iu, s, tt, area);
     double qs[RC_BLOCK];
     block_field(&t->saturation, m, nvc, ir, iu, s, tt, qs);
     bad |= block_rule(m, t->sigma, area, qs, q, dq, after);
@@ -664,8 +686,10 @@ static int charge_block_pp(const rc_table *t, size_t m, const double *u, const d
     const double stride_a = (double)(t->n_b_cells * t->n_v_cells);
     const double stride_b = (double)t->n_v_cells;
     block_area3(&t->area3, m, stride_a, stride_b, ia, ib, iu, s, tt, w, area);
-    bad |= block_rule_pp(m, t->sigma, area, ra, rb, qa ? qa : zero, qb ? qb : zero, dq, dq_b,
-                         after, after_b);
+    qa = qa ? qa : zero;
+    qb = qb ? qb : zero;
+    bad |= any_bad_finite(qa, 0, m) | any_bad_finite(qb, 0, m);
+    block_rule_pp(m, t->sigma, area, ra, rb, qa, qb, dq, dq_b, after, after_b);
     return bad != 0;
 }
 
@@ -932,12 +956,6 @@ RC_KERNEL static size_t count_bad_positive(const double *restrict x, size_t a, s
     return bad;
 }
 
-/* Nonzero if an element of x[a:b] is not finite. */
-RC_KERNEL static uint64_t any_bad_finite(const double *restrict x, size_t a, size_t b) {
-    uint64_t bad = 0;
-    for (size_t k = a; k < b; ++k) RC_FLAG_NONFINITE(bad, x[k]);
-    return bad;
-}
 
 /* _check_chunk: every element finite and > 0. */
 static int check_positive(const rc_table *t, const char *name, const double *x, size_t a,
