@@ -1,9 +1,9 @@
 """The C evaluator (``clients/c``) on ``rctable`` files against ``core/interpolation.py``.
 
 Compiles ``clients/c/roughcharge_table.c`` with the command-line driver
-``clients/c/examples/rc_charge.c`` under ``-fsanitize=address,undefined`` (every run aborts
-on a memory or undefined-behaviour error) and compares its answers on 10⁵+ random
-collisions, on the nodes, inside and out of range, with
+``clients/c/examples/rc_charge.c`` under ``-fsanitize=address,undefined,float-cast-overflow``
+(every run aborts on a memory or undefined-behaviour error), for each kernel variant, and
+compares its answers on 10⁵+ random collisions, on the nodes, inside and out of range, with
 :func:`roughcharge.core.interpolation.charge_collisions`; corrupted and truncated files must
 give an error message and exit status 2, never a crash. The Fortran ``iso_c_binding``
 module is compiled with gfortran and called from a small program.
@@ -60,7 +60,8 @@ def _require(tool: str) -> str:
 
 
 def _build_driver(exe: Path, *defines: str) -> Path:
-    """rc_charge built with -fsanitize=address,undefined (and the given -D options)."""
+    """rc_charge built with -fsanitize=address,undefined,float-cast-overflow (and the given -D
+    options)."""
     gcc = _require("gcc")
     subprocess.run(
         [
@@ -73,7 +74,7 @@ def _build_driver(exe: Path, *defines: str) -> Path:
             "-Werror",
             "-pedantic",
             "-ffp-contract=off",
-            "-fsanitize=address,undefined",
+            "-fsanitize=address,undefined,float-cast-overflow",
             "-fno-sanitize-recover=all",
             *defines,
             f"-I{CDIR}",

@@ -511,7 +511,7 @@ RC_KERNEL static uint64_t block_rule(size_t m, double sigma, const double *area,
     RC_IVDEP
     for (size_t k = 0; k < m; ++k) {
         double d = area[k] * sigma;
-        double factor = q[k] / qs[k];
+        double factor = q[k] / (qs[k] != 0 ? qs[k] : 1.0); /* no division by zero */
         factor = 1.0 - factor;
         factor = qs[k] != 0 ? factor : 1.0;
         d *= factor;
