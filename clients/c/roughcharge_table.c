@@ -15,21 +15,39 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* Vector maths: with GCC on x86-64 glibc the block kernels below are compiled twice (AVX2 and
- * baseline SSE2, chosen at load time) and their loops over log/exp call glibc's libmvec
- * (_ZGV*_log/_exp, linked through libm; < 4 ulp). Other compilers: plain C99 loops. */
+/* Vector maths: with GCC on x86-64 glibc the block kernels below are compiled three times
+ * (AVX-512F, AVX2 and baseline SSE2, chosen at load time), with the vectorizer on (whatever
+ * -O level the caller compiles with), no fused multiply-add and -fno-trapping-math (it lets
+ * selects between computed values vectorize; the values are those of IEEE arithmetic all
+ * the same), and their loops over log/exp call glibc's libmvec (_ZGV*_log/_exp, linked
+ * through libm; < 4 ulp). -DRC_TARGET='"avx2"' (or any GCC target) builds that one variant
+ * only: the tests check each against Python. Other compilers: plain C99 loops. */
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__)
 /* libm's log and exp under other names, declared pure (as with -fno-math-errno) and with
  * their libmvec variants, so that the vectorizer may call those */
 extern double rc_vlog(double) __asm__("log") __attribute__((simd("notinbranch"), const, nothrow));
 extern double rc_vexp(double) __asm__("exp") __attribute__((simd("notinbranch"), const, nothrow));
-#define RC_KERNEL __attribute__((target_clones("avx2", "default"), optimize("tree-vectorize")))
+#ifdef RC_TARGET
+#define RC_TARGETS target(RC_TARGET)
+#else
+#define RC_TARGETS target_clones("avx512f", "avx2", "default")
+#endif
+#define RC_KERNEL                                                                          \
+    __attribute__((RC_TARGETS, optimize("tree-vectorize", "vect-cost-model=dynamic",      \
+                                        "fp-contract=off", "no-trapping-math")))
+/* no dependence between iterations: lets the loops over the caller's arrays vectorize
+ * without versioning for aliasing (an output may still be the same array as an input) */
+#define RC_IVDEP _Pragma("GCC ivdep")
 #else
 #define rc_vlog log
 #define rc_vexp exp
 #define RC_KERNEL
+#define RC_IVDEP
 #endif
 #define RC_BLOCK 256
+#define RC_PREFETCH_MIN 65536u /* batches beyond L2: prefetch the arrays RC_AHEAD blocks on */
+#define RC_AHEAD 2
+#define RC_ROUND 6755399441055744.0 /* 1.5 * 2^52: x + RC_ROUND - RC_ROUND rounds x */
 #define RC_COUNT_MAX 34 /* non-uniform axes up to this many nodes: branch-free location */
 
 #define RC_MAGIC "RCTABLE"
@@ -324,120 +342,226 @@ static int field3_init(rc_field3 *f, const double *values, size_t na, size_t nb,
     return 0;
 }
 
-/* _evaluate_cells for one query. */
-static inline double field_eval(const rc_field *f, size_t cell, double s, double t) {
-    double tmp = f->c3[cell];
-    tmp *= s;
-    tmp += f->c2[cell];
-    tmp *= t;
-    tmp += f->c0[cell];
-    double out = f->c1[cell];
-    out *= s;
-    out += tmp;
-    if (f->sign != 0.0) {
-        out = exp(out);
-        if (f->sign < 0) out = -out;
-    }
-    return out;
-}
-
 /* ------------------------------------------------------------------ block kernels */
 
-/* y[k] = log(x[k]) */
-RC_KERNEL static void block_log(size_t m, const double *restrict x, double *restrict y) {
-    for (size_t k = 0; k < m; ++k) y[k] = rc_vlog(x[k]);
+/* The kernels work on blocks of at most RC_BLOCK queries, so that their scratch arrays stay
+ * in L1, in few passes (logarithm and cell location of one axis; interpolation, exp and
+ * charge rule of all fields), each a loop that GCC vectorizes. Queries are not validated
+ * before: every kernel is safe on any double (a NaN, an infinity, zero or a negative value
+ * gives some cell inside the table, never an index out of bounds) and the block reports
+ * whether an input was invalid, so that the caller runs the exact checks, in the order of
+ * the Python code, only for a chunk that holds one. The clamps are written so that a NaN
+ * gives the lower end (np.clip and the limits below are unchanged on numbers). */
+
+/* Flags of invalid values, ORed into a uint64_t (integer operations on the bits vectorize
+ * on every target, a count of compares does not with SSE2). RC_FLAG_NONFINITE: the bits of
+ * x - x, 0 where x is finite, those of a NaN otherwise. RC_FLAG_NOT_POSITIVE: also the sign
+ * bit of bits(x) | (bits(x) - 1), set where x <= 0 (-0 and +0 included); so the flag is 0 if
+ * and only if x is finite and > 0. */
+#define RC_FLAG_NONFINITE(bad, x)                                                           \
+    do {                                                                                    \
+        const double f_ = (x) - (x);                                                        \
+        uint64_t b_;                                                                        \
+        memcpy(&b_, &f_, sizeof b_);                                                        \
+        (bad) |= b_;                                                                        \
+    } while (0)
+#define RC_FLAG_NOT_POSITIVE(bad, x)                                                        \
+    do {                                                                                    \
+        const double x_ = (x), f_ = x_ - x_;                                                \
+        uint64_t b_, xb_;                                                                   \
+        memcpy(&b_, &f_, sizeof b_);                                                        \
+        memcpy(&xb_, &x_, sizeof xb_);                                                      \
+        (bad) |= b_ | ((xb_ | (xb_ - 1u)) & 0x8000000000000000u);                           \
+    } while (0)
+
+/* Nonzero if an element of x[a:b] is not finite. */
+RC_KERNEL static uint64_t any_bad_finite(const double *restrict x, size_t a, size_t b) {
+    uint64_t bad = 0;
+    for (size_t k = a; k < b; ++k) RC_FLAG_NONFINITE(bad, x[k]);
+    return bad;
 }
 
-/* axis_locate on a block of logarithms (lv is overwritten by t) */
-RC_KERNEL static void block_locate_uniform(const rc_axis *a, int policy, size_t m,
-                                           double *restrict lv, int *restrict idx) {
-    const double lo = a->lo, hi = a->hi, inv = a->inv_step, top = (double)(a->n - 2);
+/* y[k] = log(x[k]); returns nonzero if an x[k] is not finite and > 0 */
+RC_KERNEL static uint64_t block_log(size_t m, const double *restrict x, double *restrict y) {
+    uint64_t bad = 0;
+    for (size_t k = 0; k < m; ++k) {
+        RC_FLAG_NOT_POSITIVE(bad, x[k]);
+        y[k] = rc_vlog(x[k]);
+    }
+    return bad;
+}
+
+/* axis_locate of log(x[k]) on a uniform axis: cell idx[k] and fractional position pos[k];
+ * returns nonzero if an x[k] is not finite and > 0 */
+RC_KERNEL static uint64_t block_locate_uniform(const rc_axis *a, int policy, size_t m,
+                                               const double *restrict x, double *restrict pos,
+                                               double *restrict idx) {
+    const double lo = a->lo, inv = a->inv_step, top = (double)(a->n - 2);
     const int clip = policy != POLICY_EXTRAPOLATE;
+    const double clip_lo = clip ? lo : -INFINITY, clip_hi = clip ? a->hi : INFINITY;
+    uint64_t bad = 0;
     for (size_t k = 0; k < m; ++k) {
-        double v = lv[k];
-        if (clip) {
-            v = v < lo ? lo : v;
-            v = v > hi ? hi : v;
-        }
-        double pos = v;
-        pos -= lo;
-        pos *= inv;
-        /* floor(pos), then min(., top) [and max(., 0) when extrapolating]: pos is first
-           limited to [-1, top + 1] so the integer conversion is exact and defined */
-        double p = pos < -1.0 ? -1.0 : pos;
-        p = p > top + 1.0 ? top + 1.0 : p;
-        double cellf = (double)(int)p;
-        cellf = cellf > p ? cellf - 1.0 : cellf;
+        RC_FLAG_NOT_POSITIVE(bad, x[k]);
+        double v = rc_vlog(x[k]);
+        v = v > clip_lo ? v : clip_lo;
+        v = v < clip_hi ? v : clip_hi;
+        double p = v;
+        p -= lo;
+        p *= inv;
+        /* floor(p), then min(., top) [and max(., 0) when extrapolating]; p is first limited
+           to [-1, top + 1] (a NaN to -1) so that the integer conversion is defined; floor by
+           rounding to an integer with 1.5 * 2^52 (exact in that range), then one down if
+           above (the baseline SSE2 has no vector floor) */
+        double lim = p > -1.0 ? p : -1.0;
+        lim = lim < top + 1.0 ? lim : top + 1.0;
+        double cellf = lim + RC_ROUND;
+        cellf -= RC_ROUND;
+        cellf -= cellf > lim ? 1.0 : 0.0;
         cellf = cellf < top ? cellf : top;
-        cellf = clip ? cellf : (cellf > 0.0 ? cellf : 0.0);
-        pos -= cellf;
-        lv[k] = pos;
-        idx[k] = (int)cellf;
+        cellf = cellf > 0.0 ? cellf : 0.0; /* a no-op when clipped */
+        p -= cellf;
+        pos[k] = p;
+        idx[k] = cellf;
     }
+    return bad;
 }
 
-/* axis_locate on a block of logarithms of a non-uniform axis of at most RC_COUNT_MAX nodes:
- * searchsorted(log_nodes, lv, "right") - 1 clipped to [0, n - 2] is the number of inner nodes
- * 1 ... n-2 that are <= lv (lv is overwritten by t) */
-RC_KERNEL static void block_locate_count(const rc_axis *a, int policy, size_t m,
-                                         double *restrict lv, int *restrict idx) {
-    const double lo = a->lo, hi = a->hi;
+/* axis_locate of log(x[k]) on a non-uniform axis of at most RC_COUNT_MAX nodes:
+ * searchsorted(log_nodes, lv, "right") - 1 clipped to [0, n - 2] is the number of inner
+ * nodes 1 ... n-2 that are <= lv; the node and the inverse cell width are selected along,
+ * without gathers; returns nonzero if an x[k] is not finite and > 0 */
+RC_KERNEL static uint64_t block_locate_count(const rc_axis *a, int policy, size_t m,
+                                             const double *restrict x, double *restrict pos,
+                                             double *restrict idx) {
+    const int clip = policy != POLICY_EXTRAPOLATE;
+    const double clip_lo = clip ? a->lo : -INFINITY, clip_hi = clip ? a->hi : INFINITY;
     const double *ln = a->log_nodes, *iw = a->inv_width;
-    if (policy != POLICY_EXTRAPOLATE)
-        for (size_t k = 0; k < m; ++k) {
-            double v = lv[k];
-            v = v < lo ? lo : v;
-            lv[k] = v > hi ? hi : v;
-        }
-    for (size_t k = 0; k < m; ++k) idx[k] = 0;
+    double base[RC_BLOCK], width[RC_BLOCK];
+    uint64_t bad = 0;
+    for (size_t k = 0; k < m; ++k) {
+        RC_FLAG_NOT_POSITIVE(bad, x[k]);
+        double v = rc_vlog(x[k]);
+        v = v > clip_lo ? v : clip_lo;
+        pos[k] = v < clip_hi ? v : clip_hi;
+        idx[k] = 0.0;
+        base[k] = ln[0];
+        width[k] = iw[0];
+    }
     for (size_t j = 1; j + 1 < a->n; ++j) {
-        const double node = ln[j];
-        for (size_t k = 0; k < m; ++k) idx[k] += lv[k] >= node;
+        const double node = ln[j], w = iw[j];
+        for (size_t k = 0; k < m; ++k) {
+            const int above = pos[k] >= node;
+            idx[k] += above ? 1.0 : 0.0;
+            base[k] = above ? node : base[k];
+            width[k] = above ? w : width[k];
+        }
     }
     for (size_t k = 0; k < m; ++k) {
-        double pos = lv[k];
-        pos -= ln[idx[k]];
-        pos *= iw[idx[k]];
-        lv[k] = pos;
+        double p = pos[k];
+        p -= base[k];
+        p *= width[k];
+        pos[k] = p;
     }
+    return bad;
 }
 
-/* sign * exp(g) of a one-signed field, in place */
-RC_KERNEL static void block_exp(size_t m, double sign, double *restrict g) {
-    if (sign > 0) {
-        for (size_t k = 0; k < m; ++k) g[k] = rc_vexp(g[k]);
+/* _evaluate_cells of one field at cell c, before exp: ((c3 s + c2) t + c0) + c1 s */
+#define RC_BILINEAR(f, c, s, t, out)                                                        \
+    do {                                                                                    \
+        double tmp_ = (f)->c3[c];                                                           \
+        tmp_ *= (s);                                                                        \
+        tmp_ += (f)->c2[c];                                                                 \
+        tmp_ *= (t);                                                                        \
+        tmp_ += (f)->c0[c];                                                                 \
+        double o_ = (f)->c1[c];                                                             \
+        o_ *= (s);                                                                          \
+        o_ += tmp_;                                                                         \
+        (out) = o_;                                                                         \
+    } while (0)
+
+/* the values of field f at the cells ir * nvc + iu: sign * exp(g) of a one-signed field
+ * (sign +-1: exact), g otherwise (two loops: a call under a condition does not vectorize) */
+RC_KERNEL static void block_field(const rc_field *f, size_t m, double nvc,
+                                  const double *restrict ir, const double *restrict iu,
+                                  const double *restrict s, const double *restrict t,
+                                  double *restrict out) {
+    const double sign = f->sign;
+    if (sign != 0.0) {
+        for (size_t k = 0; k < m; ++k) {
+            const int c = (int)(ir[k] * nvc + iu[k]);
+            double g;
+            RC_BILINEAR(f, c, s[k], t[k], g);
+            out[k] = sign * rc_vexp(g);
+        }
     } else {
-        for (size_t k = 0; k < m; ++k) g[k] = -rc_vexp(g[k]);
+        for (size_t k = 0; k < m; ++k) {
+            const int c = (int)(ir[k] * nvc + iu[k]);
+            RC_BILINEAR(f, c, s[k], t[k], out[k]);
+        }
     }
 }
 
-/* bilinear polynomial of _evaluate_cells, before exp */
-RC_KERNEL static void block_poly(const rc_field *f, size_t m, const int *restrict cell,
-                                 const double *restrict s, const double *restrict t,
-                                 double *restrict out) {
-    const double *c0 = f->c0, *c1 = f->c1, *c2 = f->c2, *c3 = f->c3;
+/* the charge rule of charge_collisions: dq = sigma A (1 - q/q_inf) (the factor is 1 where
+ * q_inf == 0) and q + dq; returns nonzero if a q + dq is not finite (a non-finite q
+ * included) */
+RC_KERNEL static uint64_t block_rule(size_t m, double sigma, const double *area,
+                                     const double *restrict qs, const double *q, double *dq,
+                                     double *after) {
+    uint64_t bad = 0;
+    RC_IVDEP
     for (size_t k = 0; k < m; ++k) {
-        const int c = cell[k];
-        double tmp = c3[c];
-        tmp *= s[k];
-        tmp += c2[c];
-        tmp *= t[k];
-        tmp += c0[c];
-        double o = c1[c];
-        o *= s[k];
-        o += tmp;
-        out[k] = o;
+        double d = area[k] * sigma;
+        double factor = q[k] / (qs[k] != 0 ? qs[k] : 1.0); /* no division by zero */
+        factor = 1.0 - factor;
+        factor = qs[k] != 0 ? factor : 1.0;
+        d *= factor;
+        const double a = q[k] + d;
+        dq[k] = d;
+        after[k] = a;
+        RC_FLAG_NONFINITE(bad, a);
     }
+    return bad;
 }
 
-/* trilinear polynomial of _evaluate_trilinear, before exp, in its operation order */
-RC_KERNEL static void block_poly3(const rc_field3 *f, size_t m, const int *restrict cell,
+/* uncharged: block_field of the area and dq = q + dq = sigma A, in one pass (measured
+ * faster than two; with charges, one pass is not) */
+#define RC_AREA_RULE0(value)                                                                \
+    for (size_t k = 0; k < m; ++k) {                                                        \
+        const int c = (int)(ir[k] * nvc + iu[k]);                                           \
+        double g;                                                                           \
+        RC_BILINEAR(f, c, s[k], t[k], g);                                                   \
+        const double ar = (value);                                                          \
+        const double d = ar * sigma;                                                        \
+        area[k] = ar;                                                                       \
+        dq[k] = d;                                                                          \
+        after[k] = d;                                                                       \
+    }
+RC_KERNEL static void block_area_rule0(const rc_field *f, size_t m, double nvc, double sigma,
+                                       const double *restrict ir, const double *restrict iu,
+                                       const double *restrict s, const double *restrict t,
+                                       double *area, double *dq, double *after) {
+    const double sign = f->sign;
+    if (sign != 0.0) {
+        RC_IVDEP
+        RC_AREA_RULE0(sign * rc_vexp(g))
+    } else {
+        RC_IVDEP
+        RC_AREA_RULE0(g)
+    }
+}
+#undef RC_AREA_RULE0
+
+/* trilinear polynomial of _evaluate_trilinear, in its operation order, of the cells
+ * ia * stride_a + ib * stride_b + iu, and its sign * exp */
+RC_KERNEL static void block_area3(const rc_field3 *f, size_t m, double stride_a,
+                                  double stride_b, const double *restrict ia,
+                                  const double *restrict ib, const double *restrict iu,
                                   const double *restrict s, const double *restrict t,
                                   const double *restrict w, double *restrict out) {
     const double *c0 = f->c[0], *c1 = f->c[1], *c2 = f->c[2], *c3 = f->c[3];
     const double *c4 = f->c[4], *c5 = f->c[5], *c6 = f->c[6], *c7 = f->c[7];
     for (size_t k = 0; k < m; ++k) {
-        const int c = cell[k];
+        const int c = (int)(ia[k] * stride_a + ib[k] * stride_b + iu[k]);
         double tmp = c7[c];
         tmp *= w[k];
         tmp += c4[c];
@@ -458,101 +582,29 @@ RC_KERNEL static void block_poly3(const rc_field3 *f, size_t m, const int *restr
         o += c0[c];
         out[k] = o;
     }
+    const double sign = f->sign;
+    if (sign != 0.0)
+        for (size_t k = 0; k < m; ++k) out[k] = sign * rc_vexp(out[k]);
 }
 
-/* locate one axis for a block: values x -> cell index and fractional position */
-static void block_axis(const rc_axis *a, int policy, size_t m, const double *x, double *pos,
-                       int *idx) {
-    if (a->n == 1) {
-        for (size_t k = 0; k < m; ++k) {
-            idx[k] = 0;
-            pos[k] = 0.0;
-        }
-        return;
-    }
-    block_log(m, x, pos);
-    if (a->uniform) {
-        block_locate_uniform(a, policy, m, pos, idx);
-        return;
-    }
-    if (a->n <= RC_COUNT_MAX) {
-        block_locate_count(a, policy, m, pos, idx);
-        return;
-    }
-    for (size_t k = 0; k < m; ++k) {
-        size_t i;
-        axis_locate(a, policy, pos[k], &i, &pos[k]);
-        idx[k] = (int)i;
-    }
-}
+/* np.maximum(d, lim) / np.minimum(d, lim) where lim is not a NaN (a NaN d is the result):
+ * the limits below are NaN only for a non-finite charge or radius, which fails the call
+ * anyway (macros: the vectorizer takes neither an inline function compiled without the
+ * kernels' options nor the full NaN rule of either argument) */
+#define RC_NP_MAX(d, lim) ((d) < (lim) ? (lim) : (d))
+#define RC_NP_MIN(d, lim) ((d) > (lim) ? (lim) : (d))
 
-/* charge_collisions for m <= RC_BLOCK validated queries */
-static void charge_block(const rc_table *t, size_t m, const double *u, const double *r,
-                         const double *q, double *dq, double *area, double *after) {
-    double s[RC_BLOCK], tt[RC_BLOCK], qs[RC_BLOCK];
-    int ir[RC_BLOCK], iu[RC_BLOCK], cell[RC_BLOCK];
-    block_axis(&t->radius, t->policy, m, r, s, ir);
-    block_axis(&t->velocity, t->policy, m, u, tt, iu);
-    const int nvc = (int)t->n_v_cells;
-    for (size_t k = 0; k < m; ++k) {
-        int c = ir[k] * nvc;
-        c += iu[k];
-        cell[k] = c;
-    }
-    block_poly(&t->area, m, cell, s, tt, area);
-    if (t->area.sign != 0.0) block_exp(m, t->area.sign, area);
-    const double sigma = t->sigma;
-    if (q == NULL) {
-        for (size_t k = 0; k < m; ++k) {
-            dq[k] = area[k] * sigma;
-            after[k] = dq[k];
-        }
-        return;
-    }
-    block_poly(&t->saturation, m, cell, s, tt, qs);
-    if (t->saturation.sign != 0.0) block_exp(m, t->saturation.sign, qs);
-    for (size_t k = 0; k < m; ++k) {
-        double d = area[k] * sigma;
-        double factor = 1.0;
-        if (qs[k] != 0) {
-            factor = q[k] / qs[k];
-            factor = 1.0 - factor;
-        }
-        d *= factor;
-        dq[k] = d;
-        after[k] = q[k] + d;
-    }
-}
-
-/* np.maximum / np.minimum: a NaN in either argument is the result */
-static inline double np_max(double a, double b) { return (a >= b || a != a) ? a : b; }
-static inline double np_min(double a, double b) { return (a <= b || a != a) ? a : b; }
-
-/* charge_pair_collisions (mean mode) for m <= RC_BLOCK validated queries: the area by
- * _evaluate_trilinear, then _pair_transfer_into (pp-condenser law with the breakdown
- * clip), in the same operation order */
-static void charge_block_pp(const rc_table *t, size_t m, const double *u, const double *ra,
-                            const double *rb, const double *qa, const double *qb, double *dq,
-                            double *dq_b, double *area, double *after, double *after_b) {
-    double s[RC_BLOCK], tt[RC_BLOCK], w[RC_BLOCK];
-    int ia[RC_BLOCK], ib[RC_BLOCK], iu[RC_BLOCK], cell[RC_BLOCK];
-    block_axis(&t->radius, t->policy, m, ra, s, ia);
-    block_axis(&t->radius_b, t->policy, m, rb, tt, ib);
-    block_axis(&t->velocity, t->policy, m, u, w, iu);
-    const int stride_a = (int)(t->n_b_cells * t->n_v_cells), stride_b = (int)t->n_v_cells;
-    for (size_t k = 0; k < m; ++k) {
-        int c = ia[k] * stride_a;
-        c += ib[k] * stride_b;
-        c += iu[k];
-        cell[k] = c;
-    }
-    block_poly3(&t->area3, m, cell, s, tt, w, area);
-    if (t->area3.sign != 0.0) block_exp(m, t->area3.sign, area);
+/* _pair_transfer_into (pp-condenser law with the breakdown clip) in its operation order
+ * (qa, qb: never NULL) */
+RC_KERNEL static void block_rule_pp(size_t m, double sigma, const double *restrict area,
+                                    const double *ra, const double *rb, const double *qa,
+                                    const double *qb, double *dq, double *dq_b, double *after,
+                                    double *after_b) {
     const double four_pi = 4.0 * 3.141592653589793; /* 4.0 * np.pi */
     const double e_b = 8.8541878128e-12 * 3.0e6;   /* VACUUM_PERMITTIVITY * AIR_BREAKDOWN */
-    const double sigma = t->sigma;
+    RC_IVDEP
     for (size_t k = 0; k < m; ++k) {
-        const double q_a = qa ? qa[k] : 0.0, q_b = qb ? qb[k] : 0.0;
+        const double q_a = qa[k], q_b = qb[k];
         double area_a = ra[k] * ra[k];
         area_a *= four_pi;
         double area_b = rb[k] * rb[k];
@@ -565,15 +617,80 @@ static void charge_block_pp(const rc_table *t, size_t m, const double *u, const 
         area_b *= e_b; /* cap_b */
         double lim = -area_a;
         lim -= q_a;
-        d = np_max(d, lim);
-        d = np_max(d, q_b - area_b);
-        d = np_min(d, area_a - q_a);
-        d = np_min(d, q_b + area_b);
+        d = RC_NP_MAX(d, lim);
+        lim = q_b - area_b;
+        d = RC_NP_MAX(d, lim);
+        lim = area_a - q_a;
+        d = RC_NP_MIN(d, lim);
+        lim = q_b + area_b;
+        d = RC_NP_MIN(d, lim);
         dq[k] = d;
         dq_b[k] = -d;
         after[k] = q_a + d;
         after_b[k] = q_b - d;
     }
+}
+
+/* locate one axis for a block: values x -> cell index and fractional position; returns
+ * nonzero if an x is not finite and > 0 */
+static uint64_t block_axis(const rc_axis *a, int policy, size_t m, const double *x,
+                           double *pos, double *idx) {
+    if (a->n > 1 && a->uniform) return block_locate_uniform(a, policy, m, x, pos, idx);
+    if (a->n > 1 && a->n <= RC_COUNT_MAX) return block_locate_count(a, policy, m, x, pos, idx);
+    const uint64_t bad = block_log(m, x, pos);
+    if (a->n == 1) {
+        memset(idx, 0, m * sizeof *idx);
+        memset(pos, 0, m * sizeof *pos);
+    } else {
+        for (size_t k = 0; k < m; ++k) {
+            size_t i;
+            axis_locate(a, policy, pos[k], &i, &pos[k]);
+            idx[k] = (double)i;
+        }
+    }
+    return bad;
+}
+
+/* charge_collisions for m <= RC_BLOCK queries; returns nonzero if a radius or a velocity is
+ * not finite and > 0 or a charge after is not finite (the outputs are then unspecified) */
+static int charge_block(const rc_table *t, size_t m, const double *u, const double *r,
+                        const double *q, double *dq, double *area, double *after) {
+    double s[RC_BLOCK], tt[RC_BLOCK];
+    double ir[RC_BLOCK], iu[RC_BLOCK]; /* cell indices (as doubles: they vectorize along) */
+    uint64_t bad = block_axis(&t->radius, t->policy, m, r, s, ir);
+    bad |= block_axis(&t->velocity, t->policy, m, u, tt, iu);
+    const double nvc = (double)t->n_v_cells;
+    if (q == NULL) {
+        block_area_rule0(&t->area, m, nvc, t->sigma, ir, iu, s, tt, area, dq, after);
+        return bad != 0;
+    }
+    block_field(&t->area, m, nvc, ir, iu, s, tt, area);
+    double qs[RC_BLOCK];
+    block_field(&t->saturation, m, nvc, ir, iu, s, tt, qs);
+    bad |= block_rule(m, t->sigma, area, qs, q, dq, after);
+    return bad != 0;
+}
+
+/* charge_pair_collisions (mean mode) for m <= RC_BLOCK queries: the area by
+ * _evaluate_trilinear, then _pair_transfer_into; returns nonzero if a radius or velocity is
+ * not finite and > 0 or a charge before is not finite (the outputs are then unspecified) */
+static int charge_block_pp(const rc_table *t, size_t m, const double *u, const double *ra,
+                           const double *rb, const double *qa, const double *qb, double *dq,
+                           double *dq_b, double *area, double *after, double *after_b) {
+    static const double zero[RC_BLOCK]; /* the charge of an uncharged body */
+    double s[RC_BLOCK], tt[RC_BLOCK], w[RC_BLOCK];
+    double ia[RC_BLOCK], ib[RC_BLOCK], iu[RC_BLOCK]; /* cell indices */
+    uint64_t bad = block_axis(&t->radius, t->policy, m, ra, s, ia);
+    bad |= block_axis(&t->radius_b, t->policy, m, rb, tt, ib);
+    bad |= block_axis(&t->velocity, t->policy, m, u, w, iu);
+    const double stride_a = (double)(t->n_b_cells * t->n_v_cells);
+    const double stride_b = (double)t->n_v_cells;
+    block_area3(&t->area3, m, stride_a, stride_b, ia, ib, iu, s, tt, w, area);
+    qa = qa ? qa : zero;
+    qb = qb ? qb : zero;
+    bad |= any_bad_finite(qa, 0, m) | any_bad_finite(qb, 0, m);
+    block_rule_pp(m, t->sigma, area, ra, rb, qa, qb, dq, dq_b, after, after_b);
+    return bad != 0;
 }
 
 /* ------------------------------------------------------------------ open / close */
@@ -835,16 +952,10 @@ static int fail(const rc_table *t, const char *fmt, ...) {
 /* Number of elements of x[a:b] that are not finite and > 0 (a branch-free pass). */
 RC_KERNEL static size_t count_bad_positive(const double *restrict x, size_t a, size_t b) {
     size_t bad = 0;
-    for (size_t k = a; k < b; ++k) bad += !(x[k] > 0 && x[k] < INFINITY);
+    for (size_t k = a; k < b; ++k) bad += !((x[k] > 0) & (x[k] < INFINITY));
     return bad;
 }
 
-/* Number of non-finite elements of x[a:b]. */
-RC_KERNEL static size_t count_bad_finite(const double *restrict x, size_t a, size_t b) {
-    size_t bad = 0;
-    for (size_t k = a; k < b; ++k) bad += !(x[k] - x[k] == 0);
-    return bad;
-}
 
 /* _check_chunk: every element finite and > 0. */
 static int check_positive(const rc_table *t, const char *name, const double *x, size_t a,
@@ -853,6 +964,14 @@ static int check_positive(const rc_table *t, const char *name, const double *x, 
     for (size_t k = a; k < b; ++k)
         if (!(x[k] > 0 && x[k] < INFINITY))
             return fail(t, "%s[%zu]: must be finite and > 0, got %.17g", name, k, x[k]);
+    return 0;
+}
+
+/* _flat_charge: every element finite (x may be NULL: uncharged). */
+static int check_finite(const rc_table *t, const char *name, const double *x, size_t n) {
+    if (x == NULL || any_bad_finite(x, 0, n) == 0) return 0;
+    for (size_t k = 0; k < n; ++k)
+        if (!isfinite(x[k])) return fail(t, "%s[%zu]: must be finite, got %.17g", name, k, x[k]);
     return 0;
 }
 
@@ -867,6 +986,36 @@ static int check_range(const rc_table *t, const rc_axis *ax, const double *x, si
     return 0;
 }
 
+/* Prefetch the block at k + RC_AHEAD * RC_BLOCK of the n_in input and n_out output arrays
+ * (outputs for writing: the stores then do not wait for their cache lines); a no-op near the
+ * end of the batch and for batches that fit in cache (where it would only cost). */
+static void prefetch_ahead(size_t n, size_t k, const double *const *in, int n_in,
+                           double *const *out, int n_out) {
+#if defined(__GNUC__)
+    const size_t at = k + RC_AHEAD * RC_BLOCK;
+    if (n < RC_PREFETCH_MIN || at + RC_BLOCK > n) return;
+    for (size_t j = 0; j < RC_BLOCK; j += 64 / sizeof(double)) {
+        for (int i = 0; i < n_in; ++i)
+            if (in[i] != NULL) __builtin_prefetch(in[i] + at + j, 0);
+        for (int i = 0; i < n_out; ++i) __builtin_prefetch(out[i] + at + j, 1);
+    }
+#else
+    (void)n, (void)k, (void)in, (void)n_in, (void)out, (void)n_out;
+#endif
+}
+
+/* charge_collisions' checks of the chunk [a, b), in its order */
+static int check_chunk(const rc_table *t, const double *u, const double *r, size_t a, size_t b) {
+    return check_positive(t, "radius_m", r, a, b) ||
+           check_positive(t, "normal_velocity_m_s", u, a, b) ||
+           (t->policy == POLICY_ERROR &&
+            (check_range(t, &t->radius, r, a, b) || check_range(t, &t->velocity, u, a, b)));
+}
+
+/* Under the policy "error" the checks precede the computing of each chunk, as in Python.
+ * Otherwise a chunk is computed first and its blocks report whether an input was invalid (or
+ * a charge after not finite); only then the exact checks run, in Python's order: the charges
+ * before of the whole batch, then the chunk's radii and velocities, then the charge rule. */
 int rc_table_charge(const rc_table *t, size_t n, const double *normal_velocity_m_s,
                     const double *radius_m, const double *charge_C, double *delta_charge_C,
                     double *real_contact_area_m2, double *charge_after_C) {
@@ -879,44 +1028,48 @@ int rc_table_charge(const rc_table *t, size_t n, const double *normal_velocity_m
     if (t->kind != 0)
         return fail(t, "rc_table_charge: a particle-particle table; use rc_table_charge_pp");
     const double *u = normal_velocity_m_s, *r = radius_m, *q = charge_C;
-    if (q != NULL) {
-        if (!t->has_saturation) return fail(t, "table: missing array 'saturation_charge_C_mean'");
-        if (count_bad_finite(q, 0, n) != 0)
-            for (size_t k = 0; k < n; ++k)
-                if (!isfinite(q[k]))
-                    return fail(t, "charge_C[%zu]: must be finite, got %.17g", k, q[k]);
-    }
+    if (q != NULL && !t->has_saturation)
+        return fail(t, "table: missing array 'saturation_charge_C_mean'");
+    const int strict = t->policy == POLICY_ERROR;
+    if (strict && check_finite(t, "charge_C", q, n)) return 1;
+    const double *const in[3] = {u, r, q};
+    double *const out[3] = {delta_charge_C, real_contact_area_m2, charge_after_C};
     for (size_t a = 0; a < n; a += RC_CHUNK) {
         const size_t b = n - a < RC_CHUNK ? n : a + RC_CHUNK;
-        if (check_positive(t, "radius_m", r, a, b) ||
-            check_positive(t, "normal_velocity_m_s", u, a, b))
-            return 1;
-        if (t->policy == POLICY_ERROR &&
-            (check_range(t, &t->radius, r, a, b) || check_range(t, &t->velocity, u, a, b)))
-            return 1;
+        if (strict && check_chunk(t, u, r, a, b)) return 1;
+        int bad = 0;
         for (size_t k = a; k < b; k += RC_BLOCK) {
             const size_t m = b - k < RC_BLOCK ? b - k : RC_BLOCK;
-            charge_block(t, m, u + k, r + k, q ? q + k : NULL, delta_charge_C + k,
-                         real_contact_area_m2 + k, charge_after_C + k);
+            prefetch_ahead(n, k, in, 3, out, 3);
+            bad |= charge_block(t, m, u + k, r + k, q ? q + k : NULL, delta_charge_C + k,
+                                real_contact_area_m2 + k, charge_after_C + k);
         }
-        if (q != NULL && count_bad_finite(charge_after_C, a, b) != 0)
-            for (size_t k = a; k < b; ++k)
-                if (!isfinite(charge_after_C[k]))
-                    return fail(t, "charge_C[%zu]: %.17g C overflows the charge rule "
-                                   "(|q/q_inf| too large)",
-                                k, q[k]);
+        if (bad == 0) continue;
+        if (check_finite(t, "charge_C", q, n) || check_chunk(t, u, r, a, b)) return 1;
+        for (size_t k = a; k < b; ++k)
+            if (!isfinite(charge_after_C[k]))
+                return fail(t, "charge_C[%zu]: %.17g C overflows the charge rule "
+                               "(|q/q_inf| too large)",
+                            k, q[k]);
     }
     return 0;
 }
 
-/* _flat_charge: every element finite (x may be NULL: uncharged). */
-static int check_finite(const rc_table *t, const char *name, const double *x, size_t n) {
-    if (x == NULL || count_bad_finite(x, 0, n) == 0) return 0;
-    for (size_t k = 0; k < n; ++k)
-        if (!isfinite(x[k])) return fail(t, "%s[%zu]: must be finite, got %.17g", name, k, x[k]);
-    return 0;
+/* charge_pair_collisions' checks of the chunk [a, b): axis by axis, validity then range */
+static int check_chunk_pp(const rc_table *t, const double *u, const double *ra, const double *rb,
+                          size_t a, size_t b) {
+    const int strict = t->policy == POLICY_ERROR;
+    return check_positive(t, "radius_m", ra, a, b) ||
+           (strict && check_range(t, &t->radius, ra, a, b)) ||
+           check_positive(t, "radius_b_m", rb, a, b) ||
+           (strict && check_range(t, &t->radius_b, rb, a, b)) ||
+           check_positive(t, "normal_velocity_m_s", u, a, b) ||
+           (strict && check_range(t, &t->velocity, u, a, b));
 }
 
+/* As rc_table_charge: the checks first under the policy "error", otherwise only for a chunk
+ * whose blocks report an invalid input (the charges before of the whole batch, then the
+ * chunk's axes). */
 int rc_table_charge_pp(const rc_table *t, size_t n, const double *normal_velocity_m_s,
                        const double *radius_m, const double *radius_b_m, const double *charge_C,
                        const double *charge_b_C, double *delta_charge_C,
@@ -932,24 +1085,28 @@ int rc_table_charge_pp(const rc_table *t, size_t n, const double *normal_velocit
         return fail(t, "rc_table_charge_pp: a particle-wall table; use rc_table_charge");
     const double *u = normal_velocity_m_s, *ra = radius_m, *rb = radius_b_m;
     const double *qa = charge_C, *qb = charge_b_C;
-    if (check_finite(t, "charge_C", qa, n) || check_finite(t, "charge_b_C", qb, n)) return 1;
-    /* charge_pair_collisions checks chunk by chunk, axis by axis: validity, then range */
     const int strict = t->policy == POLICY_ERROR;
+    if (strict && (check_finite(t, "charge_C", qa, n) || check_finite(t, "charge_b_C", qb, n)))
+        return 1;
+    const double *const in[5] = {u, ra, rb, qa, qb};
+    double *const out[5] = {delta_charge_C, delta_charge_b_C, real_contact_area_m2,
+                            charge_after_C, charge_b_after_C};
     for (size_t a = 0; a < n; a += RC_CHUNK) {
         const size_t b = n - a < RC_CHUNK ? n : a + RC_CHUNK;
-        if (check_positive(t, "radius_m", ra, a, b) ||
-            (strict && check_range(t, &t->radius, ra, a, b)) ||
-            check_positive(t, "radius_b_m", rb, a, b) ||
-            (strict && check_range(t, &t->radius_b, rb, a, b)) ||
-            check_positive(t, "normal_velocity_m_s", u, a, b) ||
-            (strict && check_range(t, &t->velocity, u, a, b)))
-            return 1;
+        if (strict && check_chunk_pp(t, u, ra, rb, a, b)) return 1;
+        int bad = 0;
         for (size_t k = a; k < b; k += RC_BLOCK) {
             const size_t m = b - k < RC_BLOCK ? b - k : RC_BLOCK;
-            charge_block_pp(t, m, u + k, ra + k, rb + k, qa ? qa + k : NULL, qb ? qb + k : NULL,
-                            delta_charge_C + k, delta_charge_b_C + k, real_contact_area_m2 + k,
-                            charge_after_C + k, charge_b_after_C + k);
+            prefetch_ahead(n, k, in, 5, out, 5);
+            bad |= charge_block_pp(t, m, u + k, ra + k, rb + k, qa ? qa + k : NULL,
+                                   qb ? qb + k : NULL, delta_charge_C + k, delta_charge_b_C + k,
+                                   real_contact_area_m2 + k, charge_after_C + k,
+                                   charge_b_after_C + k);
         }
+        if (bad != 0 &&
+            (check_finite(t, "charge_C", qa, n) || check_finite(t, "charge_b_C", qb, n) ||
+             check_chunk_pp(t, u, ra, rb, a, b)))
+            return 1;
     }
     return 0;
 }
