@@ -157,24 +157,54 @@ class _Axis:
                 # upper boundary of cell i; +inf for the last cell (never step past it)
                 self.next_guard = np.append(self.log_nodes[1:-1], np.inf)
 
+    def log_max_inside(self, logv: FloatArray) -> float | None:
+        """max(ln x) when every ln x lies in [ln x_0, ln x_(n-1)], else None.
+
+        One pass for each bound; NaN fails both tests, so a chunk that passes holds only
+        finite, positive queries inside the grid (no validation, clipping or flags needed).
+        """
+        if not logv.min() >= self.lo:
+            return None
+        top = logv.max()
+        return float(top) if top <= self.hi else None
+
+    def split_inside(self, logv: FloatArray, log_max: float, cellf: FloatArray) -> None:
+        """Uniform axis, queries inside: ln x → fraction in place, cell index (float) → ``cellf``.
+
+        The operations of :meth:`locate` for such queries, in the same order (so the same
+        bits), leaving the cell index as a float for the caller to combine with the other
+        axis before one conversion to integers.
+        """
+        logv -= self.lo
+        logv *= self.inv_step
+        np.floor(logv, out=cellf)
+        if (log_max - self.lo) * self.inv_step >= self.n - 1:
+            np.minimum(cellf, self.n - 2, out=cellf)
+        logv -= cellf
+
     def locate(
         self,
         values: FloatArray,
         policy: str,
         out_of_range: NDArray[np.bool_] | None,
         work: _AxisWork | None = None,
+        log_max: float | None = None,
     ) -> tuple[NDArray[np.intp], FloatArray]:
         """Cell index i (0 … n-2) and fractional position t in cell i (t in [0, 1] inside).
 
         For ``n == 1`` the axis is degenerate: i = 0 and t = 0 everywhere. The results are
         views into ``work`` (fresh arrays without it): reusing buffers avoids the page
-        faults of fresh allocations, which dominate otherwise.
+        faults of fresh allocations, which dominate otherwise. ``log_max`` not None means
+        ``work.pos`` already holds ln(values), all inside the grid (see
+        :meth:`log_max_inside`, which returns it): the range tests and the clipping are then
+        skipped, which changes no result (they are no-ops for such queries).
         """
         m = values.size
         w = work if work is not None else _AxisWork(m)
         pos, cellf, idx = w.pos[:m], w.cellf[:m], w.idx[:m]
-        logv = np.log(values, out=pos)
-        if out_of_range is not None or policy == "error":
+        inside = log_max is not None
+        logv = pos if inside else np.log(values, out=pos)
+        if not inside and (out_of_range is not None or policy == "error"):
             outside = logv < self.lo
             outside |= logv > self.hi
             if policy == "error" and outside.any():
@@ -190,14 +220,17 @@ class _Axis:
             idx[:] = 0
             pos[:] = 0.0
             return idx, pos
-        if policy != "extrapolate":
+        if not inside and policy != "extrapolate":
             np.clip(logv, self.lo, self.hi, out=logv)
         if self.uniform:
             pos -= self.lo
             pos *= self.inv_step
             np.floor(pos, out=cellf)
-            np.minimum(cellf, self.n - 2, out=cellf)
-            if policy == "extrapolate":
+            # the top node lies in the last cell; for queries inside, only a chunk that
+            # reaches it needs the cap (the same scalar operations bound the chunk's floor)
+            if log_max is None or (log_max - self.lo) * self.inv_step >= self.n - 1:
+                np.minimum(cellf, self.n - 2, out=cellf)
+            if policy == "extrapolate" and not inside:
                 np.maximum(cellf, 0.0, out=cellf)
             pos -= cellf
             idx[:] = cellf  # exact: small non-negative integers
@@ -241,6 +274,7 @@ class _Work:
         self.u = _AxisWork(n)
         self.cell = np.empty(n, dtype=np.intp)
         self.tmp = np.empty(n)
+        self.rows = np.empty((n, 4))  # the four coefficients of each query's cell
 
 
 def _cell_coefficients(values: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -308,6 +342,37 @@ def _evaluate_cells(
     out[logcells] = m[logcells] * np.exp(out[logcells])
 
 
+def _evaluate_rows(
+    rows: FloatArray,
+    sign: float,
+    cell: NDArray[np.intp],
+    s: FloatArray,
+    t: FloatArray,
+    out: FloatArray,
+    work: _Work,
+    signed: bool = True,
+) -> None:
+    """:func:`_evaluate_cells` of a field with one rule (``sign``) from its (n_cells, 4) rows.
+
+    One gather fetches the four coefficients of each query's cell (instead of four); the
+    polynomial is evaluated in the same operation order, so the results are the same bits.
+    ``signed=False`` leaves out the final negation of a negative log-mode field (|f|).
+    """
+    m = cell.size
+    g = np.take(rows, cell, axis=0, out=work.rows[:m], mode="clip")
+    tmp = work.tmp[:m]
+    np.multiply(g[:, 3], s, out=tmp)
+    tmp += g[:, 2]
+    tmp *= t
+    tmp += g[:, 0]
+    np.multiply(g[:, 1], s, out=out)
+    out += tmp
+    if sign != 0.0:
+        np.exp(out, out=out)
+        if sign < 0 and signed:
+            np.negative(out, out=out)
+
+
 class TableInterpolator:
     """Bilinear interpolation in (ln r, ln u) of fields tabulated over (radius, velocity).
 
@@ -349,6 +414,8 @@ class TableInterpolator:
         self._coef: dict[str, FloatArray] = {}
         self._mode: dict[str, FloatArray] = {}
         self._all_same: dict[str, float | None] = {}
+        self._rows: dict[str, FloatArray] = {}
+        self._exp_safe: dict[str, bool] = {}
         shape = (self.radius.n, self.velocity.n)
         for name, values in fields.items():
             arr = np.asarray(values, dtype=np.float64)
@@ -364,6 +431,10 @@ class TableInterpolator:
             self._mode[name] = mode
             m0 = float(mode[0])
             self._all_same[name] = m0 if np.all(mode == m0) else None
+            self._rows[name] = np.ascontiguousarray(coef.T)
+            # a log-mode field whose |ln|f|| < 700 at every node: exp of an interpolant
+            # inside the grid is then finite and non-zero (|g| <= max |ln|f|| + round-off)
+            self._exp_safe[name] = m0 != 0.0 and bool(np.max(np.abs(np.log(np.abs(arr)))) < 700)
 
     @property
     def fields(self) -> tuple[str, ...]:
@@ -391,30 +462,65 @@ class TableInterpolator:
         s: FloatArray,
         t: FloatArray,
         out: FloatArray,
-        tmp: FloatArray | None = None,
+        work: _Work,
+        signed: bool = True,
     ) -> None:
-        _evaluate_cells(
-            self._coef[name], self._mode[name], self._all_same[name], cell, s, t, out, tmp
-        )
+        """Field ``name`` at located queries into ``out`` (``signed=False``: see
+        :func:`_evaluate_rows`; only for a field with one rule)."""
+        same = self._all_same[name]
+        if same is not None:
+            _evaluate_rows(self._rows[name], same, cell, s, t, out, work, signed)
+        else:
+            _evaluate_cells(
+                self._coef[name], self._mode[name], same, cell, s, t, out, work.tmp[: cell.size]
+            )
 
     def _chunks(
         self, r: FloatArray, u: FloatArray, flags: NDArray[np.bool_] | None
-    ) -> Iterator[tuple[int, int, NDArray[np.intp], FloatArray, FloatArray, FloatArray]]:
-        """Validated, located chunks ``(a, b, cell, s, t, tmp)`` of flat query arrays.
+    ) -> Iterator[tuple[int, int, NDArray[np.intp], FloatArray, FloatArray, _Work, bool]]:
+        """Validated, located chunks ``(a, b, cell, s, t, work, inside)`` of flat query arrays.
 
-        ``cell``, ``s``, ``t`` and the scratch buffer ``tmp`` are reused between chunks.
+        ``cell``, ``s``, ``t`` and the scratch buffers ``work`` are reused between chunks;
+        ``inside`` is True when every query of the chunk lies inside the grid.
         """
         work = _Work(min(r.size, _CHUNK))
+        radius, velocity = self.radius, self.velocity
+        split = radius.uniform and velocity.uniform
         for a in range(0, r.size, _CHUNK):
             b = min(a + _CHUNK, r.size)
+            m = b - a
             rc, uc = r[a:b], u[a:b]
-            _check_chunk("radius_m", rc, a)
-            _check_chunk("normal_velocity_m_s", uc, a)
+            # both logarithms first: a chunk whose logs lie inside the grid needs neither
+            # validation nor clipping; any other chunk is validated as the queries themselves
+            with np.errstate(divide="ignore", invalid="ignore"):
+                lr = np.log(rc, out=work.r.pos[:m])
+                lu = np.log(uc, out=work.u.pos[:m])
+            r_max = radius.log_max_inside(lr)
+            u_max = velocity.log_max_inside(lu)
+            cell = work.cell[:m]
+            if r_max is not None and u_max is not None and split:
+                # the common case: cell index r_cell * n_v_cells + u_cell computed in float
+                # (exact: small integers), converted once
+                cr, cu = work.r.cellf[:m], work.u.cellf[:m]
+                radius.split_inside(lr, r_max, cr)
+                velocity.split_inside(lu, u_max, cu)
+                cr *= self._n_v_cells
+                cr += cu
+                np.copyto(cell, cr, casting="unsafe")
+                yield a, b, cell, lr, lu, work, True
+                continue
+            if r_max is None or u_max is None:
+                _check_chunk("radius_m", rc, a)
+                _check_chunk("normal_velocity_m_s", uc, a)
+            part = None if flags is None else flags[a:b]
             try:
-                cell, s, t = self._locate(rc, uc, None if flags is None else flags[a:b], work)
+                ir, s = radius.locate(rc, self.out_of_range, part, work.r, r_max)
+                iu, t = velocity.locate(uc, self.out_of_range, part, work.u, u_max)
             except InterpolationInputError as exc:
                 raise _reindexed(exc, a) from None
-            yield a, b, cell, s, t, work.tmp[: b - a]
+            np.multiply(ir, self._n_v_cells, out=cell)
+            cell += iu
+            yield a, b, cell, s, t, work, r_max is not None and u_max is not None
 
     def __call__(
         self,
@@ -457,9 +563,9 @@ class TableInterpolator:
                 raise InterpolationInputError("names", f"unknown field {name!r}")
         result = {name: np.empty(r.size) for name in wanted}
         flag_arr = np.zeros(r.size, dtype=bool) if flags else None
-        for a, b, cell, s, t, tmp in self._chunks(r, u, flag_arr):
+        for a, b, cell, s, t, work, _ in self._chunks(r, u, flag_arr):
             for name in wanted:
-                self._evaluate(name, cell, s, t, result[name][a:b], tmp)
+                self._evaluate(name, cell, s, t, result[name][a:b], work)
         out = {name: v.reshape(shape) for name, v in result.items()}
         if flag_arr is not None:
             out["out_of_range"] = flag_arr.reshape(shape)
@@ -635,7 +741,6 @@ def charge_collisions(
     )
     shape = u_in.shape
     u, r = _flat(u_in), _flat(r_in)
-    n = u.size
     q0: FloatArray | None = None
     if charge_C is not None:
         q_arr = np.asarray(charge_C, dtype=np.float64)
@@ -645,10 +750,35 @@ def charge_collisions(
             raise InterpolationInputError(
                 "charge_C", f"shape {q_arr.shape} does not match the velocities' {shape}"
             ) from None
-        bad = ~np.isfinite(q0)
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise InterpolationInputError("charge_C", f"must be finite, got {q0[i]}", i)
+    try:
+        return _charge_collisions(table_arrays, u, r, q0, shape, mode, seed, out_of_range, flags)
+    except Exception:
+        # The finiteness of charge_C is checked first, as if before everything else, but
+        # only on failure: a non-finite charge makes charge_after_C non-finite, which the
+        # charge rule's own check detects in whichever chunk holds it.
+        if q0 is not None:
+            bad = ~np.isfinite(q0)
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise InterpolationInputError(
+                    "charge_C", f"must be finite, got {q0[i]}", i
+                ) from None
+        raise
+
+
+def _charge_collisions(
+    table_arrays: Mapping[str, Any],
+    u: FloatArray,
+    r: FloatArray,
+    q0: FloatArray | None,
+    shape: tuple[int, ...],
+    mode: str,
+    seed: int,
+    out_of_range: str,
+    flags: bool,
+) -> dict[str, FloatArray]:
+    """:func:`charge_collisions` on flat arrays, ``charge_C`` not yet checked for finiteness."""
+    n = u.size
     sigma = float(np.asarray(table_arrays["charge_density_C_m2"], dtype=np.float64).reshape(-1)[0])
     radius = np.asarray(table_arrays["radius_m"], dtype=np.float64)
     velocity = np.asarray(table_arrays["velocity_m_s"], dtype=np.float64)
@@ -678,10 +808,13 @@ def charge_collisions(
     flag_arr = np.zeros(n, dtype=bool) if flags else None
     q_sat = np.empty(min(n, _CHUNK)) if q0 is not None else None
     factor_buf = np.empty(min(n, _CHUNK)) if q0 is not None else None
-    for a, b, cell, s, t, tmp in interp._chunks(r, u, flag_arr):
+    # q_inf of one sign and bounded away from 0 and inf at the nodes: no masks needed in
+    # (1 - q/q_inf) wherever the interpolant stays between the nodes (clamped or inside)
+    q_sign = interp._all_same.get("Q") if interp._exp_safe.get("Q", False) else None
+    for a, b, cell, s, t, work, inside in interp._chunks(r, u, flag_arr):
         area_c = area[a:b]
         if sampler is None:
-            interp._evaluate("A", cell, s, t, area_c, tmp)
+            interp._evaluate("A", cell, s, t, area_c, work)
         else:
             pos = level_pos[a:b]
             j = np.minimum(pos.astype(np.intp), n_levels - 2)
@@ -694,12 +827,21 @@ def charge_collisions(
         dq_c = np.multiply(area_c, sigma, out=dq[a:b])
         if q0 is not None and q_sat is not None and factor_buf is not None:
             qs = q_sat[: b - a]
-            interp._evaluate("Q", cell, s, t, qs, tmp)
             q_c = q0[a:b]
             factor = factor_buf[: b - a]
             after_c = after[a:b]
+            unmasked = q_sign is not None and (inside or out_of_range != "extrapolate")
+            # q_inf < 0: |q_inf| interpolated, and 1 - q/q_inf computed as 1 + q/|q_inf|,
+            # the same bits (IEEE division and subtraction are symmetric in the sign)
+            interp._evaluate("Q", cell, s, t, qs, work, signed=not unmasked)
             with np.errstate(over="ignore", invalid="ignore"):
-                if qs.all():  # no q_inf = 0 (the usual case): the same values without masks
+                if unmasked:
+                    np.divide(q_c, qs, out=factor)
+                    if q_sign is not None and q_sign < 0:
+                        factor += 1.0
+                    else:
+                        np.subtract(1.0, factor, out=factor)
+                elif qs.all():  # no q_inf = 0 (the usual case): the same values without masks
                     np.divide(q_c, qs, out=factor)
                     np.subtract(1.0, factor, out=factor)
                 else:
