@@ -36,7 +36,7 @@ by Jantač et al. (PHYSICS.md §6): ``Δq = σ_q A_r (1 − q/q_∞)``.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
 import numpy as np
@@ -484,43 +484,54 @@ class TableInterpolator:
         ``inside`` is True when every query of the chunk lies inside the grid.
         """
         work = _Work(min(r.size, _CHUNK))
-        radius, velocity = self.radius, self.velocity
-        split = radius.uniform and velocity.uniform
         for a in range(0, r.size, _CHUNK):
             b = min(a + _CHUNK, r.size)
-            m = b - a
-            rc, uc = r[a:b], u[a:b]
-            # both logarithms first: a chunk whose logs lie inside the grid needs neither
-            # validation nor clipping; any other chunk is validated as the queries themselves
-            with np.errstate(divide="ignore", invalid="ignore"):
-                lr = np.log(rc, out=work.r.pos[:m])
-                lu = np.log(uc, out=work.u.pos[:m])
-            r_max = radius.log_max_inside(lr)
-            u_max = velocity.log_max_inside(lu)
-            cell = work.cell[:m]
-            if r_max is not None and u_max is not None and split:
-                # the common case: cell index r_cell * n_v_cells + u_cell computed in float
-                # (exact: small integers), converted once
-                cr, cu = work.r.cellf[:m], work.u.cellf[:m]
-                radius.split_inside(lr, r_max, cr)
-                velocity.split_inside(lu, u_max, cu)
-                cr *= self._n_v_cells
-                cr += cu
-                np.copyto(cell, cr, casting="unsafe")
-                yield a, b, cell, lr, lu, work, True
-                continue
-            if r_max is None or u_max is None:
-                _check_chunk("radius_m", rc, a)
-                _check_chunk("normal_velocity_m_s", uc, a)
-            part = None if flags is None else flags[a:b]
-            try:
-                ir, s = radius.locate(rc, self.out_of_range, part, work.r, r_max)
-                iu, t = velocity.locate(uc, self.out_of_range, part, work.u, u_max)
-            except InterpolationInputError as exc:
-                raise _reindexed(exc, a) from None
-            np.multiply(ir, self._n_v_cells, out=cell)
-            cell += iu
-            yield a, b, cell, s, t, work, r_max is not None and u_max is not None
+            cell, s, t, inside = self._locate_chunk(r, u, a, b, flags, work)
+            yield a, b, cell, s, t, work, inside
+
+    def _locate_chunk(
+        self,
+        r: FloatArray,
+        u: FloatArray,
+        a: int,
+        b: int,
+        flags: NDArray[np.bool_] | None,
+        work: _Work,
+    ) -> tuple[NDArray[np.intp], FloatArray, FloatArray, bool]:
+        """``(cell, s, t, inside)`` of the queries ``a:b``, validated (views into ``work``)."""
+        radius, velocity = self.radius, self.velocity
+        m = b - a
+        rc, uc = r[a:b], u[a:b]
+        # both logarithms first: a chunk whose logs lie inside the grid needs neither
+        # validation nor clipping; any other chunk is validated as the queries themselves
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lr = np.log(rc, out=work.r.pos[:m])
+            lu = np.log(uc, out=work.u.pos[:m])
+        r_max = radius.log_max_inside(lr)
+        u_max = velocity.log_max_inside(lu)
+        cell = work.cell[:m]
+        if r_max is not None and u_max is not None and radius.uniform and velocity.uniform:
+            # the common case: cell index r_cell * n_v_cells + u_cell computed in float
+            # (exact: small integers), converted once
+            cr, cu = work.r.cellf[:m], work.u.cellf[:m]
+            radius.split_inside(lr, r_max, cr)
+            velocity.split_inside(lu, u_max, cu)
+            cr *= self._n_v_cells
+            cr += cu
+            np.copyto(cell, cr, casting="unsafe")
+            return cell, lr, lu, True
+        if r_max is None or u_max is None:
+            _check_chunk("radius_m", rc, a)
+            _check_chunk("normal_velocity_m_s", uc, a)
+        part = None if flags is None else flags[a:b]
+        try:
+            ir, s = radius.locate(rc, self.out_of_range, part, work.r, r_max)
+            iu, t = velocity.locate(uc, self.out_of_range, part, work.u, u_max)
+        except InterpolationInputError as exc:
+            raise _reindexed(exc, a) from None
+        np.multiply(ir, self._n_v_cells, out=cell)
+        cell += iu
+        return cell, s, t, r_max is not None and u_max is not None
 
     def __call__(
         self,
@@ -683,6 +694,7 @@ def charge_collisions(
     seed: int = 0,
     out_of_range: str = "clamp",
     flags: bool = False,
+    kernels: Any = None,
 ) -> dict[str, FloatArray]:
     """Charge transferred in wall collisions, from a lookup table.
 
@@ -715,6 +727,12 @@ def charge_collisions(
         Policy outside the table's grid (module docstring).
     flags : bool
         Also return ``"out_of_range"`` (bool per collision).
+    kernels : module, optional
+        Compiled kernels with the functions of ``roughcharge.core._interp_numba``, as given by
+        ``roughcharge.core.interp_kernels.get()`` where roughcharge is installed (this file
+        imports nothing itself): they evaluate the chunks of mean-mode queries inside a
+        log-uniform grid in two passes instead of about 45, with the same bits. None (the
+        default) runs the numpy code only.
 
     Returns
     -------
@@ -751,7 +769,9 @@ def charge_collisions(
                 "charge_C", f"shape {q_arr.shape} does not match the velocities' {shape}"
             ) from None
     try:
-        return _charge_collisions(table_arrays, u, r, q0, shape, mode, seed, out_of_range, flags)
+        return _charge_collisions(
+            table_arrays, u, r, q0, shape, mode, seed, out_of_range, flags, kernels
+        )
     except Exception:
         # The finiteness of charge_C is checked first, as if before everything else, but
         # only on failure: a non-finite charge makes charge_after_C non-finite, which the
@@ -776,6 +796,7 @@ def _charge_collisions(
     seed: int,
     out_of_range: str,
     flags: bool,
+    kernels: Any,
 ) -> dict[str, FloatArray]:
     """:func:`charge_collisions` on flat arrays, ``charge_C`` not yet checked for finiteness."""
     n = u.size
@@ -811,7 +832,17 @@ def _charge_collisions(
     # q_inf of one sign and bounded away from 0 and inf at the nodes: no masks needed in
     # (1 - q/q_inf) wherever the interpolant stays between the nodes (clamped or inside)
     q_sign = interp._all_same.get("Q") if interp._exp_safe.get("Q", False) else None
-    for a, b, cell, s, t, work, inside in interp._chunks(r, u, flag_arr):
+
+    def numpy_chunk(
+        a: int,
+        b: int,
+        cell: NDArray[np.intp],
+        s: FloatArray,
+        t: FloatArray,
+        work: _Work,
+        inside: bool,
+    ) -> None:
+        """The charge rule of the located queries ``a:b`` (numpy)."""
         area_c = area[a:b]
         if sampler is None:
             interp._evaluate("A", cell, s, t, area_c, work)
@@ -853,16 +884,19 @@ def _charge_collisions(
                 np.add(q_c, dq_c, out=after_c)
                 # one reduction detects any inf/nan (their sum is not finite), then locate
                 finite = bool(np.isfinite(np.add.reduce(after_c)))
-            bad = np.zeros(0, dtype=bool) if finite else ~np.isfinite(after_c)
-            if bad.any():
-                k = int(np.argmax(bad))
-                raise InterpolationInputError(
-                    "charge_C",
-                    f"{q_c[k]} C overflows the charge rule (|q/q_inf| too large)",
-                    a + k,
-                )
+            if not finite:
+                _check_overflow(q_c, after_c, a)
         else:
             after[a:b] = dq_c
+
+    with_q = q0 is not None
+    tables = None if kernels is None or sampler is not None else _kernel_tables(interp, with_q)
+    if tables is not None:
+        outputs = (area, dq, after)
+        _compiled_loop(kernels, tables, interp, (r, u, q0), sigma, outputs, flag_arr, numpy_chunk)
+    else:
+        for a, b, cell, s, t, work, inside in interp._chunks(r, u, flag_arr):
+            numpy_chunk(a, b, cell, s, t, work, inside)
     out = {
         "delta_charge_C": dq.reshape(shape),
         "real_contact_area_m2": area.reshape(shape),
@@ -871,6 +905,107 @@ def _charge_collisions(
     if flag_arr is not None:
         out["out_of_range"] = flag_arr.reshape(shape)
     return out
+
+
+def _check_overflow(q_c: FloatArray, after_c: FloatArray, offset: int) -> None:
+    """Raise naming ``charge_C`` at the first non-finite charge after the impact, if any."""
+    bad = ~np.isfinite(after_c)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise InterpolationInputError(
+            "charge_C",
+            f"{q_c[k]} C overflows the charge rule (|q/q_inf| too large)",
+            offset + k,
+        )
+
+
+class _KernelTables:
+    """Per-axis constants and cell rows handed to the compiled kernels (mean mode)."""
+
+    def __init__(self, interp: TableInterpolator, rows_q: FloatArray | None, q_sign: float) -> None:
+        def axis(ax: _Axis) -> FloatArray:
+            return np.array([ax.lo, ax.hi, ax.inv_step, float(ax.n - 2)])
+
+        self.r_axis = axis(interp.radius)
+        self.u_axis = axis(interp.velocity)
+        self.n_v_cells = float(interp._n_v_cells)
+        self.with_q = rows_q is not None
+        rows_a = interp._rows["A"]
+        # per cell: the area's c0..c3, then the saturation charge's (one cache line)
+        self.rows = np.concatenate([rows_a, rows_a if rows_q is None else rows_q], axis=1).ravel()
+        self.q_negative = q_sign < 0
+
+
+def _kernel_tables(interp: TableInterpolator, with_q: bool) -> _KernelTables | None:
+    """The kernels' constants when they apply: a positive log-mode area (and q_inf of one
+    sign, bounded away from 0 and inf at the nodes) on two log-uniform axes; else None (the
+    numpy path runs)."""
+    if not (interp.radius.uniform and interp.velocity.uniform) or interp._all_same["A"] != 1.0:
+        return None
+    if not with_q:
+        return _KernelTables(interp, None, 0.0)
+    q_sign = interp._all_same["Q"]
+    if not interp._exp_safe["Q"] or q_sign is None:
+        return None
+    return _KernelTables(interp, interp._rows["Q"], q_sign)
+
+
+def _compiled_loop(
+    kernels: Any,
+    tables: _KernelTables,
+    interp: TableInterpolator,
+    queries: tuple[FloatArray, FloatArray, FloatArray | None],
+    sigma: float,
+    outputs: tuple[FloatArray, FloatArray, FloatArray],
+    flags: NDArray[np.bool_] | None,
+    numpy_chunk: Callable[..., None],
+) -> None:
+    """Mean-mode charge rule chunk by chunk with the compiled kernels.
+
+    Per chunk: numpy's ``log`` of both queries, the kernels' ``locate_evaluate``, numpy's
+    ``exp`` of the interpolants, the kernels' ``charge_rule`` (or ``scale``). A
+    chunk with any query outside the grid or invalid runs ``numpy_chunk`` instead (which
+    validates, clips and flags it), so results and errors are those of the numpy path.
+    """
+    r, u, q0 = queries
+    area, dq, after = outputs
+    n = r.size
+    work = _Work(min(n, _CHUNK))
+    q_abs = np.empty(min(n, _CHUNK))
+    for a in range(0, n, _CHUNK):
+        b = min(a + _CHUNK, n)
+        m = b - a
+        area_c, dq_c, after_c, qs = area[a:b], dq[a:b], after[a:b], q_abs[:m]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lr = np.log(r[a:b], out=work.r.pos[:m])
+            lu = np.log(u[a:b], out=work.u.pos[:m])
+        inside = kernels.locate_evaluate(
+            lr,
+            lu,
+            tables.r_axis,
+            tables.u_axis,
+            tables.n_v_cells,
+            tables.rows,
+            tables.with_q,
+            area_c,
+            qs,
+            work.r.cellf,
+            work.u.cellf,
+            work.tmp,
+        )
+        if not inside:
+            cell, s, t, inside = interp._locate_chunk(r, u, a, b, flags, work)
+            numpy_chunk(a, b, cell, s, t, work, inside)
+            continue
+        np.exp(area_c, out=area_c)
+        if q0 is None:
+            kernels.scale(area_c, sigma, dq_c, after_c)
+            continue
+        np.exp(qs, out=qs)
+        q_c = q0[a:b]
+        finite = kernels.charge_rule(area_c, sigma, q_c, qs, tables.q_negative, dq_c, after_c)
+        if not finite:
+            _check_overflow(q_c, after_c, a)
 
 
 # ---------------------------------------------------------------------------

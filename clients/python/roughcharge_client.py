@@ -66,6 +66,7 @@ __all__ = [
     "TransportError",
     "decode_charge_response",
     "encode_charge_request",
+    "load_charge_kernels",
     "load_interpolation",
     "load_wire",
 ]
@@ -338,6 +339,21 @@ def load_interpolation() -> ModuleType:
     return _load_shared("interpolation")
 
 
+def load_charge_kernels() -> ModuleType | None:
+    """The optional compiled kernels of local mode's charge rule, or None (numpy).
+
+    ``roughcharge.core.interp_kernels.get()`` where roughcharge is installed (numba present and
+    ``ROUGHCHARGE_KERNELS`` not ``numpy``, read at each call); None next to copied files. The
+    kernels give the numpy code's bits, so local answers equal the HTTP ones either way.
+    """
+    try:
+        selector = importlib.import_module("roughcharge.core.interp_kernels")
+    except ImportError:
+        return None
+    kernels: ModuleType | None = selector.get()
+    return kernels
+
+
 def load_wire() -> ModuleType:
     """The dependency-free RCQ1/RCR1 codec shared with the server (binary batches).
 
@@ -361,7 +377,8 @@ class LocalTable:
     -----
     :meth:`charge` calls ``roughcharge.core.interpolation.charge_collisions`` exactly as the
     service's
-    ``/charge`` endpoint does, so results are bit-identical to the HTTP answers.
+    ``/charge`` endpoint does, so results are bit-identical to the HTTP answers (with the
+    optional compiled kernels of :func:`load_charge_kernels` too: same bits).
     """
 
     def __init__(self, arrays: Mapping[str, NDArray[Any]], *, table_id: str | None = None) -> None:
@@ -447,7 +464,13 @@ class LocalTable:
         """
         u, r, q = _as_batch(normal_velocity_m_s, radius_m, charge_C)
         result = self._interp.charge_collisions(
-            self.arrays, normal_velocity_m_s=u, radius_m=r, charge_C=q, mode=mode, seed=seed
+            self.arrays,
+            normal_velocity_m_s=u,
+            radius_m=r,
+            charge_C=q,
+            mode=mode,
+            seed=seed,
+            kernels=load_charge_kernels(),
         )
         return {key: np.asarray(result[key], dtype=np.float64) for key in _RESULT_KEYS}
 

@@ -1,0 +1,144 @@
+"""numba kernels of the wall charge rule, bit-identical to :mod:`.interpolation`'s numpy code.
+
+Optional (extra ``fast``): selected by :func:`roughcharge.core.interp_kernels.get` and passed
+as ``kernels=`` to :func:`roughcharge.core.interpolation.charge_collisions` (which imports
+nothing itself, so that a copy next to a client stays numpy-only).
+
+Why: in numpy the mean-mode charge rule is about 45 passes over each chunk of collisions
+(locating two axes, four coefficient gathers and a bilinear polynomial per field, the charge
+rule, the checks), ~0.5 ns per collision each on the reference machine, so ≈ 28 ns per
+collision with ``charge_C``; these kernels do the same arithmetic in two passes.
+
+Why the bits do not change: the kernels use only correctly rounded IEEE-754 operations
+(+, -, *, /, floor, comparisons) in the order of the numpy code they replace (named above each
+kernel); numba compiles without fast-math, so there is no reassociation and no fused
+multiply-add. Both transcendentals (the ``log`` of the queries and the ``exp`` of the
+interpolants) stay numpy ufunc calls between the kernels. ``tests/test_interp_kernels.py``
+asserts equal bits and equal errors against the numpy path.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, TypeVar, cast
+
+import numba
+import numpy as np
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def _jit(fn: F) -> F:
+    # no fastmath: IEEE semantics, no reassociation, no FMA contraction; numpy's error model
+    # (x / 0 gives inf or nan as in numpy, no ZeroDivisionError)
+    return cast(F, numba.njit(cache=True, nogil=True, error_model="numpy")(fn))
+
+
+@_jit
+def locate_evaluate(
+    log_r: Any,
+    log_u: Any,
+    r_axis: Any,
+    u_axis: Any,
+    n_v_cells: float,
+    rows: Any,
+    with_q: bool,
+    g_a: Any,
+    g_q: Any,
+    s_buf: Any,
+    t_buf: Any,
+    c_buf: Any,
+) -> bool:
+    """Cells and bilinear interpolants of one chunk whose queries all lie inside the grid.
+
+    Mirrors ``TableInterpolator._locate_chunk``'s inside path (``_Axis.split_inside`` on
+    both uniform axes, the float cell index r_cell · n_v_cells + u_cell) and
+    ``_evaluate_rows`` before its ``exp``: ``g = (c1 s) + (((c3 s) + c2) t + c0)``.
+
+    Parameters
+    ----------
+    log_r, log_u : ndarray
+        ln(radius / m) and ln(velocity / (m/s)) of the chunk (numpy's ``log``).
+    r_axis, u_axis : ndarray
+        Per axis ``(lo, hi, inv_step, last_cell)``: ln of the first and last node, the
+        inverse log step and n − 2 (float).
+    n_v_cells : float
+        Cells along the velocity axis.
+    rows : ndarray, shape (n_cells · 8,)
+        Per cell the coefficients c0…c3 of the area, then of the saturation charge.
+    with_q : bool
+        Also interpolate the saturation charge (into ``g_q``).
+    g_a, g_q : ndarray
+        Out: the interpolants (ln of the fields for log-mode fields).
+    s_buf, t_buf, c_buf : ndarray, shape (>= m,)
+        Work space: the fractions s, t and the (float) cell index of each query.
+
+    Returns
+    -------
+    bool
+        False when a query is not finite, not > 0 or outside the grid (NaN fails the tests):
+        nothing is written then and the caller runs the numpy path.
+    """
+    r_lo, r_hi, r_inv, r_last = r_axis[0], r_axis[1], r_axis[2], r_axis[3]
+    u_lo, u_hi, u_inv, u_last = u_axis[0], u_axis[1], u_axis[2], u_axis[3]
+    m = log_r.shape[0]
+    inside = True
+    for i in range(m):
+        x = log_r[i]
+        y = log_u[i]
+        inside &= (x >= r_lo) & (x <= r_hi) & (y >= u_lo) & (y <= u_hi)
+    if not inside:
+        return False
+    for i in range(m):
+        # pos -= lo; pos *= inv_step; floor; minimum(cell, n - 2); pos -= cell
+        s = (log_r[i] - r_lo) * r_inv
+        cr = min(np.floor(s), r_last)
+        s_buf[i] = s - cr
+        t = (log_u[i] - u_lo) * u_inv
+        cu = min(np.floor(t), u_last)
+        t_buf[i] = t - cu
+        c_buf[i] = cr * n_v_cells + cu
+    for i in range(m):
+        k = 8 * int(c_buf[i])
+        s = s_buf[i]
+        t = t_buf[i]
+        g_a[i] = rows[k + 1] * s + ((rows[k + 3] * s + rows[k + 2]) * t + rows[k])
+    if with_q:
+        for i in range(m):
+            k = 8 * int(c_buf[i])
+            s = s_buf[i]
+            t = t_buf[i]
+            g_q[i] = rows[k + 5] * s + ((rows[k + 7] * s + rows[k + 6]) * t + rows[k + 4])
+    return True
+
+
+@_jit
+def charge_rule(
+    area: Any, sigma: float, q: Any, q_inf_abs: Any, q_inf_negative: bool, dq: Any, after: Any
+) -> bool:
+    """Δq = (A σ)(1 − q/q_∞) and q + Δq of one chunk; False if any q + Δq is not finite.
+
+    Mirrors ``_charge_collisions``'s unmasked path: ``dq = area * sigma``,
+    ``factor = q / |q_inf|`` then ``factor + 1`` (q_∞ < 0) or ``1 - factor``,
+    ``dq *= factor``, ``after = q + dq``.
+    """
+    finite = True
+    for i in range(area.shape[0]):
+        d = area[i] * sigma
+        f = q[i] / q_inf_abs[i]
+        f = f + 1.0 if q_inf_negative else 1.0 - f
+        d = d * f
+        dq[i] = d
+        a = q[i] + d
+        after[i] = a
+        finite &= np.isfinite(a)
+    return finite
+
+
+@_jit
+def scale(area: Any, sigma: float, dq: Any, after: Any) -> None:
+    """Δq = A σ of one uncharged chunk, into ``dq`` and ``after`` (``np.multiply``, a copy)."""
+    for i in range(area.shape[0]):
+        d = area[i] * sigma
+        dq[i] = d
+        after[i] = d

@@ -1,0 +1,34 @@
+"""Selection of the optional compiled kernels of the wall charge rule (issue 16).
+
+``core/interpolation.py`` is dependency-free and copied next to clients, so it imports no kernels
+itself: callers that run inside the installed package (the Python client's local mode) pass
+``kernels=get()`` to :func:`roughcharge.core.interpolation.charge_collisions`. The kernels
+(:mod:`._interp_numba`) give the numpy code's bits (``tests/test_interp_kernels.py``), so the
+choice changes speed only.
+"""
+
+from __future__ import annotations
+
+from types import ModuleType
+
+from . import kernels
+
+
+def get() -> ModuleType | None:
+    """The numba kernels of the charge rule, or None when the numpy code is to run.
+
+    Follows the table-build kernels' selection (:func:`roughcharge.core.kernels.backend`,
+    ``ROUGHCHARGE_KERNELS`` read at each call): None for ``numpy`` or without numba.
+
+    Raises
+    ------
+    RuntimeError
+        When ``ROUGHCHARGE_KERNELS=numba`` and numba is not installed.
+    """
+    if kernels.backend() != "numba":
+        return None
+    try:
+        from . import _interp_numba
+    except (ImportError, RuntimeError, OSError):  # no writable place for numba's cache
+        return None
+    return _interp_numba
