@@ -7,7 +7,7 @@ One command (starts a real ``roughcharge serve`` on a free loopback port, tempor
 Measured side by side in one run on the same machine, best of ``--repeat`` runs each:
 
 * local mode (:class:`LocalTable`: the npz downloaded once, ``roughcharge.core.interpolation``
-in-process),
+in-process, with the optional numba kernels unless ``ROUGHCHARGE_KERNELS=numpy``),
   ``mean`` mode, without and with ``charge_C`` (goal ≥ 5·10⁷ collisions/s);
 * HTTP binary batch (``RCQ1``/``RCR1``) of ``--n-http`` collisions through the real server;
 * HTTP JSON batch of 64 collisions (the client's JSON/binary threshold);
@@ -36,7 +36,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from roughcharge.clients.python.roughcharge_client import Client  # noqa: E402
+from roughcharge.clients.python.roughcharge_client import (  # noqa: E402
+    Client,
+    load_charge_kernels,
+)
 
 SPEC = {
     "particle": {"material": "PE"},
@@ -170,6 +173,9 @@ def main(argv: list[str] | None = None) -> int:
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
         f"python {platform.python_version()}, numpy {np.__version__}"
     )
+    kernels = "numba" if load_charge_kernels() is not None else "numpy"
+    env = os.environ.get("ROUGHCHARGE_KERNELS", "auto")
+    print(f"local-mode kernels: {kernels} (ROUGHCHARGE_KERNELS={env})")
     print(
         f"table: 40 x 8 grid, {SPEC['surfaces']} surfaces, built in {build_s:.2f} s, "
         f"npz downloaded in {download_s * 1e3:.1f} ms"

@@ -98,17 +98,19 @@ def locate_evaluate(
         cu = min(np.floor(t), u_last)
         t_buf[i] = t - cu
         c_buf[i] = cr * n_v_cells + cu
+    if not with_q:
+        for i in range(m):
+            k = 8 * int(c_buf[i])
+            s = s_buf[i]
+            t = t_buf[i]
+            g_a[i] = rows[k + 1] * s + ((rows[k + 3] * s + rows[k + 2]) * t + rows[k])
+        return True
     for i in range(m):
         k = 8 * int(c_buf[i])
         s = s_buf[i]
         t = t_buf[i]
         g_a[i] = rows[k + 1] * s + ((rows[k + 3] * s + rows[k + 2]) * t + rows[k])
-    if with_q:
-        for i in range(m):
-            k = 8 * int(c_buf[i])
-            s = s_buf[i]
-            t = t_buf[i]
-            g_q[i] = rows[k + 5] * s + ((rows[k + 7] * s + rows[k + 6]) * t + rows[k + 4])
+        g_q[i] = rows[k + 5] * s + ((rows[k + 7] * s + rows[k + 6]) * t + rows[k + 4])
     return True
 
 
