@@ -4,10 +4,10 @@ Optional (extra ``fast``): selected by :func:`roughcharge.core.interp_kernels.ge
 as ``kernels=`` to :func:`roughcharge.core.interpolation.charge_collisions` (which imports
 nothing itself, so that a copy next to a client stays numpy-only).
 
-Why: in numpy the mean-mode charge rule is about 45 passes over each chunk of collisions
-(locating two axes, four coefficient gathers and a bilinear polynomial per field, the charge
-rule, the checks), ~0.5 ns per collision each on the reference machine, so ≈ 28 ns per
-collision with ``charge_C``; these kernels do the same arithmetic in two passes.
+Why: in numpy the mean-mode charge rule with ``charge_C`` is about 45 vector passes over each
+chunk of collisions (locating two axes, the coefficient gathers and the bilinear polynomial of
+each field, the charge rule, the checks), each bound by memory and call overhead; these kernels
+do the same arithmetic in two passes (``benchmarks/client_throughput.py``: about 2× faster).
 
 Why the bits do not change: the kernels use only correctly rounded IEEE-754 operations
 (+, -, *, /, floor, comparisons) in the order of the numpy code they replace (named above each
