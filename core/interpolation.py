@@ -36,7 +36,7 @@ by Jantač et al. (PHYSICS.md §6): ``Δq = σ_q A_r (1 − q/q_∞)``.
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
 import numpy as np
@@ -157,24 +157,54 @@ class _Axis:
                 # upper boundary of cell i; +inf for the last cell (never step past it)
                 self.next_guard = np.append(self.log_nodes[1:-1], np.inf)
 
+    def log_max_inside(self, logv: FloatArray) -> float | None:
+        """max(ln x) when every ln x lies in [ln x_0, ln x_(n-1)], else None.
+
+        One pass for each bound; NaN fails both tests, so a chunk that passes holds only
+        finite, positive queries inside the grid (no validation, clipping or flags needed).
+        """
+        if not logv.min() >= self.lo:
+            return None
+        top = logv.max()
+        return float(top) if top <= self.hi else None
+
+    def split_inside(self, logv: FloatArray, log_max: float, cellf: FloatArray) -> None:
+        """Uniform axis, queries inside: ln x → fraction in place, cell index (float) → ``cellf``.
+
+        The operations of :meth:`locate` for such queries, in the same order (so the same
+        bits), leaving the cell index as a float for the caller to combine with the other
+        axis before one conversion to integers.
+        """
+        logv -= self.lo
+        logv *= self.inv_step
+        np.floor(logv, out=cellf)
+        if (log_max - self.lo) * self.inv_step >= self.n - 1:
+            np.minimum(cellf, self.n - 2, out=cellf)
+        logv -= cellf
+
     def locate(
         self,
         values: FloatArray,
         policy: str,
         out_of_range: NDArray[np.bool_] | None,
         work: _AxisWork | None = None,
+        log_max: float | None = None,
     ) -> tuple[NDArray[np.intp], FloatArray]:
         """Cell index i (0 … n-2) and fractional position t in cell i (t in [0, 1] inside).
 
         For ``n == 1`` the axis is degenerate: i = 0 and t = 0 everywhere. The results are
         views into ``work`` (fresh arrays without it): reusing buffers avoids the page
-        faults of fresh allocations, which dominate otherwise.
+        faults of fresh allocations, which dominate otherwise. ``log_max`` not None means
+        ``work.pos`` already holds ln(values), all inside the grid (see
+        :meth:`log_max_inside`, which returns it): the range tests and the clipping are then
+        skipped, which changes no result (they are no-ops for such queries).
         """
         m = values.size
         w = work if work is not None else _AxisWork(m)
         pos, cellf, idx = w.pos[:m], w.cellf[:m], w.idx[:m]
-        logv = np.log(values, out=pos)
-        if out_of_range is not None or policy == "error":
+        inside = log_max is not None
+        logv = pos if inside else np.log(values, out=pos)
+        if not inside and (out_of_range is not None or policy == "error"):
             outside = logv < self.lo
             outside |= logv > self.hi
             if policy == "error" and outside.any():
@@ -190,14 +220,17 @@ class _Axis:
             idx[:] = 0
             pos[:] = 0.0
             return idx, pos
-        if policy != "extrapolate":
+        if not inside and policy != "extrapolate":
             np.clip(logv, self.lo, self.hi, out=logv)
         if self.uniform:
             pos -= self.lo
             pos *= self.inv_step
             np.floor(pos, out=cellf)
-            np.minimum(cellf, self.n - 2, out=cellf)
-            if policy == "extrapolate":
+            # the top node lies in the last cell; for queries inside, only a chunk that
+            # reaches it needs the cap (the same scalar operations bound the chunk's floor)
+            if log_max is None or (log_max - self.lo) * self.inv_step >= self.n - 1:
+                np.minimum(cellf, self.n - 2, out=cellf)
+            if policy == "extrapolate" and not inside:
                 np.maximum(cellf, 0.0, out=cellf)
             pos -= cellf
             idx[:] = cellf  # exact: small non-negative integers
@@ -241,6 +274,7 @@ class _Work:
         self.u = _AxisWork(n)
         self.cell = np.empty(n, dtype=np.intp)
         self.tmp = np.empty(n)
+        self.rows = np.empty((n, 4))  # the four coefficients of each query's cell
 
 
 def _cell_coefficients(values: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -308,6 +342,37 @@ def _evaluate_cells(
     out[logcells] = m[logcells] * np.exp(out[logcells])
 
 
+def _evaluate_rows(
+    rows: FloatArray,
+    sign: float,
+    cell: NDArray[np.intp],
+    s: FloatArray,
+    t: FloatArray,
+    out: FloatArray,
+    work: _Work,
+    signed: bool = True,
+) -> None:
+    """:func:`_evaluate_cells` of a field with one rule (``sign``) from its (n_cells, 4) rows.
+
+    One gather fetches the four coefficients of each query's cell (instead of four); the
+    polynomial is evaluated in the same operation order, so the results are the same bits.
+    ``signed=False`` leaves out the final negation of a negative log-mode field (|f|).
+    """
+    m = cell.size
+    g = np.take(rows, cell, axis=0, out=work.rows[:m], mode="clip")
+    tmp = work.tmp[:m]
+    np.multiply(g[:, 3], s, out=tmp)
+    tmp += g[:, 2]
+    tmp *= t
+    tmp += g[:, 0]
+    np.multiply(g[:, 1], s, out=out)
+    out += tmp
+    if sign != 0.0:
+        np.exp(out, out=out)
+        if sign < 0 and signed:
+            np.negative(out, out=out)
+
+
 class TableInterpolator:
     """Bilinear interpolation in (ln r, ln u) of fields tabulated over (radius, velocity).
 
@@ -349,6 +414,8 @@ class TableInterpolator:
         self._coef: dict[str, FloatArray] = {}
         self._mode: dict[str, FloatArray] = {}
         self._all_same: dict[str, float | None] = {}
+        self._rows: dict[str, FloatArray] = {}
+        self._exp_safe: dict[str, bool] = {}
         shape = (self.radius.n, self.velocity.n)
         for name, values in fields.items():
             arr = np.asarray(values, dtype=np.float64)
@@ -364,6 +431,10 @@ class TableInterpolator:
             self._mode[name] = mode
             m0 = float(mode[0])
             self._all_same[name] = m0 if np.all(mode == m0) else None
+            self._rows[name] = np.ascontiguousarray(coef.T)
+            # a log-mode field whose |ln|f|| < 700 at every node: exp of an interpolant
+            # inside the grid is then finite and non-zero (|g| <= max |ln|f|| + round-off)
+            self._exp_safe[name] = m0 != 0.0 and bool(np.max(np.abs(np.log(np.abs(arr)))) < 700)
 
     @property
     def fields(self) -> tuple[str, ...]:
@@ -391,30 +462,76 @@ class TableInterpolator:
         s: FloatArray,
         t: FloatArray,
         out: FloatArray,
-        tmp: FloatArray | None = None,
+        work: _Work,
+        signed: bool = True,
     ) -> None:
-        _evaluate_cells(
-            self._coef[name], self._mode[name], self._all_same[name], cell, s, t, out, tmp
-        )
+        """Field ``name`` at located queries into ``out`` (``signed=False``: see
+        :func:`_evaluate_rows`; only for a field with one rule)."""
+        same = self._all_same[name]
+        if same is not None:
+            _evaluate_rows(self._rows[name], same, cell, s, t, out, work, signed)
+        else:
+            _evaluate_cells(
+                self._coef[name], self._mode[name], same, cell, s, t, out, work.tmp[: cell.size]
+            )
 
     def _chunks(
         self, r: FloatArray, u: FloatArray, flags: NDArray[np.bool_] | None
-    ) -> Iterator[tuple[int, int, NDArray[np.intp], FloatArray, FloatArray, FloatArray]]:
-        """Validated, located chunks ``(a, b, cell, s, t, tmp)`` of flat query arrays.
+    ) -> Iterator[tuple[int, int, NDArray[np.intp], FloatArray, FloatArray, _Work, bool]]:
+        """Validated, located chunks ``(a, b, cell, s, t, work, inside)`` of flat query arrays.
 
-        ``cell``, ``s``, ``t`` and the scratch buffer ``tmp`` are reused between chunks.
+        ``cell``, ``s``, ``t`` and the scratch buffers ``work`` are reused between chunks;
+        ``inside`` is True when every query of the chunk lies inside the grid.
         """
         work = _Work(min(r.size, _CHUNK))
         for a in range(0, r.size, _CHUNK):
             b = min(a + _CHUNK, r.size)
-            rc, uc = r[a:b], u[a:b]
+            cell, s, t, inside = self._locate_chunk(r, u, a, b, flags, work)
+            yield a, b, cell, s, t, work, inside
+
+    def _locate_chunk(
+        self,
+        r: FloatArray,
+        u: FloatArray,
+        a: int,
+        b: int,
+        flags: NDArray[np.bool_] | None,
+        work: _Work,
+    ) -> tuple[NDArray[np.intp], FloatArray, FloatArray, bool]:
+        """``(cell, s, t, inside)`` of the queries ``a:b``, validated (views into ``work``)."""
+        radius, velocity = self.radius, self.velocity
+        m = b - a
+        rc, uc = r[a:b], u[a:b]
+        # both logarithms first: a chunk whose logs lie inside the grid needs neither
+        # validation nor clipping; any other chunk is validated as the queries themselves
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lr = np.log(rc, out=work.r.pos[:m])
+            lu = np.log(uc, out=work.u.pos[:m])
+        r_max = radius.log_max_inside(lr)
+        u_max = velocity.log_max_inside(lu)
+        cell = work.cell[:m]
+        if r_max is not None and u_max is not None and radius.uniform and velocity.uniform:
+            # the common case: cell index r_cell * n_v_cells + u_cell computed in float
+            # (exact: small integers), converted once
+            cr, cu = work.r.cellf[:m], work.u.cellf[:m]
+            radius.split_inside(lr, r_max, cr)
+            velocity.split_inside(lu, u_max, cu)
+            cr *= self._n_v_cells
+            cr += cu
+            np.copyto(cell, cr, casting="unsafe")
+            return cell, lr, lu, True
+        if r_max is None or u_max is None:
             _check_chunk("radius_m", rc, a)
             _check_chunk("normal_velocity_m_s", uc, a)
-            try:
-                cell, s, t = self._locate(rc, uc, None if flags is None else flags[a:b], work)
-            except InterpolationInputError as exc:
-                raise _reindexed(exc, a) from None
-            yield a, b, cell, s, t, work.tmp[: b - a]
+        part = None if flags is None else flags[a:b]
+        try:
+            ir, s = radius.locate(rc, self.out_of_range, part, work.r, r_max)
+            iu, t = velocity.locate(uc, self.out_of_range, part, work.u, u_max)
+        except InterpolationInputError as exc:
+            raise _reindexed(exc, a) from None
+        np.multiply(ir, self._n_v_cells, out=cell)
+        cell += iu
+        return cell, s, t, r_max is not None and u_max is not None
 
     def __call__(
         self,
@@ -457,9 +574,9 @@ class TableInterpolator:
                 raise InterpolationInputError("names", f"unknown field {name!r}")
         result = {name: np.empty(r.size) for name in wanted}
         flag_arr = np.zeros(r.size, dtype=bool) if flags else None
-        for a, b, cell, s, t, tmp in self._chunks(r, u, flag_arr):
+        for a, b, cell, s, t, work, _ in self._chunks(r, u, flag_arr):
             for name in wanted:
-                self._evaluate(name, cell, s, t, result[name][a:b], tmp)
+                self._evaluate(name, cell, s, t, result[name][a:b], work)
         out = {name: v.reshape(shape) for name, v in result.items()}
         if flag_arr is not None:
             out["out_of_range"] = flag_arr.reshape(shape)
@@ -577,6 +694,7 @@ def charge_collisions(
     seed: int = 0,
     out_of_range: str = "clamp",
     flags: bool = False,
+    kernels: Any = None,
 ) -> dict[str, FloatArray]:
     """Charge transferred in wall collisions, from a lookup table.
 
@@ -609,6 +727,12 @@ def charge_collisions(
         Policy outside the table's grid (module docstring).
     flags : bool
         Also return ``"out_of_range"`` (bool per collision).
+    kernels : module, optional
+        Compiled kernels with the functions of ``roughcharge.core._interp_numba``, as given by
+        ``roughcharge.core.interp_kernels.get()`` where roughcharge is installed (this file
+        imports nothing itself): they evaluate the chunks of mean-mode queries inside a
+        log-uniform grid in two passes instead of about 45, with the same bits. None (the
+        default) runs the numpy code only.
 
     Returns
     -------
@@ -635,7 +759,6 @@ def charge_collisions(
     )
     shape = u_in.shape
     u, r = _flat(u_in), _flat(r_in)
-    n = u.size
     q0: FloatArray | None = None
     if charge_C is not None:
         q_arr = np.asarray(charge_C, dtype=np.float64)
@@ -645,10 +768,38 @@ def charge_collisions(
             raise InterpolationInputError(
                 "charge_C", f"shape {q_arr.shape} does not match the velocities' {shape}"
             ) from None
-        bad = ~np.isfinite(q0)
-        if bad.any():
-            i = int(np.argmax(bad))
-            raise InterpolationInputError("charge_C", f"must be finite, got {q0[i]}", i)
+    try:
+        return _charge_collisions(
+            table_arrays, u, r, q0, shape, mode, seed, out_of_range, flags, kernels
+        )
+    except Exception:
+        # The finiteness of charge_C is checked first, as if before everything else, but
+        # only on failure: a non-finite charge makes charge_after_C non-finite, which the
+        # charge rule's own check detects in whichever chunk holds it.
+        if q0 is not None:
+            bad = ~np.isfinite(q0)
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise InterpolationInputError(
+                    "charge_C", f"must be finite, got {q0[i]}", i
+                ) from None
+        raise
+
+
+def _charge_collisions(
+    table_arrays: Mapping[str, Any],
+    u: FloatArray,
+    r: FloatArray,
+    q0: FloatArray | None,
+    shape: tuple[int, ...],
+    mode: str,
+    seed: int,
+    out_of_range: str,
+    flags: bool,
+    kernels: Any,
+) -> dict[str, FloatArray]:
+    """:func:`charge_collisions` on flat arrays, ``charge_C`` not yet checked for finiteness."""
+    n = u.size
     sigma = float(np.asarray(table_arrays["charge_density_C_m2"], dtype=np.float64).reshape(-1)[0])
     radius = np.asarray(table_arrays["radius_m"], dtype=np.float64)
     velocity = np.asarray(table_arrays["velocity_m_s"], dtype=np.float64)
@@ -678,10 +829,23 @@ def charge_collisions(
     flag_arr = np.zeros(n, dtype=bool) if flags else None
     q_sat = np.empty(min(n, _CHUNK)) if q0 is not None else None
     factor_buf = np.empty(min(n, _CHUNK)) if q0 is not None else None
-    for a, b, cell, s, t, tmp in interp._chunks(r, u, flag_arr):
+    # q_inf of one sign and bounded away from 0 and inf at the nodes: no masks needed in
+    # (1 - q/q_inf) wherever the interpolant stays between the nodes (clamped or inside)
+    q_sign = interp._all_same.get("Q") if interp._exp_safe.get("Q", False) else None
+
+    def numpy_chunk(
+        a: int,
+        b: int,
+        cell: NDArray[np.intp],
+        s: FloatArray,
+        t: FloatArray,
+        work: _Work,
+        inside: bool,
+    ) -> None:
+        """The charge rule of the located queries ``a:b`` (numpy)."""
         area_c = area[a:b]
         if sampler is None:
-            interp._evaluate("A", cell, s, t, area_c, tmp)
+            interp._evaluate("A", cell, s, t, area_c, work)
         else:
             pos = level_pos[a:b]
             j = np.minimum(pos.astype(np.intp), n_levels - 2)
@@ -694,12 +858,21 @@ def charge_collisions(
         dq_c = np.multiply(area_c, sigma, out=dq[a:b])
         if q0 is not None and q_sat is not None and factor_buf is not None:
             qs = q_sat[: b - a]
-            interp._evaluate("Q", cell, s, t, qs, tmp)
             q_c = q0[a:b]
             factor = factor_buf[: b - a]
             after_c = after[a:b]
+            unmasked = q_sign is not None and (inside or out_of_range != "extrapolate")
+            # q_inf < 0: |q_inf| interpolated, and 1 - q/q_inf computed as 1 + q/|q_inf|,
+            # the same bits (IEEE division and subtraction are symmetric in the sign)
+            interp._evaluate("Q", cell, s, t, qs, work, signed=not unmasked)
             with np.errstate(over="ignore", invalid="ignore"):
-                if qs.all():  # no q_inf = 0 (the usual case): the same values without masks
+                if unmasked:
+                    np.divide(q_c, qs, out=factor)
+                    if q_sign is not None and q_sign < 0:
+                        factor += 1.0
+                    else:
+                        np.subtract(1.0, factor, out=factor)
+                elif qs.all():  # no q_inf = 0 (the usual case): the same values without masks
                     np.divide(q_c, qs, out=factor)
                     np.subtract(1.0, factor, out=factor)
                 else:
@@ -711,16 +884,19 @@ def charge_collisions(
                 np.add(q_c, dq_c, out=after_c)
                 # one reduction detects any inf/nan (their sum is not finite), then locate
                 finite = bool(np.isfinite(np.add.reduce(after_c)))
-            bad = np.zeros(0, dtype=bool) if finite else ~np.isfinite(after_c)
-            if bad.any():
-                k = int(np.argmax(bad))
-                raise InterpolationInputError(
-                    "charge_C",
-                    f"{q_c[k]} C overflows the charge rule (|q/q_inf| too large)",
-                    a + k,
-                )
+            if not finite:
+                _check_overflow(q_c, after_c, a)
         else:
             after[a:b] = dq_c
+
+    with_q = q0 is not None
+    tables = None if kernels is None or sampler is not None else _kernel_tables(interp, with_q)
+    if tables is not None:
+        outputs = (area, dq, after)
+        _compiled_loop(kernels, tables, interp, (r, u, q0), sigma, outputs, flag_arr, numpy_chunk)
+    else:
+        for a, b, cell, s, t, work, inside in interp._chunks(r, u, flag_arr):
+            numpy_chunk(a, b, cell, s, t, work, inside)
     out = {
         "delta_charge_C": dq.reshape(shape),
         "real_contact_area_m2": area.reshape(shape),
@@ -729,6 +905,107 @@ def charge_collisions(
     if flag_arr is not None:
         out["out_of_range"] = flag_arr.reshape(shape)
     return out
+
+
+def _check_overflow(q_c: FloatArray, after_c: FloatArray, offset: int) -> None:
+    """Raise naming ``charge_C`` at the first non-finite charge after the impact, if any."""
+    bad = ~np.isfinite(after_c)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise InterpolationInputError(
+            "charge_C",
+            f"{q_c[k]} C overflows the charge rule (|q/q_inf| too large)",
+            offset + k,
+        )
+
+
+class _KernelTables:
+    """Per-axis constants and cell rows handed to the compiled kernels (mean mode)."""
+
+    def __init__(self, interp: TableInterpolator, rows_q: FloatArray | None, q_sign: float) -> None:
+        def axis(ax: _Axis) -> FloatArray:
+            return np.array([ax.lo, ax.hi, ax.inv_step, float(ax.n - 2)])
+
+        self.r_axis = axis(interp.radius)
+        self.u_axis = axis(interp.velocity)
+        self.n_v_cells = float(interp._n_v_cells)
+        self.with_q = rows_q is not None
+        rows_a = interp._rows["A"]
+        # per cell: the area's c0..c3, then the saturation charge's (one cache line)
+        self.rows = np.concatenate([rows_a, rows_a if rows_q is None else rows_q], axis=1).ravel()
+        self.q_negative = q_sign < 0
+
+
+def _kernel_tables(interp: TableInterpolator, with_q: bool) -> _KernelTables | None:
+    """The kernels' constants when they apply: a positive log-mode area (and q_inf of one
+    sign, bounded away from 0 and inf at the nodes) on two log-uniform axes; else None (the
+    numpy path runs)."""
+    if not (interp.radius.uniform and interp.velocity.uniform) or interp._all_same["A"] != 1.0:
+        return None
+    if not with_q:
+        return _KernelTables(interp, None, 0.0)
+    q_sign = interp._all_same["Q"]
+    if not interp._exp_safe["Q"] or q_sign is None:
+        return None
+    return _KernelTables(interp, interp._rows["Q"], q_sign)
+
+
+def _compiled_loop(
+    kernels: Any,
+    tables: _KernelTables,
+    interp: TableInterpolator,
+    queries: tuple[FloatArray, FloatArray, FloatArray | None],
+    sigma: float,
+    outputs: tuple[FloatArray, FloatArray, FloatArray],
+    flags: NDArray[np.bool_] | None,
+    numpy_chunk: Callable[..., None],
+) -> None:
+    """Mean-mode charge rule chunk by chunk with the compiled kernels.
+
+    Per chunk: numpy's ``log`` of both queries, the kernels' ``locate_evaluate``, numpy's
+    ``exp`` of the interpolants, the kernels' ``charge_rule`` (or ``scale``). A
+    chunk with any query outside the grid or invalid runs ``numpy_chunk`` instead (which
+    validates, clips and flags it), so results and errors are those of the numpy path.
+    """
+    r, u, q0 = queries
+    area, dq, after = outputs
+    n = r.size
+    work = _Work(min(n, _CHUNK))
+    q_abs = np.empty(min(n, _CHUNK))
+    for a in range(0, n, _CHUNK):
+        b = min(a + _CHUNK, n)
+        m = b - a
+        area_c, dq_c, after_c, qs = area[a:b], dq[a:b], after[a:b], q_abs[:m]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lr = np.log(r[a:b], out=work.r.pos[:m])
+            lu = np.log(u[a:b], out=work.u.pos[:m])
+        inside = kernels.locate_evaluate(
+            lr,
+            lu,
+            tables.r_axis,
+            tables.u_axis,
+            tables.n_v_cells,
+            tables.rows,
+            tables.with_q,
+            area_c,
+            qs,
+            work.r.cellf,
+            work.u.cellf,
+            work.tmp,
+        )
+        if not inside:
+            cell, s, t, inside = interp._locate_chunk(r, u, a, b, flags, work)
+            numpy_chunk(a, b, cell, s, t, work, inside)
+            continue
+        np.exp(area_c, out=area_c)
+        if q0 is None:
+            kernels.scale(area_c, sigma, dq_c, after_c)
+            continue
+        np.exp(qs, out=qs)
+        q_c = q0[a:b]
+        finite = kernels.charge_rule(area_c, sigma, q_c, qs, tables.q_negative, dq_c, after_c)
+        if not finite:
+            _check_overflow(q_c, after_c, a)
 
 
 # ---------------------------------------------------------------------------
