@@ -17,18 +17,23 @@ from . import kernels
 def get() -> ModuleType | None:
     """The numba kernels of the charge rule, or None when the numpy code is to run.
 
-    Follows the table-build kernels' selection (:func:`roughcharge.core.kernels.backend`,
-    ``ROUGHCHARGE_KERNELS`` read at each call): None for ``numpy`` or without numba.
+    Follows ``ROUGHCHARGE_KERNELS`` (:func:`roughcharge.core.kernels.mode`, read at each call)
+    like the table-build kernels, without loading those: None for ``numpy`` or without numba.
 
     Raises
     ------
     RuntimeError
         When ``ROUGHCHARGE_KERNELS=numba`` and numba is not installed.
     """
-    if kernels.backend() != "numba":
+    wanted = kernels.mode()
+    if wanted == "numpy":
         return None
     try:
         from . import _interp_numba
-    except (ImportError, RuntimeError, OSError):  # no writable place for numba's cache
+    except (ImportError, RuntimeError, OSError):  # no numba, or no writable place for its cache
+        if wanted == "numba":
+            raise RuntimeError(
+                f"{kernels.KERNELS_ENV}=numba but numba is not installed (extra 'fast')"
+            ) from None
         return None
     return _interp_numba

@@ -50,6 +50,17 @@ def _mode() -> str:
     return _parse_mode(os.environ.get(KERNELS_ENV))
 
 
+def mode() -> str:
+    """The selection ``ROUGHCHARGE_KERNELS`` asks for now: ``auto``, ``numba`` or ``numpy``.
+
+    Raises
+    ------
+    ValueError
+        For any other value.
+    """
+    return _mode()
+
+
 @lru_cache(maxsize=8)
 def _parse_mode(raw: str | None) -> str:
     mode = (raw or "auto").strip().lower() or "auto"

@@ -158,3 +158,21 @@ def test_selection_follows_roughcharge_kernels(monkeypatch: pytest.MonkeyPatch) 
         answers.append(local.charge(normal_velocity_m_s=u, radius_m=r, charge_C=q))
     for other in answers[1:]:
         _assert_same(answers[0], other)
+
+
+def test_selection_without_numba(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without an importable kernel module: None for auto, a clear error when numba is required."""
+    import sys
+
+    import roughcharge.core
+
+    monkeypatch.setitem(sys.modules, "roughcharge.core._interp_numba", None)  # import fails
+    monkeypatch.delattr(roughcharge.core, "_interp_numba", raising=False)
+    monkeypatch.setenv(kernels.KERNELS_ENV, "auto")
+    assert interp_kernels.get() is None
+    monkeypatch.setenv(kernels.KERNELS_ENV, "numba")
+    with pytest.raises(RuntimeError, match="numba is not installed"):
+        interp_kernels.get()
+    monkeypatch.setenv(kernels.KERNELS_ENV, "fortran")
+    with pytest.raises(ValueError, match="ROUGHCHARGE_KERNELS"):
+        interp_kernels.get()
