@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 from fastapi.concurrency import run_in_threadpool
-from roughcharge.core import wire
+from roughcharge.core import interp_kernels, wire
 from roughcharge.core.charging import (
     Calibration,
     CondenserLaw,
@@ -133,6 +133,7 @@ def compute_batch(
             charge_C=batch.charge_C if isinstance(law, CondenserLaw | None) else None,
             mode=batch.mode,
             seed=batch.seed,
+            kernels=interp_kernels.get(),
         )
     except InterpolationInputError as exc:
         message = exc.message.split(": ", 1)[-1]

@@ -26,7 +26,7 @@ import numpy as np
 from fastapi import APIRouter, HTTPException, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, ConfigDict, Field
-from roughcharge.core import wire
+from roughcharge.core import interp_kernels, wire
 from roughcharge.core.exceptions import ParameterError
 from roughcharge.core.interpolation import InterpolationInputError, charge_collisions
 from roughcharge.service.api import collisions as pp
@@ -259,6 +259,7 @@ def compute(arrays: Any, batch: wire.ChargeBatch) -> dict[str, np.ndarray]:
             charge_C=batch.charge_C,
             mode=batch.mode,
             seed=batch.seed,
+            kernels=interp_kernels.get(),
         )
     except InterpolationInputError as exc:
         message = exc.message.split(": ", 1)[-1]
