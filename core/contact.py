@@ -95,7 +95,7 @@ def pastewka_area_ratio(
         A_r / A_c in [0, 1).
     """
     p_rough = rms_slope * e_star_Pa / kappa
-    return np.asarray(erf(math.sqrt(math.pi) * np.asarray(pressure_Pa) / (2.0 * p_rough)))
+    return _erf(math.sqrt(math.pi) * np.asarray(pressure_Pa) / (2.0 * p_rough))
 
 
 def persson_area_ratio(
@@ -119,7 +119,29 @@ def persson_area_ratio(
     """
     s = np.asarray(pressure_Pa, dtype=float)
     # 1/(2√G) = σ / (E* √(π I))
-    return np.asarray(erf(s / (e_star_Pa * math.sqrt(math.pi * slope_integral))))
+    return _erf(s / (e_star_Pa * math.sqrt(math.pi * slope_integral)))
+
+
+ERF_ONE_FROM = 6.0
+"""scipy's ``erf`` returns exactly 1.0 from here on (erfc(6) ≈ 2.2e-17 is below half an ulp of 1;
+``tests/test_core_physics.py`` checks it densely up to 40 and at +inf)."""
+
+
+def _erf(x: ArrayLike) -> FloatArray:
+    """``scipy.special.erf(x)`` (the same bits), without evaluating it where it is exactly 1.
+
+    Most asperity contacts of a rough impact are pressed far into saturation (86 % of the Persson
+    arguments of the paper case exceed 6), so this skips most of the erf work.
+    """
+    xa = np.asarray(x, dtype=float)
+    if xa.ndim == 0:
+        return np.asarray(erf(xa))
+    out = np.ones_like(xa)
+    below = ~(xa >= ERF_ONE_FROM)  # NaN included: erf(NaN) is NaN
+    if below.all():
+        return np.asarray(erf(xa))
+    out[below] = erf(xa[below])
+    return out
 
 
 @dataclass(frozen=True)

@@ -254,3 +254,16 @@ def test_static_load_solve_on_flat_plate():
         np.testing.assert_allclose(st["force_N"], load, rtol=1e-9)
         areas.append(st["real_area_m2"])
     assert np.all(np.diff(np.array(areas), axis=0) > 0)
+
+
+def test_saturated_erf_is_scipys_erf() -> None:
+    """The area ratios skip erf where it is exactly 1: scipy gives 1.0 there, bit for bit."""
+    from roughcharge.core.contact import ERF_ONE_FROM, _erf
+    from scipy.special import erf
+
+    high = np.concatenate([np.linspace(ERF_ONE_FROM, 40.0, 2_000_001), [1e300, np.inf]])
+    assert np.all(erf(high) == 1.0)
+    x = np.concatenate([np.random.default_rng(5).uniform(-1.0, 12.0, 100_000), [np.nan, 0.0]])
+    assert np.array_equal(_erf(x), erf(x), equal_nan=True)
+    assert np.array_equal(_erf(x.reshape(2, -1)), erf(x.reshape(2, -1)), equal_nan=True)
+    assert _erf(7.0) == 1.0 and _erf(0.5) == erf(0.5)
