@@ -9,7 +9,7 @@ ARG PYTHON_IMAGE=python:3.11-slim-bookworm
 # builder: the project's dependencies (wheels) into a venv first, then the project itself.
 # ---------------------------------------------------------------------------------------------
 FROM ${PYTHON_IMAGE} AS builder
-ARG EXTRAS=distributed
+ARG EXTRAS=distributed,fast
 ENV PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
     PYTHONDONTWRITEBYTECODE=1
@@ -31,6 +31,14 @@ COPY service ./service
 COPY clients ./clients
 RUN pip install --no-deps . \
     && pip uninstall --yes --quiet pip setuptools
+# The numba kernels (extra `fast`, core/kernels.py) compiled once here, by a tiny build, into
+# the cache the runtime stage copies to NUMBA_CACHE_DIR: the first table build of a new container
+# loads them instead of compiling them (about 6 CPU-s). numba keys the cache by the kernels'
+# source (path, mtime: the same files in both stages) and the CPU: on another CPU it compiles
+# into that writable directory once. Without numba (EXTRAS without `fast`) the cache stays empty.
+ENV NUMBA_CACHE_DIR=/opt/numba-cache
+RUN mkdir -p "$NUMBA_CACHE_DIR" \
+    && if python -c "import numba" 2>/dev/null; then ROUGHCHARGE_KERNELS=numba python -c "from roughcharge.core import kernels; from roughcharge.service.pipeline.builder import build_table; build_table({'particle': {'material': 'PE'}, 'wall': {'material': 'stainless-steel'}, 'roughness': {'preset': 'pe-nascent'}, 'model': 'persson', 'velocity_m_s': {'min': 0.1, 'max': 2.0, 'n': 2}, 'radius_m': {'min': 3e-4, 'max': 6e-4, 'n': 2}, 'surfaces': 4, 'seed': 1, 'charging': {'reference': {'velocity_m_s': 0.91, 'radius_m': 4.5e-4, 'saturation_charge_C': -1e-11}}}, workers=1); assert kernels.backend() == 'numba'"; fi
 
 # ---------------------------------------------------------------------------------------------
 # runtime: slim base, the venv only, non-root.
@@ -45,6 +53,11 @@ RUN groupadd --system --gid 10001 roughcharge \
     && mkdir -p /var/lib/roughcharge/store \
     && chown -R roughcharge:roughcharge /var/lib/roughcharge
 COPY --from=builder /opt/venv /opt/venv
+# numba's cache on the data volume, owned by the service's user: it survives restarts, a new
+# named volume starts with the pre-compiled kernels (Docker copies the image's files into it),
+# and where the directory is not writable (a root-owned bind mount) the numpy kernels run, with
+# the same results (core/kernels.py).
+COPY --from=builder --chown=10001:10001 /opt/numba-cache /var/lib/roughcharge/numba-cache
 # Settings are environment variables (service/api/settings.py); ROUGHCHARGE_API_KEY must be given
 # at run time (docker run -e / compose env_file): the service refuses to start without it.
 ENV PATH=/opt/venv/bin:$PATH \
@@ -53,6 +66,7 @@ ENV PATH=/opt/venv/bin:$PATH \
     ROUGHCHARGE_HOST=0.0.0.0 \
     ROUGHCHARGE_PORT=8000 \
     ROUGHCHARGE_STORE=/var/lib/roughcharge/store \
+    NUMBA_CACHE_DIR=/var/lib/roughcharge/numba-cache \
     ROUGHCHARGE_LOG_LEVEL=info
 VOLUME ["/var/lib/roughcharge"]
 WORKDIR /var/lib/roughcharge

@@ -52,7 +52,7 @@ IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
 BASE_IMAGE = os.environ.get("ROUGHCHARGE_TEST_BASE_IMAGE", "roughcharge-testbase:latest")
 SESSION = uuid.uuid4().hex[:10]
 LABEL = f"org.roughcharge.test={SESSION}"
-TAG = "pytest"
+TAG = os.environ.get("ROUGHCHARGE_TEST_TAG", "pytest")  # the image's tag (roughcharge:TAG)
 IMAGE = f"roughcharge:{TAG}"
 API_KEY = "container-test-key-not-secret"
 AUTH = {"Authorization": f"Bearer {API_KEY}"}
@@ -257,6 +257,35 @@ def test_table_survives_restart_and_a_new_container(image: str) -> None:
     assert _download(url, tid) == body
     assert "building table" not in logs(second)
     docker("rm", "-f", "-v", second)
+
+
+def test_builds_with_the_precompiled_numba_kernels(
+    image: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    cid = run_container()
+    url = wait_health(cid)
+    # numba's cache as the image ships it: the kernels compiled at image build (the same CPU
+    # here: the image is built on this machine), owned by the service's user.
+    cache = "/var/lib/roughcharge/numba-cache"
+    listing = ["find", cache, "-type", "f", "-printf", "%P %u %s %T@\n"]
+    shipped = docker("exec", cid, *listing).stdout
+    assert ".nbi " in shipped and ".nbc " in shipped, shipped
+    assert {line.split()[1] for line in shipped.splitlines()} == {"roughcharge"}, shipped
+    spec = small_spec(16, seed=25)
+    doc, _ = _table(url, spec)
+    assert f"table {doc['id']} ready: built in " in logs(cid)
+    assert re.search(rf"table {doc['id']} ready: built in [0-9.]+ s, numba kernels", logs(cid))
+    # ... loaded, not compiled again: the cache is untouched by the build.
+    assert docker("exec", cid, *listing).stdout == shipped
+    body = _download(url, doc["id"])
+    docker("rm", "-f", "-v", cid)
+    # The same bits as the numpy kernels give here.
+    monkeypatch.setenv("ROUGHCHARGE_KERNELS", "numpy")
+    from roughcharge.service.pipeline.tablefile import table_from_npz_bytes
+
+    local = _local_bytes(spec)
+    assert table_from_npz_bytes(local).checksum == doc["checksum"]
+    assert body == local
 
 
 # ---------------------------------------------------------------------------------------------

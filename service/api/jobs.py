@@ -45,6 +45,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
+from roughcharge.core import kernels
 from roughcharge.service.api.metrics import Metrics
 from roughcharge.service.pipeline.pool import BatchPool, BuildCancelled, BuildWorkerDied
 from roughcharge.service.pipeline.store import Store
@@ -335,11 +336,19 @@ class BuildManager:
                     job.status = "building"
                     job.started = time.time()
                     log.info("building table %s", job.id)
+                    # the kernels this process selects (a local pool's workers inherit it);
+                    # a bad ROUGHCHARGE_KERNELS fails the job here, before any work
+                    backend = kernels.backend()
                     table = build(self._progress(job), functools.partial(self.map_batches, job=job))
                     self.store.put(table)
                     job.build_seconds = time.monotonic() - t0
                     self._record(job)
-                    log.info("table %s ready: built in %.1f s", job.id, job.build_seconds)
+                    log.info(
+                        "table %s ready: built in %.1f s, %s kernels",
+                        job.id,
+                        job.build_seconds,
+                        backend,
+                    )
             job.progress = 1.0
             job.status = "ready"
             if self.metrics is not None:
