@@ -17,6 +17,12 @@ then prints, for it and for every ``--compare`` image side by side in this one r
 
 Each run is a new container from an image already on disk (the page cache is warm): the time is
 Docker's container setup plus the interpreter's start and the service's imports.
+
+``--paper-build N`` also builds the paper case (2000 surfaces x 40 velocities x 8 radii,
+``roughcharge build-table --workers 2``) N times per image, each in a new container: the
+kernels it ran, wall time, the container's CPU seconds (cgroup ``cpuacct.usage``, v1, or
+``cpu.stat``, v2: the pool's processes included) and the table checksum; where the image has
+numba, also with an empty ``NUMBA_CACHE_DIR`` (the kernels compiled in the container).
 """
 
 from __future__ import annotations
@@ -47,6 +53,29 @@ for name in os.listdir(site):
         total = os.lstat(os.path.join(site, name)).st_size
     sizes[name] = total
 print(json.dumps(sizes))
+"""
+
+PAPER_BUILD = r"""
+import json, subprocess, time
+from roughcharge.core import kernels
+from roughcharge.service.pipeline.spec import PAPER_CASE_SPEC
+from roughcharge.service.pipeline.tablefile import table_from_npz_bytes
+
+def cpu_s():
+    try:
+        return int(open("/sys/fs/cgroup/cpuacct/cpuacct.usage").read()) / 1e9
+    except FileNotFoundError:
+        stat = dict(line.split() for line in open("/sys/fs/cgroup/cpu.stat"))
+        return int(stat["usage_usec"]) / 1e6
+
+open("/tmp/paper.json", "w").write(json.dumps(PAPER_CASE_SPEC))
+argv = ["roughcharge", "build-table", "/tmp/paper.json", "-o", "/tmp/paper.npz"]
+c0, t0 = cpu_s(), time.perf_counter()
+subprocess.run([*argv, "--workers", "2", "--quiet"], check=True)
+wall, cpu = time.perf_counter() - t0, cpu_s() - c0
+table = table_from_npz_bytes(open("/tmp/paper.npz", "rb").read())
+print(json.dumps({"kernels": kernels.backend(), "wall_s": wall, "cpu_s": cpu,
+                  "checksum": table.checksum[:16]}))
 """
 
 
@@ -111,6 +140,13 @@ def cold_start(image: str) -> tuple[float, float]:
         subprocess.run(["docker", "rm", "-f", "-v", cid], capture_output=True, timeout=60)
 
 
+def paper_build(image: str, *env: str) -> dict[str, object]:
+    """The paper case built in a new container of ``image`` (``env``: ``-e`` options)."""
+    out = docker("run", "--rm", *env, "--entrypoint", "python", image, "-c", PAPER_BUILD)
+    doc: dict[str, object] = json.loads(out.strip().splitlines()[-1])
+    return doc
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--image", default="roughcharge:bench", help="tag to build and measure")
@@ -120,6 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--compare", action="append", default=[], help="another image, side by side")
     ap.add_argument("--runs", type=int, default=5)
     ap.add_argument("--top", type=int, default=8, help="site-packages entries listed")
+    ap.add_argument("--paper-build", type=int, default=0, metavar="N", help="paper builds")
     args = ap.parse_args(argv)
 
     server = docker("version", "-f", "{{.Server.Version}}").strip()
@@ -144,6 +181,16 @@ def main(argv: list[str] | None = None) -> int:
             f"  cold start to HEALTHCHECK healthy: median {statistics.median(k):.2f} s "
             f"(min {min(k):.2f}, max {max(k):.2f})"
         )
+        cases = [("as shipped", ())]
+        if args.paper_build and paper_build(image)["kernels"] == "numba":  # a warm-up run
+            cases.append(("empty numba cache", ("-e", "NUMBA_CACHE_DIR=/tmp/numba-empty")))
+        for label, env in cases:
+            for _ in range(args.paper_build):
+                doc = paper_build(image, *env)
+                print(
+                    f"  paper build, {label}: {doc['kernels']} kernels, wall {doc['wall_s']:.2f} s,"
+                    f" CPU {doc['cpu_s']:.2f} s, checksum {doc['checksum']}"
+                )
     return 0
 
 
