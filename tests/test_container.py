@@ -402,7 +402,8 @@ def test_compose_replicas_build_once_on_the_workers(cluster: Compose) -> None:
 def test_killing_a_worker_mid_build_never_leaves_a_partial_table(cluster: Compose) -> None:
     apis = cluster.ids("api")
     urls = [wait_health(c) for c in apis]
-    spec = small_spec(3000, seed=24)
+    # long enough, with the numba kernels, for the kill to land while batches are in flight
+    spec = {**small_spec(5000, seed=24), "velocity_m_s": {"min": 0.1, "max": 2.0, "n": 24}}
     r = httpx.post(f"{urls[0]}/v1/tables", json=spec, headers=AUTH, timeout=30)
     assert r.status_code == 202, r.text
     tid = r.json()["id"]
