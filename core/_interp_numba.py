@@ -1,8 +1,11 @@
-"""numba kernels of the wall charge rule, bit-identical to :mod:`.interpolation`'s numpy code.
+"""numba kernels of the wall and particle-particle charge rules, bit-identical to numpy.
+
+The numpy code they replace is :mod:`.interpolation`'s.
 
 Optional (extra ``fast``): selected by :func:`roughcharge.core.interp_kernels.get` and passed
-as ``kernels=`` to :func:`roughcharge.core.interpolation.charge_collisions` (which imports
-nothing itself, so that a copy next to a client stays numpy-only).
+as ``kernels=`` to :func:`roughcharge.core.interpolation.charge_collisions` and
+:func:`~roughcharge.core.interpolation.charge_pair_collisions` (which import
+nothing themselves, so that a copy next to a client stays numpy-only).
 
 Why: in numpy the mean-mode charge rule with ``charge_C`` is about 45 vector passes over each
 chunk of collisions (locating two axes, the coefficient gathers and the bilinear polynomial of
@@ -144,3 +147,126 @@ def scale(area: Any, sigma: float, dq: Any, after: Any) -> None:
         d = area[i] * sigma
         dq[i] = d
         after[i] = d
+
+
+@_jit
+def pair_locate_evaluate(
+    logs: Any,
+    axes: Any,
+    strides: Any,
+    coef: Any,
+    g: Any,
+    frac: Any,
+    cell: Any,
+) -> bool:
+    """Cells and trilinear interpolant of one chunk of particle-particle queries inside the grid.
+
+    Mirrors ``PairTableInterpolator.chunks`` for queries inside a grid of three log-uniform
+    axes (``_Axis.locate``: ``pos -= lo; pos *= inv_step; floor; minimum(cell, n - 2);
+    pos -= cell``; the range tests, the clipping and ``maximum(cell, 0)`` are no-ops there)
+    and ``_evaluate_trilinear`` before its ``exp``:
+    ``g = (((c6 w + c2) t + (((c7 w + c4) t + c1) + c5 w) s) + c3 w) + c0``.
+
+    Parameters
+    ----------
+    logs : ndarray, shape (3, >= m)
+        ln(radius_a / m), ln(radius_b / m), ln(velocity / (m/s)) (numpy's ``log``); the
+        first ``g.shape[0]`` columns are the chunk.
+    axes : ndarray, shape (3, 4)
+        Per axis ``(lo, hi, inv_step, last_cell)``: ln of the first and last node, the
+        inverse log step and n − 2 (float).
+    strides : ndarray of int, shape (2,)
+        Cell strides of the first two axes.
+    coef : ndarray, shape (8, n_cells)
+        The field's trilinear coefficients c0…c7.
+    g : ndarray, shape (m,)
+        Out: the interpolant (ln|f| for a log-mode field).
+    frac : ndarray, shape (3, >= m)
+        Work space: the fractions s, t, w of each query.
+    cell : ndarray of int, shape (>= m,)
+        Work space: the cell of each query.
+
+    Returns
+    -------
+    bool
+        False when a query is not finite, not > 0 or outside the grid (NaN fails the tests):
+        nothing is written to ``g`` then and the caller runs the numpy path.
+    """
+    m = g.shape[0]
+    inside = True
+    for d in range(3):
+        lo = axes[d, 0]
+        hi = axes[d, 1]
+        for i in range(m):
+            x = logs[d, i]
+            inside &= (x >= lo) & (x <= hi)
+    if not inside:
+        return False
+    for i in range(m):
+        c = 0
+        for d in range(3):
+            p = (logs[d, i] - axes[d, 0]) * axes[d, 2]
+            cf = min(np.floor(p), axes[d, 3])
+            frac[d, i] = p - cf
+            c += int(cf) * (strides[d] if d < 2 else 1)  # i s_0 + j s_1 + k, exact
+        cell[i] = c
+    for i in range(m):
+        k = cell[i]
+        s = frac[0, i]
+        t = frac[1, i]
+        w = frac[2, i]
+        inner = ((coef[7, k] * w + coef[4, k]) * t + coef[1, k]) + coef[5, k] * w
+        g[i] = (((coef[6, k] * w + coef[2, k]) * t + inner * s) + coef[3, k] * w) + coef[0, k]
+    return True
+
+
+@_jit
+def _maximum(a: float, b: float) -> float:
+    # np.maximum: NaN propagates from either argument
+    return a if (a >= b or a != a) else b
+
+
+@_jit
+def _minimum(a: float, b: float) -> float:
+    # np.minimum: NaN propagates from either argument
+    return a if (a <= b or a != a) else b
+
+
+@_jit
+def pair_rule(
+    area: Any,
+    sigma: float,
+    qa: Any,
+    ra: Any,
+    qb: Any,
+    rb: Any,
+    four_pi: float,
+    e_b: float,
+    dq: Any,
+    dq_b: Any,
+    after: Any,
+    after_b: Any,
+) -> None:
+    """The ``pp-condenser`` rule of one chunk: Δq_a, Δq_b = −Δq_a and both charges after.
+
+    Mirrors ``_pair_transfer_into`` (Δq_a = A_r [σ_ab − (η_a − η_b)] clipped to both
+    air-breakdown limits, PHYSICS.md §9) operation by operation, then
+    ``charge_pair_collisions``' ``negative``, ``qa + dq`` and ``qb - dq``.
+    """
+    for i in range(area.shape[0]):
+        a_a = ra[i] * ra[i] * four_pi
+        a_b = rb[i] * rb[i] * four_pi
+        d = qa[i] / a_a
+        d = d - qb[i] / a_b
+        d = sigma - d
+        d = d * area[i]
+        cap_a = a_a * e_b
+        cap_b = a_b * e_b
+        d = _maximum(d, -cap_a - qa[i])
+        d = _maximum(d, qb[i] - cap_b)
+        d = _minimum(d, cap_a - qa[i])
+        d = _minimum(d, qb[i] + cap_b)
+        dq[i] = d
+        dq_b[i] = -d
+        after[i] = qa[i] + d
+        after_b[i] = qb[i] - d

@@ -1,8 +1,9 @@
-"""Selection of the optional compiled kernels of the wall charge rule (issue 16).
+"""Selection of the optional compiled kernels of the charge rules (issue 16).
 
 ``core/interpolation.py`` is dependency-free and copied next to clients, so it imports no kernels
 itself: callers that run inside the installed package (the Python client's local mode) pass
-``kernels=get()`` to :func:`roughcharge.core.interpolation.charge_collisions`. The kernels
+``kernels=get()`` to :func:`roughcharge.core.interpolation.charge_collisions` (and to
+``charge_pair_collisions``: the particle-particle rule, mean mode). The kernels
 (:mod:`._interp_numba`) give the numpy code's bits (``tests/test_interp_kernels.py``), so the
 choice changes speed only.
 """

@@ -1296,24 +1296,35 @@ class PairTableInterpolator:
         the buffers are reused between chunks."""
         n = radius_m.size
         work = _PairWork(min(n, _CHUNK))
+        queries = (radius_m, radius_b_m, velocity_m_s)
         for a in range(0, n, _CHUNK):
             b = min(a + _CHUNK, n)
-            located = []
-            for axis, values, aw in zip(
-                self.axes, (radius_m, radius_b_m, velocity_m_s), work.axes, strict=True
-            ):
-                chunk = values[a:b]
-                _check_chunk(axis.name, chunk, a)
-                part = None if flags is None else flags[a:b]
-                try:
-                    located.append(axis.locate(chunk, self.out_of_range, part, aw))
-                except InterpolationInputError as exc:
-                    raise _reindexed(exc, a) from None
-            (i, s), (j, t), (k, w) = located
-            cell = np.multiply(i, self._strides[0], out=work.cell[: b - a])
-            cell += np.multiply(j, self._strides[1], out=work.idx[: b - a])
-            cell += k
-            yield a, b, cell, (s, t, w), work
+            cell, fractions = self._locate_chunk(queries, a, b, flags, work)
+            yield a, b, cell, fractions, work
+
+    def _locate_chunk(
+        self,
+        queries: tuple[FloatArray, FloatArray, FloatArray],
+        a: int,
+        b: int,
+        flags: NDArray[np.bool_] | None,
+        work: _PairWork,
+    ) -> tuple[NDArray[np.intp], tuple[FloatArray, ...]]:
+        """``(cell, (s, t, w))`` of the queries ``a:b``, validated (views into ``work``)."""
+        located = []
+        for axis, values, aw in zip(self.axes, queries, work.axes, strict=True):
+            chunk = values[a:b]
+            _check_chunk(axis.name, chunk, a)
+            part = None if flags is None else flags[a:b]
+            try:
+                located.append(axis.locate(chunk, self.out_of_range, part, aw))
+            except InterpolationInputError as exc:
+                raise _reindexed(exc, a) from None
+        (i, s), (j, t), (k, w) = located
+        cell = np.multiply(i, self._strides[0], out=work.cell[: b - a])
+        cell += np.multiply(j, self._strides[1], out=work.idx[: b - a])
+        cell += k
+        return cell, (s, t, w)
 
     def evaluate(
         self,
@@ -1393,6 +1404,7 @@ def charge_pair_collisions(
     flags: bool = False,
     charge_density_C_m2: float | None = None,
     out: Mapping[str, FloatArray] | None = None,
+    kernels: Any = None,
 ) -> dict[str, FloatArray]:
     """Charge exchanged in particle-particle collisions, from a particle-particle table.
 
@@ -1421,6 +1433,10 @@ def charge_pair_collisions(
     out : mapping of str to ndarray, optional
         Preallocated float64 arrays of n elements for the five results (e.g. views into a
         response buffer): written in place and returned.
+    kernels : module, optional
+        As for :func:`charge_collisions`: in mean mode on three log-uniform axes, chunks of
+        queries inside the grid are located, interpolated and charged by the compiled
+        kernels (same bits); None (the default) runs the numpy code only.
 
     Returns
     -------
@@ -1449,6 +1465,7 @@ def charge_pair_collisions(
     )
     ax_a, ax_b, ax_u = (np.asarray(table_arrays[k], dtype=np.float64) for k in PAIR_AXES)
     interp = PairTableInterpolator(ax_a, ax_b, ax_u, {}, out_of_range)
+    sampler: tuple[FloatArray, FloatArray, int] | None = None
     if mode == "mean":
         interp.add_field("A", table_arrays["real_contact_area_m2_mean"])
         coef, sign = interp._coef["A"], interp._sign["A"]
@@ -1478,6 +1495,7 @@ def charge_pair_collisions(
         )
         uniform = np.random.default_rng(seed).random(u.size)
         level_pos = np.interp(uniform, levels, np.arange(levels.size, dtype=np.float64))
+        sampler = (level_pos, levels, interp.n_cells)
     flag_arr = np.zeros(u.size, dtype=bool) if flags else None
     names = (
         "delta_charge_C",
@@ -1495,32 +1513,114 @@ def charge_pair_collisions(
     dq, dq_b = buffers["delta_charge_C"], buffers["delta_charge_b_C"]
     area = buffers["real_contact_area_m2"]
     after, after_b = buffers["charge_after_C"], buffers["charge_b_after_C"]
-    for a, b, cell, fr, work in interp.chunks(ra, rb, u, flag_arr):
-        m = b - a
-        s, t, w = fr
-        area_c = area[a:b]
-        if mode == "mean":
-            _evaluate_trilinear(coef, sign, cell, s, t, w, area_c, work.tmp[:m], work.tmp2[:m])
-        else:
-            pos = level_pos[a:b]
-            j = np.minimum(pos.astype(np.intp), levels.size - 2)
-            weight = pos - j
-            idx = np.multiply(j, interp.n_cells, out=work.idx[:m])
-            idx += cell
-            lo, hi = work.lo[:m], work.hi[:m]
-            _evaluate_trilinear(coef, sign, idx, s, t, w, lo, work.tmp[:m], work.tmp2[:m])
-            idx += interp.n_cells
-            _evaluate_trilinear(coef, sign, idx, s, t, w, hi, work.tmp[:m], work.tmp2[:m])
-            hi -= lo
-            hi *= weight
-            np.add(lo, hi, out=area_c)
-        dq_c = dq[a:b]
-        scratch = (work.tmp[:m], work.tmp2[:m], work.lo[:m])
-        _pair_transfer_into(area_c, sigma, qa[a:b], ra[a:b], qb[a:b], rb[a:b], dq_c, scratch)
-        np.negative(dq_c, out=dq_b[a:b])
-        np.add(qa[a:b], dq_c, out=after[a:b])
-        np.subtract(qb[a:b], dq_c, out=after_b[a:b])
+    queries = (ra, rb, u, qa, qb)
+    outputs = (area, dq, dq_b, after, after_b)
+    if kernels is not None and mode == "mean" and all(ax.uniform for ax in interp.axes):
+        _pair_compiled_loop(kernels, interp, coef, sign, sigma, queries, outputs, flag_arr)
+    else:
+        for chunk in interp.chunks(ra, rb, u, flag_arr):
+            _pair_numpy_chunk(chunk, coef, sign, sigma, queries, outputs, sampler)
     result = {name: buffers[name].reshape(shape) for name in names}
     if flag_arr is not None:
         result["out_of_range"] = flag_arr.reshape(shape)
     return result
+
+
+def _pair_numpy_chunk(
+    chunk: tuple[int, int, NDArray[np.intp], tuple[FloatArray, ...], _PairWork],
+    coef: FloatArray,
+    sign: float,
+    sigma: float,
+    queries: tuple[FloatArray, ...],
+    outputs: tuple[FloatArray, ...],
+    sampler: tuple[FloatArray, FloatArray, int] | None = None,
+) -> None:
+    """The pair charge rule of one located chunk (numpy); ``sampler`` is ``(level_pos,
+    levels, n_cells)`` in sample mode, None in mean mode."""
+    ra, rb, _, qa, qb = queries
+    area, dq, dq_b, after, after_b = outputs
+    a, b, cell, fr, work = chunk
+    m = b - a
+    s, t, w = fr
+    area_c = area[a:b]
+    if sampler is None:
+        _evaluate_trilinear(coef, sign, cell, s, t, w, area_c, work.tmp[:m], work.tmp2[:m])
+    else:
+        level_pos, levels, n_cells = sampler
+        pos = level_pos[a:b]
+        j = np.minimum(pos.astype(np.intp), levels.size - 2)
+        weight = pos - j
+        idx = np.multiply(j, n_cells, out=work.idx[:m])
+        idx += cell
+        lo, hi = work.lo[:m], work.hi[:m]
+        _evaluate_trilinear(coef, sign, idx, s, t, w, lo, work.tmp[:m], work.tmp2[:m])
+        idx += n_cells
+        _evaluate_trilinear(coef, sign, idx, s, t, w, hi, work.tmp[:m], work.tmp2[:m])
+        hi -= lo
+        hi *= weight
+        np.add(lo, hi, out=area_c)
+    dq_c = dq[a:b]
+    scratch = (work.tmp[:m], work.tmp2[:m], work.lo[:m])
+    _pair_transfer_into(area_c, sigma, qa[a:b], ra[a:b], qb[a:b], rb[a:b], dq_c, scratch)
+    np.negative(dq_c, out=dq_b[a:b])
+    np.add(qa[a:b], dq_c, out=after[a:b])
+    np.subtract(qb[a:b], dq_c, out=after_b[a:b])
+
+
+def _pair_compiled_loop(
+    kernels: Any,
+    interp: PairTableInterpolator,
+    coef: FloatArray,
+    sign: float,
+    sigma: float,
+    queries: tuple[FloatArray, ...],
+    outputs: tuple[FloatArray, ...],
+    flags: NDArray[np.bool_] | None,
+) -> None:
+    """Mean-mode pair charge rule chunk by chunk with the compiled kernels.
+
+    Per chunk: numpy's ``log`` of the three queries, the kernels' ``pair_locate_evaluate``,
+    numpy's ``exp`` (and negation) of the interpolant, the kernels' ``pair_rule``. A chunk
+    with any query outside the grid or invalid is located (validated, clipped, flagged) and
+    charged by the numpy code instead, so results and errors are those of the numpy path.
+    """
+    ra, rb, u, qa, qb = queries
+    area, dq, dq_b, after, after_b = outputs
+    n = ra.size
+    size = min(n, _CHUNK)
+    work = _PairWork(size)
+    logs = np.empty((3, size))
+    frac = np.empty((3, size))
+    axes = np.array([[ax.lo, ax.hi, ax.inv_step, float(ax.n - 2)] for ax in interp.axes])
+    strides = np.array(interp._strides, dtype=np.intp)
+    e_b = VACUUM_PERMITTIVITY_F_m * AIR_BREAKDOWN_FIELD_V_m
+    queries_u = (ra, rb, u)
+    for a in range(0, n, _CHUNK):
+        b = min(a + _CHUNK, n)
+        m = b - a
+        area_c = area[a:b]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for d in range(3):
+                np.log(queries_u[d][a:b], out=logs[d, :m])
+        if not kernels.pair_locate_evaluate(logs, axes, strides, coef, area_c, frac, work.cell):
+            cell, fractions = interp._locate_chunk(queries_u, a, b, flags, work)
+            _pair_numpy_chunk((a, b, cell, fractions, work), coef, sign, sigma, queries, outputs)
+            continue
+        if sign != 0.0:
+            np.exp(area_c, out=area_c)
+            if sign < 0:
+                np.negative(area_c, out=area_c)
+        kernels.pair_rule(
+            area_c,
+            sigma,
+            qa[a:b],
+            ra[a:b],
+            qb[a:b],
+            rb[a:b],
+            4.0 * np.pi,
+            e_b,
+            dq[a:b],
+            dq_b[a:b],
+            after[a:b],
+            after_b[a:b],
+        )

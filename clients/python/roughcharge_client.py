@@ -516,6 +516,7 @@ class LocalTable:
             charge_b_C=qb,
             mode=mode,
             seed=seed,
+            kernels=load_charge_kernels(),
         )
         return {key: np.asarray(result[key], dtype=np.float64) for key in _PAIR_RESULT_KEYS}
 

@@ -116,6 +116,7 @@ def compute_batch(
                 seed=batch.seed,
                 charge_density_C_m2=sigma,
                 out=out,
+                kernels=interp_kernels.get(),
             )
         if isinstance(law, PairCondenserLaw):
             raise ParameterError(
