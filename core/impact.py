@@ -15,6 +15,8 @@ the contact time t_c = 2 ∫ dp / v(p) with v² = u² - 2 W(p)/m.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -175,17 +177,11 @@ def contact_time_s(
     at the turning point; 4-point Gauss-Legendre in s (within 6e-4 of a fine leapfrog run).
     """
     first = geom.first_contact_m()
-    kernel = kernels.get("contact_time")
-    if kernel is not None:
-        out = np.empty((1, plane_max_m.shape[0]))
-        kernel(
-            geom.lowest_m, geom.sqrt_tip_m, geom.core_radius_m,
-            np.ascontiguousarray(plane_max_m, dtype=np.float64)[None, :],
-            np.ascontiguousarray(first),
-            min(_rows_below(geom, plane_max_m), geom.lowest_m.shape[0]), float(mass_kg),
-            np.array([velocity_m_s**2]), float(e_star_Pa), geom.flat, _S_NODES, _S_WEIGHTS, out,
-        )  # fmt: skip
-        return np.asarray(out[0], dtype=np.float64)
+    if kernels.get("contact_time") is not None:
+        planes = np.ascontiguousarray(plane_max_m, dtype=np.float64)[None, :]
+        n_rows = _rows_below(geom, plane_max_m)
+        times = _contact_times(geom, planes, mass_kg, [velocity_m_s], e_star_Pa, n_rows)
+        return np.asarray(times[0], dtype=np.float64)
     span = plane_max_m - first
     n_rows = _rows_below(geom, plane_max_m)
     total = np.zeros_like(plane_max_m)
@@ -196,6 +192,28 @@ def contact_time_s(
         v = np.sqrt(np.maximum(u2 - 2.0 * w / mass_kg, 1e-300))
         total += wgt * s / v
     return np.asarray(4.0 * span * total)
+
+
+def _contact_times(
+    geom: ContactGeometry,
+    planes_m: FloatArray,
+    mass_kg: float,
+    velocity_m_s: Sequence[float] | FloatArray,
+    e_star_Pa: float,
+    n_rows: int,
+) -> FloatArray:
+    """:func:`contact_time_s` by the compiled kernel for each row g of ``planes_m`` (G, m), at
+    ``velocity_m_s[g]``; ``n_rows`` bounds the touching rows of every plane row. (G, m) (s)."""
+    kernel = kernels.get("contact_time")
+    assert kernel is not None
+    out = np.empty(planes_m.shape)
+    kernel(
+        geom.lowest_m, geom.sqrt_tip_m, geom.core_radius_m, planes_m,
+        np.ascontiguousarray(geom.first_contact_m()), min(n_rows, geom.lowest_m.shape[0]),
+        float(mass_kg), np.array([float(u) ** 2 for u in velocity_m_s]), float(e_star_Pa),
+        geom.flat, _S_NODES, _S_WEIGHTS, out,
+    )  # fmt: skip
+    return out
 
 
 #: Velocities whose contact states one compiled pass evaluates (bounded scratch memory).
@@ -279,15 +297,7 @@ def impact_state(
             st = contact_states(geom, group, e_star_Pa, micro, n_rows=n_rows)
             _store_states(out, slice(g0, g1), st, group, first)
             if with_time:
-                t = np.empty(group.shape)
-                time_kernel = kernels.get("contact_time")
-                assert time_kernel is not None
-                time_kernel(
-                    geom.lowest_m, geom.sqrt_tip_m, geom.core_radius_m, group,
-                    np.ascontiguousarray(first), min(n_rows, geom.lowest_m.shape[0]),
-                    float(mass_kg), np.array([float(u) ** 2 for u in vels[g0:g1]]),
-                    float(e_star_Pa), geom.flat, _S_NODES, _S_WEIGHTS, t,
-                )  # fmt: skip
+                t = _contact_times(geom, group, mass_kg, vels[g0:g1], e_star_Pa, n_rows)
                 out["contact_time_s"][:, g0:g1] = t.T
         return out
     for j, u in enumerate(vels):

@@ -46,10 +46,6 @@ KERNELS_ENV = "ROUGHCHARGE_KERNELS"
 """Environment variable selecting the kernels: ``auto``, ``numba`` or ``numpy``."""
 
 
-def _mode() -> str:
-    return _parse_mode(os.environ.get(KERNELS_ENV))
-
-
 def mode() -> str:
     """The selection ``ROUGHCHARGE_KERNELS`` asks for now: ``auto``, ``numba`` or ``numpy``.
 
@@ -58,7 +54,7 @@ def mode() -> str:
     ValueError
         For any other value.
     """
-    return _mode()
+    return _parse_mode(os.environ.get(KERNELS_ENV))
 
 
 @lru_cache(maxsize=8)
@@ -132,12 +128,12 @@ def get(name: str) -> Callable[..., Any] | None:
     RuntimeError
         When ``ROUGHCHARGE_KERNELS=numba`` and numba is not installed.
     """
-    mode = _mode()
-    if mode == "numpy":
+    wanted = mode()
+    if wanted == "numpy":
         return None
     kernels = _compiled()
     if kernels is None:
-        if mode == "numba":
+        if wanted == "numba":
             raise RuntimeError(f"{KERNELS_ENV}=numba but numba is not installed (extra 'fast')")
         return None
     return kernels.get(name)
