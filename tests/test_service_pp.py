@@ -18,11 +18,10 @@ from roughcharge.service.pipeline.rctable import read_rctable
 from roughcharge.service.pipeline.spec import (
     PAPER_CASE_SPEC,
     normalized_spec,
-    normalized_spec_json,
     table_id,
     validate_spec,
 )
-from roughcharge.service.pipeline.tablefile import identity_hash, table_from_npz_bytes
+from roughcharge.service.pipeline.tablefile import table_from_npz_bytes
 
 from tests.helpers import wait_ready
 
@@ -107,9 +106,9 @@ def test_particle_wall_ids_unchanged_and_collision_default() -> None:
         "charging",
     }
     assert set(normalized_spec(paper)["charging"]) == {"reference"}
-    # the canonical form is byte-identical to main's before issue 11: hashed with the model
-    # version of that time it gives that time's id
-    assert identity_hash(normalized_spec_json(paper), "1.1.0") == "250e7de19e12950bb0d115192bb290e6"
+    # the canonical form holds the grids as the spec gives them (the hand-written canonical
+    # text and its hash are pinned in test_table_identity)
+    assert normalized_spec(paper)["velocity_m_s"] == {"min": 0.05, "max": 5.0, "n": 40}
     explicit = validate_spec({**copy.deepcopy(PAPER_CASE_SPEC), "collision": "particle-wall"})
     assert table_id(explicit) == table_id(paper)
     pp = validate_spec(copy.deepcopy(PP_SPEC))

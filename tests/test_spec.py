@@ -17,6 +17,7 @@ from roughcharge.service.pipeline.spec import (
     Registry,
     SpecLimits,
     TableSpec,
+    grid_values,
     normalized_spec,
     normalized_spec_json,
     table_id,
@@ -33,13 +34,16 @@ def _with(mutate: Callable[[dict[str, Any]], Any]) -> dict[str, Any]:
     return d
 
 
-def test_the_issue_example_is_valid_and_expands_the_grids() -> None:
+def test_the_paper_example_is_valid_and_keeps_its_grids_as_given() -> None:
     spec = validate_spec(PAPER)
     assert isinstance(spec, TableSpec)
     norm = normalized_spec(spec)
-    assert len(norm["velocity_m_s"]) == 40 and len(norm["radius_m"]) == 8
-    assert norm["velocity_m_s"][0] == 0.05 and norm["velocity_m_s"][-1] == 5.0
-    np.testing.assert_allclose(np.diff(np.log(norm["velocity_m_s"])), np.log(100) / 39, rtol=1e-12)
+    # the identity holds the spec's own numbers, never computed nodes
+    assert norm["velocity_m_s"] == {"min": 0.05, "max": 5.0, "n": 40}
+    assert norm["radius_m"] == {"min": 2e-4, "max": 1e-3, "n": 8}
+    nodes = grid_values(spec.velocity_m_s)
+    assert len(nodes) == 40 and nodes[0] == 0.05 and nodes[-1] == 5.0
+    np.testing.assert_allclose(np.diff(np.log(nodes)), np.log(100) / 39, rtol=1e-12)
     assert norm["particle"] == {
         "youngs_modulus_Pa": 5e8,
         "poisson_ratio": 0.4,
@@ -54,9 +58,8 @@ def test_the_issue_example_is_valid_and_expands_the_grids() -> None:
 
 def test_equivalent_specs_have_one_identity() -> None:
     base = validate_spec(PAPER)
-    grid = list(normalized_spec(base)["velocity_m_s"])
+    grid = [float(v) for v in grid_values(base.velocity_m_s)]
     same = [
-        _with(lambda d: d.update(velocity_m_s=grid)),
         _with(
             lambda d: d.update(
                 particle={
@@ -93,6 +96,8 @@ def test_equivalent_specs_have_one_identity() -> None:
         _with(lambda d: d.update(surfaces=1999)),
         _with(lambda d: d.update(model="pastewka")),
         _with(lambda d: d["velocity_m_s"].update(n=41)),
+        # a list of the range's nodes is another spec: ids come from the numbers a spec gives
+        _with(lambda d: d.update(velocity_m_s=grid)),
         _with(lambda d: d["roughness"].update(coverage=0.4)),
         _with(lambda d: d.update(charging={"charge_density_C_m2": -1e-5})),
     ]

@@ -18,7 +18,7 @@ from roughcharge.service.pipeline.spec.registry import (
     resolve_material,
     resolve_roughness,
 )
-from roughcharge.service.pipeline.spec.schema import MaterialSpec, TableSpec, grid_values
+from roughcharge.service.pipeline.spec.schema import GridRange, MaterialSpec, TableSpec
 from roughcharge.service.pipeline.tablefile import identity_hash
 
 
@@ -32,6 +32,18 @@ def _num(value: float | None) -> float | None:
     if v == 0.0:
         return 0.0  # no -0.0
     return v
+
+
+def _grid(grid: GridRange | list[float]) -> dict[str, Any] | list[float | None]:
+    """Canonical grid: a range as the numbers the spec gives (``min``, ``max``, ``n``), a list
+    as its values.
+
+    Never the computed nodes of a range: their last bits are a property of the arithmetic
+    that computes them, and an identity must be a property of the spec alone.
+    """
+    if isinstance(grid, GridRange):
+        return {"min": _num(grid.min), "max": _num(grid.max), "n": int(grid.n)}
+    return [_num(v) for v in grid]
 
 
 def _material_dict(m: Material) -> dict[str, Any]:
@@ -76,7 +88,8 @@ def normalized_spec(spec: TableSpec, registry: Registry | None = None) -> dict[s
     """The canonical, fully resolved spec as plain JSON-able data.
 
     Materials and roughness are inlined (names dropped: two specs naming different but
-    identical materials are the same table), grids expanded to explicit lists, floats as
+    identical materials are the same table), grids as given (a range as min, max, n; a
+    list as its values), floats as
     Python floats (``inf`` → ``None``). For model ``"smooth"`` the roughness is ``None`` and
     surfaces/seed are 1/0: they do not change a closed-form table.
     """
@@ -104,8 +117,8 @@ def normalized_spec(spec: TableSpec, registry: Registry | None = None) -> dict[s
         "wall": _material_dict(resolve_material(spec.wall, "wall", reg)),
         "roughness": rough,
         "model": spec.model,
-        "velocity_m_s": [_num(v) for v in grid_values(spec.velocity_m_s)],
-        "radius_m": [_num(v) for v in grid_values(spec.radius_m)],
+        "velocity_m_s": _grid(spec.velocity_m_s),
+        "radius_m": _grid(spec.radius_m),
         # a smooth table is closed-form: ensemble size and seed do not change it
         "surfaces": 1 if spec.model == "smooth" else int(spec.surfaces),
         "seed": 0 if spec.model == "smooth" else int(spec.seed),
@@ -147,9 +160,9 @@ def _normalized_pair_spec(spec: TableSpec, reg: Registry) -> dict[str, Any]:
         "roughness": rough,
         "roughness_b": rough_b,
         "model": spec.model,
-        "velocity_m_s": [_num(v) for v in grid_values(spec.velocity_m_s)],
-        "radius_m": [_num(v) for v in grid_values(spec.radius_m)],
-        "radius_b_m": [_num(v) for v in grid_values(spec.radius_b_m)],
+        "velocity_m_s": _grid(spec.velocity_m_s),
+        "radius_m": _grid(spec.radius_m),
+        "radius_b_m": _grid(spec.radius_b_m),
         "surfaces": 1 if spec.model == "smooth" else int(spec.surfaces),
         "seed": 0 if spec.model == "smooth" else int(spec.seed),
         "charging": charging,

@@ -39,6 +39,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, model_validator
 from roughcharge.core.contact import MODELS as CORE_MODELS
+from roughcharge.core.gridnodes import log_nodes
 from roughcharge.core.materials import DENSITY_RANGE_KG_M3, YOUNGS_MODULUS_RANGE_PA
 from roughcharge.core.roughness import WAVEVECTOR_RANGE_M_INV
 
@@ -298,9 +299,12 @@ class TableSpec(BaseModel):
 
 
 def grid_values(grid: GridRange | list[float]) -> np.ndarray:
-    """The grid's nodes as a float64 array (log-spaced for a range; ends exact)."""
+    """The grid's nodes as a float64 array (log-spaced for a range; ends exact).
+
+    A range's nodes come from :func:`roughcharge.core.gridnodes.log_nodes`, numpy's
+    ``geomspace`` rule evaluated with correctly rounded scalar arithmetic: the same bits on
+    every CPU (``np.geomspace`` itself takes CPU-specific SIMD paths).
+    """
     if isinstance(grid, GridRange):
-        values = np.geomspace(grid.min, grid.max, grid.n)
-        values[0], values[-1] = grid.min, grid.max
-        return values
+        return log_nodes(grid.min, grid.max, grid.n)
     return np.asarray(grid, dtype=np.float64)
