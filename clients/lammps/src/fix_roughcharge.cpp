@@ -1,0 +1,467 @@
+/* roughcharge LAMMPS client: see fix_roughcharge.h. */
+
+#include "fix_roughcharge.h"
+
+#include "atom.h"
+#include "comm.h"
+#include "domain.h"
+#include "error.h"
+#include "force.h"
+#include "memory.h"
+#include "modify.h"
+#include "neigh_list.h"
+#include "pair.h"
+#include "update.h"
+
+#include "roughcharge_table.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <mpi.h>
+
+using namespace LAMMPS_NS;
+using namespace FixConst;
+
+namespace {
+
+const int LOG_WIDTH = 10;  // doubles per log record: kind, tag 1, tag 2 / wall, 7 values
+
+// LAMMPS' Error::all/one, std::string overloads only (see fmt/format.h)
+#define fail(msg) error->all(FLERR, std::string(msg))
+#define fail_one(msg) error->one(FLERR, std::string(msg))
+
+bool is_keyword(const char *s) {
+  return strcmp(s, "table") == 0 || strcmp(s, "wall") == 0 || strcmp(s, "pair") == 0 ||
+         strcmp(s, "log") == 0 || strcmp(s, "maxcontacts") == 0;
+}
+
+}  // namespace
+
+FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
+    : Fix(lmp, narg, arg), table_(nullptr), pair_table_(nullptr), log_(nullptr),
+      logging_(false), maxcontacts_(16), hist_(nullptr), width_(0), initialised_(false),
+      last_step_(-1), n_wall_(0), n_pair_(0), n_skipped_(0), wall_charge_(0), time_s_(0) {
+  std::string table_path, pair_path, log_path;
+  const std::string usage =
+      "fix roughcharge: expected table FILE.rctable wall WFIX... [pair FILE|none] "
+      "[log FILE|none] [maxcontacts N]";
+  for (int k = 3; k < narg; ++k) {
+    if (strcmp(arg[k], "table") == 0 && k + 1 < narg) {
+      table_path = arg[++k];
+    } else if (strcmp(arg[k], "pair") == 0 && k + 1 < narg) {
+      pair_path = arg[++k];
+    } else if (strcmp(arg[k], "log") == 0 && k + 1 < narg) {
+      log_path = arg[++k];
+    } else if (strcmp(arg[k], "maxcontacts") == 0 && k + 1 < narg) {
+      char *end = nullptr;
+      const long n = strtol(arg[++k], &end, 10);
+      if (end == arg[k] || *end != '\0' || n < 1 || n > 1000)
+        fail("fix roughcharge: maxcontacts: expected an integer in [1, 1000]");
+      maxcontacts_ = (int)n;
+    } else if (strcmp(arg[k], "wall") == 0 && k + 1 < narg) {
+      while (k + 1 < narg && !is_keyword(arg[k + 1])) wall_ids_.push_back(arg[++k]);
+    } else {
+      fail(usage);
+    }
+  }
+  if (table_path.empty())
+    fail("fix roughcharge: keyword table FILE.rctable is required");
+  if (wall_ids_.size() > 32) fail("fix roughcharge: at most 32 walls");
+
+  char err[512];
+  table_ = rc_table_open(table_path.c_str(), err, sizeof err);
+  if (table_ == nullptr) fail(std::string("fix roughcharge: table: ") + err);
+  if (strcmp(rc_table_collision(table_), "particle-wall") != 0)
+    fail(std::string("fix roughcharge: table ") + table_path +
+                          ": collision kind " + rc_table_collision(table_) +
+                          ", expected particle-wall (a particle-particle table goes to pair)");
+  if (!pair_path.empty() && pair_path != "none") {
+    pair_table_ = rc_table_open(pair_path.c_str(), err, sizeof err);
+    if (pair_table_ == nullptr) fail(std::string("fix roughcharge: pair: ") + err);
+    if (strcmp(rc_table_collision(pair_table_), "particle-particle") != 0)
+      fail(std::string("fix roughcharge: pair ") + pair_path +
+                            ": collision kind " + rc_table_collision(pair_table_) +
+                            ", expected particle-particle");
+  }
+  logging_ = !log_path.empty() && log_path != "none";
+  if (logging_ && comm->me == 0) {
+    log_ = fopen(log_path.c_str(), "w");
+    if (log_ == nullptr) fail_one("fix roughcharge: cannot open the log file " + log_path);
+    fprintf(log_,
+            "# roughcharge contacts (SI units); table %s; pair table %s\n"
+            "# W step tag wall u_n_m_s radius_m q_before_C dq_C area_m2 q_after_C\n"
+            "# P step tag_a tag_b u_n_m_s radius_a_m radius_b_m q_a_C q_b_C dq_a_C dq_b_C\n",
+            rc_table_id(table_), pair_table_ ? rc_table_id(pair_table_) : "none");
+  }
+
+  vector_flag = 1;
+  size_vector = 6;
+  global_freq = 1;
+  extvector = 0;
+  comm_forward = 1;  // q of the ghosts
+  create_attribute = 1;
+  width_ = 2 + maxcontacts_;
+  maxexchange = width_;
+  grow_arrays(atom->nmax);
+  atom->add_callback(Atom::GROW);
+  for (int i = 0; i < atom->nlocal; ++i) set_arrays(i);
+}
+
+FixRoughCharge::~FixRoughCharge() {
+  atom->delete_callback(id, Atom::GROW);
+  memory->destroy(hist_);
+  if (log_) fclose(log_);
+  rc_table_close(table_);
+  rc_table_close(pair_table_);
+}
+
+int FixRoughCharge::setmask() { return POST_FORCE; }
+
+void FixRoughCharge::init() {
+  if (!atom->q_flag || !atom->radius_flag)
+    fail(
+               "fix roughcharge: the atom style lacks q or radius "
+               "(use atom_style hybrid sphere charge)");
+  if (strcmp(update->unit_style, "si") != 0)
+    fail("fix roughcharge: needs units si (the table is in SI units)");
+  if (force->pair == nullptr || strncmp(force->pair_style, "gran", 4) != 0)
+    fail("fix roughcharge: needs pair_style granular (or gran/*)");
+  const bool ghosts = comm->nprocs > 1 || domain->xperiodic || domain->yperiodic ||
+                      domain->zperiodic;
+  if (ghosts && force->newton_pair)
+    fail(
+               "fix roughcharge: needs newton off (pair) with more than one MPI rank or "
+               "periodic boundaries, so that each rank sees every pair of its own atoms");
+  if (!comm->ghost_velocity)
+    fail("fix roughcharge: needs comm_modify vel yes");
+  const int me = modify->find_fix(id);
+  walls_.clear();
+  for (size_t w = 0; w < wall_ids_.size(); ++w) {
+    const int k = modify->find_fix(wall_ids_[w]);
+    if (k < 0) fail("fix roughcharge: wall " + wall_ids_[w] + ": no fix with that ID");
+    Fix *f = modify->fix[k];
+    if (strcmp(f->style, "wall/gran") != 0)
+      fail("fix roughcharge: wall " + wall_ids_[w] + ": not a fix wall/gran");
+    if (!f->peratom_flag || f->size_peratom_cols < 8)
+      fail("fix roughcharge: wall " + wall_ids_[w] +
+                            ": give its fix wall/gran the keyword contacts");
+    if (k > me)
+      fail("fix roughcharge: wall " + wall_ids_[w] +
+                            ": define the fix wall/gran before fix roughcharge");
+    walls_.push_back(f);
+  }
+}
+
+void FixRoughCharge::setup(int) {
+  // The first setup records the contacts present at the start (they are not new); a later
+  // one at a step already processed (the next `run`) refreshes the history; one at a new
+  // step (each frame of `rerun`) charges that step's new contacts.
+  const bool charge = initialised_ && update->ntimestep != last_step_;
+  const std::chrono::steady_clock::time_point t0 = std::chrono::steady_clock::now();
+  detect(charge);
+  if (charge) time_s_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  initialised_ = true;
+  last_step_ = update->ntimestep;
+}
+
+void FixRoughCharge::post_force(int) {
+  const std::chrono::steady_clock::time_point t0 = std::chrono::steady_clock::now();
+  detect(true);
+  last_step_ = update->ntimestep;
+  time_s_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+void FixRoughCharge::detect(bool charge) {
+  double **x = atom->x, **v = atom->v, *radius = atom->radius, *q = atom->q;
+  tagint *tag = atom->tag;
+  int *mask = atom->mask;
+  const int nlocal = atom->nlocal;
+  const int stride = 1 + maxcontacts_;
+  wall_hits_.clear();
+  pair_hits_.clear();
+
+  // particle-wall: the wall fixes' contact flags against the bits of the previous step
+  for (int w = 0; w < (int)walls_.size(); ++w) {
+    double **c = walls_[w]->array_atom;
+    const unsigned bit = 1u << w;
+    for (int i = 0; i < nlocal; ++i) {
+      if (!(mask[i] & groupbit)) continue;
+      unsigned bits = (unsigned)hist_[i][0];
+      const bool now = c[i][0] != 0.0;
+      if (now && !(bits & bit)) {
+        // the wall's contact point (columns 5-7) minus the centre: the normal towards the wall
+        const double dx = c[i][4] - x[i][0], dy = c[i][5] - x[i][1], dz = c[i][6] - x[i][2];
+        const double d = std::sqrt(dx * dx + dy * dy + dz * dz);
+        const WallHit h = {i, w, (v[i][0] * dx + v[i][1] * dy + v[i][2] * dz) / d};
+        if (charge) wall_hits_.push_back(h);
+      }
+      bits = now ? (bits | bit) : (bits & ~bit);
+      hist_[i][0] = (double)bits;
+    }
+  }
+
+  // particle-particle: overlapping pairs of the pair style's (half, newton off) list; the
+  // new partner lists are collected in touch_ (count, tags) and replace the history after
+  touch_.assign((size_t)nlocal * stride, 0.0);
+  NeighList *list = force->pair->list;
+  const auto add_partner = [&](int i, tagint t) {
+    double *row = &touch_[(size_t)i * stride];
+    const int n = (int)row[0];
+    if (n >= maxcontacts_)
+      fail_one("fix roughcharge: an atom touches more than maxcontacts partners "
+                        "(raise maxcontacts)");
+    row[1 + n] = (double)t;
+    row[0] = n + 1;
+  };
+  const auto touched_before = [&](int i, tagint t) {
+    const double *h = hist_[i];
+    const int n = (int)h[1];
+    for (int k = 0; k < n; ++k)
+      if (h[2 + k] == (double)t) return true;
+    return false;
+  };
+  if (list != nullptr) {
+    for (int ii = 0; ii < list->inum; ++ii) {
+      const int i = list->ilist[ii];
+      if (!(mask[i] & groupbit)) continue;
+      const int *jlist = list->firstneigh[i];
+      for (int jj = 0; jj < list->numneigh[i]; ++jj) {
+        const int j = jlist[jj] & NEIGHMASK;
+        if (!(mask[j] & groupbit) || tag[i] == tag[j]) continue;
+        const double dx = x[i][0] - x[j][0], dy = x[i][1] - x[j][1], dz = x[i][2] - x[j][2];
+        const double radsum = radius[i] + radius[j];
+        if (dx * dx + dy * dy + dz * dz >= radsum * radsum) continue;
+        const bool local_j = j < nlocal;
+        const bool is_new = !touched_before(i, tag[j]);
+        add_partner(i, tag[j]);
+        if (local_j) add_partner(j, tag[i]);
+        if (!is_new || !charge) continue;
+        const int a = tag[i] < tag[j] ? i : j, b = tag[i] < tag[j] ? j : i;
+        // approach speed along the line of centres, a towards b (the same operations on
+        // every rank that sees the pair)
+        const double sx = x[b][0] - x[a][0], sy = x[b][1] - x[a][1], sz = x[b][2] - x[a][2];
+        const double r = std::sqrt(sx * sx + sy * sy + sz * sz);
+        const double un =
+            ((v[a][0] - v[b][0]) * sx + (v[a][1] - v[b][1]) * sy + (v[a][2] - v[b][2]) * sz) / r;
+        const PairHit h = {i, j, a, b, un};
+        pair_hits_.push_back(h);
+      }
+    }
+  }
+  for (int i = 0; i < nlocal; ++i) {
+    const double *row = &touch_[(size_t)i * stride];
+    const int n = (int)row[0];
+    hist_[i][1] = n;
+    for (int k = 0; k < n; ++k) hist_[i][2 + k] = row[1 + k];
+  }
+  if (!charge) return;
+
+  // evaluate every new contact with the charges of the previous step
+  changes_.clear();
+  records_.clear();
+  const bool record = logging_;
+  const auto push_record = [&](int kind, double t1, double t2, const double *vals) {
+    records_.push_back(kind);
+    records_.push_back(t1);
+    records_.push_back(t2);
+    records_.insert(records_.end(), vals, vals + 7);
+  };
+  size_t nw = 0;
+  in_u_.clear();
+  in_r_.clear();
+  in_q_.clear();
+  for (size_t k = 0; k < wall_hits_.size(); ++k) {
+    const WallHit &h = wall_hits_[k];
+    if (!(h.un > 0)) {
+      n_skipped_ += 1;
+      continue;
+    }
+    wall_hits_[nw++] = h;
+    in_u_.push_back(h.un);
+    in_r_.push_back(radius[h.i]);
+    in_q_.push_back(q[h.i]);
+  }
+  wall_hits_.resize(nw);
+  if (nw > 0) {
+    out_dq_.resize(nw);
+    out_a_.resize(nw);
+    out_qa_.resize(nw);
+    if (rc_table_charge(table_, nw, in_u_.data(), in_r_.data(), in_q_.data(), out_dq_.data(),
+                        out_a_.data(), out_qa_.data()) != 0)
+      fail_one(std::string("fix roughcharge: ") + rc_table_error(table_));
+    for (size_t k = 0; k < nw; ++k) {
+      const WallHit &h = wall_hits_[k];
+      const Change c = {h.i, 0, (double)h.wall, out_dq_[k]};
+      changes_.push_back(c);
+      wall_charge_ -= out_dq_[k];
+      n_wall_ += 1;
+      if (record) {
+        const double vals[7] = {in_u_[k], in_r_[k], in_q_[k], out_dq_[k], out_a_[k], out_qa_[k], 0};
+        push_record(0, (double)tag[h.i], (double)h.wall, vals);
+      }
+    }
+  }
+  size_t np = 0;
+  in_u_.clear();
+  in_r_.clear();
+  in_rb_.clear();
+  in_q_.clear();
+  in_qb_.clear();
+  for (size_t k = 0; k < pair_hits_.size(); ++k) {
+    const PairHit &h = pair_hits_[k];
+    if (!(h.un > 0)) {
+      if (h.a < nlocal) n_skipped_ += 1;  // counted by the lower tag's owner
+      continue;
+    }
+    pair_hits_[np++] = h;
+    in_u_.push_back(h.un);
+    in_r_.push_back(radius[h.a]);
+    in_rb_.push_back(radius[h.b]);
+    in_q_.push_back(q[h.a]);
+    in_qb_.push_back(q[h.b]);
+  }
+  pair_hits_.resize(np);
+  if (np > 0) {
+    out_dq_.assign(np, 0.0);
+    out_dqb_.assign(np, 0.0);
+    if (pair_table_ != nullptr) {
+      out_a_.resize(np);
+      out_qa_.resize(np);
+      out_qb_.resize(np);
+      if (rc_table_charge_pp(pair_table_, np, in_u_.data(), in_r_.data(), in_rb_.data(),
+                             in_q_.data(), in_qb_.data(), out_dq_.data(), out_dqb_.data(),
+                             out_a_.data(), out_qa_.data(), out_qb_.data()) != 0)
+        fail_one(std::string("fix roughcharge: ") + rc_table_error(pair_table_));
+    }
+    // without a particle-particle table: one material, no exchange (dq = 0 for both)
+    for (size_t k = 0; k < np; ++k) {
+      const PairHit &h = pair_hits_[k];
+      if (h.a < nlocal) {
+        const Change c = {h.a, 1, (double)tag[h.b], out_dq_[k]};
+        changes_.push_back(c);
+      }
+      if (h.b < nlocal) {
+        const Change c = {h.b, 1, (double)tag[h.a], out_dqb_[k]};
+        changes_.push_back(c);
+      }
+      if (h.a < nlocal) {  // one rank logs and counts the pair: the lower tag's owner
+        n_pair_ += 1;
+        if (record) {
+          const double vals[7] = {in_u_[k], in_r_[k], in_rb_[k], in_q_[k],
+                                  in_qb_[k], out_dq_[k], out_dqb_[k]};
+          push_record(1, (double)tag[h.a], (double)tag[h.b], vals);
+        }
+      }
+    }
+  }
+
+  // apply: per atom, walls by index then partners by tag, each added to the charge in turn
+  std::sort(changes_.begin(), changes_.end(), [](const Change &l, const Change &r) {
+    if (l.i != r.i) return l.i < r.i;
+    if (l.kind != r.kind) return l.kind < r.kind;
+    return l.key < r.key;
+  });
+  for (size_t k = 0; k < changes_.size(); ++k) q[changes_[k].i] = q[changes_[k].i] + changes_[k].dq;
+
+  // the ghosts' charges are their owners' again
+  comm->forward_comm_fix(this);
+  if (logging_) write_log();
+}
+
+void FixRoughCharge::write_log() {
+  // gather every rank's records of this step on rank 0, sort them canonically, write
+  int n_local = (int)records_.size();
+  const double *send = records_.data();
+  if (comm->nprocs > 1) {
+    std::vector<int> counts(comm->nprocs), displs(comm->nprocs);
+    MPI_Gather(&n_local, 1, MPI_INT, counts.data(), 1, MPI_INT, 0, world);
+    int total = 0;
+    for (int p = 0; p < comm->nprocs; ++p) {
+      displs[p] = total;
+      total += counts[p];
+    }
+    if (comm->me == 0) gathered_.resize(total);
+    MPI_Gatherv(records_.data(), n_local, MPI_DOUBLE, gathered_.data(), counts.data(),
+                displs.data(), MPI_DOUBLE, 0, world);
+    send = gathered_.data();
+    n_local = total;
+  }
+  if (comm->me != 0 || n_local == 0) return;
+  const int n = n_local / LOG_WIDTH;
+  std::vector<int> order(n);
+  for (int k = 0; k < n; ++k) order[k] = k;
+  std::sort(order.begin(), order.end(), [send](int l, int r) {
+    const double *a = send + (size_t)l * LOG_WIDTH, *b = send + (size_t)r * LOG_WIDTH;
+    if (a[0] != b[0]) return a[0] < b[0];
+    if (a[1] != b[1]) return a[1] < b[1];
+    return a[2] < b[2];
+  });
+  const bigint step = update->ntimestep;
+  for (int k = 0; k < n; ++k) {
+    const double *r = send + (size_t)order[k] * LOG_WIDTH;
+    if (r[0] == 0)
+      fprintf(log_, "W " BIGINT_FORMAT " " TAGINT_FORMAT " %d %.17g %.17g %.17g %.17g %.17g %.17g\n",
+              step, (tagint)r[1], (int)r[2], r[3], r[4], r[5], r[6], r[7], r[8]);
+    else
+      fprintf(log_,
+              "P " BIGINT_FORMAT " " TAGINT_FORMAT " " TAGINT_FORMAT
+              " %.17g %.17g %.17g %.17g %.17g %.17g %.17g\n",
+              step, (tagint)r[1], (tagint)r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9]);
+  }
+}
+
+double FixRoughCharge::compute_vector(int k) {
+  double local = 0, total = 0;
+  if (k == 2) {
+    for (int i = 0; i < atom->nlocal; ++i)
+      if (atom->mask[i] & groupbit) local += atom->q[i];
+  } else {
+    const double values[6] = {n_wall_, n_pair_, 0.0, wall_charge_, n_skipped_, time_s_};
+    local = values[k];
+  }
+  MPI_Allreduce(&local, &total, 1, MPI_DOUBLE, k == 5 ? MPI_MAX : MPI_SUM, world);
+  return total;
+}
+
+/* per-atom contact history */
+
+double FixRoughCharge::memory_usage() { return (double)atom->nmax * width_ * sizeof(double); }
+
+void FixRoughCharge::grow_arrays(int nmax) {
+  memory->grow(hist_, nmax, width_, "roughcharge:hist");
+}
+
+void FixRoughCharge::copy_arrays(int i, int j, int) {
+  for (int k = 0; k < width_; ++k) hist_[j][k] = hist_[i][k];
+}
+
+void FixRoughCharge::set_arrays(int i) {
+  for (int k = 0; k < width_; ++k) hist_[i][k] = 0.0;
+}
+
+int FixRoughCharge::pack_exchange(int i, double *buf) {
+  const int n = 2 + (int)hist_[i][1];
+  for (int k = 0; k < n; ++k) buf[k] = hist_[i][k];
+  return n;
+}
+
+int FixRoughCharge::unpack_exchange(int i, double *buf) {
+  const int n = 2 + (int)buf[1];
+  for (int k = 0; k < n; ++k) hist_[i][k] = buf[k];
+  for (int k = n; k < width_; ++k) hist_[i][k] = 0.0;
+  return n;
+}
+
+int FixRoughCharge::pack_forward_comm(int n, int *list, double *buf, int, int *) {
+  double *q = atom->q;
+  for (int k = 0; k < n; ++k) buf[k] = q[list[k]];
+  return n;
+}
+
+void FixRoughCharge::unpack_forward_comm(int n, int first, double *buf) {
+  double *q = atom->q;
+  for (int k = 0; k < n; ++k) q[first + k] = buf[k];
+}

@@ -1,0 +1,133 @@
+/* ----------------------------------------------------------------------
+   roughcharge LAMMPS client: triboelectric charging at contacts, stored in q.
+
+   fix ID group roughcharge table FILE.rctable wall WFIX [WFIX ...] &
+       [pair PP.rctable|none] [log FILE|none] [maxcontacts N]
+
+   LAMMPS 29 Sep 2021 (Debian 12 `lammps`, `liblammps-dev`), GRANULAR package, units si,
+   an atom style with radius and q (atom_style hybrid sphere charge), pair granular (or
+   gran/...), newton off for pairs when there are ghost atoms (MPI or periodic boundaries),
+   comm_modify vel yes (pair granular requires it anyway). Each WFIX is the ID of a fix
+   wall/gran given the keyword `contacts` (its per-atom contact array), defined before
+   this fix.
+
+   Each time step (post_force: positions of the new step, forces computed, velocities not
+   yet changed by them: the half-step velocity before the new contact's force acts) the fix
+   finds the contacts that start at this step:
+     - particle-wall: the wall fix's contact flag (column 1 of its `contacts` array) is set
+       now and was not at the previous step (per atom and wall, a bit that migrates with
+       the atom);
+     - particle-particle: a pair of the pair style's neighbour list overlaps,
+       |x_a - x_b| < r_a + r_b (pair granular's own test), and the partner's tag is not in
+       the atom's list of touching partners of the previous step (a per-atom contact
+       history of at most N = maxcontacts partners, default 16, that migrates with the
+       atom; an enduring contact is charged once);
+   and charges them through the roughcharge C evaluator (clients/c), the same numbers as
+   roughcharge.core.interpolation.charge_collisions / charge_pair_collisions (mean mode):
+       wall:  dq = sigma_q A_r(r, u_n) (1 - q/q_inf(r, u_n))        (Matsusaka et al. 2010)
+       pair:  dq_a = A_r(r_a, r_b, u_n) [sigma_ab - (q_a/4 pi r_a^2 - q_b/4 pi r_b^2)],
+              dq_b = -dq_a   (pp-condenser law; Laurentie et al. 2013), a = the lower tag
+   u_n: the approach speed along the normal (m/s); contacts with u_n <= 0 are not charged
+   (counted). Without `pair` (or `pair none`) beads exchange no charge (dq = 0, logged).
+
+   Same-step rule (independent of the order of the neighbour lists and of the number of
+   MPI ranks): every contact that starts at step n is evaluated with the charges of step
+   n - 1; an atom's charge after step n is its charge before plus its contacts' dq, added in
+   the order walls (by wall index) then partners (by tag). The wall keeps -dq.
+
+   MPI: with newton off, every rank sees each pair of its own atoms (a pair across two
+   ranks on both); each rank evaluates it from the same data (ghost positions, velocities
+   and charges are the owners' bits) and changes only its own atoms' q; the ghosts' q are
+   then forward-communicated. A pair across ranks is logged and counted by the rank owning
+   the lower tag. Rerun: setup() of a step not yet processed (each frame of `rerun`) charges
+   that step's new contacts, so a dumped trajectory replays on any number of ranks.
+
+   Global vector (thermo f_ID[k]): 1 wall contacts charged, 2 particle-particle contacts,
+   3 total particle charge of the group (C), 4 wall charge (C), 5 contacts not charged
+   (u_n <= 0), 6 wall-clock time spent in the fix (s, the maximum over ranks).
+   log FILE (or none): one line per new contact, written by rank 0, each step's lines in
+   the order W by (tag, wall) then P by (tag_a, tag_b), the same bytes on any rank count:
+     W step tag wall u_n_m_s radius_m q_before_C dq_C area_m2 q_after_C
+     P step tag_a tag_b u_n_m_s radius_a_m radius_b_m q_a_C q_b_C dq_a_C dq_b_C
+   (q_before, q_a, q_b: the charges of step n - 1; q_after = q_before + dq.)
+   Units: SI.
+------------------------------------------------------------------------- */
+
+#ifndef LMP_FIX_ROUGHCHARGE_H
+#define LMP_FIX_ROUGHCHARGE_H
+
+#include "fix.h"
+
+#include <cstdio>
+#include <string>
+#include <vector>
+
+struct rc_table;
+
+namespace LAMMPS_NS {
+
+class FixRoughCharge : public Fix {
+ public:
+  FixRoughCharge(class LAMMPS *, int, char **);
+  ~FixRoughCharge() override;
+  int setmask() override;
+  void init() override;
+  void setup(int) override;
+  void post_force(int) override;
+  double compute_vector(int) override;
+
+  double memory_usage() override;
+  void grow_arrays(int) override;
+  void copy_arrays(int, int, int) override;
+  void set_arrays(int) override;
+  int pack_exchange(int, double *) override;
+  int unpack_exchange(int, double *) override;
+  int pack_forward_comm(int, int *, double *, int, int *) override;
+  void unpack_forward_comm(int, int, double *) override;
+
+ private:
+  void detect(bool charge);
+  void write_log();
+
+  rc_table *table_, *pair_table_;
+  std::vector<std::string> wall_ids_;
+  std::vector<class Fix *> walls_;
+  FILE *log_;
+  bool logging_;
+  int maxcontacts_;
+
+  // per-atom contact history (migrates with the atom): [0] bits of the walls touched,
+  // [1] number of touching partners, [2, 2 + maxcontacts) their tags
+  double **hist_;
+  int width_;
+
+  bool initialised_;
+  bigint last_step_;
+
+  // scratch: the new contacts of a step and the charge changes of local atoms
+  struct WallHit {
+    int i, wall;
+    double un;
+  };
+  struct PairHit {
+    int i, j, a, b;  // the list entry (i local) and the lower / higher tag's index
+    double un;
+  };
+  struct Change {
+    int i, kind;
+    double key, dq;
+  };
+  std::vector<WallHit> wall_hits_;
+  std::vector<PairHit> pair_hits_;
+  std::vector<Change> changes_;
+  std::vector<double> touch_;  // the new partner lists, nlocal x (1 + maxcontacts)
+  std::vector<double> records_, gathered_;
+  std::vector<double> in_u_, in_r_, in_rb_, in_q_, in_qb_, out_dq_, out_dqb_, out_a_,
+      out_qa_, out_qb_;
+
+  double n_wall_, n_pair_, n_skipped_, wall_charge_, time_s_;
+};
+
+}  // namespace LAMMPS_NS
+
+#endif
