@@ -42,7 +42,7 @@ bool is_keyword(const char *s) {
 
 FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
     : Fix(lmp, narg, arg), table_(nullptr), pair_table_(nullptr), log_(nullptr),
-      logging_(false), maxcontacts_(16), hist_(nullptr), width_(0), initialised_(false),
+      logging_(false), ghosts_(true), maxcontacts_(16), hist_(nullptr), width_(0), initialised_(false),
       last_step_(-1), n_wall_(0), n_pair_(0), n_skipped_(0), wall_charge_(0), time_s_(0) {
   std::string table_path, pair_path, log_path;
   const std::string usage =
@@ -129,9 +129,8 @@ void FixRoughCharge::init() {
     fail("fix roughcharge: needs units si (the table is in SI units)");
   if (force->pair == nullptr || strncmp(force->pair_style, "gran", 4) != 0)
     fail("fix roughcharge: needs pair_style granular (or gran/*)");
-  const bool ghosts = comm->nprocs > 1 || domain->xperiodic || domain->yperiodic ||
-                      domain->zperiodic;
-  if (ghosts && force->newton_pair)
+  ghosts_ = comm->nprocs > 1 || domain->xperiodic || domain->yperiodic || domain->zperiodic;
+  if (ghosts_ && force->newton_pair)
     fail(
                "fix roughcharge: needs newton off (pair) with more than one MPI rank or "
                "periodic boundaries, so that each rank sees every pair of its own atoms");
@@ -179,83 +178,96 @@ void FixRoughCharge::detect(bool charge) {
   tagint *tag = atom->tag;
   int *mask = atom->mask;
   const int nlocal = atom->nlocal;
-  const int stride = 1 + maxcontacts_;
   wall_hits_.clear();
   pair_hits_.clear();
 
   // particle-wall: the wall fixes' contact flags against the bits of the previous step
-  for (int w = 0; w < (int)walls_.size(); ++w) {
+  const int nwalls = (int)walls_.size();
+  // each wall's contact array is one block of nmax x 8 doubles (memory->create): its
+  // column 1 (the flag) read with a stride, without the row pointers
+  const double *flags[32];
+  for (int w = 0; w < nwalls; ++w) {
     double **c = walls_[w]->array_atom;
-    const unsigned bit = 1u << w;
-    for (int i = 0; i < nlocal; ++i) {
-      if (!(mask[i] & groupbit)) continue;
-      unsigned bits = (unsigned)hist_[i][0];
-      const bool now = c[i][0] != 0.0;
-      if (now && !(bits & bit)) {
-        // the wall's contact point (columns 5-7) minus the centre: the normal towards the wall
-        const double dx = c[i][4] - x[i][0], dy = c[i][5] - x[i][1], dz = c[i][6] - x[i][2];
-        const double d = std::sqrt(dx * dx + dy * dy + dz * dz);
-        const WallHit h = {i, w, (v[i][0] * dx + v[i][1] * dy + v[i][2] * dz) / d};
-        if (charge) wall_hits_.push_back(h);
-      }
-      bits = now ? (bits | bit) : (bits & ~bit);
-      hist_[i][0] = (double)bits;
+    if (nlocal > 0 && c[nlocal - 1] != c[0] + (size_t)8 * (nlocal - 1))
+      fail_one("fix roughcharge: a fix wall/gran contact array is not one block");
+    flags[w] = nlocal > 0 ? c[0] : nullptr;
+  }
+  for (int i = 0; i < nlocal; ++i) {
+    if (!(mask[i] & groupbit)) continue;
+    const unsigned before = (unsigned)hist_[i][0];
+    unsigned now = 0;
+    for (int w = 0; w < nwalls; ++w) now |= (unsigned)(flags[w][(size_t)8 * i] != 0.0) << w;
+    if (now == before) continue;
+    hist_[i][0] = (double)now;
+    const unsigned started = now & ~before;
+    for (int w = 0; charge && started && w < nwalls; ++w) {
+      if (!(started >> w & 1u)) continue;
+      // the wall's contact point (columns 5-7) minus the centre: the normal towards the wall
+      const double *c = flags[w] + (size_t)8 * i;
+      const double dx = c[4] - x[i][0], dy = c[5] - x[i][1], dz = c[6] - x[i][2];
+      const double d = std::sqrt(dx * dx + dy * dy + dz * dz);
+      const WallHit h = {i, w, (v[i][0] * dx + v[i][1] * dy + v[i][2] * dz) / d};
+      wall_hits_.push_back(h);
     }
   }
 
   // particle-particle: overlapping pairs of the pair style's (half, newton off) list; the
-  // new partner lists are collected in touch_ (count, tags) and replace the history after
-  touch_.assign((size_t)nlocal * stride, 0.0);
+  // new partner lists (count_, partners_) replace the history after the loop
+  count_.assign((size_t)nlocal, 0);
+  if (partners_.size() < (size_t)nlocal * maxcontacts_) partners_.resize((size_t)nlocal * maxcontacts_);
+  int *count = count_.data();
+  double *partners = partners_.data();
+  const int maxc = maxcontacts_;
   NeighList *list = force->pair->list;
-  const auto add_partner = [&](int i, tagint t) {
-    double *row = &touch_[(size_t)i * stride];
-    const int n = (int)row[0];
-    if (n >= maxcontacts_)
-      fail_one("fix roughcharge: an atom touches more than maxcontacts partners "
-                        "(raise maxcontacts)");
-    row[1 + n] = (double)t;
-    row[0] = n + 1;
-  };
-  const auto touched_before = [&](int i, tagint t) {
-    const double *h = hist_[i];
-    const int n = (int)h[1];
-    for (int k = 0; k < n; ++k)
-      if (h[2 + k] == (double)t) return true;
-    return false;
-  };
-  if (list != nullptr) {
-    for (int ii = 0; ii < list->inum; ++ii) {
-      const int i = list->ilist[ii];
-      if (!(mask[i] & groupbit)) continue;
-      const int *jlist = list->firstneigh[i];
-      for (int jj = 0; jj < list->numneigh[i]; ++jj) {
-        const int j = jlist[jj] & NEIGHMASK;
-        if (!(mask[j] & groupbit) || tag[i] == tag[j]) continue;
-        const double dx = x[i][0] - x[j][0], dy = x[i][1] - x[j][1], dz = x[i][2] - x[j][2];
-        const double radsum = radius[i] + radius[j];
-        if (dx * dx + dy * dy + dz * dz >= radsum * radsum) continue;
-        const bool local_j = j < nlocal;
-        const bool is_new = !touched_before(i, tag[j]);
-        add_partner(i, tag[j]);
-        if (local_j) add_partner(j, tag[i]);
-        if (!is_new || !charge) continue;
-        const int a = tag[i] < tag[j] ? i : j, b = tag[i] < tag[j] ? j : i;
-        // approach speed along the line of centres, a towards b (the same operations on
-        // every rank that sees the pair)
-        const double sx = x[b][0] - x[a][0], sy = x[b][1] - x[a][1], sz = x[b][2] - x[a][2];
-        const double r = std::sqrt(sx * sx + sy * sy + sz * sz);
-        const double un =
-            ((v[a][0] - v[b][0]) * sx + (v[a][1] - v[b][1]) * sy + (v[a][2] - v[b][2]) * sz) / r;
-        const PairHit h = {i, j, a, b, un};
-        pair_hits_.push_back(h);
-      }
+  const int inum = list ? list->inum : 0;
+  // atom->x is one block of 3 nmax doubles (memory->create)
+  const int nall = nlocal + atom->nghost;
+  if (nall > 0 && x[nall - 1] != x[0] + (size_t)3 * (nall - 1))
+    fail_one("fix roughcharge: atom->x is not one block");
+  const double *xs = nall > 0 ? x[0] : nullptr;
+  for (int ii = 0; ii < inum; ++ii) {
+    const int i = list->ilist[ii];
+    if (!(mask[i] & groupbit)) continue;
+    const int *jlist = list->firstneigh[i];
+    const int jnum = list->numneigh[i];
+    const double xi = xs[3 * i], yi = xs[3 * i + 1], zi = xs[3 * i + 2], ri = radius[i];
+    for (int jj = 0; jj < jnum; ++jj) {
+      const int j = jlist[jj] & NEIGHMASK;
+      const double *xj = xs + 3 * (size_t)j;
+      const double dx = xi - xj[0], dy = yi - xj[1], dz = zi - xj[2];
+      const double radsum = ri + radius[j];
+      if (dx * dx + dy * dy + dz * dz >= radsum * radsum) continue;
+      if (!(mask[j] & groupbit) || tag[i] == tag[j]) continue;
+      const bool local_j = j < nlocal;
+      const double *h = hist_[i];
+      const int nh = (int)h[1];
+      const double tj = (double)tag[j];
+      bool is_new = true;
+      for (int k = 0; k < nh && is_new; ++k) is_new = h[2 + k] != tj;
+      if (count[i] >= maxc || (local_j && count[j] >= maxc))
+        fail_one("fix roughcharge: an atom touches more than maxcontacts partners "
+                 "(raise maxcontacts)");
+      partners[(size_t)i * maxc + count[i]++] = tj;
+      if (local_j) partners[(size_t)j * maxc + count[j]++] = (double)tag[i];
+      if (!is_new || !charge) continue;
+      const int a = tag[i] < tag[j] ? i : j, b = tag[i] < tag[j] ? j : i;
+      // approach speed along the line of centres, a towards b (the same operations on
+      // every rank that sees the pair)
+      const double sx = x[b][0] - x[a][0], sy = x[b][1] - x[a][1], sz = x[b][2] - x[a][2];
+      const double r = std::sqrt(sx * sx + sy * sy + sz * sz);
+      const double un =
+          ((v[a][0] - v[b][0]) * sx + (v[a][1] - v[b][1]) * sy + (v[a][2] - v[b][2]) * sz) / r;
+      const PairHit ph = {i, j, a, b, un};
+      pair_hits_.push_back(ph);
     }
   }
   for (int i = 0; i < nlocal; ++i) {
-    const double *row = &touch_[(size_t)i * stride];
-    const int n = (int)row[0];
-    hist_[i][1] = n;
-    for (int k = 0; k < n; ++k) hist_[i][2 + k] = row[1 + k];
+    double *h = hist_[i];
+    const int n = count[i];
+    if (n == 0 && h[1] == 0.0) continue;
+    h[1] = n;
+    const double *p = partners + (size_t)i * maxc;
+    for (int k = 0; k < n; ++k) h[2 + k] = p[k];
   }
   if (!charge) return;
 
@@ -359,15 +371,18 @@ void FixRoughCharge::detect(bool charge) {
   }
 
   // apply: per atom, walls by index then partners by tag, each added to the charge in turn
-  std::sort(changes_.begin(), changes_.end(), [](const Change &l, const Change &r) {
-    if (l.i != r.i) return l.i < r.i;
-    if (l.kind != r.kind) return l.kind < r.kind;
-    return l.key < r.key;
-  });
-  for (size_t k = 0; k < changes_.size(); ++k) q[changes_[k].i] = q[changes_[k].i] + changes_[k].dq;
+  if (!changes_.empty()) {
+    std::sort(changes_.begin(), changes_.end(), [](const Change &l, const Change &r) {
+      if (l.i != r.i) return l.i < r.i;
+      if (l.kind != r.kind) return l.kind < r.kind;
+      return l.key < r.key;
+    });
+    for (size_t k = 0; k < changes_.size(); ++k)
+      q[changes_[k].i] = q[changes_[k].i] + changes_[k].dq;
+  }
 
-  // the ghosts' charges are their owners' again
-  comm->forward_comm_fix(this);
+  // the ghosts' charges are their owners' again (on every rank: the ranks call it together)
+  if (ghosts_) comm->forward_comm_fix(this);
   if (logging_) write_log();
 }
 

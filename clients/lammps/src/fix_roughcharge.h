@@ -94,6 +94,7 @@ class FixRoughCharge : public Fix {
   std::vector<class Fix *> walls_;
   FILE *log_;
   bool logging_;
+  bool ghosts_;  // ghost atoms may exist (MPI or periodic): forward-communicate q
   int maxcontacts_;
 
   // per-atom contact history (migrates with the atom): [0] bits of the walls touched,
@@ -120,7 +121,8 @@ class FixRoughCharge : public Fix {
   std::vector<WallHit> wall_hits_;
   std::vector<PairHit> pair_hits_;
   std::vector<Change> changes_;
-  std::vector<double> touch_;  // the new partner lists, nlocal x (1 + maxcontacts)
+  std::vector<int> count_;         // the new partner lists: count per local atom,
+  std::vector<double> partners_;   // and tags, nlocal x maxcontacts
   std::vector<double> records_, gathered_;
   std::vector<double> in_u_, in_r_, in_rb_, in_q_, in_qb_, out_dq_, out_dqb_, out_a_,
       out_qa_, out_qb_;
