@@ -297,13 +297,17 @@ void FixRoughCharge::detect(bool charge) {
     in_q_.push_back(q[h.i]);
   }
   wall_hits_.resize(nw);
+  // One contact per call: the evaluator's block kernels may round the last bit of a value
+  // differently by its place in a batch (vectorised exp/log), and which contacts share a
+  // batch depends on the rank count; one call each gives the same bits on any rank count.
   if (nw > 0) {
     out_dq_.resize(nw);
     out_a_.resize(nw);
     out_qa_.resize(nw);
-    if (rc_table_charge(table_, nw, in_u_.data(), in_r_.data(), in_q_.data(), out_dq_.data(),
-                        out_a_.data(), out_qa_.data()) != 0)
-      fail_one(std::string("fix roughcharge: ") + rc_table_error(table_));
+    for (size_t k = 0; k < nw; ++k)
+      if (rc_table_charge(table_, 1, &in_u_[k], &in_r_[k], &in_q_[k], &out_dq_[k], &out_a_[k],
+                          &out_qa_[k]) != 0)
+        fail_one(std::string("fix roughcharge: ") + rc_table_error(table_));
     for (size_t k = 0; k < nw; ++k) {
       const WallHit &h = wall_hits_[k];
       const Change c = {h.i, 0, (double)h.wall, out_dq_[k]};
@@ -343,10 +347,11 @@ void FixRoughCharge::detect(bool charge) {
       out_a_.resize(np);
       out_qa_.resize(np);
       out_qb_.resize(np);
-      if (rc_table_charge_pp(pair_table_, np, in_u_.data(), in_r_.data(), in_rb_.data(),
-                             in_q_.data(), in_qb_.data(), out_dq_.data(), out_dqb_.data(),
-                             out_a_.data(), out_qa_.data(), out_qb_.data()) != 0)
-        fail_one(std::string("fix roughcharge: ") + rc_table_error(pair_table_));
+      for (size_t k = 0; k < np; ++k)
+        if (rc_table_charge_pp(pair_table_, 1, &in_u_[k], &in_r_[k], &in_rb_[k], &in_q_[k],
+                               &in_qb_[k], &out_dq_[k], &out_dqb_[k], &out_a_[k], &out_qa_[k],
+                               &out_qb_[k]) != 0)
+          fail_one(std::string("fix roughcharge: ") + rc_table_error(pair_table_));
     }
     // without a particle-particle table: one material, no exchange (dq = 0 for both)
     for (size_t k = 0; k < np; ++k) {
