@@ -128,7 +128,7 @@ def _first_difference(a: bytes, b: bytes) -> str:
         if la == lb:
             continue
         fa, fb = la.split(), lb.split()
-        kinematic = 6 if fa[0] == b"P" else 5  # kind, step, IDs / wall, u_n (, radii)
+        kinematic = 7 if fa[0] == b"P" else 6  # kind, step, IDs or wall, u_n, radii
         what = "trajectory (u_n)" if fa[:kinematic] != fb[:kinematic] else "charge"
         return f"step {fa[1].decode()}: {what}"
     return "none" if len(a) == len(b) else "length"
