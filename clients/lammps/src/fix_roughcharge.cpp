@@ -10,6 +10,7 @@
 #include "memory.h"
 #include "modify.h"
 #include "neigh_list.h"
+#include "neighbor.h"
 #include "pair.h"
 #include "update.h"
 
@@ -42,8 +43,9 @@ bool is_keyword(const char *s) {
 
 FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
     : Fix(lmp, narg, arg), table_(nullptr), pair_table_(nullptr), log_(nullptr),
-      logging_(false), ghosts_(true), maxcontacts_(16), hist_(nullptr), width_(0), initialised_(false),
-      last_step_(-1), n_wall_(0), n_pair_(0), n_skipped_(0), wall_charge_(0), time_s_(0) {
+      logging_(false), ghosts_(true), maxcontacts_(16), hist_(nullptr), wall_bits_(nullptr), width_(0), initialised_(false),
+      last_step_(-1), runmax_(0), slack_(0), n_builds_(0), built_ncalls_(-1),
+      built_nlocal_(-1), built_nall_(-1), built_(false), n_wall_(0), n_pair_(0), n_skipped_(0), wall_charge_(0), time_s_(0) {
   std::string table_path, pair_path, log_path;
   const std::string usage =
       "fix roughcharge: expected table FILE.rctable wall WFIX... [pair FILE|none] "
@@ -103,8 +105,8 @@ FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
   extvector = 0;
   comm_forward = 1;  // q of the ghosts
   create_attribute = 1;
-  width_ = 2 + maxcontacts_;
-  maxexchange = width_;
+  width_ = 1 + maxcontacts_;
+  maxexchange = 1 + width_;
   grow_arrays(atom->nmax);
   atom->add_callback(Atom::GROW);
   for (int i = 0; i < atom->nlocal; ++i) set_arrays(i);
@@ -113,6 +115,7 @@ FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
 FixRoughCharge::~FixRoughCharge() {
   atom->delete_callback(id, Atom::GROW);
   memory->destroy(hist_);
+  memory->destroy(wall_bits_);
   if (log_) fclose(log_);
   rc_table_close(table_);
   rc_table_close(pair_table_);
@@ -155,6 +158,7 @@ void FixRoughCharge::init() {
 }
 
 void FixRoughCharge::setup(int) {
+  built_ = false;  // the candidates are built again for each run
   // The first setup records the contacts present at the start (they are not new); a later
   // one at a step already processed (the next `run`) refreshes the history; one at a new
   // step (each frame of `rerun`) charges that step's new contacts.
@@ -192,13 +196,17 @@ void FixRoughCharge::detect(bool charge) {
       fail_one("fix roughcharge: a fix wall/gran contact array is not one block");
     flags[w] = nlocal > 0 ? c[0] : nullptr;
   }
+  // wall by wall (one stream of flags each), then atom by atom
+  now_bits_.assign((size_t)nlocal, 0u);
+  unsigned *now_bits = now_bits_.data();
+  for (int w = 0; w < nwalls; ++w) {
+    const double *f = flags[w];
+    for (int i = 0; i < nlocal; ++i) now_bits[i] |= (unsigned)(f[(size_t)8 * i] != 0.0) << w;
+  }
   for (int i = 0; i < nlocal; ++i) {
-    if (!(mask[i] & groupbit)) continue;
-    const unsigned before = (unsigned)hist_[i][0];
-    unsigned now = 0;
-    for (int w = 0; w < nwalls; ++w) now |= (unsigned)(flags[w][(size_t)8 * i] != 0.0) << w;
-    if (now == before) continue;
-    hist_[i][0] = (double)now;
+    const unsigned before = (unsigned)wall_bits_[i], now = now_bits[i];
+    if (now == before || !(mask[i] & groupbit)) continue;
+    wall_bits_[i] = (double)now;
     const unsigned started = now & ~before;
     for (int w = 0; charge && started && w < nwalls; ++w) {
       if (!(started >> w & 1u)) continue;
@@ -211,63 +219,69 @@ void FixRoughCharge::detect(bool charge) {
     }
   }
 
-  // particle-particle: overlapping pairs of the pair style's (half, newton off) list; the
-  // new partner lists (count_, partners_) replace the history after the loop
-  count_.assign((size_t)nlocal, 0);
-  if (partners_.size() < (size_t)nlocal * maxcontacts_) partners_.resize((size_t)nlocal * maxcontacts_);
-  int *count = count_.data();
-  double *partners = partners_.data();
-  const int maxc = maxcontacts_;
-  NeighList *list = force->pair->list;
-  const int inum = list ? list->inum : 0;
+  // particle-particle: the candidate pairs of the pair style's (half, newton off) list,
+  // each with its contact state of the previous step (see build_candidates)
   // atom->x is one block of 3 nmax doubles (memory->create)
   const int nall = nlocal + atom->nghost;
   if (nall > 0 && x[nall - 1] != x[0] + (size_t)3 * (nall - 1))
     fail_one("fix roughcharge: atom->x is not one block");
   const double *xs = nall > 0 ? x[0] : nullptr;
-  for (int ii = 0; ii < inum; ++ii) {
-    const int i = list->ilist[ii];
-    if (!(mask[i] & groupbit)) continue;
-    const int *jlist = list->firstneigh[i];
-    const int jnum = list->numneigh[i];
-    const double xi = xs[3 * i], yi = xs[3 * i + 1], zi = xs[3 * i + 2], ri = radius[i];
-    for (int jj = 0; jj < jnum; ++jj) {
-      const int j = jlist[jj] & NEIGHMASK;
-      const double *xj = xs + 3 * (size_t)j;
-      const double dx = xi - xj[0], dy = yi - xj[1], dz = zi - xj[2];
-      const double radsum = ri + radius[j];
-      if (dx * dx + dy * dy + dz * dz >= radsum * radsum) continue;
-      if (!(mask[j] & groupbit) || tag[i] == tag[j]) continue;
-      const bool local_j = j < nlocal;
-      const double *h = hist_[i];
-      const int nh = (int)h[1];
-      const double tj = (double)tag[j];
-      bool is_new = true;
-      for (int k = 0; k < nh && is_new; ++k) is_new = h[2 + k] != tj;
-      if (count[i] >= maxc || (local_j && count[j] >= maxc))
-        fail_one("fix roughcharge: an atom touches more than maxcontacts partners "
-                 "(raise maxcontacts)");
-      partners[(size_t)i * maxc + count[i]++] = tj;
-      if (local_j) partners[(size_t)j * maxc + count[j]++] = (double)tag[i];
-      if (!is_new || !charge) continue;
-      const int a = tag[i] < tag[j] ? i : j, b = tag[i] < tag[j] ? j : i;
-      // approach speed along the line of centres, a towards b (the same operations on
-      // every rank that sees the pair)
-      const double sx = x[b][0] - x[a][0], sy = x[b][1] - x[a][1], sz = x[b][2] - x[a][2];
-      const double r = std::sqrt(sx * sx + sy * sy + sz * sz);
-      const double un =
-          ((v[a][0] - v[b][0]) * sx + (v[a][1] - v[b][1]) * sy + (v[a][2] - v[b][2]) * sz) / r;
-      const PairHit ph = {i, j, a, b, un};
-      pair_hits_.push_back(ph);
-    }
+  bool all = false;
+  if (!built_ || neighbor->ncalls != built_ncalls_ || nlocal != built_nlocal_ ||
+      nall != built_nall_ ||
+      (nall > 0 && std::memcmp(radius, r0_.data(), (size_t)nall * sizeof(double)) != 0)) {
+    build_candidates();
+    all = true;  // right after a build every candidate is tested
   }
-  for (int i = 0; i < nlocal; ++i) {
-    double *h = hist_[i];
-    const int n = count[i];
-    if (n == 0 && h[1] == 0.0) continue;
-    h[1] = n;
-    const double *p = partners + (size_t)i * maxc;
-    for (int k = 0; k < n; ++k) h[2 + k] = p[k];
+  // Only the pairs that can touch are tested: since the candidates were built (at the
+  // pair style's re-neighbouring) no atom has moved by more than runmax_, so a pair whose
+  // gap was g0 then has a gap >= g0 - 2 runmax_ now (a tiny slack covers the rounding of
+  // the gaps): the others are apart now, as they were at the previous step.
+  double dmax_sq = 0.0;
+  const double *x0 = x0_.data();
+  for (int k = 0; k < 3 * nall; k += 3) {
+    const double dx = xs[k] - x0[k], dy = xs[k + 1] - x0[k + 1], dz = xs[k + 2] - x0[k + 2];
+    const double d = dx * dx + dy * dy + dz * dz;
+    dmax_sq = d > dmax_sq ? d : dmax_sq;
+  }
+  runmax_ = std::max(runmax_, std::sqrt(dmax_sq));
+  const double bound = all ? HUGE_VAL : 2.0 * runmax_ + slack_;
+  const size_t ncand = cands_.size();
+  Cand *cand = cands_.data();
+  size_t end = ncand;  // the candidates of the buckets that may hold gaps <= bound
+  for (size_t b = 1; b + 1 < bucket_start_.size(); ++b)
+    if (bucket_lo_[b] > bound) {
+      end = (size_t)bucket_start_[b];
+      break;
+    }
+  for (size_t c = 0; c < end; ++c) {
+    if (cand[c].gap0 > bound) continue;
+    const int i = cand[c].i, j = cand[c].j;
+    // pair granular's own test, in its operations (i the list's local atom)
+    const double *xi = xs + 3 * (size_t)i, *xj = xs + 3 * (size_t)j;
+    const double dx = xi[0] - xj[0], dy = xi[1] - xj[1], dz = xi[2] - xj[2];
+    const double radsum = cand[c].radsum;
+    const int now = dx * dx + dy * dy + dz * dz < radsum * radsum;
+    if (now == cand[c].touching) continue;
+    cand[c].touching = now;
+    const bool local_j = j < nlocal;
+    if (!now) {  // the contact ended
+      drop_partner(i, tag[j]);
+      if (local_j) drop_partner(j, tag[i]);
+      continue;
+    }
+    add_partner(i, tag[j]);
+    if (local_j) add_partner(j, tag[i]);
+    if (!charge) continue;
+    const int a = tag[i] < tag[j] ? i : j, b = tag[i] < tag[j] ? j : i;
+    // approach speed along the line of centres, a towards b (the same operations on
+    // every rank that sees the pair)
+    const double sx = x[b][0] - x[a][0], sy = x[b][1] - x[a][1], sz = x[b][2] - x[a][2];
+    const double r = std::sqrt(sx * sx + sy * sy + sz * sz);
+    const double un =
+        ((v[a][0] - v[b][0]) * sx + (v[a][1] - v[b][1]) * sy + (v[a][2] - v[b][2]) * sz) / r;
+    const PairHit ph = {i, j, a, b, un};
+    pair_hits_.push_back(ph);
   }
   if (!charge) return;
 
@@ -391,6 +405,94 @@ void FixRoughCharge::detect(bool charge) {
   if (logging_) write_log();
 }
 
+void FixRoughCharge::add_partner(int i, tagint t) {
+  double *h = hist_[i];
+  const int n = (int)h[0];
+  if (n >= maxcontacts_)
+    fail_one("fix roughcharge: an atom touches more than maxcontacts partners (raise maxcontacts)");
+  h[1 + n] = (double)t;
+  h[0] = n + 1;
+}
+
+void FixRoughCharge::drop_partner(int i, tagint t) {
+  double *h = hist_[i];
+  const int n = (int)h[0];
+  for (int k = 0; k < n; ++k)
+    if (h[1 + k] == (double)t) {
+      h[1 + k] = h[n];
+      h[n] = 0.0;
+      h[0] = n - 1;
+      return;
+    }
+}
+
+void FixRoughCharge::build_candidates() {
+  // every pair of the pair style's (half, newton off) list with both atoms in the group,
+  // i its local atom, sorted by its gap |x_i - x_j| - (r_i + r_j) now
+  double **x = atom->x, *radius = atom->radius;
+  tagint *tag = atom->tag;
+  int *mask = atom->mask;
+  const int nlocal = atom->nlocal, nall = nlocal + atom->nghost;
+  cands_.clear();
+  double max_radsum = 0.0;
+  NeighList *list = force->pair->list;
+  const int inum = list ? list->inum : 0;
+  for (int ii = 0; ii < inum; ++ii) {
+    const int i = list->ilist[ii];
+    if (!(mask[i] & groupbit)) continue;
+    const int *jlist = list->firstneigh[i];
+    for (int jj = 0; jj < list->numneigh[i]; ++jj) {
+      const int j = jlist[jj] & NEIGHMASK;
+      if (!(mask[j] & groupbit) || tag[i] == tag[j]) continue;
+      const double dx = x[i][0] - x[j][0], dy = x[i][1] - x[j][1], dz = x[i][2] - x[j][2];
+      const double radsum = radius[i] + radius[j];
+      // the contact state of the previous step: is j among i's touching partners
+      const double *h = hist_[i];
+      const double tj = (double)tag[j];
+      int before = 0;
+      for (int k = 0; k < (int)h[0] && !before; ++k) before = h[1 + k] == tj;
+      const Cand c = {i, j, before, radsum, std::sqrt(dx * dx + dy * dy + dz * dz) - radsum};
+      cands_.push_back(c);
+      max_radsum = std::max(max_radsum, radsum);
+    }
+  }
+  // by gap, coarsely (a counting sort into NB buckets of skin / (NB - 1), the touching
+  // pairs first): the per-step loop stops at the first bucket beyond its bound
+  const int NB = 16;
+  const double width = neighbor->skin > 0 ? neighbor->skin / (NB - 1) : 1.0;
+  int start[NB + 1] = {0};
+  bucket_of_.resize(cands_.size());
+  for (size_t c = 0; c < cands_.size(); ++c) {
+    const double g = cands_[c].gap0;
+    const int b = g <= 0 ? 0 : std::min(NB - 1, 1 + (int)(g / width));
+    bucket_of_[c] = b;
+    start[b + 1] += 1;
+  }
+  for (int b = 0; b < NB; ++b) start[b + 1] += start[b];
+  sorted_.resize(cands_.size());
+  bucket_lo_.assign(NB + 1, 0.0);
+  bucket_start_.assign(start, start + NB + 1);
+  for (int b = 1; b < NB; ++b) bucket_lo_[b] = (b - 1) * width;  // gaps in bucket b are > this
+  for (size_t c = 0; c < cands_.size(); ++c) sorted_[start[bucket_of_[c]]++] = cands_[c];
+  cands_.swap(sorted_);
+  // the partner lists again from the states (a partner gone from the list is dropped)
+  for (int i = 0; i < nlocal; ++i) hist_[i][0] = 0.0;
+  for (size_t c = 0; c < cands_.size(); ++c) {
+    if (!cands_[c].touching) continue;
+    add_partner(cands_[c].i, tag[cands_[c].j]);
+    if (cands_[c].j < nlocal) add_partner(cands_[c].j, tag[cands_[c].i]);
+  }
+  slack_ = 1e-9 * max_radsum;  // far above the rounding of the gaps (~1e-16 of them)
+  x0_.assign(nall > 0 ? x[0] : nullptr, nall > 0 ? x[0] + (size_t)3 * nall : nullptr);
+  r0_.assign(radius, radius + nall);
+  runmax_ = 0.0;
+  built_ = true;
+  built_ncalls_ = neighbor->ncalls;
+  built_nlocal_ = nlocal;
+  built_nall_ = nall;
+  n_builds_ += 1;
+}
+
 void FixRoughCharge::write_log() {
   // gather every rank's records of this step on rank 0, sort them canonically, write
   int n_local = (int)records_.size();
@@ -448,31 +550,39 @@ double FixRoughCharge::compute_vector(int k) {
 
 /* per-atom contact history */
 
-double FixRoughCharge::memory_usage() { return (double)atom->nmax * width_ * sizeof(double); }
+double FixRoughCharge::memory_usage() {
+  return (double)atom->nmax * (width_ + 1) * sizeof(double);
+}
 
 void FixRoughCharge::grow_arrays(int nmax) {
   memory->grow(hist_, nmax, width_, "roughcharge:hist");
+  memory->grow(wall_bits_, nmax, "roughcharge:wall_bits");
 }
 
 void FixRoughCharge::copy_arrays(int i, int j, int) {
   for (int k = 0; k < width_; ++k) hist_[j][k] = hist_[i][k];
+  wall_bits_[j] = wall_bits_[i];
 }
 
 void FixRoughCharge::set_arrays(int i) {
   for (int k = 0; k < width_; ++k) hist_[i][k] = 0.0;
+  wall_bits_[i] = 0.0;
 }
 
+// exchange buffer: wall bits, number of partners, their tags
 int FixRoughCharge::pack_exchange(int i, double *buf) {
-  const int n = 2 + (int)hist_[i][1];
-  for (int k = 0; k < n; ++k) buf[k] = hist_[i][k];
-  return n;
+  buf[0] = wall_bits_[i];
+  const int n = 1 + (int)hist_[i][0];
+  for (int k = 0; k < n; ++k) buf[1 + k] = hist_[i][k];
+  return 1 + n;
 }
 
 int FixRoughCharge::unpack_exchange(int i, double *buf) {
-  const int n = 2 + (int)buf[1];
-  for (int k = 0; k < n; ++k) hist_[i][k] = buf[k];
+  wall_bits_[i] = buf[0];
+  const int n = 1 + (int)buf[1];
+  for (int k = 0; k < n; ++k) hist_[i][k] = buf[1 + k];
   for (int k = n; k < width_; ++k) hist_[i][k] = 0.0;
-  return n;
+  return 1 + n;
 }
 
 int FixRoughCharge::pack_forward_comm(int n, int *list, double *buf, int, int *) {

@@ -88,6 +88,9 @@ class FixRoughCharge : public Fix {
  private:
   void detect(bool charge);
   void write_log();
+  void build_candidates();
+  void add_partner(int i, tagint t);
+  void drop_partner(int i, tagint t);
 
   rc_table *table_, *pair_table_;
   std::vector<std::string> wall_ids_;
@@ -97,9 +100,10 @@ class FixRoughCharge : public Fix {
   bool ghosts_;  // ghost atoms may exist (MPI or periodic): forward-communicate q
   int maxcontacts_;
 
-  // per-atom contact history (migrates with the atom): [0] bits of the walls touched,
-  // [1] number of touching partners, [2, 2 + maxcontacts) their tags
+  // per-atom contact history (migrates with the atom): the bits of the walls touched, and
+  // the touching partners: [0] their number, [1, 1 + maxcontacts) their tags
   double **hist_;
+  double *wall_bits_;
   int width_;
 
   bool initialised_;
@@ -118,11 +122,25 @@ class FixRoughCharge : public Fix {
     int i, kind;
     double key, dq;
   };
+  // the pairs that may touch: the pair list's entries, sorted by their gap at the last
+  // re-neighbouring (g0, m; in buckets of the skin / 15), with the positions and radii then and the largest displacement
+  // of an atom since (runmax_, m)
+  struct Cand {
+    int i, j, touching;  // touching: the contact state at the previous step
+    double radsum, gap0;
+  };
+  std::vector<Cand> cands_, sorted_;
+  std::vector<int> bucket_of_, bucket_start_;
+  std::vector<double> bucket_lo_;
+  std::vector<double> x0_, r0_;
+  double runmax_, slack_, n_builds_;
+  bigint built_ncalls_;
+  int built_nlocal_, built_nall_;
+  bool built_;
+  std::vector<unsigned> now_bits_;  // the walls touched now, per local atom
   std::vector<WallHit> wall_hits_;
   std::vector<PairHit> pair_hits_;
   std::vector<Change> changes_;
-  std::vector<int> count_;         // the new partner lists: count per local atom,
-  std::vector<double> partners_;   // and tags, nlocal x maxcontacts
   std::vector<double> records_, gathered_;
   std::vector<double> in_u_, in_r_, in_rb_, in_q_, in_qb_, out_dq_, out_dqb_, out_a_,
       out_qa_, out_qb_;
