@@ -14,6 +14,8 @@ independently of the fix:
   :func:`~roughcharge.core.interpolation.charge_pair_collisions` (1e-12 relative), the
   dumped ``q`` changes only at logged contacts and ends at the replayed values; beads plus
   walls hold zero net charge (a same-material PP table: Δq_b = −Δq_a exactly);
+* testing only the candidate pairs that can touch finds exactly the contacts of testing
+  every pair each step (``prune no``), on a denser case;
 * MPI: the same run on 2 and 4 ranks (split in x, beads touching across the split) writes
   the same contact log, byte for byte, and ends with the same charges; a ``rerun`` replay
   of the serial run's dump gives the same log on 1 and 2 ranks;
@@ -259,6 +261,29 @@ def test_dumped_charge_changes_only_at_contacts(run: dict[str, Any]) -> None:
         if dq != 0:
             expect |= {(int(s), int(a)), (int(s), int(b))}
     assert seen == expect
+
+
+def test_pruning_finds_the_contacts_of_the_full_pass(
+    tables: tuple[Path, Path], tmp_path: Path
+) -> None:
+    """The fix tests each step only the candidate pairs whose gap at the last
+    re-neighbouring was within twice the largest displacement since; ``prune no`` tests
+    every pair of the neighbour list each step. A denser case (200 beads, 10⁴ steps, a
+    settling bed) writes byte-identical contact logs both ways."""
+    wall, pair = tables
+    logs = {}
+    for opt in ("prune no", ""):
+        out = rc.run_case(
+            tmp_path / f"p{len(opt)}",
+            table=wall,
+            pair_table=pair,
+            steps=STEPS,
+            beads=200,
+            fix_options=opt,
+        )
+        logs[opt] = Path(out["contacts_file"]).read_bytes()
+    assert logs[""].count(b"\nW ") > 500 and logs[""].count(b"\nP ") > 2000
+    assert logs[""] == logs["prune no"]
 
 
 @pytest.mark.parametrize("ranks", [2, 4])

@@ -99,6 +99,7 @@ def run_case(
     ranks: int = 1,
     rerun: Path | None = None,
     script: Path | None = None,
+    fix_options: str = "",
     timeout_s: float = 600.0,
 ) -> dict[str, Any]:
     """Run the case in ``workdir`` (replaced); ``table=None`` runs it without the fix.
@@ -108,6 +109,7 @@ def run_case(
     ``ranks``: MPI ranks (``mpirun`` for more than one). ``rerun``: a dump file of the case
     (``dump_every=1``) replayed with LAMMPS' ``rerun`` up to ``steps`` instead of running.
     ``script``: another input script (default ``case/in.box``), with the same variables.
+    ``fix_options``: more keywords of ``fix roughcharge`` (e.g. ``"prune no"``).
 
     Returns LAMMPS' loop (wall) time, the CPU time of the process tree (user + system, s),
     the last thermo values (with the fix: ``fix_time_s``, the wall-clock time spent in the
@@ -126,6 +128,7 @@ def run_case(
         "pair": str(pair_table.resolve()) if pair_table else "none",
         "charge": "1" if table else "0",
         "impacts": str(log) if impacts else "none",
+        "rcopts": fix_options,
         "dumpevery": str(dump_every),
         "steps": str(steps),
         "nbeads": str(beads),

@@ -36,20 +36,20 @@ const int LOG_WIDTH = 10;  // doubles per log record: kind, tag 1, tag 2 / wall,
 
 bool is_keyword(const char *s) {
   return strcmp(s, "table") == 0 || strcmp(s, "wall") == 0 || strcmp(s, "pair") == 0 ||
-         strcmp(s, "log") == 0 || strcmp(s, "maxcontacts") == 0;
+         strcmp(s, "log") == 0 || strcmp(s, "maxcontacts") == 0 || strcmp(s, "prune") == 0;
 }
 
 }  // namespace
 
 FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
     : Fix(lmp, narg, arg), table_(nullptr), pair_table_(nullptr), log_(nullptr),
-      logging_(false), ghosts_(true), maxcontacts_(16), hist_(nullptr), wall_bits_(nullptr), width_(0), initialised_(false),
+      logging_(false), prune_(true), ghosts_(true), maxcontacts_(16), hist_(nullptr), wall_bits_(nullptr), width_(0), initialised_(false),
       last_step_(-1), runmax_(0), slack_(0), n_builds_(0), built_ncalls_(-1),
       built_nlocal_(-1), built_nall_(-1), built_(false), n_wall_(0), n_pair_(0), n_skipped_(0), wall_charge_(0), time_s_(0) {
   std::string table_path, pair_path, log_path;
   const std::string usage =
       "fix roughcharge: expected table FILE.rctable wall WFIX... [pair FILE|none] "
-      "[log FILE|none] [maxcontacts N]";
+      "[log FILE|none] [maxcontacts N] [prune yes|no]";
   for (int k = 3; k < narg; ++k) {
     if (strcmp(arg[k], "table") == 0 && k + 1 < narg) {
       table_path = arg[++k];
@@ -63,6 +63,11 @@ FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
       if (end == arg[k] || *end != '\0' || n < 1 || n > 1000)
         fail("fix roughcharge: maxcontacts: expected an integer in [1, 1000]");
       maxcontacts_ = (int)n;
+    } else if (strcmp(arg[k], "prune") == 0 && k + 1 < narg) {
+      ++k;
+      if (strcmp(arg[k], "yes") != 0 && strcmp(arg[k], "no") != 0)
+        fail("fix roughcharge: prune: expected yes or no");
+      prune_ = strcmp(arg[k], "yes") == 0;
     } else if (strcmp(arg[k], "wall") == 0 && k + 1 < narg) {
       while (k + 1 < narg && !is_keyword(arg[k + 1])) wall_ids_.push_back(arg[++k]);
     } else {
@@ -245,7 +250,7 @@ void FixRoughCharge::detect(bool charge) {
     dmax_sq = d > dmax_sq ? d : dmax_sq;
   }
   runmax_ = std::max(runmax_, std::sqrt(dmax_sq));
-  const double bound = all ? HUGE_VAL : 2.0 * runmax_ + slack_;
+  const double bound = all || !prune_ ? HUGE_VAL : 2.0 * runmax_ + slack_;
   const size_t ncand = cands_.size();
   Cand *cand = cands_.data();
   size_t end = ncand;  // the candidates of the buckets that may hold gaps <= bound

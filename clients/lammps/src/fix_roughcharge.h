@@ -2,7 +2,7 @@
    roughcharge LAMMPS client: triboelectric charging at contacts, stored in q.
 
    fix ID group roughcharge table FILE.rctable wall WFIX [WFIX ...] &
-       [pair PP.rctable|none] [log FILE|none] [maxcontacts N]
+       [pair PP.rctable|none] [log FILE|none] [maxcontacts N] [prune yes|no]
 
    LAMMPS 29 Sep 2021 (Debian 12 `lammps`, `liblammps-dev`), GRANULAR package, units si,
    an atom style with radius and q (atom_style hybrid sphere charge), pair granular (or
@@ -18,10 +18,13 @@
        now and was not at the previous step (per atom and wall, a bit that migrates with
        the atom);
      - particle-particle: a pair of the pair style's neighbour list overlaps,
-       |x_a - x_b| < r_a + r_b (pair granular's own test), and the partner's tag is not in
-       the atom's list of touching partners of the previous step (a per-atom contact
-       history of at most N = maxcontacts partners, default 16, that migrates with the
-       atom; an enduring contact is charged once);
+       |x_a - x_b| < r_a + r_b (pair granular's own test), and did not at the previous
+       step. The per-atom list of touching partners (at most N = maxcontacts, default 16)
+       migrates with the atom, so an enduring contact is charged once on any rank. At each
+       re-neighbouring the list's pairs become candidates, sorted by their gap then; a step
+       tests only those whose gap was at most twice the largest displacement of an atom
+       since (the others are provably apart), which finds exactly the contacts of a test of
+       every pair (`prune no` tests every pair each step: the same contacts, slower);
    and charges them through the roughcharge C evaluator (clients/c), the same numbers as
    roughcharge.core.interpolation.charge_collisions / charge_pair_collisions (mean mode):
        wall:  dq = sigma_q A_r(r, u_n) (1 - q/q_inf(r, u_n))        (Matsusaka et al. 2010)
@@ -97,6 +100,7 @@ class FixRoughCharge : public Fix {
   std::vector<class Fix *> walls_;
   FILE *log_;
   bool logging_;
+  bool prune_;   // keyword prune: test only the candidates that can touch (no: all)
   bool ghosts_;  // ghost atoms may exist (MPI or periodic): forward-communicate q
   int maxcontacts_;
 
