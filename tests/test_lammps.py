@@ -105,14 +105,19 @@ def run(tmp_path_factory: pytest.TempPathFactory, tables: tuple[Path, Path]) -> 
 
 def _new_contacts(steps: np.ndarray, atoms: np.ndarray) -> tuple[set[Any], set[Any]]:
     """(step, tag, wall) and (step, tag_a, tag_b) of the contacts that are new at that step,
-    by LAMMPS' tests: a plane touches where (x − plane)² ≤ r² (fix wall/gran), a pair where
+    by LAMMPS' tests: a wall fix of planes lo and hi touches where dx² ≤ r², dx = x − lo or
+    −(hi − x), whichever plane is nearer (fix wall/gran), a pair where
     dx² + dy² + dz² < (r_a + r_b)² (pair granular)."""
     tags = atoms[0, :, 0].astype(int)
     assert np.all(atoms[:, :, 0] == tags)
     x, r = atoms[:, :, 1:4], atoms[:, :, 7]
+
+    def wall_dx(axis: int, lo: float, hi: float) -> np.ndarray:
+        del1, del2 = x[:, :, axis] - lo, hi - x[:, :, axis]
+        return np.where(del1 < del2, del1, -del2)
+
     wall_touch = np.stack(
-        [(x[:, :, axis] - pos) * (x[:, :, axis] - pos) <= r * r for axis, pos in rc.WALL_PLANES],
-        axis=-1,
+        [wall_dx(*plane) * wall_dx(*plane) <= r * r for plane in rc.WALL_PLANES], axis=-1
     )  # (S, N, W)
 
     def pair_touch(k: int) -> np.ndarray:
@@ -218,8 +223,16 @@ def test_every_new_contact_is_charged(run: dict[str, Any]) -> None:
     assert summary["n_pair_contacts"] == log["P_step"].size == len(pairs)
     assert np.all(log["W_u_n"] > 0) and np.all(log["P_u_n"] > 0)
     assert log["W_u_n"].max() < 3.0
-    # every plane of the box was hit (beads bounce off the floor up to the lid)
+    # every wall fix was hit, and beads bounce off the floor up to the lid
     assert set(log["W_wall"].astype(int)) == set(range(len(rc.WALL_FIXES)))
+    atoms, row = run["atoms"], {int(s): k for k, s in enumerate(run["steps"])}
+    index = {int(t): k for k, t in enumerate(atoms[0, :, 0])}
+    lid = [
+        atoms[row[int(s)], index[int(t)], 3] > 0.025
+        for s, t, w in zip(log["W_step"], log["W_tag"], log["W_wall"], strict=True)
+        if w == 2
+    ]
+    assert 0 < sum(lid) < len(lid)
 
 
 def test_charges_equal_python_and_net_charge_is_zero(run: dict[str, Any]) -> None:
@@ -369,9 +382,9 @@ def test_clear_errors(tables: tuple[Path, Path], tmp_path: Path) -> None:
             "atom_style      sphere",
             "the atom style lacks q or radius",
         ),
-        "zplane NULL 0.05 contacts": (
-            "zplane NULL 0.05",
-            "wz1: give its fix wall/gran the keyword contacts",
+        "zplane 0.0 0.05 contacts": (
+            "zplane 0.0 0.05",
+            "wz: give its fix wall/gran the keyword contacts",
         ),
     }
     for k, (old, (new, message)) in enumerate(variants.items()):

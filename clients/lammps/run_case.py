@@ -34,10 +34,10 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 CASE = HERE / "case"
-WALL_FIXES = ("wx0", "wx1", "wy0", "wy1", "wz0", "wz1")
+WALL_FIXES = ("wx", "wy", "wz")
 """The fix wall/gran IDs in the order of the fix's ``wall`` list (index in the contact log)."""
-WALL_PLANES = ((0, 0.0), (0, 0.02), (1, 0.0), (1, 0.02), (2, 0.0), (2, 0.05))
-"""(axis, position in m) of each wall."""
+WALL_PLANES = ((0, 0.0, 0.02), (1, 0.0, 0.02), (2, 0.0, 0.05))
+"""(axis, lower and upper plane in m) of each wall fix."""
 TIMESTEP_S = 5e-6
 WALL_COLUMNS = ("step", "tag", "wall", "u_n", "radius", "q_before", "dq", "area", "q_after")
 """Columns of a ``W`` (particle–wall) line of the contact log, after the ``W``."""
