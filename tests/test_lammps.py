@@ -18,7 +18,9 @@ independently of the fix:
   every pair each step (``prune no``), on a denser case;
 * MPI: the same run on 2 and 4 ranks (split in x, beads touching across the split) writes
   the same contact log, byte for byte, and ends with the same charges; a ``rerun`` replay
-  of the serial run's dump gives the same log on 1 and 2 ranks;
+  of the serial run's dump gives the same log on 1 and 2 ranks; a longer run, past the
+  point where the trajectories of 1 and 2 ranks part, gives per-bead charge distributions
+  that agree (two-sample Kolmogorov–Smirnov test, p ≥ 0.01);
 * a table of the wrong collision kind, an atom style without ``q`` and a wall without its
   contact array stop LAMMPS with a clear error.
 
@@ -37,6 +39,7 @@ import pytest
 from roughcharge.core.interpolation import charge_collisions, charge_pair_collisions
 from roughcharge.service.cli import main
 from roughcharge.service.pipeline.rctable import read_rctable
+from scipy.stats import ks_2samp
 
 from tests.helpers import load_script
 
@@ -330,6 +333,37 @@ def test_mpi_run_gives_the_serial_charges(run: dict[str, Any], ranks: int, tmp_p
         xb = run["atoms"][row[int(s)], index[int(b)], 1]
         across += (xa - SPLIT_X_M) * (xb - SPLIT_X_M) < 0
     assert across >= 3
+
+
+def test_long_mpi_run_charges_agree_statistically(
+    tables: tuple[Path, Path], tmp_path: Path
+) -> None:
+    """Past the point where the trajectories of 1 and 2 ranks part (different rank counts
+    sum forces in different orders: 400 beads, 2·10⁴ steps), no bead ends with the same
+    charge, yet the per-bead charge distributions agree: two-sample Kolmogorov–Smirnov
+    test, p ≥ 0.01; the mean charges agree to 5 %; each run holds zero net charge."""
+    _skip_without_lammps(mpi=True)
+    wall, pair = tables
+    outs, final = {}, {}
+    for n in (1, 2):
+        outs[n] = rc.run_case(
+            tmp_path / f"long{n}",
+            table=wall,
+            pair_table=pair,
+            steps=2 * STEPS,
+            beads=400,
+            dump_every=2 * STEPS,
+            impacts=False,
+            ranks=n,
+        )
+        _, atoms = rc.read_dump(Path(outs[n]["dump_file"]))
+        final[n] = atoms[-1, :, 8]
+        o = outs[n]
+        assert abs(o["particle_charge_C"] + o["wall_charge_C"]) <= 1e-12 * abs(o["wall_charge_C"])
+    assert np.count_nonzero(final[1] == final[2]) < 10  # the runs have parted
+    test = ks_2samp(final[1], final[2], method="asymp")
+    assert test.pvalue >= 0.01, test
+    np.testing.assert_allclose(final[2].mean(), final[1].mean(), rtol=0.05)
 
 
 def test_rerun_replay_is_the_same_on_1_and_2_ranks(run: dict[str, Any], tmp_path: Path) -> None:
