@@ -321,10 +321,11 @@ def test_table_status_metadata_and_cache_hit(client: TestClient, table_id: str) 
 
 
 def test_equivalent_specs_share_an_id(client: TestClient, table_id: str) -> None:
-    grid = np.geomspace(0.1, 2.0, 4).tolist()
-    r = client.post(
-        "/v1/tables", json=spec(velocity_m_s=grid, particle={"material": "polyethylene"})
-    )
+    # a material alias and another key order are the same spec; the range grid is hashed as
+    # the numbers given (min, max, n), so the same range written with other key order is too
+    body = spec(particle={"material": "polyethylene"})
+    body["velocity_m_s"] = dict(reversed(list(SPEC["velocity_m_s"].items())))
+    r = client.post("/v1/tables", json=dict(reversed(list(body.items()))))
     assert r.status_code == 200 and r.json()["id"] == table_id
 
 
