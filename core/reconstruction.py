@@ -466,9 +466,13 @@ def reconstruct(
     by_dist = _stable_argsort_rows(dist)
     sorter = kernels.get("order_by_distance")
     if sorter is None:
-        px, py, b, a, placed, seeded, dist = (
-            np.take_along_axis(v, by_dist, axis=1) for v in (px, py, b, a, placed, seeded, dist)
-        )
+        px = np.take_along_axis(px, by_dist, axis=1)
+        py = np.take_along_axis(py, by_dist, axis=1)
+        b = np.take_along_axis(b, by_dist, axis=1)
+        a = np.take_along_axis(a, by_dist, axis=1)
+        placed = np.take_along_axis(placed, by_dist, axis=1)
+        seeded = np.take_along_axis(seeded, by_dist, axis=1)
+        dist = np.take_along_axis(dist, by_dist, axis=1)
         cols = {
             "x_m": px.T, "y_m": py.T, "base_radius_m": b.T, "height_m": a.T,
             "valid": placed.T, "order": seeded.T, "rho_m": np.where(placed, dist, 0.0).T,
