@@ -1,5 +1,5 @@
 # syntax=docker/dockerfile:1
-# roughcharge REST service image (issue 8). Build:  docker build -t roughcharge .
+# roughcharge REST service image. Build:  docker build -t roughcharge .
 # Run:   docker run -e ROUGHCHARGE_API_KEY=... -p 8000:8000 -v rc-store:/var/lib/roughcharge roughcharge
 # The same image runs the Dask scheduler and workers of compose.yaml (`dask scheduler`,
 # `dask worker tcp://scheduler:8786`), so workers have the exact roughcharge of the service.

@@ -1,4 +1,4 @@
-# roughcharge next to a simulation cluster (issue 8): 2 service replicas sharing one table
+# roughcharge next to a simulation cluster: 2 service replicas sharing one table
 # store, and a Dask scheduler with workers that build the tables.
 #
 #   printf 'COMPOSE_PROJECT_NAME=roughcharge\nROUGHCHARGE_API_KEY=%s\n' \

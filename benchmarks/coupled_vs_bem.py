@@ -1,4 +1,4 @@
-"""Speed of the coupled contact model against one BEM solve, per surface (issue 15).
+"""Speed of the coupled contact model against one BEM solve, per surface.
 
 Run::
 

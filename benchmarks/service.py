@@ -11,7 +11,7 @@ prints, measured side by side in this one run on the same machine:
 * binary batch query of ``--n-batch`` collisions (RCQ1 with charges in, RCR1 out):
   collisions/s, next to a raw echo of the same bytes through the same server
   (``POST /v1/echo``); ratio = echo time / query time (goal ≥ 50 %);
-* the same for particle-particle collisions (issue 11): a PP table (PE-PE, 40 x 8 x 8 grid)
+* the same for particle-particle collisions: a PP table (PE-PE, 40 x 8 x 8 grid)
   and an RCQ2 batch of ``--n-batch`` collisions (u, r_a, r_b, q_a, q_b in; 5 arrays out),
   next to a raw echo of the same request bytes (goal >= 50 %; ``--no-pp`` skips it);
 * single-collision JSON queries from ``--clients`` concurrent keep-alive connections:

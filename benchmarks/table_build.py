@@ -1,4 +1,4 @@
-"""Table builder speed: the paper case against a leapfrog-based reference (issue 3).
+"""Table builder speed: the paper case against a leapfrog-based reference.
 
 Run::
 
@@ -21,15 +21,15 @@ Run::
    favours the reference. The leapfrog is vectorised over surfaces like the builder, so its
    cost per surface-cell falls with the batch width: the default subset uses one full
    builder batch (200 surfaces) to compare like with like.
-3. Particle–particle case (issue 11, ``--pp``, on by default): PE–PE, both ``pe-nascent``,
+3. Particle–particle case (``--pp``, on by default): PE–PE, both ``pe-nascent``,
    ``persson``, 2000 surfaces × 40 velocities × 8 radii of a × 8 radii of b (the same grids as
    the paper case), built the same way (cold, then best of ``--repeat`` warm builds, same
    checksum each time). Goal ≤ 20 s; the paper case's own goal is unchanged.
-4. Scaling (issue 16): CPU seconds per surface-cell of one warm in-process build (one worker,
+4. Scaling: CPU seconds per surface-cell of one warm in-process build (one worker,
    ``time.process_time``) for the paper grid, a 4x denser velocity axis and a 2x larger
    ensemble; with ``--compare-numpy`` (default on) the paper grid again with the pure-numpy
-   kernels (``ROUGHCHARGE_KERNELS=numpy``, the code path before issue 16), side by side, and
-   both checksums must agree (the compiled kernels are bit-identical).
+   kernels (``ROUGHCHARGE_KERNELS=numpy``, the code path without compiled kernels), side by
+   side, and both checksums must agree (the compiled kernels are bit-identical).
 5. CPU seconds per pool build are those of this process and of every pool process (psutil;
    the forkserver's workers are not this process's children), peak memory the workers'
    ``VmHWM``.
@@ -265,9 +265,7 @@ def main(argv: list[str] | None = None) -> int:
         help="CPU s per surface-cell for the paper grid, 4x velocities, 2x surfaces",
     )
     p.add_argument("--json", metavar="PATH", help="also write the numbers as JSON")
-    p.add_argument(
-        "--no-pp", action="store_true", help="skip the particle-particle case (issue 11)"
-    )
+    p.add_argument("--no-pp", action="store_true", help="skip the particle-particle case")
     args = p.parse_args(argv)
     spec = {**PAPER_SPEC, "surfaces": args.surfaces}
 
@@ -344,7 +342,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"CPU seconds per surface-cell, one process, {label}: {per_cell * 1e6:.3f} us")
     if numpy_per_cell is not None and scaling:
         print(
-            f"same, paper grid, pure-numpy kernels (the code before issue 16): "
+            f"same, paper grid, pure-numpy kernels (no compiled kernels): "
             f"{numpy_per_cell * 1e6:.3f} us; compiled kernels {numpy_per_cell / scaling[0][1]:.2f}x"
             " fewer CPU seconds, same table checksum (tests/test_kernels.py: same bits)"
         )

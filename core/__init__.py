@@ -2,7 +2,8 @@
 
 Pure physics (numpy/scipy only, no HTTP, no disk). SI units throughout.
 Reference: Jantač et al., "Triboelectric Charging Model for Particles with Rough
-Surfaces", Advanced Powder Technology (``shared/paper``); corrections in ``PHYSICS.md``.
+Surfaces", Advanced Powder Technology; the model as implemented, with its corrections, in
+``docs/physics.md``.
 """
 
 MODEL_VERSION = "1.2.0"

@@ -1,4 +1,4 @@
-"""Selection of the optional compiled kernels of the charge rules (issue 16).
+"""Selection of the optional compiled kernels of the charge rules.
 
 ``core/interpolation.py`` is dependency-free and copied next to clients, so it imports no kernels
 itself: callers that run inside the installed package (the Python client's local mode) pass

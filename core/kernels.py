@@ -1,4 +1,4 @@
-"""Optional compiled kernels (numba) for the hot loops of reconstruction and impact (issue 16).
+"""Optional compiled kernels (numba) for the hot loops of reconstruction and impact.
 
 Why numba, and why the results do not depend on it
 --------------------------------------------------

@@ -44,7 +44,7 @@ The same as C structs (x86-64 and AArch64 are little-endian; the headers have no
     /* request:  rcq1_header, double u[n], double r[n] (, double q[n] if flags & 1) */
     /* response: rcr1_header, double dq[n], double area[n], double q_after[n]        */
 
-Version 2 (``RCQ2`` / ``RCR2``, issue 11) adds the collision kind and the second particle;
+Version 2 (``RCQ2`` / ``RCR2``) adds the collision kind and the second particle;
 RCQ1/RCR1 stay valid for wall tables. Request, 32-byte header then the arrays::
 
     offset  size  type        field

@@ -1,4 +1,4 @@
-"""The package layout (issue 13): one ``roughcharge`` namespace, no import cycles, and the
+"""The package layout: one ``roughcharge`` namespace, no import cycles, and the
 layering core → service → clients, read statically from the sources with ``ast``."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""BEM cross-check of the contact models (issues 7, 15): closed forms, small cases, errors."""
+"""BEM cross-check of the contact models: closed forms, small cases, errors."""
 
 from __future__ import annotations
 

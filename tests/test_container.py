@@ -1,4 +1,4 @@
-"""The image and compose.yaml run for real on a Docker engine (issue 14).
+"""The image and compose.yaml run for real on a Docker engine.
 
 One image is built per session (``Dockerfile``, on the local base image of
 ``.ci/install-docker.sh``; Docker's layer cache makes a rebuild of unchanged sources take

@@ -1,4 +1,4 @@
-"""Physics closed forms and invariants of core/ (issue 2 'must show')."""
+"""Physics closed forms and invariants of core/."""
 
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ def pe_surfaces():
     return reconstruct(PE_NASCENT, cap_radius_m=150e-6, surfaces=12, seed=3)
 
 
-# --- PHYSICS.md §5 table -------------------------------------------------------------------
+# --- docs/physics.md §5 table --------------------------------------------------------------
 @pytest.mark.parametrize(
     ("nu", "wall_same", "delta_um", "a_um", "tc_us"),
     [

@@ -1,4 +1,4 @@
-"""Coupled contact variant (issue 15): exact sphere law, bulk coupling, energy identity."""
+"""Coupled contact variant: exact sphere law, bulk coupling, energy identity."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Table builds on a Dask cluster (issue 8): a ``LocalCluster`` of 2 worker processes.
+"""Table builds on a Dask cluster: a ``LocalCluster`` of 2 worker processes.
 
 The Dask build must equal the local build byte for byte (same spec and seed): the arrays
 (``np.array_equal``, same keys and dtypes) and the canonical ``.npz`` bytes, through the

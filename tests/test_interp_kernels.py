@@ -1,4 +1,4 @@
-"""The wall charge rule's compiled kernels (numba, issue 16) give the numpy path's bits and errors.
+"""The wall charge rule's compiled kernels (numba) give the numpy path's bits and errors.
 
 ``charge_collisions(..., kernels=interp_kernels.get())`` (what the Python client's local mode
 passes where roughcharge is installed) runs ``core/_interp_numba.py`` for mean-mode chunks

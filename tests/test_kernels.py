@@ -1,4 +1,4 @@
-"""Compiled kernels (numba, issue 16) give the same bits as the pure-numpy code.
+"""Compiled kernels (numba) give the same bits as the pure-numpy code.
 
 Tables must not depend on whether numba is installed (table ids hash only the spec and
 MODEL_VERSION), so every kernel is compared bit for bit with the numpy path it replaces, on

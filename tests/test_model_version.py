@@ -54,7 +54,7 @@ REFERENCE = {
         ],
         "charge_density_C_m2": -5.191190376053587e-05,
     },
-    "1.2.0": {  # tables gain beyond_hertz_load_fraction_mean (issue 15) in place of
+    "1.2.0": {  # tables gain beyond_hertz_load_fraction_mean in place of
         # flattened_asperities_mean; the pinned quantities did not move
         "real_contact_area_m2_mean": [
             [2.5358560174528572e-11, 3.6059111685087824e-10, 1.6748522561520582e-09],

@@ -1,4 +1,4 @@
-"""The numpy DEM shaker with particle-particle contacts charged through the client (issue 11)."""
+"""The numpy DEM shaker with particle-particle contacts charged through the client."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The adversarial run of issue 17 as a test suite: hypothesis on the JSON and binary
+"""The adversarial run against the live service as a test suite: hypothesis on the JSON and binary
 decoders, a seeded random-bytes corpus on the binary charge endpoint, nested / huge / odd JSON
 on every route and bad uploads, against a real ``roughcharge serve`` process on a free port.
 

@@ -1,4 +1,4 @@
-"""Regression tests of issue 17 (what an adversarial run against the live service found):
+"""Regression tests of the hardening round (what an adversarial run against the live service found):
 one test per finding, each failing on the code before its fix. In-process (TestClient)."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Particle-particle tables, queries and calibrations through the service (issue 11)."""
+"""Particle-particle tables, queries and calibrations through the service."""
 
 from __future__ import annotations
 
@@ -93,7 +93,7 @@ def _batch(n: int = 50, seed: int = 1) -> dict[str, np.ndarray]:
 def test_particle_wall_ids_unchanged_and_collision_default() -> None:
     """Today's specs keep their ids; an explicit default collision is the same table."""
     paper = validate_spec(copy.deepcopy(PAPER_CASE_SPEC))
-    # the canonical form of a wall spec has exactly the keys it had before issue 11
+    # the canonical form of a wall spec has exactly the keys it had before particle-particle tables
     assert set(normalized_spec(paper)) == {
         "particle",
         "wall",

@@ -1,4 +1,4 @@
-"""The service's runtime (issue 13): asynchronous build waits, bounded registries, one cache
+"""The service's runtime: asynchronous build waits, bounded registries, one cache
 per purpose, 501 for a missing extra, and the store protocol with both implementations."""
 
 from __future__ import annotations

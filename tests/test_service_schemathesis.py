@@ -2,7 +2,7 @@
 operation, zero server errors (``not_a_server_error``, bounded examples, in-process ASGI),
 and the schemathesis CLI with every check (``--checks all``: status codes, content types,
 headers, response schemas, negative and positive data, auth, Allow/405, ...) against a real
-server with zero failures (issue 17)."""
+server with zero failures."""
 
 from __future__ import annotations
 
@@ -40,7 +40,7 @@ def test_no_server_errors(case: schemathesis.Case) -> None:
 
 
 # ---------------------------------------------------------------------------------------
-# every check (issue 17): the schemathesis CLI with ``--checks all`` against a real server
+# every check: the schemathesis CLI with ``--checks all`` against a real server
 # ---------------------------------------------------------------------------------------
 
 ST_KEY = "schemathesis-key"

@@ -1,4 +1,4 @@
-"""Several builders on one store directory (issue 8: replicas sharing a volume).
+"""Several builders on one store directory (replicas sharing a volume).
 
 Two real processes build the same table into one store at the same moment while a third
 process keeps reading the table's file: the store's ``build_lock`` (``flock``) lets exactly

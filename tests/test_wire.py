@@ -120,7 +120,7 @@ def test_the_yade_example_loads_the_checkout_codec(monkeypatch: pytest.MonkeyPat
     assert module.pack_request(u, r, mode="mean") == (GOLDEN / case["file"]).read_bytes()
 
 
-# --- version 2 (RCQ2/RCR2): collision kind and particle b (issue 11) ---------------------
+# --- version 2 (RCQ2/RCR2): collision kind and particle b --------------------------------
 
 
 def _opt(case: dict[str, Any], key: str) -> np.ndarray | None:

@@ -4,7 +4,7 @@ The same physics and client calls as ``clients/yade/shaker.py``, in a few dozen 
 numpy: PE spheres (0.8–1 mm diameter, 970 kg/m³) in a closed stainless-steel box shaken
 vertically, z_box(t) = A (cos 2π f t − 1); linear spring–dashpot wall contacts with a set
 contact time and restitution; gravity; symplectic Euler time stepping. Particle–particle
-contacts (``--particle-particle``, issue 11) use the same spring–dashpot with the pair's
+contacts (``--particle-particle``) use the same spring–dashpot with the pair's
 reduced mass and are charged from a particle–particle table (PE–PE: the ``pp-condenser`` law
 with σ_ab = 0, so contacts only equalise the two particles' surface charge densities); the
 run then also charges the very same trajectories with wall impacts only (charging exerts no
@@ -16,7 +16,7 @@ now has a new impact; its normal impact velocity is the particle–wall relative
 previous step, before the contact force acted. Impacts are batched and sent every
 ``batch_steps`` steps through the roughcharge Python client (HTTP, or in-process with
 ``--local``), with the particle's current charge; the answer ``Δq = σ_q A_r (1 − q/q_∞)``
-(PHYSICS.md §6) is added to the particle.
+(docs/physics.md §6) is added to the particle.
 
 Usage (service running)::
 

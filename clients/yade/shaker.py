@@ -20,11 +20,11 @@ been integrated yet.
 Impacts are collected and sent to ``POST /v1/tables/{id}/charge`` as one binary batch (the
 ``RCQ1``/``RCR1`` layout of service/CONTRACT.md) every ``--batch-steps`` steps, together with each
 particle's current charge (``charge_C``); the service answers ``Δq = σ_q A_r (1 − q/q_∞)``
-(PHYSICS.md §6), so each particle's charge relaxes toward its saturation charge. A particle with
-several impacts in one batch is sent in successive rounds (its k-th impact in round k), so the
+(docs/physics.md §6), so each particle's charge relaxes toward its saturation charge. A particle
+with several impacts in one batch is sent in successive rounds (its k-th impact in round k), so the
 charge before every impact is exact. The walls are grounded: only particle charges are tracked.
 
-Particle–particle contacts (``--particle-particle``, issue 11): every sphere–sphere interaction
+Particle–particle contacts (``--particle-particle``): every sphere–sphere interaction
 made real in a step is a contact with normal relative velocity ``u_n = (v_a − v_b)·n̂_ab``
 (n̂_ab from a's centre to b's, velocities before the contact force, as for walls). They are
 charged from a particle–particle table (default PE–PE, both ``pe-nascent``; the

@@ -357,7 +357,7 @@ def create_app(
         open_store(settings.store_url) if settings.store_url else TableStore(settings.store)
     )
     dask_mapper = None
-    if map_batches is None and settings.dask_scheduler:  # issue 8: builds on a Dask cluster
+    if map_batches is None and settings.dask_scheduler:  # builds on a Dask cluster
         map_batches = dask_mapper = dask_map_batches(settings.dask_scheduler)
     builds = BuildManager(
         store,

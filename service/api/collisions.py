@@ -1,4 +1,4 @@
-"""Particle–particle queries and stored calibrations on the charge route (issue 11).
+"""Particle–particle queries and stored calibrations on the charge route.
 
 Kept apart from :mod:`roughcharge.service.api.routes.charge` (the wall hot path):
 

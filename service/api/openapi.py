@@ -1,4 +1,4 @@
-"""The service's OpenAPI document made to say what the service enforces (issue 17).
+"""The service's OpenAPI document made to say what the service enforces.
 
 FastAPI's generated schema is post-processed once per app:
 

@@ -6,7 +6,7 @@ for the common ones, by ``roughcharge serve`` flags (``--host --port --store --w
 The defaults are embedded: a newcomer starts the service with no configuration at all, on
 loopback, with a local ``./store`` directory.
 
-Security rule (issue 4): without an API key the service must bind to a loopback address;
+Security rule: without an API key the service must bind to a loopback address;
 :func:`check_bind_security` refuses a public bind without a key unless ``insecure`` is set.
 """
 

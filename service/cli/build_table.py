@@ -1,4 +1,4 @@
-"""``roughcharge build-table SPEC.json -o OUT.npz``: build one lookup table (issue 3).
+"""``roughcharge build-table SPEC.json -o OUT.npz``: build one lookup table.
 
 Progress goes to stderr as a bar. With ``--store DIR`` the table is cached there (content
 addressed: a table already in the store is not rebuilt) and its id is printed on stdout.

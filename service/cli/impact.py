@@ -1,4 +1,4 @@
-"""``roughcharge impact``: one normal impact, printed as one JSON object (issue 2 contract).
+"""``roughcharge impact``: one normal impact, printed as one JSON object.
 
 ``--collision particle-particle --radius-b-m R --particle-b NAME [--roughness-b NAME]``
 computes a head-on collision of two particles (:mod:`roughcharge.core.pair`) and prints the

@@ -1,4 +1,4 @@
-"""``roughcharge table show|export``: inspect and convert table files (issue 3).
+"""``roughcharge table show|export``: inspect and convert table files.
 
 * ``roughcharge table show OUT.npz [--json]``: identity, axes, quantities (ranges, units).
 * ``roughcharge table export OUT.npz --format json|csv|openfoam -o PATH``: JSON and CSV to a

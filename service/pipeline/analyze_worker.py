@@ -1,4 +1,4 @@
-"""Topography uploads analysed in a child process with a memory and a time limit (issue 17).
+"""Topography uploads analysed in a child process with a memory and a time limit.
 
 :func:`analyze_upload` runs :func:`roughcharge.service.pipeline.topography_io.analyze_bytes`
 in a process forked from a ``forkserver`` (which has the readers imported already, so a

@@ -1,4 +1,4 @@
-"""Build a lookup table from a spec, using every core (issue 3, "Builder speed").
+"""Build a lookup table from a spec, using every core.
 
 :func:`build_table` validates the spec, runs :func:`roughcharge.core.ensemble.build_ensemble`
 with its surface batches mapped over a process pool (one process per core by default) and wraps

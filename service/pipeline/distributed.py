@@ -1,4 +1,4 @@
-"""Table builds on a Dask cluster (issue 8, "Cluster builds").
+"""Table builds on a Dask cluster.
 
 :func:`dask_map_batches` turns a scheduler address (``tcp://scheduler:8786``) or an existing
 :class:`distributed.Client` into the ``map_batches(fn, batches)`` hook of
@@ -8,7 +8,7 @@
 one Dask
 task running the picklable :func:`roughcharge.core.ensemble.batch_runner`; results are gathered **in
 batch order**, so the table is byte-identical to a local build of the same spec and seed
-(the core reduces batches in surface order; PHYSICS.md §7).
+(the core reduces batches in surface order; docs/physics.md §7).
 
 Dask is imported lazily: without the ``distributed`` extra (``pip install
 'roughcharge[distributed]'``) the first use raises

@@ -1,4 +1,4 @@
-"""Content-addressed store of immutable table files (issue 3).
+"""Content-addressed store of immutable table files.
 
 Layout of a store directory (local path or a shared volume mounted by several replicas)::
 

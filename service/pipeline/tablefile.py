@@ -10,7 +10,7 @@ Axes: axis 0 of every 2-D array is the particle (outer, mean-surface) radius ``r
 (m), axis 1 the normal impact velocity ``velocity_m_s`` (m/s). In the OpenFOAM export
 **x = radius_m** (outer list) and **y = normal impact velocity** (inner lists).
 
-Particle–particle tables (spec ``"collision": "particle-particle"``, issue 11) have one more
+Particle–particle tables (spec ``"collision": "particle-particle"``) have one more
 axis, ``radius_b_m`` (m, particle b's radius), and their fields are plain C-ordered float64
 arrays of shape (A, B, V) = (len(radius_m), len(radius_b_m), len(velocity_m_s)): element
 [i, j, k] is the ensemble statistic for a of radius radius_m[i] meeting b of radius
@@ -252,8 +252,8 @@ def validity_summary(fraction: Any) -> dict[str, Any]:
     """Where a table leaves the Hertz range: from ``beyond_hertz_load_fraction_mean`` (R, V).
 
     Returns the largest fraction, the number of cells above :data:`VALIDITY_WARN_FRACTION`
-    and the criterion (δ/r_tip > :data:`roughcharge.core.contact.HERTZ_RANGE_LIMIT` or δ > a,
-    issue 15).
+    and the criterion (δ/r_tip > :data:`roughcharge.core.contact.HERTZ_RANGE_LIMIT` or δ > a;
+    docs/physics.md §3).
     """
     from roughcharge.core.contact import HERTZ_RANGE_LIMIT
 

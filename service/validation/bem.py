@@ -1,6 +1,6 @@
-"""BEM cross-check of the contact models (issues 7 and 15, ``roughcharge validate-bem``).
+"""BEM cross-check of the contact models (``roughcharge validate-bem``).
 
-The macro model (PHYSICS.md §3) sums independent Hertz contacts; the coupled variant
+The macro model (docs/physics.md §3) sums independent Hertz contacts; the coupled variant
 (:mod:`roughcharge.core.coupled`) uses the exact sphere law and the elastic interaction through
 the bulk. Here one rough cap is rasterised on a square grid and the same contact is solved with
 a boundary-element method that includes every interaction:
@@ -24,7 +24,8 @@ Drawings (heights toward the wall; h = z_first - z, z_first the analytic first c
   through each grid point; the body is the lower envelope of core and asperities (a flat core
   is the plane z = 0 of the asperities' bases).
 - ``paraboloid``: the Hertz paraboloids of core and asperities (tip radius b²/a), which
-  reproduce Hertz per asperity by construction (issue 7's drawing, kept for comparison).
+  reproduce Hertz per asperity by construction (the first cross-check's drawing, kept for
+  comparison).
 
 Comparisons per case (surface, velocity):
 

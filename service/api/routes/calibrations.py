@@ -1,4 +1,4 @@
-"""``/v1/calibrations``: named, stored calibrations of the charge laws (issue 11).
+"""``/v1/calibrations``: named, stored calibrations of the charge laws.
 
 A calibration is a charge law (``condenser``, ``linear``, ``pp-condenser``;
 :mod:`roughcharge.core.charging`) with its parameters and the conditions it was measured at

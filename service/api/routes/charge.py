@@ -63,7 +63,7 @@ class ChargeRequest(BaseModel):
 class PairChargeRequest(ChargeRequest):
     """A batch on ``POST /v1/tables/{id}/charge``: wall collisions, or particle-particle ones
     on a particle-particle table (``radius_b_m`` required there), optionally with a stored
-    calibration's charge law (issue 11)."""
+    calibration's charge law."""
 
     radius_b_m: list[float] | None = Field(
         default=None, description="particle b's radius (m), > 0: particle-particle tables only"

@@ -271,7 +271,7 @@ async def analyze(
             },
             headers={"Retry-After": str(ANALYSIS_RETRY_AFTER_S)},
         )
-    try:  # in a child process with a memory and a time limit (issue 17)
+    try:  # in a child process with a memory and a time limit
         result: dict[str, Any] = await run_in_threadpool(
             lambda: analyze_upload(
                 data,

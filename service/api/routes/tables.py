@@ -1,6 +1,6 @@
 """``/v1/tables``: cached table builds, their status and downloads.
 
-``POST /v1/tables`` takes the table spec of issue 3
+``POST /v1/tables`` takes the table spec
 (:class:`roughcharge.service.pipeline.spec.TableSpec`) and
 answers ``200 {"id", "status": "ready", ...}`` when the store holds the table, else
 ``202 {"id", "status": "queued"|"building", ...}`` with ``Location: /v1/tables/{id}``.
@@ -55,7 +55,7 @@ MEDIA = {
 async def post_table(
     state: StateDep,
     _auth: WriteAuth,
-    spec: Annotated[TableSpec, Body(description="table spec (issue 3)")],
+    spec: Annotated[TableSpec, Body(description="table spec")],
     response: Response,
 ) -> dict[str, Any]:
     """200 with the table when the store has it, else 202 and a build (shared with any

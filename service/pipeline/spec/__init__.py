@@ -1,4 +1,4 @@
-"""Table specification: the JSON document that defines one lookup table (issue 3).
+"""Table specification: the JSON document that defines one lookup table.
 
 - :mod:`.schema`: the document (pydantic models, :data:`PAPER_CASE_SPEC`, grid nodes);
 - :mod:`.registry`: user materials and roughness presets, name resolution, the core's

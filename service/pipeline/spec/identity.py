@@ -1,4 +1,4 @@
-"""Canonical form and identity of a table spec (issue 3).
+"""Canonical form and identity of a table spec.
 
 :func:`normalized_spec_json` gives the canonical form whose hash (with
 :data:`roughcharge.core.MODEL_VERSION`) is the table identity :func:`table_id`.

@@ -1,4 +1,4 @@
-"""Particle–particle table specs (``"collision": "particle-particle"``, issue 11).
+"""Particle–particle table specs (``"collision": "particle-particle"``).
 
 A PP spec names two bodies instead of a particle and a wall::
 

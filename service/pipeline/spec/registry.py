@@ -1,4 +1,4 @@
-"""Name resolution for table specs: user materials and roughness presets (issue 3).
+"""Name resolution for table specs: user materials and roughness presets.
 
 A :class:`Registry` holds the user-defined materials and presets (plain dicts; the service
 persists them); :func:`resolve_material` / :func:`resolve_roughness` turn a spec's

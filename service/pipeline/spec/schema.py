@@ -1,4 +1,4 @@
-"""Table specification: the JSON document that defines one lookup table (issue 3).
+"""Table specification: the JSON document that defines one lookup table.
 
 The same document is accepted by ``roughcharge build-table`` and by ``POST /v1/tables``::
 
@@ -22,7 +22,7 @@ The same document is accepted by ``roughcharge build-table`` and by ``POST /v1/t
   "asperities"?}``; may be omitted for model ``"smooth"``.
 * grids: ``{"min", "max", "n"}`` (log-spaced, both ends included) or an explicit strictly
   ascending list (m/s for velocity, m for the outer particle radius).
-* ``charging``: ``{"reference": {...}}`` (one calibration experiment, PHYSICS.md §6) or
+* ``charging``: ``{"reference": {...}}`` (one calibration experiment, docs/physics.md §6) or
   ``{"charge_density_C_m2": σ_q}``.
 
 :func:`validate_spec` checks structure and physics and raises
@@ -44,9 +44,9 @@ from roughcharge.core.materials import DENSITY_RANGE_KG_M3, YOUNGS_MODULUS_RANGE
 from roughcharge.core.roughness import WAVEVECTOR_RANGE_M_INV
 
 MODELS = CORE_MODELS
-"""Contact models (PHYSICS.md §3-§4): smooth Hertz, macro-asperities, and the two
+"""Contact models (docs/physics.md §3-§4): smooth Hertz, macro-asperities, and the two
 micro-roughness corrections; ``*-coupled``: the same with exact asperity profiles and the
-elastic coupling through the bulk (``roughcharge.core.coupled``, issue 15)."""
+elastic coupling through the bulk (``roughcharge.core.coupled``)."""
 
 _STRICT = ConfigDict(extra="forbid", frozen=True)
 
@@ -212,7 +212,7 @@ class ReferenceSpec(BaseModel):
 
 class PairReferenceSpec(BaseModel):
     """One uncharged particle–particle contact: charge Δq_a (C) gained by a of radius r_a (m)
-    hitting b of radius r_b (m) at normal relative speed u (m/s) (PHYSICS.md §9)."""
+    hitting b of radius r_b (m) at normal relative speed u (m/s) (docs/physics.md §9)."""
 
     model_config = _STRICT
 
@@ -223,7 +223,7 @@ class PairReferenceSpec(BaseModel):
 
 
 class ChargingSpec(BaseModel):
-    """Charge density σ_q of the material pair, given or calibrated (PHYSICS.md §6, §9).
+    """Charge density σ_q of the material pair, given or calibrated (docs/physics.md §6, §9).
 
     Particle–wall: ``reference`` or ``charge_density_C_m2`` (non-zero). Particle–particle:
     ``pair_reference`` or ``charge_density_C_m2`` (σ_ab of the ``pp-condenser`` law; 0 for a
@@ -249,7 +249,7 @@ class ChargingSpec(BaseModel):
 
 
 class TableSpec(BaseModel):
-    """The table specification document (issue 3)."""
+    """The table specification document."""
 
     model_config = _STRICT
 

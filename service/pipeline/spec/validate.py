@@ -1,4 +1,4 @@
-"""Validation of table specs: structure, bounds, names and physics (issue 3).
+"""Validation of table specs: structure, bounds, names and physics.
 
 :func:`validate_spec` raises :class:`~roughcharge.core.exceptions.ParameterError` naming the
 field path (e.g. ``"velocity_m_s.min"``); :class:`SpecLimits` bounds the work of one build.
@@ -30,7 +30,7 @@ from roughcharge.service.pipeline.spec.schema import GridRange, TableSpec, grid_
 class SpecLimits:
     """Bounds on a table spec.
 
-    A build costs about 8 s per million surface-cells on 2 idle cores (issue 17: 79.5 s at
+    A build costs about 8 s per million surface-cells on 2 idle cores (79.5 s measured at
     the former cap of 10 M; ``roughcharge build-table`` of the paper case with 1000 surfaces
     × 1000 cells took 52.5 s with ``--workers 2`` at load average 12, i.e. about 1/6 of the
     two cores), so the default ``max_surface_cells`` of 4 M keeps a cap build near 32 s.
