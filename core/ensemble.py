@@ -358,7 +358,7 @@ def reduce_batches(spec: EnsembleSpec, results: Sequence[BatchResult]) -> dict[s
     Returns
     -------
     dict of ndarray
-        The keys of ``service/CONTRACT.md``: grids, ``real_contact_area_m2_mean|_std|_q05|_q50|
+        The keys of ``docs/contracts.md``: grids, ``real_contact_area_m2_mean|_std|_q05|_q50|
         _q95``, ``real_contact_area_m2_quantiles`` (R, V, Q) with ``quantile_levels``,
         ``macro_contact_area_m2_mean``, ``apparent_contact_area_m2_mean``,
         ``max_compression_m_mean``, ``max_force_N_mean``, ``contact_time_s_mean``,

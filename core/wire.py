@@ -79,7 +79,7 @@ As C structs::
     struct rcr2_header { char magic[4]; uint32_t n, collision, reserved; };
 
 Errors are never binary: a bad request is answered with a JSON 422/413/404 body
-(service/CONTRACT.md). Decoding errors raise :class:`WireFormatError` naming the header
+(docs/contracts.md). Decoding errors raise :class:`WireFormatError` naming the header
 field; the service answers them with HTTP 422.
 """
 

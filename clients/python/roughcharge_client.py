@@ -10,7 +10,7 @@ Two ways to get charges per collision:
 
 * **HTTP batches** — :meth:`Client.charge` sends structure-of-arrays batches to
   ``POST /v1/tables/{id}/charge``; JSON for small batches, the little-endian ``RCQ1``/``RCR1``
-  binary layout (``service/CONTRACT.md``) above :attr:`_BaseClient.binary_threshold` collisions.
+  binary layout (``docs/contracts.md``) above :attr:`_BaseClient.binary_threshold` collisions.
 * **Local mode** — :meth:`Client.local_table` downloads the canonical ``.npz`` table once and
   returns a :class:`LocalTable` that evaluates ``roughcharge.core.interpolation.charge_collisions``
   in-process: the very code the server runs, hence the very same numbers, without a request per

@@ -1,7 +1,7 @@
 """Write the golden RCQ1/RCR1 and RCQ2/RCR2 files of ``cases.json`` (the files are committed).
 
 Independent of the code under test: the bytes are assembled field by field with ``struct``
-from the layout table in ``core/wire.py`` / service/CONTRACT.md, not with the codec.
+from the layout table in ``core/wire.py`` / docs/contracts.md, not with the codec.
 Every implementation of the wire format (``roughcharge.core.wire``, the C/C++ clients) must
 produce and accept exactly these bytes (``tests/test_wire.py``).
 

@@ -10,7 +10,7 @@ Description
       - POST /v1/tables (a table spec JSON) and GET /v1/tables/{id}, polled
         until the table is "ready";
       - POST /v1/tables/{id}/charge with the binary batch format of
-        docs/CONTRACT.md, little-endian, structure of arrays:
+        docs/contracts.md, little-endian, structure of arrays:
           request  RCQ1: char magic[4]; uint32 n, mode, flags; uint64 seed;
                    double u[n], r[n], q[n]   (flags bit 0: q present)
           response RCR1: char magic[4]; uint32 n; uint64 reserved;
