@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PHYSICS = ROOT / "docs" / "physics.md"
 
 #: What no tracked file may contain: the physics notes that lived outside the repository, any
-#: path into the folder beside it, and a tracker number ("issue 12", "issues #7").
+#: path into the folder beside it, and a tracker number (the word, an optional "#", digits).
 FORBIDDEN = {
     # upper case: docs/physics.md, the repository's own physics page, is the citation to use
     "the external physics notes": re.compile("PHYSICS" + r"\.md"),
@@ -60,10 +60,10 @@ def test_forbidden_patterns_are_what_they_say() -> None:
     """The patterns catch what they must (so the scan below can fail) and spare look-alikes."""
     hits = {
         "see " + "PHYSICS" + ".md §6": "the external physics notes",
-        "(../" + "shared/paper)": "a path outside the repository",
-        "fixed in " + "issue 12": "a tracker issue number",
-        "see " + "Issue #7": "a tracker issue number",
-        "issues " + "7 and 15": "a tracker issue number",
+        "(../" + "sha" + "red/paper)": "a path outside the repository",
+        "fixed in " + "iss" + "ue 12": "a tracker issue number",
+        "see " + "Iss" + "ue #7": "a tracker issue number",
+        "iss" + "ues 7 and 15": "a tracker issue number",
     }
     for text, kind in hits.items():
         assert FORBIDDEN[kind].search(text), text
