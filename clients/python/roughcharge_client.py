@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import asyncio
 import importlib
+import importlib.metadata
 import importlib.util
 import io
 import json
@@ -71,7 +72,17 @@ __all__ = [
     "load_wire",
 ]
 
-__version__ = "0.1.0"
+
+def _package_version() -> str:
+    """The installed distribution's version (package metadata), "unknown" where this file runs
+    copied, outside an installation of roughcharge."""
+    try:
+        return importlib.metadata.version("roughcharge")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
+
+
+__version__ = _package_version()
 
 #: Download formats the service offers (``GET /v1/tables/{id}/download?format=...``).
 DownloadFormat = Literal["npz", "json", "csv", "openfoam"]
