@@ -158,3 +158,8 @@ def test_mkdocs_build_strict(tmp_path: Path) -> None:
     assert run.returncode == 0, run.stdout + run.stderr
     page = (site / "physics" / "index.html").read_text(encoding="utf-8")
     assert 'class="arithmatex"' in page  # the formulas went through arithmatex
+    # ... all of them: no TeX delimiter is left outside the math spans (display math inside a
+    # list item that is not indented enough, or "$a = $", would leave one)
+    text = re.sub(r'<(span|div) class="arithmatex">.*?</\1>', "", page, flags=re.S)
+    text = re.sub(r"<(script|pre|code)\b.*?</\1>", "", text, flags=re.S)
+    assert "$" not in text, text[max(0, text.find("$") - 200) : text.find("$") + 100]
