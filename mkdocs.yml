@@ -16,7 +16,7 @@ theme:
 
 nav:
   - Getting started: index.md
-  - The model: physics.md
+  - The model: model.md
   - Architecture: architecture.md
   - Measured topographies: topography.md
   - Particle–particle collisions: particle-particle.md

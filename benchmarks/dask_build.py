@@ -5,7 +5,7 @@ One command::
     .venv/bin/python benchmarks/dask_build.py [--workers 2] [--surfaces 2000] [--scheduler ADDR]
 
 The paper's shaker case (PE on stainless steel, roughness ``pe-nascent``, Persson micro model,
-2000 surfaces, 40 velocities × 8 radii; docs/physics.md §7) is built twice, side by side on the
+2000 surfaces, 40 velocities × 8 radii; docs/model.md §7) is built twice, side by side on the
 same machine:
 
 * **local**: :func:`roughcharge.service.pipeline.builder.build_table` on its process pool of

@@ -3,7 +3,7 @@
 Pure physics (numpy/scipy only, no HTTP, no disk). SI units throughout.
 Reference: Jantač et al., "Triboelectric Charging Model for Particles with Rough
 Surfaces", Advanced Powder Technology; the model as implemented, with its corrections, in
-``docs/physics.md``.
+``docs/model.md``.
 """
 
 MODEL_VERSION = "1.2.0"

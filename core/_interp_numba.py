@@ -250,7 +250,7 @@ def pair_rule(
     """The ``pp-condenser`` rule of one chunk: Δq_a, Δq_b = −Δq_a and both charges after.
 
     Mirrors ``_pair_transfer_into`` (Δq_a = A_r [σ_ab − (η_a − η_b)] clipped to both
-    air-breakdown limits, docs/physics.md §9) operation by operation, then
+    air-breakdown limits, docs/model.md §9) operation by operation, then
     ``charge_pair_collisions``' ``negative``, ``qa + dq`` and ``qb - dq``.
     """
     for i in range(area.shape[0]):

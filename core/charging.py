@@ -1,4 +1,4 @@
-"""Condenser-model charging of rough particles (paper §2.4 and §3; docs/physics.md §6).
+"""Condenser-model charging of rough particles (paper §2.4 and §3; docs/model.md §6).
 
 - Impact charge (Matsusaka et al. 2010, condenser model): Δq = β V ε A_r / z_c = σ_q A_r, with
   σ_q a signed charge density (C/m²) of the material pair; PE on steel charges negatively.
@@ -101,7 +101,7 @@ class ChargingCalibration:
 
 
 def breakdown_limit_C(radius_m: ArrayLike) -> FloatArray:
-    """Largest |q| (C) a sphere can hold in air: ε₀ E_b 4π R² (docs/physics.md §6)."""
+    """Largest |q| (C) a sphere can hold in air: ε₀ E_b 4π R² (docs/model.md §6)."""
     r = np.asarray(radius_m, dtype=float)
     return np.asarray(VACUUM_PERMITTIVITY_F_m * AIR_BREAKDOWN_FIELD_V_m * 4.0 * math.pi * r * r)
 
@@ -181,14 +181,14 @@ def charge_after_impacts(
 
 
 # ---------------------------------------------------------------------------
-# charge laws as named, selectable objects (docs/physics.md §6, §9)
+# charge laws as named, selectable objects (docs/model.md §6, §9)
 # ---------------------------------------------------------------------------
 
 ELEMENTARY_CHARGE_C = 1.602176634e-19
 """e (C), exact in the 2019 SI."""
 
 DEFAULT_CUTOFF_DISTANCE_m = 500e-9
-"""δ_c ≈ 500 nm, the cut-off distance of the work-function condenser (docs/physics.md §9)."""
+"""δ_c ≈ 500 nm, the cut-off distance of the work-function condenser (docs/model.md §9)."""
 
 
 def _finite(name: str, value: float, *, nonzero: bool = False) -> float:
@@ -307,7 +307,7 @@ class LinearLaw:
 @dataclass(frozen=True)
 class PairCondenserLaw:
     """``pp-condenser``: work-function condenser for particle–particle contacts
-    (docs/physics.md §9).
+    (docs/model.md §9).
 
     Δq_a = −Δq_b = A_r [σ_ab − (η_a − η_b)], η = q/(4π R²): the form of Laurentie et al. (2013)
     and Kolehmainen et al. (2018), Δq_a = (ε₀ A/δ_c)[(φ_b − φ_a)/e − E·n δ_c], with

@@ -13,7 +13,7 @@ l_i = r_core (1 - cos θ) - r). A flat core (plate experiments, §3.2) has l_i =
 plane at position p (same axis) overlaps asperity i by δ_i = max(0, p - l_i) and the core by
 δ_p = max(0, p).
 
-Force and area laws (docs/physics.md §3)
+Force and area laws (docs/model.md §3)
 -----------------------------------
 - Hemisphere of radius r: Hertz, F = 4/3 E* √r δ^(3/2), A_c = π r δ.
 - Half-spheroid (a, b): Hertz at the apex curvature radius R_tip = b²/a for the force, and the
@@ -26,12 +26,12 @@ Force and area laws (docs/physics.md §3)
   Hertz area then exceeds the footprint π r²; :func:`contact_state` reports the number of such
   flattened asperities so callers can see when the model leaves its validity range.
 
-Micro-roughness (docs/physics.md §4), per macro contact at its mean pressure σ_i = F_i / A_c,i:
+Micro-roughness (docs/model.md §4), per macro contact at its mean pressure σ_i = F_i / A_c,i:
 - Pastewka & Robbins 2016 (APL 108, 221601): A_r/A_c = erf(√π σ / (2 p_rough)),
   p_rough = h'_rms E*/κ, κ = 2.
 - Persson 2006 (Surf. Sci. Rep. 61, 201): A_r/A_c = erf(1/(2√G)),
   G = (π/4) (E*/σ)² ∫_{q_l}^{ξ q_l} q³ C(q) dq  (the paper's erf(1/(π√G)) and unsquared E*/σ
-  are typos, see docs/physics.md §4).
+  are typos, see docs/model.md §4).
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ PASTEWKA_KAPPA = 2.0
 """κ of Pastewka & Robbins (2016) in the hard-wall limit."""
 
 PERSSON_EQUIVALENT_KAPPA = math.sqrt(8.0 / math.pi)
-"""κ at which Pastewka's law equals Persson's when ∫q³C dq = h'_rms²/(2π) (docs/physics.md §4)."""
+"""κ at which Pastewka's law equals Persson's when ∫q³C dq = h'_rms²/(2π) (docs/model.md §4)."""
 
 
 def pastewka_area_ratio(
@@ -349,7 +349,7 @@ def load_sums(
 ) -> tuple[FloatArray, FloatArray]:
     """Elastic energy W (J) and force F (N) at plane positions ``plane_m`` (one per column).
 
-    W = Σ 8/15 E* √R_i δ_i^(5/2) + core term, F = dW/dp (docs/physics.md §5).
+    W = Σ 8/15 E* √R_i δ_i^(5/2) + core term, F = dW/dp (docs/model.md §5).
 
     Parameters
     ----------

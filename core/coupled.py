@@ -1,6 +1,6 @@
 """Coupled contact model: exact asperity profiles and elastic interaction through the bulk.
 
-The paper's macro model (docs/physics.md §3) sums independent Hertz contacts. A boundary-element
+The paper's macro model (docs/model.md §3) sums independent Hertz contacts. A boundary-element
 check (``roughcharge validate-bem``) shows two shortcomings at the compressions of
 real impacts: the asperities are hemispheres, not paraboloids, and δ/r reaches 0.3–0.9 where
 Hertz overestimates the area; and the core (the bulk of the particle) deforms elastically under
@@ -775,7 +775,7 @@ def coupled_impact(
     *,
     with_time: bool = True,
 ) -> dict[str, float]:
-    """Normal impact of one cap in the coupled model (docs/physics.md §5 with this module's laws).
+    """Normal impact of one cap in the coupled model (docs/model.md §5 with this module's laws).
 
     ½ m u² = W(p_max) (:func:`solve_coupled_for_energy`); the contact time
     t_c = 2 ∫ dp / √(u² - 2W(p)/m) by 4-point Gauss–Legendre after p = p_max - (p_max -

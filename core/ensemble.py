@@ -1,6 +1,6 @@
 """Ensemble statistics over reconstructed surfaces on a (radius × velocity) grid.
 
-docs/physics.md §7.
+docs/model.md §7.
 
 One ensemble = ``surfaces`` independent reconstructions (surface k from ``default_rng([seed,
 k])``), each wrapped on a core for every particle radius and hit at every velocity. The paper
@@ -330,7 +330,7 @@ def contact_statistics(
     arrays: dict[str, FloatArray], dq: FloatArray, ddof: int
 ) -> dict[str, FloatArray]:
     """Ensemble means/stds over the surface axis of the contact quantities both collision
-    kinds tabulate (docs/physics.md §7): macro and apparent areas, compression, force, contact time,
+    kinds tabulate (docs/model.md §7): macro and apparent areas, compression, force, contact time,
     the beyond-Hertz load fraction and the impact charge ``dq`` (C)."""
 
     def mean(x: FloatArray) -> FloatArray:
@@ -500,7 +500,7 @@ def build_ensemble(
 def smooth_impact_per_surface(
     mass_kg: float, velocity_m_s: float, radius_m: float, e_star_Pa: float
 ) -> dict[str, FloatArray]:
-    """One smooth Hertz impact (docs/physics.md §5) as the one-surface ``per_surface`` arrays of
+    """One smooth Hertz impact (docs/model.md §5) as the one-surface ``per_surface`` arrays of
     :func:`single_impact`: max compression (m), contact time (s), real = apparent area (m²)
     and peak force (N). For a pair, pass the reduced mass and radius."""
     d = float(hertz.max_compression_m(mass_kg, velocity_m_s, radius_m, e_star_Pa))

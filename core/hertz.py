@@ -2,7 +2,7 @@
 
 Pure array functions (style of ContactMechanics ``ReferenceSolutions/Hertz.py``).
 References: Johnson, *Contact Mechanics* (1985), §4.2 (static contact) and §11.4 (impact);
-docs/physics.md §3 and §5.
+docs/model.md §3 and §5.
 """
 
 from __future__ import annotations
@@ -66,7 +66,7 @@ def max_compression_m(
 ) -> FloatArray:
     """Maximum compression of an elastic impact δ_max = (15 m u² / (16 E* √r))^(2/5) (m).
 
-    From ½ m u² = 8/15 E* √r δ^(5/2) (Johnson 1985, eq. 11.23; docs/physics.md §5).
+    From ½ m u² = 8/15 E* √r δ^(5/2) (Johnson 1985, eq. 11.23; docs/model.md §5).
     """
     m = np.asarray(mass_kg, dtype=float)
     u = np.asarray(velocity_m_s, dtype=float)

@@ -1,4 +1,4 @@
-"""Normal impact of a rough particle on a flat wall (paper §2.3, docs/physics.md §5).
+"""Normal impact of a rough particle on a flat wall (paper §2.3, docs/model.md §5).
 
 The impact is elastic, so the maximum plane position p_max follows from the energy balance
 ½ m u² = W(p_max) with W the elastic energy of the core and all asperities. W is a sum of
@@ -58,7 +58,7 @@ def single_term_coefficients(
 ) -> tuple[FloatArray, FloatArray]:
     """c_j = 8/15 E* √R_j of the first (up to 64) rows, and their maximum per surface.
 
-    One asperity alone stores W = c_j (p - l_j)^(5/2) (Hertz, docs/physics.md §5), which bounds
+    One asperity alone stores W = c_j (p - l_j)^(5/2) (Hertz, docs/model.md §5), which bounds
     the root of :func:`solve_max_plane` from above.
 
     Returns

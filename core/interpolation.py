@@ -31,7 +31,7 @@ Out-of-range policy (``out_of_range``):
     continue the edge cell's local power law (log-log linear) beyond the grid.
 
 The charge rule is the repeated-impact condenser model of Matsusaka et al. (2010) as used
-by Jantač et al. (docs/physics.md §6): ``Δq = σ_q A_r (1 − q/q_∞)``.
+by Jantač et al. (docs/model.md §6): ``Δq = σ_q A_r (1 − q/q_∞)``.
 """
 
 from __future__ import annotations
@@ -698,7 +698,7 @@ def charge_collisions(
 ) -> dict[str, FloatArray]:
     """Charge transferred in wall collisions, from a lookup table.
 
-    Δq = σ_q A_r (1 − q/q_∞) (Matsusaka et al. 2010; Jantač et al. §2.4, docs/physics.md §6),
+    Δq = σ_q A_r (1 − q/q_∞) (Matsusaka et al. 2010; Jantač et al. §2.4, docs/model.md §6),
     with σ_q the table's ``charge_density_C_m2`` (C/m²), A_r the real contact area (m²)
     and q_∞ the interpolated ``saturation_charge_C_mean`` (C). Where q_∞ = 0 the factor
     (1 − q/q_∞) is taken as 1.
@@ -1034,17 +1034,17 @@ def pair_charge_transfer(
 
     Δq_a = A_r [σ_ab − (η_a − η_b)], η = q / (4π R²), and Δq_b = −Δq_a. This is the
     condenser / work-function form of Laurentie et al. (2013) and Kolehmainen et al. (2018)
-    as given in docs/physics.md §9, Δq_a = (ε₀ A/δ_c)[(φ_b − φ_a)/e − E·n δ_c], with
+    as given in docs/model.md §9, Δq_a = (ε₀ A/δ_c)[(φ_b − φ_a)/e − E·n δ_c], with
     σ_ab = ε₀ (φ_b − φ_a)/(e δ_c) (C/m², calibrated) and the charges' own field at the contact
     E·n = (q_a/R_a² − q_b/R_b²)/(4π ε₀) (normal n from a to b): ε₀ A E·n = A (η_a − η_b), so δ_c
     cancels from the field term (this reduction and the sign convention are derived here; the
-    original papers were not at hand offline, so the form is docs/physics.md §9's; electrons go to
+    original papers were not at hand offline, so the form is docs/model.md §9's; electrons go to
     the higher work function, so φ_b > φ_a charges a positively). Same material (σ_ab = 0) only
     equalises surface charge
     density; an uncharged same-material pair transfers nothing. The real contact area A_r is
     the one at maximum compression (charge flows while the area grows).
 
-    Air breakdown bounds both particles, |q| ≤ ε₀ E_b 4π R² (docs/physics.md §6): Δq_a is clipped
+    Air breakdown bounds both particles, |q| ≤ ε₀ E_b 4π R² (docs/model.md §6): Δq_a is clipped
     to the interval that keeps both post-contact charges within their limits, so conservation
     Δq_a + Δq_b = 0 holds exactly. (A particle that already exceeds its limit gets the end of
     that interval nearest to it.)

@@ -2,7 +2,7 @@
 
 All values are SI: Young's modulus in Pa, density in kg/m³. ``rigid`` is a wall of
 infinite stiffness: its compliance term drops out of the effective modulus
-(docs/physics.md §3).
+(docs/model.md §3).
 """
 
 from __future__ import annotations
@@ -90,7 +90,7 @@ def effective_modulus_Pa(particle: Material, wall: Material) -> float:
     """Effective contact modulus E* (Pa) of a particle on a wall.
 
     1/E* = (1-ν_p²)/E_p + (1-ν_w²)/E_w; a rigid wall drops its term
-    (Johnson 1985, *Contact Mechanics*, eq. 4.22; docs/physics.md §3).
+    (Johnson 1985, *Contact Mechanics*, eq. 4.22; docs/model.md §3).
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""Head-on collision of two rough spheres a and b (docs/physics.md §9; paper §2.3 generalised).
+"""Head-on collision of two rough spheres a and b (docs/model.md §9; paper §2.3 generalised).
 
 Reduction to the particle–wall problem
 --------------------------------------
@@ -12,7 +12,7 @@ one sphere of the *reduced* radius R* against a rigid flat (Johnson 1985, *Conta
   :func:`roughcharge.core.materials.effective_modulus_Pa`).
 
 Smooth PP Hertz is then δ_max = (15 m* u² / (16 E* √R*))^(2/5), a = √(R* δ_max),
-t_c = 2.868 (m*² / (R* E*² u))^(1/5) (docs/physics.md §9, checked against Johnson eq. 11.23-11.24
+t_c = 2.868 (m*² / (R* E*² u))^(1/5) (docs/model.md §9, checked against Johnson eq. 11.23-11.24
 with r → R*, m → m*). ``u`` is the normal *relative* velocity of the two centres.
 
 Both bodies rough: one equivalent rough body against a smooth one

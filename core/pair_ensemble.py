@@ -1,4 +1,4 @@
-"""Particle–particle ensembles on a (radius a × radius b × velocity) grid (docs/physics.md §7, §9).
+"""Particle–particle ensembles on a (radius a × radius b × velocity) grid (docs/model.md §7, §9).
 
 The contact mechanics of :mod:`roughcharge.core.pair`: the pair is one equivalent rough body
 (combined roughness, :func:`roughcharge.core.pair.combined_roughness`) of mean-surface radius

@@ -9,7 +9,7 @@ the core surface) and height a (normal to it); a hemisphere has a = b = r. On a 
 equidistant
 map), on a flat plane (§3.2 plate experiments) it is used as is.
 
-Procedure (docs/physics.md §2)
+Procedure (docs/model.md §2)
 -------------------------
 1. Sizes are sampled (Gaussian calibrated from Ra/Rq alone, or resampled from measured
    mean-line-crossing widths/heights) until the sampled footprints cover the target fraction
@@ -137,7 +137,7 @@ def layer_moments(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Exact mean height, Ra and Rq (m) of half-spheroids on a flat reference of given area.
 
-    Heights h(ρ) = a √(1 - ρ²/b²) inside each footprint, 0 outside (docs/physics.md §2). With
+    Heights h(ρ) = a √(1 - ρ²/b²) inside each footprint, 0 outside (docs/model.md §2). With
     ∫h dA = 2π a b²/3 and ∫h² dA = π a² b²/2, the mean is h̄ = Σ 2π a b²/3 / A and
     Rq² = Σ π a² b²/2 / A - h̄². Ra = ⟨|h - h̄|⟩ uses, per footprint,
     ∫|h - h̄| dA = 2π a b²/3 - π b² h̄ + 2π b² h̄³/(3 a²) if a > h̄, else π b² h̄ - 2π a b²/3.
@@ -366,7 +366,7 @@ def cap_radius_for(
 
     The core surface at arc distance s from the pole lies r(1 - cos(s/r)) above the pole; the cap
     must reach where that exceeds the largest plane position plus the tallest asperity
-    (docs/physics.md §2: "seed only the cap that can touch the wall").
+    (docs/model.md §2: "seed only the cap that can touch the wall").
     """
     need = margin * (max_penetration_m + max_height_m)
     if need >= core_radius_m:

@@ -1,4 +1,4 @@
-"""Roughness descriptors and the built-in presets (docs/physics.md §1).
+"""Roughness descriptors and the built-in presets (docs/model.md §1).
 
 PSD convention used everywhere in roughcharge: the **2D isotropic** spectrum C(q) of
 Persson (2006), with q the wavevector magnitude in rad/m and
@@ -127,7 +127,7 @@ def psd_amplitude_from_rq(psd: PowerSpectrum, rq_m: float) -> float:
 def persson_slope_integral(psd: PowerSpectrum, amplitude: float) -> float:
     """∫_{q_l}^{ξ q_l} q³ C(q) dq (1/m² · m² = dimensionless·…), Persson's G integral.
 
-    With this convention h'_rms,micro² = 2π × this integral (docs/physics.md §4).
+    With this convention h'_rms,micro² = 2π × this integral (docs/model.md §4).
     """
     ql, qh = psd.micro_band_m_inv
     return amplitude * _power_integral(3.0 - 2.0 * (psd.hurst + 1.0), ql, qh)
@@ -136,7 +136,7 @@ def persson_slope_integral(psd: PowerSpectrum, amplitude: float) -> float:
 def paper_literal_rms_slope(psd: PowerSpectrum, k: float) -> float:
     """h'_rms (2D) with the printed fit prefactor k inserted as C0 (SI) into Persson's integral.
 
-    Reading (b) of docs/physics.md §1: h'_rms² = 2π k ∫_{q_l}^{ξ q_l} q^(3-2(H+1)) dq over the micro
+    Reading (b) of docs/model.md §1: h'_rms² = 2π k ∫_{q_l}^{ξ q_l} q^(3-2(H+1)) dq over the micro
     band; for the paper's PE values (k = 28.9, H = 1.13, 2π/10 µm … π/691 nm) the integral is
     ≈ 1.4 and h'_rms ≈ 2.9 (against ≈ 0.03 when C0 is calibrated from Rq, reading (a)).
 
@@ -153,7 +153,7 @@ def paper_literal_rms_slope(psd: PowerSpectrum, k: float) -> float:
 
 @dataclass(frozen=True)
 class AsperityStatistics:
-    """Measured macro-asperity statistics (from mean-line crossings, docs/physics.md §1).
+    """Measured macro-asperity statistics (from mean-line crossings, docs/model.md §1).
 
     Parameters
     ----------
@@ -248,7 +248,7 @@ class Roughness:
         """h'_rms of the micro-roughness (2D gradient rms, dimensionless), or None if unknown.
 
         Explicit ``rms_slope`` wins; else 2π ∫ q³ C dq over the PSD's micro band with
-        C0 calibrated from Rq over the PSD's full band (docs/physics.md §1, §4).
+        C0 calibrated from Rq over the PSD's full band (docs/model.md §1, §4).
         """
         if self.rms_slope is not None:
             return self.rms_slope
@@ -293,13 +293,13 @@ PE_PAPER_LITERAL = PE_NASCENT.with_updates(
     rms_slope=paper_literal_rms_slope(PE_PSD, PE_REPORTED_K),
     notes=(
         "Nascent PE as pe-nascent (same Ra, Rq, sizes, PSD band), but the micro-roughness read "
-        "paper-literally (docs/physics.md §1, reading b): the printed k = 28.9 inserted as C0 in "
+        "paper-literally (docs/model.md §1, reading b): the printed k = 28.9 inserted as C0 in "
         "SI into Persson's integral over the micro band 2π/10 µm … π/691 nm with H = 1.13, giving "
         "∫q³C dq ≈ 1.4 and h'_rms ≈ 2.9; stored as rms_slope, so Pastewka uses h'_rms and "
         "Persson h'_rms²/(2π) = that integral."
     ),
 )
-"""Reading (b) of the paper's PSD (docs/physics.md §1), next to the Rq-calibrated ``pe-nascent``."""
+"""Reading (b) of the paper's PSD (docs/model.md §1), next to the Rq-calibrated ``pe-nascent``."""
 
 BUILTIN_ROUGHNESS: dict[str, Roughness] = {
     PE_NASCENT.name: PE_NASCENT,

@@ -1,4 +1,4 @@
-"""Topography descriptors of measured profiles and height maps (docs/physics.md §1, paper §2.1).
+"""Topography descriptors of measured profiles and height maps (docs/model.md §1, paper §2.1).
 
 Pure functions on numpy arrays (no disk, no HTTP): file readers live in
 ``service/pipeline/topography_io.py``.
@@ -226,7 +226,7 @@ class PowerSpectrumFit:
 
 @dataclass(frozen=True, eq=False)
 class AsperityDescriptors:
-    """Macro-asperity statistics from mean-line crossings (docs/physics.md §1).
+    """Macro-asperity statistics from mean-line crossings (docs/model.md §1).
 
     See :data:`ASPERITY_DEFINITION`. For maps, crossings are taken along every row (x)
     and every column (y) and the excursions of both directions are pooled.

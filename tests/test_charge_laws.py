@@ -1,4 +1,4 @@
-"""Charge laws as named objects (roughcharge.core.charging; docs/physics.md §6, §9)."""
+"""Charge laws as named objects (roughcharge.core.charging; docs/model.md §6, §9)."""
 
 from __future__ import annotations
 

@@ -39,7 +39,7 @@ def pe_surfaces():
     return reconstruct(PE_NASCENT, cap_radius_m=150e-6, surfaces=12, seed=3)
 
 
-# --- docs/physics.md §5 table --------------------------------------------------------------
+# --- docs/model.md §5 table --------------------------------------------------------------
 @pytest.mark.parametrize(
     ("nu", "wall_same", "delta_um", "a_um", "tc_us"),
     [

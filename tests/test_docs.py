@@ -16,21 +16,21 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PHYSICS = ROOT / "docs" / "physics.md"
+PHYSICS = ROOT / "docs" / "model.md"
 
 #: What no tracked file may contain: the physics notes that lived outside the repository, any
 #: path into the folder beside it, and a tracker number (the word, an optional "#", digits).
 FORBIDDEN = {
-    # upper case: docs/physics.md, the repository's own physics page, is the citation to use
-    "the external physics notes": re.compile("PHYSICS" + r"\.md"),
+    # in any case: docs/model.md is the repository's own physics page, the citation to use
+    "the external physics notes": re.compile("PHYSICS" + r"\.md", re.IGNORECASE),
     "a path outside the repository": re.compile("sha" + "red/"),
     "a tracker issue number": re.compile(r"\b" + "issue" + r"s?\s*#?\s*[0-9]+", re.IGNORECASE),
 }
 
-#: A citation of a section of docs/physics.md: "docs/physics.md §6", "… §6, §9", "… §3-§4",
-#: "docs/physics.md section 9".
+#: A citation of a section of docs/model.md: "docs/model.md §6", "… §6, §9", "… §3-§4",
+#: "docs/model.md section 9".
 CITATION = re.compile(
-    r"docs/physics\.md(?:'s)?\s*(?:section\s+|§\s*)(\d+)((?:\s*[,\-–]\s*§?\s*\d+)*)"
+    r"docs/model\.md(?:'s)?\s*(?:section\s+|§\s*)(\d+)((?:\s*[,\-–]\s*§?\s*\d+)*)"
 )
 SECTION = re.compile(r"^## (\d+)\. \S", re.MULTILINE)
 
@@ -67,7 +67,7 @@ def test_forbidden_patterns_are_what_they_say() -> None:
     }
     for text, kind in hits.items():
         assert FORBIDDEN[kind].search(text), text
-    for text in ("docs/physics.md §6", "tests/test_shared_store.py", "an issue with 2 tables"):
+    for text in ("docs/model.md §6", "tests/test_shared_store.py", "an issue with 2 tables"):
         assert not any(p.search(text) for p in FORBIDDEN.values()), text
 
 
@@ -114,8 +114,8 @@ def _cited_sections(text: str) -> set[int]:
 
 def test_citation_parser_reads_every_form() -> None:
     text = (
-        "(docs/physics.md §6) docs/physics.md §6, §9; docs/physics.md §3-§4; "
-        "docs/physics.md section 12; docs/physics.md's §5"
+        "(docs/model.md §6) docs/model.md §6, §9; docs/model.md §3-§4; "
+        "docs/model.md section 12; docs/model.md's §5"
     )
     assert _cited_sections(text) == {3, 4, 5, 6, 9, 12}
 
@@ -137,7 +137,7 @@ def test_every_cited_physics_section_exists() -> None:
         if text is None:
             continue
         for n in sorted(_cited_sections(text) - sections):
-            missing.append(f"{path.relative_to(ROOT)} cites docs/physics.md §{n}")
+            missing.append(f"{path.relative_to(ROOT)} cites docs/model.md §{n}")
     assert not missing, "\n".join(missing)
 
 
@@ -156,7 +156,7 @@ def test_mkdocs_build_strict(tmp_path: Path) -> None:
         timeout=300,
     )
     assert run.returncode == 0, run.stdout + run.stderr
-    page = (site / "physics" / "index.html").read_text(encoding="utf-8")
+    page = (site / "model" / "index.html").read_text(encoding="utf-8")
     assert 'class="arithmatex"' in page  # the formulas went through arithmatex
     # ... all of them: no TeX delimiter is left outside the math spans (display math inside a
     # list item that is not indented enough, or "$a = $", would leave one)

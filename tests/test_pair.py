@@ -1,4 +1,4 @@
-"""Particle-particle contact mechanics (core/pair.py, core/pair_ensemble.py; docs/physics.md §9)."""
+"""Particle-particle contact mechanics (core/pair.py, core/pair_ensemble.py; docs/model.md §9)."""
 
 from __future__ import annotations
 
@@ -77,7 +77,7 @@ def test_smooth_pair_solvers_equal_two_sphere_hertz(ra, rb):
 
 
 def test_identical_smooth_spheres_check_values():
-    """PE–PE, ν = 0, R = 400 µm, u = 0.91 m/s: docs/physics.md §5's same-material row × 2^(-1/5).
+    """PE–PE, ν = 0, R = 400 µm, u = 0.91 m/s: docs/model.md §5's same-material row × 2^(-1/5).
 
     R* = R/2, m* = m/2 and E* as for the same-material wall: δ and t_c scale by 2^(-1/5).
     """

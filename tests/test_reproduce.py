@@ -132,7 +132,7 @@ def test_output_must_be_a_folder(tmp_path: Path, capsys: pytest.CaptureFixture[s
 
 
 def test_both_psd_readings_are_reported(claims: dict[str, Any]) -> None:
-    """docs/physics.md §1: the paper-literal reading raises smooth/rough ~10x at 0.05 m/s."""
+    """docs/model.md §1: the paper-literal reading raises smooth/rough ~10x at 0.05 m/s."""
     entries = {c["id"]: c for c in claims["claims"]}
     slope = entries["area_ratio_vs_slope"]["values"]
     assert slope["rq-calibrated"]["rms_slope"] == pytest.approx(0.0297, abs=5e-4)

@@ -308,7 +308,7 @@ def test_builds_from_threads_use_a_thread_safe_pool() -> None:
 def _hertz(
     radius: np.ndarray, velocity: np.ndarray, e: float, nu: float, rho: float
 ) -> dict[str, np.ndarray]:
-    """Independent closed form (docs/physics.md §5; Johnson 1985 §11.4), rigid wall."""
+    """Independent closed form (docs/model.md §5; Johnson 1985 §11.4), rigid wall."""
     e_star = e / (1 - nu**2)
     r = radius[:, None]
     u = velocity[None, :]
@@ -350,7 +350,7 @@ def test_smooth_table_equals_the_hertz_closed_form() -> None:
 
 
 def test_smooth_table_reproduces_the_physics_check_values() -> None:
-    """docs/physics.md §5: PE, r = 400 µm, ν = 0.4, rigid wall, u = 0.91 m/s."""
+    """docs/model.md §5: PE, r = 400 µm, ν = 0.4, rigid wall, u = 0.91 m/s."""
     from roughcharge.service.pipeline.builder import build_table
 
     spec = {

@@ -6,7 +6,7 @@
  * interpolation in (ln r, ln u), on ln|f| for a one-signed non-zero field and on f
  * otherwise; same operation order; same out-of-range policy, recorded in the file):
  *
- *     dq = sigma_q * A_r * (1 - q/q_inf)      (Matsusaka et al. 2010; docs/physics.md section 6)
+ *     dq = sigma_q * A_r * (1 - q/q_inf)      (Matsusaka et al. 2010; docs/model.md section 6)
  *
  * with A_r = real_contact_area_m2_mean, q_inf = saturation_charge_C_mean and
  * sigma_q = charge_density_C_m2; where q_inf == 0 the factor is 1. Particle-particle tables
@@ -53,7 +53,7 @@ int rc_table_charge(const rc_table *t, size_t n, const double *normal_velocity_m
  * delta_charge_b_C = -delta_charge_C exactly), real contact area (m^2) and both charges
  * after (C) out. Computes what roughcharge.core.interpolation.charge_pair_collisions
  * computes in mean mode: trilinear interpolation of A_r in (ln r_a, ln r_b, ln u), then the
- * pp-condenser law (docs/physics.md section 9; Laurentie et al. 2013, Kolehmainen et al. 2018)
+ * pp-condenser law (docs/model.md section 9; Laurentie et al. 2013, Kolehmainen et al. 2018)
  *
  *     dq_a = A_r [sigma_ab - (q_a/(4 pi R_a^2) - q_b/(4 pi R_b^2))],   dq_b = -dq_a,
  *

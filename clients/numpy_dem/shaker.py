@@ -16,7 +16,7 @@ now has a new impact; its normal impact velocity is the particle–wall relative
 previous step, before the contact force acted. Impacts are batched and sent every
 ``batch_steps`` steps through the roughcharge Python client (HTTP, or in-process with
 ``--local``), with the particle's current charge; the answer ``Δq = σ_q A_r (1 − q/q_∞)``
-(docs/physics.md §6) is added to the particle.
+(docs/model.md §6) is added to the particle.
 
 Usage (service running)::
 

@@ -16,7 +16,7 @@ Two ways to get charges per collision:
   in-process: the very code the server runs, hence the very same numbers, without a request per
   DEM step.
 
-Every charge follows the condenser rule with relaxation (docs/physics.md §6; Matsusaka et al. 2010)
+Every charge follows the condenser rule with relaxation (docs/model.md §6; Matsusaka et al. 2010)
 ``Δq = σ_q A_r (1 − q/q_∞)`` where ``A_r`` (m²) is the real contact area of the impact
 interpolated from the table, ``σ_q`` (C/m²) the table's calibrated charge density and ``q_∞`` (C)
 the saturation charge.

@@ -7,7 +7,7 @@ Yade runs Debian's system python, which has no matplotlib; plot from the project
 Reads ``charges.csv`` (``time_s,particle,radius_m,charge_C``) and ``summary.json`` written by
 ``clients/yade/shaker.py`` and draws the mean charge (C) over the particles, its ±1 std band
 across particles, and the stationary (saturation) charge ``q*`` of the recorded impacts
-(docs/physics.md §6: Δq = σ_q A_r (1 − q/q_∞) relaxes every particle toward it).
+(docs/model.md §6: Δq = σ_q A_r (1 − q/q_∞) relaxes every particle toward it).
 """
 
 from __future__ import annotations

@@ -20,7 +20,7 @@ been integrated yet.
 Impacts are collected and sent to ``POST /v1/tables/{id}/charge`` as one binary batch (the
 ``RCQ1``/``RCR1`` layout of docs/contracts.md) every ``--batch-steps`` steps, together with each
 particle's current charge (``charge_C``); the service answers ``Δq = σ_q A_r (1 − q/q_∞)``
-(docs/physics.md §6), so each particle's charge relaxes toward its saturation charge. A particle
+(docs/model.md §6), so each particle's charge relaxes toward its saturation charge. A particle
 with several impacts in one batch is sent in successive rounds (its k-th impact in round k), so the
 charge before every impact is exact. The walls are grounded: only particle charges are tracked.
 

@@ -8,7 +8,7 @@
 one Dask
 task running the picklable :func:`roughcharge.core.ensemble.batch_runner`; results are gathered **in
 batch order**, so the table is byte-identical to a local build of the same spec and seed
-(the core reduces batches in surface order; docs/physics.md §7).
+(the core reduces batches in surface order; docs/model.md §7).
 
 Dask is imported lazily: without the ``distributed`` extra (``pip install
 'roughcharge[distributed]'``) the first use raises

@@ -253,7 +253,7 @@ def validity_summary(fraction: Any) -> dict[str, Any]:
 
     Returns the largest fraction, the number of cells above :data:`VALIDITY_WARN_FRACTION`
     and the criterion (δ/r_tip > :data:`roughcharge.core.contact.HERTZ_RANGE_LIMIT` or δ > a;
-    docs/physics.md §3).
+    docs/model.md §3).
     """
     from roughcharge.core.contact import HERTZ_RANGE_LIMIT
 

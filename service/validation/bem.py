@@ -1,6 +1,6 @@
 """BEM cross-check of the contact models (``roughcharge validate-bem``).
 
-The macro model (docs/physics.md §3) sums independent Hertz contacts; the coupled variant
+The macro model (docs/model.md §3) sums independent Hertz contacts; the coupled variant
 (:mod:`roughcharge.core.coupled`) uses the exact sphere law and the elastic interaction through
 the bulk. Here one rough cap is rasterised on a square grid and the same contact is solved with
 a boundary-element method that includes every interaction:

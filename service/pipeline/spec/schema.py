@@ -22,7 +22,7 @@ The same document is accepted by ``roughcharge build-table`` and by ``POST /v1/t
   "asperities"?}``; may be omitted for model ``"smooth"``.
 * grids: ``{"min", "max", "n"}`` (log-spaced, both ends included) or an explicit strictly
   ascending list (m/s for velocity, m for the outer particle radius).
-* ``charging``: ``{"reference": {...}}`` (one calibration experiment, docs/physics.md §6) or
+* ``charging``: ``{"reference": {...}}`` (one calibration experiment, docs/model.md §6) or
   ``{"charge_density_C_m2": σ_q}``.
 
 :func:`validate_spec` checks structure and physics and raises
@@ -44,7 +44,7 @@ from roughcharge.core.materials import DENSITY_RANGE_KG_M3, YOUNGS_MODULUS_RANGE
 from roughcharge.core.roughness import WAVEVECTOR_RANGE_M_INV
 
 MODELS = CORE_MODELS
-"""Contact models (docs/physics.md §3-§4): smooth Hertz, macro-asperities, and the two
+"""Contact models (docs/model.md §3-§4): smooth Hertz, macro-asperities, and the two
 micro-roughness corrections; ``*-coupled``: the same with exact asperity profiles and the
 elastic coupling through the bulk (``roughcharge.core.coupled``)."""
 
@@ -212,7 +212,7 @@ class ReferenceSpec(BaseModel):
 
 class PairReferenceSpec(BaseModel):
     """One uncharged particle–particle contact: charge Δq_a (C) gained by a of radius r_a (m)
-    hitting b of radius r_b (m) at normal relative speed u (m/s) (docs/physics.md §9)."""
+    hitting b of radius r_b (m) at normal relative speed u (m/s) (docs/model.md §9)."""
 
     model_config = _STRICT
 
@@ -223,7 +223,7 @@ class PairReferenceSpec(BaseModel):
 
 
 class ChargingSpec(BaseModel):
-    """Charge density σ_q of the material pair, given or calibrated (docs/physics.md §6, §9).
+    """Charge density σ_q of the material pair, given or calibrated (docs/model.md §6, §9).
 
     Particle–wall: ``reference`` or ``charge_density_C_m2`` (non-zero). Particle–particle:
     ``pair_reference`` or ``charge_density_C_m2`` (σ_ab of the ``pp-condenser`` law; 0 for a

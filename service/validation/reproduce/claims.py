@@ -1,4 +1,4 @@
-"""The paper's claims (docs/physics.md §8) next to what a reproduction run measured.
+"""The paper's claims (docs/model.md §8) next to what a reproduction run measured.
 
 Each :class:`Claim` states the paper's value, the measured value, the tolerance used to decide
 whether it holds (``holds`` is None where the source lacks the data to decide), and a note
@@ -304,7 +304,7 @@ def reconstruction_claim(imp: ImpactStudy, target_ra_m: float, target_rq_m: floa
 
 
 def under_reading(claim: Claim, reading: str, rms_slope: float) -> Claim:
-    """A claim measured under another PSD reading (docs/physics.md §1): id ``<id>@<reading>``."""
+    """A claim measured under another PSD reading (docs/model.md §1): id ``<id>@<reading>``."""
     return replace(
         claim,
         id=f"{claim.id}@{reading}",
@@ -373,7 +373,7 @@ def write_claims(
         "# Paper claims vs this run",
         "",
         "Jantač et al., *Triboelectric Charging Model for Particles with Rough Surfaces* "
-        "(claims as listed in docs/physics.md §8, plus §2.2 and §3.2).",
+        "(claims as listed in docs/model.md §8, plus §2.2 and §3.2).",
         "",
     ]
     lines += [f"- {k}: {v}" for k, v in meta.items()]

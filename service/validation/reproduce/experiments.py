@@ -57,7 +57,7 @@ ILLUSTRATIVE_REFERENCE_CHARGE_C = -1.0e-11
 """q_∞ at the reference point used to fix σ_q (C); only ratios are compared with the paper."""
 
 PSD_READINGS = {"rq-calibrated": PE_NASCENT, "paper-literal": PE_PAPER_LITERAL}
-"""The two readings of the paper's PE PSD (docs/physics.md §1): presets by reading."""
+"""The two readings of the paper's PE PSD (docs/model.md §1): presets by reading."""
 
 SLOPE_SWEEP = (0.01, 0.03, 0.1, 0.3, 1.0, 2.95)
 """Micro h'_rms of the smooth/rough area-ratio sweep (the two readings give ≈ 0.03 and 2.95)."""

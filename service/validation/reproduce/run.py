@@ -170,7 +170,7 @@ def reproduce(
         cl.models_agree_claim(imp),
         cl.plate_claim(ps, scale, disks),
         cl.reconstruction_claim(imp, PE_NASCENT.ra_m, PE_NASCENT.rq_m),
-        # the PSD-dependent claims again under the paper-literal reading (docs/physics.md §1); the
+        # the PSD-dependent claims again under the paper-literal reading (docs/model.md §1); the
         # others use the macro model or the Rq sweep and are the same under both readings
         cl.under_reading(cl.area_ratio_claim(literal), "paper-literal", s_lit),
         cl.under_reading(cl.smooth_error_claim(literal), "paper-literal", s_lit),

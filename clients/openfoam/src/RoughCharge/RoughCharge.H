@@ -10,7 +10,7 @@ Group
 Description
     Cloud function object that charges parcels when they hit selected wall
     patches, with the rough-particle charging model of Jantac et al.
-    (Advanced Powder Technology; roughcharge docs/physics.md) served by a
+    (Advanced Powder Technology; roughcharge docs/model.md) served by a
     roughcharge lookup table:
 
         dq = sigma_q A_r(r, u_n) (1 - q/q_inf(r, u_n))

@@ -13,7 +13,7 @@ Description
     roughcharge.core.interpolation.charge_collisions (mean mode, the file's
     out-of-range policy, clamp by default):
 
-        dq = sigma_q A_r (1 - q/q_inf)   (Matsusaka et al. 2010; docs/physics.md §6)
+        dq = sigma_q A_r (1 - q/q_inf)   (Matsusaka et al. 2010; docs/model.md §6)
 
     Copies share the read-only table. Units: SI (m, m/s, m^2, C, C/m^2).
 
