@@ -111,11 +111,16 @@ def spec_cost(normalized: Any) -> int | None:
     try:
         return (
             int(normalized["surfaces"])
-            * len(normalized["velocity_m_s"])
-            * len(normalized["radius_m"])
+            * _axis_nodes(normalized["velocity_m_s"])
+            * _axis_nodes(normalized["radius_m"])
         )
     except (TypeError, KeyError, ValueError):
         return None
+
+
+def _axis_nodes(grid: Any) -> int:
+    """Node count of a canonical grid: a range ``{"min", "max", "n"}`` or a list of nodes."""
+    return int(grid["n"]) if isinstance(grid, dict) else len(grid)
 
 
 QUEUE_RETRY_AFTER_S = 10
