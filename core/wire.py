@@ -44,7 +44,7 @@ The same as C structs (x86-64 and AArch64 are little-endian; the headers have no
     /* request:  rcq1_header, double u[n], double r[n] (, double q[n] if flags & 1) */
     /* response: rcr1_header, double dq[n], double area[n], double q_after[n]        */
 
-Version 2 (``RCQ2`` / ``RCR2``, issue 11) adds the collision kind and the second particle;
+Version 2 (``RCQ2`` / ``RCR2``) adds the collision kind and the second particle;
 RCQ1/RCR1 stay valid for wall tables. Request, 32-byte header then the arrays::
 
     offset  size  type        field
@@ -79,7 +79,7 @@ As C structs::
     struct rcr2_header { char magic[4]; uint32_t n, collision, reserved; };
 
 Errors are never binary: a bad request is answered with a JSON 422/413/404 body
-(service/CONTRACT.md). Decoding errors raise :class:`WireFormatError` naming the header
+(docs/contracts.md). Decoding errors raise :class:`WireFormatError` naming the header
 field; the service answers them with HTTP 422.
 """
 
