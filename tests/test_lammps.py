@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from roughcharge.clients.python.roughcharge_client import LocalTable
 from roughcharge.core.interpolation import charge_collisions, charge_pair_collisions
 from roughcharge.service.cli import main
 from roughcharge.service.pipeline.rctable import read_rctable
@@ -258,6 +259,29 @@ def test_charges_equal_python_and_net_charge_is_zero(run: dict[str, Any]) -> Non
     assert abs(summary["particle_charge_C"] + summary["wall_charge_C"]) <= 1e-12 * abs(total)
     wall_sum = -float(np.sum(log["W_dq"]))
     np.testing.assert_allclose(summary["wall_charge_C"], wall_sum, rtol=1e-12)
+
+
+def test_charges_equal_the_python_clients_local_table(run: dict[str, Any]) -> None:
+    """The Python client's in-process evaluation (``LocalTable.charge`` /
+    ``LocalTable.charge_pair`` of the downloaded table's arrays), given each logged contact's
+    speed, radii and charges before, answers every logged Δq and area to 1e-12 relative, in
+    one batch per kind."""
+    log = run["log"]
+    wall = LocalTable(run["wall"].arrays).charge(
+        normal_velocity_m_s=log["W_u_n"], radius_m=log["W_radius"], charge_C=log["W_q_before"]
+    )
+    np.testing.assert_allclose(log["W_dq"], wall["delta_charge_C"], rtol=1e-12, atol=0)
+    np.testing.assert_allclose(log["W_area"], wall["real_contact_area_m2"], rtol=1e-12, atol=0)
+    pair = LocalTable(run["pair"].arrays).charge_pair(
+        normal_velocity_m_s=log["P_u_n"],
+        radius_m=log["P_radius_a"],
+        radius_b_m=log["P_radius_b"],
+        charge_C=log["P_q_a"],
+        charge_b_C=log["P_q_b"],
+    )
+    np.testing.assert_allclose(log["P_dq_a"], pair["delta_charge_C"], rtol=1e-12, atol=0)
+    np.testing.assert_allclose(log["P_dq_b"], pair["delta_charge_b_C"], rtol=1e-12, atol=0)
+    assert np.count_nonzero(log["P_dq_a"]) >= 20
 
 
 def test_dumped_charge_changes_only_at_contacts(run: dict[str, Any]) -> None:
