@@ -28,6 +28,7 @@ nav:
       - Yade: guides/yade.md
       - OpenFOAM: guides/openfoam.md
       - LIGGGHTS: guides/liggghts.md
+      - LAMMPS: guides/lammps.md
   - Validation: validation.md
   - Deployment: deployment.md
   - Benchmarks: benchmarks.md
@@ -41,6 +42,10 @@ markdown_extensions:
       generic: true
   - pymdownx.highlight
   - pymdownx.superfences
+  # client READMEs are included, not copied (docs/guides/lammps.md)
+  - pymdownx.snippets:
+      base_path: ["."]
+      check_paths: true
 
 # arithmatex (generic) leaves the TeX in \( \) / \[ \] spans; MathJax renders them in the browser.
 # Without network the formulas stay readable as TeX.
