@@ -85,13 +85,19 @@ def _package_version() -> str:
 __version__ = _package_version()
 
 #: Download formats the service offers (``GET /v1/tables/{id}/download?format=...``).
-DownloadFormat = Literal["npz", "json", "csv", "openfoam"]
+DownloadFormat = Literal["npz", "json", "csv", "openfoam", "rctable"]
+#: Out-of-range policy recorded in a ``format="rctable"`` download (the C evaluator's).
+OutOfRange = Literal["clamp", "error", "extrapolate"]
+#: The charge laws of ``/v1/calibrations``.
+ChargeLawName = Literal["condenser", "linear", "pp-condenser"]
 #: ``mean`` uses the ensemble-mean real contact area; ``sample`` draws one per collision.
 ChargeMode = Literal["mean", "sample"]
 #: Progress callback ``progress(fraction in [0, 1], status)``.
 ProgressCallback = Callable[[float, str], None]
 
 _MODES = ("mean", "sample")
+_FORMATS = ("npz", "json", "csv", "openfoam", "rctable")
+_OUT_OF_RANGE = ("clamp", "error", "extrapolate")
 _RESULT_KEYS = ("delta_charge_C", "real_contact_area_m2", "charge_after_C")
 _PAIR_RESULT_KEYS = (
     "delta_charge_C",
@@ -451,6 +457,7 @@ class LocalTable:
         charge_C: ArrayLike | None = None,
         mode: ChargeMode = "mean",
         seed: int = 0,
+        calibration: Mapping[str, Any] | None = None,
     ) -> dict[str, NDArray[np.float64]]:
         """Charge transferred by a batch of wall impacts, computed in-process.
 
@@ -467,6 +474,10 @@ class LocalTable:
             tabulated area quantiles, reproducible for ``seed``.
         seed : int
             Seed of ``sample`` mode.
+        calibration : mapping, optional
+            A stored calibration document (:meth:`Client.calibration`) whose charge law
+            replaces the table's, as ``calibration=name`` does on the server (same code, same
+            bits; needs roughcharge installed, not only the copied files).
 
         Returns
         -------
@@ -474,6 +485,8 @@ class LocalTable:
             ``delta_charge_C`` (C), ``real_contact_area_m2`` (m²), ``charge_after_C`` (C).
         """
         u, r, q = _as_batch(normal_velocity_m_s, radius_m, charge_C)
+        if calibration is not None:
+            return self._calibrated(calibration, (u, r, q), mode=mode, seed=seed)
         result = self._interp.charge_collisions(
             self.arrays,
             normal_velocity_m_s=u,
@@ -495,6 +508,7 @@ class LocalTable:
         charge_b_C: ArrayLike | None = None,
         mode: ChargeMode = "mean",
         seed: int = 0,
+        calibration: Mapping[str, Any] | None = None,
     ) -> dict[str, NDArray[np.float64]]:
         """Charge exchanged in particle-particle collisions (a particle-particle table).
 
@@ -506,8 +520,8 @@ class LocalTable:
             Radii of particles a and b (m), > 0.
         charge_C, charge_b_C : array_like, optional
             Charges of a and b before the collision (C); default 0.
-        mode, seed
-            As for :meth:`charge`.
+        mode, seed, calibration
+            As for :meth:`charge` (a ``pp-condenser`` calibration).
 
         Returns
         -------
@@ -518,6 +532,8 @@ class LocalTable:
         u, r, rb, q, qb = _as_pair_batch(
             normal_velocity_m_s, radius_m, radius_b_m, charge_C, charge_b_C
         )
+        if calibration is not None:
+            return self._calibrated(calibration, (u, r, q, rb, qb), mode=mode, seed=seed)
         result = self._interp.charge_pair_collisions(
             self.arrays,
             normal_velocity_m_s=u,
@@ -530,6 +546,36 @@ class LocalTable:
             kernels=load_charge_kernels(),
         )
         return {key: np.asarray(result[key], dtype=np.float64) for key in _PAIR_RESULT_KEYS}
+
+    def _calibrated(
+        self, calibration: Mapping[str, Any], arrays: tuple[Any, ...], *, mode: str, seed: int
+    ) -> dict[str, NDArray[np.float64]]:
+        """Answers with a stored calibration's law: the server's own function
+        (``roughcharge.service.api.collisions.compute_batch``) on this table's arrays."""
+        if mode not in _MODES:
+            raise ValueError(f"mode must be 'mean' or 'sample', got {mode!r}")
+        try:
+            collisions = importlib.import_module("roughcharge.service.api.collisions")
+        except ImportError as exc:
+            raise RoughChargeClientError(
+                "local answers with a calibration need roughcharge installed "
+                f"(pip install roughcharge): {exc}"
+            ) from None
+        wire = load_wire()
+        if len(arrays) == 5:
+            u, r, q, rb, qb = arrays
+            batch = wire.ChargeBatch(u, r, q, mode, int(seed), rb, qb, "particle-particle", 2)
+            keys = _PAIR_RESULT_KEYS
+        else:
+            u, r, q = arrays
+            batch = wire.ChargeBatch(u, r, q, mode, int(seed))
+            keys = _RESULT_KEYS
+        try:
+            law = collisions.calibration_from_doc(dict(calibration))
+            out = collisions.compute_batch(self.arrays, batch, law)
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f"calibration: not a calibration document ({exc})") from None
+        return {key: np.asarray(out[key], dtype=np.float64) for key in keys}
 
 
 # --------------------------------------------------------------------------------------------
@@ -608,20 +654,86 @@ class _BaseClient:
         return _Request("GET", f"/v1/tables/{_check_id(table_id)}")
 
     @staticmethod
-    def _req_download(table_id: str, fmt: str, archive: str) -> _Request:
-        if fmt not in ("npz", "json", "csv", "openfoam"):
-            raise ValueError(f"format must be one of npz, json, csv, openfoam; got {fmt!r}")
+    def _req_download(
+        table_id: str, fmt: str, archive: str, out_of_range: str = "clamp"
+    ) -> _Request:
+        if fmt not in _FORMATS:
+            raise ValueError(f"format must be one of {', '.join(_FORMATS)}; got {fmt!r}")
         if archive not in ("zip", "tar.gz"):
             raise ValueError(f"archive must be 'zip' or 'tar.gz', got {archive!r}")
+        if out_of_range not in _OUT_OF_RANGE:
+            raise ValueError(
+                f"out_of_range must be one of {', '.join(_OUT_OF_RANGE)}; got {out_of_range!r}"
+            )
         params = {"format": fmt}
         if fmt == "openfoam":
             params["archive"] = archive
+        if fmt == "rctable":
+            params["out_of_range"] = out_of_range
         return _Request(
             "GET",
             f"/v1/tables/{_check_id(table_id)}/download",
             params=params,
             headers={"Accept": "*/*"},
         )
+
+    @staticmethod
+    def _req_get(path: str, *, accept: str = "application/json") -> _Request:
+        return _Request("GET", path, headers={"Accept": accept})
+
+    @staticmethod
+    def _req_named(collection: str, name: str) -> _Request:
+        return _Request("GET", f"/v1/{collection}/{_check_id(name)}")
+
+    @staticmethod
+    def _req_post(path: str, body: Mapping[str, Any]) -> _Request:
+        return _Request("POST", path, json_body={k: v for k, v in body.items() if v is not None})
+
+    @staticmethod
+    def _req_analyze(
+        file: bytes | str | Path,
+        *,
+        filename: str | None,
+        form: Mapping[str, Any],
+    ) -> _Request:
+        """A multipart ``POST /v1/roughness/analyze`` (the body encoded here, sent as bytes)."""
+        if isinstance(file, bytes):
+            data, name = file, filename or "profile.csv"
+        else:
+            data, name = Path(file).read_bytes(), filename or Path(file).name
+        fields = {k: str(v) for k, v in form.items() if v is not None}
+        encoded = httpx.Request("POST", "http://x/", data=fields, files={"file": (name, data)})
+        body = encoded.read()
+        headers = {"Content-Type": encoded.headers["Content-Type"]}
+        return _Request("POST", "/v1/roughness/analyze", content=body, headers=headers)
+
+    @staticmethod
+    def _req_inline_charge(
+        arrays: Mapping[str, Any],
+        *,
+        spec: Mapping[str, Any] | None,
+        table_id: str | None,
+        mode: str,
+        seed: int,
+        calibration: str | None,
+        wait_s: float | None,
+    ) -> _Request:
+        if (spec is None) == (table_id is None):
+            raise ValueError("give exactly one of spec and table_id")
+        if mode not in _MODES:
+            raise ValueError(f"mode must be 'mean' or 'sample', got {mode!r}")
+        if not 0 <= int(seed) < 2**64:
+            raise ValueError("seed must be in [0, 2**64)")
+        body: dict[str, Any] = {
+            key: np.asarray(value, dtype=np.float64).reshape(-1).tolist()
+            for key, value in arrays.items()
+            if value is not None
+        }
+        body.update(mode=mode, seed=int(seed))
+        extra = {"spec": None if spec is None else dict(spec), "table_id": table_id}
+        extra.update(calibration=calibration, wait_s=wait_s)
+        body.update({k: v for k, v in extra.items() if v is not None})
+        return _Request("POST", "/v1/charge", json_body=body)
 
     def _req_charge(
         self,
@@ -633,6 +745,7 @@ class _BaseClient:
         mode: str,
         seed: int,
         binary: bool | None,
+        calibration: str | None = None,
     ) -> tuple[_Request, bool]:
         if mode not in _MODES:
             raise ValueError(f"mode must be 'mean' or 'sample', got {mode!r}")
@@ -643,7 +756,8 @@ class _BaseClient:
         if use_binary:
             body = encode_charge_request(u, r, q, mode=mode, seed=int(seed))
             headers = {"Content-Type": _BINARY_TYPE, "Accept": _BINARY_TYPE}
-            return _Request("POST", path, content=body, headers=headers), True
+            params = {} if calibration is None else {"calibration": str(calibration)}
+            return _Request("POST", path, content=body, headers=headers, params=params), True
         payload: dict[str, Any] = {
             "normal_velocity_m_s": u.tolist(),
             "radius_m": r.tolist(),
@@ -652,6 +766,8 @@ class _BaseClient:
         }
         if q is not None:
             payload["charge_C"] = q.tolist()
+        if calibration is not None:
+            payload["calibration"] = str(calibration)
         return _Request("POST", path, json_body=payload), False
 
     def _req_charge_pair(
@@ -725,6 +841,41 @@ class _BaseClient:
         if response.status_code < 400:
             return
         raise _api_error(response)
+
+    @classmethod
+    def _parse_json(cls, response: httpx.Response) -> Any:
+        cls._raise_for_status(response)
+        return _json(response)
+
+    @classmethod
+    def _parse_text(cls, response: httpx.Response) -> str:
+        cls._raise_for_status(response)
+        return response.text
+
+    @classmethod
+    def _parse_tables(cls, response: httpx.Response) -> list[TableInfo]:
+        return [TableInfo.from_json(doc) for doc in cls._parse_json(response)]
+
+    @classmethod
+    def _parse_inline_charge(
+        cls, response: httpx.Response, *, n: int, wait_s: float | None
+    ) -> dict[str, Any]:
+        """The arrays of a ``POST /v1/charge`` answer and its ``table_id``; a 202 (the table
+        still building after ``wait_s``) raises :class:`BuildTimeoutError`."""
+        data = cls._parse_json(response)
+        if response.status_code == 202:
+            info = TableInfo.from_json(data)
+            raise BuildTimeoutError(info, float(wait_s or 0.0))
+        out: dict[str, Any] = {"table_id": str(data.get("table_id", ""))}
+        try:
+            for key, value in data.items():
+                if key != "table_id":
+                    out[key] = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise RoughChargeClientError(f"malformed charge response: {exc}") from exc
+        if any(v.shape != (n,) for k, v in out.items() if k != "table_id"):
+            raise RoughChargeClientError(f"charge response does not hold {n} collisions")
+        return out
 
     @classmethod
     def _parse_info(cls, response: httpx.Response) -> TableInfo:
@@ -940,6 +1091,7 @@ class Client(_BaseClient):
         *,
         format: DownloadFormat = "npz",
         archive: Literal["zip", "tar.gz"] = "zip",
+        out_of_range: OutOfRange = "clamp",
     ) -> bytes:
         """The table file as bytes.
 
@@ -947,13 +1099,16 @@ class Client(_BaseClient):
         ----------
         table_id : str
             A ready table.
-        format : {"npz", "json", "csv", "openfoam"}
+        format : {"npz", "json", "csv", "openfoam", "rctable"}
             ``npz`` is the canonical file (what :meth:`local_table` reads); ``openfoam`` is an
-            archive of ``interpolation2DTable`` files (x = radius_m, y = normal velocity).
+            archive of ``interpolation2DTable`` files (x = radius_m, y = normal velocity);
+            ``rctable`` the binary file of the C evaluator (clients/c).
         archive : {"zip", "tar.gz"}
             Archive type of ``format="openfoam"``.
+        out_of_range : {"clamp", "error", "extrapolate"}
+            Out-of-range policy recorded in ``format="rctable"``.
         """
-        response = self._send(self._req_download(table_id, format, archive))
+        response = self._send(self._req_download(table_id, format, archive, out_of_range))
         self._raise_for_status(response)
         return response.content
 
@@ -967,6 +1122,7 @@ class Client(_BaseClient):
         mode: ChargeMode = "mean",
         seed: int = 0,
         binary: bool | None = None,
+        calibration: str | None = None,
     ) -> dict[str, NDArray[np.float64]]:
         """Charge transferred by a batch of wall impacts (``POST /v1/tables/{id}/charge``).
 
@@ -988,6 +1144,9 @@ class Client(_BaseClient):
         binary : bool, optional
             Force (True) or forbid (False) the binary transport; by default binary is used
             above ``binary_threshold`` collisions.
+        calibration : str, optional
+            Name of a stored calibration (``condenser`` or ``linear``, ``/v1/calibrations``)
+            whose charge law replaces the table's; the table's contact mechanics are reused.
 
         Returns
         -------
@@ -996,7 +1155,7 @@ class Client(_BaseClient):
         """
         u, r, q = _as_batch(normal_velocity_m_s, radius_m, charge_C)
         request, used_binary = self._req_charge(
-            table_id, u, r, q, mode=mode, seed=seed, binary=binary
+            table_id, u, r, q, mode=mode, seed=seed, binary=binary, calibration=calibration
         )
         return self._parse_charge(self._send(request), n=u.shape[0], binary=used_binary)
 
@@ -1009,6 +1168,7 @@ class Client(_BaseClient):
         charge_C: float = 0.0,
         mode: ChargeMode = "mean",
         seed: int = 0,
+        calibration: str | None = None,
     ) -> dict[str, float]:
         """One collision: ``{"delta_charge_C", "real_contact_area_m2", "charge_after_C"}``."""
         out = self.charge(
@@ -1019,6 +1179,7 @@ class Client(_BaseClient):
             mode=mode,
             seed=seed,
             binary=False,
+            calibration=calibration,
         )
         return {key: float(value[0]) for key, value in out.items()}
 
@@ -1053,6 +1214,232 @@ class Client(_BaseClient):
         )
         n = arrays[0].shape[0]
         return self._parse_charge_pair(self._send(request), n=n, binary=used_binary)
+
+    def list_tables(self) -> list[TableInfo]:
+        """``GET /v1/tables``: the tables in the store (ready) and the builds the server knows."""
+        return self._parse_tables(self._send(self._req_get("/v1/tables")))
+
+    def metrics(self) -> str:
+        """``GET /metrics``: the Prometheus text exposition of the service."""
+        return self._parse_text(self._send(self._req_get("/metrics", accept="text/plain")))
+
+    def materials(self) -> list[dict[str, Any]]:
+        """``GET /v1/materials``: built-in then user-defined materials (``null`` = infinite)."""
+        return list(self._parse_json(self._send(self._req_get("/v1/materials"))))
+
+    def material(self, name: str) -> dict[str, Any]:
+        """``GET /v1/materials/{name}``: one material (aliases such as ``steel`` accepted)."""
+        return dict(self._parse_json(self._send(self._req_named("materials", name))))
+
+    def define_material(
+        self,
+        name: str,
+        *,
+        youngs_modulus_Pa: float,
+        poisson_ratio: float,
+        density_kg_m3: float,
+        source: str = "",
+    ) -> dict[str, Any]:
+        """``POST /v1/materials``: store a user-defined isotropic linear-elastic material.
+
+        Parameters
+        ----------
+        name : str
+            Identifier used in table specs (``{"material": name}``).
+        youngs_modulus_Pa : float
+            Young's modulus E (Pa).
+        poisson_ratio : float
+            Poisson's ratio ν, −1 < ν < 0.5.
+        density_kg_m3 : float
+            Density (kg/m³).
+        source : str
+            Where the numbers come from.
+        """
+        body = {
+            "name": name,
+            "youngs_modulus_Pa": youngs_modulus_Pa,
+            "poisson_ratio": poisson_ratio,
+            "density_kg_m3": density_kg_m3,
+            "source": source,
+        }
+        return dict(self._parse_json(self._send(self._req_post("/v1/materials", body))))
+
+    def roughness_presets(self) -> list[dict[str, Any]]:
+        """``GET /v1/roughness``: built-in then user-defined presets (inline spec form)."""
+        return list(self._parse_json(self._send(self._req_get("/v1/roughness"))))
+
+    def roughness(self, name: str) -> dict[str, Any]:
+        """``GET /v1/roughness/{name}``: one roughness preset."""
+        return dict(self._parse_json(self._send(self._req_named("roughness", name))))
+
+    def define_roughness(
+        self,
+        name: str,
+        *,
+        ra_m: float,
+        rq_m: float,
+        shape: str | None = None,
+        coverage: float | None = None,
+        aspect_ratio: float | None = None,
+        rms_slope: float | None = None,
+        psd: Mapping[str, Any] | None = None,
+        asperities: Mapping[str, Any] | None = None,
+    ) -> dict[str, Any]:
+        """``POST /v1/roughness``: store roughness descriptors as the preset ``name``.
+
+        The keywords are the inline ``roughness`` block of a table spec (SI units: Ra and Rq
+        in m, the PSD band in rad/m, asperity widths and heights in m), so the ``roughness``
+        block of an analysis passes as ``define_roughness(name, **block)``.
+        """
+        body = {
+            "name": name,
+            "ra_m": ra_m,
+            "rq_m": rq_m,
+            "shape": shape,
+            "coverage": coverage,
+            "aspect_ratio": aspect_ratio,
+            "rms_slope": rms_slope,
+            "psd": None if psd is None else dict(psd),
+            "asperities": None if asperities is None else dict(asperities),
+        }
+        return dict(self._parse_json(self._send(self._req_post("/v1/roughness", body))))
+
+    def analyze(
+        self,
+        file: bytes | str | Path,
+        *,
+        filename: str | None = None,
+        spacing_m: float | None = None,
+        name: str | None = None,
+        detrend: str | None = None,
+        degree: int | None = None,
+        profiles: int | None = None,
+        warn_undefined_fraction: float | None = None,
+        max_undefined_fraction: float | None = None,
+    ) -> dict[str, Any]:
+        """``POST /v1/roughness/analyze``: descriptors of a profile CSV or instrument file.
+
+        Parameters
+        ----------
+        file : bytes or path
+            The file's bytes (then ``filename`` names its type, default ``profile.csv``) or
+            its path.
+        spacing_m : float, optional
+            Sampling step (m) of a one-column profile.
+        name : str, optional
+            Also store the result as this roughness preset.
+        detrend, degree, profiles, warn_undefined_fraction, max_undefined_fraction
+            As the form fields of the endpoint (``/openapi.json``).
+        """
+        form = {
+            "spacing_m": spacing_m,
+            "name": name,
+            "detrend": detrend,
+            "degree": degree,
+            "profiles": profiles,
+            "warn_undefined_fraction": warn_undefined_fraction,
+            "max_undefined_fraction": max_undefined_fraction,
+        }
+        request = self._req_analyze(file, filename=filename, form=form)
+        return dict(self._parse_json(self._send(request)))
+
+    def calibrations(self) -> list[dict[str, Any]]:
+        """``GET /v1/calibrations``: every stored calibration."""
+        return list(self._parse_json(self._send(self._req_get("/v1/calibrations"))))
+
+    def calibration(self, name: str) -> dict[str, Any]:
+        """``GET /v1/calibrations/{name}``: one stored calibration (what
+        :meth:`LocalTable.charge` takes as ``calibration``)."""
+        return dict(self._parse_json(self._send(self._req_named("calibrations", name))))
+
+    def define_calibration(
+        self,
+        name: str,
+        *,
+        law: ChargeLawName,
+        parameters: Mapping[str, float] | None = None,
+        reference: Mapping[str, float] | None = None,
+        table_id: str | None = None,
+        conditions: Mapping[str, Any] | None = None,
+    ) -> dict[str, Any]:
+        """``POST /v1/calibrations``: store a calibration of a charge law.
+
+        Parameters
+        ----------
+        name : str
+            Identifier used in charge queries (``calibration=name``).
+        law : {"condenser", "linear", "pp-condenser"}
+            The charge law.
+        parameters : mapping, optional
+            The law's parameters given directly (``charge_density_C_m2`` in C/m², and ``beta``
+            for ``linear``).
+        reference : mapping, optional
+            Reference experiment(s) to fit the law on the table ``table_id`` instead (keys per
+            law in docs/service.md).
+        conditions : mapping, optional
+            Labels of the experiment: ``relative_humidity`` (0–1), ``temperature_K``,
+            ``source``; recorded, not used in the law.
+        """
+        body = {
+            "name": name,
+            "law": law,
+            "parameters": None if parameters is None else dict(parameters),
+            "reference": None if reference is None else dict(reference),
+            "table_id": table_id,
+            "conditions": None if conditions is None else dict(conditions),
+        }
+        return dict(self._parse_json(self._send(self._req_post("/v1/calibrations", body))))
+
+    def charge_inline(
+        self,
+        *,
+        normal_velocity_m_s: ArrayLike,
+        radius_m: ArrayLike,
+        charge_C: ArrayLike | None = None,
+        radius_b_m: ArrayLike | None = None,
+        charge_b_C: ArrayLike | None = None,
+        spec: Mapping[str, Any] | None = None,
+        table_id: str | None = None,
+        mode: ChargeMode = "mean",
+        seed: int = 0,
+        calibration: str | None = None,
+        wait_s: float | None = None,
+    ) -> dict[str, Any]:
+        """``POST /v1/charge``: a few collisions with their table given inline.
+
+        Give exactly one of ``spec`` (the table is built first when the store lacks it, waiting
+        up to ``wait_s``, capped by the server) and ``table_id``. ``radius_b_m``/``charge_b_C``
+        for a particle-particle table; the other keywords as :meth:`charge`.
+
+        Returns
+        -------
+        dict
+            ``table_id`` and the answer arrays (those of :meth:`charge`, or of
+            :meth:`charge_pair` on a particle-particle table).
+
+        Raises
+        ------
+        BuildTimeoutError
+            The table was still building when the server stopped waiting (HTTP 202).
+        """
+        arrays = {
+            "normal_velocity_m_s": normal_velocity_m_s,
+            "radius_m": radius_m,
+            "charge_C": charge_C,
+            "radius_b_m": radius_b_m,
+            "charge_b_C": charge_b_C,
+        }
+        n = int(np.asarray(normal_velocity_m_s).size)
+        request = self._req_inline_charge(
+            arrays,
+            spec=spec,
+            table_id=table_id,
+            mode=mode,
+            seed=seed,
+            calibration=calibration,
+            wait_s=wait_s,
+        )
+        return self._parse_inline_charge(self._send(request), n=n, wait_s=wait_s)
 
     def local_table(self, table_id: str) -> LocalTable:
         """Download the ``.npz`` once and return an in-process :class:`LocalTable`."""
@@ -1176,9 +1563,10 @@ class AsyncClient(_BaseClient):
         *,
         format: DownloadFormat = "npz",
         archive: Literal["zip", "tar.gz"] = "zip",
+        out_of_range: OutOfRange = "clamp",
     ) -> bytes:
         """The table file; see :meth:`Client.download`."""
-        response = await self._send(self._req_download(table_id, format, archive))
+        response = await self._send(self._req_download(table_id, format, archive, out_of_range))
         self._raise_for_status(response)
         return response.content
 
@@ -1192,11 +1580,12 @@ class AsyncClient(_BaseClient):
         mode: ChargeMode = "mean",
         seed: int = 0,
         binary: bool | None = None,
+        calibration: str | None = None,
     ) -> dict[str, NDArray[np.float64]]:
         """Batched charge query; see :meth:`Client.charge`."""
         u, r, q = _as_batch(normal_velocity_m_s, radius_m, charge_C)
         request, used_binary = self._req_charge(
-            table_id, u, r, q, mode=mode, seed=seed, binary=binary
+            table_id, u, r, q, mode=mode, seed=seed, binary=binary, calibration=calibration
         )
         return self._parse_charge(await self._send(request), n=u.shape[0], binary=used_binary)
 
@@ -1209,6 +1598,7 @@ class AsyncClient(_BaseClient):
         charge_C: float = 0.0,
         mode: ChargeMode = "mean",
         seed: int = 0,
+        calibration: str | None = None,
     ) -> dict[str, float]:
         """One collision; see :meth:`Client.charge_one`."""
         out = await self.charge(
@@ -1219,6 +1609,7 @@ class AsyncClient(_BaseClient):
             mode=mode,
             seed=seed,
             binary=False,
+            calibration=calibration,
         )
         return {key: float(value[0]) for key, value in out.items()}
 
@@ -1243,6 +1634,232 @@ class AsyncClient(_BaseClient):
         )
         n = arrays[0].shape[0]
         return self._parse_charge_pair(await self._send(request), n=n, binary=used_binary)
+
+    async def list_tables(self) -> list[TableInfo]:
+        """``GET /v1/tables``: the tables in the store (ready) and the builds the server knows."""
+        return self._parse_tables(await self._send(self._req_get("/v1/tables")))
+
+    async def metrics(self) -> str:
+        """``GET /metrics``: the Prometheus text exposition of the service."""
+        return self._parse_text(await self._send(self._req_get("/metrics", accept="text/plain")))
+
+    async def materials(self) -> list[dict[str, Any]]:
+        """``GET /v1/materials``: built-in then user-defined materials (``null`` = infinite)."""
+        return list(self._parse_json(await self._send(self._req_get("/v1/materials"))))
+
+    async def material(self, name: str) -> dict[str, Any]:
+        """``GET /v1/materials/{name}``: one material (aliases such as ``steel`` accepted)."""
+        return dict(self._parse_json(await self._send(self._req_named("materials", name))))
+
+    async def define_material(
+        self,
+        name: str,
+        *,
+        youngs_modulus_Pa: float,
+        poisson_ratio: float,
+        density_kg_m3: float,
+        source: str = "",
+    ) -> dict[str, Any]:
+        """``POST /v1/materials``: store a user-defined isotropic linear-elastic material.
+
+        Parameters
+        ----------
+        name : str
+            Identifier used in table specs (``{"material": name}``).
+        youngs_modulus_Pa : float
+            Young's modulus E (Pa).
+        poisson_ratio : float
+            Poisson's ratio ν, −1 < ν < 0.5.
+        density_kg_m3 : float
+            Density (kg/m³).
+        source : str
+            Where the numbers come from.
+        """
+        body = {
+            "name": name,
+            "youngs_modulus_Pa": youngs_modulus_Pa,
+            "poisson_ratio": poisson_ratio,
+            "density_kg_m3": density_kg_m3,
+            "source": source,
+        }
+        return dict(self._parse_json(await self._send(self._req_post("/v1/materials", body))))
+
+    async def roughness_presets(self) -> list[dict[str, Any]]:
+        """``GET /v1/roughness``: built-in then user-defined presets (inline spec form)."""
+        return list(self._parse_json(await self._send(self._req_get("/v1/roughness"))))
+
+    async def roughness(self, name: str) -> dict[str, Any]:
+        """``GET /v1/roughness/{name}``: one roughness preset."""
+        return dict(self._parse_json(await self._send(self._req_named("roughness", name))))
+
+    async def define_roughness(
+        self,
+        name: str,
+        *,
+        ra_m: float,
+        rq_m: float,
+        shape: str | None = None,
+        coverage: float | None = None,
+        aspect_ratio: float | None = None,
+        rms_slope: float | None = None,
+        psd: Mapping[str, Any] | None = None,
+        asperities: Mapping[str, Any] | None = None,
+    ) -> dict[str, Any]:
+        """``POST /v1/roughness``: store roughness descriptors as the preset ``name``.
+
+        The keywords are the inline ``roughness`` block of a table spec (SI units: Ra and Rq
+        in m, the PSD band in rad/m, asperity widths and heights in m), so the ``roughness``
+        block of an analysis passes as ``define_roughness(name, **block)``.
+        """
+        body = {
+            "name": name,
+            "ra_m": ra_m,
+            "rq_m": rq_m,
+            "shape": shape,
+            "coverage": coverage,
+            "aspect_ratio": aspect_ratio,
+            "rms_slope": rms_slope,
+            "psd": None if psd is None else dict(psd),
+            "asperities": None if asperities is None else dict(asperities),
+        }
+        return dict(self._parse_json(await self._send(self._req_post("/v1/roughness", body))))
+
+    async def analyze(
+        self,
+        file: bytes | str | Path,
+        *,
+        filename: str | None = None,
+        spacing_m: float | None = None,
+        name: str | None = None,
+        detrend: str | None = None,
+        degree: int | None = None,
+        profiles: int | None = None,
+        warn_undefined_fraction: float | None = None,
+        max_undefined_fraction: float | None = None,
+    ) -> dict[str, Any]:
+        """``POST /v1/roughness/analyze``: descriptors of a profile CSV or instrument file.
+
+        Parameters
+        ----------
+        file : bytes or path
+            The file's bytes (then ``filename`` names its type, default ``profile.csv``) or
+            its path.
+        spacing_m : float, optional
+            Sampling step (m) of a one-column profile.
+        name : str, optional
+            Also store the result as this roughness preset.
+        detrend, degree, profiles, warn_undefined_fraction, max_undefined_fraction
+            As the form fields of the endpoint (``/openapi.json``).
+        """
+        form = {
+            "spacing_m": spacing_m,
+            "name": name,
+            "detrend": detrend,
+            "degree": degree,
+            "profiles": profiles,
+            "warn_undefined_fraction": warn_undefined_fraction,
+            "max_undefined_fraction": max_undefined_fraction,
+        }
+        request = self._req_analyze(file, filename=filename, form=form)
+        return dict(self._parse_json(await self._send(request)))
+
+    async def calibrations(self) -> list[dict[str, Any]]:
+        """``GET /v1/calibrations``: every stored calibration."""
+        return list(self._parse_json(await self._send(self._req_get("/v1/calibrations"))))
+
+    async def calibration(self, name: str) -> dict[str, Any]:
+        """``GET /v1/calibrations/{name}``: one stored calibration (what
+        :meth:`LocalTable.charge` takes as ``calibration``)."""
+        return dict(self._parse_json(await self._send(self._req_named("calibrations", name))))
+
+    async def define_calibration(
+        self,
+        name: str,
+        *,
+        law: ChargeLawName,
+        parameters: Mapping[str, float] | None = None,
+        reference: Mapping[str, float] | None = None,
+        table_id: str | None = None,
+        conditions: Mapping[str, Any] | None = None,
+    ) -> dict[str, Any]:
+        """``POST /v1/calibrations``: store a calibration of a charge law.
+
+        Parameters
+        ----------
+        name : str
+            Identifier used in charge queries (``calibration=name``).
+        law : {"condenser", "linear", "pp-condenser"}
+            The charge law.
+        parameters : mapping, optional
+            The law's parameters given directly (``charge_density_C_m2`` in C/m², and ``beta``
+            for ``linear``).
+        reference : mapping, optional
+            Reference experiment(s) to fit the law on the table ``table_id`` instead (keys per
+            law in docs/service.md).
+        conditions : mapping, optional
+            Labels of the experiment: ``relative_humidity`` (0–1), ``temperature_K``,
+            ``source``; recorded, not used in the law.
+        """
+        body = {
+            "name": name,
+            "law": law,
+            "parameters": None if parameters is None else dict(parameters),
+            "reference": None if reference is None else dict(reference),
+            "table_id": table_id,
+            "conditions": None if conditions is None else dict(conditions),
+        }
+        return dict(self._parse_json(await self._send(self._req_post("/v1/calibrations", body))))
+
+    async def charge_inline(
+        self,
+        *,
+        normal_velocity_m_s: ArrayLike,
+        radius_m: ArrayLike,
+        charge_C: ArrayLike | None = None,
+        radius_b_m: ArrayLike | None = None,
+        charge_b_C: ArrayLike | None = None,
+        spec: Mapping[str, Any] | None = None,
+        table_id: str | None = None,
+        mode: ChargeMode = "mean",
+        seed: int = 0,
+        calibration: str | None = None,
+        wait_s: float | None = None,
+    ) -> dict[str, Any]:
+        """``POST /v1/charge``: a few collisions with their table given inline.
+
+        Give exactly one of ``spec`` (the table is built first when the store lacks it, waiting
+        up to ``wait_s``, capped by the server) and ``table_id``. ``radius_b_m``/``charge_b_C``
+        for a particle-particle table; the other keywords as :meth:`charge`.
+
+        Returns
+        -------
+        dict
+            ``table_id`` and the answer arrays (those of :meth:`charge`, or of
+            :meth:`charge_pair` on a particle-particle table).
+
+        Raises
+        ------
+        BuildTimeoutError
+            The table was still building when the server stopped waiting (HTTP 202).
+        """
+        arrays = {
+            "normal_velocity_m_s": normal_velocity_m_s,
+            "radius_m": radius_m,
+            "charge_C": charge_C,
+            "radius_b_m": radius_b_m,
+            "charge_b_C": charge_b_C,
+        }
+        n = int(np.asarray(normal_velocity_m_s).size)
+        request = self._req_inline_charge(
+            arrays,
+            spec=spec,
+            table_id=table_id,
+            mode=mode,
+            seed=seed,
+            calibration=calibration,
+            wait_s=wait_s,
+        )
+        return self._parse_inline_charge(await self._send(request), n=n, wait_s=wait_s)
 
     async def local_table(self, table_id: str) -> LocalTable:
         """Download the ``.npz`` once and return an in-process :class:`LocalTable`."""
