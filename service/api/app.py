@@ -415,18 +415,22 @@ def create_app(
 
 
 def _install_openapi(app: FastAPI, settings: Settings, limits: Any) -> None:
-    """Serve :func:`roughcharge.service.api.openapi.truthful_openapi` (limits, error model)."""
+    """Serve :func:`roughcharge.service.api.openapi.truthful_openapi` (limits, error model) with
+    the worked examples of :mod:`roughcharge.service.api.examples`."""
+    from roughcharge.service.api.examples import add_examples
     from roughcharge.service.api.openapi import truthful_openapi
 
     generate = app.openapi
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
-            app.openapi_schema = truthful_openapi(
-                generate(),
-                max_batch=settings.max_batch,
-                limits=limits,
-                error_schema=ErrorModel.model_json_schema(),
+            app.openapi_schema = add_examples(
+                truthful_openapi(
+                    generate(),
+                    max_batch=settings.max_batch,
+                    limits=limits,
+                    error_schema=ErrorModel.model_json_schema(),
+                )
             )
         return app.openapi_schema
 
