@@ -1,6 +1,7 @@
 """The roughcharge REST service: ``create_app(settings) -> FastAPI``.
 
-Endpoints (v1; OpenAPI at ``/openapi.json``, docs at ``/docs``): ``/health``, ``/metrics``,
+Endpoints (v1; OpenAPI at ``/openapi.json``, Swagger UI at ``/docs`` and ReDoc at ``/redoc``
+from installed assets, no CDN): ``/health``, ``/metrics``,
 ``/v1/materials``, ``/v1/roughness`` (+ ``/analyze``), ``/v1/tables`` (build, status,
 download, per-collision charge), ``/v1/charge`` (inline convenience). See README.md.
 
@@ -31,6 +32,7 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, RedirectResponse, Response
+from fastapi_offline import FastAPIOffline
 from pydantic import BaseModel, ConfigDict, ValidationError
 from roughcharge.core import MODEL_VERSION
 from roughcharge.core.exceptions import (
@@ -391,12 +393,16 @@ def create_app(
         if dask_mapper is not None:
             dask_mapper.close()
 
-    app = FastAPI(
+    # Swagger UI (/docs) and ReDoc (/redoc) from the assets fastapi-offline installs, served
+    # under /static-offline-docs: no CDN, so the pages work on an offline cluster; no online
+    # validator badge either (validatorUrl null)
+    app = FastAPIOffline(
         title="roughcharge",
         version=MODEL_VERSION,
         summary="Triboelectric charge of rough particles at wall impacts, as lookup tables "
         "and per-collision queries for CFD-DEM codes.",
         lifespan=lifespan,
+        swagger_ui_parameters={"validatorUrl": None, "tryItOutEnabled": True},
     )
     app.state.rc = state
     _install_error_handlers(app)
