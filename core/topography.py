@@ -73,7 +73,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import optimize, special
 
 from .exceptions import ParameterError, TopographyError, check_positive
-from .roughness import AsperityStatistics, PowerSpectrum, Roughness
+from .roughness import ASPERITY_SIZE_RANGE_M, AsperityStatistics, PowerSpectrum, Roughness
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -435,14 +435,34 @@ def _make_roughness(
     notes: str,
 ) -> Roughness:
     """The :class:`Roughness` of measured descriptors (rule in
-    :meth:`TopographyDescriptors.to_roughness`)."""
+    :meth:`TopographyDescriptors.to_roughness`).
+
+    Excursions lower (or narrower) than the smallest asperity size a reconstruction takes,
+    ``ASPERITY_SIZE_RANGE_M[0]`` (1 nm: below the height resolution of the profilometers and
+    optical scanners that measure such surfaces, i.e. noise crossings of the mean line), are
+    left out of the reconstruction's asperity statistics; the notes give their number.
+    """
     asp = asperities
     if asp.count < 2:
         raise TopographyError(
             f"asperities: {asp.count} complete upward excursion(s) found; the "
             "reconstruction needs at least 2 (use a longer scan)"
         )
-    ql = 2.0 * math.pi / float(np.mean(asp.widths_m))
+    smallest = ASPERITY_SIZE_RANGE_M[0]
+    keep = (np.asarray(asp.heights_m) >= smallest) & (np.asarray(asp.widths_m) >= smallest)
+    widths = np.asarray(asp.widths_m)[keep]
+    heights = np.asarray(asp.heights_m)[keep]
+    if widths.size < 2:
+        raise TopographyError(
+            f"asperities: {widths.size} of {asp.count} excursion(s) are at least "
+            f"{smallest:g} m high and wide; the reconstruction needs at least 2"
+        )
+    if widths.size < asp.count:
+        notes += (
+            f"; {asp.count - widths.size} excursion(s) lower than {smallest:g} m left out "
+            "(noise crossings)"
+        )
+    ql = 2.0 * math.pi / float(np.mean(widths))
     ql = min(max(ql, psd.q_min_m_inv), 0.5 * psd.q_max_m_inv)
     spectrum = PowerSpectrum(
         hurst=psd.hurst,
@@ -451,8 +471,8 @@ def _make_roughness(
         micro_q_min_m_inv=ql,
     )
     stats = AsperityStatistics(
-        widths_m=tuple(float(w) for w in asp.widths_m),
-        heights_m=tuple(float(h) for h in asp.heights_m),
+        widths_m=tuple(float(w) for w in widths),
+        heights_m=tuple(float(h) for h in heights),
         number_density_m2=asp.number_density_m2,
     )
     return Roughness(

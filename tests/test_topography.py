@@ -462,7 +462,7 @@ def test_csv_one_column_and_errors(tmp_path: Path) -> None:
     with pytest.raises(ParameterError, match="file"):
         load_topography(tmp_path / "missing.csv", 1e-6)
     with pytest.raises(ParameterError, match="z_m"):
-        analyze_bytes(b"1\nnan\n" + b"0.5\n" * 70, "p.csv", 1e-6)
+        analyze_bytes(b"1\ninf\n" + b"0.5\n" * 70, "p.csv", 1e-6)
 
 
 def test_x3p_map_roundtrip(tmp_path: Path) -> None:
@@ -549,8 +549,9 @@ def test_json_summary_and_full() -> None:
     d = profile_descriptors(z, dx)
     out = descriptors_to_json(d, name="n")
     assert REQUIRED_KEYS <= out.keys()
-    text = json.dumps(out, allow_nan=False)
-    assert "widths_m" not in text
+    json.dumps(out, allow_nan=False)
+    assert "widths_m" not in out["asperities"]  # summarised; the roughness block has them all
+    assert len(out["roughness"]["asperities"]["widths_m"]) == d.asperities.count
     assert out["psd"]["band"]["q_min_m_inv"] == d.psd.q_min_m_inv
     assert out["asperities"]["count"] == d.asperities.count
     assert out["asperities"]["width_m"]["mean"] == approx(np.mean(d.asperities.widths_m))
@@ -613,7 +614,7 @@ def test_cli_bad_input_exits_2(
     }
     files["one"].write_text("\n".join(f"{v:.17g}" for v in z))
     files["two"].write_text("\n".join(f"{i * dx:.17g},{v:.17g}" for i, v in enumerate(z)))
-    files["nan"].write_text("\n".join(f"{v:.17g}" for v in z) + "\nnan\n")
+    files["nan"].write_text("\n".join(f"{v:.17g}" for v in z) + "\n-inf\n")
     files["flat"].write_text("1e-6\n" * 100)
     files["uneven"].write_text(
         "\n".join(f"{(i * dx) ** 1.01:.17g},{v:.17g}" for i, v in enumerate(z))

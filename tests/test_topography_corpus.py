@@ -324,7 +324,7 @@ def test_paper_profiles_on_the_cap(corpus: list[CorpusFile]) -> None:
     assert prof["psd"]["region"]["kind"].startswith("averaged spectrum of 5 slices")
     rough = prof["roughness"]
     assert rough is not None and rough["rq_m"] == approx(prof["mean"]["rq_m"])
-    assert rough["asperities"]["count"] == prof["asperities"]["count"] >= 2
+    assert len(rough["asperities"]["widths_m"]) == prof["asperities"]["count"] >= 2
 
 
 def test_refuse_and_override_many_undefined(tmp_path: Path) -> None:

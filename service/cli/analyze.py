@@ -1,16 +1,21 @@
 """``roughcharge analyze FILE``: topography descriptors of a measured profile or height map.
 
 Prints one JSON object (keys ``ra_m, rq_m, rms_slope, psd, asperities, form, undefined``, ...
-as :func:`roughcharge.service.pipeline.topography_io.analyze_loaded`); arrays are summarised
-unless ``--full``. Statistics use the measured points only; ``--profiles N`` adds the paper's
-procedure (sphere removed, N 1D slices through the top, mean ± std, a roughness preset).
+as :func:`roughcharge.service.pipeline.topography_io.analyze_loaded`; every key is explained in
+docs/topography.md); arrays are summarised unless ``--full``. Its ``roughness`` block is the
+inline roughness of a table spec, named: ``build-table``, ``POST /v1/tables`` and
+``POST /v1/roughness`` take it as is. Statistics use the measured points only; ``--profiles N``
+adds the paper's procedure (sphere removed, N 1D slices through the top, mean ± std, a
+roughness preset).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
+from pathlib import Path
 from typing import Any
 
 from roughcharge.core.exceptions import ParameterError
@@ -57,7 +62,12 @@ def register(sub: Any) -> None:
         metavar="DX",
         help="grid spacing in m (one-column CSV, or files without a pixel size)",
     )
-    p.add_argument("--name", default="", help="name of the resulting roughness")
+    p.add_argument(
+        "--name",
+        default="",
+        help="name of the resulting roughness (default: the file name's stem, made a valid "
+        "preset name)",
+    )
     p.add_argument(
         "--unit", default=None, help="length unit of the numbers in a file that states none (um)"
     )
@@ -114,13 +124,21 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
+def default_name(path: str) -> str:
+    """A preset name (``[A-Za-z0-9][A-Za-z0-9._+-]{0,63}``) from a file's stem:
+    ``"PE scan #3.vk4"`` → ``"PE-scan-3"``."""
+    stem = re.sub(r"[^A-Za-z0-9._+-]+", "-", Path(path).stem).strip("-")
+    stem = re.sub(r"^[^A-Za-z0-9]+", "", stem)[:64].rstrip("-")
+    return stem or "measured"
+
+
 def run(args: argparse.Namespace) -> int:
     """Analyse ``args.file`` and print one JSON object on stdout; exit status 0."""
     try:
         result = analyze_file(
             args.file,
             args.spacing_m,
-            name=args.name,
+            name=args.name or default_name(args.file),
             unit=args.unit,
             fmt=args.fmt,
             full=args.full,

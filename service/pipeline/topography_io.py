@@ -8,7 +8,9 @@ Formats
 * ``.csv`` / ``.tsv`` (or ``fmt="csv"``): a 1D profile, comma-, semicolon-, tab- or
   space-separated, optional non-numeric header line, ``#`` comments. Two columns
   ``x_m, z_m`` (x uniformly spaced, checked to 0.1 % of the spacing) or one column ``z_m``
-  together with ``spacing_m``. SI metres.
+  together with ``spacing_m``. SI metres. A height ``nan`` (any case) or an empty height
+  cell (``x_m,`` with nothing after the comma) is an undefined point, as a masked pixel of
+  an instrument file (below); x must always be given.
 * Anything else (or ``fmt="instrument"``): read by SurfaceTopography's ``open_topography``
   (Keyence .vk4/.vk6, .x3p, .sur, .opd, .asc/.txt matrices, xyz, ...; the optional
   ``topography`` extra). Line scans become profiles, maps become ``(ny, nx)`` height maps
@@ -230,7 +232,7 @@ def parse_profile_csv(text: str, spacing_m: float | None = None) -> LoadedTopogr
         else:
             fields = line.split()
         rows.append((lineno, fields))
-    if rows and not all(_is_number(f) for f in rows[0][1]):
+    if rows and not all(_is_number(f) or not f for f in rows[0][1]):
         rows = rows[1:]  # header line such as "x_m,z_m"
     if not rows:
         raise ParameterError("file", "contains no numeric rows")
@@ -245,18 +247,19 @@ def parse_profile_csv(text: str, spacing_m: float | None = None) -> LoadedTopogr
             raise ParameterError(
                 "file", f"line {lineno}: expected {ncol} column(s), got {len(fields)}"
             )
-        try:
-            values[k] = [float(f) for f in fields]
+        try:  # an empty height cell is an undefined point (NaN), as a "nan" one
+            values[k] = [float(f) if f or i < ncol - 1 else math.nan for i, f in enumerate(fields)]
         except ValueError:
             raise ParameterError("file", f"line {lineno}: not a number: {fields!r}") from None
-    bad = ~np.isfinite(values[:, -1])
-    if bad.any():  # CSV profiles have no undefined points: a NaN is an error
+    bad = np.isinf(values[:, -1])
+    if bad.any():  # undefined points are NaN or empty; an infinite height is an error
         k = int(np.argmax(bad))
         raise ParameterError("z_m", f"must be finite, got {values[k, -1]} (line {rows[k][0]})", k)
+    undefined = int(np.count_nonzero(np.isnan(values[:, -1])))
     if ncol == 1:
         if spacing_m is None:
             raise ParameterError("spacing_m", "is required for a one-column (z_m) profile")
-        return LoadedTopography(values[:, 0], (float(spacing_m),), "csv")
+        return LoadedTopography(values[:, 0], (float(spacing_m),), "csv", 0, undefined)
     if spacing_m is not None:
         raise ParameterError(
             "spacing_m", "must not be given for a two-column file (x_m is in the file)"
@@ -276,7 +279,7 @@ def parse_profile_csv(text: str, spacing_m: float | None = None) -> LoadedTopogr
             f"spacing {dx:.6g} m); resample the profile first",
             worst + 1,
         )
-    return LoadedTopography(values[:, 1], (dx,), "csv")
+    return LoadedTopography(values[:, 1], (dx,), "csv", 0, undefined)
 
 
 # ---------------------------------------------------------------------------
@@ -545,23 +548,36 @@ def _roughness_json(make: Any, name: str, out: dict[str, Any]) -> None:
         out["roughness_error"] = str(exc)
         return
     assert rough.psd is not None and rough.asperities is not None
-    out["roughness"] = {
-        "name": rough.name,
-        "ra_m": rough.ra_m,
-        "rq_m": rough.rq_m,
-        "shape": rough.shape,
-        "rms_slope": rough.rms_slope,
-        "psd": {
-            "hurst": rough.psd.hurst,
-            "q_min_m_inv": rough.psd.q_min_m_inv,
-            "q_max_m_inv": rough.psd.q_max_m_inv,
-            "micro_q_min_m_inv": rough.psd.micro_q_min_m_inv,
-        },
-        "asperities": {
-            "count": len(rough.asperities.widths_m),
-            "number_density_m2": rough.asperities.number_density_m2,
-        },
+    psd = {
+        "hurst": rough.psd.hurst,
+        "q_min_m_inv": rough.psd.q_min_m_inv,
+        "q_max_m_inv": rough.psd.q_max_m_inv,
+        "micro_q_min_m_inv": rough.psd.micro_q_min_m_inv,
     }
+    if rough.psd.magnification is not None:
+        psd["magnification"] = rough.psd.magnification
+    block: dict[str, Any] = {"name": rough.name} if rough.name else {}
+    # the inline roughness of a table spec, as is: `build-table`, POST /v1/tables and (with a
+    # name) POST /v1/roughness take it unchanged; the asperity widths and heights are the
+    # reconstruction's input, so they are always given in full
+    block.update(
+        {
+            "ra_m": rough.ra_m,
+            "rq_m": rough.rq_m,
+            "shape": rough.shape,
+            "coverage": rough.coverage,
+            "rms_slope": rough.rms_slope,
+            "psd": psd,
+            "asperities": {
+                "widths_m": [float(w) for w in rough.asperities.widths_m],
+                "heights_m": None
+                if rough.asperities.heights_m is None
+                else [float(h) for h in rough.asperities.heights_m],
+                "number_density_m2": rough.asperities.number_density_m2,
+            },
+        }
+    )
+    out["roughness"] = block
 
 
 def descriptors_to_json(

@@ -297,12 +297,7 @@ async def analyze(
                 "cannot make a roughness preset from this topography: "
                 + str(source.get("roughness_error", "unknown reason")),
             )
-        preset = {k: rough.get(k) for k in ("ra_m", "rq_m", "shape", "rms_slope", "psd")}
-        preset["asperities"] = {
-            "widths_m": source["asperities"]["widths_m"],
-            "heights_m": source["asperities"]["heights_m"],
-            "number_density_m2": source["asperities"].get("number_density_m2"),
-        }
+        preset = {k: v for k, v in rough.items() if k != "name"}  # the spec's inline form
         for block in (result, result.get("profiles")):
             if block is None:
                 continue
