@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import copy
 import functools
-import math
 from typing import Any
 
 WALL_SPEC: dict[str, Any] = {
@@ -77,16 +76,20 @@ CALIBRATION_NAMES = {
 }
 
 
-def profile_csv() -> str:
-    """A 1024-point line profile (x_m, z_m) of two superposed waves, 0.5 µm apart, Rq ≈ 0.6 µm:
-    the CSV form ``POST /v1/roughness/analyze`` and ``roughcharge analyze`` read."""
-    lines = ["x_m,z_m"]
-    for i in range(1024):
-        x = i * 0.5e-6
-        z = 0.8e-6 * math.sin(2 * math.pi * x / 40e-6) + 0.25e-6 * math.sin(
-            2 * math.pi * x / 7.3e-6 + 1.0
-        )
-        lines.append(f"{x:.6g},{z:.6g}")
+def profile_csv(n: int = 1024, spacing_m: float = 0.5e-6, hurst: float = 0.7) -> str:
+    """A line profile (CSV x_m, z_m): a self-affine random profile (1D spectrum ∝ q^-(1+2H),
+    numpy's generator seeded 0, rms 1 µm), ``n`` points ``spacing_m`` apart, the CSV form that
+    ``POST /v1/roughness/analyze`` and ``roughcharge analyze`` read."""
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    m = 4 * n  # a window of a 4x longer periodic profile: not periodic itself
+    q = 2 * np.pi * np.fft.rfftfreq(m, d=spacing_m)
+    amplitude = np.zeros_like(q)
+    amplitude[1:] = q[1:] ** (-(1 + 2 * hurst) / 2)
+    z = np.fft.irfft(amplitude * (rng.normal(size=q.size) + 1j * rng.normal(size=q.size)), n=m)
+    z = 1e-6 * z[:n] / np.std(z[:n])
+    lines = ["x_m,z_m"] + [f"{i * spacing_m:.6g},{v:.5e}" for i, v in enumerate(z)]
     return "\n".join(lines) + "\n"
 
 
