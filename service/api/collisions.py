@@ -18,6 +18,7 @@ import math
 from typing import Any
 
 import numpy as np
+from fastapi import HTTPException
 from fastapi.concurrency import run_in_threadpool
 from roughcharge.core import interp_kernels, wire
 from roughcharge.core.charging import (
@@ -225,6 +226,70 @@ def _table_area(arrays: Any, ref: dict[str, Any], pair: bool) -> float:
         out_of_range="error",
     )
     return float(interp2(r, u)["A"])
+
+
+PARAMETER_KEYS: dict[str, tuple[str, ...]] = {
+    "condenser": ("charge_density_C_m2",),
+    "linear": ("charge_density_C_m2", "beta"),
+    "pp-condenser": ("charge_density_C_m2",),
+}
+"""The ``parameters`` of each law (:func:`roughcharge.core.charging.charge_law_from_dict`)."""
+
+REFERENCE_KEYS: dict[str, tuple[str, ...]] = {
+    "condenser": ("velocity_m_s", "radius_m", "saturation_charge_C"),
+    "linear": (
+        "velocity_m_s",
+        "radius_m",
+        "uncharged_impact_charge_C",
+        "charge_C",
+        "impact_charge_C",
+    ),
+    "pp-condenser": ("velocity_m_s", "radius_m", "radius_b_m", "impact_charge_C"),
+}
+"""The ``reference`` keys of each law (:func:`calibrate_law`)."""
+
+
+def check_calibration_keys(
+    law: str, *, parameters: dict[str, Any] | None, reference: dict[str, Any] | None
+) -> None:
+    """One 422 naming every missing and every unknown key of ``parameters`` / ``reference``.
+
+    Raises
+    ------
+    fastapi.HTTPException
+        422 with ``detail`` (all problems in one line), ``field`` (the first block at fault)
+        and ``errors`` (one entry per key: ``loc``, ``msg``, ``type``).
+    """
+    errors: list[dict[str, Any]] = []
+    parts: list[str] = []
+    for block, given, table in (
+        ("parameters", parameters, PARAMETER_KEYS),
+        ("reference", reference, REFERENCE_KEYS),
+    ):
+        if given is None or law not in table:
+            continue
+        wanted = table[law]
+        missing = [k for k in wanted if k not in given]
+        unknown = sorted(k for k in given if k not in wanted)
+        errors += [
+            {"loc": [block, k], "msg": f"required by law {law!r}", "type": "missing"}
+            for k in missing
+        ]
+        errors += [
+            {"loc": [block, k], "msg": f"not a key of law {law!r}", "type": "extra_forbidden"}
+            for k in unknown
+        ]
+        if missing:
+            parts.append(f"{block} lacks {', '.join(missing)}")
+        if unknown:
+            parts.append(f"{block} has unknown {', '.join(unknown)}")
+        if missing or unknown:
+            parts[-1] += f" (law {law!r} takes {block} {', '.join(wanted)})"
+    if errors:
+        raise HTTPException(
+            422,
+            detail={"detail": "; ".join(parts), "field": errors[0]["loc"][0], "errors": errors},
+        )
 
 
 def calibrate_law(law_name: str, reference: dict[str, Any], arrays: Any) -> Any:

@@ -18,7 +18,12 @@ from fastapi import APIRouter, HTTPException
 from pydantic import BaseModel, ConfigDict, Field
 from roughcharge.core.charging import Calibration, charge_law_from_dict
 from roughcharge.core.exceptions import ParameterError
-from roughcharge.service.api.collisions import KIND, calibrate_law, calibration_from_doc
+from roughcharge.service.api.collisions import (
+    KIND,
+    calibrate_law,
+    calibration_from_doc,
+    check_calibration_keys,
+)
 from roughcharge.service.api.deps import NAME_PATTERN, StateDep, WriteAuth
 from roughcharge.service.api.tables import ready_table
 
@@ -26,12 +31,15 @@ router = APIRouter(prefix="/v1/calibrations", tags=["calibrations"])
 
 
 class Conditions(BaseModel):
-    """Conditions of the calibration experiment."""
+    """Conditions of the calibration experiment: labels stored with the calibration (so that
+    one is kept per environment), not inputs of the charge law."""
 
     model_config = ConfigDict(extra="forbid")
 
-    relative_humidity: float | None = Field(None, description="relative humidity in [0, 1]")
-    temperature_K: float | None = Field(None, description="temperature (K), > 0")
+    relative_humidity: float | None = Field(
+        None, description="relative humidity in [0, 1] (a label)"
+    )
+    temperature_K: float | None = Field(None, description="temperature (K), > 0 (a label)")
     source: str = Field("", max_length=2000, description="where the numbers come from")
 
 
@@ -46,10 +54,16 @@ class CalibrationIn(BaseModel):
         None, description="charge_density_C_m2 (C/m²), and beta for 'linear'"
     )
     reference: dict[str, float] | None = Field(
-        None, description="reference experiment(s) (see roughcharge.service.api.collisions)"
+        None,
+        description="reference experiment(s) to fit the law on table_id: condenser "
+        "velocity_m_s, radius_m, saturation_charge_C; linear velocity_m_s, radius_m, "
+        "uncharged_impact_charge_C, charge_C, impact_charge_C; pp-condenser velocity_m_s, "
+        "radius_m, radius_b_m, impact_charge_C (SI: m/s, m, C)",
     )
     table_id: str | None = Field(None, description="table whose contact mechanics fit the law")
-    conditions: Conditions = Field(default_factory=Conditions)
+    conditions: Conditions = Field(
+        default_factory=Conditions, description="labels of the experiment (not used in the law)"
+    )
 
 
 class CalibrationOut(BaseModel):
@@ -105,6 +119,7 @@ async def post_calibration(
     """Validate (or fit) and persist a calibration (replaces one of the same name)."""
     if (body.parameters is None) == (body.reference is None):
         raise ParameterError("parameters", "give exactly one of 'parameters' and 'reference'")
+    check_calibration_keys(body.law, parameters=body.parameters, reference=body.reference)
     if body.parameters is not None:
         law = charge_law_from_dict(body.law, dict(body.parameters))
     else:
