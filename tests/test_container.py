@@ -68,7 +68,7 @@ pytestmark = [pytest.mark.docker, pytest.mark.slow]
 def _unavailable(reason: str) -> None:
     if IN_CI:
         pytest.fail(f"{reason} (CI requires it: run .ci/install-docker.sh)")
-    pytest.skip(reason)
+    pytest.skip(f"{reason}; run .ci/install-docker.sh (as root) to enable")
 
 
 def docker(

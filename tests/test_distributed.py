@@ -21,7 +21,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-distributed = pytest.importorskip("distributed")
+distributed = pytest.importorskip(
+    "distributed", reason="dask.distributed not installed: pip install -e '.[distributed]'"
+)
 
 from roughcharge.core.ensemble import build_ensemble, default_batches  # noqa: E402
 from roughcharge.core.exceptions import MissingExtraError, ParameterError  # noqa: E402

@@ -504,7 +504,7 @@ def compose_violations(doc: dict[str, Any], dockerfile: str) -> list[str]:
 
 
 def _compose() -> dict[str, Any]:
-    yaml = pytest.importorskip("yaml")
+    yaml = pytest.importorskip("yaml", reason="PyYAML not installed: pip install -e '.[docs]'")
     doc = yaml.safe_load(COMPOSE.read_text())
     assert isinstance(doc, dict)
     return doc
@@ -799,7 +799,9 @@ def test_compose_deployment_builds_identical_tables(
     replay: Replay, tmp_path: Path, free_port: Callable[[], int]
 ) -> None:
     """compose.yaml replayed: scheduler + worker + 2 api replicas on one store."""
-    pytest.importorskip("distributed")
+    pytest.importorskip(
+        "distributed", reason="dask.distributed not installed: pip install -e '.[distributed]'"
+    )
     from roughcharge.service.pipeline.builder import build_table
     from roughcharge.service.pipeline.tablefile import table_to_npz_bytes
 

@@ -163,7 +163,7 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses /proc")
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="uses /proc (Linux only)")
 def test_kill_9_mid_build_leaves_nothing_and_rebuilds(
     tmp_path: Path, live_server: Callable[..., LiveServer]
 ) -> None:

@@ -38,6 +38,7 @@ SPEC: dict[str, Any] = {
     },
 }
 ONE = {"normal_velocity_m_s": [1.0], "radius_m": [3e-4]}
+FSSPEC_MISSING = "fsspec not installed: pip install -e '.[distributed]' (dask brings it)"
 
 
 def _blocked_builds(monkeypatch: pytest.MonkeyPatch) -> threading.Event:
@@ -234,14 +235,14 @@ def test_missing_optional_extra_is_501_naming_the_extra(
 
 
 def test_both_stores_implement_the_protocol(tmp_path: Path) -> None:
-    pytest.importorskip("fsspec")
+    pytest.importorskip("fsspec", reason=FSSPEC_MISSING)
     local = TableStore(tmp_path)
     remote = FsspecTableStore(f"memory://rc-{uuid.uuid4().hex}")
     assert isinstance(local, Store) and isinstance(remote, Store)
 
 
 def test_app_serves_from_an_fsspec_store_url(tmp_path: Path) -> None:
-    pytest.importorskip("fsspec")
+    pytest.importorskip("fsspec", reason=FSSPEC_MISSING)
     url = f"memory://rc-{uuid.uuid4().hex}"
     local_dir = tmp_path / "unused"
     app = create_app(Settings(store=local_dir, store_url=url, workers=0))

@@ -270,7 +270,9 @@ def test_atomic_write_bytes_replaces_whole_file(tmp_path: Path) -> None:
 
 
 def test_fsspec_url_store() -> None:
-    pytest.importorskip("fsspec")
+    pytest.importorskip(
+        "fsspec", reason="fsspec not installed: pip install -e '.[distributed]' (dask brings it)"
+    )
     store = open_store("memory://roughcharge-test-store")
     table = _fake_table(3)
     store.put(table)

@@ -50,7 +50,7 @@ def _surface_topography():  # type: ignore[no-untyped-def]
     except ImportError:
         if os.environ.get("CI"):
             raise
-        pytest.skip("SurfaceTopography (extra 'topography') not installed")
+        pytest.skip("SurfaceTopography not installed: pip install -e '.[topography]'")
     return SurfaceTopography
 
 

@@ -76,7 +76,7 @@ def driver(tmp_path_factory: pytest.TempPathFactory) -> Path:
     if gxx is None:
         if os.environ.get("CI"):
             pytest.fail("CI: g++ not found (.ci/install-openfoam.sh installs it)")
-        pytest.skip("g++ not found")
+        pytest.skip("g++ not found: run .ci/install-openfoam.sh (or apt-get install g++)")
     d = tmp_path_factory.mktemp("wire_cpp")
     (d / "driver.cpp").write_text(DRIVER)
     exe = d / "driver"

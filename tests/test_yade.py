@@ -34,7 +34,7 @@ def _require_yade() -> str:
     if YADE is None:
         if os.environ.get("CI"):
             pytest.fail("yade is not installed (CI must run .ci/install-yade.sh)")
-        pytest.skip("yade is not installed")
+        pytest.skip("yade is not installed: run .ci/install-yade.sh")
     return YADE
 
 
