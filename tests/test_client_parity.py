@@ -38,6 +38,7 @@ OPERATIONS: dict[tuple[str, str], tuple[tuple[str, ...], str | None]] = {
     ("post", "/v1/tables"): (("build_table",), "spec"),
     ("get", "/v1/tables/{table_id}"): (("table_status",), None),
     ("get", "/v1/tables/{table_id}/download"): (("download",), None),
+    ("get", "/v1/tables/{table_id}/figure"): (("figure",), None),
     ("post", "/v1/tables/{table_id}/charge"): (("charge", "charge_pair"), None),
     ("post", "/v1/charge"): (("charge_inline",), None),
     ("get", "/v1/materials"): (("materials",), None),

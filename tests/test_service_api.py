@@ -90,8 +90,8 @@ def table_arrays(client: TestClient, table_id: str) -> dict[str, Any]:
 def test_health_docs_openapi_and_root(client: TestClient) -> None:
     r = client.get("/health")
     assert r.status_code == 200 and r.json()["status"] == "ok"
-    r = client.get("/", follow_redirects=False)
-    assert r.status_code in (302, 307) and r.headers["location"] == "/docs"
+    r = client.get("/", follow_redirects=False)  # the tables page, linking the API docs
+    assert r.status_code == 200 and 'href="/docs"' in r.text
     assert client.get("/docs").status_code == 200
     paths = client.get("/openapi.json").json()["paths"]
     for p in (

@@ -86,6 +86,8 @@ __version__ = _package_version()
 
 #: Download formats the service offers (``GET /v1/tables/{id}/download?format=...``).
 DownloadFormat = Literal["npz", "json", "csv", "openfoam", "rctable"]
+#: Figure formats (``GET /v1/tables/{id}/figure?format=...``).
+FigureFormat = Literal["svg", "png"]
 #: Out-of-range policy recorded in a ``format="rctable"`` download (the C evaluator's).
 OutOfRange = Literal["clamp", "error", "extrapolate"]
 #: The charge laws of ``/v1/calibrations``.
@@ -1215,6 +1217,22 @@ class Client(_BaseClient):
         n = arrays[0].shape[0]
         return self._parse_charge_pair(self._send(request), n=n, binary=used_binary)
 
+    def figure(self, table_id: str, *, format: FigureFormat = "svg") -> bytes:
+        """``GET /v1/tables/{id}/figure``: the table's curves (real contact area with its
+        ensemble band, charge of an uncharged impact, validity fraction against velocity) as
+        SVG or PNG bytes (the server needs its ``plots`` extra: else :class:`APIError` 501)."""
+        if format not in ("svg", "png"):
+            raise ValueError(f"format must be 'svg' or 'png', got {format!r}")
+        request = _Request(
+            "GET",
+            f"/v1/tables/{_check_id(table_id)}/figure",
+            params={"format": format},
+            headers={"Accept": "*/*"},
+        )
+        response = self._send(request)
+        self._raise_for_status(response)
+        return response.content
+
     def list_tables(self) -> list[TableInfo]:
         """``GET /v1/tables``: the tables in the store (ready) and the builds the server knows."""
         return self._parse_tables(self._send(self._req_get("/v1/tables")))
@@ -1634,6 +1652,22 @@ class AsyncClient(_BaseClient):
         )
         n = arrays[0].shape[0]
         return self._parse_charge_pair(await self._send(request), n=n, binary=used_binary)
+
+    async def figure(self, table_id: str, *, format: FigureFormat = "svg") -> bytes:
+        """``GET /v1/tables/{id}/figure``: the table's curves (real contact area with its
+        ensemble band, charge of an uncharged impact, validity fraction against velocity) as
+        SVG or PNG bytes (the server needs its ``plots`` extra: else :class:`APIError` 501)."""
+        if format not in ("svg", "png"):
+            raise ValueError(f"format must be 'svg' or 'png', got {format!r}")
+        request = _Request(
+            "GET",
+            f"/v1/tables/{_check_id(table_id)}/figure",
+            params={"format": format},
+            headers={"Accept": "*/*"},
+        )
+        response = await self._send(request)
+        self._raise_for_status(response)
+        return response.content
 
     async def list_tables(self) -> list[TableInfo]:
         """``GET /v1/tables``: the tables in the store (ready) and the builds the server knows."""

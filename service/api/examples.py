@@ -257,6 +257,8 @@ def parameter_examples(method: str, path: str, name: str) -> dict[str, dict[str,
         return {
             law: _ex(f"the example {law} calibration", n) for law, n in CALIBRATION_NAMES.items()
         }
+    if name == "format" and path.endswith("/figure"):
+        return {f: _ex(f, f) for f in ("svg", "png")}
     if name == "format":  # csv, openfoam and rctable: particle-wall tables only
         out = {f: _ex(f, f) for f in ("npz", "json")}
         out.update({f"wall-{f}": _ex(f"{f} (particle-wall)", f) for f in _WALL_FORMATS})

@@ -11,9 +11,10 @@ from roughcharge.service.api.routes import (
     metrics,
     roughness,
     tables,
+    ui,
 )
 
-ALL = (charge, tables, health, metrics, materials, roughness, calibrations)
+ALL = (charge, tables, health, metrics, materials, roughness, calibrations, ui)
 """Routers always mounted, hottest first (routes are matched in order); ``echo`` only when
 ``enable_echo`` is set."""
 
@@ -27,4 +28,5 @@ __all__ = [
     "metrics",
     "roughness",
     "tables",
+    "ui",
 ]
