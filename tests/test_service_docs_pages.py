@@ -35,6 +35,7 @@ def test_doc_pages_use_local_assets_only(tmp_path: Path, page: str, marker: str)
             assert len(asset.content) > 100, url
             if url.endswith(".js"):
                 scripts.append(asset.text)
+                assert "https://cdn" not in asset.text, f"{url} fetches from a CDN"
         assert any(marker in text for text in scripts)
         assert "/openapi.json" in urls
         if page == "/docs":

@@ -393,9 +393,9 @@ def create_app(
         if dask_mapper is not None:
             dask_mapper.close()
 
-    # Swagger UI (/docs) and ReDoc (/redoc) from the assets fastapi-offline installs, served
-    # under /static-offline-docs: no CDN, so the pages work on an offline cluster; no online
-    # validator badge either (validatorUrl null)
+    # Swagger UI (/docs) and ReDoc (/redoc, routes.ui) from the assets fastapi-offline installs,
+    # served under /static-offline-docs: no CDN, so the pages work on an offline cluster; no
+    # online validator badge either (validatorUrl null)
     app = FastAPIOffline(
         title="roughcharge",
         version=MODEL_VERSION,
@@ -403,6 +403,7 @@ def create_app(
         "and per-collision queries for CFD-DEM codes.",
         lifespan=lifespan,
         swagger_ui_parameters={"validatorUrl": None, "tryItOutEnabled": True},
+        redoc_url=None,  # served by routes.ui: its bundle loads a logo from a CDN otherwise
     )
     app.state.rc = state
     _install_error_handlers(app)

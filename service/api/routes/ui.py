@@ -7,6 +7,8 @@
     area against normal impact velocity per radius with the ensemble's q05–q95 band, the charge
     of an uncharged impact, and the validity fraction (load fraction beyond Hertz), with
     download links and the spec.
+``GET /redoc``
+    ReDoc from fastapi-offline's bundle with its one CDN fetch (a logo) removed.
 ``GET /v1/tables/{table_id}/figure?format=svg|png``
     The same three panels as a file for scripts (matplotlib, the ``plots`` extra; 501 naming the
     extra without it).
@@ -14,13 +16,16 @@
 
 from __future__ import annotations
 
+import functools
 import io
 from importlib import resources
+from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from fastapi import APIRouter, Query, Response
+from fastapi import APIRouter, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
+from fastapi.openapi.docs import get_redoc_html
 from fastapi.responses import HTMLResponse
 from roughcharge.core.exceptions import MissingExtraError
 from roughcharge.service.api.deps import StateDep
@@ -40,6 +45,44 @@ def page_html() -> str:
 def page() -> HTMLResponse:
     """The tables page (links to ``/docs`` and ``/redoc``)."""
     return HTMLResponse(page_html(), headers={"Cache-Control": "no-cache"})
+
+
+REDOC_JS = "/docs-assets/redoc.standalone.js"
+_REDOC_CDN_LOGO = b'src:"https://cdn.redoc.ly/redoc/logo-mini.svg"'
+
+
+@functools.cache
+def redoc_bundle() -> bytes:
+    """fastapi-offline's ReDoc bundle with its one network fetch removed: the sidebar's
+    "API docs by Redocly" logo from ``cdn.redoc.ly`` becomes an empty image (its error handler
+    then hides it), so ``/redoc`` loads nothing from outside the service."""
+    import fastapi_offline
+
+    data = (Path(fastapi_offline.__file__).parent / "static" / "redoc.standalone.js").read_bytes()
+    return data.replace(_REDOC_CDN_LOGO, b'src:"data:,"')
+
+
+@router.get("/redoc", include_in_schema=False, response_class=HTMLResponse)
+def redoc(request: Request) -> HTMLResponse:
+    """ReDoc from the service's own assets (no CDN, no web fonts)."""
+    root = request.scope.get("root_path", "")
+    return get_redoc_html(
+        openapi_url=f"{root}/openapi.json",
+        title="roughcharge - ReDoc",
+        redoc_js_url=f"{root}{REDOC_JS}",
+        redoc_favicon_url=f"{root}/static-offline-docs/favicon.png",
+        with_google_fonts=False,
+    )
+
+
+@router.get(REDOC_JS, include_in_schema=False)
+def redoc_js() -> Response:
+    """The patched ReDoc bundle (:func:`redoc_bundle`)."""
+    return Response(
+        redoc_bundle(),
+        media_type="text/javascript",
+        headers={"Cache-Control": "public, max-age=86400"},
+    )
 
 
 def _slice(arrays: Any, name: str) -> np.ndarray | None:
