@@ -564,6 +564,7 @@ class LocalTable:
                 f"(pip install roughcharge): {exc}"
             ) from None
         wire = load_wire()
+        keys: tuple[str, ...]
         if len(arrays) == 5:
             u, r, q, rb, qb = arrays
             batch = wire.ChargeBatch(u, r, q, mode, int(seed), rb, qb, "particle-particle", 2)
@@ -732,8 +733,12 @@ class _BaseClient:
             if value is not None
         }
         body.update(mode=mode, seed=int(seed))
-        extra = {"spec": None if spec is None else dict(spec), "table_id": table_id}
-        extra.update(calibration=calibration, wait_s=wait_s)
+        extra: dict[str, Any] = {
+            "spec": None if spec is None else dict(spec),
+            "table_id": table_id,
+            "calibration": calibration,
+            "wait_s": wait_s,
+        }
         body.update({k: v for k, v in extra.items() if v is not None})
         return _Request("POST", "/v1/charge", json_body=body)
 
