@@ -1312,7 +1312,8 @@ class Client(_BaseClient):
 
         The keywords are the inline ``roughness`` block of a table spec (SI units: Ra and Rq
         in m, the PSD band in rad/m, asperity widths and heights in m), so the ``roughness``
-        block of an analysis passes as ``define_roughness(name, **block)``.
+        block of an analysis passes as is: ``define_roughness(**block)`` when it carries its
+        ``name`` (``roughcharge analyze`` names it), else ``define_roughness(**block, name=...)``.
         """
         body = {
             "name": name,
@@ -1748,7 +1749,8 @@ class AsyncClient(_BaseClient):
 
         The keywords are the inline ``roughness`` block of a table spec (SI units: Ra and Rq
         in m, the PSD band in rad/m, asperity widths and heights in m), so the ``roughness``
-        block of an analysis passes as ``define_roughness(name, **block)``.
+        block of an analysis passes as is: ``define_roughness(**block)`` when it carries its
+        ``name`` (``roughcharge analyze`` names it), else ``define_roughness(**block, name=...)``.
         """
         body = {
             "name": name,
