@@ -307,8 +307,9 @@ def test_analyze_a_profile_through_the_client(service: tuple[Any, TestClient, st
         out = rc.analyze(csv.encode(), filename="p.csv", detrend="linear")
         stored = rc.analyze(csv.encode(), filename="p.csv", detrend="linear", name="prof-test")
         assert rc.roughness("prof-test")["rq_m"] == stored["preset"]["rq_m"]
-        again = rc.define_roughness(**out["roughness"], name="prof-again")  # the block as is
-        assert again["rq_m"] == stored["preset"]["rq_m"]
+        assert out["roughness"]["name"] == "p"  # named after the file
+        again = rc.define_roughness(**out["roughness"])  # the block as is
+        assert again["name"] == "p" and again["rq_m"] == stored["preset"]["rq_m"]
     assert out["rq_m"] > out["ra_m"] > 0
     asy = _async(app, lambda arc: arc.analyze(csv.encode(), filename="p.csv", detrend="linear"))
     assert json.dumps(asy, sort_keys=True) == json.dumps(out, sort_keys=True)

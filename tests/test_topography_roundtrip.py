@@ -16,8 +16,7 @@ from roughcharge.core.exceptions import ParameterError
 from roughcharge.service.api.app import create_app
 from roughcharge.service.api.settings import get_settings
 from roughcharge.service.cli import main
-from roughcharge.service.cli.analyze import default_name
-from roughcharge.service.pipeline.topography_io import analyze_bytes, parse_profile_csv
+from roughcharge.service.pipeline.topography_io import analyze_bytes, parse_profile_csv, preset_name
 
 from tests.helpers import wait_ready
 from tests.test_topography import self_affine_profile
@@ -56,7 +55,7 @@ def test_roughness_block_is_accepted_as_is(
     path.write_text("x_m,z_m\n" + "\n".join(f"{i * dx:.17g},{v:.17g}" for i, v in enumerate(z)))
     result = _analyze(capsys, str(path), "--detrend", "linear")
     block = result["roughness"]
-    assert block["name"] == "PE-scan-3" == default_name(str(path))
+    assert block["name"] == "PE-scan-3" == preset_name(str(path))
     # every excursion of the scan but the sub-nanometre noise crossings (2 here)
     heights = np.array(block["asperities"]["heights_m"])
     assert 2 <= heights.size < result["asperities"]["count"] and heights.min() >= 1e-9

@@ -1312,8 +1312,8 @@ class Client(_BaseClient):
 
         The keywords are the inline ``roughness`` block of a table spec (SI units: Ra and Rq
         in m, the PSD band in rad/m, asperity widths and heights in m), so the ``roughness``
-        block of an analysis passes as is: ``define_roughness(**block)`` when it carries its
-        ``name`` (``roughcharge analyze`` names it), else ``define_roughness(**block, name=...)``.
+        block of an analysis (named after the file, or by ``name``) passes as is:
+        ``define_roughness(**block)``.
         """
         body = {
             "name": name,
@@ -1749,8 +1749,8 @@ class AsyncClient(_BaseClient):
 
         The keywords are the inline ``roughness`` block of a table spec (SI units: Ra and Rq
         in m, the PSD band in rad/m, asperity widths and heights in m), so the ``roughness``
-        block of an analysis passes as is: ``define_roughness(**block)`` when it carries its
-        ``name`` (``roughcharge analyze`` names it), else ``define_roughness(**block, name=...)``.
+        block of an analysis (named after the file, or by ``name``) passes as is:
+        ``define_roughness(**block)``.
         """
         body = {
             "name": name,

@@ -13,9 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
 import sys
-from pathlib import Path
 from typing import Any
 
 from roughcharge.core.exceptions import ParameterError
@@ -27,6 +25,7 @@ from roughcharge.service.pipeline.topography_io import (
     WARN_UNDEFINED_FRACTION,
     AnalysisOptions,
     analyze_file,
+    preset_name,
 )
 
 _OPTION_OF = {
@@ -124,21 +123,13 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
-def default_name(path: str) -> str:
-    """A preset name (``[A-Za-z0-9][A-Za-z0-9._+-]{0,63}``) from a file's stem:
-    ``"PE scan #3.vk4"`` → ``"PE-scan-3"``."""
-    stem = re.sub(r"[^A-Za-z0-9._+-]+", "-", Path(path).stem).strip("-")
-    stem = re.sub(r"^[^A-Za-z0-9]+", "", stem)[:64].rstrip("-")
-    return stem or "measured"
-
-
 def run(args: argparse.Namespace) -> int:
     """Analyse ``args.file`` and print one JSON object on stdout; exit status 0."""
     try:
         result = analyze_file(
             args.file,
             args.spacing_m,
-            name=args.name or default_name(args.file),
+            name=args.name or preset_name(args.file),
             unit=args.unit,
             fmt=args.fmt,
             full=args.full,

@@ -41,6 +41,7 @@ import importlib.util
 import io
 import math
 import os
+import re
 import sys
 import tempfile
 from dataclasses import dataclass
@@ -100,6 +101,14 @@ MAX_UNCOMPRESSED_BYTES = 256 << 20
 
 class UploadTooLargeError(ParameterError):
     """A topography beyond :data:`MAX_POINTS` or :data:`MAX_UNCOMPRESSED_BYTES` (HTTP 413)."""
+
+
+def preset_name(filename: str) -> str:
+    """A roughness preset name (``[A-Za-z0-9][A-Za-z0-9._+-]{0,63}``) from a file's stem, the
+    default name of an analysis's ``roughness`` block: ``"PE scan #3.vk4"`` → ``"PE-scan-3"``."""
+    stem = re.sub(r"[^A-Za-z0-9._+-]+", "-", Path(filename.replace("\\", "/")).stem).strip("-")
+    stem = re.sub(r"^[^A-Za-z0-9]+", "", stem)[:64].rstrip("-")
+    return stem or "measured"
 
 
 def safe_filename(filename: str) -> str:

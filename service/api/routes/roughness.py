@@ -279,7 +279,7 @@ async def analyze(
                 spacing_m,
                 memory_bytes=settings.analyze_memory_bytes,
                 timeout_s=settings.analyze_timeout_s,
-                name=name or "",
+                name=name or topography_io.preset_name(filename),
                 full=name is not None,
                 options=options,
             )
