@@ -51,6 +51,7 @@ __all__ = [
     "TableInterpolator",
     "charge_collisions",
     "charge_pair_collisions",
+    "check_axis",
     "pair_charge_transfer",
 ]
 
@@ -84,7 +85,32 @@ class InterpolationInputError(ValueError):
         super().__init__(self.message)
 
 
-def _check_axis(name: str, values: ArrayLike) -> FloatArray:
+def check_axis(name: str, values: ArrayLike) -> FloatArray:
+    """The nodes of one grid axis as float64, checked for log-log interpolation.
+
+    Every node must be finite and > 0, and the nodes' natural logarithms (the coordinates
+    the interpolant works in) strictly ascending. The second condition is stronger than
+    ascending nodes: two adjacent doubles such as ``0.1`` and ``0.10000000000000002`` have
+    the same ``log``, a cell of zero width in log space. Table specs, table files and the C
+    evaluator apply this one rule.
+
+    Parameters
+    ----------
+    name : str
+        Axis name used in the error (e.g. ``"velocity_m_s"``).
+    values : array_like
+        The nodes (any unit; radii in m, velocities in m/s).
+
+    Returns
+    -------
+    ndarray
+        The nodes, float64, 1-D.
+
+    Raises
+    ------
+    InterpolationInputError
+        Naming ``name`` and the first offending node.
+    """
     arr = np.asarray(values, dtype=np.float64)
     if arr.ndim != 1 or arr.size < 1:
         raise InterpolationInputError(name, "must be a non-empty 1-D array")
@@ -95,6 +121,16 @@ def _check_axis(name: str, values: ArrayLike) -> FloatArray:
     if arr.size > 1 and not np.all(np.diff(arr) > 0):
         i = int(np.argmax(~(np.diff(arr) > 0))) + 1
         raise InterpolationInputError(name, "must be strictly ascending", i)
+    if arr.size > 1:
+        flat = ~(np.diff(np.log(arr)) > 0)
+        if flat.any():
+            i = int(np.argmax(flat)) + 1
+            raise InterpolationInputError(
+                name,
+                f"nodes {float(arr[i - 1])!r} and {float(arr[i])!r} have the same logarithm "
+                "(log-spaced cells need distinct log nodes)",
+                i,
+            )
     return arr
 
 
@@ -408,8 +444,8 @@ class TableInterpolator:
                 "out_of_range", f"must be one of {OUT_OF_RANGE_POLICIES}, got {out_of_range!r}"
             )
         self.out_of_range = out_of_range
-        self.radius = _Axis("radius_m", _check_axis("radius_m", radius_m))
-        self.velocity = _Axis("normal_velocity_m_s", _check_axis("velocity_m_s", velocity_m_s))
+        self.radius = _Axis("radius_m", check_axis("radius_m", radius_m))
+        self.velocity = _Axis("normal_velocity_m_s", check_axis("velocity_m_s", velocity_m_s))
         self._n_v_cells = max(self.velocity.n - 1, 1)
         self._coef: dict[str, FloatArray] = {}
         self._mode: dict[str, FloatArray] = {}
@@ -1254,9 +1290,9 @@ class PairTableInterpolator:
             )
         self.out_of_range = out_of_range
         self.axes = (
-            _Axis("radius_m", _check_axis("radius_m", radius_m)),
-            _Axis("radius_b_m", _check_axis("radius_b_m", radius_b_m)),
-            _Axis("normal_velocity_m_s", _check_axis("velocity_m_s", velocity_m_s)),
+            _Axis("radius_m", check_axis("radius_m", radius_m)),
+            _Axis("radius_b_m", check_axis("radius_b_m", radius_b_m)),
+            _Axis("normal_velocity_m_s", check_axis("velocity_m_s", velocity_m_s)),
         )
         self.shape = tuple(axis.n for axis in self.axes)
         self._coef: dict[str, FloatArray] = {}

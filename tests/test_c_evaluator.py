@@ -688,3 +688,28 @@ def test_fortran_binding_pp(tmp_path: Path) -> None:
     assert (
         "error: rc_table_charge: a particle-particle table; use rc_table_charge_pp" in proc.stdout
     )
+
+
+def test_equal_log_axes_and_duplicated_quantities_are_refused_like_python(
+    driver: Path, tmp_path: Path
+) -> None:
+    """Files Python refuses, the C evaluator refuses too (status 2, a message): an axis with
+    two nodes of the same logarithm, and a quantity named twice (no first-or-last wins)."""
+    radius, velocity, _ = TABLES["uniform"]
+    equal_log = _table(radius, np.array([0.1, 0.10000000000000002, 4.0]))
+    good = _table(radius, velocity)
+    data = export_rctable(good)
+    at = data.find(b"flattened_asperities_mean\0")
+    assert at > 0
+    body = bytearray(data[:-8])
+    body[at : at + 64] = b"real_contact_area_m2_mean".ljust(64, b"\0")
+    twice = bytes(body) + struct.pack("<II", zlib.crc32(bytes(body)), 0)
+    u, r, q = _queries(good, 16, seed=3)
+    bad = tmp_path / "bad.rctable"
+    for blob, message in ((export_rctable(equal_log), "same logarithm"), (twice, "appears twice")):
+        with pytest.raises(TableCorruptError):
+            read_rctable(blob)
+        bad.write_bytes(blob)
+        proc = _run(driver, bad, tmp_path, u, r, q)
+        assert proc.returncode == 2, proc.stderr
+        assert proc.stderr.startswith("rc_charge: ") and message in proc.stderr, proc.stderr

@@ -194,6 +194,13 @@ static int axis_init(rc_axis *a, const char *name, const char *file_name, const 
         }
         a->nodes[k] = v;
         a->log_nodes[k] = log(v);
+        if (k > 0 && !(a->log_nodes[k] > a->log_nodes[k - 1])) {
+            set_err(err, errlen,
+                    "%s[%zu]: nodes %.17g and %.17g have the same logarithm (log-spaced cells "
+                    "need distinct log nodes)",
+                    file_name, k, a->nodes[k - 1], v);
+            return -1;
+        }
     }
     a->lo = a->log_nodes[0];
     a->hi = a->log_nodes[n - 1];
@@ -740,6 +747,10 @@ static int read_file(const char *path, unsigned char **data, size_t *size, char 
     return 0;
 }
 
+static int compare_names(const void *a, const void *b) {
+    return strcmp(*(const char *const *)a, *(const char *const *)b);
+}
+
 static int parse(rc_table *t, const unsigned char *data, size_t size, const char *path, char *err,
                  size_t errlen) {
     if (size < RC_HEADER_SIZE + RC_TRAILER) {
@@ -840,18 +851,32 @@ static int parse(rc_table *t, const unsigned char *data, size_t size, const char
         return -1;
     }
     int have_area = 0;
+    /* every quantity takes at least a name: more than fit in the file is a malformed file */
+    if (n_fields > (c.size - c.pos) / RC_FIELD_NAME) {
+        free(values);
+        goto truncated;
+    }
+    const char **seen = malloc((n_fields ? n_fields : 1) * sizeof *seen);
+    if (seen == NULL) {
+        free(values);
+        set_err(err, errlen, "%s: out of memory", path);
+        return -1;
+    }
     for (uint32_t q = 0; q < n_fields; ++q) {
         const unsigned char *name = take(&c, RC_FIELD_NAME);
         if (name == NULL || count > (c.size - c.pos) / 8) {
             free(values);
+            free(seen);
             goto truncated;
         }
         const unsigned char *raw = take(&c, count * 8);
         if (memchr(name, '\0', RC_FIELD_NAME) == NULL) {
             free(values);
+            free(seen);
             set_err(err, errlen, "%s: quantity %u has an unterminated name", path, (unsigned)q);
             return -1;
         }
+        seen[q] = (const char *)name;
         rc_field *target = NULL;
         if (strcmp((const char *)name, "real_contact_area_m2_mean") == 0 && !have_area) {
             target = &t->area;
@@ -868,16 +893,28 @@ static int parse(rc_table *t, const unsigned char *data, size_t size, const char
                 set_err(err, errlen, "%s: %s[%zu]: table values must be finite", path,
                         (const char *)name, k);
                 free(values);
+                free(seen);
                 return -1;
             }
         }
         if (kind == 1 ? field3_init(&t->area3, values, nr, nb, nv, err, errlen)
                       : field_init(target, values, nr, nv, err, errlen)) {
             free(values);
+            free(seen);
             return -1;
         }
     }
     free(values);
+    /* a quantity named twice is refused (as the Python reader does), not first-or-last wins */
+    qsort(seen, n_fields, sizeof *seen, compare_names);
+    for (uint32_t q = 1; q < n_fields; ++q) {
+        if (strcmp(seen[q - 1], seen[q]) == 0) {
+            set_err(err, errlen, "%s: quantity '%s' appears twice", path, seen[q]);
+            free(seen);
+            return -1;
+        }
+    }
+    free(seen);
     if (c.pos != c.size) {
         set_err(err, errlen, "%s: sections do not fill the file", path);
         return -1;

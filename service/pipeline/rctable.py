@@ -51,7 +51,7 @@ from typing import Any
 
 import numpy as np
 from roughcharge.core.interpolation import OUT_OF_RANGE_POLICIES, PAIR_AXES
-from roughcharge.service.pipeline.tablefile import Table, TableCorruptError
+from roughcharge.service.pipeline.tablefile import Table, TableCorruptError, check_table_axes
 
 __all__ = ["MAGIC", "RCTABLE_VERSION", "RcTable", "export_rctable", "read_rctable"]
 
@@ -196,13 +196,18 @@ def read_rctable(data: bytes) -> RcTable:
             shape.append(n)
             pos += 8 * n
         count = int(np.prod(shape))
+        fields: set[str] = set()
         for _ in range(n_fields):
             name = data[pos : pos + FIELD_NAME_LEN].rstrip(b"\0").decode("ascii")
             pos += FIELD_NAME_LEN
+            if name in fields:
+                raise ValueError(f"quantity {name!r} appears twice")
+            fields.add(name)
             arrays[name] = np.frombuffer(data, "<f8", count, pos).astype(np.float64).reshape(shape)
             pos += 8 * count
     except (ValueError, struct.error, UnicodeDecodeError) as exc:
         raise TableCorruptError(f"rctable: truncated or malformed ({exc})") from None
     if pos != size - TRAILER_SIZE:
         raise TableCorruptError("rctable: sections do not fill the file")
+    check_table_axes(arrays, "rctable")
     return RcTable(table_id, COLLISION_KINDS[kind], OUT_OF_RANGE_POLICIES[policy], arrays)

@@ -41,11 +41,13 @@ from typing import Any
 
 import numpy as np
 from roughcharge.core.exceptions import ParameterError, RoughChargeError
+from roughcharge.core.interpolation import InterpolationInputError, check_axis
 
 __all__ = [
     "FORMAT_VERSION",
     "Table",
     "TableCorruptError",
+    "check_table_axes",
     "check_wall_table",
     "compute_checksum",
     "export_csv",
@@ -122,6 +124,26 @@ def compute_checksum(arrays: Mapping[str, Any], meta: Mapping[str, str] | None =
     return h.hexdigest()
 
 
+TABLE_AXES = ("radius_m", "radius_b_m", "velocity_m_s")
+"""Names of the grid axes a table file may hold (``radius_b_m``: particle–particle only)."""
+
+
+def check_table_axes(arrays: Mapping[str, Any], where: str) -> None:
+    """Refuse a table whose axes the interpolator cannot use (equal log nodes, ...).
+
+    Raises
+    ------
+    TableCorruptError
+        Naming ``where``, the axis and the first offending node.
+    """
+    for key in TABLE_AXES:
+        if key in arrays:
+            try:
+                check_axis(key, np.asarray(arrays[key]).reshape(-1))
+            except InterpolationInputError as exc:
+                raise TableCorruptError(f"{where}: axis {exc.message}") from None
+
+
 @dataclass(frozen=True, eq=False)
 class Table:
     """One lookup table: arrays over (radius, velocity) plus identity and provenance.
@@ -188,13 +210,16 @@ class Table:
         return sorted(k for k, v in self.arrays.items() if np.shape(v) == shape)
 
     def verify(self) -> None:
-        """Raise :class:`TableCorruptError` unless the checksum matches."""
+        """Raise :class:`TableCorruptError` unless the checksum matches and every axis is one
+        the interpolator accepts (:func:`roughcharge.core.interpolation.check_axis`: finite,
+        positive, strictly ascending logarithms)."""
         actual = compute_checksum(self.arrays, self.meta())
         if actual != self.checksum:
             raise TableCorruptError(
                 f"table {self.table_id}: checksum mismatch (stored {self.checksum[:12]}…, "
                 f"data {actual[:12]}…)"
             )
+        check_table_axes(self.arrays, f"table {self.table_id}")
 
     def summary(self) -> dict[str, Any]:
         """A JSON-able overview: identity, axes, per-quantity ranges, achieved roughness."""

@@ -14,6 +14,7 @@ import numpy as np
 from pydantic import ValidationError
 from roughcharge.core.ensemble import cap_radius_m
 from roughcharge.core.exceptions import ParameterError
+from roughcharge.core.interpolation import InterpolationInputError, check_axis
 from roughcharge.core.pair_ensemble import pair_cap_radius_m
 from roughcharge.service.pipeline.spec.pair import to_pair_ensemble_spec
 from roughcharge.service.pipeline.spec.registry import (
@@ -92,7 +93,12 @@ def _check_grid(
                 raise ParameterError(name, f"must be in {lo_txt}, {hi}], got {v}", i)
             if i and not v > grid[i - 1]:
                 raise ParameterError(name, f"must be strictly ascending, got {v}", i)
-    return grid_values(grid)
+    nodes = grid_values(grid)
+    try:  # the interpolator's own rule: log nodes strictly ascending (no zero-width cell)
+        check_axis(name, nodes)
+    except InterpolationInputError as exc:
+        raise ParameterError(name, exc.message.split(": ", 1)[-1], exc.index) from None
+    return nodes
 
 
 MIN_SATURATION_CHARGE_C = 1e-18

@@ -1,0 +1,172 @@
+"""Regression tests of the third adversarial run against the service: one test (or a few)
+per finding, each failing on the code before its fix. In-process (TestClient) and the CLI."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from roughcharge.core.interpolation import (
+    InterpolationInputError,
+    PairTableInterpolator,
+    TableInterpolator,
+)
+from roughcharge.service.cli import main
+from roughcharge.service.pipeline.rctable import export_rctable, read_rctable
+from roughcharge.service.pipeline.spec import validate_spec
+from roughcharge.service.pipeline.store import TableStore
+from roughcharge.service.pipeline.tablefile import (
+    Table,
+    TableCorruptError,
+    identity_hash,
+    make_table,
+    table_from_npz_bytes,
+    table_to_npz_bytes,
+)
+
+from tests.helpers import wait_ready
+from tests.test_service_hardening import SMOOTH, make_client
+
+EQUAL_LOG = [0.1, 0.10000000000000002, 4.0]
+"""Strictly ascending doubles whose first two have the same natural logarithm."""
+
+PP_SMOOTH: dict[str, Any] = {
+    "collision": "particle-particle",
+    "particle": {"material": "PE"},
+    "particle_b": {"material": "PE"},
+    "model": "smooth",
+    "velocity_m_s": {"min": 0.1, "max": 2.0, "n": 3},
+    "radius_m": {"min": 2e-4, "max": 8e-4, "n": 2},
+    "radius_b_m": {"min": 2e-4, "max": 8e-4, "n": 2},
+    "charging": {"charge_density_C_m2": 0.0},
+}
+
+
+@pytest.fixture(scope="module")
+def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
+    with make_client(tmp_path_factory.mktemp("store"), max_batch=1000) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def smooth_id(client: TestClient) -> str:
+    r = client.post("/v1/tables", json=SMOOTH)
+    assert r.status_code in (200, 202), r.text
+    assert wait_ready(client, r.json()["id"])["status"] == "ready"
+    return str(r.json()["id"])
+
+
+def _error(r: Any, status: int) -> dict[str, Any]:
+    assert r.status_code == status, r.text
+    doc: dict[str, Any] = r.json()
+    assert isinstance(doc.get("detail"), str), doc
+    return doc
+
+
+def _post_raw(client: TestClient, path: str, text: str, **headers: str) -> Any:
+    """POST a JSON text as given (escapes such as a lone ``\\ud800`` kept)."""
+    return client.post(
+        path, content=text.encode("ascii"), headers={"content-type": "application/json", **headers}
+    )
+
+
+def _wall_table(velocity_m_s: list[float], radius_m: list[float] | None = None) -> Table:
+    r = np.asarray(radius_m or [2e-4, 8e-4])
+    u = np.asarray(velocity_m_s)
+    rr, uu = np.meshgrid(r, u, indexing="ij")
+    area = 1e-3 * rr**1.7 * uu**0.8
+    arrays = {
+        "radius_m": r,
+        "velocity_m_s": u,
+        "real_contact_area_m2_mean": area,
+        "saturation_charge_C_mean": -2e-5 * 4 * np.pi * rr**2 * 0.4,
+        "flattened_asperities_mean": np.round(area * 1e9),
+        "charge_density_C_m2": np.array(-2e-5),
+    }
+    return make_table(arrays, "{}", identity_hash("{}", "test"), {"model_version": "test"})
+
+
+# 1: grids with equal log nodes ---------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        ({"velocity_m_s": EQUAL_LOG}, "velocity_m_s"),
+        ({"radius_m": [4e-4, 4.000000000000001e-4, 8e-4]}, "radius_m"),
+        ({"velocity_m_s": {"min": 1.0, "max": 1.0000000000000002, "n": 3}}, "velocity_m_s"),
+    ],
+)
+def test_equal_log_grid_is_refused_by_the_spec_validation(
+    client: TestClient, change: dict[str, Any], field: str
+) -> None:
+    r = client.post("/v1/tables", json={**SMOOTH, **change})
+    doc = _error(r, 422)
+    assert doc["field"] == field, doc
+    assert "logarithm" in doc["detail"] or "ascending" in doc["detail"], doc
+    r = client.post(
+        "/v1/charge",
+        json={"normal_velocity_m_s": 1.0, "radius_m": 4e-4, "spec": {**SMOOTH, **change}},
+    )
+    assert _error(r, 422)["field"] == f"spec.{field}" or _error(r, 422)["field"] == field
+
+
+def test_equal_log_pair_grid_is_refused(client: TestClient) -> None:
+    spec = {**PP_SMOOTH, "radius_b_m": [3e-4, 3.0000000000000003e-4]}
+    with pytest.raises(Exception, match="logarithm") as info:
+        validate_spec(spec)
+    assert getattr(info.value, "parameter", None) == "radius_b_m"
+    assert _error(client.post("/v1/tables", json=spec), 422)["field"] == "radius_b_m"
+
+
+def test_interpolators_refuse_equal_log_axes() -> None:
+    r = np.array([2e-4, 8e-4])
+    u = np.array(EQUAL_LOG)
+    with pytest.raises(InterpolationInputError, match="logarithm") as info:
+        TableInterpolator(r, u, {"a": np.ones((2, 3))})
+    assert info.value.field == "velocity_m_s" and info.value.index == 1
+    with pytest.raises(InterpolationInputError, match="logarithm") as info:
+        PairTableInterpolator(r, r, u, {"a": np.ones((2, 2, 3))})
+    assert info.value.field == "velocity_m_s"
+
+
+def test_table_files_with_equal_log_axes_are_corrupt(tmp_path: Path) -> None:
+    table = _wall_table(EQUAL_LOG)
+    with pytest.raises(TableCorruptError, match="velocity_m_s"):
+        table_from_npz_bytes(table_to_npz_bytes(table))
+    with pytest.raises(TableCorruptError, match="velocity_m_s"):
+        read_rctable(export_rctable(table))
+
+
+def test_cli_table_query_on_equal_log_table_exits_2_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "t.npz"
+    path.write_bytes(table_to_npz_bytes(_wall_table(EQUAL_LOG)))
+    queries = tmp_path / "q.csv"
+    queries.write_text("normal_velocity_m_s,radius_m\n1.0,4e-4\n")
+    capsys.readouterr()
+    assert main(["table", "query", str(path), "--input", str(queries)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("roughcharge: error:"), err
+    assert "Traceback" not in err
+
+
+def test_stored_equal_log_table_is_not_a_500(tmp_path: Path) -> None:
+    """A table written by an older version (before the spec refused such grids) is
+    quarantined as corrupt on read: its queries answer 404, never 500."""
+    table = _wall_table(EQUAL_LOG)
+    store = TableStore(tmp_path)
+    store.path(table.table_id).parent.mkdir(parents=True, exist_ok=True)
+    store.path(table.table_id).write_bytes(table_to_npz_bytes(table))
+    with make_client(tmp_path) as c:
+        r = c.post(
+            f"/v1/tables/{table.table_id}/charge",
+            json={"normal_velocity_m_s": [1.0], "radius_m": [4e-4]},
+        )
+        assert r.status_code < 500, r.text
+        assert isinstance(r.json()["detail"], str)
