@@ -3,6 +3,8 @@ per finding, each failing on the code before its fix. In-process (TestClient) an
 
 from __future__ import annotations
 
+import copy
+import json
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -30,6 +32,8 @@ from roughcharge.service.pipeline.tablefile import (
 
 from tests.helpers import wait_ready
 from tests.test_service_hardening import SMOOTH, make_client
+
+MATERIAL_R3 = {"youngs_modulus_Pa": 1e8, "poisson_ratio": 0.3, "density_kg_m3": 1e3}
 
 EQUAL_LOG = [0.1, 0.10000000000000002, 4.0]
 """Strictly ascending doubles whose first two have the same natural logarithm."""
@@ -170,3 +174,84 @@ def test_stored_equal_log_table_is_not_a_500(tmp_path: Path) -> None:
         )
         assert r.status_code < 500, r.text
         assert isinstance(r.json()["detail"], str)
+
+
+# 2 + 3: lone surrogates in keys and values ---------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("body", "field"),
+    [
+        ('{"normal_velocity_m_s":[1],"radius_m":[4e-4],"\\ud800":1}', "\\ud800"),
+        ('{"normal_velocity_m_s":[1],"radius_m":[4e-4],"calibration":"a\\udfffb"}', "calibration"),
+        ('{"normal_velocity_m_s":[1],"radius_m":[4e-4],"mode":["\\ud800"]}', "mode"),
+    ],
+)
+def test_lone_surrogate_in_a_charge_body_is_a_422_naming_the_field(
+    client: TestClient, smooth_id: str, body: str, field: str
+) -> None:
+    for path in (f"/v1/tables/{smooth_id}/charge", "/v1/charge"):
+        text = body if path != "/v1/charge" else body[:-1] + f',"table_id":"{smooth_id}"}}'
+        doc = _error(_post_raw(client, path, text), 422)
+        assert doc["field"] == field, doc
+        assert "surrogate" in doc["detail"]
+    # the connection is kept and the service answers as before
+    assert client.get("/health").status_code == 200
+
+
+def test_valid_surrogate_pair_is_text(client: TestClient) -> None:
+    """An escaped astral character (a valid pair) is ordinary text, not refused."""
+    spec = {**SMOOTH, "particle": {**MATERIAL_R3, "name": "soft-\U0001f600"}}
+    body = json.dumps(spec)
+    assert "\\ud83d\\ude00" in body
+    r = _post_raw(client, "/v1/tables", body)
+    assert r.status_code in (200, 202), r.text
+    doc = wait_ready(client, r.json()["id"])
+    assert doc["status"] == "ready" and "soft-\U0001f600" in json.dumps(doc, ensure_ascii=False)
+
+
+@pytest.mark.parametrize(
+    ("path", "body", "field"),
+    [
+        (
+            "/v1/materials",
+            '{"name":"x\\ud800","youngs_modulus_Pa":1e8,"poisson_ratio":0.3,"density_kg_m3":1e3}',
+            "name",
+        ),
+        (
+            "/v1/calibrations",
+            '{"name":"c1","law":"linear","parameters":{"\\ud800":1}}',
+            "parameters.\\ud800",
+        ),
+        ("/v1/roughness", '{"name":"r\\udc00","ra_m":1e-6,"rq_m":1.3e-6}', "name"),
+    ],
+)
+def test_lone_surrogate_on_write_routes_is_a_422(
+    client: TestClient, path: str, body: str, field: str
+) -> None:
+    doc = _error(_post_raw(client, path, body), 422)
+    assert doc["field"] == field, doc
+
+
+def test_status_document_cannot_be_poisoned(client: TestClient) -> None:
+    spec = copy.deepcopy(SMOOTH)
+    spec.update({"model": "macro", "roughness": {"name": "a\ud800b", "ra_m": 1e-6, "rq_m": 1.3e-6}})
+    text = json.dumps(spec)  # ensure_ascii: the lone surrogate as the escape \ud800
+    doc = _error(_post_raw(client, "/v1/tables", text), 422)
+    assert doc["field"] == "roughness.name", doc
+    assert _error(_post_raw(client, "/v1/tables", text), 422)["field"] == "roughness.name"
+    # the CLI path (validate_spec on a dict) refuses it the same way
+    with pytest.raises(Exception, match="surrogate") as info:
+        validate_spec(spec)
+    assert getattr(info.value, "parameter", None) == "roughness.name"
+
+
+def test_cli_build_table_with_a_lone_surrogate_exits_2_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "spec.json"
+    path.write_text(json.dumps({**SMOOTH, "\udc80x": 1}))
+    capsys.readouterr()
+    assert main(["build-table", str(path), "-o", str(tmp_path / "t.npz")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "surrogate" in err, err

@@ -22,12 +22,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import re
 import threading
 import time
 from collections.abc import AsyncIterator, Awaitable, Callable, MutableMapping, Sequence
 from contextlib import asynccontextmanager
 from typing import Any
 
+import anyio.to_thread
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, RedirectResponse, Response
@@ -46,6 +48,7 @@ from roughcharge.service.api.metrics import Metrics
 from roughcharge.service.api.settings import Settings, get_settings
 from roughcharge.service.pipeline.distributed import dask_map_batches
 from roughcharge.service.pipeline.spec import SpecLimits
+from roughcharge.service.pipeline.spec.text import find_lone_surrogate, printable
 from roughcharge.service.pipeline.store import Store, TableStore, open_store
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
@@ -76,13 +79,14 @@ class ErrorModel(BaseModel):
 
 def bounded(value: Any) -> Any:
     """``value`` with strings cut to :data:`MAX_ECHO_CHARS` and lists to :data:`MAX_ECHO_ITEMS`
-    (recursively): error documents never echo unbounded input."""
+    (recursively), lone surrogates escaped (:func:`printable`): error documents never echo
+    unbounded or unencodable input."""
     if isinstance(value, str):
         if len(value) <= MAX_ECHO_CHARS:
-            return value
-        return f"{value[:MAX_ECHO_CHARS]}… ({len(value)} characters)"
+            return printable(value)
+        return f"{printable(value[:MAX_ECHO_CHARS])}… ({len(value)} characters)"
     if isinstance(value, dict):
-        return {str(k)[:MAX_ECHO_CHARS]: bounded(v) for k, v in value.items()}
+        return {printable(str(k)[:MAX_ECHO_CHARS]): bounded(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
         return [bounded(v) for v in list(value)[:MAX_ECHO_ITEMS]]
     return value
@@ -102,11 +106,23 @@ def error_body(
     return result
 
 
+class SafeJSONResponse(JSONResponse):
+    """The service's JSON response: UTF-8, or (for a string no UTF-8 can encode, a lone
+    surrogate) the ASCII form with ``\\uXXXX`` escapes, never an encoding error."""
+
+    def render(self, content: Any) -> bytes:
+        """The body bytes of ``content`` (see the class)."""
+        try:
+            return super().render(content)
+        except UnicodeEncodeError:
+            return json.dumps(content, allow_nan=False, separators=(",", ":")).encode("ascii")
+
+
 def error_response(
     status: int, content: dict[str, Any], headers: dict[str, str] | None = None
 ) -> JSONResponse:
     """A JSON error response with a bounded body."""
-    return JSONResponse(status_code=status, content=bounded(content), headers=headers)
+    return SafeJSONResponse(status_code=status, content=bounded(content), headers=headers)
 
 
 _HTTP_METHODS = frozenset({"get", "put", "post", "delete", "options", "head", "patch", "trace"})
@@ -149,6 +165,29 @@ async def _send_json(send: Send, status: int, body: dict[str, Any]) -> None:
     await send({"type": "http.response.body", "body": data})
 
 
+_SURROGATE_ESCAPE = re.compile(rb"\\u[dD][89a-fA-F][0-9a-fA-F]{2}")
+"""A JSON escape of a UTF-16 surrogate (a valid pair too: the parse below decides)."""
+_OFF_LOOP_BYTES = 1 << 20
+"""Bodies larger than this are scanned in a worker thread, off the event loop."""
+
+
+def _scan_surrogates(body: bytes) -> tuple[str, int | None] | None:
+    if b"\\u" not in body or _SURROGATE_ESCAPE.search(body) is None:
+        return None
+    try:
+        doc = json.loads(body)
+    except (ValueError, RecursionError):
+        return None  # not JSON (binary, multipart) or malformed: the route answers that
+    return find_lone_surrogate(doc)
+
+
+async def _lone_surrogate(body: bytes) -> tuple[str, int | None] | None:
+    """Where a JSON body holds a lone surrogate (:func:`find_lone_surrogate`), else None."""
+    if len(body) > _OFF_LOOP_BYTES:
+        return await anyio.to_thread.run_sync(_scan_surrogates, body)
+    return _scan_surrogates(body)
+
+
 class ServiceMiddleware:
     """Pure-ASGI middleware: body-size limit (413) and request metrics by route template."""
 
@@ -185,8 +224,9 @@ class ServiceMiddleware:
                 )
                 self._observe(scope, 413, t0)
                 return
-        if length is None and scope.get("method") in ("POST", "PUT", "PATCH"):
-            # no Content-Length (chunked): read up to the limit here, then replay
+        if scope.get("method") in ("POST", "PUT", "PATCH"):
+            # read the body up to the limit here (a chunked one has no Content-Length), check
+            # that its strings are encodable, then replay it to the app
             chunks: list[bytes] = []
             size = 0
             more = True
@@ -206,7 +246,24 @@ class ServiceMiddleware:
                     return
                 chunks.append(chunk)
                 more = bool(message.get("more_body", False))
-            buffered = [{"type": "http.request", "body": b"".join(chunks), "more_body": False}]
+            body = b"".join(chunks)
+            del chunks
+            where = await _lone_surrogate(body)
+            if where is not None:
+                field, index = where
+                await _send_json(
+                    send,
+                    422,
+                    error_body(
+                        f"{field}: must be valid Unicode text (a lone UTF-16 surrogate is not)",
+                        field,
+                        index,
+                    ),
+                )
+                self._observe(scope, 422, t0)
+                return
+            buffered = [{"type": "http.request", "body": body, "more_body": False}]
+            del body
 
             async def replay() -> Message:
                 if buffered:
@@ -265,7 +322,7 @@ def _install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(MissingExtraError)
     async def missing_extra(request: Request, exc: MissingExtraError) -> JSONResponse:
-        return JSONResponse(
+        return SafeJSONResponse(
             status_code=501,
             content=error_body(str(exc), extra=exc.extra, package=exc.package),
         )
@@ -397,6 +454,7 @@ def create_app(
         summary="Triboelectric charge of rough particles at wall impacts, as lookup tables "
         "and per-collision queries for CFD-DEM codes.",
         lifespan=lifespan,
+        default_response_class=SafeJSONResponse,
     )
     app.state.rc = state
     _install_error_handlers(app)

@@ -25,6 +25,7 @@ from roughcharge.service.pipeline.spec.registry import (
     to_ensemble_spec,
 )
 from roughcharge.service.pipeline.spec.schema import GridRange, TableSpec, grid_values
+from roughcharge.service.pipeline.spec.text import check_text
 
 
 @dataclass(frozen=True)
@@ -173,9 +174,11 @@ def validate_spec(
     reg = registry or Registry()
     if isinstance(data, TableSpec):
         spec = data
+        check_text(spec.model_dump(exclude_none=True))  # every name echoable (UTF-8)
     else:
         if not isinstance(data, dict):
             raise ParameterError("spec", f"must be a JSON object, got {type(data).__name__}")
+        check_text(data)  # before pydantic, whose errors echo the keys
         try:
             spec = TableSpec.model_validate(data)
         except ValidationError as exc:
