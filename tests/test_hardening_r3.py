@@ -255,3 +255,55 @@ def test_cli_build_table_with_a_lone_surrogate_exits_2_one_line(
     assert main(["build-table", str(path), "-o", str(tmp_path / "t.npz")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "surrogate" in err, err
+
+
+# 5: one strict spec model ----------------------------------------------------------------
+
+
+STRICT_CASES = [
+    (("surfaces",), True, "surfaces"),
+    (("seed",), "7", "seed"),
+    (("velocity_m_s", "n"), "6", "velocity_m_s.n"),
+    (("velocity_m_s", "min"), True, "velocity_m_s.min"),
+    (("radius_m", "max"), "8e-4", "radius_m.max"),
+    (("charging", "charge_density_C_m2"), "-1e-5", "charging.charge_density_C_m2"),
+    (("particle", "poisson_ratio"), False, "particle.poisson_ratio"),
+    (("velocity_m_s",), [0.1, True, 2.0], "velocity_m_s"),
+]
+
+
+def _changed(spec: dict[str, Any], path: tuple[str, ...], value: Any) -> dict[str, Any]:
+    out = copy.deepcopy(spec)
+    if path[0] == "particle" and len(path) > 1:
+        out["particle"] = {**MATERIAL_R3}
+    d = out
+    for key in path[:-1]:
+        d = d[key]
+    d[path[-1]] = value
+    return out
+
+
+@pytest.mark.parametrize(("path", "value", "field"), STRICT_CASES)
+def test_spec_numbers_must_be_numbers_everywhere(
+    client: TestClient,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    path: tuple[str, ...],
+    value: Any,
+    field: str,
+) -> None:
+    spec = _changed(SMOOTH, path, value)
+    assert _error(client.post("/v1/tables", json=spec), 422)["field"] == field
+    r = client.post("/v1/charge", json={"normal_velocity_m_s": 1.0, "radius_m": 4e-4, "spec": spec})
+    assert _error(r, 422)["field"] == f"spec.{field}"
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    capsys.readouterr()
+    assert main(["build-table", str(tmp_path / "spec.json"), "-o", str(tmp_path / "t.npz")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and field in err, err
+
+
+def test_integers_are_still_numbers(client: TestClient) -> None:
+    """Strictness refuses strings and booleans, not JSON integers for real quantities."""
+    spec = {**SMOOTH, "velocity_m_s": [1, 2, 3], "charging": {"charge_density_C_m2": -1}}
+    validate_spec(copy.deepcopy(spec))

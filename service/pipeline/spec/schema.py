@@ -48,7 +48,7 @@ MODELS = CORE_MODELS
 micro-roughness corrections; ``*-coupled``: the same with exact asperity profiles and the
 elastic coupling through the bulk (``roughcharge.core.coupled``, issue 15)."""
 
-_STRICT = ConfigDict(extra="forbid", frozen=True)
+_STRICT = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
 # ---------------------------------------------------------------------------
