@@ -307,3 +307,104 @@ def test_integers_are_still_numbers(client: TestClient) -> None:
     """Strictness refuses strings and booleans, not JSON integers for real quantities."""
     spec = {**SMOOTH, "velocity_m_s": [1, 2, 3], "charging": {"charge_density_C_m2": -1}}
     validate_spec(copy.deepcopy(spec))
+
+
+# 6: one validation of calibrations -------------------------------------------------------
+
+
+def _cal(law: str = "condenser", **parameters: Any) -> dict[str, Any]:
+    return {"name": "c", "law": law, "parameters": parameters}
+
+
+@pytest.mark.parametrize(
+    ("body", "field"),
+    [
+        (_cal(charge_density_C_m2=1e308), "parameters.charge_density_C_m2"),
+        (_cal(charge_density_C_m2=2.0**64), "parameters.charge_density_C_m2"),
+        (_cal(charge_density_C_m2=5e-324), "parameters.charge_density_C_m2"),
+        (_cal(charge_density_C_m2=True), "parameters.charge_density_C_m2"),
+        (_cal(charge_density_C_m2="1e-5"), "parameters.charge_density_C_m2"),
+        (_cal("linear", charge_density_C_m2=1e-5, beta=1e300), "parameters.beta"),
+        (_cal("pp-condenser", charge_density_C_m2=1e10), "parameters.charge_density_C_m2"),
+        (_cal("pp-condenser", charge_density_C_m2=-1e-300), "parameters.charge_density_C_m2"),
+        (
+            {**_cal(charge_density_C_m2=1e-5), "conditions": {"temperature_K": "300"}},
+            "conditions.temperature_K",
+        ),
+        (
+            {**_cal(charge_density_C_m2=1e-5), "conditions": {"temperature_K": 1e300}},
+            "conditions.temperature_K",
+        ),
+        (
+            {**_cal(charge_density_C_m2=1e-5), "conditions": {"relative_humidity": True}},
+            "conditions.relative_humidity",
+        ),
+    ],
+)
+def test_calibrations_are_validated(client: TestClient, body: dict[str, Any], field: str) -> None:
+    assert _error(client.post("/v1/calibrations", json=body), 422)["field"] == field
+    assert client.get("/v1/calibrations/c").status_code == 404
+
+
+def test_reference_calibrations_follow_the_same_rule(client: TestClient, smooth_id: str) -> None:
+    ref = {"velocity_m_s": 0.91, "radius_m": 4.5e-4, "saturation_charge_C": -2e-11}
+    body = {"name": "ref", "law": "condenser", "table_id": smooth_id}
+    r = client.post("/v1/calibrations", json={**body, "reference": {**ref, "typo": 1.0}})
+    assert _error(r, 422)["field"] == "reference.typo"
+    r = client.post("/v1/calibrations", json={**body, "reference": {**ref, "radius_m": "4e-4"}})
+    assert _error(r, 422)["field"] == "reference.radius_m"
+    # a reference whose fitted σ is beyond the bound is refused as the direct σ is
+    r = client.post(
+        "/v1/calibrations", json={**body, "reference": {**ref, "saturation_charge_C": -1e300}}
+    )
+    assert _error(r, 422)["field"].endswith("charge_density_C_m2")
+    r = client.post("/v1/calibrations", json={**body, "reference": ref})
+    assert r.status_code == 201, r.text
+    sigma = r.json()["parameters"]["charge_density_C_m2"]
+    r = client.post("/v1/calibrations", json=_cal(charge_density_C_m2=sigma))
+    assert r.status_code == 201, r.text
+
+
+def test_spec_charge_density_has_the_same_bound(client: TestClient) -> None:
+    for sigma in (1e308, 2.0**64, 5e-324):
+        spec = {**SMOOTH, "charging": {"charge_density_C_m2": sigma}}
+        assert _error(client.post("/v1/tables", json=spec), 422)["field"] == (
+            "charging.charge_density_C_m2"
+        )
+        pp = {**PP_SMOOTH, "charging": {"charge_density_C_m2": sigma}}
+        assert _error(client.post("/v1/tables", json=pp), 422)["field"] == (
+            "charging.charge_density_C_m2"
+        )
+
+
+# 8: one malformed calibration document ---------------------------------------------------
+
+
+def test_malformed_calibration_documents_are_skipped(tmp_path: Path) -> None:
+    store = TableStore(tmp_path)
+    good = {
+        "name": "good",
+        "law": "condenser",
+        "collision": "particle-wall",
+        "parameters": {"charge_density_C_m2": -1e-5},
+        "conditions": {"relative_humidity": None, "temperature_K": None, "source": ""},
+        "table_id": None,
+    }
+    store.put_json("calibrations", "good", good)
+    store.put_json("calibrations", "bad1", {**good, "name": "bad1", "parameters": {"x": "y"}})
+    store.put_json("calibrations", "bad2", {"name": "bad2"})
+    store.put_json("calibrations", "bad3", [1, 2, 3])
+    store.put_json("calibrations", "bad4", {**good, "parameters": {"charge_density_C_m2": 1e308}})
+    (tmp_path / "json" / "calibrations" / "bad5.json").write_text("{not json")
+    with make_client(tmp_path) as c:
+        r = c.get("/v1/calibrations")
+        assert r.status_code == 200, r.text
+        assert [d["name"] for d in r.json()] == ["good"]
+        tid = c.post("/v1/tables", json=SMOOTH).json()["id"]
+        assert wait_ready(c, tid)["status"] == "ready"
+        q = {"normal_velocity_m_s": [1.0], "radius_m": [4e-4]}
+        assert c.post(f"/v1/tables/{tid}/charge", json={**q, "calibration": "good"}).is_success
+        for name in ("bad1", "bad2", "bad3", "bad4", "bad5"):
+            assert _error(c.get(f"/v1/calibrations/{name}"), 404)["field"] == "name"
+            r = c.post(f"/v1/tables/{tid}/charge", json={**q, "calibration": name})
+            assert _error(r, 422)["field"] == "calibration"

@@ -14,6 +14,7 @@ Kept apart from :mod:`roughcharge.service.api.routes.charge` (the wall hot path)
 
 from __future__ import annotations
 
+import logging
 import math
 from typing import Any
 
@@ -28,7 +29,7 @@ from roughcharge.core.charging import (
     breakdown_limit_C,
     charge_law_from_dict,
 )
-from roughcharge.core.exceptions import ParameterError
+from roughcharge.core.exceptions import ParameterError, RoughChargeError
 from roughcharge.core.interpolation import (
     InterpolationInputError,
     PairTableInterpolator,
@@ -37,7 +38,11 @@ from roughcharge.core.interpolation import (
     charge_pair_collisions,
 )
 from roughcharge.service.api.deps import ServiceState
+from roughcharge.service.pipeline.spec.text import printable
+from roughcharge.service.pipeline.spec.validate import check_charge_density
 from roughcharge.service.pipeline.tablefile import Table
+
+log = logging.getLogger("roughcharge.service")
 
 KIND = "calibrations"
 """Store kind of the calibration documents."""
@@ -160,16 +165,108 @@ def result_keys(batch: wire.ChargeBatch) -> tuple[str, ...]:
 # ---------------------------------------------------------------------------------------
 
 
-def calibration_from_doc(doc: dict[str, Any]) -> Calibration:
-    """A :class:`~roughcharge.core.charging.Calibration` from its stored document."""
-    cond = doc.get("conditions") or {}
-    return Calibration(
-        name=str(doc["name"]),
-        law=charge_law_from_dict(str(doc["law"]), dict(doc["parameters"])),
-        relative_humidity=cond.get("relative_humidity"),
-        temperature_K=cond.get("temperature_K"),
-        source=str(cond.get("source") or ""),
+MAX_TEMPERATURE_K = 1000.0
+"""Highest accepted calibration temperature (K): far above where any polymer particle melts."""
+MAX_ABS_BETA = 100.0
+"""Largest accepted |β| of the ``linear`` law: measured values are of order 0.1 to 1
+(Jantač & Grosshans 2026); |β| > 2 already makes repeated impacts diverge in one step."""
+REFERENCE_FIELDS = {
+    "condenser": ("velocity_m_s", "radius_m", "saturation_charge_C"),
+    "linear": (
+        "velocity_m_s",
+        "radius_m",
+        "uncharged_impact_charge_C",
+        "charge_C",
+        "impact_charge_C",
+    ),
+    "pp-condenser": ("velocity_m_s", "radius_m", "radius_b_m", "impact_charge_C"),
+}
+"""The fields of each law's reference experiment(s) (``POST /v1/calibrations``)."""
+
+
+def check_law(law: Any, where: str = "parameters") -> Any:
+    """The one validation of a charge law's parameters, shared by the direct and the fitted
+    (reference) forms of ``POST /v1/calibrations``, stored documents and table specs (whose σ
+    follows the same rule,
+    :func:`~roughcharge.service.pipeline.spec.validate.check_charge_density`).
+
+    Raises
+    ------
+    ParameterError
+        Naming ``where.charge_density_C_m2`` or ``where.beta``.
+    """
+    check_charge_density(
+        f"{where}.charge_density_C_m2",
+        law.charge_density_C_m2,
+        allow_zero=isinstance(law, PairCondenserLaw),
     )
+    if isinstance(law, LinearLaw) and not abs(law.beta) <= MAX_ABS_BETA:
+        raise ParameterError(f"{where}.beta", f"must be finite with |β| <= {MAX_ABS_BETA}")
+    return law
+
+
+def _conditions(cond: Any) -> tuple[float | None, float | None, str]:
+    if not isinstance(cond, dict):
+        raise ParameterError("conditions", "must be an object")
+    extra = set(cond) - {"relative_humidity", "temperature_K", "source"}
+    if extra:
+        raise ParameterError(f"conditions.{sorted(extra)[0]}", "not a field of conditions")
+    rh, t = cond.get("relative_humidity"), cond.get("temperature_K")
+    if rh is not None:
+        rh = _number("conditions.relative_humidity", rh)
+    if t is not None:
+        t = _positive("conditions.temperature_K", t)
+        if t > MAX_TEMPERATURE_K:
+            raise ParameterError("conditions.temperature_K", f"must be <= {MAX_TEMPERATURE_K} K")
+    source = cond.get("source") or ""
+    if not isinstance(source, str):
+        raise ParameterError("conditions.source", "must be a string")
+    return rh, t, source
+
+
+def calibration_from_doc(doc: Any) -> Calibration:
+    """A :class:`~roughcharge.core.charging.Calibration` from its document (posted or stored),
+    validated: strict numbers, no unknown keys, :func:`check_law`.
+
+    Raises
+    ------
+    ParameterError
+        Naming the bad field.
+    """
+    if not isinstance(doc, dict):
+        raise ParameterError("calibration", "must be a JSON object")
+    for key in ("name", "law"):
+        if not isinstance(doc.get(key), str):
+            raise ParameterError(key, "required (a string)")
+    params = doc.get("parameters")
+    if not isinstance(params, dict):
+        raise ParameterError("parameters", "required (an object)")
+    rh, t, source = _conditions(doc.get("conditions") or {})
+    return Calibration(
+        name=doc["name"],
+        law=check_law(charge_law_from_dict(doc["law"], dict(params))),
+        relative_humidity=rh,
+        temperature_K=t,
+        source=source,
+    )
+
+
+def read_calibration(store: Any, name: str) -> Calibration | None:
+    """The stored calibration ``name``, or None when none is stored or its document no longer
+    validates (written by another version, damaged): such a document is skipped with a
+    warning, as the materials and roughness presets are."""
+    try:
+        doc = store.get_json(KIND, name)
+    except (OSError, ValueError) as exc:
+        log.warning("skipping stored calibration %r: %s", name, exc)
+        return None
+    if doc is None:
+        return None
+    try:
+        return calibration_from_doc(doc)
+    except (RoughChargeError, TypeError, ValueError, KeyError) as exc:
+        log.warning("skipping stored calibration %r: %s", name, exc)
+        return None
 
 
 def load_calibration(store: Any, name: str) -> Calibration:
@@ -178,12 +275,12 @@ def load_calibration(store: Any, name: str) -> Calibration:
     Raises
     ------
     ParameterError
-        (field ``calibration``) when no calibration of that name is stored.
+        (field ``calibration``) when no valid calibration of that name is stored.
     """
-    doc = store.get_json(KIND, name) if isinstance(name, str) else None
-    if doc is None:
+    cal = read_calibration(store, name) if isinstance(name, str) else None
+    if cal is None:
         raise ParameterError("calibration", f"unknown calibration {name!r}")
-    return calibration_from_doc(doc)
+    return cal
 
 
 def _positive(where: str, value: Any) -> float:
@@ -242,6 +339,14 @@ def calibrate_law(law_name: str, reference: dict[str, Any], arrays: Any) -> Any:
         Naming the missing or bad reference field, or a reference outside the table grid.
     """
     pair = is_pair_table(arrays)
+    known = REFERENCE_FIELDS.get(law_name, ())
+    for key in reference:
+        if key not in known:
+            raise ParameterError(f"reference.{printable(str(key))}", f"not a field of {law_name!r}")
+    return check_law(_calibrate_law(law_name, reference, arrays, pair), "reference")
+
+
+def _calibrate_law(law_name: str, reference: dict[str, Any], arrays: Any, pair: bool) -> Any:
     if (law_name == "pp-condenser") != pair:
         kind = "particle-particle" if pair else "particle-wall"
         raise ParameterError("table_id", f"law {law_name!r} does not apply to a {kind} table")

@@ -18,7 +18,14 @@ from fastapi import APIRouter, HTTPException
 from pydantic import BaseModel, ConfigDict, Field
 from roughcharge.core.charging import Calibration, charge_law_from_dict
 from roughcharge.core.exceptions import ParameterError
-from roughcharge.service.api.collisions import KIND, calibrate_law, calibration_from_doc
+from roughcharge.service.api.collisions import (
+    KIND,
+    MAX_TEMPERATURE_K,
+    calibrate_law,
+    calibration_from_doc,
+    check_law,
+    read_calibration,
+)
 from roughcharge.service.api.deps import NAME_PATTERN, StateDep, WriteAuth
 from roughcharge.service.api.tables import ready_table
 
@@ -26,19 +33,28 @@ router = APIRouter(prefix="/v1/calibrations", tags=["calibrations"])
 
 
 class Conditions(BaseModel):
-    """Conditions of the calibration experiment."""
+    """Conditions of the calibration experiment (strict: numbers only)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
-    relative_humidity: float | None = Field(None, description="relative humidity in [0, 1]")
-    temperature_K: float | None = Field(None, description="temperature (K), > 0")
+    relative_humidity: float | None = Field(
+        None, ge=0.0, le=1.0, allow_inf_nan=False, description="relative humidity in [0, 1]"
+    )
+    temperature_K: float | None = Field(
+        None,
+        gt=0.0,
+        le=MAX_TEMPERATURE_K,
+        allow_inf_nan=False,
+        description=f"temperature (K), in (0, {MAX_TEMPERATURE_K:g}]",
+    )
     source: str = Field("", max_length=2000, description="where the numbers come from")
 
 
 class CalibrationIn(BaseModel):
-    """A calibration: parameters given, or reference experiments and a table to fit them on."""
+    """A calibration: parameters given, or reference experiments and a table to fit them on.
+    Strict: numbers must be JSON numbers (no strings, no booleans), no unknown fields."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)
 
     name: str = Field(pattern=NAME_PATTERN, description="identifier used in charge queries")
     law: Literal["condenser", "linear", "pp-condenser"] = Field(description="charge law")
@@ -66,8 +82,14 @@ class CalibrationOut(BaseModel):
 @router.get("", summary="List calibrations", response_model=list[CalibrationOut])
 def list_calibrations(state: StateDep) -> list[dict[str, Any]]:
     """Every stored calibration, by name."""
-    docs = (state.store.get_json(KIND, n) for n in state.store.list_json(KIND))
-    return [d for d in docs if d is not None]
+    out = []
+    for name in state.store.list_json(KIND):
+        if read_calibration(state.store, name) is None:
+            continue  # unreadable document: skipped (and logged), as materials are
+        doc = state.store.get_json(KIND, name)
+        if doc is not None:
+            out.append(doc)
+    return out
 
 
 @router.get(
@@ -78,7 +100,7 @@ def list_calibrations(state: StateDep) -> list[dict[str, Any]]:
 )
 def get_calibration(name: str, state: StateDep) -> dict[str, Any]:
     """The stored calibration ``name``."""
-    doc = state.store.get_json(KIND, name)
+    doc = state.store.get_json(KIND, name) if read_calibration(state.store, name) else None
     if doc is None:
         raise HTTPException(
             404, detail={"detail": f"unknown calibration {name!r}", "field": "name"}
@@ -106,7 +128,7 @@ async def post_calibration(
     if (body.parameters is None) == (body.reference is None):
         raise ParameterError("parameters", "give exactly one of 'parameters' and 'reference'")
     if body.parameters is not None:
-        law = charge_law_from_dict(body.law, dict(body.parameters))
+        law = check_law(charge_law_from_dict(body.law, dict(body.parameters)))
     else:
         if body.table_id is None:
             raise ParameterError("table_id", "required to fit a law on reference experiments")

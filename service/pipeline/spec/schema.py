@@ -37,7 +37,15 @@ from __future__ import annotations
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, model_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    model_validator,
+)
 from roughcharge.core.contact import MODELS as CORE_MODELS
 from roughcharge.core.gridnodes import log_nodes
 from roughcharge.core.materials import DENSITY_RANGE_KG_M3, YOUNGS_MODULUS_RANGE_PA
@@ -49,6 +57,20 @@ micro-roughness corrections; ``*-coupled``: the same with exact asperity profile
 elastic coupling through the bulk (``roughcharge.core.coupled``, issue 15)."""
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, strict=True)
+"""Every spec model: no unknown fields, and numbers must be JSON numbers (strict: a string
+such as ``"7"`` or a boolean is refused, not coerced)."""
+
+
+def _integral(value: Any) -> Any:
+    """An integral float (``40.0``) as the int it is; anything else unchanged (strict)."""
+    if isinstance(value, float) and value.is_integer() and abs(value) < 2.0**63:
+        return int(value)
+    return value
+
+
+JsonInt = Annotated[int, BeforeValidator(_integral)]
+"""A count or seed: a JSON integer, or a number with an integral value (``40.0``); never a
+string or a boolean."""
 
 
 # ---------------------------------------------------------------------------
@@ -185,7 +207,7 @@ class GridRange(BaseModel):
 
     min: float
     max: float
-    n: int
+    n: JsonInt
 
 
 def _grid_kind(value: Any) -> str:
@@ -291,8 +313,8 @@ class TableSpec(BaseModel):
     radius_m: Grid = Field(
         description="particle (outer, mean-surface) radii (m): {min, max, n} or a list"
     )
-    surfaces: int = Field(2000, description="number of reconstructed surfaces per cell")
-    seed: int = Field(0, description="seed of the reconstruction ensemble")
+    surfaces: JsonInt = Field(2000, description="number of reconstructed surfaces per cell")
+    seed: JsonInt = Field(0, description="seed of the reconstruction ensemble")
     charging: ChargingSpec = Field(
         description="charge density σ_q (C/m²) or a reference experiment to calibrate it"
     )

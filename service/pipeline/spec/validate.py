@@ -106,7 +106,11 @@ MIN_SATURATION_CHARGE_C = 1e-18
 """Smallest accepted |q_∞| of a reference experiment (C), a few electrons (the upper bound is
 the core's breakdown check)."""
 MIN_CHARGE_DENSITY_C_M2 = 1e-12
-"""Smallest accepted |σ_q| (C/m²) (the upper bound is the core's breakdown check)."""
+"""Smallest accepted non-zero |σ_q| (C/m²)."""
+MAX_CHARGE_DENSITY_C_M2 = 1.0
+"""Largest accepted |σ_q| (C/m²): about six elementary charges per nm², orders of magnitude
+beyond measured triboelectric charge densities (1e-6 to 1e-3 C/m², Matsusaka et al. 2010)
+and beyond what a contact gap holds before field emission; larger values are input errors."""
 
 
 def _check_magnitude(name: str, value: float, lowest: float) -> None:
@@ -114,6 +118,42 @@ def _check_magnitude(name: str, value: float, lowest: float) -> None:
         raise ParameterError(
             name, f"must be finite and non-zero with magnitude >= {lowest}, got {value}"
         )
+
+
+def check_charge_density(name: str, value: Any, *, allow_zero: bool = False) -> float:
+    """The one rule for a charge density σ (C/m²) of every charge law, wherever it is given
+    (table specs, stored calibrations, calibrations fitted on reference experiments).
+
+    Parameters
+    ----------
+    name : str
+        Field path used in the error.
+    value : Any
+        The value (a JSON number; booleans and strings are refused).
+    allow_zero : bool
+        Accept exactly 0 (the ``pp-condenser`` σ_ab of a same-material pair).
+
+    Returns
+    -------
+    float
+        σ (C/m²).
+
+    Raises
+    ------
+    ParameterError
+        Unless σ is a finite number with ``MIN <= |σ| <= MAX``
+        (:data:`MIN_CHARGE_DENSITY_C_M2`, :data:`MAX_CHARGE_DENSITY_C_M2`), or 0 where allowed.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ParameterError(name, f"must be a number, got {type(value).__name__}")
+    v = float(value)
+    if allow_zero and v == 0.0:
+        return v
+    lo, hi = MIN_CHARGE_DENSITY_C_M2, MAX_CHARGE_DENSITY_C_M2
+    if not (math.isfinite(v) and lo <= abs(v) <= hi):
+        zero = "0 or " if allow_zero else ""
+        raise ParameterError(name, f"must be {zero}finite with {lo} <= |σ| <= {hi} C/m², got {v}")
+    return v
 
 
 def _check_charging(spec: TableSpec, lim: SpecLimits) -> None:
@@ -138,9 +178,7 @@ def _check_charging(spec: TableSpec, lim: SpecLimits) -> None:
             MIN_SATURATION_CHARGE_C,
         )
     elif ch.charge_density_C_m2 is not None:
-        _check_magnitude(
-            "charging.charge_density_C_m2", ch.charge_density_C_m2, MIN_CHARGE_DENSITY_C_M2
-        )
+        check_charge_density("charging.charge_density_C_m2", ch.charge_density_C_m2)
 
 
 def validate_spec(
@@ -286,8 +324,10 @@ def validate_pair_spec(spec: TableSpec, lim: SpecLimits, reg: Registry) -> Table
                         "give 'psd' or 'rms_slope'",
                     )
     ch = spec.charging
-    if ch.charge_density_C_m2 is not None and not math.isfinite(ch.charge_density_C_m2):
-        raise ParameterError("charging.charge_density_C_m2", "must be finite")
+    if ch.charge_density_C_m2 is not None:
+        check_charge_density(
+            "charging.charge_density_C_m2", ch.charge_density_C_m2, allow_zero=True
+        )
     ensemble = to_pair_ensemble_spec(spec, reg)
     if spec.model != "smooth":
         pair_cap_radius_m(ensemble)
