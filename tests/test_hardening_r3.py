@@ -4,7 +4,9 @@ per finding, each failing on the code before its fix. In-process (TestClient) an
 from __future__ import annotations
 
 import copy
+import errno
 import json
+import os
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -20,7 +22,7 @@ from roughcharge.core.interpolation import (
 from roughcharge.service.cli import main
 from roughcharge.service.pipeline.rctable import export_rctable, read_rctable
 from roughcharge.service.pipeline.spec import validate_spec
-from roughcharge.service.pipeline.store import TableStore
+from roughcharge.service.pipeline.store import StoreWriteError, TableStore
 from roughcharge.service.pipeline.tablefile import (
     Table,
     TableCorruptError,
@@ -408,3 +410,69 @@ def test_malformed_calibration_documents_are_skipped(tmp_path: Path) -> None:
             assert _error(c.get(f"/v1/calibrations/{name}"), 404)["field"] == "name"
             r = c.post(f"/v1/tables/{tid}/charge", json={**q, "calibration": name})
             assert _error(r, 422)["field"] == "calibration"
+
+
+# 7: store faults mapped in one place -----------------------------------------------------
+
+
+@pytest.mark.parametrize(("code", "status"), [(errno.ENOSPC, 507), (errno.EROFS, 503)])
+def test_store_faults_are_507_or_503_on_every_write_route(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, code: int, status: int
+) -> None:
+    from roughcharge.service.pipeline import store
+
+    def failing_write(path: Any, data: bytes) -> None:
+        raise OSError(code, os.strerror(code), str(path))
+
+    with make_client(tmp_path) as c:
+        built = c.post("/v1/tables", json=SMOOTH).json()["id"]
+        assert wait_ready(c, built)["status"] == "ready"
+        monkeypatch.setattr(store, "atomic_write_bytes", failing_write)
+        r = c.post("/v1/calibrations", json=_cal(charge_density_C_m2=-1e-5))
+        doc = _error(r, status)
+        assert doc["field"] == "store" and "store" in doc["detail"], doc
+        assert (r.headers.get("retry-after") is not None) == (status == 503)
+        # a build is refused up front, not accepted (202) to fail after the work
+        fresh = {**SMOOTH, "seed": 99, "velocity_m_s": [0.2, 0.5, 1.5]}
+        assert _error(c.post("/v1/tables", json=fresh), status)["field"] == "store"
+        r = c.post("/v1/charge", json={"normal_velocity_m_s": 1.0, "radius_m": 4e-4, "spec": fresh})
+        assert _error(r, status)["field"] == "store"
+        assert c.get("/v1/tables").status_code == 200
+        # reads still work: the built table answers
+        q = {"normal_velocity_m_s": [1.0], "radius_m": [4e-4]}
+        assert c.post(f"/v1/tables/{built}/charge", json=q).status_code == 200
+        assert c.post("/v1/charge", json={**q, "spec": SMOOTH}).status_code == 200
+
+
+def test_a_store_fault_during_the_build_is_not_a_spec_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The disk fills while the table is built: /v1/charge answers 507, not a 422 on spec."""
+    with make_client(tmp_path, charge_wait_s=30.0) as c:
+        state = c.app.state.rc  # type: ignore[attr-defined]
+
+        def full_put(table: Any) -> Any:
+            raise StoreWriteError(OSError(errno.ENOSPC, "No space left on device"), "table")
+
+        monkeypatch.setattr(state.store, "put", full_put)
+        r = c.post(
+            "/v1/charge", json={"normal_velocity_m_s": 1.0, "radius_m": 4e-4, "spec": SMOOTH}
+        )
+        assert _error(r, 507)["field"] == "store"
+
+
+def test_cli_build_table_into_a_read_only_store_exits_2_one_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from roughcharge.service.pipeline import store
+
+    def failing_write(path: Any, data: bytes) -> None:
+        raise OSError(errno.EROFS, os.strerror(errno.EROFS), str(path))
+
+    spec = tmp_path / "spec.json"
+    spec.write_text(json.dumps(SMOOTH))
+    monkeypatch.setattr(store, "atomic_write_bytes", failing_write)
+    capsys.readouterr()
+    assert main(["build-table", str(spec), "--store", str(tmp_path / "s"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not writable" in err, err

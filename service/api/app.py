@@ -42,14 +42,14 @@ from roughcharge.core.exceptions import (
     UnknownNameError,
 )
 from roughcharge.service.api import routes
-from roughcharge.service.api.deps import LRU, ServiceState
+from roughcharge.service.api.deps import LRU, ServiceState, store_write_error
 from roughcharge.service.api.jobs import BuildCancelled, BuildManager, MapBatches
 from roughcharge.service.api.metrics import Metrics
 from roughcharge.service.api.settings import Settings, get_settings
 from roughcharge.service.pipeline.distributed import dask_map_batches
 from roughcharge.service.pipeline.spec import SpecLimits
 from roughcharge.service.pipeline.spec.text import find_lone_surrogate, printable
-from roughcharge.service.pipeline.store import Store, TableStore, open_store
+from roughcharge.service.pipeline.store import Store, StoreWriteError, TableStore, open_store
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 log = logging.getLogger("roughcharge.service")
@@ -326,6 +326,11 @@ def _install_error_handlers(app: FastAPI) -> None:
             status_code=501,
             content=error_body(str(exc), extra=exc.extra, package=exc.package),
         )
+
+    @app.exception_handler(StoreWriteError)
+    async def store_fault(request: Request, exc: StoreWriteError) -> Response:
+        # the one mapping of store faults (deps.store_write_error): 507 full, 503 otherwise
+        return await http_error(request, store_write_error(exc))
 
     @app.exception_handler(RoughChargeError)
     async def roughcharge_error(request: Request, exc: RoughChargeError) -> JSONResponse:

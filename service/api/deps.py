@@ -23,7 +23,7 @@ from roughcharge.service.api.jobs import BuildManager
 from roughcharge.service.api.metrics import Metrics
 from roughcharge.service.api.settings import Settings
 from roughcharge.service.pipeline.spec import Registry, SpecLimits
-from roughcharge.service.pipeline.store import Store, load_registry
+from roughcharge.service.pipeline.store import Store, StoreWriteError, load_registry
 from roughcharge.service.pipeline.tablefile import Table
 
 log = logging.getLogger("roughcharge.service")
@@ -158,29 +158,23 @@ class ServiceState:
         return table
 
 
-def store_write_error(exc: OSError) -> HTTPException:
-    """507 for a full store (ENOSPC, EDQUOT), else 503 (read-only, permissions, I/O)."""
-    import errno
-
-    full = exc.errno in (errno.ENOSPC, errno.EDQUOT)
-    reason = exc.strerror or type(exc).__name__
+def store_write_error(exc: StoreWriteError) -> HTTPException:
+    """The one mapping of store faults to HTTP: 507 for a full store (ENOSPC, EDQUOT), else
+    503 with ``Retry-After`` (read-only, permissions, I/O)."""
     return HTTPException(
-        507 if full else 503,
+        507 if exc.full else 503,
         detail={
-            "detail": f"the store cannot be written ({reason}); nothing was saved"
-            + ("" if full else ", try again later"),
+            "detail": str(exc) + ("" if exc.full else "; try again later"),
             "field": "store",
         },
-        headers=None if full else {"Retry-After": "30"},
+        headers=None if exc.full else {"Retry-After": "30"},
     )
 
 
 def write_json(state: ServiceState, kind: str, name: str, doc: Any) -> None:
-    """Persist a user document in the store; a full or read-only store is answered 507/503."""
-    try:
-        state.store.put_json(kind, name, doc)
-    except OSError as exc:
-        raise store_write_error(exc) from None
+    """Persist a user document in the store (a full or read-only store raises
+    :class:`StoreWriteError`, answered 507/503 by the app)."""
+    state.store.put_json(kind, name, doc)
     state.invalidate_registry()
 
 

@@ -48,7 +48,7 @@ from typing import Any
 from roughcharge.core import kernels
 from roughcharge.service.api.metrics import Metrics
 from roughcharge.service.pipeline.pool import BatchPool, BuildCancelled, BuildWorkerDied
-from roughcharge.service.pipeline.store import Store
+from roughcharge.service.pipeline.store import Store, StoreWriteError
 
 __all__ = ["BuildCancelled", "BuildManager", "BuildWorkerDied", "Job", "MapBatches"]
 
@@ -106,6 +106,9 @@ class Job:
     started: float | None = None
     finished: float | None = None
     build_seconds: float | None = None
+    store_fault: BaseException | None = field(default=None, repr=False)
+    """The :class:`~roughcharge.service.pipeline.store.StoreWriteError` that failed the build
+    (the store, not the spec, is at fault), else None."""
     done: threading.Event = field(default_factory=threading.Event, repr=False)
     _callbacks: list[Callable[[], None]] = field(default_factory=list, repr=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
@@ -356,6 +359,8 @@ class BuildManager:
         except BaseException as exc:  # recorded, never raised into the app
             job.status = "failed"
             job.error = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+            if isinstance(exc, StoreWriteError):
+                job.store_fault = exc
             log.warning("build of table %s failed: %s", job.id, job.error)
             if self.metrics is not None:
                 self.metrics.observe_build("failed", time.monotonic() - t0)

@@ -108,13 +108,19 @@ def table_document(state: ServiceState, table_id: str, table: Any | None = None)
 def spec_cost(normalized: Any) -> int | None:
     """Work of one build in surface-cells (surfaces × velocities × radii) from the canonical
     spec, or None when the document is not one."""
+
+    def nodes(grid: Any) -> int:
+        # a canonical grid is a list of nodes or a range {min, max, n}
+        return int(grid["n"]) if isinstance(grid, dict) else len(grid)
+
     try:
-        return (
+        cost = (
             int(normalized["surfaces"])
-            * len(normalized["velocity_m_s"])
-            * len(normalized["radius_m"])
+            * nodes(normalized["velocity_m_s"])
+            * nodes(normalized["radius_m"])
         )
-    except (TypeError, KeyError, ValueError):
+        return cost
+    except (TypeError, KeyError, ValueError, AttributeError):
         return None
 
 
@@ -209,6 +215,8 @@ async def submit_spec(
     if job is None or job.status not in ("queued", "building"):
         authorize()
         admit_build(state, cost)
+        # refuse up front (507/503) rather than answer 202 and fail after the work
+        await run_in_threadpool(state.store.check_writable)
     job, created = state.builds.submit(
         tid, _build_callable(state, spec, registry), spec_json=spec_json
     )

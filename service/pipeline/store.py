@@ -58,6 +58,7 @@ from roughcharge.service.pipeline.tablefile import (
 __all__ = [
     "FsspecTableStore",
     "Store",
+    "StoreWriteError",
     "TableStore",
     "atomic_write_bytes",
     "load_registry",
@@ -106,6 +107,10 @@ class Store(Protocol):
         """Exclusive lock for building ``table_id`` (TimeoutError after ``timeout_s``)."""
         ...
 
+    def check_writable(self) -> None:
+        """Raise :class:`StoreWriteError` unless a table could be written now."""
+        ...
+
     def get_or_build(self, table_id: str, build: Callable[[], Table]) -> tuple[Table, bool]:
         """The stored table, or build and store it under the lock; (table, built)."""
         ...
@@ -141,6 +146,49 @@ def _check_doc(kind: str, name: str) -> None:
         raise ParameterError(
             "name", f"{name!r}: use letters, digits and . _ + - (at most 128 characters)"
         )
+
+
+class StoreWriteError(RoughChargeError, OSError):
+    """The store cannot be written: full (``ENOSPC``, ``EDQUOT``) or not writable (read-only,
+    permissions, I/O); an ``OSError`` with the fault's ``errno``. Raised by every write of both stores, and by
+    :meth:`TableStore.check_writable` before work that would end in a write; the service maps
+    it (in one place) to 507 (full) or 503 (other faults).
+
+    Parameters
+    ----------
+    exc : OSError
+        The fault.
+    what : str
+        What was being written (``"table 0f3c…"``, ``"document materials/soft"``).
+    """
+
+    def __init__(self, exc: OSError, what: str) -> None:
+        full = exc.errno in (errno.ENOSPC, errno.EDQUOT)
+        reason = exc.strerror or str(exc) or type(exc).__name__
+        state = "is full" if full else "is not writable"
+        message = f"the store {state} ({reason}) writing {what}; nothing was saved"
+        super().__init__(exc.errno, message)
+        self.full = full
+        self.message = message
+
+    def __str__(self) -> str:
+        return self.message
+
+
+@contextlib.contextmanager
+def _writing(what: str) -> Iterator[None]:
+    """Turn an ``OSError`` of a store write into :class:`StoreWriteError`."""
+    try:
+        yield
+    except (FileNotFoundError, StoreWriteError):
+        raise
+    except OSError as exc:
+        raise StoreWriteError(exc, what) from None
+
+
+MIN_FREE_BYTES = 16 << 20
+"""Free space (bytes) below which a local store counts as full before a build starts: a
+table file of the largest grid is a few MB."""
 
 
 class _StoreBase(abc.ABC):
@@ -318,7 +366,19 @@ class TableStore(_StoreBase):
         if path.is_file() and self.get(table.table_id) is not None:
             return path
         table.verify()
-        return atomic_write_bytes(path, table_to_npz_bytes(table))
+        with _writing(f"table {table.table_id}"):
+            return atomic_write_bytes(path, table_to_npz_bytes(table))
+
+    def check_writable(self) -> None:
+        """Raise :class:`StoreWriteError` unless a table could be written now: at least
+        :data:`MIN_FREE_BYTES` free and a probe file can be created and removed."""
+        with _writing("a probe file"):
+            st = os.statvfs(self.root)
+            if st.f_bavail * st.f_frsize < MIN_FREE_BYTES:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            probe = self.root / f".probe-{os.getpid()}-{threading.get_ident()}"
+            atomic_write_bytes(probe, b"")
+            probe.unlink()
 
     def list_ids(self) -> list[str]:
         """Identities of the stored tables (sorted; files not verified)."""
@@ -327,7 +387,8 @@ class TableStore(_StoreBase):
     def delete(self, table_id: str) -> bool:
         """Remove a table file; True if one was removed."""
         try:
-            self.path(table_id).unlink()
+            with _writing(f"table {table_id}"):
+                self.path(table_id).unlink()
         except FileNotFoundError:
             return False
         _fsync_dir(self.root)
@@ -354,7 +415,8 @@ class TableStore(_StoreBase):
             Give up after this long with :class:`TimeoutError` (default: wait forever).
         """
         lock_path = self.root / "locks" / f"{self.path(table_id).stem}.lock"
-        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        with _writing(f"the build lock of {table_id}"):
+            fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             if timeout_s is None:
                 fcntl.flock(fd, fcntl.LOCK_EX)
@@ -386,7 +448,8 @@ class TableStore(_StoreBase):
     def put_json(self, kind: str, name: str, obj: Any) -> None:
         """Store a JSON document atomically (replacing one of the same kind and name)."""
         data = json.dumps(obj, sort_keys=True, indent=1, allow_nan=False).encode("utf-8")
-        atomic_write_bytes(self._json_path(kind, name), data)
+        with _writing(f"document {kind}/{name}"):
+            atomic_write_bytes(self._json_path(kind, name), data)
 
     def get_json(self, kind: str, name: str) -> Any:
         """The document, or None if absent (or unreadable, which is logged)."""
@@ -414,7 +477,8 @@ class TableStore(_StoreBase):
     def delete_json(self, kind: str, name: str) -> bool:
         """Remove a document; True if one was removed."""
         try:
-            self._json_path(kind, name).unlink()
+            with _writing(f"document {kind}/{name}"):
+                self._json_path(kind, name).unlink()
         except FileNotFoundError:
             return False
         return True
@@ -475,8 +539,16 @@ class FsspecTableStore(_StoreBase):
 
     def _write(self, key: str, data: bytes) -> None:
         tmp = f"{key}.tmp-{os.getpid()}-{threading.get_ident()}"
-        self.fs.pipe_file(tmp, data)
-        self.fs.mv(tmp, key)
+        with _writing(key.rsplit("/", 1)[-1]):
+            self.fs.pipe_file(tmp, data)
+            self.fs.mv(tmp, key)
+
+    def check_writable(self) -> None:
+        """Raise :class:`StoreWriteError` unless a probe object can be written and removed."""
+        key = f"{self.base}/.probe-{os.getpid()}-{threading.get_ident()}"
+        with _writing("a probe object"):
+            self.fs.pipe_file(key, b"")
+            self.fs.rm(key)
 
     def put(self, table: Table) -> Path:
         key = self._key(table.table_id)
@@ -517,7 +589,8 @@ class FsspecTableStore(_StoreBase):
 
     def put_json(self, kind: str, name: str, obj: Any) -> None:
         data = json.dumps(obj, sort_keys=True, indent=1, allow_nan=False).encode("utf-8")
-        self.fs.makedirs(f"{self.base}/json/{kind}", exist_ok=True)
+        with _writing(f"document {kind}/{name}"):
+            self.fs.makedirs(f"{self.base}/json/{kind}", exist_ok=True)
         self._write(self._json_key(kind, name), data)
 
     def get_json(self, kind: str, name: str) -> Any:

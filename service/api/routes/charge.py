@@ -532,6 +532,8 @@ async def inline_charge(body: InlineChargeRequest, request: Request, state: Stat
         await state.builds.wait_async(table_id, wait)  # on the loop: no worker thread held
     job = state.builds.get(table_id)
     if job is not None and job.status == "failed":
+        if job.store_fault is not None:
+            raise job.store_fault  # 507/503: the store, not the spec, failed the build
         raise ParameterError("spec", f"table build failed: {job.error}")
     table = state.tables.get(table_id) or await run_in_threadpool(state.load_table, table_id)
     if table is None:
