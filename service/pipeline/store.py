@@ -150,9 +150,9 @@ def _check_doc(kind: str, name: str) -> None:
 
 class StoreWriteError(RoughChargeError, OSError):
     """The store cannot be written: full (``ENOSPC``, ``EDQUOT``) or not writable (read-only,
-    permissions, I/O); an ``OSError`` with the fault's ``errno``. Raised by every write of both stores, and by
-    :meth:`TableStore.check_writable` before work that would end in a write; the service maps
-    it (in one place) to 507 (full) or 503 (other faults).
+    permissions, I/O); an ``OSError`` with the fault's ``errno``. Raised by every write of both
+    stores, and by :meth:`TableStore.check_writable` before work that would end in a write; the
+    service maps it (in one place) to 507 (full) or 503 (other faults).
 
     Parameters
     ----------
