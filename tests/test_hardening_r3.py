@@ -476,3 +476,26 @@ def test_cli_build_table_into_a_read_only_store_exits_2_one_line(
     assert main(["build-table", str(spec), "--store", str(tmp_path / "s"), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "not writable" in err, err
+
+
+# 9: CLI on deeply nested or undecodable JSON ---------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        b"[" * 100_000 + b"]" * 100_000,
+        b'{"a":' * 50_000 + b"1" + b"}" * 50_000,
+        b'{"seed": ' + b"9" * 5000 + b"}",
+        b'{"particle": "\xff\xfe"}',
+    ],
+)
+def test_cli_build_table_on_hostile_json_exits_2_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], text: bytes
+) -> None:
+    path = tmp_path / "spec.json"
+    path.write_bytes(text)
+    capsys.readouterr()
+    assert main(["build-table", str(path), "-o", str(tmp_path / "t.npz")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("roughcharge: error:"), err[-500:]

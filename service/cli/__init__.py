@@ -60,6 +60,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RoughChargeError as exc:
         print(f"roughcharge: error: {exc}", file=sys.stderr)
         return 2
+    except RecursionError:  # input nested too deeply for any parser: still one line
+        print("roughcharge: error: input nested too deeply", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         return 130
     return status
