@@ -22,6 +22,7 @@ from roughcharge.core.interpolation import (
 from roughcharge.service.cli import main
 from roughcharge.service.pipeline.rctable import export_rctable, read_rctable
 from roughcharge.service.pipeline.spec import validate_spec
+from roughcharge.service.pipeline.spec.schema import MAX_ASPERITIES
 from roughcharge.service.pipeline.store import StoreWriteError, TableStore
 from roughcharge.service.pipeline.tablefile import (
     Table,
@@ -499,3 +500,20 @@ def test_cli_build_table_on_hostile_json_exits_2_one_line(
     assert main(["build-table", str(path), "-o", str(tmp_path / "t.npz")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("roughcharge: error:"), err[-500:]
+
+
+# 10: asperity lists in specs are capped as on /v1/roughness ------------------------------
+
+
+@pytest.mark.parametrize("key", ["widths_m", "heights_m"])
+def test_spec_asperity_lists_are_capped(client: TestClient, key: str) -> None:
+    n = MAX_ASPERITIES + 1
+    asperities: dict[str, Any] = {"widths_m": [2e-6] * 10, key: [2e-6] * n}
+    spec = {
+        **SMOOTH,
+        "model": "macro",
+        "roughness": {"ra_m": 1e-6, "rq_m": 1.3e-6, "asperities": asperities},
+    }
+    doc = _error(client.post("/v1/tables", json=spec), 422)
+    assert doc["field"] == f"roughness.asperities.{key}", doc
+    assert len(client.post("/v1/tables", json=spec).content) < 10_000

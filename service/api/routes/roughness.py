@@ -27,6 +27,7 @@ from roughcharge.core.roughness import (
 from roughcharge.service.api.deps import NAME_PATTERN, StateDep, WriteAuth, write_json
 from roughcharge.service.pipeline import topography_io
 from roughcharge.service.pipeline.spec import Registry
+from roughcharge.service.pipeline.spec.schema import MAX_ASPERITIES
 
 router = APIRouter(prefix="/v1/roughness", tags=["roughness"])
 
@@ -58,10 +59,10 @@ class AsperitiesIn(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
     widths_m: list[Size] = Field(
-        min_length=2, max_length=100_000, description="base widths of the excursions (m)"
+        min_length=2, max_length=MAX_ASPERITIES, description="base widths of the excursions (m)"
     )
     heights_m: list[Size] | None = Field(
-        default=None, max_length=100_000, description="heights above the mean line (m)"
+        default=None, max_length=MAX_ASPERITIES, description="heights above the mean line (m)"
     )
     number_density_m2: float | None = Field(
         default=None,

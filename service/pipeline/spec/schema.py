@@ -167,13 +167,19 @@ class PSDSpec(BaseModel):
     )
 
 
+MAX_ASPERITIES = 100_000
+"""Most measured asperities of one roughness (``widths_m``, ``heights_m``), in a spec and on
+``POST /v1/roughness`` alike: the statistics converge long before, and the list is echoed
+in every status document of the table."""
+
+
 class AsperitySpec(BaseModel):
     """Measured macro-asperity statistics (widths and heights in m)."""
 
     model_config = _STRICT
 
-    widths_m: list[float]
-    heights_m: list[float] | None = None
+    widths_m: list[float] = Field(max_length=MAX_ASPERITIES)
+    heights_m: list[float] | None = Field(None, max_length=MAX_ASPERITIES)
     number_density_m2: float | None = None
 
 
@@ -182,8 +188,12 @@ class RoughnessSpec(BaseModel):
 
     model_config = _STRICT
 
-    preset: str | None = Field(None, description="built-in or registered roughness preset")
-    name: str | None = Field(None, description="label of inline roughness (not hashed)")
+    preset: str | None = Field(
+        None, max_length=200, description="built-in or registered roughness preset"
+    )
+    name: str | None = Field(
+        None, max_length=200, description="label of inline roughness (not hashed)"
+    )
     ra_m: float | None = Field(None, description="average roughness Ra (m)")
     rq_m: float | None = Field(None, description="rms roughness Rq (m)")
     shape: Literal["hemisphere", "spheroid"] | None = None
