@@ -517,3 +517,56 @@ def test_spec_asperity_lists_are_capped(client: TestClient, key: str) -> None:
     doc = _error(client.post("/v1/tables", json=spec), 422)
     assert doc["field"] == f"roughness.asperities.{key}", doc
     assert len(client.post("/v1/tables", json=spec).content) < 10_000
+
+
+# 11: the smaller ones --------------------------------------------------------------------
+
+
+def test_head_is_answered_where_allow_lists_it(client: TestClient, smooth_id: str) -> None:
+    for path in ("/health", "/v1/materials", f"/v1/tables/{smooth_id}"):
+        allow = client.options(path).headers["allow"]
+        assert "HEAD" in allow
+        get, head = client.get(path), client.head(path)
+        assert head.status_code == get.status_code == 200, head.text
+        assert head.content == b""
+        assert head.headers["content-type"] == get.headers["content-type"]
+    r = client.head("/v1/calibrations/absent")
+    assert r.status_code == 404 and r.content == b""
+    r = client.head(f"/v1/tables/{smooth_id}/charge")  # POST only: 405 with Allow
+    assert r.status_code == 405 and "HEAD" not in r.headers["allow"]
+
+
+def test_a_max_batch_rcq2_pair_batch_with_charges_fits_the_body_limit(tmp_path: Path) -> None:
+    from roughcharge.core import wire
+
+    n = 4000  # 40 bytes per collision: 160 kB, above a body limit of 100 kB
+    with make_client(tmp_path, max_batch=n, max_body_bytes=100_000) as c:
+        r = c.post("/v1/tables", json=PP_SMOOTH)
+        assert r.status_code in (200, 202), r.text
+        tid = r.json()["id"]
+        assert wait_ready(c, tid)["status"] == "ready"
+        rng = np.random.default_rng(3)
+        body = wire.pack_request2(
+            rng.uniform(0.2, 1.5, n),
+            rng.uniform(3e-4, 7e-4, n),
+            np.zeros(n),
+            radius_b_m=rng.uniform(3e-4, 7e-4, n),
+            charge_b_C=np.zeros(n),
+        )
+        assert len(body) > 100_000
+        headers = {"content-type": "application/octet-stream"}
+        r = c.post(f"/v1/tables/{tid}/charge", content=body, headers=headers)
+        assert r.status_code == 200, r.text[:300]
+        # one more collision than max_batch: refused (422 naming the batch, or 413)
+        over = wire.pack_request2(
+            np.ones(n + 1),
+            np.full(n + 1, 4e-4),
+            np.zeros(n + 1),
+            radius_b_m=np.full(n + 1, 4e-4),
+            charge_b_C=np.zeros(n + 1),
+        )
+        r = c.post(f"/v1/tables/{tid}/charge", content=over, headers=headers)
+        assert r.status_code in (413, 422), r.text[:300]
+        # JSON bodies keep the configured limit
+        r = _post_raw(c, f"/v1/tables/{tid}/charge", json.dumps({"x": "y" * 100_001}))
+        assert r.status_code == 413

@@ -34,7 +34,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, RedirectResponse, Response
 from pydantic import BaseModel, ConfigDict, ValidationError
-from roughcharge.core import MODEL_VERSION
+from roughcharge.core import MODEL_VERSION, wire
 from roughcharge.core.exceptions import (
     MissingExtraError,
     ParameterError,
@@ -191,9 +191,17 @@ async def _lone_surrogate(body: bytes) -> tuple[str, int | None] | None:
 class ServiceMiddleware:
     """Pure-ASGI middleware: body-size limit (413) and request metrics by route template."""
 
-    def __init__(self, app: ASGIApp, *, max_body_bytes: int, metrics: Metrics) -> None:
+    def __init__(
+        self,
+        app: ASGIApp,
+        *,
+        max_body_bytes: int,
+        metrics: Metrics,
+        max_binary_bytes: int | None = None,
+    ) -> None:
         self.app = app
         self.max_body_bytes = max_body_bytes
+        self.max_binary_bytes = max(max_body_bytes, max_binary_bytes or 0)
         self.metrics = metrics
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
@@ -207,7 +215,8 @@ class ServiceMiddleware:
         for k, v in scope.get("headers", ()):
             if k == b"content-length":
                 length = v
-                break
+            elif k == b"content-type" and v.startswith(b"application/octet-stream"):
+                limit = self.max_binary_bytes  # a binary charge batch of max_batch fits
         if length is not None:
             try:
                 too_big = int(length) > limit
@@ -272,9 +281,17 @@ class ServiceMiddleware:
 
             receive = replay
 
+        head = scope.get("method") == "HEAD"
+        if head:  # HEAD is GET without the body (the Allow header lists it for every GET)
+            scope = dict(scope, method="GET", rc_method="HEAD")
+
         async def tracking_send(message: Message) -> None:
             if message["type"] == "http.response.start":
                 status_holder[0] = int(message["status"])
+            elif head and message["type"] == "http.response.body":
+                if message.get("more_body", False):
+                    return
+                message = {"type": "http.response.body", "body": b"", "more_body": False}
             await send(message)
 
         try:
@@ -354,7 +371,8 @@ def _install_error_handlers(app: FastAPI) -> None:
             headers["Allow"] = allow
             if request.method == "OPTIONS":
                 return Response(status_code=204, headers=headers)
-            detail = f"method {request.method} not allowed on this path; allowed: {allow}"
+            method = request.scope.get("rc_method", request.method)
+            detail = f"method {method} not allowed on this path; allowed: {allow}"
         if status == 400 and detail == "There was an error parsing the body":
             # FastAPI's answer to a body json.loads cannot parse (RecursionError, a number
             # of more than 4300 digits, ...): invalid input like any other
@@ -472,7 +490,15 @@ def create_app(
         app.include_router(module.router)
     if settings.enable_echo:
         app.include_router(routes.echo.router)
-    app.add_middleware(ServiceMiddleware, max_body_bytes=settings.max_body_bytes, metrics=metrics)
+    app.add_middleware(
+        ServiceMiddleware,
+        max_body_bytes=settings.max_body_bytes,
+        metrics=metrics,
+        # the largest binary batch the service answers: RCQ2 particle-particle with charges
+        max_binary_bytes=wire.request2_size(
+            settings.max_batch, 1, wire.FLAG_CHARGE | wire.FLAG_CHARGE_B
+        ),
+    )
     _install_openapi(app, settings, limits)
     return app
 

@@ -53,8 +53,10 @@ class Settings(BaseSettings):
         Build processes (a process pool shared by all table builds); 0 runs the surface
         batches in a thread of the service process (for tests and tiny machines).
     max_body_bytes : int
-        Largest accepted request body in bytes (413 above). The default admits a binary
-        batch of 2 × 10⁶ collisions with charges (48 MB).
+        Largest accepted request body in bytes (413 above). A binary
+        (``application/octet-stream``) charge request may be larger: up to the size of an
+        RCQ2 particle-particle batch of ``max_batch`` collisions with both charges (80 MB at
+        the default ``max_batch``), so every batch the service answers fits.
     max_batch : int
         Most collisions in one charge request (422 above).
     charge_wait_s : float
