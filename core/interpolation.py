@@ -921,7 +921,7 @@ def _charge_collisions(
                 # one reduction detects any inf/nan (their sum is not finite), then locate
                 finite = bool(np.isfinite(np.add.reduce(after_c)))
             if not finite:
-                _check_overflow(q_c, after_c, a)
+                _check_overflow(q_c, after_c, a, area_c)
         else:
             after[a:b] = dq_c
 
@@ -933,6 +933,9 @@ def _charge_collisions(
     else:
         for a, b, cell, s, t, work, inside in interp._chunks(r, u, flag_arr):
             numpy_chunk(a, b, cell, s, t, work, inside)
+    if out_of_range == "extrapolate":  # within the grid (clamp, error) answers stay finite
+        axes = (("radius_m", r, radius), ("normal_velocity_m_s", u, velocity))
+        _check_finite_answers((area, after), axes, "charge_C")
     out = {
         "delta_charge_C": dq.reshape(shape),
         "real_contact_area_m2": area.reshape(shape),
@@ -943,9 +946,15 @@ def _charge_collisions(
     return out
 
 
-def _check_overflow(q_c: FloatArray, after_c: FloatArray, offset: int) -> None:
-    """Raise naming ``charge_C`` at the first non-finite charge after the impact, if any."""
+def _check_overflow(
+    q_c: FloatArray, after_c: FloatArray, offset: int, area_c: FloatArray | None = None
+) -> None:
+    """Raise naming ``charge_C`` at the first non-finite charge after the impact, if any
+    (where the area itself is not finite, an extrapolation is at fault, not the charge:
+    :func:`_check_finite_answers` names the query)."""
     bad = ~np.isfinite(after_c)
+    if area_c is not None:
+        bad &= np.isfinite(area_c)
     if bad.any():
         k = int(np.argmax(bad))
         raise InterpolationInputError(
@@ -953,6 +962,37 @@ def _check_overflow(q_c: FloatArray, after_c: FloatArray, offset: int) -> None:
             f"{q_c[k]} C overflows the charge rule (|q/q_inf| too large)",
             offset + k,
         )
+
+
+def _check_finite_answers(
+    answers: tuple[FloatArray, ...],
+    queries: tuple[tuple[str, FloatArray, FloatArray], ...],
+    fallback: str,
+) -> None:
+    """Raise at the first collision whose answer is not finite (inf/NaN): an extrapolation
+    far beyond the grid, or a query near the limits of float64 (e.g. ``4πR²`` underflowing).
+
+    ``queries`` are ``(name, values, axis nodes)`` in the order they are named; the error names
+    the first query outside its axis at that collision, else ``fallback``.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        if all(np.isfinite(np.add.reduce(x)) for x in answers):
+            return  # one reduction per array: any inf/NaN makes the sum non-finite
+    bad = np.zeros(answers[0].size, dtype=bool)
+    for x in answers:
+        bad |= ~np.isfinite(x)
+    if not bad.any():
+        return  # a sum of finite values overflowed: every answer is finite
+    k = int(np.argmax(bad))
+    field, value = fallback, None
+    for name, values, nodes in queries:
+        if not nodes[0] <= values[k] <= nodes[-1]:
+            field, value = name, float(values[k])
+            break
+    what = "" if value is None else f"{value!r} is too far outside the table: "
+    raise InterpolationInputError(
+        field, f"{what}the charge rule's answer is not finite (inf or NaN)", k
+    )
 
 
 class _KernelTables:
@@ -1556,6 +1596,8 @@ def charge_pair_collisions(
     else:
         for chunk in interp.chunks(ra, rb, u, flag_arr):
             _pair_numpy_chunk(chunk, coef, sign, sigma, queries, outputs, sampler)
+    axes = (("radius_m", ra, ax_a), ("radius_b_m", rb, ax_b), ("normal_velocity_m_s", u, ax_u))
+    _check_finite_answers((area, after, after_b), axes, "charge_C")
     result = {name: buffers[name].reshape(shape) for name in names}
     if flag_arr is not None:
         result["out_of_range"] = flag_arr.reshape(shape)

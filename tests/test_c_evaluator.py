@@ -713,3 +713,49 @@ def test_equal_log_axes_and_duplicated_quantities_are_refused_like_python(
         proc = _run(driver, bad, tmp_path, u, r, q)
         assert proc.returncode == 2, proc.stderr
         assert proc.stderr.startswith("rc_charge: ") and message in proc.stderr, proc.stderr
+
+
+def test_non_finite_answers_are_an_error_in_c_and_python(
+    kernel_driver: Path, tmp_path: Path
+) -> None:
+    """A query so far outside the grid that the answer is inf or NaN (extrapolated areas, or
+    4πR² underflowing) is an error naming the query, never a silent inf/NaN with status 0."""
+    pp = _pp_table(*PP_TABLES["uniform"])
+    wall = _table(*TABLES["uniform"])
+    n = 20_000
+    rng = np.random.default_rng(5)
+    base = {
+        "normal_velocity_m_s": np.exp(rng.uniform(np.log(0.1), np.log(5.0), n)),
+        "radius_m": np.exp(rng.uniform(np.log(1e-4), np.log(1e-3), n)),
+        "radius_b_m": np.exp(rng.uniform(np.log(1e-4), np.log(2e-3), n)),
+        "charge_C": np.zeros(n),
+        "charge_b_C": np.zeros(n),
+    }
+    for policy in ("extrapolate", "clamp"):
+        f = _write(tmp_path / f"pp-{policy}.rctable", pp, policy)
+        for key, k, value in (("radius_m", 17_000, 1e-300), ("radius_b_m", 3, 1e-300)):
+            b = {name: v.copy() for name, v in base.items()}
+            b[key][k] = value
+            proc = _run_pp(kernel_driver, f, tmp_path, b)
+            assert proc.returncode == 3, (policy, key, proc.stderr)
+            assert "not finite" in proc.stderr, proc.stderr
+            with pytest.raises(InterpolationInputError, match="not finite") as info:
+                charge_pair_collisions(pp.arrays, out_of_range=policy, **b)
+            assert f"{info.value.field}[{info.value.index}]" == f"{key}[{k}]"
+            assert f"{key}[{k}]" in proc.stderr, proc.stderr
+    f = _write(tmp_path / "w.rctable", wall, "extrapolate")
+    u, r = base["normal_velocity_m_s"].copy(), base["radius_m"].copy()
+    r[12_345] = 1e300
+    for q in (None, np.zeros(n)):
+        proc = _run(kernel_driver, f, tmp_path, u, r, q)
+        assert proc.returncode == 3 and "not finite" in proc.stderr, proc.stderr
+        with pytest.raises(InterpolationInputError, match="not finite") as info:
+            charge_collisions(
+                wall.arrays,
+                normal_velocity_m_s=u,
+                radius_m=r,
+                charge_C=q,
+                out_of_range="extrapolate",
+            )
+        assert f"{info.value.field}[{info.value.index}]" == "radius_m[12345]"
+        assert "radius_m[12345]" in proc.stderr, proc.stderr

@@ -1041,6 +1041,31 @@ static void prefetch_ahead(size_t n, size_t k, const double *const *in, int n_in
 #endif
 }
 
+/* _check_finite_answers: fail at the first collision whose answer (any of the n_answers
+ * arrays) is not finite, naming the first query outside its axis there, else charge_C */
+static int check_answers(const rc_table *t, size_t n, const double *const *answers,
+                         int n_answers, const double *const *queries,
+                         const rc_axis *const *axes, int n_axes) {
+    int any = 0;
+    for (int i = 0; i < n_answers; ++i) any |= any_bad_finite(answers[i], 0, n) != 0;
+    if (!any) return 0;
+    for (size_t k = 0; k < n; ++k) {
+        int bad = 0;
+        for (int i = 0; i < n_answers; ++i) bad |= !isfinite(answers[i][k]);
+        if (!bad) continue;
+        for (int d = 0; d < n_axes; ++d) {
+            const double x = queries[d][k];
+            if (!(axes[d]->nodes[0] <= x && x <= axes[d]->nodes[axes[d]->n - 1]))
+                return fail(t,
+                            "%s[%zu]: %.17g is too far outside the table: the charge rule's "
+                            "answer is not finite (inf or NaN)",
+                            axes[d]->name, k, x);
+        }
+        return fail(t, "charge_C[%zu]: the charge rule's answer is not finite (inf or NaN)", k);
+    }
+    return 0;
+}
+
 /* charge_collisions' checks of the chunk [a, b), in its order */
 static int check_chunk(const rc_table *t, const double *u, const double *r, size_t a, size_t b) {
     return check_positive(t, "radius_m", r, a, b) ||
@@ -1083,11 +1108,17 @@ int rc_table_charge(const rc_table *t, size_t n, const double *normal_velocity_m
         }
         if (bad == 0) continue;
         if (check_finite(t, "charge_C", q, n) || check_chunk(t, u, r, a, b)) return 1;
-        for (size_t k = a; k < b; ++k)
-            if (!isfinite(charge_after_C[k]))
+        for (size_t k = a; k < b; ++k) /* a non-finite area: check_answers names the query */
+            if (!isfinite(charge_after_C[k]) && isfinite(real_contact_area_m2[k]))
                 return fail(t, "charge_C[%zu]: %.17g C overflows the charge rule "
                                "(|q/q_inf| too large)",
                             k, q[k]);
+    }
+    if (t->policy == POLICY_EXTRAPOLATE) { /* within the grid the answers stay finite */
+        const double *const answers[2] = {real_contact_area_m2, charge_after_C};
+        const double *const queries[2] = {r, u};
+        const rc_axis *const axes[2] = {&t->radius, &t->velocity};
+        return check_answers(t, n, answers, 2, queries, axes, 2);
     }
     return 0;
 }
@@ -1145,5 +1176,8 @@ int rc_table_charge_pp(const rc_table *t, size_t n, const double *normal_velocit
              check_chunk_pp(t, u, ra, rb, a, b)))
             return 1;
     }
-    return 0;
+    const double *const answers[3] = {real_contact_area_m2, charge_after_C, charge_b_after_C};
+    const double *const queries[3] = {ra, rb, u};
+    const rc_axis *const axes[3] = {&t->radius, &t->radius_b, &t->velocity};
+    return check_answers(t, n, answers, 3, queries, axes, 3);
 }
