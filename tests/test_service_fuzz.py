@@ -460,3 +460,284 @@ def test_json_batch_decoder_raises_only_parameter_errors() -> None:
 
 def test_binary_decoder_raises_only_wire_format_errors() -> None:
     assert _ran("binary decoder (hypothesis)", _binary_decoder_property) >= 400
+
+
+# ---------------------------------------------------------------------------------------
+# third adversarial run: odd unicode, equal-log grids, strict numbers, store faults
+# ---------------------------------------------------------------------------------------
+
+ODD_TEXT = (
+    "\\ud800",  # a lone high surrogate (JSON escape)
+    "\\udfff",  # a lone low surrogate
+    "a\\ud800b",
+    "\\ud83d\\ude00",  # a valid pair (an emoji)
+    "\\u0000",
+    "\\u202e",  # right-to-left override
+    "\\uffff",
+    "e\\u0301",  # combining accent
+    "\\ud800\\ud800",  # two high surrogates: still lone
+)
+"""String contents as JSON escapes (the request text keeps them as written)."""
+
+
+def _valid_bodies(tid: str) -> list[tuple[str, str, dict[str, Any]]]:
+    """(method, path, a valid body) of every JSON write route that leaves the store as it is
+    (their bodies are refused by a field other than the one fuzzed, or write nothing)."""
+    spec = {**SMOOTH, "model": "no-such-model"}  # refused after the text check: no build
+    q = {"normal_velocity_m_s": [1.0], "radius_m": [4e-4]}
+    return [
+        ("POST", f"/v1/tables/{tid}/charge", {**q, "calibration": "absent", "mode": "mean"}),
+        ("POST", "/v1/charge", {**q, "table_id": tid, "calibration": "absent"}),
+        ("POST", "/v1/tables", {**spec, "roughness": {"name": "n", "ra_m": 1e-6, "rq_m": 1e-6}}),
+        ("POST", "/v1/materials", {"name": "bad name!", "poisson_ratio": 0.3}),
+        ("POST", "/v1/roughness", {"name": "bad name!", "ra_m": 1e-6, "rq_m": 1e-6}),
+        ("POST", "/v1/calibrations", {"name": "bad name!", "law": "condenser", "parameters": {}}),
+    ]
+
+
+def _string_sites(doc: Any, path: tuple[Any, ...] = ()) -> Iterator[tuple[Any, ...]]:
+    """Paths of every string value of ``doc`` (nested), plus ``path + (KEY,)`` per object:
+    the site of an extra key."""
+    if isinstance(doc, dict):
+        yield (*path, "<key>")
+        for k, v in doc.items():
+            yield from _string_sites(v, (*path, k))
+    elif isinstance(doc, list):
+        for i, v in enumerate(doc):
+            yield from _string_sites(v, (*path, i))
+    elif isinstance(doc, str):
+        yield path
+
+
+MARK = "__ODD_TEXT__"
+
+
+def _with_text(doc: Any, site: tuple[Any, ...]) -> str:
+    """The JSON text of ``doc`` with the string at ``site`` (or a new key) marked."""
+    out = json.loads(json.dumps(doc))
+    parent = out
+    for k in site[:-1]:
+        parent = parent[k]
+    if site[-1] == "<key>":
+        parent[MARK] = 1
+    else:
+        parent[site[-1]] = MARK
+    return json.dumps(out)
+
+
+def test_odd_unicode_in_every_string_field_and_key(
+    live: tuple[httpx.Client, str, Path, int],
+) -> None:
+    """Lone surrogates and odd code points in every string value and as a key, on every JSON
+    write route: never a 5xx, a lone surrogate is a 422 naming the field, and the keep-alive
+    connection is kept."""
+    c, tid, _, _ = live
+    ran = 0
+    for method, path, body in _valid_bodies(tid):
+        for site in _string_sites(body):
+            text = _with_text(body, site)
+            for odd in ODD_TEXT:
+                r = c.request(
+                    method,
+                    path,
+                    content=text.replace(MARK, odd).encode("ascii"),
+                    headers={"content-type": "application/json"},
+                )
+                ran += 1
+                _count("odd unicode in strings and keys")
+                _assert_error_model(r)
+                assert r.status_code in (404, 409, 422), (path, site, odd, r.text[:200])
+                lone = odd not in ("\\ud83d\\ude00",) and "\\ud" in odd
+                if lone:
+                    doc = r.json()
+                    assert r.status_code == 422 and "surrogate" in doc["detail"], doc
+                    assert "\ud800" not in r.text
+    for name in ("%ED%A0%80", "%F0%9F%98%80", "%FF", "a%00b"):  # odd names in paths
+        for route in ("/v1/materials/", "/v1/roughness/", "/v1/calibrations/", "/v1/tables/"):
+            r = c.get(route + name)
+            ran += 1
+            _assert_error_model(r)
+            assert r.status_code in (404, 422), (route, name, r.status_code)
+    assert c.get("/health").status_code == 200
+    print(f"fuzz odd unicode: {ran} cases")
+    assert ran >= 200
+
+
+def test_equal_log_grids_are_refused(live: tuple[httpx.Client, str, Path, int]) -> None:
+    """Grids whose adjacent nodes share a logarithm, on each axis, as lists and as ranges."""
+    c, _, _, _ = live
+    pp = {**SMOOTH, "collision": "particle-particle", "particle_b": {"material": "PE"}}
+    pp.pop("wall")
+    pp["radius_b_m"] = {"min": 2e-4, "max": 8e-4, "n": 2}
+    pp["charging"] = {"charge_density_C_m2": 0.0}
+    ran = 0
+    for base in (SMOOTH, pp):
+        axes = ["velocity_m_s", "radius_m"] + (["radius_b_m"] if base is pp else [])
+        for axis in axes:
+            # a node whose next double has the same logarithm (not every double has one)
+            lo = 0.1 if axis == "velocity_m_s" else 4e-4
+            nxt = math.nextafter(lo, 1.0)
+            assert np.log(nxt) == np.log(lo)
+            for grid in (
+                [lo, nxt, lo * 4],
+                [lo / 2, lo, nxt],
+                [lo, nxt],
+                {"min": lo, "max": math.nextafter(nxt, 1.0), "n": 3},
+                {"min": lo, "max": lo * (1 + 1e-15), "n": 50},
+            ):
+                r = c.post("/v1/tables", json={**base, axis: grid})
+                ran += 1
+                _count("equal-log grids")
+                _assert_error_model(r)
+                assert r.status_code == 422 and r.json()["field"].startswith(axis), r.text[:300]
+    print(f"fuzz equal-log grids: {ran} cases")
+    assert ran >= 25
+
+
+def _number_sites(doc: Any, path: tuple[Any, ...] = ()) -> Iterator[tuple[Any, ...]]:
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            yield from _number_sites(v, (*path, k))
+    elif isinstance(doc, list):
+        for i, v in enumerate(doc):
+            yield from _number_sites(v, (*path, i))
+    elif isinstance(doc, int | float) and not isinstance(doc, bool):
+        yield path
+
+
+def test_every_numeric_field_is_strict(live: tuple[httpx.Client, str, Path, int]) -> None:
+    """Each number of a spec, an inline charge request and a calibration replaced by a
+    string, a boolean, null-like containers: 422 naming that field (never coerced)."""
+    c, tid, _, _ = live
+    spec = {
+        **SMOOTH,
+        "surfaces": 3,
+        "seed": 1,
+        "particle": {"youngs_modulus_Pa": 1e8, "poisson_ratio": 0.3, "density_kg_m3": 1e3},
+        "velocity_m_s": [0.1, 0.5, 2.0],
+    }
+    targets = [
+        ("/v1/tables", spec, ""),
+        ("/v1/charge", {"normal_velocity_m_s": 1.0, "radius_m": 4e-4, "spec": spec}, ""),
+        (
+            "/v1/calibrations",
+            {
+                "name": "strict",
+                "law": "linear",
+                "parameters": {"charge_density_C_m2": 1e-5, "beta": 0.1},
+                "conditions": {"relative_humidity": 0.3, "temperature_K": 295.0},
+            },
+            "",
+        ),
+        (
+            f"/v1/tables/{tid}/charge",
+            {"normal_velocity_m_s": [1.0], "radius_m": [4e-4], "charge_C": [0.0], "seed": 3},
+            "",
+        ),
+    ]
+    ran = 0
+    for path, body, _ in targets:
+        for site in _number_sites(body):
+            for bad in ("1", True, False, [], {}):
+                doc = json.loads(json.dumps(body))
+                parent = doc
+                for k in site[:-1]:
+                    parent = parent[k]
+                parent[site[-1]] = bad
+                r = c.post(path, json=doc)
+                ran += 1
+                _count("strict numbers")
+                _assert_error_model(r)
+                assert r.status_code == 422, (path, site, bad, r.text[:300])
+                named = [str(p) for p in site if not isinstance(p, int)]
+                field = r.json().get("field") or ""
+                assert field.split(".")[-1] == named[-1], (path, site, bad, field)
+    print(f"fuzz strict numbers: {ran} cases")
+    assert ran >= 150
+
+
+def test_store_faults_on_every_write_route(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every documented write (POST) answered on a full and on a read-only store: 503/507 (or
+    the route's own 4xx), never another 5xx; nothing is written."""
+    import errno
+    import os
+
+    from fastapi.testclient import TestClient
+    from roughcharge.service.api.app import create_app
+    from roughcharge.service.api.settings import Settings
+    from roughcharge.service.pipeline import store
+
+    ran = 0
+    for code, status in ((errno.ENOSPC, 507), (errno.EROFS, 503), (errno.EIO, 503)):
+        root = tmp_path / f"s{code}"
+        app = create_app(Settings(store=root, workers=0))
+        with TestClient(app, raise_server_exceptions=False) as c:
+            tid = c.post("/v1/tables", json=SMOOTH).json()["id"]
+            assert wait_ready(c, tid)["status"] == "ready"
+
+            def failing(path: Any, data: bytes, code: int = code) -> None:
+                raise OSError(code, os.strerror(code), str(path))
+
+            monkeypatch.setattr(store, "atomic_write_bytes", failing)
+            before = store_digest(root)
+            bodies: dict[str, list[Any]] = {
+                "/v1/tables": [
+                    {**SMOOTH, "velocity_m_s": [0.2, 0.7, 1.1]},
+                    {**SMOOTH, "velocity_m_s": [0.3, 0.9]},
+                ],
+                "/v1/charge": [
+                    {
+                        "normal_velocity_m_s": 1.0,
+                        "radius_m": 4e-4,
+                        "spec": {**SMOOTH, "velocity_m_s": [0.25, 0.8]},
+                    }
+                ],
+                "/v1/materials": [
+                    {
+                        "name": "m1",
+                        "youngs_modulus_Pa": 1e8,
+                        "poisson_ratio": 0.3,
+                        "density_kg_m3": 1e3,
+                    }
+                ],
+                "/v1/roughness": [{"name": "r1", "ra_m": 1e-6, "rq_m": 1.3e-6}],
+                "/v1/calibrations": [
+                    {
+                        "name": "c1",
+                        "law": "condenser",
+                        "parameters": {"charge_density_C_m2": -1e-5},
+                    },
+                    {
+                        "name": "c2",
+                        "law": "condenser",
+                        "table_id": tid,
+                        "reference": {
+                            "velocity_m_s": 0.9,
+                            "radius_m": 4e-4,
+                            "saturation_charge_C": -1e-11,
+                        },
+                    },
+                ],
+            }
+            writes = [
+                p for p, item in c.app.openapi()["paths"].items() if "post" in item and "{" not in p
+            ]
+            assert set(writes) - {"/v1/roughness/analyze"} == set(bodies), writes
+            for path, docs in bodies.items():
+                for doc in docs:
+                    r = c.post(path, json=doc)
+                    ran += 1
+                    _count("store faults on write routes")
+                    _assert_error_model_or(r, {status})
+                    assert r.status_code == status and r.json()["field"] == "store", (path, r.text)
+            monkeypatch.undo()
+            assert store_digest(root) == before
+    print(f"fuzz store faults: {ran} cases")
+    assert ran >= 21
+
+
+def _assert_error_model_or(r: Any, allowed_5xx: set[int]) -> None:
+    assert r.status_code in allowed_5xx or r.status_code < 500, (r.status_code, r.text[:300])
+    if r.status_code >= 400:
+        doc = r.json()
+        assert isinstance(doc["detail"], str) and len(r.content) < 20_000, r.text[:300]
