@@ -18,6 +18,7 @@ from roughcharge.core.interpolation import (
     InterpolationInputError,
     PairTableInterpolator,
     TableInterpolator,
+    charge_collisions,
 )
 from roughcharge.service.cli import main
 from roughcharge.service.pipeline.rctable import export_rctable, read_rctable
@@ -570,3 +571,101 @@ def test_a_max_batch_rcq2_pair_batch_with_charges_fits_the_body_limit(tmp_path: 
         # JSON bodies keep the configured limit
         r = _post_raw(c, f"/v1/tables/{tid}/charge", json.dumps({"x": "y" * 100_001}))
         assert r.status_code == 413
+
+
+# 4: large JSON batches parsed and answered in pieces (the same values, off the loop) -----
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
+
+
+@pytest.mark.parametrize(
+    "doc",
+    [
+        {
+            "normal_velocity_m_s": np.linspace(0.1, 3, 200_001).tolist(),
+            "radius_m": [4e-4] * 200_001,
+        },
+        {
+            "normal_velocity_m_s": [1, 2.5, -0.0, 1e308, 5e-324] * 60_000,
+            "mode": "sample",
+            "seed": 7,
+        },
+        {"normal_velocity_m_s": [1.0, None, True] * 100_000, "radius_m": []},
+        {"radius_m": [10**400] + [1.0] * 100_000},
+        {"a": "x" * 300_000, "b": [1, 2]},
+        {"nested": [[1, 2]] * 100_000},
+        {"k\\u00e9": [1.5] * 100_000, "k\u00e9": 3},
+        {"normal_velocity_m_s": [0.5] * 100_000, "normal_velocity_m_s ": 1},
+    ],
+)
+def test_piecewise_json_equals_json(doc: dict[str, Any]) -> None:
+    from roughcharge.service.api import jsonio
+
+    text = json.dumps(doc).encode()
+    assert len(text) > jsonio.PIECE_BYTES
+    assert _plain(jsonio.loads(text)) == json.loads(text)
+    spaced = json.dumps(doc, indent=2).encode()
+    assert _plain(jsonio.loads(spaced)) == json.loads(spaced)
+    # the one-shot errors of json, for damaged bodies
+    for bad in (text[:-1], text.replace(b",", b",,", 1), text + b"x", text.replace(b":", b"", 1)):
+        with pytest.raises(ValueError):
+            json.loads(bad)
+        with pytest.raises(ValueError):
+            jsonio.loads(bad)
+
+
+def test_piecewise_answer_is_the_one_shot_json() -> None:
+    from roughcharge.service.api import jsonio
+
+    rng = np.random.default_rng(9)
+    arrays = {
+        "delta_charge_C": rng.standard_normal(50_001) * 1e-12,
+        "x": np.array([]),
+        "y": -0.0 * np.ones(3),
+    }
+    extra = {"table_id": "0f\u00e9", "n": [1, {"a": 2}]}
+    want = json.dumps(
+        {**extra, **{k: v.tolist() for k, v in arrays.items()}},
+        allow_nan=False,
+        separators=(",", ":"),
+    ).encode()
+    assert jsonio.dumps_answer(extra, arrays) == want
+    with pytest.raises(ValueError):
+        jsonio.dumps_answer({}, {"a": np.array([1.0, np.nan])})
+
+
+def test_large_json_batch_answers_as_before(tmp_path: Path) -> None:
+    with make_client(tmp_path) as client:
+        smooth_id = client.post("/v1/tables", json=SMOOTH).json()["id"]
+        assert wait_ready(client, smooth_id)["status"] == "ready"
+        _large_batch(client, smooth_id)
+
+
+def _large_batch(client: TestClient, smooth_id: str) -> None:
+    rng = np.random.default_rng(4)
+    n = 60_000
+    q = {
+        "normal_velocity_m_s": rng.uniform(0.1, 2.0, n).tolist(),
+        "radius_m": rng.uniform(2e-4, 8e-4, n).tolist(),
+        "charge_C": (rng.uniform(-1, 1, n) * 1e-13).tolist(),
+    }
+    text = json.dumps(q).encode()
+    assert len(text) > 1 << 20
+    r = _post_raw(client, f"/v1/tables/{smooth_id}/charge", text.decode())
+    assert r.status_code == 200, r.text[:300]
+    got = r.json()
+    table = client.app.state.rc.load_table(smooth_id)  # type: ignore[attr-defined]
+    want = charge_collisions(table.arrays, **{k: np.array(v) for k, v in q.items()})
+    for key in ("delta_charge_C", "real_contact_area_m2", "charge_after_C"):
+        assert got[key] == want[key].tolist(), key
+    # a bad element is still named by index
+    q["radius_m"][54_321] = "4e-4"
+    r = _post_raw(client, f"/v1/tables/{smooth_id}/charge", json.dumps(q))
+    doc = _error(r, 422)
+    assert doc["field"] == "radius_m" and doc["index"] == 54_321, doc

@@ -172,7 +172,13 @@ _OFF_LOOP_BYTES = 1 << 20
 
 
 def _scan_surrogates(body: bytes) -> tuple[str, int | None] | None:
-    if b"\\u" not in body or _SURROGATE_ESCAPE.search(body) is None:
+    # window by window (each a short C call: a worker thread hands the GIL back in between)
+    step = _OFF_LOOP_BYTES
+    for a in range(0, len(body), step):
+        window = body[a : a + step + 5]  # an escape cut at the window's end is in the next
+        if b"\\u" in window and _SURROGATE_ESCAPE.search(window) is not None:
+            break
+    else:
         return None
     try:
         doc = json.loads(body)
@@ -212,11 +218,13 @@ class ServiceMiddleware:
         status_holder = [500]
         limit = self.max_body_bytes
         length = None
+        binary = False
         for k, v in scope.get("headers", ()):
             if k == b"content-length":
                 length = v
             elif k == b"content-type" and v.startswith(b"application/octet-stream"):
                 limit = self.max_binary_bytes  # a binary charge batch of max_batch fits
+                binary = True
         if length is not None:
             try:
                 too_big = int(length) > limit
@@ -257,7 +265,7 @@ class ServiceMiddleware:
                 more = bool(message.get("more_body", False))
             body = b"".join(chunks)
             del chunks
-            where = await _lone_surrogate(body)
+            where = None if binary else await _lone_surrogate(body)
             if where is not None:
                 field, index = where
                 await _send_json(

@@ -30,6 +30,7 @@ from roughcharge.core import interp_kernels, wire
 from roughcharge.core.exceptions import ParameterError
 from roughcharge.core.interpolation import InterpolationInputError, charge_collisions
 from roughcharge.service.api import collisions as pp
+from roughcharge.service.api import jsonio
 from roughcharge.service.api.deps import ServiceState, StateDep, bearer_token, check_write_key
 from roughcharge.service.api.tables import ready_table, submit_spec
 from roughcharge.service.pipeline.spec import TableSpec
@@ -142,6 +143,8 @@ def _float_array(name: str, value: Any) -> np.ndarray:
 
     Strict: strings (``"0.9"``) and booleans are rejected, as the schema says.
     """
+    if isinstance(value, np.ndarray):  # a number array of jsonio.loads: float64, checked
+        return value
     if type(value) in _NUMBER_TYPES:
         try:
             return np.array([float(value)])
@@ -382,11 +385,9 @@ def json_response(
     status_code: int = 200,
     keys: tuple[str, ...] = RESULT_KEYS,
 ) -> Response:
-    """Serialise answers as JSON (strictly finite numbers)."""
-    doc: dict[str, Any] = dict(extra or {})
-    for key in keys:
-        doc[key] = out[key].tolist()
-    body = json.dumps(doc, allow_nan=False, separators=(",", ":"))
+    """Serialise answers as JSON (strictly finite numbers), in pieces
+    (:func:`jsonio.dumps_answer`: the bytes of one ``json.dumps``)."""
+    body = jsonio.dumps_answer(extra or {}, {key: out[key] for key in keys})
     return Response(body, status_code=status_code, media_type="application/json")
 
 
@@ -462,37 +463,58 @@ async def table_charge(table_id: str, request: Request) -> Response:
                 "field": "content-type",
             },
         )
+    big = len(body) > _OFF_LOOP_BYTES
+    doc = await _off_loop(big, _loads, body)
+    out, keys = await answer_json(state, table, doc, big)
+    return await _off_loop(big, json_response, out, None, 200, keys)
+
+
+_OFF_LOOP_BYTES = 1 << 20
+"""JSON bodies larger than this are parsed, decoded and answered in a worker thread, in
+pieces (:mod:`roughcharge.service.api.jsonio`), so the event loop keeps answering."""
+
+
+def _loads(body: bytes) -> Any:
+    """The parsed JSON body (:func:`jsonio.loads`), errors as 422 naming ``body``."""
     try:
-        doc = json.loads(body)
+        return jsonio.loads(body)
     except (ValueError, UnicodeDecodeError) as exc:
         raise ParameterError("body", f"invalid JSON: {exc}") from None
     except RecursionError:
         raise ParameterError("body", "invalid JSON: nested too deeply") from None
-    out, keys = await answer_json(state, table, doc)
-    return json_response(out, keys=keys)
+
+
+async def _off_loop(big: bool, fn: Any, *args: Any) -> Any:
+    """``fn(*args)``, in a worker thread when ``big``."""
+    if big:
+        return await run_in_threadpool(fn, *args)
+    return fn(*args)
 
 
 async def answer_json(
-    state: ServiceState, table: Any, doc: Any
+    state: ServiceState, table: Any, doc: Any, big: bool = False
 ) -> tuple[dict[str, np.ndarray], tuple[str, ...]]:
     """Answers and their keys for a JSON batch on a table: particle–particle on a
-    particle–particle table, a stored calibration's law when named, else the wall hot path."""
+    particle–particle table, a stored calibration's law when named, else the wall hot path
+    (``big``: decode the batch in a worker thread)."""
     if pp.is_pair_table(table.arrays) or (
         isinstance(doc, dict) and any(doc.get(k) is not None for k in pp.EXTENDED_FIELDS)
     ):
         if pp.is_pair_table(table.arrays):
-            batch = parse_pair_json_batch(doc, state.settings.max_batch)
+            batch = await _off_loop(big, parse_pair_json_batch, doc, state.settings.max_batch)
         else:
             for key in ("radius_b_m", "charge_b_C"):
                 if doc.get(key) is not None:
                     raise ParameterError(key, "not allowed: this table is particle-wall")
-            batch = parse_json_batch(doc, state.settings.max_batch, PAIR_REQUEST_FIELDS)
+            batch = await _off_loop(
+                big, parse_json_batch, doc, state.settings.max_batch, PAIR_REQUEST_FIELDS
+            )
         calibration = doc.get("calibration")
         if calibration is not None and not isinstance(calibration, str):
             raise ParameterError("calibration", "must be the name of a stored calibration")
         out = await pp.answer_batch(state, table, batch, calibration)
         return out, pp.result_keys(batch)
-    batch = parse_json_batch(doc, state.settings.max_batch)
+    batch = await _off_loop(big, parse_json_batch, doc, state.settings.max_batch)
     return await answer(state, table, batch), RESULT_KEYS
 
 
