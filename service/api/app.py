@@ -19,6 +19,7 @@ reset.
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import json
 import logging
@@ -194,6 +195,20 @@ async def _lone_surrogate(body: bytes) -> tuple[str, int | None] | None:
     return _scan_surrogates(body)
 
 
+def release_memory() -> None:
+    """Return freed heap memory to the system (glibc ``malloc_trim``; elsewhere a no-op)."""
+    try:
+        libc = ctypes.CDLL(None)
+        trim = libc.malloc_trim
+    except (OSError, AttributeError):
+        return
+    trim(0)
+
+
+async def _no_receive() -> Message:
+    return {"type": "http.disconnect"}
+
+
 class ServiceMiddleware:
     """Pure-ASGI middleware: body-size limit (413) and request metrics by route template."""
 
@@ -241,6 +256,7 @@ class ServiceMiddleware:
                 )
                 self._observe(scope, 413, t0)
                 return
+        size = 0
         if scope.get("method") in ("POST", "PUT", "PATCH"):
             # read the body up to the limit here (a chunked one has no Content-Length), check
             # that its strings are encodable, then replay it to the app
@@ -263,7 +279,10 @@ class ServiceMiddleware:
                     return
                 chunks.append(chunk)
                 more = bool(message.get("more_body", False))
-            body = b"".join(chunks)
+            if size > _OFF_LOOP_BYTES:  # one large copy: in a worker thread
+                body = await anyio.to_thread.run_sync(b"".join, chunks)
+            else:
+                body = b"".join(chunks)
             del chunks
             where = None if binary else await _lone_surrogate(body)
             if where is not None:
@@ -289,6 +308,7 @@ class ServiceMiddleware:
 
             receive = replay
 
+        big = size > _OFF_LOOP_BYTES if scope.get("method") in ("POST", "PUT", "PATCH") else False
         head = scope.get("method") == "HEAD"
         if head:  # HEAD is GET without the body (the Allow header lists it for every GET)
             scope = dict(scope, method="GET", rc_method="HEAD")
@@ -306,6 +326,11 @@ class ServiceMiddleware:
             await self.app(scope, receive, tracking_send)
         finally:
             self._observe(scope, status_holder[0], t0)
+        if big:
+            # the large temporaries of this request were freed in worker threads, whose
+            # malloc arenas keep them: hand the memory back to the system
+            receive = _no_receive
+            await anyio.to_thread.run_sync(release_memory)
 
     def _observe(self, scope: Scope, status: int, t0: float) -> None:
         route = scope.get("route")

@@ -23,13 +23,14 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
+from starlette.responses import Response
 
-__all__ = ["PIECE_BYTES", "PIECE_ITEMS", "dumps_answer", "loads"]
+__all__ = ["PIECE_BYTES", "PIECE_ITEMS", "PiecesResponse", "answer_pieces", "dumps_answer", "loads"]
 
-PIECE_BYTES = 1 << 18
-"""Bytes of JSON text parsed by one C call (about 3 ms)."""
-PIECE_ITEMS = 1 << 14
-"""Numbers written by one C call (about 3 ms)."""
+PIECE_BYTES = 1 << 16
+"""Bytes of JSON text parsed by one C call (about 1.5 ms on a slow core)."""
+PIECE_ITEMS = 1 << 11
+"""Numbers written by one C call (about 4 ms on a slow core: float repr is slow)."""
 
 _WS = b" \t\n\r"
 _NUMBER_TYPES = (int, float)
@@ -46,16 +47,15 @@ def _skip(body: bytes, i: int) -> int:
     return i
 
 
-def _number_array(text: bytes) -> Any:
-    """The elements of the array body ``text`` (between ``[`` and ``]``), parsed in pieces:
-    a float64 array when every element is a JSON number, else the list json gives."""
-    if _skip(text, 0) == len(text):
+def _number_array(text: bytes, start: int, n: int) -> Any:
+    """The elements of the array body ``text[start:n]`` (between ``[`` and ``]``), parsed in
+    pieces: a float64 array when every element is a JSON number, else the list json gives."""
+    if _skip(text, start) >= n:
         return []
     pieces: list[Any] = []
     numeric = True
-    start, n = 0, len(text)
     while start < n:
-        stop = text.find(b",", start + PIECE_BYTES) if start + PIECE_BYTES < n else -1
+        stop = text.find(b",", start + PIECE_BYTES, n) if start + PIECE_BYTES < n else -1
         stop = n if stop < 0 else stop
         chunk = text[start:stop]
         if any(chunk.find(c) >= 0 for c in (b"[", b"{", b'"')):
@@ -110,7 +110,7 @@ def _flat_object(body: bytes) -> dict[str, Any]:
             end = body.find(b"]", i)
             if end < 0:
                 raise _Irregular
-            doc[key] = _number_array(body[i + 1 : end])
+            doc[key] = _number_array(body, i + 1, end)
             i = end + 1
         elif head in (b"{", b""):
             raise _Irregular
@@ -153,26 +153,59 @@ def loads(body: bytes) -> Any:
     return json.loads(body)
 
 
-def dumps_answer(extra: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> bytes:
-    """``json.dumps({**extra, **arrays as lists}, allow_nan=False, separators=(",", ":"))``
-    as UTF-8 bytes, each array written :data:`PIECE_ITEMS` numbers at a time.
+def answer_pieces(extra: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> list[bytes]:
+    """The bytes of ``json.dumps({**extra, **arrays as lists}, allow_nan=False,
+    separators=(",", ":"))``, as consecutive pieces of about :data:`PIECE_ITEMS` numbers
+    (sent one by one, they are never joined into one large string).
 
     Raises
     ------
     ValueError
         For a non-finite number (as ``allow_nan=False``).
     """
-    parts = [
+    head = ",".join(
         json.dumps(k) + ":" + json.dumps(v, allow_nan=False, separators=(",", ":"))
         for k, v in extra.items()
-    ]
+    )
+    out: list[bytes] = []
+    lead = "{" + head
     for key, value in arrays.items():
+        lead += ("," if lead != "{" else "") + json.dumps(key) + ":["
         flat = np.asarray(value).reshape(-1)
-        pieces = [
-            json.dumps(flat[a : a + PIECE_ITEMS].tolist(), allow_nan=False, separators=(",", ":"))[
-                1:-1
-            ]
-            for a in range(0, flat.size, PIECE_ITEMS)
-        ]
-        parts.append(json.dumps(key) + ":[" + ",".join(pieces) + "]")
-    return ("{" + ",".join(parts) + "}").encode("utf-8")
+        for a in range(0, flat.size, PIECE_ITEMS):
+            text = json.dumps(
+                flat[a : a + PIECE_ITEMS].tolist(), allow_nan=False, separators=(",", ":")
+            )
+            out.append((lead + ("," if a else "") + text[1:-1]).encode("utf-8"))
+            lead = ""
+        lead += "]"
+    out.append((lead + "}").encode("utf-8"))
+    return out
+
+
+def dumps_answer(extra: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> bytes:
+    """:func:`answer_pieces` joined: the bytes of the one ``json.dumps``."""
+    return b"".join(answer_pieces(extra, arrays))
+
+
+class PiecesResponse(Response):
+    """A response whose body is sent as consecutive pieces (with the total Content-Length):
+    no single large copy on the event loop."""
+
+    def __init__(
+        self, pieces: list[bytes], status_code: int = 200, media_type: str = "application/json"
+    ) -> None:
+        self.pieces = pieces
+        super().__init__(b"", status_code=status_code, media_type=media_type)
+        self.headers["content-length"] = str(sum(len(p) for p in pieces))
+
+    async def __call__(self, scope: Any, receive: Any, send: Any) -> None:
+        """Send the start message, then each piece (``more_body`` until the last)."""
+        await send(
+            {"type": "http.response.start", "status": self.status_code, "headers": self.raw_headers}
+        )
+        last = len(self.pieces) - 1
+        for i, piece in enumerate(self.pieces):
+            await send({"type": "http.response.body", "body": piece, "more_body": i < last})
+        if last < 0:
+            await send({"type": "http.response.body", "body": b""})

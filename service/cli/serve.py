@@ -13,11 +13,15 @@ import argparse
 import logging
 import os
 import socket
+import sys
 from typing import Any
 
 from roughcharge.service.api.settings import check_bind_security, get_settings
 from roughcharge.service.cli import UsageError
 from roughcharge.service.pipeline.distributed import check_scheduler_address
+
+SWITCH_INTERVAL_S = 0.001
+"""The interpreter's thread switch interval in the server (s; Python's default is 5 ms)."""
 
 
 def register(sub: Any) -> None:
@@ -108,6 +112,9 @@ def run(args: argparse.Namespace) -> int:
     _check_port_free(settings.host, settings.port)
     _configure_logging(settings.log_level)
     app = create_app(settings)
+    # large JSON batches are parsed and written in worker threads, in pieces; a short switch
+    # interval hands the GIL back to the event loop (and /health) within 1 ms of each request
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     uvicorn.run(
         app,
         host=settings.host,

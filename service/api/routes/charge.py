@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import threading
 from typing import Any, Literal
 
 import numpy as np
@@ -386,9 +387,11 @@ def json_response(
     keys: tuple[str, ...] = RESULT_KEYS,
 ) -> Response:
     """Serialise answers as JSON (strictly finite numbers), in pieces
-    (:func:`jsonio.dumps_answer`: the bytes of one ``json.dumps``)."""
-    body = jsonio.dumps_answer(extra or {}, {key: out[key] for key in keys})
-    return Response(body, status_code=status_code, media_type="application/json")
+    (:func:`jsonio.answer_pieces`: the bytes of one ``json.dumps``), sent one by one."""
+    pieces = jsonio.answer_pieces(extra or {}, {key: out[key] for key in keys})
+    if len(pieces) == 1:
+        return Response(pieces[0], status_code=status_code, media_type="application/json")
+    return jsonio.PiecesResponse(pieces, status_code=status_code)
 
 
 # ---------------------------------------------------------------------------------------
@@ -484,10 +487,20 @@ def _loads(body: bytes) -> Any:
         raise ParameterError("body", "invalid JSON: nested too deeply") from None
 
 
+_JSON_WORK = threading.Semaphore(1)
+"""One large JSON parse or answer at a time: the work holds the GIL (it is done in pieces,
+not in parallel), so concurrent ones would only take turns with the event loop more often."""
+
+
+def _serial(fn: Any, *args: Any) -> Any:
+    with _JSON_WORK:
+        return fn(*args)
+
+
 async def _off_loop(big: bool, fn: Any, *args: Any) -> Any:
-    """``fn(*args)``, in a worker thread when ``big``."""
+    """``fn(*args)``: in a worker thread, one at a time, when ``big``."""
     if big:
-        return await run_in_threadpool(fn, *args)
+        return await run_in_threadpool(_serial, fn, *args)
     return fn(*args)
 
 
