@@ -60,6 +60,10 @@ COPY --from=builder /opt/venv /opt/venv
 COPY --from=builder --chown=10001:10001 /opt/numba-cache /var/lib/roughcharge/numba-cache
 # Settings are environment variables (service/api/settings.py); ROUGHCHARGE_API_KEY must be given
 # at run time (docker run -e / compose env_file): the service refuses to start without it.
+# Connection limits: a request head must arrive within HEADER_TIMEOUT_S of the connection (or
+# request) start, a stalled body is a 408 after BODY_TIMEOUT_S, idle keep-alive connections close
+# after KEEP_ALIVE_S, and beyond LIMIT_CONCURRENCY connections uvicorn answers 503; raise the
+# container's open-file limit above it (compose: ulimits.nofile).
 ENV PATH=/opt/venv/bin:$PATH \
     PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \
@@ -67,7 +71,11 @@ ENV PATH=/opt/venv/bin:$PATH \
     ROUGHCHARGE_PORT=8000 \
     ROUGHCHARGE_STORE=/var/lib/roughcharge/store \
     NUMBA_CACHE_DIR=/var/lib/roughcharge/numba-cache \
-    ROUGHCHARGE_LOG_LEVEL=info
+    ROUGHCHARGE_LOG_LEVEL=info \
+    ROUGHCHARGE_HEADER_TIMEOUT_S=10 \
+    ROUGHCHARGE_BODY_TIMEOUT_S=60 \
+    ROUGHCHARGE_KEEP_ALIVE_S=5 \
+    ROUGHCHARGE_LIMIT_CONCURRENCY=4096
 VOLUME ["/var/lib/roughcharge"]
 WORKDIR /var/lib/roughcharge
 USER 10001:10001

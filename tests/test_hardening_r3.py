@@ -669,3 +669,42 @@ def _large_batch(client: TestClient, smooth_id: str) -> None:
     r = _post_raw(client, f"/v1/tables/{smooth_id}/charge", json.dumps(q))
     doc = _error(r, 422)
     assert doc["field"] == "radius_m" and doc["index"] == 54_321, doc
+
+
+# 4b: connection limits of the served process ---------------------------------------------
+
+
+def test_idle_connections_are_closed_and_health_answers(tmp_path: Path, live_server: Any) -> None:
+    """Connections that never send a request head (or stall in it) are closed after
+    ``header_timeout_s``; a stalled body is answered 408; ``/health`` answers throughout."""
+    import socket
+    import time
+
+    import httpx
+
+    srv = live_server(
+        tmp_path / "store",
+        "--workers",
+        "0",
+        env={"ROUGHCHARGE_HEADER_TIMEOUT_S": "1", "ROUGHCHARGE_BODY_TIMEOUT_S": "1"},
+    )
+    try:
+        idle = [socket.create_connection(("127.0.0.1", srv.port), timeout=10) for _ in range(300)]
+        slow = socket.create_connection(("127.0.0.1", srv.port), timeout=10)
+        slow.sendall(b"GET /health HTTP/1.1\r\nHost: x\r\n")  # the head never completes
+        assert httpx.get(srv.url + "/health", timeout=5).status_code == 200
+        time.sleep(2.5)
+        for s in [*idle, slow]:
+            assert s.recv(1) == b"", "the server kept an idle connection"  # closed by it
+            s.close()
+        body = socket.create_connection(("127.0.0.1", srv.port), timeout=10)
+        body.sendall(
+            b"POST /v1/tables HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
+            b'Content-Length: 100\r\n\r\n{"a":'
+        )
+        status = body.makefile("rb").readline()
+        assert status.startswith(b"HTTP/1.1 408"), status
+        body.close()
+        assert httpx.get(srv.url + "/health", timeout=5).status_code == 200
+    finally:
+        srv.stop()

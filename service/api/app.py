@@ -30,6 +30,7 @@ from collections.abc import AsyncIterator, Awaitable, Callable, MutableMapping, 
 from contextlib import asynccontextmanager
 from typing import Any
 
+import anyio
 import anyio.to_thread
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -210,7 +211,8 @@ async def _no_receive() -> Message:
 
 
 class ServiceMiddleware:
-    """Pure-ASGI middleware: body-size limit (413) and request metrics by route template."""
+    """Pure-ASGI middleware: body-size limit (413), body read timeout (408), the text check of
+    JSON bodies (422), HEAD as GET, and request metrics by route template."""
 
     def __init__(
         self,
@@ -219,8 +221,10 @@ class ServiceMiddleware:
         max_body_bytes: int,
         metrics: Metrics,
         max_binary_bytes: int | None = None,
+        body_timeout_s: float | None = None,
     ) -> None:
         self.app = app
+        self.body_timeout_s = body_timeout_s
         self.max_body_bytes = max_body_bytes
         self.max_binary_bytes = max(max_body_bytes, max_binary_bytes or 0)
         self.metrics = metrics
@@ -264,7 +268,20 @@ class ServiceMiddleware:
             size = 0
             more = True
             while more:
-                message = await receive()
+                with anyio.move_on_after(self.body_timeout_s) as wait:
+                    message = await receive()
+                if wait.cancelled_caught:
+                    await _send_json(
+                        send,
+                        408,
+                        error_body(
+                            f"request body not received within {self.body_timeout_s} s "
+                            "of its previous part",
+                            "body",
+                        ),
+                    )
+                    self._observe(scope, 408, t0)
+                    return
                 if message["type"] != "http.request":
                     break
                 chunk = message.get("body", b"")
@@ -527,6 +544,7 @@ def create_app(
         ServiceMiddleware,
         max_body_bytes=settings.max_body_bytes,
         metrics=metrics,
+        body_timeout_s=settings.body_timeout_s,
         # the largest binary batch the service answers: RCQ2 particle-particle with charges
         max_binary_bytes=wire.request2_size(
             settings.max_batch, 1, wire.FLAG_CHARGE | wire.FLAG_CHARGE_B

@@ -25,6 +25,7 @@ _STATUS_TEXT = {
     "400": "bad request",
     "401": "API key missing or wrong",
     "404": "unknown name or id",
+    "408": "the request body stalled (no part of it within body_timeout_s)",
     "409": "conflict (table not built yet, or a built-in name)",
     "413": "request body or upload too large",
     "415": "unsupported content type",
@@ -47,6 +48,9 @@ _STORE_WRITES = {
     ("post", "/v1/materials"),
     ("post", "/v1/roughness"),
     ("post", "/v1/roughness/analyze"),
+    ("post", "/v1/calibrations"),
+    ("post", "/v1/tables"),
+    ("post", "/v1/charge"),
 }
 _UPLOADS = {("post", "/v1/roughness/analyze")}
 _COLLISION_ARRAYS = ("normal_velocity_m_s", "radius_m", "charge_C")
@@ -97,7 +101,7 @@ def _documented_errors(method: str, path: str, op: dict[str, Any]) -> set[str]:
     if op.get("parameters") or "requestBody" in op:
         statuses.add("422")
     if "requestBody" in op:
-        statuses.add("413")
+        statuses |= {"408", "413"}
     if (method, path) in _WRITES:
         statuses.add("401")
     if (method, path) in _QUEUED:

@@ -97,6 +97,18 @@ class Settings(BaseSettings):
         as the raw-transfer reference).
     log_level : str
         uvicorn log level.
+    header_timeout_s : float
+        A connection that has not sent a complete request head this long after it opened (or
+        after its previous request began) is closed (``roughcharge serve``): idle and
+        half-open connections cannot pile up to the file-descriptor limit.
+    body_timeout_s : float
+        Longest wait (s) for the next piece of a request body; 408 after it.
+    keep_alive_s : int
+        Idle keep-alive connections are closed after this many seconds (uvicorn's
+        ``timeout_keep_alive``).
+    limit_concurrency : int, optional
+        Most connections or requests at once; uvicorn answers 503 beyond it (``None``: no
+        limit).
     """
 
     model_config = SettingsConfigDict(env_prefix="ROUGHCHARGE_", extra="ignore")
@@ -126,6 +138,10 @@ class Settings(BaseSettings):
     dask_scheduler: str | None = None
     enable_echo: bool = False
     log_level: str = "info"
+    header_timeout_s: float = Field(default=10.0, gt=0.0, le=3600.0)
+    body_timeout_s: float = Field(default=60.0, gt=0.0, le=3600.0)
+    keep_alive_s: int = Field(default=5, ge=1, le=3600)
+    limit_concurrency: int | None = Field(default=4096, ge=1)
 
     @field_validator("api_key")
     @classmethod

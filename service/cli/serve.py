@@ -79,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
     # for importing the web stack (FastAPI, uvicorn, the routes: about 0.5 s)
     import uvicorn
     from roughcharge.service.api.app import create_app
+    from roughcharge.service.api.server import protocol_class
 
     overrides: dict[str, Any] = {
         "host": args.host,
@@ -122,7 +123,11 @@ def run(args: argparse.Namespace) -> int:
         log_level=settings.log_level,
         access_log=False,
         loop="auto",
-        http="auto",
+        # connection limits: a deadline for each request head, idle keep-alive closed,
+        # at most limit_concurrency connections (503 beyond)
+        http=protocol_class(settings.header_timeout_s),
+        timeout_keep_alive=settings.keep_alive_s,
+        limit_concurrency=settings.limit_concurrency,
         timeout_graceful_shutdown=5,
     )
     return 0
