@@ -31,7 +31,7 @@ def protocol_class(header_timeout_s: float) -> type[asyncio.Protocol] | str:
     except ImportError:  # pragma: no cover - httptools is in the service's dependencies
         return "h11"
 
-    class HeadDeadlineProtocol(HttpToolsProtocol):  # type: ignore[misc]
+    class HeadDeadlineProtocol(HttpToolsProtocol):
         """:class:`HttpToolsProtocol` closing connections whose request head is late."""
 
         _head_timer: asyncio.TimerHandle | None = None

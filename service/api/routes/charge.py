@@ -469,7 +469,8 @@ async def table_charge(table_id: str, request: Request) -> Response:
     big = len(body) > _OFF_LOOP_BYTES
     doc = await _off_loop(big, _loads, body)
     out, keys = await answer_json(state, table, doc, big)
-    return await _off_loop(big, json_response, out, None, 200, keys)
+    response: Response = await _off_loop(big, json_response, out, None, 200, keys)
+    return response
 
 
 _OFF_LOOP_BYTES = 1 << 20
