@@ -706,5 +706,15 @@ def test_idle_connections_are_closed_and_health_answers(tmp_path: Path, live_ser
         assert status.startswith(b"HTTP/1.1 408"), status
         body.close()
         assert httpx.get(srv.url + "/health", timeout=5).status_code == 200
+        # an unknown method is refused by the HTTP parser: still the JSON error document
+        odd = socket.create_connection(("127.0.0.1", srv.port), timeout=10)
+        odd.sendall(b"BREW /health HTTP/1.1\r\nHost: x\r\n\r\n")
+        reply = b""
+        while chunk := odd.recv(4096):
+            reply += chunk
+        odd.close()
+        head, _, payload = reply.partition(b"\r\n\r\n")
+        assert head.startswith(b"HTTP/1.1 400") and b"application/json" in head, reply
+        assert "invalid HTTP request" in json.loads(payload)["detail"]
     finally:
         srv.stop()

@@ -5,12 +5,14 @@ the first request of a new connection and for a head sent byte by byte, so idle 
 half-open connections accumulate up to the file-descriptor limit, after which nothing
 (``/health`` included) is answered. :func:`protocol_class` adds the missing deadline: a
 connection whose request head is not complete ``header_timeout_s`` after it opened, or after
-its request began, is closed.
+its request began, is closed; and a request uvicorn cannot parse (an unknown method, a
+malformed request line) is answered with the service's JSON error document, not plain text.
 """
 
 from __future__ import annotations
 
 import asyncio
+import json
 from typing import Any
 
 __all__ = ["protocol_class"]
@@ -65,5 +67,20 @@ def protocol_class(header_timeout_s: float) -> type[asyncio.Protocol] | str:
         def on_headers_complete(self) -> None:
             self._disarm()
             super().on_headers_complete()
+
+        def send_400_response(self, msg: str) -> None:
+            """uvicorn's answer to a request it cannot parse (an unknown method, a malformed
+            request line or header), as the service's JSON error document."""
+            body = json.dumps(
+                {"detail": f"invalid HTTP request: {msg.rstrip('.')}", "field": "request"}
+            ).encode("ascii")
+            head = [b"HTTP/1.1 400 Bad Request\r\n"]
+            for name, value in self.server_state.default_headers:
+                head.append(name + b": " + value + b"\r\n")
+            head.append(b"content-type: application/json\r\n")
+            head.append(b"content-length: " + str(len(body)).encode("ascii") + b"\r\n")
+            head.append(b"connection: close\r\n\r\n")
+            self.transport.write(b"".join(head) + body)
+            self.transport.close()
 
     return HeadDeadlineProtocol
