@@ -10,13 +10,13 @@ Two ways to get charges per collision:
 
 * **HTTP batches** — :meth:`Client.charge` sends structure-of-arrays batches to
   ``POST /v1/tables/{id}/charge``; JSON for small batches, the little-endian ``RCQ1``/``RCR1``
-  binary layout (``service/CONTRACT.md``) above :attr:`_BaseClient.binary_threshold` collisions.
+  binary layout (``docs/contracts.md``) above :attr:`_BaseClient.binary_threshold` collisions.
 * **Local mode** — :meth:`Client.local_table` downloads the canonical ``.npz`` table once and
   returns a :class:`LocalTable` that evaluates ``roughcharge.core.interpolation.charge_collisions``
   in-process: the very code the server runs, hence the very same numbers, without a request per
   DEM step.
 
-Every charge follows the condenser rule with relaxation (PHYSICS.md §6; Matsusaka et al. 2010)
+Every charge follows the condenser rule with relaxation (docs/model.md §6; Matsusaka et al. 2010)
 ``Δq = σ_q A_r (1 − q/q_∞)`` where ``A_r`` (m²) is the real contact area of the impact
 interpolated from the table, ``σ_q`` (C/m²) the table's calibrated charge density and ``q_∞`` (C)
 the saturation charge.
@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import asyncio
 import importlib
+import importlib.metadata
 import importlib.util
 import io
 import json
@@ -71,7 +72,17 @@ __all__ = [
     "load_wire",
 ]
 
-__version__ = "0.1.0"
+
+def _package_version() -> str:
+    """The installed distribution's version (package metadata), "unknown" where this file runs
+    copied, outside an installation of roughcharge."""
+    try:
+        return importlib.metadata.version("roughcharge")
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
+
+
+__version__ = _package_version()
 
 #: Download formats the service offers (``GET /v1/tables/{id}/download?format=...``).
 DownloadFormat = Literal["npz", "json", "csv", "openfoam"]

@@ -108,20 +108,19 @@ def table_document(state: ServiceState, table_id: str, table: Any | None = None)
 def spec_cost(normalized: Any) -> int | None:
     """Work of one build in surface-cells (surfaces × velocities × radii) from the canonical
     spec, or None when the document is not one."""
-
-    def nodes(grid: Any) -> int:
-        # a canonical grid is a list of nodes or a range {min, max, n}
-        return int(grid["n"]) if isinstance(grid, dict) else len(grid)
-
     try:
-        cost = (
+        return (
             int(normalized["surfaces"])
-            * nodes(normalized["velocity_m_s"])
-            * nodes(normalized["radius_m"])
+            * _axis_nodes(normalized["velocity_m_s"])
+            * _axis_nodes(normalized["radius_m"])
         )
-        return cost
-    except (TypeError, KeyError, ValueError, AttributeError):
+    except (TypeError, KeyError, ValueError):
         return None
+
+
+def _axis_nodes(grid: Any) -> int:
+    """Node count of a canonical grid: a range ``{"min", "max", "n"}`` or a list of nodes."""
+    return int(grid["n"]) if isinstance(grid, dict) else len(grid)
 
 
 QUEUE_RETRY_AFTER_S = 10
