@@ -97,6 +97,10 @@ def table_document(state: ServiceState, table_id: str, table: Any | None = None)
         )
         if job.error is not None:
             doc["reason"] = job.error
+        lease_info = getattr(state.store, "lease_info", None)
+        if job.status in ("queued", "building") and callable(lease_info):
+            # on an object store the builder (this replica or another) and its lease expiry
+            doc["lease"] = lease_info(table_id)
     doc["spec"] = _spec_doc(state, table_id, table)
     cost = spec_cost(doc["spec"])
     if cost is not None:

@@ -39,8 +39,10 @@ import logging
 import os
 import re
 import tempfile
+import socket
 import threading
 import time
+import uuid
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager
 from pathlib import Path
@@ -58,6 +60,7 @@ from roughcharge.service.pipeline.tablefile import (
 __all__ = [
     "FsspecTableStore",
     "Store",
+    "StoreLease",
     "StoreWriteError",
     "TableStore",
     "atomic_write_bytes",
@@ -484,6 +487,105 @@ class TableStore(_StoreBase):
         return True
 
 
+LEASE_TTL_S = 30.0
+"""Lifetime (s) of a build lease on an object store; renewed every third of it while the
+build runs, so a builder that dies (kill -9) is taken over at most this long after."""
+
+
+class StoreLease:
+    """An exclusive build lease held as an object of the store (S3 conditional writes).
+
+    The lease object ``<base>/leases/<id>.json`` names its ``owner`` and when it
+    ``expires`` (epoch s). It is taken by creating it with ``If-None-Match: *`` or, once
+    expired, by replacing it with ``If-Match: <its ETag>``; renewed and released the same
+    way (release writes an already expired lease), so of two replicas racing for it exactly
+    one wins each step. A builder that stops renewing (killed) loses it when it expires.
+
+    Parameters
+    ----------
+    fs : fsspec file system
+        An S3 file system (s3fs: ``pipe_file`` passes ``IfNoneMatch`` / ``IfMatch`` on).
+    key : str
+        The lease object's path.
+    ttl_s : float
+        Lease lifetime (s).
+    """
+
+    def __init__(self, fs: Any, key: str, ttl_s: float = LEASE_TTL_S) -> None:
+        self.fs = fs
+        self.key = key
+        self.ttl_s = ttl_s
+        self.owner = f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:12]}"
+        self.etag: str | None = None
+        self.lost = False
+        self._stop = threading.Event()
+        self._renewer: threading.Thread | None = None
+
+    def _doc(self, expires: float) -> bytes:
+        return json.dumps(
+            {"owner": self.owner, "expires": expires, "ttl_s": self.ttl_s}, sort_keys=True
+        ).encode("utf-8")
+
+    def _etag(self) -> str:
+        self.fs.invalidate_cache(self.key)
+        return str(self.fs.info(self.key)["ETag"])
+
+    def read(self) -> tuple[dict[str, Any] | None, str | None]:
+        """(the lease document, its ETag), or (None, None) when there is none."""
+        try:
+            self.fs.invalidate_cache(self.key)
+            etag = str(self.fs.info(self.key)["ETag"])
+            doc = json.loads(self.fs.cat_file(self.key))
+        except FileNotFoundError:
+            return None, None
+        except ValueError:
+            return {}, None
+        return (doc if isinstance(doc, dict) else {}), etag
+
+    def try_acquire(self) -> bool:
+        """Take the lease if it is free or expired (one conditional write); True if taken."""
+        now = time.time()
+        try:
+            self.fs.pipe_file(self.key, self._doc(now + self.ttl_s), IfNoneMatch="*")
+        except FileExistsError:
+            doc, etag = self.read()
+            if doc is None or etag is None or float(doc.get("expires", 0.0)) > time.time():
+                return False  # held (or gone meanwhile: the next try creates it)
+            try:
+                self.fs.pipe_file(self.key, self._doc(now + self.ttl_s), IfMatch=etag)
+            except (OSError, FileExistsError):
+                return False  # another replica took it over first
+        except OSError as exc:
+            if "pre-condition" in str(exc) or "Precondition" in str(exc):
+                return False
+            raise
+        self.etag = self._etag()
+        self._stop.clear()
+        self._renewer = threading.Thread(target=self._renew, name="lease-renewer", daemon=True)
+        self._renewer.start()
+        return True
+
+    def _renew(self) -> None:
+        while not self._stop.wait(self.ttl_s / 3.0):
+            try:
+                self.fs.pipe_file(self.key, self._doc(time.time() + self.ttl_s), IfMatch=self.etag)
+                self.etag = self._etag()
+            except (OSError, FileExistsError) as exc:
+                self.lost = True
+                log.error("build lease %s lost (%s): another replica may build too", self.key, exc)
+                return
+
+    def release(self) -> None:
+        """Stop renewing and hand the lease back (an expired lease, conditionally)."""
+        self._stop.set()
+        if self._renewer is not None:
+            self._renewer.join()
+        if self.etag is not None and not self.lost:
+            with contextlib.suppress(OSError, FileExistsError):
+                self.fs.pipe_file(self.key, self._doc(0.0), IfMatch=self.etag)
+        self.etag = None
+
+
 class FsspecTableStore(_StoreBase):
     """The store on an fsspec file system (``s3://bucket/tables``, ``memory://x``, ...).
 
@@ -504,6 +606,7 @@ class FsspecTableStore(_StoreBase):
         self.fs.makedirs(self.base, exist_ok=True)
         self._locks: dict[str, threading.Lock] = {}
         self._locks_guard = threading.Lock()
+        self.lease_ttl_s = float(os.environ.get("ROUGHCHARGE_LEASE_TTL_S", LEASE_TTL_S))
 
     def __repr__(self) -> str:
         return f"FsspecTableStore({self.url!r})"
@@ -571,15 +674,46 @@ class FsspecTableStore(_StoreBase):
     def clean_temporary(self, older_than_s: float = 3600.0) -> int:
         return 0
 
+    @property
+    def leases(self) -> bool:
+        """True where builds are coordinated through the store (S3 conditional writes)."""
+        protocol = self.fs.protocol
+        return "s3" in (protocol if isinstance(protocol, tuple | list) else (protocol,))
+
+    def lease_info(self, table_id: str) -> dict[str, Any] | None:
+        """The build lease of ``table_id`` (owner, expires), or None (none, or no leases)."""
+        if not (self.leases and self.valid_id(table_id)):
+            return None
+        doc, _ = StoreLease(self.fs, self._lease_key(table_id)).read()
+        return doc
+
+    def _lease_key(self, table_id: str) -> str:
+        return f"{self.base}/leases/{table_id}.json"
+
     @contextlib.contextmanager
     def build_lock(self, table_id: str, timeout_s: float | None = None) -> Iterator[None]:
+        """Exclusive lock for building ``table_id``: the threads of this process, and on S3
+        every replica, through a :class:`StoreLease` (owner and expiry, renewed while the
+        build runs). Elsewhere (``memory://``, file systems without conditional writes) only
+        this process's threads are excluded: replicas may then build a table twice, which is
+        harmless (builds are deterministic, table files immutable)."""
         _check_id(table_id)
         with self._locks_guard:
             lock = self._locks.setdefault(table_id, threading.Lock())
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
         if not lock.acquire(timeout=-1 if timeout_s is None else timeout_s):
             raise TimeoutError(f"build lock of {table_id} is busy")
+        lease = StoreLease(self.fs, self._lease_key(table_id), self.lease_ttl_s)
         try:
-            yield
+            if self.leases:
+                while not lease.try_acquire():
+                    if deadline is not None and time.monotonic() >= deadline:
+                        raise TimeoutError(f"build lease of {table_id} is held")
+                    time.sleep(min(1.0, lease.ttl_s / 10.0))
+            try:
+                yield
+            finally:
+                lease.release()
         finally:
             lock.release()
 
