@@ -38,8 +38,8 @@ import json
 import logging
 import os
 import re
-import tempfile
 import socket
+import tempfile
 import threading
 import time
 import uuid
