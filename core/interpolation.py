@@ -51,6 +51,7 @@ __all__ = [
     "TableInterpolator",
     "charge_collisions",
     "charge_pair_collisions",
+    "check_axis",
     "pair_charge_transfer",
 ]
 
@@ -84,7 +85,32 @@ class InterpolationInputError(ValueError):
         super().__init__(self.message)
 
 
-def _check_axis(name: str, values: ArrayLike) -> FloatArray:
+def check_axis(name: str, values: ArrayLike) -> FloatArray:
+    """The nodes of one grid axis as float64, checked for log-log interpolation.
+
+    Every node must be finite and > 0, and the nodes' natural logarithms (the coordinates
+    the interpolant works in) strictly ascending. The second condition is stronger than
+    ascending nodes: two adjacent doubles such as ``0.1`` and ``0.10000000000000002`` have
+    the same ``log``, a cell of zero width in log space. Table specs, table files and the C
+    evaluator apply this one rule.
+
+    Parameters
+    ----------
+    name : str
+        Axis name used in the error (e.g. ``"velocity_m_s"``).
+    values : array_like
+        The nodes (any unit; radii in m, velocities in m/s).
+
+    Returns
+    -------
+    ndarray
+        The nodes, float64, 1-D.
+
+    Raises
+    ------
+    InterpolationInputError
+        Naming ``name`` and the first offending node.
+    """
     arr = np.asarray(values, dtype=np.float64)
     if arr.ndim != 1 or arr.size < 1:
         raise InterpolationInputError(name, "must be a non-empty 1-D array")
@@ -95,6 +121,16 @@ def _check_axis(name: str, values: ArrayLike) -> FloatArray:
     if arr.size > 1 and not np.all(np.diff(arr) > 0):
         i = int(np.argmax(~(np.diff(arr) > 0))) + 1
         raise InterpolationInputError(name, "must be strictly ascending", i)
+    if arr.size > 1:
+        flat = ~(np.diff(np.log(arr)) > 0)
+        if flat.any():
+            i = int(np.argmax(flat)) + 1
+            raise InterpolationInputError(
+                name,
+                f"nodes {float(arr[i - 1])!r} and {float(arr[i])!r} have the same logarithm "
+                "(log-spaced cells need distinct log nodes)",
+                i,
+            )
     return arr
 
 
@@ -408,8 +444,8 @@ class TableInterpolator:
                 "out_of_range", f"must be one of {OUT_OF_RANGE_POLICIES}, got {out_of_range!r}"
             )
         self.out_of_range = out_of_range
-        self.radius = _Axis("radius_m", _check_axis("radius_m", radius_m))
-        self.velocity = _Axis("normal_velocity_m_s", _check_axis("velocity_m_s", velocity_m_s))
+        self.radius = _Axis("radius_m", check_axis("radius_m", radius_m))
+        self.velocity = _Axis("normal_velocity_m_s", check_axis("velocity_m_s", velocity_m_s))
         self._n_v_cells = max(self.velocity.n - 1, 1)
         self._coef: dict[str, FloatArray] = {}
         self._mode: dict[str, FloatArray] = {}
@@ -885,7 +921,7 @@ def _charge_collisions(
                 # one reduction detects any inf/nan (their sum is not finite), then locate
                 finite = bool(np.isfinite(np.add.reduce(after_c)))
             if not finite:
-                _check_overflow(q_c, after_c, a)
+                _check_overflow(q_c, after_c, a, area_c)
         else:
             after[a:b] = dq_c
 
@@ -897,6 +933,9 @@ def _charge_collisions(
     else:
         for a, b, cell, s, t, work, inside in interp._chunks(r, u, flag_arr):
             numpy_chunk(a, b, cell, s, t, work, inside)
+    if out_of_range == "extrapolate":  # within the grid (clamp, error) answers stay finite
+        axes = (("radius_m", r, radius), ("normal_velocity_m_s", u, velocity))
+        _check_finite_answers((area, after), axes, "charge_C")
     out = {
         "delta_charge_C": dq.reshape(shape),
         "real_contact_area_m2": area.reshape(shape),
@@ -907,9 +946,15 @@ def _charge_collisions(
     return out
 
 
-def _check_overflow(q_c: FloatArray, after_c: FloatArray, offset: int) -> None:
-    """Raise naming ``charge_C`` at the first non-finite charge after the impact, if any."""
+def _check_overflow(
+    q_c: FloatArray, after_c: FloatArray, offset: int, area_c: FloatArray | None = None
+) -> None:
+    """Raise naming ``charge_C`` at the first non-finite charge after the impact, if any
+    (where the area itself is not finite, an extrapolation is at fault, not the charge:
+    :func:`_check_finite_answers` names the query)."""
     bad = ~np.isfinite(after_c)
+    if area_c is not None:
+        bad &= np.isfinite(area_c)
     if bad.any():
         k = int(np.argmax(bad))
         raise InterpolationInputError(
@@ -917,6 +962,37 @@ def _check_overflow(q_c: FloatArray, after_c: FloatArray, offset: int) -> None:
             f"{q_c[k]} C overflows the charge rule (|q/q_inf| too large)",
             offset + k,
         )
+
+
+def _check_finite_answers(
+    answers: tuple[FloatArray, ...],
+    queries: tuple[tuple[str, FloatArray, FloatArray], ...],
+    fallback: str,
+) -> None:
+    """Raise at the first collision whose answer is not finite (inf/NaN): an extrapolation
+    far beyond the grid, or a query near the limits of float64 (e.g. ``4πR²`` underflowing).
+
+    ``queries`` are ``(name, values, axis nodes)`` in the order they are named; the error names
+    the first query outside its axis at that collision, else ``fallback``.
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        if all(np.isfinite(np.add.reduce(x)) for x in answers):
+            return  # one reduction per array: any inf/NaN makes the sum non-finite
+    bad = np.zeros(answers[0].size, dtype=bool)
+    for x in answers:
+        bad |= ~np.isfinite(x)
+    if not bad.any():
+        return  # a sum of finite values overflowed: every answer is finite
+    k = int(np.argmax(bad))
+    field, value = fallback, None
+    for name, values, nodes in queries:
+        if not nodes[0] <= values[k] <= nodes[-1]:
+            field, value = name, float(values[k])
+            break
+    what = "" if value is None else f"{value!r} is too far outside the table: "
+    raise InterpolationInputError(
+        field, f"{what}the charge rule's answer is not finite (inf or NaN)", k
+    )
 
 
 class _KernelTables:
@@ -1254,9 +1330,9 @@ class PairTableInterpolator:
             )
         self.out_of_range = out_of_range
         self.axes = (
-            _Axis("radius_m", _check_axis("radius_m", radius_m)),
-            _Axis("radius_b_m", _check_axis("radius_b_m", radius_b_m)),
-            _Axis("normal_velocity_m_s", _check_axis("velocity_m_s", velocity_m_s)),
+            _Axis("radius_m", check_axis("radius_m", radius_m)),
+            _Axis("radius_b_m", check_axis("radius_b_m", radius_b_m)),
+            _Axis("normal_velocity_m_s", check_axis("velocity_m_s", velocity_m_s)),
         )
         self.shape = tuple(axis.n for axis in self.axes)
         self._coef: dict[str, FloatArray] = {}
@@ -1520,6 +1596,8 @@ def charge_pair_collisions(
     else:
         for chunk in interp.chunks(ra, rb, u, flag_arr):
             _pair_numpy_chunk(chunk, coef, sign, sigma, queries, outputs, sampler)
+    axes = (("radius_m", ra, ax_a), ("radius_b_m", rb, ax_b), ("normal_velocity_m_s", u, ax_u))
+    _check_finite_answers((area, after, after_b), axes, "charge_C")
     result = {name: buffers[name].reshape(shape) for name in names}
     if flag_arr is not None:
         result["out_of_range"] = flag_arr.reshape(shape)

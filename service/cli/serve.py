@@ -13,11 +13,15 @@ import argparse
 import logging
 import os
 import socket
+import sys
 from typing import Any
 
 from roughcharge.service.api.settings import check_bind_security, get_settings
 from roughcharge.service.cli import UsageError
 from roughcharge.service.pipeline.distributed import check_scheduler_address
+
+SWITCH_INTERVAL_S = 0.001
+"""The interpreter's thread switch interval in the server (s; Python's default is 5 ms)."""
 
 
 def register(sub: Any) -> None:
@@ -75,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
     # for importing the web stack (FastAPI, uvicorn, the routes: about 0.5 s)
     import uvicorn
     from roughcharge.service.api.app import create_app
+    from roughcharge.service.api.server import protocol_class
 
     overrides: dict[str, Any] = {
         "host": args.host,
@@ -108,6 +113,9 @@ def run(args: argparse.Namespace) -> int:
     _check_port_free(settings.host, settings.port)
     _configure_logging(settings.log_level)
     app = create_app(settings)
+    # large JSON batches are parsed and written in worker threads, in pieces; a short switch
+    # interval hands the GIL back to the event loop (and /health) within 1 ms of each request
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
     uvicorn.run(
         app,
         host=settings.host,
@@ -115,7 +123,11 @@ def run(args: argparse.Namespace) -> int:
         log_level=settings.log_level,
         access_log=False,
         loop="auto",
-        http="auto",
+        # connection limits: a deadline for each request head, idle keep-alive closed,
+        # at most limit_concurrency connections (503 beyond)
+        http=protocol_class(settings.header_timeout_s),
+        timeout_keep_alive=settings.keep_alive_s,
+        limit_concurrency=settings.limit_concurrency,
         timeout_graceful_shutdown=5,
     )
     return 0

@@ -38,9 +38,11 @@ import json
 import logging
 import os
 import re
+import socket
 import tempfile
 import threading
 import time
+import uuid
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager
 from pathlib import Path
@@ -58,6 +60,8 @@ from roughcharge.service.pipeline.tablefile import (
 __all__ = [
     "FsspecTableStore",
     "Store",
+    "StoreLease",
+    "StoreWriteError",
     "TableStore",
     "atomic_write_bytes",
     "load_registry",
@@ -106,6 +110,10 @@ class Store(Protocol):
         """Exclusive lock for building ``table_id`` (TimeoutError after ``timeout_s``)."""
         ...
 
+    def check_writable(self) -> None:
+        """Raise :class:`StoreWriteError` unless a table could be written now."""
+        ...
+
     def get_or_build(self, table_id: str, build: Callable[[], Table]) -> tuple[Table, bool]:
         """The stored table, or build and store it under the lock; (table, built)."""
         ...
@@ -141,6 +149,49 @@ def _check_doc(kind: str, name: str) -> None:
         raise ParameterError(
             "name", f"{name!r}: use letters, digits and . _ + - (at most 128 characters)"
         )
+
+
+class StoreWriteError(RoughChargeError, OSError):
+    """The store cannot be written: full (``ENOSPC``, ``EDQUOT``) or not writable (read-only,
+    permissions, I/O); an ``OSError`` with the fault's ``errno``. Raised by every write of both
+    stores, and by :meth:`TableStore.check_writable` before work that would end in a write; the
+    service maps it (in one place) to 507 (full) or 503 (other faults).
+
+    Parameters
+    ----------
+    exc : OSError
+        The fault.
+    what : str
+        What was being written (``"table 0f3c…"``, ``"document materials/soft"``).
+    """
+
+    def __init__(self, exc: OSError, what: str) -> None:
+        full = exc.errno in (errno.ENOSPC, errno.EDQUOT)
+        reason = exc.strerror or str(exc) or type(exc).__name__
+        state = "is full" if full else "is not writable"
+        message = f"the store {state} ({reason}) writing {what}; nothing was saved"
+        super().__init__(exc.errno, message)
+        self.full = full
+        self.message = message
+
+    def __str__(self) -> str:
+        return self.message
+
+
+@contextlib.contextmanager
+def _writing(what: str) -> Iterator[None]:
+    """Turn an ``OSError`` of a store write into :class:`StoreWriteError`."""
+    try:
+        yield
+    except (FileNotFoundError, StoreWriteError):
+        raise
+    except OSError as exc:
+        raise StoreWriteError(exc, what) from None
+
+
+MIN_FREE_BYTES = 16 << 20
+"""Free space (bytes) below which a local store counts as full before a build starts: a
+table file of the largest grid is a few MB."""
 
 
 class _StoreBase(abc.ABC):
@@ -318,7 +369,19 @@ class TableStore(_StoreBase):
         if path.is_file() and self.get(table.table_id) is not None:
             return path
         table.verify()
-        return atomic_write_bytes(path, table_to_npz_bytes(table))
+        with _writing(f"table {table.table_id}"):
+            return atomic_write_bytes(path, table_to_npz_bytes(table))
+
+    def check_writable(self) -> None:
+        """Raise :class:`StoreWriteError` unless a table could be written now: at least
+        :data:`MIN_FREE_BYTES` free and a probe file can be created and removed."""
+        with _writing("a probe file"):
+            st = os.statvfs(self.root)
+            if st.f_bavail * st.f_frsize < MIN_FREE_BYTES:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+            probe = self.root / f".probe-{os.getpid()}-{threading.get_ident()}"
+            atomic_write_bytes(probe, b"")
+            probe.unlink()
 
     def list_ids(self) -> list[str]:
         """Identities of the stored tables (sorted; files not verified)."""
@@ -327,7 +390,8 @@ class TableStore(_StoreBase):
     def delete(self, table_id: str) -> bool:
         """Remove a table file; True if one was removed."""
         try:
-            self.path(table_id).unlink()
+            with _writing(f"table {table_id}"):
+                self.path(table_id).unlink()
         except FileNotFoundError:
             return False
         _fsync_dir(self.root)
@@ -354,7 +418,8 @@ class TableStore(_StoreBase):
             Give up after this long with :class:`TimeoutError` (default: wait forever).
         """
         lock_path = self.root / "locks" / f"{self.path(table_id).stem}.lock"
-        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        with _writing(f"the build lock of {table_id}"):
+            fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             if timeout_s is None:
                 fcntl.flock(fd, fcntl.LOCK_EX)
@@ -386,7 +451,8 @@ class TableStore(_StoreBase):
     def put_json(self, kind: str, name: str, obj: Any) -> None:
         """Store a JSON document atomically (replacing one of the same kind and name)."""
         data = json.dumps(obj, sort_keys=True, indent=1, allow_nan=False).encode("utf-8")
-        atomic_write_bytes(self._json_path(kind, name), data)
+        with _writing(f"document {kind}/{name}"):
+            atomic_write_bytes(self._json_path(kind, name), data)
 
     def get_json(self, kind: str, name: str) -> Any:
         """The document, or None if absent (or unreadable, which is logged)."""
@@ -414,10 +480,110 @@ class TableStore(_StoreBase):
     def delete_json(self, kind: str, name: str) -> bool:
         """Remove a document; True if one was removed."""
         try:
-            self._json_path(kind, name).unlink()
+            with _writing(f"document {kind}/{name}"):
+                self._json_path(kind, name).unlink()
         except FileNotFoundError:
             return False
         return True
+
+
+LEASE_TTL_S = 30.0
+"""Lifetime (s) of a build lease on an object store; renewed every third of it while the
+build runs, so a builder that dies (kill -9) is taken over at most this long after."""
+
+
+class StoreLease:
+    """An exclusive build lease held as an object of the store (S3 conditional writes).
+
+    The lease object ``<base>/leases/<id>.json`` names its ``owner`` and when it
+    ``expires`` (epoch s). It is taken by creating it with ``If-None-Match: *`` or, once
+    expired, by replacing it with ``If-Match: <its ETag>``; renewed and released the same
+    way (release writes an already expired lease), so of two replicas racing for it exactly
+    one wins each step. A builder that stops renewing (killed) loses it when it expires.
+
+    Parameters
+    ----------
+    fs : fsspec file system
+        An S3 file system (s3fs: ``pipe_file`` passes ``IfNoneMatch`` / ``IfMatch`` on).
+    key : str
+        The lease object's path.
+    ttl_s : float
+        Lease lifetime (s).
+    """
+
+    def __init__(self, fs: Any, key: str, ttl_s: float = LEASE_TTL_S) -> None:
+        self.fs = fs
+        self.key = key
+        self.ttl_s = ttl_s
+        self.owner = f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:12]}"
+        self.etag: str | None = None
+        self.lost = False
+        self._stop = threading.Event()
+        self._renewer: threading.Thread | None = None
+
+    def _doc(self, expires: float) -> bytes:
+        return json.dumps(
+            {"owner": self.owner, "expires": expires, "ttl_s": self.ttl_s}, sort_keys=True
+        ).encode("utf-8")
+
+    def _etag(self) -> str:
+        self.fs.invalidate_cache(self.key)
+        return str(self.fs.info(self.key)["ETag"])
+
+    def read(self) -> tuple[dict[str, Any] | None, str | None]:
+        """(the lease document, its ETag), or (None, None) when there is none."""
+        try:
+            self.fs.invalidate_cache(self.key)
+            etag = str(self.fs.info(self.key)["ETag"])
+            doc = json.loads(self.fs.cat_file(self.key))
+        except FileNotFoundError:
+            return None, None
+        except ValueError:
+            return {}, None
+        return (doc if isinstance(doc, dict) else {}), etag
+
+    def try_acquire(self) -> bool:
+        """Take the lease if it is free or expired (one conditional write); True if taken."""
+        now = time.time()
+        try:
+            self.fs.pipe_file(self.key, self._doc(now + self.ttl_s), IfNoneMatch="*")
+        except FileExistsError:
+            doc, etag = self.read()
+            if doc is None or etag is None or float(doc.get("expires", 0.0)) > time.time():
+                return False  # held (or gone meanwhile: the next try creates it)
+            try:
+                self.fs.pipe_file(self.key, self._doc(now + self.ttl_s), IfMatch=etag)
+            except (OSError, FileExistsError):
+                return False  # another replica took it over first
+        except OSError as exc:
+            if "pre-condition" in str(exc) or "Precondition" in str(exc):
+                return False
+            raise
+        self.etag = self._etag()
+        self._stop.clear()
+        self._renewer = threading.Thread(target=self._renew, name="lease-renewer", daemon=True)
+        self._renewer.start()
+        return True
+
+    def _renew(self) -> None:
+        while not self._stop.wait(self.ttl_s / 3.0):
+            try:
+                self.fs.pipe_file(self.key, self._doc(time.time() + self.ttl_s), IfMatch=self.etag)
+                self.etag = self._etag()
+            except (OSError, FileExistsError) as exc:
+                self.lost = True
+                log.error("build lease %s lost (%s): another replica may build too", self.key, exc)
+                return
+
+    def release(self) -> None:
+        """Stop renewing and hand the lease back (an expired lease, conditionally)."""
+        self._stop.set()
+        if self._renewer is not None:
+            self._renewer.join()
+        if self.etag is not None and not self.lost:
+            with contextlib.suppress(OSError, FileExistsError):
+                self.fs.pipe_file(self.key, self._doc(0.0), IfMatch=self.etag)
+        self.etag = None
 
 
 class FsspecTableStore(_StoreBase):
@@ -440,6 +606,7 @@ class FsspecTableStore(_StoreBase):
         self.fs.makedirs(self.base, exist_ok=True)
         self._locks: dict[str, threading.Lock] = {}
         self._locks_guard = threading.Lock()
+        self.lease_ttl_s = float(os.environ.get("ROUGHCHARGE_LEASE_TTL_S", LEASE_TTL_S))
 
     def __repr__(self) -> str:
         return f"FsspecTableStore({self.url!r})"
@@ -475,8 +642,16 @@ class FsspecTableStore(_StoreBase):
 
     def _write(self, key: str, data: bytes) -> None:
         tmp = f"{key}.tmp-{os.getpid()}-{threading.get_ident()}"
-        self.fs.pipe_file(tmp, data)
-        self.fs.mv(tmp, key)
+        with _writing(key.rsplit("/", 1)[-1]):
+            self.fs.pipe_file(tmp, data)
+            self.fs.mv(tmp, key)
+
+    def check_writable(self) -> None:
+        """Raise :class:`StoreWriteError` unless a probe object can be written and removed."""
+        key = f"{self.base}/.probe-{os.getpid()}-{threading.get_ident()}"
+        with _writing("a probe object"):
+            self.fs.pipe_file(key, b"")
+            self.fs.rm(key)
 
     def put(self, table: Table) -> Path:
         key = self._key(table.table_id)
@@ -499,15 +674,46 @@ class FsspecTableStore(_StoreBase):
     def clean_temporary(self, older_than_s: float = 3600.0) -> int:
         return 0
 
+    @property
+    def leases(self) -> bool:
+        """True where builds are coordinated through the store (S3 conditional writes)."""
+        protocol = self.fs.protocol
+        return "s3" in (protocol if isinstance(protocol, tuple | list) else (protocol,))
+
+    def lease_info(self, table_id: str) -> dict[str, Any] | None:
+        """The build lease of ``table_id`` (owner, expires), or None (none, or no leases)."""
+        if not (self.leases and self.valid_id(table_id)):
+            return None
+        doc, _ = StoreLease(self.fs, self._lease_key(table_id)).read()
+        return doc
+
+    def _lease_key(self, table_id: str) -> str:
+        return f"{self.base}/leases/{table_id}.json"
+
     @contextlib.contextmanager
     def build_lock(self, table_id: str, timeout_s: float | None = None) -> Iterator[None]:
+        """Exclusive lock for building ``table_id``: the threads of this process, and on S3
+        every replica, through a :class:`StoreLease` (owner and expiry, renewed while the
+        build runs). Elsewhere (``memory://``, file systems without conditional writes) only
+        this process's threads are excluded: replicas may then build a table twice, which is
+        harmless (builds are deterministic, table files immutable)."""
         _check_id(table_id)
         with self._locks_guard:
             lock = self._locks.setdefault(table_id, threading.Lock())
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
         if not lock.acquire(timeout=-1 if timeout_s is None else timeout_s):
             raise TimeoutError(f"build lock of {table_id} is busy")
+        lease = StoreLease(self.fs, self._lease_key(table_id), self.lease_ttl_s)
         try:
-            yield
+            if self.leases:
+                while not lease.try_acquire():
+                    if deadline is not None and time.monotonic() >= deadline:
+                        raise TimeoutError(f"build lease of {table_id} is held")
+                    time.sleep(min(1.0, lease.ttl_s / 10.0))
+            try:
+                yield
+            finally:
+                lease.release()
         finally:
             lock.release()
 
@@ -517,7 +723,8 @@ class FsspecTableStore(_StoreBase):
 
     def put_json(self, kind: str, name: str, obj: Any) -> None:
         data = json.dumps(obj, sort_keys=True, indent=1, allow_nan=False).encode("utf-8")
-        self.fs.makedirs(f"{self.base}/json/{kind}", exist_ok=True)
+        with _writing(f"document {kind}/{name}"):
+            self.fs.makedirs(f"{self.base}/json/{kind}", exist_ok=True)
         self._write(self._json_key(kind, name), data)
 
     def get_json(self, kind: str, name: str) -> Any:
