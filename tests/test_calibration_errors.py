@@ -89,7 +89,7 @@ def test_every_missing_and_unknown_key_in_one_answer(
     )
     assert r.status_code == 422
     doc = r.json()
-    assert doc["field"] == "reference"
+    assert doc["field"] == "reference.radius_m"
     locs = [tuple(e["loc"]) for e in doc["errors"]]
     assert locs == [
         ("reference", "radius_m"),

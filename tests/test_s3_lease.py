@@ -24,8 +24,8 @@ import pytest
 
 from tests.helpers import wait_ready
 
-pytest.importorskip("moto", reason="moto[server] (the dev extra) runs the S3 API server")
-pytest.importorskip("s3fs", reason="s3fs (the dev extra) is the S3 file system")
+pytest.importorskip("moto", reason="moto[server] runs the S3 API server: pip install -e '.[dev]'")
+pytest.importorskip("s3fs", reason="s3fs is the S3 file system: pip install -e '.[dev]'")
 
 from roughcharge.service.pipeline.store import FsspecTableStore, StoreLease
 

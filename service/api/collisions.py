@@ -354,7 +354,8 @@ def check_calibration_keys(
     Raises
     ------
     fastapi.HTTPException
-        422 with ``detail`` (all problems in one line), ``field`` (the first block at fault)
+        422 with ``detail`` (all problems in one line), ``field`` (the first key at fault, e.g.
+        ``reference.radius_m``)
         and ``errors`` (one entry per key: ``loc``, ``msg``, ``type``).
     """
     errors: list[dict[str, Any]] = []
@@ -385,7 +386,11 @@ def check_calibration_keys(
     if errors:
         raise HTTPException(
             422,
-            detail={"detail": "; ".join(parts), "field": errors[0]["loc"][0], "errors": errors},
+            detail={
+                "detail": "; ".join(parts),
+                "field": ".".join(errors[0]["loc"]),
+                "errors": errors,
+            },
         )
 
 
