@@ -33,16 +33,19 @@ services:
       ROUGHCHARGE_PORT: "8000"
       ROUGHCHARGE_STORE: /var/lib/roughcharge/store
       ROUGHCHARGE_DASK_SCHEDULER: tcp://scheduler:8786
-      # connection limits (README "Deploying"): idle and half-open connections are closed
+      # connection limits (docs/deployment.md): idle and half-open connections are closed
       # after the head deadline, so they cannot use up the open-file limit below
       ROUGHCHARGE_HEADER_TIMEOUT_S: "10"
       ROUGHCHARGE_BODY_TIMEOUT_S: "60"
       ROUGHCHARGE_KEEP_ALIVE_S: "5"
       ROUGHCHARGE_LIMIT_CONCURRENCY: "4096"
+    # above LIMIT_CONCURRENCY, and within the Docker daemon's own hard limit (a container cannot
+    # be given more than the daemon has: 16384 starts on hosts whose limit is 20000; raise both
+    # where the host allows)
     ulimits:
       nofile:
-        soft: 65536
-        hard: 65536
+        soft: 16384
+        hard: 16384
     ports:
       - "${ROUGHCHARGE_PUBLISH:-8000-8001}:8000"
     volumes:
