@@ -149,6 +149,84 @@ def asperity_law(
     return force, 2.0 * e_star_Pa * a, a, energy
 
 
+def _profile_delta(
+    a_m: FloatArray, b1: FloatArray, c1: FloatArray, b2: FloatArray, c2: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """Approach δ(a) and dδ/da of the summed profile of two half-spheroids (Sneddon 1965)."""
+    out = np.zeros_like(a_m)
+    der = np.zeros_like(a_m)
+    for b, c in ((b1, c1), (b2, c2)):
+        fin = np.isfinite(b)
+        bs = np.where(fin, b, 1.0)
+        x = np.where(fin, a_m / bs, 0.0)
+        at = np.arctanh(x)
+        out = out + np.where(fin, c * bs * x * at, 0.0)
+        der = der + np.where(fin, c * (at + x / (1.0 - x * x)), 0.0)
+    return out, der
+
+
+def _profile_force(
+    a_m: FloatArray, b1: FloatArray, c1: FloatArray, b2: FloatArray, c2: FloatArray, e: float
+) -> FloatArray:
+    """Load F(a) of the summed profile of two half-spheroids (Sneddon 1965) (N)."""
+    out = np.zeros_like(a_m)
+    for b, c in ((b1, c1), (b2, c2)):
+        fin = np.isfinite(b)
+        bs = np.where(fin, b, 1.0)
+        out = out + np.where(fin, c * e * bs * bs * _sphere_force_unit(a_m / bs), 0.0)
+    return out
+
+
+def profile_pair_law(
+    delta_m: FloatArray,
+    radius_m: FloatArray,
+    aspect: FloatArray,
+    radius2_m: FloatArray,
+    aspect2: FloatArray,
+    e_star_Pa: float,
+    energy: bool = False,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Force, stiffness, contact radius and energy of the sum of two half-spheroid profiles.
+
+    Sneddon's integrals (1965, eqs. 6.1-6.2) are linear in the profile, so the gap
+    f_1(ρ) + f_2(ρ) of two aligned half-spheroids (base radii b_k, aspects c_k; ``inf`` for a
+    flat second profile) has δ(a) = δ_1(a) + δ_2(a) and F(a) = F_1(a) + F_2(a) at a common
+    contact radius a, dF/dδ = 2 E* a; with b_2 = inf it is
+    :func:`asperity_law`. δ(a) is convex and increasing with δ ≥ a² Σ c_k/b_k, so Newton from
+    a = √(δ / Σ c_k/b_k) converges monotonically. W = ∫ F dδ by 12-point Gauss–Legendre in a.
+
+    Returns
+    -------
+    force_N, stiffness_N_m, contact_radius_m, energy_J : ndarray
+    """
+    d = np.maximum(np.asarray(delta_m, dtype=float), 0.0)
+    b1, c1 = np.asarray(radius_m, dtype=float), np.asarray(aspect, dtype=float)
+    b2, c2 = np.asarray(radius2_m, dtype=float), np.asarray(aspect2, dtype=float)
+    curv = c1 / b1 + np.where(np.isfinite(b2), c2 / np.where(np.isfinite(b2), b2, 1.0), 0.0)
+    a_lim = _X_MAX * np.minimum(b1, b2)
+    a = np.minimum(np.sqrt(d / curv), a_lim)
+    for _ in range(80):
+        val, der = _profile_delta(a, b1, c1, b2, c2)
+        step = np.where(a > 0, (val - d) / np.where(der > 0, der, 1.0), 0.0)
+        a = np.clip(a - step, 0.0, a_lim)
+        if float(np.max(np.abs(step) / np.maximum(a, 1e-300), initial=0.0)) < 1e-14:
+            break
+    force = _profile_force(a, b1, c1, b2, c2, e_star_Pa)
+    w = np.zeros(0)
+    if energy:
+        w = np.zeros_like(a)
+        for t, wt in zip(_GL_T, _GL_WT, strict=True):
+            s = a * t
+            w = (
+                w
+                + wt
+                * _profile_force(s, b1, c1, b2, c2, e_star_Pa)
+                * _profile_delta(s, b1, c1, b2, c2)[1]
+            )
+        w = a * w
+    return force, 2.0 * e_star_Pa * a, a, w
+
+
 # --- geometry of one surface ----------------------------------------------------------------
 
 
@@ -304,6 +382,8 @@ class CoupledSystem:
     has_core: bool
     core_radius_m: float
     e_star_Pa: float
+    radius2_m: FloatArray | None = None
+    aspect2: FloatArray | None = None
 
     @property
     def first_contact_m(self) -> float:
@@ -368,11 +448,15 @@ def _laws(sys_: CoupledSystem, delta: FloatArray, energy: bool = False) -> tuple
     """Force, stiffness, contact radius (and energy) per element (core: Hertz, δ_p ≪ r_core)."""
     e = sys_.e_star_Pa
     b, c = sys_.radius_m, sys_.aspect
-    x = sphere_contact_radius_ratio(delta / (c * b))
-    a = x * b
-    f = c * e * b * b * _sphere_force_unit(x)
-    k = 2.0 * e * a
-    w = c * c * e * b**3 * _sphere_energy_unit(x) if energy else np.zeros(0)
+    if sys_.radius2_m is not None and sys_.aspect2 is not None:
+        # contacts of a summed gap of two profiles (roughcharge.core.pair_contact)
+        f, k, a, w = profile_pair_law(delta, b, c, sys_.radius2_m, sys_.aspect2, e, energy)
+    else:
+        x = sphere_contact_radius_ratio(delta / (c * b))
+        a = x * b
+        f = c * e * b * b * _sphere_force_unit(x)
+        k = 2.0 * e * a
+        w = c * c * e * b**3 * _sphere_energy_unit(x) if energy else np.zeros(0)
     if sys_.has_core:
         d0 = float(delta[0])
         r0 = sys_.core_radius_m

@@ -1,21 +1,22 @@
-"""Particle–particle ensembles on a (radius a × radius b × velocity) grid (PHYSICS.md §7, §9).
+"""Particle–particle ensembles on a (radius a × radius b × velocity) grid (docs/physics.md §10).
 
-The contact mechanics of :mod:`roughcharge.core.pair`: the pair is one equivalent rough body
-(combined roughness, :func:`roughcharge.core.pair.combined_roughness`) of mean-surface radius
-R* = R_a R_b/(R_a + R_b) and reduced mass m* against a smooth flat, with the two-body E*. The
-same energy solve (:func:`roughcharge.core.impact.impact_state`) and micro corrections as for
-wall impacts. Surface k of the ensemble is seeded by ``[seed, k]`` as for wall tables, so any
-batch split gives bit-identical tables.
+The contact mechanics of :mod:`roughcharge.core.pair_contact`: each body is reconstructed from
+its own descriptors on a common seeded cap (:func:`pair_cap_radius_m`), the two caps face each
+other with a seeded random relative orientation, and the contacts of their summed gap
+(core–core, asperity–core, asperity–asperity) are solved with the two-body E* and the reduced
+mass m* (energy balance of :mod:`roughcharge.core.impact`, or the coupled model of
+:mod:`roughcharge.core.pair_coupled` for the ``*-coupled`` models). Member k of the ensemble
+uses the streams ``[seed, k]`` (first body in the canonical order) and
+``[seed + SECOND_STREAM, k]`` (second body), so any batch split gives bit-identical tables and
+swapping a and b swaps the table's axes bit for bit.
 
-Cells with bit-identical (R*, m*) share one solve: for a pair of identical materials and
-roughness on equal grids the table is symmetric, (a, b) and (b, a) have the same R* and m*
-bitwise (IEEE products and sums commute), and only the upper triangle is computed.
+Cells whose two bodies are the same up to order (same descriptors, swapped radii) share one
+solve, so a same-material, same-roughness table on equal grids is symmetric.
 
 Charging: the ``pp-condenser`` law (:class:`roughcharge.core.charging.PairCondenserLaw`),
-σ_ab given or calibrated from one uncharged reference contact (Δq_a,ref at
-(r_a, r_b, u)_ref, σ_ab = Δq_a,ref / ⟨A_r⟩_ref). Only ``impact_charge_C_mean|_std`` (uncharged
-pair) depend on σ_ab; all contact-mechanics arrays are independent of it, so a calibration can
-be swapped without re-running them.
+σ_ab given or calibrated from one uncharged reference contact (Δq_a,ref at (r_a, r_b, u)_ref,
+σ_ab = Δq_a,ref / ⟨A_r⟩_ref). Only ``impact_charge_C_mean|_std`` (uncharged pair) depend on
+σ_ab.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import hertz
-from .contact import MODELS, contact_state, micro_model, wrap_on_core
+from .contact import MODELS, MicroModel, contact_state
 from .ensemble import (
     _KEYS,
     CHUNK_SURFACES,
@@ -40,8 +41,18 @@ from .ensemble import (
 from .exceptions import ParameterError, UnknownNameError, check_grid
 from .impact import impact_state, leapfrog_impact
 from .materials import Material, effective_modulus_Pa
-from .pair import combined_roughness, reduced_mass_kg, reduced_radius_m
-from .reconstruction import calibrate_size_model, cap_radius_for, reconstruct
+from .pair import reduced_mass_kg, reduced_radius_m
+from .pair_contact import (
+    SECOND_STREAM,
+    BodyCaps,
+    body_key,
+    caps_from_surfaces,
+    pair_contacts,
+    pair_micro_model,
+    relative_angles,
+)
+from .pair_coupled import pair_coupled_impact
+from .reconstruction import SurfaceSet, calibrate_size_model, cap_radius_for, reconstruct
 from .roughness import Roughness
 
 FloatArray = NDArray[np.float64]
@@ -132,12 +143,20 @@ class PairEnsembleSpec:
     def __post_init__(self) -> None:
         if self.model not in MODELS:
             raise UnknownNameError("contact model", self.model, MODELS)
-        if self.model.endswith("-coupled"):
-            raise ParameterError(
-                "model", f"{self.model!r}: the coupled variants are for particle-wall impacts"
-            )
-        if self.model != "smooth" and self.equivalent_roughness is None:
+        if self.model != "smooth" and self.roughness is None and self.roughness_b is None:
             raise ParameterError("roughness", f"model {self.model!r} needs roughness")
+        if (
+            self.roughness is not None
+            and self.roughness_b is not None
+            and self.roughness.shape != self.roughness_b.shape
+        ):
+            raise ParameterError(
+                "roughness_b.shape",
+                f"must match the particle's shape {self.roughness.shape!r}, "
+                f"got {self.roughness_b.shape!r}",
+            )
+        if self.model != "smooth":
+            pair_micro_model(self.model, self.roughness, self.roughness_b)
         for name in ("velocity_m_s", "radius_m", "radius_b_m"):
             check_grid(name, getattr(self, name))
         if int(self.surfaces) < 1:
@@ -150,9 +169,26 @@ class PairEnsembleSpec:
             raise ParameterError("particle_b", "a rigid particle has no contact area")
 
     @property
-    def equivalent_roughness(self) -> Roughness | None:
-        """The combined roughness of the pair (Greenwood–Tripp, :mod:`roughcharge.core.pair`)."""
-        return combined_roughness(self.roughness, self.roughness_b)
+    def micro(self) -> MicroModel:
+        """Micro-roughness correction of the summed gap (:func:`pair_micro_model`)."""
+        return pair_micro_model(self.model, self.roughness, self.roughness_b)
+
+    def a_first(self, radius_m: float, radius_b_m: float) -> bool:
+        """True when body a is the first of the canonical order at these radii.
+
+        A rough body comes before a smooth one, then the descriptors decide (material and
+        roughness), then the smaller radius; swapping a and b therefore swaps the answer.
+        """
+        ka = (self.roughness is None, *body_key(self.particle, self.roughness, radius_m))
+        kb = (self.roughness_b is None, *body_key(self.particle_b, self.roughness_b, radius_b_m))
+        return ka <= kb
+
+    @property
+    def same_bodies(self) -> bool:
+        """True when a and b have the same material and roughness descriptors."""
+        return body_key(self.particle, self.roughness, 0.0) == body_key(
+            self.particle_b, self.roughness_b, 0.0
+        )
 
     @property
     def e_star_Pa(self) -> float:
@@ -182,33 +218,147 @@ def _reference_pair(spec: PairEnsembleSpec) -> tuple[float, float, float] | None
     return r_star, m_star, float(c.reference_velocity_m_s)  # type: ignore[arg-type]
 
 
-def pair_cap_radius_m(spec: PairEnsembleSpec) -> float:
-    """Seeded cap radius (m): no cap edge touches at the largest R*, m* and velocity.
+def _heights(spec: PairEnsembleSpec) -> tuple[float, float]:
+    """(a_max of a + a_max of b, largest b_max) of the two bodies (m); 0 for a smooth body."""
+    a_sum, b_max = 0.0, 0.0
+    for rough in (spec.roughness, spec.roughness_b):
+        if rough is not None:
+            model = calibrate_size_model(rough)
+            a_sum += model.a_max_m
+            b_max = max(b_max, model.b_bounds_m[1])
+    return a_sum, b_max
 
-    Bounds from the core alone (the largest compression is that of the smooth core), taking the
-    largest R* and the largest m* of the grid even if they belong to different cells.
+
+def pair_cap_radius_m(spec: PairEnsembleSpec) -> float:
+    """Seeded cap radius (m) of both bodies: no cap edge touches at the grid's largest load.
+
+    The summed gap reaches the contact plane within arc length ρ of the pole where
+    R*(1 - cos(ρ/R*)) exceeds the largest approach plus both bodies' tallest asperities
+    (:func:`roughcharge.core.reconstruction.cap_radius_for` with the reduced core radius), the
+    approach bounded by the smooth reduced core at the largest R*, m* and velocity of the grid
+    (and of the calibration contact). Both bodies get this one radius, at least three times the
+    largest asperity. It depends on the grid maxima only: a single collision reproduces a table
+    node bit for bit when it is given the table's cap radius (``cap_radius_m`` of
+    :func:`single_pair_impact`, ``roughcharge impact --cap-radius-m``; tables store it as
+    ``cap_radius_m``).
     """
-    rough = spec.equivalent_roughness
-    assert rough is not None
-    model = calibrate_size_model(rough)
-    a_max = model.a_max_m
+    a_sum, b_max = _heights(spec)
     cells = spec.cells()
     ref = _reference_pair(spec)
     r_list = [c[0] for c in cells] + ([ref[0]] if ref else [])
     m_list = [c[1] for c in cells] + ([ref[1]] if ref else [])
     u_max = max([*spec.velocity_m_s, *([ref[2]] if ref else [])])
     r_max, m_max = max(r_list), max(m_list)
-    if r_max <= 4 * a_max:
+    if r_max <= 4 * a_sum:
         raise ParameterError(
-            "radius_m", f"reduced radius {r_max} m is too small for the roughness ({a_max:.3g} m)"
+            "radius_m", f"reduced radius {r_max} m is too small for the roughness ({a_sum:.3g} m)"
         )
-    core = r_max - a_max
+    core = r_max - a_sum
     p_bound = float(hertz.max_compression_m(m_max, u_max, core, spec.e_star_Pa))
-    return max(cap_radius_for(core, p_bound, a_max), 3.0 * model.b_bounds_m[1])
+    return max(cap_radius_for(core, p_bound, a_sum), 3.0 * b_max)
 
 
-def _plane_bound(a_max: float, r_star: float, m_star: float, u: float, e_star: float) -> float:
-    return float(hertz.max_compression_m(m_star, u, r_star - a_max, e_star))
+def _plane_bound(a_sum: float, r_star: float, m_star: float, u: float, e_star: float) -> float:
+    return float(hertz.max_compression_m(m_star, u, r_star - a_sum, e_star))
+
+
+@dataclass(frozen=True)
+class _Patterns:
+    """One chunk's reconstructed caps: stream 0 (first body) and stream 1 (second body)."""
+
+    first: SurfaceSet | None
+    second: SurfaceSet | None
+    angle: FloatArray
+
+
+def _reconstruct_chunk(spec: PairEnsembleSpec, cap: float, c0: int, c1: int) -> _Patterns:
+    """The patterns of members [c0, c1): the canonical first body's roughness on stream 0."""
+    n = c1 - c0
+    if spec.same_bodies:
+        r0 = r1 = spec.roughness
+    elif spec.a_first(1.0, 1.0):
+        r0, r1 = spec.roughness, spec.roughness_b
+    else:
+        r0, r1 = spec.roughness_b, spec.roughness
+    s0 = (
+        None
+        if r0 is None
+        else reconstruct(r0, cap_radius_m=cap, surfaces=n, seed=spec.seed, first_index=c0)
+    )
+    s1 = (
+        None
+        if r1 is None
+        else reconstruct(
+            r1, cap_radius_m=cap, surfaces=n, seed=spec.seed + SECOND_STREAM, first_index=c0
+        )
+    )
+    return _Patterns(s0, s1, relative_angles(spec.seed, c0, n))
+
+
+def _caps(
+    spec: PairEnsembleSpec, pat: _Patterns, radius_m: float, radius_b_m: float
+) -> tuple[BodyCaps, float, BodyCaps, float]:
+    """(first caps, first radius, second caps, second radius) of one cell."""
+    n = pat.angle.size
+    first = BodyCaps.smooth(n) if pat.first is None else caps_from_surfaces(pat.first)
+    second = (
+        BodyCaps.smooth(n, first.shape)
+        if pat.second is None
+        else caps_from_surfaces(pat.second, pat.angle)
+    )
+    if spec.a_first(radius_m, radius_b_m):
+        return first, radius_m, second, radius_b_m
+    return first, radius_b_m, second, radius_m
+
+
+def _cell_key(spec: PairEnsembleSpec, radius_m: float, radius_b_m: float) -> tuple[float, float]:
+    """(first radius, second radius) of a cell: cells with equal keys share one solve."""
+    if spec.a_first(radius_m, radius_b_m):
+        return (radius_m, radius_b_m)
+    return (radius_b_m, radius_m)
+
+
+def _solve_cell(
+    spec: PairEnsembleSpec,
+    pat: _Patterns,
+    radius_m: float,
+    radius_b_m: float,
+    vels: FloatArray,
+    *,
+    with_time: bool = True,
+) -> dict[str, FloatArray]:
+    """Per-surface impact results (n, V) of one (radius a, radius b) cell."""
+    r_star, m_star = spec.pair(radius_m, radius_b_m)
+    e_star = spec.e_star_Pa
+    a_sum, _ = _heights(spec)
+    first, r1, second, r2 = _caps(spec, pat, radius_m, radius_b_m)
+    bound = _plane_bound(a_sum, r_star, m_star, float(vels[-1]), e_star)
+    micro = spec.micro
+    contacts = pair_contacts(first, r1, second, r2, max_plane_m=bound)
+    if not spec.model.endswith("-coupled"):
+        return impact_state(contacts.geometry(), m_star, vels, e_star, micro, with_time=with_time)
+    names = {
+        "real_area_m2": "real_area_m2",
+        "macro_area_m2": "macro_area_m2",
+        "apparent_area_m2": "apparent_area_m2",
+        "max_compression_m": "max_compression_m",
+        "max_force_N": "force_N",
+        "contact_time_s": "contact_time_s",
+        "n_flattened": "n_flattened",
+        "beyond_hertz_fraction": "beyond_hertz_fraction",
+    }
+    n = pat.angle.size
+    out = {k: np.zeros((n, vels.size)) for k in names}
+    for k in range(n):
+        col = contacts.column(k)
+        core = float(contacts.core_radius_m[k])
+        for j, u in enumerate(vels):
+            res = pair_coupled_impact(
+                col, core, m_star, float(u), e_star, micro, with_time=with_time
+            )
+            for key, src in names.items():
+                out[key][k, j] = res[src]
+    return out
 
 
 def simulate_pair_batch(spec: PairEnsembleSpec, start: int, stop: int) -> BatchResult:
@@ -224,12 +374,7 @@ def simulate_pair_batch(spec: PairEnsembleSpec, start: int, stop: int) -> BatchR
         raise ParameterError("model", "smooth tables are closed-form; use build_pair_ensemble")
     if not 0 <= start < stop <= spec.surfaces:
         raise ParameterError("start", f"batch [{start}, {stop}) outside [0, {spec.surfaces})")
-    rough = spec.equivalent_roughness
-    assert rough is not None
     cap = pair_cap_radius_m(spec)
-    a_max = calibrate_size_model(rough).a_max_m
-    micro = micro_model(spec.model, rough)
-    e_star = spec.e_star_Pa
     vels = np.asarray(spec.velocity_m_s, dtype=float)
     n = stop - start
     na, nb = len(spec.radius_m), len(spec.radius_b_m)
@@ -237,37 +382,33 @@ def simulate_pair_batch(spec: PairEnsembleSpec, start: int, stop: int) -> BatchR
     ref_area = np.full(n, np.nan)
     ra = np.zeros(n)
     rq = np.zeros(n)
-    ref = _reference_pair(spec)
-    index = {
-        (i, j): spec.pair(float(a), float(b))
-        for i, a in enumerate(spec.radius_m)
-        for j, b in enumerate(spec.radius_b_m)
-    }
+    c = spec.charging
     for c0 in range(start, stop, CHUNK_SURFACES):
         c1 = min(c0 + CHUNK_SURFACES, stop)
-        surf = reconstruct(
-            rough, cap_radius_m=cap, surfaces=c1 - c0, seed=spec.seed, first_index=c0
-        )
+        pat = _reconstruct_chunk(spec, cap, c0, c1)
         sl = slice(c0 - start, c1 - start)
-        ra[sl] = surf.achieved_ra_m
-        rq[sl] = surf.achieved_rq_m
+        own = pat.first if pat.first is not None else pat.second
+        assert own is not None
+        ra[sl] = own.achieved_ra_m
+        rq[sl] = own.achieved_rq_m
         solved: dict[tuple[float, float], dict[str, FloatArray]] = {}
-        for (i, j), key in index.items():
-            res = solved.get(key)
-            if res is None:
-                r_star, m_star = key
-                bound = _plane_bound(a_max, r_star, m_star, float(vels[-1]), e_star)
-                geom = wrap_on_core(surf, r_star, max_plane_m=bound)
-                res = impact_state(geom, m_star, vels, e_star, micro)
-                solved[key] = res
-            for k in _KEYS:
-                arrays[k][sl, i, j, :] = res[k]
-        if ref is not None:
-            r_star, m_star, u_ref = ref
-            geom = wrap_on_core(
-                surf, r_star, max_plane_m=_plane_bound(a_max, r_star, m_star, u_ref, e_star)
+        for i, a in enumerate(spec.radius_m):
+            for j, b in enumerate(spec.radius_b_m):
+                key = _cell_key(spec, float(a), float(b))
+                res = solved.get(key)
+                if res is None:
+                    res = solved[key] = _solve_cell(spec, pat, float(a), float(b), vels)
+                for k in _KEYS:
+                    arrays[k][sl, i, j, :] = res[k]
+        if c.is_reference:
+            res = _solve_cell(
+                spec,
+                pat,
+                float(c.reference_radius_m),  # type: ignore[arg-type]
+                float(c.reference_radius_b_m),  # type: ignore[arg-type]
+                np.array([float(c.reference_velocity_m_s)]),  # type: ignore[arg-type]
+                with_time=False,
             )
-            res = impact_state(geom, m_star, np.array([u_ref]), e_star, micro, with_time=False)
             ref_area[sl] = res["real_area_m2"][:, 0]
     return BatchResult(start, stop, arrays, ref_area, ra, rq)
 
@@ -312,7 +453,9 @@ def reduce_pair_batches(
         ``reduced_radius_m``, ``reduced_mass_kg``; (A, B, V, Q):
         ``real_contact_area_m2_quantiles`` with ``quantile_levels`` (Q); scalars
         ``charge_density_C_m2`` (σ_ab), ``effective_modulus_Pa``,
-        ``reference_real_area_m2_mean``; per surface ``achieved_ra_m``, ``achieved_rq_m``.
+        ``reference_real_area_m2_mean``, ``cap_radius_m`` (the seeded cap radius of both
+        bodies, :func:`pair_cap_radius_m`; NaN for ``smooth``); per surface ``achieved_ra_m``,
+        ``achieved_rq_m``.
     """
     radii = np.asarray(spec.radius_m, dtype=float)
     radii_b = np.asarray(spec.radius_b_m, dtype=float)
@@ -370,6 +513,7 @@ def reduce_pair_batches(
         "effective_modulus_Pa": np.asarray(e),
         "charge_density_C_m2": np.asarray(sigma),
         "reference_real_area_m2_mean": np.asarray(ref_mean),
+        "cap_radius_m": np.asarray(math.nan if spec.model == "smooth" else pair_cap_radius_m(spec)),
         "achieved_ra_m": ra,
         "achieved_rq_m": rq,
     }
@@ -408,12 +552,16 @@ class PairBatchRunner:
         return simulate_pair_batch(self.spec, bounds[0], bounds[1])
 
 
-def single_pair_impact(spec: PairEnsembleSpec, *, integrator: str = "energy") -> dict[str, object]:
+def single_pair_impact(
+    spec: PairEnsembleSpec, *, integrator: str = "energy", cap_radius_m: float | None = None
+) -> dict[str, object]:
     """Per-surface results of one (radius a, radius b, velocity) collision (``impact`` CLI).
 
     ``integrator``: ``energy`` (the fast solve) or ``leapfrog`` (Newton's law for the relative
     approach m* δ'' = −F, the reference; compression and contact time from the trajectory,
-    areas and force at its maximum).
+    areas and force at its maximum; not for the coupled models). ``cap_radius_m``: the seeded
+    cap radius (default :func:`pair_cap_radius_m` of this one-node spec; give a table's
+    ``cap_radius_m`` to reproduce its node bit for bit).
     """
     if len(spec.radius_m) != 1 or len(spec.radius_b_m) != 1 or len(spec.velocity_m_s) != 1:
         raise ParameterError("radius_m", "single_pair_impact needs one radius, radius_b, velocity")
@@ -425,18 +573,18 @@ def single_pair_impact(spec: PairEnsembleSpec, *, integrator: str = "energy") ->
     base: dict[str, object] = {"mass_kg": m_star, "e_star_Pa": e, "reduced_radius_m": r_star}
     if spec.model == "smooth":
         return {"per_surface": smooth_impact_per_surface(m_star, u, r_star, e), **base}
-    rough = spec.equivalent_roughness
-    assert rough is not None
-    surf = reconstruct(
-        rough, cap_radius_m=pair_cap_radius_m(spec), surfaces=spec.surfaces, seed=spec.seed
-    )
-    geom = wrap_on_core(surf, r_star)
-    micro = micro_model(spec.model, rough)
-    out = impact_state(geom, m_star, np.array([u]), e, micro)
+    if integrator == "leapfrog" and spec.model.endswith("-coupled"):
+        raise ParameterError("integrator", "the coupled models use the energy solve only")
+    cap = pair_cap_radius_m(spec) if cap_radius_m is None else float(cap_radius_m)
+    pat = _reconstruct_chunk(spec, cap, 0, int(spec.surfaces))
+    ra, rb = float(spec.radius_m[0]), float(spec.radius_b_m[0])
+    out = _solve_cell(spec, pat, ra, rb, np.array([u]))
     per = {k: v[:, 0] for k, v in out.items()}
     if integrator == "leapfrog":
+        first, r1, second, r2 = _caps(spec, pat, ra, rb)
+        geom = pair_contacts(first, r1, second, r2).geometry()
         lf = leapfrog_impact(geom, m_star, u, e)
-        st = contact_state(geom, lf["plane_max_m"], e, micro, n_rows=geom.lowest_m.shape[0])
+        st = contact_state(geom, lf["plane_max_m"], e, spec.micro, n_rows=geom.lowest_m.shape[0])
         per.update(
             max_compression_m=lf["max_compression_m"],
             contact_time_s=lf["contact_time_s"],
@@ -445,9 +593,12 @@ def single_pair_impact(spec: PairEnsembleSpec, *, integrator: str = "energy") ->
             macro_area_m2=st["macro_area_m2"],
             max_force_N=st["force_N"],
         )
+    own = pat.first if pat.first is not None else pat.second
+    assert own is not None
     return {
         "per_surface": per,
         **base,
-        "achieved_ra_m": surf.achieved_ra_m,
-        "achieved_rq_m": surf.achieved_rq_m,
+        "cap_radius_m": cap,
+        "achieved_ra_m": own.achieved_ra_m,
+        "achieved_rq_m": own.achieved_rq_m,
     }

@@ -148,10 +148,16 @@ def test_newton_converges_with_the_core_deep_in_contact() -> None:
     assert np.all(st.delta_m[1:] > 0)
 
 
-def test_pair_tables_refuse_the_coupled_variants() -> None:
+def test_pair_tables_accept_the_coupled_variants() -> None:
+    """The coupled variants run for particle-particle pairs (energy solve only)."""
     from roughcharge.core.exceptions import ParameterError
-    from roughcharge.core.pair_ensemble import PairEnsembleSpec
+    from roughcharge.core.pair_ensemble import PairCharging, PairEnsembleSpec, single_pair_impact
 
     pe = get_material("PE")
-    with pytest.raises(ParameterError, match="particle-wall"):
-        PairEnsembleSpec(pe, pe, PE_NASCENT, None, "macro-coupled", (1.0,), (4e-4,), (4e-4,))
+    spec = PairEnsembleSpec(
+        pe, pe, PE_NASCENT, None, "macro-coupled", (1.0,), (4e-4,), (4e-4,), surfaces=1,
+        charging=PairCharging(charge_density_C_m2=-1e-5),
+    )  # fmt: skip
+    assert single_pair_impact(spec)["per_surface"]["real_area_m2"][0] > 0  # type: ignore[index]
+    with pytest.raises(ParameterError, match="integrator"):
+        single_pair_impact(spec, integrator="leapfrog")

@@ -1,4 +1,4 @@
-"""Particle-particle contact mechanics (roughcharge.core.pair, pair_ensemble; PHYSICS.md §9)."""
+"""Particle-particle contact mechanics (roughcharge.core.pair, pair_contact, pair_ensemble)."""
 
 from __future__ import annotations
 
@@ -7,19 +7,21 @@ import math
 import numpy as np
 import pytest
 from roughcharge.core.charging import ChargingCalibration
-from roughcharge.core.contact import ContactGeometry, load_sums, micro_model, wrap_on_core
+from roughcharge.core.contact import ContactGeometry, load_sums
 from roughcharge.core.ensemble import EnsembleSpec, build_ensemble
 from roughcharge.core.impact import contact_time_s, leapfrog_impact, solve_max_plane
 from roughcharge.core.materials import Material, get_material
-from roughcharge.core.pair import combined_roughness, reduced_mass_kg, reduced_radius_m
+from roughcharge.core.pair import reduced_mass_kg, reduced_radius_m
+from roughcharge.core.pair_contact import pair_contacts, pair_micro_model
 from roughcharge.core.pair_ensemble import (
     PairCharging,
     PairEnsembleSpec,
+    _caps,
+    _reconstruct_chunk,
     build_pair_ensemble,
     pair_cap_radius_m,
     single_pair_impact,
 )
-from roughcharge.core.reconstruction import reconstruct
 from roughcharge.core.roughness import PE_NASCENT, Roughness
 from scipy.integrate import quad
 
@@ -165,27 +167,25 @@ def test_large_b_with_wall_material_reproduces_particle_wall():
 
 def test_pair_energy_is_integral_of_force_and_leapfrog_agrees():
     spec = _pp(PE, PTFE, PE_NASCENT, ROUGH_B, (5e-4,), (7e-4,), surfaces=3)
-    rough = spec.equivalent_roughness
-    surf = reconstruct(rough, cap_radius_m=pair_cap_radius_m(spec), surfaces=3, seed=3)
-    r_star, _ = spec.pair(5e-4, 7e-4)
-    geom = wrap_on_core(surf, r_star)
+    pat = _reconstruct_chunk(spec, pair_cap_radius_m(spec), 0, 3)
+    first, r1, second, r2 = _caps(spec, pat, 5e-4, 7e-4)
+    geom = pair_contacts(first, r1, second, r2).geometry()
     e = spec.e_star_Pa
-    first = geom.first_contact_m()
+    first_touch = geom.first_contact_m()
     for s in range(3):
-        p_end = first[s] + 4e-6
+        p_end = first_touch[s] + 4e-6
         cols = np.array([s])
 
         def force(p, cols=cols):
             return float(load_sums(geom, np.array([p]), e, columns=cols)[1][0])
 
-        pts = np.sort(
-            geom.lowest_m[:, s][(geom.lowest_m[:, s] > first[s]) & (geom.lowest_m[:, s] < p_end)]
-        )
+        low = geom.lowest_m[:, s]
+        pts = np.sort(low[(low > first_touch[s]) & (low < p_end)])
         integral = quad(
             force,
-            first[s],
+            first_touch[s],
             p_end,
-            points=np.r_[pts[:49], 0.0] if first[s] < 0 else pts[:50],
+            points=np.r_[pts[:49], 0.0] if first_touch[s] < 0 else pts[:50],
             limit=500,
             epsabs=0,
             epsrel=1e-10,
@@ -209,44 +209,72 @@ def test_pair_energy_is_integral_of_force_and_leapfrog_agrees():
     lf = single_pair_impact(spec1, integrator="leapfrog")["per_surface"]
     np.testing.assert_allclose(lf["max_compression_m"], en["max_compression_m"], rtol=5e-3)  # type: ignore[index]
     np.testing.assert_allclose(lf["contact_time_s"], en["contact_time_s"], rtol=5e-3)  # type: ignore[index]
-    assert micro_model("persson", rough).slope_integral == pytest.approx(
+    assert pair_micro_model("persson", PE_NASCENT, ROUGH_B).slope_integral == pytest.approx(
         (PE_NASCENT.micro_rms_slope() ** 2 + 0.05**2) / (2 * math.pi), rel=1e-12
     )
 
 
-def test_combined_roughness_rules_on_summed_random_profiles():
-    """The quadrature rules against the measured Rq, Ra, slope of two summed random profiles."""
-    rng = np.random.default_rng(11)
-    n, dx = 1 << 16, 0.5e-6
+def test_summed_gap_contacts_geometry():
+    """Asperity pairs: H = √((r_i + r_j)² - d²) and Hertz radius r* cos²α (closed forms);
+    an asperity whose apex another body's footprint covers has no asperity–core contact."""
+    from roughcharge.core.pair_contact import BodyCaps
 
-    def profile(rq, corr):
-        k = np.fft.rfftfreq(n, dx)
-        spec = np.exp(-((k * corr) ** 2)) * (
-            rng.standard_normal(k.size) + 1j * rng.standard_normal(k.size)
-        )
-        z = np.fft.irfft(spec, n)
-        return z * rq / np.std(z)
+    def caps(x, r):
+        col = np.asarray(x, dtype=float)[:, None]
+        rr = np.asarray(r, dtype=float)[:, None]
+        return BodyCaps(
+            col, np.zeros_like(col), rr, rr, np.ones(col.shape, dtype=bool), np.zeros(1),
+            "hemisphere",
+        )  # fmt: skip
 
-    za, zb = profile(2.1e-6, 6e-6), profile(1.2e-6, 3e-6)
-    z = za + zb
+    ra, rb, d = 5e-6, 3e-6, 6e-6  # footprints overlap, neither apex covered
+    c = pair_contacts(caps([0.0], [ra]), math.inf, caps([d], [rb]), math.inf)
+    low = np.sort(c.lowest_m[:, 0])
+    top = math.sqrt((ra + rb) ** 2 - d * d)
+    assert low[0] == pytest.approx(-top, rel=1e-12)
+    assert sorted(low[1:]) == pytest.approx([-ra, -rb], rel=1e-12)
+    i = int(np.argmin(c.lowest_m[:, 0]))
+    assert c.tip_radius_m[i, 0] == pytest.approx(ra * rb / (ra + rb) * (top / (ra + rb)) ** 2)
+    covered = pair_contacts(caps([0.0], [ra]), math.inf, caps([1e-6], [rb]), math.inf)
+    assert np.sum(np.isfinite(covered.lowest_m)) == 1  # only the pair: both apexes covered
 
-    def ra(x):
-        return float(np.mean(np.abs(x - x.mean())))
 
-    def slope(x):
-        return float(np.sqrt(np.mean(np.gradient(x, dx) ** 2)))
+def test_coupled_pair_runs_and_reduces_to_wall_coupled():
+    """``persson-coupled`` accepts PP; with a smooth b of R_b = 1e6 m it is the wall's coupled
+    model per surface (same cap) to 1e-6."""
+    v, r = (0.91,), (4e-4,)
+    pp_spec = _pp(PE, STEEL, PE_NASCENT, None, r, (1e6,), model="persson-coupled", surfaces=2)
+    pp_spec = PairEnsembleSpec(
+        PE, STEEL, PE_NASCENT, None, "persson-coupled", v, r, (1e6,), surfaces=2, seed=3,
+        charging=SIGMA,
+    )  # fmt: skip
+    wall = EnsembleSpec(PE, STEEL, PE_NASCENT, "persson-coupled", v, r, surfaces=2, seed=3)
+    from roughcharge.core.ensemble import cap_radius_m, single_impact
 
-    a = Roughness(ra_m=ra(za), rq_m=float(np.std(za)), rms_slope=slope(za))
-    b = Roughness(ra_m=ra(zb), rq_m=float(np.std(zb)), rms_slope=slope(zb))
-    c = combined_roughness(a, b)
-    assert c is not None
-    assert c.rq_m == pytest.approx(float(np.std(z)), rel=0.02)
-    assert c.ra_m == pytest.approx(ra(z), rel=0.03)
-    assert c.rms_slope == pytest.approx(slope(z), rel=0.02)
-    assert combined_roughness(a, None) is a and combined_roughness(None, b) is b
-    same = combined_roughness(PE_NASCENT, PE_NASCENT)
-    assert same is not None and same.rq_m == pytest.approx(math.sqrt(2) * 2.1e-6)
-    assert same.ra_m / same.rq_m == pytest.approx(1.8 / 2.1, rel=1e-12)
+    cap = cap_radius_m(wall)
+    pw = single_impact(wall)["per_surface"]
+    pp = single_pair_impact(pp_spec, cap_radius_m=cap)["per_surface"]
+    for key in ("real_area_m2", "max_compression_m", "max_force_N", "contact_time_s"):
+        np.testing.assert_allclose(pp[key], pw[key], rtol=1e-6, err_msg=key)  # type: ignore[index]
+    both = PairEnsembleSpec(
+        PE, PE, PE_NASCENT, PE_NASCENT, "persson-coupled", v, r, (1e-4 * 4,), surfaces=1, seed=3,
+        charging=SIGMA,
+    )  # fmt: skip
+    one = single_pair_impact(both)["per_surface"]
+    assert one["real_area_m2"][0] > 0  # type: ignore[index]
+
+
+def test_table_node_equals_single_impact_at_the_table_cap():
+    spec = _pp(PE, PTFE, PE_NASCENT, ROUGH_B, (3e-4, 6e-4), (4e-4, 8e-4), surfaces=3)
+    cap = pair_cap_radius_m(spec)
+    table = build_pair_ensemble(spec)
+    one = PairEnsembleSpec(
+        PE, PTFE, PE_NASCENT, ROUGH_B, "persson", (0.91,), (6e-4,), (4e-4,), surfaces=3, seed=3,
+        charging=SIGMA,
+    )  # fmt: skip
+    per = single_pair_impact(one, cap_radius_m=cap)["per_surface"]
+    assert float(np.mean(per["real_area_m2"])) == table["real_contact_area_m2_mean"][1, 0, 1]  # type: ignore[index]
+    assert table["cap_radius_m"] == cap
 
 
 def test_pair_spec_rejects_rigid_and_missing_roughness():

@@ -1,0 +1,172 @@
+"""The coupled model (:mod:`roughcharge.core.coupled`) on the summed gap of two rough caps.
+
+The contacts of :func:`roughcharge.core.pair_contact.pair_contacts` — core–core,
+asperity–core, asperity–asperity — are solved with the exact law of the summed profile of two
+half-spheroids (:func:`roughcharge.core.coupled.profile_pair_law`, Sneddon 1965) and coupled
+through the bulk of the two-body half-space (Boussinesq kernel 1/(π E* d), Johnson 1985
+eq. 3.21a; the core's Hertz field, eqs. 3.41a/3.42b), exactly as for one cap on a wall. With a
+smooth second body of infinite radius every contact is the wall model's, term by term.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .contact import MicroModel
+from .coupled import (
+    _TIME_NODES,
+    _TIME_WEIGHTS,
+    CoupledState,
+    CoupledSystem,
+    coupled_state_summary,
+    solve_coupled,
+    solve_coupled_for_energy,
+    solve_coupled_for_load,
+)
+
+FloatArray = NDArray[np.float64]
+
+
+def pair_coupled_system(
+    contacts: dict[str, FloatArray], core_radius_m: float, e_star_Pa: float, max_plane_m: float
+) -> CoupledSystem:
+    """The coupled system of one pair's contacts (``PairContacts.column(k)``) up to a plane.
+
+    Element 0 is the core–core contact (reduced core radius), then the contacts with a lowest
+    point below ``max_plane_m``, in ascending order.
+    """
+    low = contacts["lowest_m"]
+    keep = np.nonzero(low < max_plane_m)[0]
+    keep = keep[np.argsort(low[keep], kind="stable")]
+    xs = np.concatenate([[0.0], contacts["x_m"][keep]])
+    ys = np.concatenate([[0.0], contacts["y_m"][keep]])
+    b = np.concatenate([[core_radius_m], contacts["law_radius_m"][keep]])
+    c = np.concatenate([[1.0], contacts["law_aspect"][keep]])
+    b2 = np.concatenate([[math.inf], contacts["law_radius2_m"][keep]])
+    c2 = np.concatenate([[1.0], contacts["law_aspect2"][keep]])
+    h = np.concatenate([[core_radius_m], contacts["height_m"][keep]])
+    lo = np.concatenate([[0.0], low[keep]])
+    dist = np.hypot(xs[:, None] - xs[None, :], ys[:, None] - ys[None, :])
+    if dist.shape[0] > 1:
+        dist[0, 1:] = np.maximum(dist[0, 1:], b[1:])
+        dist[1:, 0] = dist[0, 1:]
+    # two contacts at one place (an asperity pair right above another contact) load each other
+    # through their patches: the distance is at least the smaller law radius
+    floor = np.minimum(b[:, None], b[None, :])
+    dist = np.maximum(dist, 0.5 * floor)
+    np.fill_diagonal(dist, 1.0)
+    kern = 1.0 / (math.pi * float(e_star_Pa) * dist)
+    np.fill_diagonal(kern, 0.0)
+    return CoupledSystem(
+        lowest_m=lo,
+        radius_m=b,
+        aspect=c,
+        height_m=h,
+        rho_m=np.hypot(xs, ys),
+        distance_m=dist,
+        point_kernel=kern,
+        has_core=True,
+        core_radius_m=float(core_radius_m),
+        e_star_Pa=float(e_star_Pa),
+        radius2_m=b2,
+        aspect2=c2,
+    )
+
+
+def _hertz_root(
+    low: FloatArray, tip: FloatArray, target: float, kind: str, e_star_Pa: float
+) -> float:
+    """Plane position where the uncoupled Hertz energy/load of the contacts reaches ``target``.
+
+    A lower bound of the coupled root (:func:`roughcharge.core.coupled.uncoupled_hertz_root`).
+    """
+    c = e_star_Pa * np.sqrt(tip)
+    power, pref = (2.5, 8.0 / 15.0) if kind == "energy" else (1.5, 4.0 / 3.0)
+    p = float(np.min(low + (target / (pref * c)) ** (1.0 / power)))
+    first = float(np.min(low))
+    for _ in range(100):
+        d = np.maximum(p - low, 0.0)
+        val = pref * float(np.sum(c * d**power))
+        der = pref * power * float(np.sum(c * d ** (power - 1.0)))
+        step = val * (1.0 - (target / val) ** (1.0 / power)) * power / der
+        p -= step
+        if abs(step) <= 1e-13 * max(p - first, 1e-300):
+            break
+    return p
+
+
+def _solve(
+    contacts: dict[str, FloatArray],
+    core_radius_m: float,
+    e_star_Pa: float,
+    target: float,
+    kind: str,
+) -> tuple[CoupledSystem, CoupledState]:
+    low = np.concatenate([[0.0], contacts["lowest_m"]])
+    tip = np.concatenate([[core_radius_m], contacts["tip_radius_m"]])
+    p0 = _hertz_root(low, tip, target, kind, e_star_Pa)
+    first = float(np.min(low))
+    reach = first + 1.8 * (p0 - first)
+    while True:
+        sys_ = pair_coupled_system(contacts, core_radius_m, e_star_Pa, reach)
+        if kind == "energy":
+            st = solve_coupled_for_energy(sys_, target, p_start=p0)
+        else:
+            st = solve_coupled_for_load(sys_, target, p_start=p0)
+        if st.plane_m < reach:
+            return sys_, st
+        reach = first + 2.0 * (reach - first)
+
+
+def pair_coupled_at_load(
+    contacts: dict[str, FloatArray],
+    core_radius_m: float,
+    load_N: float,
+    e_star_Pa: float,
+    micro: MicroModel,
+) -> dict[str, float]:
+    """Static contact of a pair at a total load (N):
+    :func:`roughcharge.core.coupled.coupled_state_summary`."""
+    sys_, st = _solve(contacts, core_radius_m, e_star_Pa, load_N, "load")
+    return coupled_state_summary(sys_, st, micro)
+
+
+def pair_coupled_impact(
+    contacts: dict[str, FloatArray],
+    core_radius_m: float,
+    mass_kg: float,
+    velocity_m_s: float,
+    e_star_Pa: float,
+    micro: MicroModel,
+    *,
+    with_time: bool = True,
+) -> dict[str, float]:
+    """Head-on impact of a pair in the coupled model (reduced mass, relative velocity).
+
+    As :func:`roughcharge.core.coupled.coupled_impact`: ½ m* u² = W(p_max), the contact time by
+    4-point Gauss–Legendre after p = p_max - (p_max - p_first) s².
+    """
+    ek = 0.5 * mass_kg * velocity_m_s**2
+    sys_, st = _solve(contacts, core_radius_m, e_star_Pa, ek, "energy")
+    out = coupled_state_summary(sys_, st, micro)
+    out["n_flattened"] = float(np.sum(st.delta_m[1:] > sys_.height_m[1:]))
+    out["plane_max_m"] = st.plane_m
+    out["max_compression_m"] = out["approach_m"]
+    t_c = math.nan
+    if with_time:
+        first = sys_.first_contact_m
+        span = st.plane_m - first
+        total = 0.0
+        for xg, wg in zip(_TIME_NODES, _TIME_WEIGHTS, strict=True):
+            s = 0.5 * (xg + 1.0)
+            w = solve_coupled(
+                sys_, st.plane_m - span * s * s, start=st.delta_m, with_stiffness=False
+            ).energy_J
+            v = math.sqrt(max(velocity_m_s**2 - 2.0 * w / mass_kg, 1e-300))
+            total += 0.5 * wg * s / v
+        t_c = 4.0 * span * total
+    out["contact_time_s"] = t_c
+    return out
