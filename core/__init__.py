@@ -12,4 +12,13 @@ Bump it with every change that alters computed results (``tests/test_model_versi
 pins a reference ensemble to it), so that stores never serve tables of older physics.
 """
 
-__all__ = ["MODEL_VERSION"]
+PAIR_MODEL_VERSION = "2.0.0"
+"""Version of the particle–particle model; part of every particle–particle table's identity.
+
+2.0.0: two reconstructed rough caps (summed gap) instead of one equivalent rough body, and the
+``pp-condenser`` law screening with the charge on the contactable fraction A_r/A_app. A
+separate version, so that particle–wall table ids (which hash :data:`MODEL_VERSION`) stay
+unchanged while no old particle–particle id serves the new numbers.
+"""
+
+__all__ = ["MODEL_VERSION", "PAIR_MODEL_VERSION"]

@@ -240,6 +240,7 @@ def pair_rule(
     ra: Any,
     qb: Any,
     rb: Any,
+    screen: Any,
     four_pi: float,
     e_b: float,
     dq: Any,
@@ -249,8 +250,9 @@ def pair_rule(
 ) -> None:
     """The ``pp-condenser`` rule of one chunk: Δq_a, Δq_b = −Δq_a and both charges after.
 
-    Mirrors ``_pair_transfer_into`` (Δq_a = A_r [σ_ab − (η_a − η_b)] clipped to both
-    air-breakdown limits, PHYSICS.md §9) operation by operation, then
+    Mirrors ``_pair_transfer_into`` (Δq_a = A_r [σ_ab − g (η_a − η_b)] clipped to both
+    air-breakdown limits, g = ``screen``: 1 for the mean-density form, docs/physics.md §10)
+    operation by operation, then
     ``charge_pair_collisions``' ``negative``, ``qa + dq`` and ``qb - dq``.
     """
     for i in range(area.shape[0]):
@@ -258,6 +260,7 @@ def pair_rule(
         a_b = rb[i] * rb[i] * four_pi
         d = qa[i] / a_a
         d = d - qb[i] / a_b
+        d = d * screen[i]
         d = sigma - d
         d = d * area[i]
         cap_a = a_a * e_b

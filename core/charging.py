@@ -308,7 +308,12 @@ class LinearLaw:
 class PairCondenserLaw:
     """``pp-condenser``: work-function condenser for particle–particle contacts (PHYSICS.md §9).
 
-    Δq_a = −Δq_b = A_r [σ_ab − (η_a − η_b)], η = q/(4π R²): the form of Laurentie et al. (2013)
+    Δq_a = −Δq_b = A_r [σ_ab − g (η_a − η_b)], η = q/(4π R²), g = A_app/A_r: each body's
+    charge sits on its contactable fraction A_r/A_app of the surface, so the density that
+    screens at the contact spots is g η (docs/physics.md §10). With R_b → ∞ (η_b → 0: b
+    grounded, conducting or of the wall material) this is the particle–wall
+    :class:`CondenserLaw` for every charge, q_∞ = σ 4π R² A_r/A_app. Without A_app (g = 1):
+    the mean-density form of Laurentie et al. (2013)
     and Kolehmainen et al. (2018), Δq_a = (ε₀ A/δ_c)[(φ_b − φ_a)/e − E·n δ_c], with
     σ_ab = ε₀ (φ_b − φ_a)/(e δ_c) and the charges' own field E·n = (q_a/R_a² − q_b/R_b²)/(4πε₀)
     (see :func:`roughcharge.core.interpolation.pair_charge_transfer`, which this law calls).
@@ -341,10 +346,26 @@ class PairCondenserLaw:
         radius_a_m: ArrayLike,
         charge_b_C: ArrayLike,
         radius_b_m: ArrayLike,
+        apparent_area_m2: ArrayLike | None = None,
     ) -> tuple[FloatArray, FloatArray]:
-        """(Δq_a, Δq_b) in C, Δq_b = −Δq_a exactly."""
+        """(Δq_a, Δq_b) in C, Δq_b = −Δq_a exactly.
+
+        ``apparent_area_m2``: A_app of the contact (m²), g = A_app/A_r (1 where A_r = 0);
+        None for g = 1.
+        """
+        g = None
+        if apparent_area_m2 is not None:
+            ar = np.asarray(real_area_m2, dtype=float)
+            ap = np.asarray(apparent_area_m2, dtype=float)
+            g = np.where(ar > 0, ap / np.where(ar > 0, ar, 1.0), 1.0)
         dq = pair_charge_transfer(
-            real_area_m2, self.charge_density_C_m2, charge_a_C, radius_a_m, charge_b_C, radius_b_m
+            real_area_m2,
+            self.charge_density_C_m2,
+            charge_a_C,
+            radius_a_m,
+            charge_b_C,
+            radius_b_m,
+            g,
         )
         return dq, np.asarray(-dq)
 

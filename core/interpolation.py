@@ -1029,6 +1029,7 @@ def pair_charge_transfer(
     radius_a_m: ArrayLike,
     charge_b_C: ArrayLike,
     radius_b_m: ArrayLike,
+    screening_ratio: ArrayLike | None = None,
 ) -> FloatArray:
     """Charge Δq_a (C) gained by particle a in a contact with b (``pp-condenser`` law).
 
@@ -1059,6 +1060,14 @@ def pair_charge_transfer(
         Charges before the contact (C).
     radius_a_m, radius_b_m : array_like
         Particle radii (m).
+    screening_ratio : array_like, optional
+        g = A_app/A_r ≥ 1 of the contact (dimensionless): the charge of each body sits on its
+        contactable fraction A_r/A_app of the surface, so the surface density that screens at
+        the contact spots is g η and Δq_a = A_r [σ_ab − g (η_a − η_b)] (docs/physics.md §10;
+        for R_b → ∞ this is the particle–wall condenser law Δq = σ A_r (1 − q/q_∞),
+        q_∞ = σ 4π R² A_r/A_app, for every charge q). Tables give g = 1/⟨A_r/A_app⟩
+        (``screening_ratio_mean``). None: g = 1 (the mean-density form, kept for tables
+        without that field).
 
     Returns
     -------
@@ -1073,6 +1082,8 @@ def pair_charge_transfer(
     area_b = np.square(np.asarray(radius_b_m, dtype=np.float64)) * four_pi
     dq = np.array(qa / area_a, dtype=np.float64)  # a fresh array, also for scalars
     dq -= qb / area_b  # η_a − η_b
+    if screening_ratio is not None:
+        dq *= np.asarray(screening_ratio, dtype=np.float64)  # g (η_a − η_b)
     np.subtract(charge_density_C_m2, dq, out=dq)
     dq *= area
     e_b = VACUUM_PERMITTIVITY_F_m * AIR_BREAKDOWN_FIELD_V_m
@@ -1094,6 +1105,7 @@ def _pair_transfer_into(
     rb: FloatArray,
     out: FloatArray,
     scratch: tuple[FloatArray, FloatArray, FloatArray],
+    screen: FloatArray | None = None,
 ) -> None:
     """:func:`pair_charge_transfer` of one chunk into ``out``, in three scratch buffers.
 
@@ -1108,6 +1120,8 @@ def _pair_transfer_into(
     area_b *= four_pi
     np.divide(qa, area_a, out=out)
     out -= np.divide(qb, area_b, out=tmp)  # η_a − η_b
+    if screen is not None:
+        out *= screen  # g (η_a − η_b)
     np.subtract(sigma, out, out=out)
     out *= area
     e_b = VACUUM_PERMITTIVITY_F_m * AIR_BREAKDOWN_FIELD_V_m
@@ -1220,6 +1234,7 @@ class _PairWork:
         self.tmp2 = np.empty(n)
         self.lo = np.empty(n)
         self.hi = np.empty(n)
+        self.screen = np.empty(n)
 
 
 class PairTableInterpolator:
@@ -1496,6 +1511,10 @@ def charge_pair_collisions(
         uniform = np.random.default_rng(seed).random(u.size)
         level_pos = np.interp(uniform, levels, np.arange(levels.size, dtype=np.float64))
         sampler = (level_pos, levels, interp.n_cells)
+    screen: tuple[FloatArray, float] | None = None
+    if "screening_ratio_mean" in table_arrays:
+        interp.add_field("G", table_arrays["screening_ratio_mean"])
+        screen = (interp._coef["G"], interp._sign["G"])
     flag_arr = np.zeros(u.size, dtype=bool) if flags else None
     names = (
         "delta_charge_C",
@@ -1516,10 +1535,10 @@ def charge_pair_collisions(
     queries = (ra, rb, u, qa, qb)
     outputs = (area, dq, dq_b, after, after_b)
     if kernels is not None and mode == "mean" and all(ax.uniform for ax in interp.axes):
-        _pair_compiled_loop(kernels, interp, coef, sign, sigma, queries, outputs, flag_arr)
+        _pair_compiled_loop(kernels, interp, coef, sign, sigma, queries, outputs, flag_arr, screen)
     else:
         for chunk in interp.chunks(ra, rb, u, flag_arr):
-            _pair_numpy_chunk(chunk, coef, sign, sigma, queries, outputs, sampler)
+            _pair_numpy_chunk(chunk, coef, sign, sigma, queries, outputs, sampler, screen)
     result = {name: buffers[name].reshape(shape) for name in names}
     if flag_arr is not None:
         result["out_of_range"] = flag_arr.reshape(shape)
@@ -1534,9 +1553,11 @@ def _pair_numpy_chunk(
     queries: tuple[FloatArray, ...],
     outputs: tuple[FloatArray, ...],
     sampler: tuple[FloatArray, FloatArray, int] | None = None,
+    screen: tuple[FloatArray, float] | None = None,
 ) -> None:
     """The pair charge rule of one located chunk (numpy); ``sampler`` is ``(level_pos,
-    levels, n_cells)`` in sample mode, None in mean mode."""
+    levels, n_cells)`` in sample mode, None in mean mode; ``screen`` the coefficients and mode
+    of the table's ``screening_ratio_mean`` (None: g = 1)."""
     ra, rb, _, qa, qb = queries
     area, dq, dq_b, after, after_b = outputs
     a, b, cell, fr, work = chunk
@@ -1560,8 +1581,12 @@ def _pair_numpy_chunk(
         hi *= weight
         np.add(lo, hi, out=area_c)
     dq_c = dq[a:b]
+    g = None
+    if screen is not None:
+        g = work.screen[:m]
+        _evaluate_trilinear(screen[0], screen[1], cell, s, t, w, g, work.tmp[:m], work.tmp2[:m])
     scratch = (work.tmp[:m], work.tmp2[:m], work.lo[:m])
-    _pair_transfer_into(area_c, sigma, qa[a:b], ra[a:b], qb[a:b], rb[a:b], dq_c, scratch)
+    _pair_transfer_into(area_c, sigma, qa[a:b], ra[a:b], qb[a:b], rb[a:b], dq_c, scratch, g)
     np.negative(dq_c, out=dq_b[a:b])
     np.add(qa[a:b], dq_c, out=after[a:b])
     np.subtract(qb[a:b], dq_c, out=after_b[a:b])
@@ -1576,6 +1601,7 @@ def _pair_compiled_loop(
     queries: tuple[FloatArray, ...],
     outputs: tuple[FloatArray, ...],
     flags: NDArray[np.bool_] | None,
+    screen: tuple[FloatArray, float] | None = None,
 ) -> None:
     """Mean-mode pair charge rule chunk by chunk with the compiled kernels.
 
@@ -1594,6 +1620,7 @@ def _pair_compiled_loop(
     axes = np.array([[ax.lo, ax.hi, ax.inv_step, float(ax.n - 2)] for ax in interp.axes])
     strides = np.array(interp._strides, dtype=np.intp)
     e_b = VACUUM_PERMITTIVITY_F_m * AIR_BREAKDOWN_FIELD_V_m
+    ones = np.ones(size)  # g = 1 (x 1.0 is exact: the mean-density form's bits)
     queries_u = (ra, rb, u)
     for a in range(0, n, _CHUNK):
         b = min(a + _CHUNK, n)
@@ -1604,12 +1631,22 @@ def _pair_compiled_loop(
                 np.log(queries_u[d][a:b], out=logs[d, :m])
         if not kernels.pair_locate_evaluate(logs, axes, strides, coef, area_c, frac, work.cell):
             cell, fractions = interp._locate_chunk(queries_u, a, b, flags, work)
-            _pair_numpy_chunk((a, b, cell, fractions, work), coef, sign, sigma, queries, outputs)
+            _pair_numpy_chunk(
+                (a, b, cell, fractions, work), coef, sign, sigma, queries, outputs, None, screen
+            )
             continue
         if sign != 0.0:
             np.exp(area_c, out=area_c)
             if sign < 0:
                 np.negative(area_c, out=area_c)
+        if screen is None:
+            g = ones[:m]
+        else:
+            g = work.screen[:m]
+            _evaluate_trilinear(
+                screen[0], screen[1], work.cell[:m], frac[0, :m], frac[1, :m], frac[2, :m], g,
+                work.tmp[:m], work.tmp2[:m],
+            )  # fmt: skip
         kernels.pair_rule(
             area_c,
             sigma,
@@ -1617,6 +1654,7 @@ def _pair_compiled_loop(
             ra[a:b],
             qb[a:b],
             rb[a:b],
+            g,
             4.0 * np.pi,
             e_b,
             dq[a:b],

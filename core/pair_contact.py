@@ -225,8 +225,9 @@ class PairContacts:
     """The contacts of the summed gap of a batch of pairs, arrays (n, S), sorted by lowest point.
 
     ``lowest_m`` (inf: padding), ``tip_radius_m`` (Hertz radius), ``base_radius_m`` and
-    ``height_m`` (area law and flattening, as on a wall), ``rho_m`` (distance from the axis),
-    ``x_m, y_m`` (wall-plane position), and for the exact law of the coupled variant two
+    ``height_m`` (area law and flattening, as on a wall), ``rho_m`` (distance from the axis
+    along the cap, as on a wall: the apparent area), ``x_m, y_m`` (wall-plane position), and
+    for the exact law of the coupled variant two
     profiles (``law_radius_m``, ``law_aspect``, ``law_radius2_m``, ``law_aspect2``: the
     contact is that of the sum of two half-spheroid profiles, :func:`roughcharge.core.coupled.
     profile_pair_law`); ``core_radius_m`` (S,) the reduced core radius r_c*.
@@ -360,6 +361,9 @@ def pair_contacts(
             frac = np.where(dd > 0, u / np.where(dd > 0, dd, 1.0), 0.0)
             px = xa[ii, kk] + (xb[jj, kk] - xa[ii, kk]) * frac
             py = ya[ii, kk] + (yb[jj, kk] - ya[ii, kk]) * frac
+            tax, tay = ca_caps.x_m[ii, kk], ca_caps.y_m[ii, kk]
+            tbx, tby = cb_caps.x_m[jj, kk], cb_caps.y_m[jj, kk]
+            arc = np.hypot(tax + (tbx - tax) * frac, tay + (tby - tay) * frac)
             pair_cols.append(
                 {
                     "k": kk.astype(float),
@@ -369,6 +373,7 @@ def pair_contacts(
                     "base_radius_m": np.sqrt(tip * top),
                     "x_m": px,
                     "y_m": py,
+                    "arc_rho_m": arc,
                     "law_radius_m": b1 * fac,
                     "law_aspect": a1 / b1,
                     "law_radius2_m": b2 * fac,
@@ -377,9 +382,9 @@ def pair_contacts(
             )
     # --- asperity–core contacts -------------------------------------------------------------
     singles = []
-    for X, Y, z, s, ok, cov, b, a, other in (
-        (xa, ya, za, sa, oka, covered_a, ba, aa, cb),
-        (xb, yb, zb, sb, okb, covered_b, bb, ab, ca),
+    for X, Y, z, s, ok, cov, b, a, other, own_caps in (
+        (xa, ya, za, sa, oka, covered_a, ba, aa, cb, ca_caps),
+        (xb, yb, zb, sb, okb, covered_b, bb, ab, ca, cb_caps),
     ):
         if not ok.shape[0]:
             continue
@@ -396,6 +401,7 @@ def pair_contacts(
                 "base_radius_m": b,
                 "x_m": X,
                 "y_m": Y,
+                "arc_rho_m": np.hypot(own_caps.x_m, own_caps.y_m),
                 "law_radius_m": b,
                 "law_aspect": a / np.where(b > 0, b, 1.0),
                 "law_radius2_m": oth,
@@ -403,7 +409,7 @@ def pair_contacts(
             }
         )
     keys = (
-        "lowest_m", "tip_radius_m", "height_m", "base_radius_m", "x_m", "y_m",
+        "lowest_m", "tip_radius_m", "height_m", "base_radius_m", "x_m", "y_m", "arc_rho_m",
         "law_radius_m", "law_aspect", "law_radius2_m", "law_aspect2",
     )  # fmt: skip
     blocks = {k: [s[k] for s in singles] for k in keys}
@@ -436,7 +442,7 @@ def pair_contacts(
         tip_radius_m=out["tip_radius_m"],
         base_radius_m=out["base_radius_m"],
         height_m=out["height_m"],
-        rho_m=np.hypot(out["x_m"], out["y_m"]),
+        rho_m=out["arc_rho_m"],
         x_m=out["x_m"],
         y_m=out["y_m"],
         law_radius_m=out["law_radius_m"],

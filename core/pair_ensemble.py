@@ -449,7 +449,8 @@ def reduce_pair_batches(
         ``macro_contact_area_m2_mean``, ``apparent_contact_area_m2_mean``,
         ``max_compression_m_mean|_std``, ``max_force_N_mean``, ``contact_time_s_mean``,
         ``beyond_hertz_load_fraction_mean``, ``impact_charge_C_mean|_std`` (charge gained by an
-        uncharged a from an uncharged b), ``smooth_contact_area_m2``; (A, B):
+        uncharged a from an uncharged b), ``smooth_contact_area_m2``,
+        ``screening_ratio_mean`` (g = 1/⟨A_r/A_app⟩ of the ``pp-condenser`` law); (A, B):
         ``reduced_radius_m``, ``reduced_mass_kg``; (A, B, V, Q):
         ``real_contact_area_m2_quantiles`` with ``quantile_levels`` (Q); scalars
         ``charge_density_C_m2`` (σ_ab), ``effective_modulus_Pa``,
@@ -475,6 +476,10 @@ def reduce_pair_batches(
         sigma = float(c.charge_density_C_m2)  # type: ignore[arg-type]
     area = arrays["real_area_m2"]
     ddof = 1 if area.shape[0] > 1 else 0
+    app = arrays["apparent_area_m2"]
+    ratio = np.asarray(np.mean(np.where(app > 0, area / np.where(app > 0, app, 1.0), 0.0), axis=0))
+    # g = 1/⟨A_r/A_app⟩ of the pp-condenser law (docs/physics.md §10)
+    screening = np.where(ratio > 0, 1.0 / np.where(ratio > 0, ratio, 1.0), 1.0)
     dq = sigma * area
     quant = np.quantile(area, QUANTILE_LEVELS, axis=0)  # (Q, A, B, V)
     r_star = np.zeros((radii.size, radii_b.size))
@@ -508,6 +513,7 @@ def reduce_pair_batches(
         "quantile_levels": QUANTILE_LEVELS.copy(),
         **contact_statistics(arrays, dq, ddof),
         "smooth_contact_area_m2": np.asarray(smooth_area),
+        "screening_ratio_mean": np.asarray(screening),
         "reduced_radius_m": r_star,
         "reduced_mass_kg": m_star,
         "effective_modulus_Pa": np.asarray(e),

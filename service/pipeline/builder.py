@@ -23,7 +23,7 @@ from collections.abc import Callable, Sequence
 from importlib import metadata
 from typing import Any
 
-from roughcharge.core import MODEL_VERSION
+from roughcharge.core import MODEL_VERSION, PAIR_MODEL_VERSION
 from roughcharge.core.ensemble import build_ensemble
 from roughcharge.core.pair_ensemble import build_pair_ensemble
 from roughcharge.service.pipeline.pool import BatchPool
@@ -48,14 +48,18 @@ _POOLS: dict[int, BatchPool] = {}
 _POOL_LOCK = threading.Lock()
 
 
-def table_versions() -> dict[str, str]:
-    """Versions recorded in every table: model, file format and package."""
+def table_versions(model_version: str = MODEL_VERSION) -> dict[str, str]:
+    """Versions recorded in every table: model, file format and package.
+
+    ``model_version``: :data:`roughcharge.core.MODEL_VERSION` (particle–wall) or
+    :data:`roughcharge.core.PAIR_MODEL_VERSION` (particle–particle tables).
+    """
     try:
         package = metadata.version("roughcharge")
     except metadata.PackageNotFoundError:
         package = "unknown"
     return {
-        "model_version": MODEL_VERSION,
+        "model_version": model_version,
         "format_version": FORMAT_VERSION,
         "roughcharge": package,
     }
@@ -165,12 +169,14 @@ def _build_pair_table(
     """:func:`build_table` for ``"collision": "particle-particle"`` (same pool and batching)."""
     ensemble = to_pair_ensemble_spec(parsed, reg)
     spec_json = normalized_spec_json(parsed, reg)
-    tid = identity_hash(spec_json, MODEL_VERSION)
+    tid = identity_hash(spec_json, PAIR_MODEL_VERSION)
     mapper, size = _mapping(parsed, workers, map_batches, batch_size, progress)
     arrays = build_pair_ensemble(ensemble, map_batches=mapper, batch_size=size)
     if progress is not None:
         progress(1.0, "done")
-    return make_table(arrays, spec_json, tid, table_versions(), spec_labels(parsed))
+    return make_table(
+        arrays, spec_json, tid, table_versions(PAIR_MODEL_VERSION), spec_labels(parsed)
+    )
 
 
 def _mapping(

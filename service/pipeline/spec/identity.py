@@ -10,7 +10,7 @@ import json
 import math
 from typing import Any
 
-from roughcharge.core import MODEL_VERSION
+from roughcharge.core import MODEL_VERSION, PAIR_MODEL_VERSION
 from roughcharge.core.materials import Material
 from roughcharge.core.roughness import Roughness
 from roughcharge.service.pipeline.spec.registry import (
@@ -197,5 +197,10 @@ def spec_labels(spec: TableSpec) -> dict[str, str]:
 
 
 def table_id(spec: TableSpec, registry: Registry | None = None) -> str:
-    """Table identity: first 32 hex digits of sha256(normalised spec JSON + model version)."""
-    return identity_hash(normalized_spec_json(spec, registry), MODEL_VERSION)
+    """Table identity: first 32 hex digits of sha256(normalised spec JSON + model version).
+
+    The model version is :data:`roughcharge.core.MODEL_VERSION` for particle–wall tables and
+    :data:`roughcharge.core.PAIR_MODEL_VERSION` for particle–particle tables.
+    """
+    version = PAIR_MODEL_VERSION if spec.collision == "particle-particle" else MODEL_VERSION
+    return identity_hash(normalized_spec_json(spec, registry), version)
