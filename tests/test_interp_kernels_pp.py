@@ -222,3 +222,27 @@ def test_service_pp_batches_run_the_kernels(monkeypatch: pytest.MonkeyPatch) -> 
         answers.append(compute_batch(_table(), batch))
         assert sum(calls) == 2000  # the kernels ran for numba only
     _assert_same(answers[0], answers[1])
+
+
+@pytest.mark.parametrize("kind", ["inside", "edges", "outside"])
+def test_screened_law_same_bits(monkeypatch: pytest.MonkeyPatch, kind: str) -> None:
+    """A table with ``screening_ratio_mean`` (g = A_app/A_r): compiled and numpy agree bit for
+    bit, and g changes the answer (it is applied)."""
+    q = _queries(kind)
+    table = _table()
+    rng = np.random.default_rng(5)
+    table["screening_ratio_mean"] = 5.0 + 20.0 * rng.random(
+        table["real_contact_area_m2_mean"].shape
+    )
+    fast, slow, _ = _both(monkeypatch, table, **q)
+    _assert_same(fast, slow)
+    plain = interp.charge_pair_collisions(_table(), **q)
+    assert not np.array_equal(plain["delta_charge_C"], slow["delta_charge_C"])
+    sampled = dict(table)
+    levels = np.array([0.1, 0.5, 0.9])
+    sampled["quantile_levels"] = levels
+    sampled["real_contact_area_m2_quantiles"] = table["real_contact_area_m2_mean"][..., None] * (
+        0.5 + levels
+    )
+    fast, slow, _ = _both(monkeypatch, sampled, mode="sample", seed=4, **q)
+    _assert_same(fast, slow)
