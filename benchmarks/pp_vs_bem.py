@@ -73,7 +73,7 @@ def _summed_heights(
     spec: PairEnsembleSpec, pat: object, ra: float, rb: float, k: int, n: int, side: float
 ) -> np.ndarray:
     """Summed-gap heights (≤ 0, 0 at the first contact) of member k on an n² grid."""
-    first, r1, second, r2 = _caps(spec, pat, ra, rb)  # type: ignore[arg-type]
+    _, r1, _, r2 = _caps(spec, pat, ra, rb)  # type: ignore[arg-type]
     z = np.zeros((n, n))
     for body, radius, turned in ((pat.first, r1, False), (pat.second, r2, True)):  # type: ignore[attr-defined]
         if body is None:  # a smooth sphere
@@ -98,22 +98,13 @@ def run_case(
 ) -> dict[str, list[float]]:
     pe, other = get_material("PE"), get_material(mat_b)
     sig = PairCharging(charge_density_C_m2=-1e-5)
-    specs = {
-        m: PairEnsembleSpec(
-            pe,
-            other,
-            PE_NASCENT,
-            PE_NASCENT if rb_rough else None,
-            m,
-            (u,),
-            (ra,),
-            (rb,),
-            surfaces=surfaces,
-            seed=7,
+    rough_b = PE_NASCENT if rb_rough else None
+    specs = {}
+    for m in ("persson", "persson-coupled"):
+        specs[m] = PairEnsembleSpec(
+            pe, other, PE_NASCENT, rough_b, m, (u,), (ra,), (rb,), surfaces=surfaces, seed=7,
             charging=sig,
         )  # fmt: skip
-        for m in ("persson", "persson-coupled")
-    }
     spec = specs["persson"]
     cap_r = pair_cap_radius_m(spec)
     pat = _reconstruct_chunk(spec, cap_r, 0, surfaces)
