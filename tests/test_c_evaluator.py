@@ -688,3 +688,24 @@ def test_fortran_binding_pp(tmp_path: Path) -> None:
     assert (
         "error: rc_table_charge: a particle-particle table; use rc_table_charge_pp" in proc.stdout
     )
+
+
+def test_c_pp_screened_law_equals_python(kernel_driver: Path, tmp_path: Path) -> None:
+    """A PP table with ``screening_ratio_mean`` (g = A_app/A_r, docs/physics.md §10): the C
+    evaluator applies g as Python does (to 1e-12 relative), and g changes the answer."""
+    plain = _pp_table(*PP_TABLES["uniform"])
+    arrays = dict(plain.arrays)
+    rng = np.random.default_rng(3)
+    arrays["screening_ratio_mean"] = 4.0 + 20.0 * rng.random(
+        arrays["real_contact_area_m2_mean"].shape
+    )
+    table = make_table(arrays, "{}", identity_hash("{}", "test"), {"model_version": "test"})
+    f = _write(tmp_path / "t.rctable", table, "clamp")
+    b = _pp_queries(table, 20_000, seed=9)
+    want = charge_pair_collisions(table.arrays, out_of_range="clamp", **b)
+    got = _charge_pp_c(kernel_driver, f, tmp_path, b)
+    scale = np.abs(b["charge_C"]) + np.abs(want["delta_charge_C"])
+    assert np.all(np.abs(got["delta_charge_C"] - want["delta_charge_C"]) <= 1e-12 * scale)
+    np.testing.assert_array_equal(got["delta_charge_b_C"], -got["delta_charge_C"])
+    old = charge_pair_collisions(plain.arrays, out_of_range="clamp", **b)
+    assert np.mean(np.abs(old["delta_charge_C"] - want["delta_charge_C"]) > 1e-3 * scale) > 0.5

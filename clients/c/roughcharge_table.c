@@ -91,6 +91,8 @@ struct rc_table {
     size_t n_b_cells;  /* cells along radius_b (particle-particle) */
     rc_field area, saturation;
     rc_field3 area3; /* particle-particle */
+    rc_field3 screen3; /* g = A_app/A_r of the pp-condenser law (optional) */
+    int has_screen;
     int has_saturation;
     int policy;
     double sigma;
@@ -597,9 +599,9 @@ RC_KERNEL static void block_area3(const rc_field3 *f, size_t m, double stride_a,
 /* _pair_transfer_into (pp-condenser law with the breakdown clip) in its operation order
  * (qa, qb: never NULL) */
 RC_KERNEL static void block_rule_pp(size_t m, double sigma, const double *restrict area,
-                                    const double *ra, const double *rb, const double *qa,
-                                    const double *qb, double *dq, double *dq_b, double *after,
-                                    double *after_b) {
+                                    const double *restrict g, const double *ra,
+                                    const double *rb, const double *qa, const double *qb,
+                                    double *dq, double *dq_b, double *after, double *after_b) {
     const double four_pi = 4.0 * 3.141592653589793; /* 4.0 * np.pi */
     const double e_b = 8.8541878128e-12 * 3.0e6;   /* VACUUM_PERMITTIVITY * AIR_BREAKDOWN */
     RC_IVDEP
@@ -611,6 +613,7 @@ RC_KERNEL static void block_rule_pp(size_t m, double sigma, const double *restri
         area_b *= four_pi;
         double d = q_a / area_a;
         d -= q_b / area_b; /* eta_a - eta_b */
+        if (g != NULL) d *= g[k]; /* g (eta_a - eta_b), docs/physics.md section 10 */
         d = sigma - d;
         d *= area[k];
         area_a *= e_b; /* cap_a */
@@ -689,7 +692,11 @@ static int charge_block_pp(const rc_table *t, size_t m, const double *u, const d
     qa = qa ? qa : zero;
     qb = qb ? qb : zero;
     bad |= any_bad_finite(qa, 0, m) | any_bad_finite(qb, 0, m);
-    block_rule_pp(m, t->sigma, area, ra, rb, qa, qb, dq, dq_b, after, after_b);
+    double g[RC_BLOCK];
+    if (t->has_screen)
+        block_area3(&t->screen3, m, stride_a, stride_b, ia, ib, iu, s, tt, w, g);
+    block_rule_pp(m, t->sigma, area, t->has_screen ? g : NULL, ra, rb, qa, qb, dq, dq_b, after,
+                  after_b);
     return bad != 0;
 }
 
@@ -853,7 +860,13 @@ static int parse(rc_table *t, const unsigned char *data, size_t size, const char
             return -1;
         }
         rc_field *target = NULL;
-        if (strcmp((const char *)name, "real_contact_area_m2_mean") == 0 && !have_area) {
+        rc_field3 *target3 = &t->area3;
+        if (kind == 1 && strcmp((const char *)name, "screening_ratio_mean") == 0 &&
+            !t->has_screen) {
+            target3 = &t->screen3;
+            t->has_screen = 1;
+            target = &t->area; /* marks "read this quantity"; the values go to screen3 */
+        } else if (strcmp((const char *)name, "real_contact_area_m2_mean") == 0 && !have_area) {
             target = &t->area;
             have_area = 1;
         } else if (kind == 0 && strcmp((const char *)name, "saturation_charge_C_mean") == 0 &&
@@ -871,7 +884,7 @@ static int parse(rc_table *t, const unsigned char *data, size_t size, const char
                 return -1;
             }
         }
-        if (kind == 1 ? field3_init(&t->area3, values, nr, nb, nv, err, errlen)
+        if (kind == 1 ? field3_init(target3, values, nr, nb, nv, err, errlen)
                       : field_init(target, values, nr, nv, err, errlen)) {
             free(values);
             return -1;
@@ -922,6 +935,7 @@ void rc_table_close(rc_table *t) {
     axis_free(&t->velocity);
     axis_free(&t->radius_b);
     field3_free(&t->area3);
+    field3_free(&t->screen3);
     field_free(&t->area);
     field_free(&t->saturation);
     free(t);
