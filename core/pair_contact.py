@@ -432,9 +432,9 @@ def pair_contacts(
         low = np.where(low < limit, low, np.inf)
     order = np.argsort(low, axis=0, kind="stable")
     low = np.take_along_axis(low, order, axis=0)
-    keep = int(np.max(np.sum(np.isfinite(low), axis=0))) if low.size else 0
-    order = order[:keep]
-    low = low[:keep]
+    n_keep = int(np.max(np.sum(np.isfinite(low), axis=0))) if low.size else 0
+    order = order[:n_keep]
+    low = low[:n_keep]
     fin = np.isfinite(low)
     out = {k: np.where(fin, np.take_along_axis(v, order, axis=0), 0.0) for k, v in cols.items()}
     return PairContacts(
