@@ -220,6 +220,56 @@ def _spheroid_peak(
     return h(u), u
 
 
+_SHIFT_SLACK = 1e-9
+"""Relative slack of the candidate bound (round-off of the placement)."""
+
+
+def _shift_bound(rho_m: FloatArray, min_core_m: float) -> FloatArray:
+    """Upper bound of ρ - |X| (m) on any core r_c ≥ ``min_core_m`` where θ = ρ/r_c < 1.2.
+
+    |X| = r_c sin(ρ/r_c); ρ - r_c sin(ρ/r_c) decreases with r_c for ρ/r_c < 4.49, and
+    θ < 1.2 on the actual core, so ρ - r_min sin(min(ρ/r_min, 1.2)) bounds it.
+    """
+    if not math.isfinite(min_core_m):
+        return np.zeros_like(rho_m)
+    x = np.minimum(rho_m / min_core_m, _REACH_THETA)
+    return np.asarray(np.maximum(rho_m - min_core_m * np.sin(x), 0.0))
+
+
+def pair_candidates(
+    first: BodyCaps, second: BodyCaps, min_core_m: float
+) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+    """(i, j, k) of the asperity pairs whose footprints can overlap on any pair of cores.
+
+    The wall-plane distance of two asperities placed on cores r_c ≥ ``min_core_m`` is at least
+    their tangent-plane distance less both bounds of :func:`_shift_bound`, so every pair that
+    :func:`pair_contacts` finds overlapping is in the list (in the order (i, j, k) of its
+    dense search). Computed once per chunk of members for all cells of a table.
+    """
+    na, nb = first.base_radius_m.shape[0], second.base_radius_m.shape[0]
+    empty = np.zeros(0, dtype=np.intp)
+    if not na or not nb:
+        return empty, empty, empty
+    ea = _shift_bound(np.hypot(first.x_m, first.y_m), min_core_m)
+    eb = _shift_bound(np.hypot(second.x_m, second.y_m), min_core_m)
+    out_i, out_j, out_k = [], [], []
+    for k in range(first.base_radius_m.shape[1]):
+        d = np.hypot(
+            first.x_m[:, None, k] - second.x_m[None, :, k],
+            first.y_m[:, None, k] - second.y_m[None, :, k],
+        )
+        reach = first.base_radius_m[:, None, k] + second.base_radius_m[None, :, k]
+        reach = (reach + ea[:, None, k] + eb[None, :, k]) * (1.0 + _SHIFT_SLACK) + 1e-12
+        ok = first.valid[:, None, k] & second.valid[None, :, k] & (d < reach)
+        i, j = np.nonzero(ok)
+        out_i.append(i)
+        out_j.append(j)
+        out_k.append(np.full(i.size, k, dtype=np.intp))
+    ii, jj, kk = (np.concatenate(v).astype(np.intp) for v in (out_i, out_j, out_k))
+    order = np.lexsort((kk, jj, ii))
+    return ii[order], jj[order], kk[order]
+
+
 @dataclass(frozen=True)
 class PairContacts:
     """The contacts of the summed gap of a batch of pairs, arrays (n, S), sorted by lowest point.
@@ -281,6 +331,7 @@ def pair_contacts(
     second_radius_m: float,
     *,
     max_plane_m: float | None = None,
+    candidates: tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]] | None = None,
 ) -> PairContacts:
     """Contacts of the summed gap of two caps (module docstring), per surface.
 
@@ -292,6 +343,10 @@ def pair_contacts(
         DEM (mean-surface) radii (m); the cores are R - h̄. ``inf`` for a flat second body.
     max_plane_m : float, optional
         Largest approach of interest (m); contacts lower than it are kept (speed only).
+    candidates : tuple of int arrays, optional
+        (i, j, k) of the asperity pairs that can overlap (:func:`pair_candidates` for every
+        core at least as large as these); None tests every pair. The same answer bit for bit
+        (speed only).
     """
     if first.shape != second.shape and second.base_radius_m.shape[0]:
         raise ParameterError(
@@ -336,16 +391,29 @@ def pair_contacts(
     covered_b = np.zeros(okb.shape, dtype=bool)
     pair_cols: list[dict[str, FloatArray]] = []
     if oka.shape[0] and okb.shape[0]:
-        dx = xa[:, None, :] - xb[None, :, :]
-        dy = ya[:, None, :] - yb[None, :, :]
-        d = np.hypot(dx, dy)
-        both = oka[:, None, :] & okb[None, :, :]
-        over = both & (d < ba[:, None, :] + bb[None, :, :])
-        covered_a = np.any(both & (d < bb[None, :, :]), axis=1)
-        covered_b = np.any(both & (d < ba[:, None, :]), axis=0)
-        ii, jj, kk = np.nonzero(over)
-        if ii.size:
+        if candidates is None:
+            dx = xa[:, None, :] - xb[None, :, :]
+            dy = ya[:, None, :] - yb[None, :, :]
+            d = np.hypot(dx, dy)
+            both = oka[:, None, :] & okb[None, :, :]
+            over = both & (d < ba[:, None, :] + bb[None, :, :])
+            covered_a = np.any(both & (d < bb[None, :, :]), axis=1)
+            covered_b = np.any(both & (d < ba[:, None, :]), axis=0)
+            ii, jj, kk = np.nonzero(over)
             dd = d[ii, jj, kk]
+        else:
+            ci, cj, ck = candidates
+            rows = (ci < oka.shape[0]) & (cj < okb.shape[0])
+            ci, cj, ck = ci[rows], cj[rows], ck[rows]
+            dc = np.hypot(xa[ci, ck] - xb[cj, ck], ya[ci, ck] - yb[cj, ck])
+            both_c = oka[ci, ck] & okb[cj, ck]
+            sel = both_c & (dc < bb[cj, ck])
+            covered_a[ci[sel], ck[sel]] = True
+            sel = both_c & (dc < ba[ci, ck])
+            covered_b[cj[sel], ck[sel]] = True
+            sel = both_c & (dc < ba[ci, ck] + bb[cj, ck])
+            ii, jj, kk, dd = ci[sel], cj[sel], ck[sel], dc[sel]
+        if ii.size:
             b1, a1 = ba[ii, kk], aa[ii, kk]
             b2, a2 = bb[jj, kk], ab[jj, kk]
             if hemi:

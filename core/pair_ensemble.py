@@ -47,6 +47,7 @@ from .pair_contact import (
     BodyCaps,
     body_key,
     caps_from_surfaces,
+    pair_candidates,
     pair_contacts,
     pair_micro_model,
     relative_angles,
@@ -269,6 +270,7 @@ class _Patterns:
     first: SurfaceSet | None
     second: SurfaceSet | None
     angle: FloatArray
+    candidates: tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]] | None = None
 
 
 def _reconstruct_chunk(spec: PairEnsembleSpec, cap: float, c0: int, c1: int) -> _Patterns:
@@ -292,7 +294,19 @@ def _reconstruct_chunk(spec: PairEnsembleSpec, cap: float, c0: int, c1: int) -> 
             r1, cap_radius_m=cap, surfaces=n, seed=spec.seed + SECOND_STREAM, first_index=c0
         )
     )
-    return _Patterns(s0, s1, relative_angles(spec.seed, c0, n))
+    angle = relative_angles(spec.seed, c0, n)
+    cand = None
+    if s0 is not None and s1 is not None:
+        # the asperity pairs that can overlap on any cell's cores (one search per chunk)
+        c = spec.charging
+        radii = [*spec.radius_m, *spec.radius_b_m]
+        if c.is_reference:
+            radii += [float(c.reference_radius_m), float(c.reference_radius_b_m)]  # type: ignore[arg-type]
+        h_max = max(float(np.max(s0.mean_height_m)), float(np.max(s1.mean_height_m)))
+        cand = pair_candidates(
+            caps_from_surfaces(s0), caps_from_surfaces(s1, angle), min(radii) - h_max
+        )
+    return _Patterns(s0, s1, angle, cand)
 
 
 def _caps(
@@ -334,7 +348,7 @@ def _solve_cell(
     first, r1, second, r2 = _caps(spec, pat, radius_m, radius_b_m)
     bound = _plane_bound(a_sum, r_star, m_star, float(vels[-1]), e_star)
     micro = spec.micro
-    contacts = pair_contacts(first, r1, second, r2, max_plane_m=bound)
+    contacts = pair_contacts(first, r1, second, r2, max_plane_m=bound, candidates=pat.candidates)
     if not spec.model.endswith("-coupled"):
         return impact_state(contacts.geometry(), m_star, vels, e_star, micro, with_time=with_time)
     names = {

@@ -283,3 +283,27 @@ def test_pair_spec_rejects_rigid_and_missing_roughness():
         PairEnsembleSpec(PE, rigid, PE_NASCENT, None, "macro", (1.0,), (4e-4,), (4e-4,))
     with pytest.raises(Exception, match="roughness"):
         PairEnsembleSpec(PE, PE, None, None, "macro", (1.0,), (4e-4,), (4e-4,))
+
+
+@pytest.mark.parametrize("rough_b", [PE_NASCENT, ROUGH_B])
+def test_candidate_pairs_give_the_dense_search_bit_for_bit(rough_b):
+    """pair_candidates (one search per chunk) loses no overlapping pair at any cell."""
+    from roughcharge.core.pair_contact import PairContacts
+
+    spec = _pp(PE, PE, PE_NASCENT, rough_b, (1.5e-4, 4e-4, 1e-3), (1.5e-4, 1e-3), surfaces=4)
+    pat = _reconstruct_chunk(spec, pair_cap_radius_m(spec), 0, 4)
+    assert pat.candidates is not None and pat.candidates[0].size > 0
+    n_pairs = 0
+    for a in spec.radius_m:
+        for b in spec.radius_b_m:
+            first, r1, second, r2 = _caps(spec, pat, a, b)
+            fast = pair_contacts(first, r1, second, r2, candidates=pat.candidates)
+            slow = pair_contacts(first, r1, second, r2)
+            for name in PairContacts.__dataclass_fields__:
+                x, y = getattr(fast, name), getattr(slow, name)
+                if isinstance(x, np.ndarray):
+                    assert x.tobytes() == y.tobytes(), name
+                else:
+                    assert x == y, name
+            n_pairs += int(np.sum(np.isfinite(slow.lowest_m)))
+    assert n_pairs > 0
