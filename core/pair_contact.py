@@ -254,13 +254,11 @@ def pair_candidates(
     eb = _shift_bound(np.hypot(second.x_m, second.y_m), min_core_m)
     out_i, out_j, out_k = [], [], []
     for k in range(first.base_radius_m.shape[1]):
-        d = np.hypot(
-            first.x_m[:, None, k] - second.x_m[None, :, k],
-            first.y_m[:, None, k] - second.y_m[None, :, k],
-        )
+        dx = first.x_m[:, None, k] - second.x_m[None, :, k]
+        dy = first.y_m[:, None, k] - second.y_m[None, :, k]
         reach = first.base_radius_m[:, None, k] + second.base_radius_m[None, :, k]
         reach = (reach + ea[:, None, k] + eb[None, :, k]) * (1.0 + _SHIFT_SLACK) + 1e-12
-        ok = first.valid[:, None, k] & second.valid[None, :, k] & (d < reach)
+        ok = first.valid[:, None, k] & second.valid[None, :, k] & (dx * dx + dy * dy < reach**2)
         i, j = np.nonzero(ok)
         out_i.append(i)
         out_j.append(j)
