@@ -248,3 +248,28 @@ def test_missing_tamaas_names_the_extra(
         bem.validate_bem(surfaces=1, velocities_m_s=(0.91,), grids=(32,))
     assert main(["validate-bem", "--surfaces", "1"]) == 2
     assert "validation" in capsys.readouterr().err
+
+
+def test_validate_bem_pair_mode(capsys: pytest.CaptureFixture[str]) -> None:
+    """``--pair``: the PP models vs a BEM of the summed gap (coarse grids, one member): the
+    coupled model's approach at equal force within 3 %, its area within 20 %, three grids give
+    an order; the wall mode takes ``--wall``."""
+    _need_tamaas()
+    from roughcharge.core.roughness import PE_NASCENT
+    from roughcharge.service.validation.bem_pair import validate_bem_pair
+
+    cases = validate_bem_pair(
+        roughness=PE_NASCENT, roughness_b=PE_NASCENT, velocities_m_s=(0.91,), surfaces=1,
+        grids=(64, 96, 128),
+    )  # fmt: skip
+    (case,) = cases
+    r = case.ratios()
+    assert abs(r["persson-coupled|F|approach"] - 1) < 0.03
+    assert abs(r["persson-coupled|F|area"] - 1) < 0.2
+    assert set(case.bem_area_m2) == {64, 96, 128}
+    code = main(
+        ["validate-bem", "--pair", "--surfaces", "1", "--grid", "64", "--velocities", "0.91",
+         "--roughness-b", "none", "--particle-b", "glass"]
+    )  # fmt: skip
+    out = capsys.readouterr().out
+    assert code == 0 and "persson-coupled" in out and "glass (none" in out

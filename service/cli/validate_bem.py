@@ -77,6 +77,25 @@ def register(sub: Any) -> None:
         default=DEFAULT_DOMAIN_FACTOR,
         help="BEM box side / contact-zone diameter (> 1)",
     )
+    p.add_argument(
+        "--wall",
+        default="stainless-steel",
+        help="wall material of the particle-wall check ('rigid' for a rigid wall)",
+    )
+    p.add_argument(
+        "--pair",
+        action="store_true",
+        help="particle-particle mode: the PP persson and persson-coupled models vs a BEM of "
+        "the summed gap of the two reconstructed caps",
+    )
+    p.add_argument("--particle", default="PE", help="material of body a (--pair)")
+    p.add_argument("--particle-b", default="PE", help="material of body b (--pair)")
+    p.add_argument(
+        "--roughness-b",
+        default="pe-nascent",
+        help="roughness preset of body b, or 'none' for a smooth b (--pair)",
+    )
+    p.add_argument("--radius-b-m", type=float, default=400e-6, help="radius of body b (m) (--pair)")
     p.add_argument("--json", action="store_true", help="print the cases as JSON lines too")
     p.add_argument(
         "--markdown",
@@ -104,6 +123,8 @@ def run(args: argparse.Namespace) -> int:
         "contactmechanics": "ContactMechanics Polonsky-Keer CG, free half-space",
     }[args.solver]
     what = args.surface_file or f"pe-nascent surfaces {args.first_surface}+"
+    if args.pair:
+        return _run_pair(args, code, progress)
     for radius in args.radius_m:
         cases = validate_bem(
             surfaces=args.surfaces,
@@ -117,12 +138,13 @@ def run(args: argparse.Namespace) -> int:
             surface_file=args.surface_file,
             curve=not args.no_curve,
             first_surface=args.first_surface,
+            wall=args.wall,
             progress=progress,
         )
         print(
             f"BEM cross-check ({code}, E = E*, ν = 0, {args.drawing} drawing) vs the macro and "
             f"coupled models at equal force (the macro model's peak impact force) and at equal "
-            f"impact velocity: PE on stainless steel, r = {radius * 1e6:.0f} µm, {what}, "
+            f"impact velocity: PE on {args.wall}, r = {radius * 1e6:.0f} µm, {what}, "
             f"no micro-roughness; errors model/BEM - 1 against the Richardson estimate"
         )
         for line in report_lines(cases):
@@ -134,4 +156,44 @@ def run(args: argparse.Namespace) -> int:
         if args.json:
             for c in cases:
                 print(json.dumps({"radius_m": radius, **case_json(c)}), flush=True)
+    return 0
+
+
+def _run_pair(args: argparse.Namespace, code: str, progress: Any) -> int:
+    """``--pair``: the PP models vs a BEM of the summed gap, one block per radius of a."""
+    from roughcharge.core.roughness import PE_NASCENT, get_roughness
+    from roughcharge.service.validation.bem_pair import pair_report_lines, validate_bem_pair
+
+    if not args.radius_b_m > 0:
+        raise ParameterError("--radius-b-m", f"must be > 0, got {args.radius_b_m}")
+    rough_b = None if args.roughness_b == "none" else get_roughness(args.roughness_b)
+    for radius in args.radius_m:
+        cases = validate_bem_pair(
+            particle=args.particle,
+            particle_b=args.particle_b,
+            roughness=PE_NASCENT,
+            roughness_b=rough_b,
+            radius_m=radius,
+            radius_b_m=args.radius_b_m,
+            velocities_m_s=args.velocities,
+            surfaces=args.surfaces,
+            seed=args.seed,
+            grids=args.grid,
+            solver=args.solver,
+            domain_factor=args.domain_factor,
+            progress=progress,
+        )
+        print(
+            f"PP BEM cross-check ({code}, summed gap of the two reconstructed caps, two-body "
+            f"E*): {args.particle} (pe-nascent, r = {radius * 1e6:.0f} µm) on "
+            f"{args.particle_b} ({args.roughness_b}, r = {args.radius_b_m * 1e6:.0f} µm), "
+            f"{args.surfaces} members; model / BEM (macro area, no micro-roughness; grids "
+            f"{', '.join(map(str, sorted(args.grid)))}; order: observed, three grids)"
+        )
+        for line in pair_report_lines(cases):
+            print(line, flush=True)
+        if args.json:
+            for c in cases:
+                print(json.dumps({"radius_m": radius, "velocity_m_s": c.velocity_m_s,
+                                  "member": c.member, **c.ratios()}), flush=True)  # fmt: skip
     return 0
