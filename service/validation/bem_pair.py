@@ -144,7 +144,7 @@ class PairBemCase:
             return 1.0
         a1, a2 = self.bem_area_m2[g[-2]], self.bem_area_m2[g[-1]]
         r = g[-1] / g[-2]
-        return (a2 + (a2 - a1) / (r**self.order - 1.0)) / a2
+        return float((a2 + (a2 - a1) / (r**self.order - 1.0)) / a2)
 
     def ratios(self) -> dict[str, float]:
         """model / converged BEM for ``{model}|{F,u}|{area,approach}``."""
