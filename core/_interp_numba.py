@@ -251,7 +251,7 @@ def pair_rule(
     """The ``pp-condenser`` rule of one chunk: Δq_a, Δq_b = −Δq_a and both charges after.
 
     Mirrors ``_pair_transfer_into`` (Δq_a = A_r [σ_ab − g (η_a − η_b)] clipped to both
-    air-breakdown limits, g = ``screen``: 1 for the mean-density form, docs/physics.md §10)
+    air-breakdown limits, g = ``screen``: 1 for the mean-density form, docs/model.md §14)
     operation by operation, then
     ``charge_pair_collisions``' ``negative``, ``qa + dq`` and ``qb - dq``.
     """

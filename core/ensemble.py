@@ -1,4 +1,6 @@
-"""Ensemble statistics over reconstructed surfaces on a (radius × velocity) grid (PHYSICS.md §7).
+"""Ensemble statistics over reconstructed surfaces on a (radius × velocity) grid.
+
+docs/model.md §7.
 
 One ensemble = ``surfaces`` independent reconstructions (surface k from ``default_rng([seed,
 k])``), each wrapped on a core for every particle radius and hit at every velocity. The paper
@@ -328,7 +330,7 @@ def contact_statistics(
     arrays: dict[str, FloatArray], dq: FloatArray, ddof: int
 ) -> dict[str, FloatArray]:
     """Ensemble means/stds over the surface axis of the contact quantities both collision
-    kinds tabulate (PHYSICS.md §7): macro and apparent areas, compression, force, contact time,
+    kinds tabulate (docs/model.md §7): macro and apparent areas, compression, force, contact time,
     the beyond-Hertz load fraction and the impact charge ``dq`` (C)."""
 
     def mean(x: FloatArray) -> FloatArray:
@@ -356,7 +358,7 @@ def reduce_batches(spec: EnsembleSpec, results: Sequence[BatchResult]) -> dict[s
     Returns
     -------
     dict of ndarray
-        The keys of ``service/CONTRACT.md``: grids, ``real_contact_area_m2_mean|_std|_q05|_q50|
+        The keys of ``docs/contracts.md``: grids, ``real_contact_area_m2_mean|_std|_q05|_q50|
         _q95``, ``real_contact_area_m2_quantiles`` (R, V, Q) with ``quantile_levels``,
         ``macro_contact_area_m2_mean``, ``apparent_contact_area_m2_mean``,
         ``max_compression_m_mean``, ``max_force_N_mean``, ``contact_time_s_mean``,
@@ -498,7 +500,7 @@ def build_ensemble(
 def smooth_impact_per_surface(
     mass_kg: float, velocity_m_s: float, radius_m: float, e_star_Pa: float
 ) -> dict[str, FloatArray]:
-    """One smooth Hertz impact (PHYSICS.md §5) as the one-surface ``per_surface`` arrays of
+    """One smooth Hertz impact (docs/model.md §5) as the one-surface ``per_surface`` arrays of
     :func:`single_impact`: max compression (m), contact time (s), real = apparent area (m²)
     and peak force (N). For a pair, pass the reduced mass and radius."""
     d = float(hertz.max_compression_m(mass_kg, velocity_m_s, radius_m, e_star_Pa))

@@ -1,4 +1,4 @@
-"""Contact of two rough caps: the summed gap of two reconstructed bodies (docs/physics.md §10).
+"""Contact of two rough caps: the summed gap of two reconstructed bodies (docs/model.md §14).
 
 Each body is reconstructed from its **own** descriptors
 (:func:`roughcharge.core.reconstruction.reconstruct`), wrapped on its own core (radius

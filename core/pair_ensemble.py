@@ -1,4 +1,4 @@
-"""Particle–particle ensembles on a (radius a × radius b × velocity) grid (docs/physics.md §10).
+"""Particle–particle ensembles on a (radius a × radius b × velocity) grid (docs/model.md §14).
 
 The contact mechanics of :mod:`roughcharge.core.pair_contact`: each body is reconstructed from
 its own descriptors on a common seeded cap (:func:`pair_cap_radius_m`), the two caps face each
@@ -492,7 +492,7 @@ def reduce_pair_batches(
     ddof = 1 if area.shape[0] > 1 else 0
     app = arrays["apparent_area_m2"]
     ratio = np.asarray(np.mean(np.where(app > 0, area / np.where(app > 0, app, 1.0), 0.0), axis=0))
-    # g = 1/⟨A_r/A_app⟩ of the pp-condenser law (docs/physics.md §10)
+    # g = 1/⟨A_r/A_app⟩ of the pp-condenser law (docs/model.md §14)
     screening = np.where(ratio > 0, 1.0 / np.where(ratio > 0, ratio, 1.0), 1.0)
     dq = sigma * area
     quant = np.quantile(area, QUANTILE_LEVELS, axis=0)  # (Q, A, B, V)

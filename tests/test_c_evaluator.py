@@ -691,7 +691,7 @@ def test_fortran_binding_pp(tmp_path: Path) -> None:
 
 
 def test_c_pp_screened_law_equals_python(kernel_driver: Path, tmp_path: Path) -> None:
-    """A PP table with ``screening_ratio_mean`` (g = A_app/A_r, docs/physics.md §10): the C
+    """A PP table with ``screening_ratio_mean`` (g = A_app/A_r, docs/model.md §14): the C
     evaluator applies g as Python does (to 1e-12 relative), and g changes the answer."""
     plain = _pp_table(*PP_TABLES["uniform"])
     arrays = dict(plain.arrays)

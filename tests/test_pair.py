@@ -1,4 +1,7 @@
-"""Particle-particle contact mechanics (roughcharge.core.pair, pair_contact, pair_ensemble)."""
+"""Particle-particle contact mechanics (core/pair.py, pair_contact.py, pair_ensemble.py).
+
+docs/model.md §14.
+"""
 
 from __future__ import annotations
 
@@ -79,7 +82,7 @@ def test_smooth_pair_solvers_equal_two_sphere_hertz(ra, rb):
 
 
 def test_identical_smooth_spheres_check_values():
-    """PE–PE, ν = 0, R = 400 µm, u = 0.91 m/s: PHYSICS.md §5's same-material wall row × 2^(-1/5).
+    """PE–PE, ν = 0, R = 400 µm, u = 0.91 m/s: docs/model.md §5's same-material row × 2^(-1/5).
 
     R* = R/2, m* = m/2 and E* as for the same-material wall: δ and t_c scale by 2^(-1/5).
     """

@@ -1,6 +1,6 @@
 """The ``pp-condenser`` law screening with the charge on the contactable fraction A_r/A_app.
 
-Invariants of docs/physics.md §10: for R_b → ∞ the particle–particle law is the particle–wall
+Invariants of docs/model.md §14: for R_b → ∞ the particle–particle law is the particle–wall
 condenser law for the whole charge history (core law and table queries), same-material pairs
 only equalise, and charge is conserved exactly.
 """

@@ -613,7 +613,7 @@ RC_KERNEL static void block_rule_pp(size_t m, double sigma, const double *restri
         area_b *= four_pi;
         double d = q_a / area_a;
         d -= q_b / area_b; /* eta_a - eta_b */
-        if (g != NULL) d *= g[k]; /* g (eta_a - eta_b), docs/physics.md section 10 */
+        if (g != NULL) d *= g[k]; /* g (eta_a - eta_b), docs/model.md section 14 */
         d = sigma - d;
         d *= area[k];
         area_a *= e_b; /* cap_a */
