@@ -241,8 +241,9 @@ def pair_candidates(
 ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
     """(i, j, k) of the asperity pairs whose footprints can overlap on any pair of cores.
 
-    The wall-plane distance of two asperities placed on cores r_c ≥ ``min_core_m`` is at least
-    their tangent-plane distance less both bounds of :func:`_shift_bound`, so every pair that
+    The placement on a core r_c ≥ ``min_core_m`` keeps an asperity's azimuth and moves its
+    radius from ρ to R = ρ - ε with 0 ≤ ε ≤ :func:`_shift_bound`, so the wall-plane distance
+    of two asperities is bounded below from ρ, Δφ and the two bounds; every pair that
     :func:`pair_contacts` finds overlapping is in the list (in the order (i, j, k) of its
     dense search). Computed once per chunk of members for all cells of a table.
     """
@@ -250,15 +251,24 @@ def pair_candidates(
     empty = np.zeros(0, dtype=np.intp)
     if not na or not nb:
         return empty, empty, empty
-    ea = _shift_bound(np.hypot(first.x_m, first.y_m), min_core_m)
-    eb = _shift_bound(np.hypot(second.x_m, second.y_m), min_core_m)
+    rho_a, rho_b = np.hypot(first.x_m, first.y_m), np.hypot(second.x_m, second.y_m)
+    ea, eb = _shift_bound(rho_a, min_core_m), _shift_bound(rho_b, min_core_m)
+    la, lb = np.maximum(rho_a - ea, 0.0), np.maximum(rho_b - eb, 0.0)  # wall radius ≥ ρ - e
     out_i, out_j, out_k = [], [], []
     for k in range(first.base_radius_m.shape[1]):
-        dx = first.x_m[:, None, k] - second.x_m[None, :, k]
-        dy = first.y_m[:, None, k] - second.y_m[None, :, k]
+        # the placement keeps the azimuth and moves the wall-plane radius R = ρ - ε, 0 ≤ ε ≤ e:
+        # |P_a - P_b|² = (R_a - R_b)² + 2 R_a R_b (1 - cos Δφ) ≥ the bound below
+        ra_k, rb_k = rho_a[:, None, k], rho_b[None, :, k]
+        radial = np.maximum(np.abs(ra_k - rb_k) - np.maximum(ea[:, None, k], eb[None, :, k]), 0.0)
+        dot = first.x_m[:, None, k] * second.x_m[None, :, k]
+        dot += first.y_m[:, None, k] * second.y_m[None, :, k]
+        prod = ra_k * rb_k
+        one_minus_cos = np.where(prod > 0, 1.0 - dot / np.where(prod > 0, prod, 1.0), 0.0)
+        bound = radial * radial + 2.0 * la[:, None, k] * lb[None, :, k] * one_minus_cos
+        bound *= 1.0 - 1e-6  # round-off of the bound itself
         reach = first.base_radius_m[:, None, k] + second.base_radius_m[None, :, k]
-        reach = (reach + ea[:, None, k] + eb[None, :, k]) * (1.0 + _SHIFT_SLACK) + 1e-12
-        ok = first.valid[:, None, k] & second.valid[None, :, k] & (dx * dx + dy * dy < reach**2)
+        reach = reach * (1.0 + _SHIFT_SLACK) + 1e-12
+        ok = first.valid[:, None, k] & second.valid[None, :, k] & (bound < reach * reach)
         i, j = np.nonzero(ok)
         out_i.append(i)
         out_j.append(j)
