@@ -567,3 +567,55 @@ def contact_time(
                 total[j] += wgt * s / np.sqrt(x)
         for j in range(m):
             out[g, j] = 4.0 * span[j] * total[j]
+
+
+@_jit
+def pair_candidates_column(
+    xa: Any,
+    ya: Any,
+    rho_a: Any,
+    ea: Any,
+    la: Any,
+    ba: Any,
+    va: Any,
+    xb: Any,
+    yb: Any,
+    rho_b: Any,
+    eb: Any,
+    lb: Any,
+    bb: Any,
+    vb: Any,
+    slack: float,
+    out_i: Any,
+    out_j: Any,
+) -> int:
+    """Asperity pairs (i, j) of one column that can overlap (``pair_contact.pair_candidates``).
+
+    The same lower bound of the wall-plane distance as the numpy loop, with the slack applied
+    to the reach only (the result is a superset: every pair :func:`pair_contacts` tests
+    exactly is listed, so the contacts do not depend on which path made the list). Writes the
+    pairs in (i, j) order into ``out_i``/``out_j`` and returns their number.
+    """
+    n = 0
+    for i in range(xa.shape[0]):
+        if not va[i]:
+            continue
+        for j in range(xb.shape[0]):
+            if not vb[j]:
+                continue
+            reach = (ba[i] + bb[j]) * (1.0 + slack) + 1e-12
+            r2 = reach * reach
+            radial = abs(rho_a[i] - rho_b[j]) - max(ea[i], eb[j])
+            if radial > 0.0 and radial * radial * (1.0 - 1e-6) >= r2:
+                continue
+            prod = rho_a[i] * rho_b[j]
+            if prod > 0.0:
+                omc = 1.0 - (xa[i] * xb[j] + ya[i] * yb[j]) / prod
+                ang = 2.0 * la[i] * lb[j] * omc
+                rad2 = radial * radial if radial > 0.0 else 0.0
+                if (rad2 + ang) * (1.0 - 1e-6) >= r2:
+                    continue
+            out_i[n] = i
+            out_j[n] = j
+            n += 1
+    return n

@@ -87,6 +87,7 @@ def _compiled() -> dict[str, Callable[..., Any]] | None:
         "gather_geometry": nk.gather_geometry,
         "newton_update": nk.newton_update,
         "contact_time": nk.contact_time,
+        "pair_candidates_column": nk.pair_candidates_column,
     }
     if not trig_matches(nk.cos_sin):
         del found["place"]

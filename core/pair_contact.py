@@ -54,6 +54,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from . import kernels
 from .contact import ContactGeometry, MicroModel, micro_model
 from .exceptions import ParameterError
 from .materials import Material
@@ -255,7 +256,30 @@ def pair_candidates(
     ea, eb = _shift_bound(rho_a, min_core_m), _shift_bound(rho_b, min_core_m)
     la, lb = np.maximum(rho_a - ea, 0.0), np.maximum(rho_b - eb, 0.0)  # wall radius ≥ ρ - e
     out_i, out_j, out_k = [], [], []
+    compiled = kernels.get("pair_candidates_column")
     for k in range(first.base_radius_m.shape[1]):
+        if compiled is not None:
+            buf_i = np.empty(na * nb, dtype=np.intp)
+            buf_j = np.empty(na * nb, dtype=np.intp)
+            m = int(
+                compiled(
+                    np.ascontiguousarray(first.x_m[:, k]), np.ascontiguousarray(first.y_m[:, k]),
+                    np.ascontiguousarray(rho_a[:, k]), np.ascontiguousarray(ea[:, k]),
+                    np.ascontiguousarray(la[:, k]),
+                    np.ascontiguousarray(first.base_radius_m[:, k]),
+                    np.ascontiguousarray(first.valid[:, k]),
+                    np.ascontiguousarray(second.x_m[:, k]), np.ascontiguousarray(second.y_m[:, k]),
+                    np.ascontiguousarray(rho_b[:, k]), np.ascontiguousarray(eb[:, k]),
+                    np.ascontiguousarray(lb[:, k]),
+                    np.ascontiguousarray(second.base_radius_m[:, k]),
+                    np.ascontiguousarray(second.valid[:, k]),
+                    _SHIFT_SLACK, buf_i, buf_j,
+                )
+            )  # fmt: skip
+            out_i.append(buf_i[:m].copy())
+            out_j.append(buf_j[:m].copy())
+            out_k.append(np.full(m, k, dtype=np.intp))
+            continue
         # the placement keeps the azimuth and moves the wall-plane radius R = ρ - ε, 0 ≤ ε ≤ e:
         # |P_a - P_b|² = (R_a - R_b)² + 2 R_a R_b (1 - cos Δφ) ≥ the bound below
         ra_k, rb_k = rho_a[:, None, k], rho_b[None, :, k]

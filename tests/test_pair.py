@@ -288,10 +288,14 @@ def test_pair_spec_rejects_rigid_and_missing_roughness():
         PairEnsembleSpec(PE, PE, None, None, "macro", (1.0,), (4e-4,), (4e-4,))
 
 
+@pytest.mark.parametrize("kernels", ["auto", "numpy"])
 @pytest.mark.parametrize("rough_b", [PE_NASCENT, ROUGH_B])
-def test_candidate_pairs_give_the_dense_search_bit_for_bit(rough_b):
-    """pair_candidates (one search per chunk) loses no overlapping pair at any cell."""
-    from roughcharge.core.pair_contact import PairContacts
+def test_candidate_pairs_give_the_dense_search_bit_for_bit(rough_b, kernels, monkeypatch):
+    """pair_candidates (one search per chunk; compiled or numpy) loses no overlapping pair at
+    any cell, and both paths list the same pairs."""
+    from roughcharge.core.pair_contact import PairContacts, caps_from_surfaces, pair_candidates
+
+    monkeypatch.setenv("ROUGHCHARGE_KERNELS", kernels)
 
     spec = _pp(PE, PE, PE_NASCENT, rough_b, (1.5e-4, 4e-4, 1e-3), (1.5e-4, 1e-3), surfaces=4)
     pat = _reconstruct_chunk(spec, pair_cap_radius_m(spec), 0, 4)
@@ -310,3 +314,9 @@ def test_candidate_pairs_give_the_dense_search_bit_for_bit(rough_b):
                     assert x == y, name
             n_pairs += int(np.sum(np.isfinite(slow.lowest_m)))
     assert n_pairs > 0
+    f, g = caps_from_surfaces(pat.first), caps_from_surfaces(pat.second, pat.angle)
+    monkeypatch.setenv("ROUGHCHARGE_KERNELS", "numpy")
+    ref = pair_candidates(f, g, 1.2e-4)
+    monkeypatch.setenv("ROUGHCHARGE_KERNELS", kernels)
+    got = pair_candidates(f, g, 1.2e-4)
+    assert all(np.array_equal(x, y) for x, y in zip(got, ref, strict=True))
