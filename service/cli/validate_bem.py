@@ -194,6 +194,18 @@ def _run_pair(args: argparse.Namespace, code: str, progress: Any) -> int:
             print(line, flush=True)
         if args.json:
             for c in cases:
-                print(json.dumps({"radius_m": radius, "velocity_m_s": c.velocity_m_s,
-                                  "member": c.member, **c.ratios()}), flush=True)  # fmt: skip
+                row = {
+                    "radius_m": radius,
+                    "velocity_m_s": c.velocity_m_s,
+                    "member": c.member,
+                    "force_N": c.force_N,
+                    "bem_area_m2": {str(n): a for n, a in sorted(c.bem_area_m2.items())},
+                    "bem_approach_m": {str(n): d for n, d in sorted(c.bem_approach_m.items())},
+                    "bem_impact_area_m2": c.bem_u[0],
+                    "model_load": c.model_F,
+                    "model_impact": c.model_u,
+                    "order": c.order,
+                    **c.ratios(),
+                }
+                print(json.dumps(row), flush=True)
     return 0
