@@ -118,3 +118,40 @@ def test_table_query_csv_equals_the_library(
     _write_csv(tmp_path / "bad.csv", bad)
     assert main(["table", "query", str(path), "--input", str(tmp_path / "bad.csv")]) == 2
     assert "radius_m" in capsys.readouterr().err
+
+
+def test_impact_pp_at_the_table_cap_reproduces_the_table_node(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """``--cap-radius-m`` with a table's ``cap_radius_m``: the CLI's mean area and compression
+    equal the table node's (to the round-off of the mean: the same per-surface bits, summed in
+    another order); without it the CLI uses its own one-node cap."""
+    from roughcharge.core.materials import get_material
+    from roughcharge.core.pair_ensemble import PairCharging, PairEnsembleSpec, build_pair_ensemble
+    from roughcharge.core.roughness import PE_NASCENT
+
+    pe = get_material("PE")
+    table = build_pair_ensemble(
+        PairEnsembleSpec(
+            pe, pe, PE_NASCENT, PE_NASCENT, "persson", (0.5, 0.91), (3e-4, 6e-4), (4e-4,),
+            surfaces=3, seed=0, charging=PairCharging(charge_density_C_m2=0.0),
+        )
+    )  # fmt: skip
+    cap = float(table["cap_radius_m"])
+    args = [
+        "--radius-m", "6e-4", "--velocity-m-s", "0.91", "--surfaces", "3", "--model", "persson",
+        "--collision", "particle-particle", "--radius-b-m", "4e-4", "--particle-b", "PE",
+        "--roughness-b", "pe-nascent",
+    ]  # fmt: skip
+    node = _impact(capsys, *args, "--cap-radius-m", repr(cap))
+    assert node["cap_radius_m"] == cap
+    assert node["max_compression_m"] == pytest.approx(
+        table["max_compression_m_mean"][1, 0, 1], rel=1e-14
+    )
+    assert node["real_contact_area_m2"]["mean"] == pytest.approx(
+        table["real_contact_area_m2_mean"][1, 0, 1], rel=1e-14
+    )
+    own = _impact(capsys, *args)
+    assert own["cap_radius_m"] < cap
+    assert main(["impact", *args, "--cap-radius-m", "-1"]) == 2
+    assert "--cap-radius-m" in capsys.readouterr().err

@@ -46,6 +46,12 @@ def register(sub: Any) -> None:
     p.add_argument("--radius-b-m", type=float, help="particle b's radius (m), particle-particle")
     p.add_argument("--particle-b", help="particle b's material name (particle-particle)")
     p.add_argument("--roughness-b", help="particle b's roughness preset (default: smooth b)")
+    p.add_argument(
+        "--cap-radius-m",
+        type=float,
+        help="particle-particle: the seeded cap radius (m) of both bodies; a table's "
+        "cap_radius_m reproduces its node (default: the cap of this one collision)",
+    )
     p.set_defaults(func=run)
 
 
@@ -165,7 +171,10 @@ def _run_pair(args: argparse.Namespace, particle: Material) -> int:
         surfaces=args.surfaces,
         seed=args.seed,
     )
-    res = single_pair_impact(spec, integrator=args.integrator)
+    cap = args.cap_radius_m
+    if cap is not None and not (math.isfinite(cap) and cap > 0):
+        raise ParameterError("--cap-radius-m", f"must be > 0, got {cap}")
+    res = single_pair_impact(spec, integrator=args.integrator, cap_radius_m=cap)
     names = {"collision": "particle-particle", "particle": particle.name}
     out = _result(args, res, names)
     out.update(
@@ -173,6 +182,7 @@ def _run_pair(args: argparse.Namespace, particle: Material) -> int:
         radius_b_m=args.radius_b_m,
         reduced_radius_m=res["reduced_radius_m"],
         roughness_b=args.roughness_b if rough_b is not None else None,
+        cap_radius_m=res.get("cap_radius_m"),
     )
     print(json.dumps(out))
     return 0
