@@ -133,7 +133,7 @@ def test_impact_pp_at_the_table_cap_reproduces_the_table_node(
     pe = get_material("PE")
     table = build_pair_ensemble(
         PairEnsembleSpec(
-            pe, pe, PE_NASCENT, PE_NASCENT, "persson", (0.5, 0.91), (3e-4, 6e-4), (4e-4,),
+            pe, pe, PE_NASCENT, PE_NASCENT, "persson", (0.5, 0.91, 2.5), (3e-4, 6e-4), (4e-4,),
             surfaces=3, seed=0, charging=PairCharging(charge_density_C_m2=0.0),
         )
     )  # fmt: skip
