@@ -240,8 +240,8 @@ def pair_cap_radius_m(spec: PairEnsembleSpec) -> float:
     (and of the calibration contact). Both bodies get this one radius, at least three times the
     largest asperity. It depends on the grid maxima only: a single collision reproduces a table
     node bit for bit when it is given the table's cap radius (``cap_radius_m`` of
-    :func:`single_pair_impact`; tables store it as ``cap_radius_m``). The ``impact`` CLI
-    uses the cap of its own one-node grid.
+    :func:`single_pair_impact`, ``roughcharge impact --cap-radius-m``; tables store it as
+    ``cap_radius_m``); without it a single collision uses the cap of its own one-node grid.
     """
     a_sum, b_max = _heights(spec)
     cells = spec.cells()
