@@ -530,13 +530,19 @@ def pair_contacts(
     low = cols["lowest_m"]
     if math.isfinite(limit):
         low = np.where(low < limit, low, np.inf)
+    # rows beyond the plane in every member cannot contact: dropped before the sort (the kept
+    # rows keep their stable order; padding entries are masked below either way)
+    rows = np.nonzero(np.any(np.isfinite(low), axis=1))[0]
+    low = low[rows]
     order = np.argsort(low, axis=0, kind="stable")
     low = np.take_along_axis(low, order, axis=0)
     n_keep = int(np.max(np.sum(np.isfinite(low), axis=0))) if low.size else 0
     order = order[:n_keep]
     low = low[:n_keep]
     fin = np.isfinite(low)
-    out = {k: np.where(fin, np.take_along_axis(v, order, axis=0), 0.0) for k, v in cols.items()}
+    out = {
+        k: np.where(fin, np.take_along_axis(v[rows], order, axis=0), 0.0) for k, v in cols.items()
+    }
     return PairContacts(
         lowest_m=np.ascontiguousarray(low),
         tip_radius_m=out["tip_radius_m"],
