@@ -97,6 +97,10 @@ def table_document(state: ServiceState, table_id: str, table: Any | None = None)
         )
         if job.error is not None:
             doc["reason"] = job.error
+        lease_info = getattr(state.store, "lease_info", None)
+        if job.status in ("queued", "building") and callable(lease_info):
+            # on an object store the builder (this replica or another) and its lease expiry
+            doc["lease"] = lease_info(table_id)
     doc["spec"] = _spec_doc(state, table_id, table)
     cost = spec_cost(doc["spec"])
     if cost is not None:
@@ -111,11 +115,16 @@ def spec_cost(normalized: Any) -> int | None:
     try:
         return (
             int(normalized["surfaces"])
-            * len(normalized["velocity_m_s"])
-            * len(normalized["radius_m"])
+            * _axis_nodes(normalized["velocity_m_s"])
+            * _axis_nodes(normalized["radius_m"])
         )
     except (TypeError, KeyError, ValueError):
         return None
+
+
+def _axis_nodes(grid: Any) -> int:
+    """Node count of a canonical grid: a range ``{"min", "max", "n"}`` or a list of nodes."""
+    return int(grid["n"]) if isinstance(grid, dict) else len(grid)
 
 
 QUEUE_RETRY_AFTER_S = 10
@@ -209,6 +218,8 @@ async def submit_spec(
     if job is None or job.status not in ("queued", "building"):
         authorize()
         admit_build(state, cost)
+        # refuse up front (507/503) rather than answer 202 and fail after the work
+        await run_in_threadpool(state.store.check_writable)
     job, created = state.builds.submit(
         tid, _build_callable(state, spec, registry), spec_json=spec_json
     )

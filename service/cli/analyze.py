@@ -1,9 +1,12 @@
 """``roughcharge analyze FILE``: topography descriptors of a measured profile or height map.
 
 Prints one JSON object (keys ``ra_m, rq_m, rms_slope, psd, asperities, form, undefined``, ...
-as :func:`roughcharge.service.pipeline.topography_io.analyze_loaded`); arrays are summarised
-unless ``--full``. Statistics use the measured points only; ``--profiles N`` adds the paper's
-procedure (sphere removed, N 1D slices through the top, mean ± std, a roughness preset).
+as :func:`roughcharge.service.pipeline.topography_io.analyze_loaded`; every key is explained in
+docs/topography.md); arrays are summarised unless ``--full``. Its ``roughness`` block is the
+inline roughness of a table spec, named: ``build-table``, ``POST /v1/tables`` and
+``POST /v1/roughness`` take it as is. Statistics use the measured points only; ``--profiles N``
+adds the paper's procedure (sphere removed, N 1D slices through the top, mean ± std, a
+roughness preset).
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from roughcharge.service.pipeline.topography_io import (
     WARN_UNDEFINED_FRACTION,
     AnalysisOptions,
     analyze_file,
+    preset_name,
 )
 
 _OPTION_OF = {
@@ -57,7 +61,12 @@ def register(sub: Any) -> None:
         metavar="DX",
         help="grid spacing in m (one-column CSV, or files without a pixel size)",
     )
-    p.add_argument("--name", default="", help="name of the resulting roughness")
+    p.add_argument(
+        "--name",
+        default="",
+        help="name of the resulting roughness (default: the file name's stem, made a valid "
+        "preset name)",
+    )
     p.add_argument(
         "--unit", default=None, help="length unit of the numbers in a file that states none (um)"
     )
@@ -120,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
         result = analyze_file(
             args.file,
             args.spacing_m,
-            name=args.name,
+            name=args.name or preset_name(args.file),
             unit=args.unit,
             fmt=args.fmt,
             full=args.full,
