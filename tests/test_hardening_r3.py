@@ -718,3 +718,21 @@ def test_idle_connections_are_closed_and_health_answers(tmp_path: Path, live_ser
         assert "invalid HTTP request" in json.loads(payload)["detail"]
     finally:
         srv.stop()
+
+
+def test_inline_charge_takes_a_few_collisions_and_refuses_a_large_body(
+    client: TestClient, smooth_id: str
+) -> None:
+    # FastAPI parses the inline route's body on the event loop: above 1 MiB it is a 413 naming
+    # the body before any parse (large batches go to /v1/tables/{id}/charge, parsed off it)
+    n = 40_000
+    batch = {
+        "normal_velocity_m_s": [0.5123456789012345] * n,
+        "radius_m": [4.123456789012345e-4] * n,
+    }
+    body = json.dumps({"table_id": smooth_id, **batch})
+    assert len(body) > 1 << 20
+    r = client.post("/v1/charge", content=body, headers={"content-type": "application/json"})
+    assert r.status_code == 413 and r.json()["field"] == "body", r.text[:300]
+    few = {"table_id": smooth_id, "normal_velocity_m_s": [0.5], "radius_m": [4e-4]}
+    assert client.post("/v1/charge", json=few).status_code == 200

@@ -174,6 +174,12 @@ _SURROGATE_ESCAPE = re.compile(rb"\\u[dD][89a-fA-F][0-9a-fA-F]{2}")
 _OFF_LOOP_BYTES = 1 << 20
 """Bodies larger than this are scanned in a worker thread, off the event loop."""
 
+INLINE_CHARGE_PATH = "/v1/charge"
+INLINE_CHARGE_MAX_BYTES = 1 << 20
+"""Body limit (bytes) of ``POST /v1/charge`` (413 above): its spec and batch are parsed by
+FastAPI on the event loop (about 20 ms per MiB on a loaded 2-core machine); a spec with long
+asperity lists is posted to ``/v1/tables`` first and queried by ``table_id``."""
+
 
 def _scan_surrogates(body: bytes) -> tuple[str, int | None] | None:
     # window by window (each a short C call: a worker thread hands the GIL back in between)
@@ -246,6 +252,10 @@ class ServiceMiddleware:
             elif k == b"content-type" and v.startswith(b"application/octet-stream"):
                 limit = self.max_binary_bytes  # a binary charge batch of max_batch fits
                 binary = True
+        if scope.get("path") == INLINE_CHARGE_PATH:
+            # the inline route is for a few collisions: FastAPI parses its body on the event
+            # loop, so it is capped (large batches go to /v1/tables/{id}/charge, parsed off it)
+            limit = min(limit, INLINE_CHARGE_MAX_BYTES)
         if length is not None:
             try:
                 too_big = int(length) > limit
