@@ -9,7 +9,7 @@ ARG PYTHON_IMAGE=python:3.11-slim-bookworm
 # builder: the project's dependencies (wheels) into a venv first, then the project itself.
 # ---------------------------------------------------------------------------------------------
 FROM ${PYTHON_IMAGE} AS builder
-ARG EXTRAS=distributed,fast
+ARG EXTRAS=distributed
 ENV PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
     PYTHONDONTWRITEBYTECODE=1
@@ -31,11 +31,11 @@ COPY service ./service
 COPY clients ./clients
 RUN pip install --no-deps . \
     && pip uninstall --yes --quiet pip setuptools
-# The numba kernels (extra `fast`, core/kernels.py) compiled once here, by a tiny build, into
+# The numba kernels (a default dependency, core/kernels.py) compiled once here, by a tiny build, into
 # the cache the runtime stage copies to NUMBA_CACHE_DIR: the first table build of a new container
 # loads them instead of compiling them (about 6 CPU-s). numba keys the cache by the kernels'
 # source (path, mtime: the same files in both stages) and the CPU: on another CPU it compiles
-# into that writable directory once. Without numba (EXTRAS without `fast`) the cache stays empty.
+# into that writable directory once. Without numba (a platform it has no wheels for) the cache stays empty.
 ENV NUMBA_CACHE_DIR=/opt/numba-cache
 RUN mkdir -p "$NUMBA_CACHE_DIR" \
     && if python -c "import numba" 2>/dev/null; then ROUGHCHARGE_KERNELS=numba python -c "from roughcharge.core import kernels; from roughcharge.service.pipeline.builder import build_table; build_table({'particle': {'material': 'PE'}, 'wall': {'material': 'stainless-steel'}, 'roughness': {'preset': 'pe-nascent'}, 'model': 'persson', 'velocity_m_s': {'min': 0.1, 'max': 2.0, 'n': 2}, 'radius_m': {'min': 3e-4, 'max': 6e-4, 'n': 2}, 'surfaces': 4, 'seed': 1, 'charging': {'reference': {'velocity_m_s': 0.91, 'radius_m': 4.5e-4, 'saturation_charge_C': -1e-11}}}, workers=1); assert kernels.backend() == 'numba'"; fi

@@ -34,7 +34,7 @@ def get() -> ModuleType | None:
     except (ImportError, RuntimeError, OSError):  # no numba, or no writable place for its cache
         if wanted == "numba":
             raise RuntimeError(
-                f"{kernels.KERNELS_ENV}=numba but numba is not installed (extra 'fast')"
+                f"{kernels.KERNELS_ENV}=numba but numba is not installed (pip install -e .)"
             ) from None
         return None
     return _interp_numba

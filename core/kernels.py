@@ -6,8 +6,9 @@ The asperity placement (paper §2.2, :func:`roughcharge.core.reconstruction.reco
 sequential dart-throwing loop and the impact solve (:mod:`roughcharge.core.impact`) sums a few
 dozen Hertz terms per surface hundreds of times; in numpy both are bound by the per-call
 overhead of many small array operations. numba compiles them to loops from binary wheels
-(Linux x86-64/aarch64, macOS, Windows; no compiler needed). It is an optional dependency (the
-``fast`` extra): without it, or with ``ROUGHCHARGE_KERNELS=numpy``, the numpy code runs.
+(Linux x86-64/aarch64, macOS, Windows; no compiler needed). It is a default dependency on
+the platforms it has wheels for (pyproject's environment marker; the ``fast`` extra is an
+alias): without it, or with ``ROUGHCHARGE_KERNELS=numpy``, the numpy code runs.
 
 The kernels are written to give **the same bits** as the numpy code, so a table does not depend on
 whether numba is installed (table ids hash only the spec and ``MODEL_VERSION``):
@@ -135,7 +136,7 @@ def get(name: str) -> Callable[..., Any] | None:
     kernels = _compiled()
     if kernels is None:
         if wanted == "numba":
-            raise RuntimeError(f"{KERNELS_ENV}=numba but numba is not installed (extra 'fast')")
+            raise RuntimeError(f"{KERNELS_ENV}=numba but numba is not installed (a default dependency where it has wheels: pip install -e .)")
         return None
     return kernels.get(name)
 
