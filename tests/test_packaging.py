@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import importlib.metadata
-import importlib.util
 import importlib.resources
+import importlib.util
 import tomllib
 from pathlib import Path
 

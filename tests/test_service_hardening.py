@@ -396,6 +396,41 @@ def test_queue_cost_limit_is_a_429(tmp_path: Path) -> None:
         assert 'roughcharge_builds_refused_total{reason="cost"} 1.0' in metrics
 
 
+PP_ROUGH: dict[str, Any] = {
+    "collision": "particle-particle",
+    "particle": {"material": "PE"},
+    "particle_b": {"material": "PE"},
+    "roughness": {"preset": "pe-nascent"},
+    "roughness_b": {"preset": "pe-nascent"},
+    "model": "persson",
+    "velocity_m_s": {"min": 0.1, "max": 2.0, "n": 2},
+    "radius_m": {"min": 2e-4, "max": 8e-4, "n": 2},
+    "radius_b_m": {"min": 2e-4, "max": 8e-4, "n": 3},
+    "surfaces": 3,
+    "seed": 4,
+    "charging": {"charge_density_C_m2": 1e-5},
+}
+
+
+def test_pp_admission_cost_counts_the_radii_of_b(tmp_path: Path) -> None:
+    """A PP build costs surfaces x velocities x radii x (radii_b + 4) wall surface-cells
+    (measured: benchmarks/admission_cost.py); a wall build's cost is unchanged."""
+    pp_cost = 3 * 2 * 2 * (3 + 4)
+    with gated_client(tmp_path, max_queued_cost=12 + pp_cost - 1) as (c, gate):
+        r = c.post("/v1/tables", json=ROUGH)
+        assert r.status_code == 202 and r.json()["cost"]["surface_cells"] == 12
+        r = c.post("/v1/tables", json=PP_ROUGH)  # 84 more: one over the limit
+        assert "cost" in _error(r, 429)["detail"]
+        gate.set()
+    with gated_client(tmp_path / "b", max_queued_cost=12 + pp_cost) as (c, gate):
+        assert c.post("/v1/tables", json=ROUGH).status_code == 202
+        r = c.post("/v1/tables", json=PP_ROUGH)  # exactly at the limit: admitted
+        assert r.status_code == 202, r.text
+        assert r.json()["cost"]["surface_cells"] == pp_cost
+        gate.set()
+        assert wait_ready(c, r.json()["id"])["cost"]["surface_cells"] == pp_cost
+
+
 def test_error_messages_do_not_echo_unbounded_input(client: TestClient, smooth_id: str) -> None:
     huge = "x" * 1_000_000
     for r in (

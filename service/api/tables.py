@@ -109,16 +109,37 @@ def table_document(state: ServiceState, table_id: str, table: Any | None = None)
     return doc
 
 
+PP_COST_OFFSET = 4
+"""Particle–particle admission cost: ``surfaces × velocities × radii × (radii_b + 4)``.
+
+In the wall table's unit (one surface-cell = one surface at one velocity and one radius). A
+particle–particle build has a fixed part per (surface, velocity, radius of a), the
+reconstruction and solve set-up of body a, about 4 wall surface-cells, and about one per radius
+of b: ``benchmarks/admission_cost.py`` (one process, warm kernels, CPU seconds, 400 surfaces ×
+40 velocities × 8 radii) measured PP builds with 2 and 8 radii of b at 5.4–5.5 and 10.4–11.1
+times the wall build of the same surfaces, velocities and radii; the rule gives 6 and 12
+(slightly high, never low).
+"""
+
+
 def spec_cost(normalized: Any) -> int | None:
-    """Work of one build in surface-cells (surfaces × velocities × radii) from the canonical
-    spec, or None when the document is not one."""
+    """Work of one build in surface-cells from the canonical spec, or None when the document
+    is not one.
+
+    A particle–wall table costs ``surfaces × velocities × radii``; a particle–particle table
+    ``surfaces × velocities × radii × (radii_b + PP_COST_OFFSET)`` of the same unit
+    (:data:`PP_COST_OFFSET`: its builds are measured in wall surface-cells).
+    """
     try:
-        return (
+        cost = (
             int(normalized["surfaces"])
             * _axis_nodes(normalized["velocity_m_s"])
             * _axis_nodes(normalized["radius_m"])
         )
-    except (TypeError, KeyError, ValueError):
+        if normalized.get("collision") == "particle-particle":
+            cost *= _axis_nodes(normalized["radius_b_m"]) + PP_COST_OFFSET
+        return cost
+    except (TypeError, KeyError, ValueError, AttributeError):
         return None
 
 
