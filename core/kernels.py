@@ -136,7 +136,10 @@ def get(name: str) -> Callable[..., Any] | None:
     kernels = _compiled()
     if kernels is None:
         if wanted == "numba":
-            raise RuntimeError(f"{KERNELS_ENV}=numba but numba is not installed (a default dependency where it has wheels: pip install -e .)")
+            raise RuntimeError(
+                f"{KERNELS_ENV}=numba but numba is not installed (a default dependency where "
+                "it has wheels: pip install -e .)"
+            )
         return None
     return kernels.get(name)
 

@@ -23,6 +23,20 @@ SUBCOMMANDS = (
     "validate_bem",
 )
 
+SUMMARIES = {
+    "impact": "compute one normal impact of a (rough) particle",
+    "analyze": "Ra, Rq, slopes, PSD fit and asperity statistics of a profile or height map",
+    "build-table": "build a lookup table from a spec JSON",
+    "table": "show or export a table file",
+    "serve": "run the REST service (uvicorn)",
+    "reproduce": "reproduce the paper's figures and check its claims",
+    "validate-bem": "compare the macro and coupled models with a BEM solve (needs the "
+    "'validation' extra: tamaas, ContactMechanics)",
+}
+"""Each subcommand's one-line help, as its module registers it (``roughcharge --help`` lists
+them without importing the modules: their imports, scipy, pydantic, fastapi, are paid only by
+the subcommand that runs)."""
+
 
 class UsageError(Exception):
     """Bad command-line input (exit status 2)."""
@@ -33,11 +47,30 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The top-level parser with every available subcommand registered."""
+def _command_of(argv: Sequence[str]) -> str | None:
+    """The subcommand named in ``argv`` (its first word not an option), if it is one."""
+    for word in argv:
+        if word == "--":
+            return None
+        if not word.startswith("-"):
+            return word if word in SUMMARIES else None
+    return None
+
+
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The top-level parser: the subcommand of ``argv`` fully registered, the others by name.
+
+    With ``argv=None`` every available subcommand is fully registered (imports them all).
+    """
     parser = _Parser(prog="roughcharge", description=__doc__.splitlines()[0] if __doc__ else None)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    wanted = None if argv is None else _command_of(argv)
     for name in SUBCOMMANDS:
+        command = name.replace("_", "-")
+        if argv is not None and command != wanted:
+            # listed by name and help only: never parsed (argv names another command)
+            sub.add_parser(command, help=SUMMARIES[command], add_help=False)
+            continue
         try:
             module = importlib.import_module(f"{__name__}.{name}")
         except ModuleNotFoundError as exc:
@@ -50,9 +83,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``roughcharge`` console script."""
-    parser = build_parser()
+    words = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(words)
     try:
-        args = parser.parse_args(argv)
+        args = parser.parse_args(words)
         status: int = args.func(args)
     except UsageError as exc:
         print(f"roughcharge: error: {exc}", file=sys.stderr)

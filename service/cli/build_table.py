@@ -16,16 +16,6 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from roughcharge.service.cli import UsageError
-from roughcharge.service.pipeline.builder import build_table
-from roughcharge.service.pipeline.distributed import check_scheduler_address, dask_map_batches
-from roughcharge.service.pipeline.spec import (
-    Registry,
-    normalized_spec_json,
-    table_id,
-    validate_spec,
-)
-from roughcharge.service.pipeline.store import atomic_write_bytes, load_registry, open_store
-from roughcharge.service.pipeline.tablefile import table_to_npz_bytes
 
 
 class ProgressBar:
@@ -118,6 +108,7 @@ def _dask_mapper(args: argparse.Namespace, bar: Any) -> Any:
         address, flag = os.environ["ROUGHCHARGE_DASK_SCHEDULER"], "ROUGHCHARGE_DASK_SCHEDULER"
     if address is None:
         return None
+    from roughcharge.service.pipeline.distributed import check_scheduler_address, dask_map_batches
 
     return dask_map_batches(check_scheduler_address(address, flag), progress=bar, parameter=flag)
 
@@ -128,6 +119,21 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("give -o OUT.npz or --store DIR")
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")
+    dask = args.dask_scheduler is not None or bool(os.environ.get("ROUGHCHARGE_DASK_SCHEDULER"))
+    if args.workers != 1 and not dask:
+        from roughcharge.service.pipeline.pool import start_server
+
+        start_server()  # the worker pool's imports overlap this process's imports below
+    from roughcharge.service.pipeline.builder import build_table
+    from roughcharge.service.pipeline.spec import (
+        Registry,
+        normalized_spec_json,
+        table_id,
+        validate_spec,
+    )
+    from roughcharge.service.pipeline.store import atomic_write_bytes, load_registry, open_store
+    from roughcharge.service.pipeline.tablefile import table_to_npz_bytes
+
     store = open_store(args.store) if args.store else None
     registry = Registry()
     if store is not None:

@@ -3,7 +3,8 @@
 :class:`BatchPool` maps :func:`roughcharge.core.ensemble.simulate_batch`-style work onto a
 :class:`concurrent.futures.ProcessPoolExecutor` with a single start method everywhere:
 ``forkserver`` on POSIX (safe inside a multi-threaded server; ``roughcharge.core.ensemble``
-is preloaded so new workers start in milliseconds), ``spawn`` elsewhere. As with any
+and the compiled kernels are preloaded, :mod:`._pool_preload`, so new workers start in
+milliseconds), ``spawn`` elsewhere. As with any
 ``forkserver``/``spawn`` program, a script that builds needs the
 ``if __name__ == "__main__":`` guard (workers import the main module).
 
@@ -26,7 +27,7 @@ from concurrent.futures import FIRST_EXCEPTION, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-__all__ = ["START_METHOD", "BatchPool", "BuildCancelled", "BuildWorkerDied"]
+__all__ = ["START_METHOD", "BatchPool", "BuildCancelled", "BuildWorkerDied", "start_server"]
 
 START_METHOD = (
     "forkserver"
@@ -37,6 +38,34 @@ START_METHOD = (
 
 _POLL_S = 0.2
 """How often a waiting map checks ``cancelled()``."""
+
+
+PRELOAD = ["roughcharge.service.pipeline._pool_preload"]
+"""Modules the fork server imports once for all its workers (:mod:`._pool_preload`)."""
+
+
+def _context() -> Any:
+    """The multiprocessing context of every pool (the fork server's preload set)."""
+    ctx = multiprocessing.get_context(START_METHOD)
+    if START_METHOD == "forkserver":
+        ctx.set_forkserver_preload(PRELOAD)
+    return ctx
+
+
+def start_server() -> None:
+    """Start the fork server now, without waiting for it (POSIX; a no-op under ``spawn``).
+
+    It imports the physics and the compiled kernels (:data:`PRELOAD`) while the caller goes on
+    (the CLI imports, validates and hashes its spec meanwhile); the first pool's workers are
+    forked from it. Without this the server starts at the first worker, and the build waits
+    for its imports.
+    """
+    if START_METHOD != "forkserver":
+        return
+    _context()
+    from multiprocessing import forkserver
+
+    forkserver.ensure_running()
 
 
 class BuildCancelled(Exception):
@@ -103,9 +132,7 @@ class BatchPool:
     def _get(self) -> ProcessPoolExecutor:
         with self._lock:
             if self._executor is None:
-                ctx = multiprocessing.get_context(START_METHOD)
-                if START_METHOD == "forkserver":
-                    ctx.set_forkserver_preload(["roughcharge.core.ensemble"])
+                ctx = _context()
                 self._executor = ProcessPoolExecutor(
                     max_workers=self.workers,
                     mp_context=ctx,
