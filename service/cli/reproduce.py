@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from roughcharge.service.cli import UsageError
-from roughcharge.service.validation.reproduce.run import reproduce
+from roughcharge.service.validation.reproduce.run import quick_run_notice, reproduce
 
 
 def register(sub: Any) -> None:
@@ -57,6 +57,9 @@ def run(args: argparse.Namespace) -> int:
     out: Path = args.output
     if out.exists() and not out.is_dir():
         raise UsageError(f"--output: {out} exists and is not a folder")
+    notice = quick_run_notice(args.surfaces)
+    if notice is not None:
+        print(f"roughcharge: {notice}", file=sys.stderr, flush=True)
     res = reproduce(
         out, surfaces=args.surfaces, seed=args.seed, workers=args.workers, progress=_Progress()
     )
@@ -69,4 +72,6 @@ def run(args: argparse.Namespace) -> int:
         f"{len(res.claims) - held - failed} undecidable; {res.elapsed_s:.1f} s",
         file=sys.stderr,
     )
+    if notice is not None:  # again under the summary: the last line a reader sees
+        print(f"roughcharge: {notice}", file=sys.stderr)
     return 0

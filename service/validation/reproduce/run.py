@@ -25,6 +25,24 @@ ProgressFn = Callable[[float, str], None]
 #: (Fig. "r", no size given) uses 500.
 DEFAULT_SURFACES = {"shaker": 2000, "sweep": 500, "plates": 500}
 
+
+def quick_run_notice(surfaces: int | None) -> str | None:
+    """The warning of a run with fewer surfaces than the paper's ensembles, else None.
+
+    Its numbers (ratios, ranges, holds/does not) move with the ensemble: indicative only.
+    """
+    if surfaces is None:
+        return None
+    smaller = {k: v for k, v in DEFAULT_SURFACES.items() if surfaces < v}
+    if not smaller:
+        return None
+    which = ", ".join(f"{k} {v}" for k, v in smaller.items())
+    return (
+        f"quick run: {surfaces} surfaces per ensemble, below the paper's ({which}): the numbers "
+        "and claim verdicts are indicative only; run without --surfaces for the reported ones"
+    )
+
+
 #: Share of the total run time of each stage (progress reporting only).
 _STAGES = (
     ("impact", 0.12),
@@ -181,6 +199,7 @@ def reproduce(
     meta: dict[str, Any] = {
         "surfaces": f"shaker {sizes['shaker']}, roughness sweep {sizes['sweep']}, plates "
         f"{sizes['plates']} per Rq",
+        **({"indicative": notice} if (notice := quick_run_notice(surfaces)) else {}),
         "seed": seed,
         "workers": n_workers,
         "particle": "PE (E = 500 MPa, ν = 0.40, ρ = 970 kg/m³) on stainless steel, r = 400 µm",
