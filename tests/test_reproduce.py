@@ -150,3 +150,133 @@ def test_both_psd_readings_are_reported(claims: dict[str, Any]) -> None:
         entries["area_ratio@paper-literal"]["values"]["macro"]
         == entries["area_ratio"]["values"]["macro"]
     )
+
+
+# --- the figures are readable: distinct curves, distinct colorbar ticks, defined symbols --------
+
+
+@pytest.fixture(scope="module")
+def studies() -> dict[str, Any]:
+    from roughcharge.service.validation.reproduce import experiments as ex
+
+    return {
+        "impact": ex.impact_study(8, 0),
+        "maps": ex.surface_maps(0),
+        "slopes": ex.slope_study(8, 0),
+    }
+
+
+def _colorbars(fig: Any) -> list[Any]:
+    return [ax._colorbar for ax in fig.axes if getattr(ax, "_colorbar", None) is not None]
+
+
+def _tick_texts(cbar: Any) -> list[str]:
+    axis = cbar.ax.yaxis if cbar.orientation == "vertical" else cbar.ax.xaxis
+    lo, hi = sorted(cbar.mappable.get_clim())
+    texts = [t.get_text() for t, v in zip(axis.get_ticklabels(), axis.get_ticklocs(), strict=True)]
+    locs = list(axis.get_ticklocs())
+    return [t for t, v in zip(texts, locs, strict=True) if lo <= v <= hi and t]
+
+
+def test_force_map_colorbars_have_distinct_tick_labels(studies: dict[str, Any]) -> None:
+    from roughcharge.service.validation.reproduce import figures as fg
+
+    fig = fg.force_maps_figure(studies["maps"])
+    fig.canvas.draw()
+    bars = _colorbars(fig)
+    assert len(bars) == 2 * len(studies["maps"].separations_m)
+    for cbar in bars:
+        texts = _tick_texts(cbar)
+        assert len(texts) >= 2 and len(set(texts)) == len(texts), texts
+    # every symbol is defined: the separation d in each panel title and in the caption
+    titles = [ax.get_title() for ax in fig.axes]
+    assert sum("separation d =" in t for t in titles) == len(studies["maps"].separations_m)
+    assert "d: separation of the wall plane" in fig._suptitle.get_text()
+    fg._plt().close(fig)
+
+
+def test_area_ratios_near_one_are_shown_as_their_shortfall() -> None:
+    from roughcharge.service.validation.reproduce import figures as fg
+
+    plt = fg._plt()
+    fig, ax = plt.subplots()
+    ratio = 1.0 - np.array([1e-9, 4e-9, 8.7e-9, 2e-9])  # all "1.0000" at four decimals
+    fg._area_ratio_panel(fig, ax, np.arange(4.0), np.arange(4.0), ratio)
+    fig.canvas.draw()
+    (cbar,) = _colorbars(fig)
+    assert cbar.ax.get_ylabel().startswith("1 − A_r,i / A_c,i")
+    texts = _tick_texts(cbar)
+    assert len(set(texts)) == len(texts) >= 2 and "1.0000" not in texts, texts
+    plt.close(fig)
+
+
+def _legend_styles(ax: Any) -> dict[str, tuple[Any, ...]]:
+    from matplotlib.colors import to_hex
+
+    leg = ax.get_legend()
+    out = {}
+    for handle, text in zip(leg.legend_handles, leg.get_texts(), strict=True):
+        if hasattr(handle, "get_linestyle") and hasattr(handle, "get_marker"):
+            out[text.get_text()] = (
+                to_hex(handle.get_color()),
+                handle.get_linestyle(),
+                handle.get_marker(),
+            )
+    return out
+
+
+def test_model_curves_have_distinct_styles_or_one_label(studies: dict[str, Any]) -> None:
+    from roughcharge.service.validation.reproduce import figures as fg
+
+    fig = fg.impact_area_figure(studies["impact"])
+    for ax in fig.axes:
+        styles = _legend_styles(ax)
+        assert len(set(styles.values())) == len(styles), styles  # no two entries look alike
+        models = [k for k in styles if not k.startswith("smooth")]
+        drawn = {name for k in models for name in k.split(" (")[0].split(" = ")}
+        assert drawn == {"macro", "pastewka", "persson"}  # each model in exactly one entry
+        for k in models[1:]:
+            assert "% from macro" in k or "identical" in k, k  # how far from the first
+    fg._plt().close(fig)
+
+
+def test_coinciding_curves_are_one_labelled_curve() -> None:
+    from roughcharge.service.validation.reproduce import figures as fg
+
+    base = np.array([1.0, 2.0, 4.0])
+    groups = fg.model_labels({"macro": base, "pastewka": base * (1 + 1e-3), "persson": base * 1.2})
+    assert [m for m, _ in groups] == ["macro", "persson"]
+    assert groups[0][1] == "macro = pastewka (identical within 0.1 %)"
+    assert groups[1][1] == "persson (at most 20 % from macro)"
+    assert fg.group_label(["a", "b"], 0.0) == "a = b (identical)"
+
+
+def test_slope_figure_labels_do_not_collide(studies: dict[str, Any]) -> None:
+    from roughcharge.service.validation.reproduce import figures as fg
+
+    fig = fg.area_ratio_vs_slope_figure(studies["slopes"])
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    (ax,) = fig.axes
+    boxes = [t.get_window_extent(renderer) for t in ax.texts]
+    boxes += [ax.title.get_window_extent(renderer), ax.get_legend().get_window_extent(renderer)]
+    assert len(ax.texts) == len(studies["slopes"].readings)
+    for i, a in enumerate(boxes):
+        for b in boxes[i + 1 :]:
+            assert not a.overlaps(b), (a, b)
+    # the reading labels sit outside the plotting area: no curve runs under them
+    frame = ax.get_window_extent(renderer)
+    for t in ax.texts:
+        assert t.get_window_extent(renderer).y0 >= frame.y1 - 1
+    assert "h'_rms" in ax.get_xlabel() and "rms slope" in ax.get_xlabel()
+    fg._plt().close(fig)
+
+
+def test_quick_run_says_its_numbers_are_indicative(run_dir: Path) -> None:
+    from roughcharge.service.validation.reproduce.run import quick_run_notice
+
+    assert quick_run_notice(None) is None and quick_run_notice(2000) is None
+    assert "shaker 2000" in (quick_run_notice(600) or "")
+    assert "sweep" not in (quick_run_notice(600) or "")
+    md = (run_dir / "claims.md").read_text(encoding="utf-8")
+    assert "indicative only" in md  # the fixture's run used --surfaces 8

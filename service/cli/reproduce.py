@@ -35,12 +35,16 @@ def register(sub: Any) -> None:
 class _Progress:
     """Progress lines on stderr: elapsed time, percentage, stage message (throttled)."""
 
-    def __init__(self) -> None:
+    def __init__(self, notice: str | None = None) -> None:
+        self.notice = notice  # printed before the first line (once the options are valid)
         self.t0 = time.perf_counter()
         self.last = -1.0
         self.last_msg = ""
 
     def __call__(self, frac: float, msg: str) -> None:
+        if self.notice is not None:
+            print(f"roughcharge: {self.notice}", file=sys.stderr, flush=True)
+            self.notice = None
         now = time.perf_counter() - self.t0
         stage = msg.split(":")[0]
         routine = msg.endswith("surface batches")
@@ -58,10 +62,12 @@ def run(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise UsageError(f"--output: {out} exists and is not a folder")
     notice = quick_run_notice(args.surfaces)
-    if notice is not None:
-        print(f"roughcharge: {notice}", file=sys.stderr, flush=True)
     res = reproduce(
-        out, surfaces=args.surfaces, seed=args.seed, workers=args.workers, progress=_Progress()
+        out,
+        surfaces=args.surfaces,
+        seed=args.seed,
+        workers=args.workers,
+        progress=_Progress(notice),
     )
     for path in (*res.figures.values(), res.claims_md, res.claims_json):
         print(path)
