@@ -6,8 +6,10 @@
 #include "comm.h"
 #include "error.h"
 #include "fix_property_atom.h"
+#include "domain.h"
 #include "fix_wall_gran.h"
 #include "force.h"
+#include "memory.h"
 #include "modify.h"
 #include "neigh_list.h"
 #include "neighbor.h"
@@ -29,9 +31,9 @@ using namespace FixConst;
 
 FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
     : Fix(lmp, narg, arg), table_(NULL), pair_table_(NULL), property_(NULL), log_(NULL),
-      built_ncalls_(-1), built_nlocal_(-1), built_nall_(-1), built_(false), record_(false), margin_(-1),
-      margin_used_(0), n_wall_(0), n_pair_(0), n_skipped_(0), wall_charge_(0), n_refresh_(0),
-      n_builds_(0), time_s_(0) {
+      built_ncalls_(-1), built_nlocal_(-1), built_nall_(-1), built_(false), need_build_(true), record_(false), record_log_(false), margin_(-1),
+      margin_used_(0), hist_(NULL), maxcontacts_(16), width_(0), ghosts_(false), n_wall_(0),
+      n_pair_(0), n_skipped_(0), wall_charge_(0), n_refresh_(0), n_builds_(0), time_s_(0) {
   std::string log_path;
   for (int k = 3; k < narg; ++k) {
     if (strcmp(arg[k], "table") == 0 && k + 1 < narg) {
@@ -47,20 +49,26 @@ FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
       margin_ = strtod(arg[++k], &end);
       if (end == arg[k] || *end != '\0' || !(margin_ >= 0))
         error->fix_error(FLERR, this, "margin: expected a length >= 0 (m)");
+    } else if (strcmp(arg[k], "maxcontacts") == 0 && k + 1 < narg) {
+      char *end = NULL;
+      const long n = strtol(arg[++k], &end, 10);
+      if (end == arg[k] || *end != '\0' || n < 1 || n > 1000)
+        error->fix_error(FLERR, this, "maxcontacts: expected an integer in [1, 1000]");
+      maxcontacts_ = (int)n;
     } else if (strcmp(arg[k], "wall") == 0 && k + 1 < narg) {
       while (k + 1 < narg && strcmp(arg[k + 1], "table") && strcmp(arg[k + 1], "property") &&
              strcmp(arg[k + 1], "log") && strcmp(arg[k + 1], "pair") &&
-             strcmp(arg[k + 1], "margin"))
+             strcmp(arg[k + 1], "margin") && strcmp(arg[k + 1], "maxcontacts"))
         wall_ids_.push_back(arg[++k]);
     } else {
       error->fix_error(FLERR, this,
-                       "expected: table FILE property NAME wall WFIX... [pair FILE] [log FILE] [margin M]");
+                       "expected: table FILE property NAME wall WFIX... [pair FILE] [log FILE] [margin M] "
+                       "[maxcontacts N]");
     }
   }
   if (table_path_.empty()) error->fix_error(FLERR, this, "keyword table FILE.rctable is required");
   if (property_name_.empty())
     error->fix_error(FLERR, this, "keyword property NAME (a fix property/atom) is required");
-  if (comm->nprocs != 1) error->fix_error(FLERR, this, "runs on one MPI rank only");
 
   char err[512];
   table_ = rc_table_open(table_path_.c_str(), err, sizeof err);
@@ -73,7 +81,8 @@ FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
     if (strcmp(rc_table_collision(pair_table_), "particle-particle") != 0)
       error->fix_error(FLERR, this, "pair: not a particle-particle table");
   }
-  if (!log_path.empty() && log_path != "none") {
+  record_log_ = !log_path.empty() && log_path != "none";
+  if (record_log_ && comm->me == 0) {
     log_ = fopen(log_path.c_str(), "w");
     if (log_ == NULL) error->fix_error(FLERR, this, "cannot open the log file");
     fprintf(log_,
@@ -86,15 +95,23 @@ FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
   size_vector = 8;
   global_freq = 1;
   extvector = 0;
+  comm_forward = 1;  // the charges of the ghosts
+  create_attribute = 1;
+  width_ = 2 + maxcontacts_;
+  grow_arrays(atom->nmax);
+  atom->add_callback(0);
+  for (int i = 0; i < atom->nlocal; ++i) set_arrays(i);
 }
 
 FixRoughCharge::~FixRoughCharge() {
+  atom->delete_callback(id, 0);
+  memory->destroy(hist_);
   if (log_) fclose(log_);
   rc_table_close(table_);
   rc_table_close(pair_table_);
 }
 
-int FixRoughCharge::setmask() { return POST_FORCE; }
+int FixRoughCharge::setmask() { return POST_FORCE | PRE_EXCHANGE; }
 
 void FixRoughCharge::init() {
   if (!atom->radius_flag) error->fix_error(FLERR, this, "needs atom_style sphere (radius)");
@@ -113,12 +130,74 @@ void FixRoughCharge::init() {
     if (walls_.size() > 32) error->fix_error(FLERR, this, "at most 32 walls");
   }
   if (force->pair == NULL) error->fix_error(FLERR, this, "needs a granular pair style");
+  ghosts_ = comm->nprocs > 1 || domain->xperiodic || domain->yperiodic || domain->zperiodic;
+  if (comm->nprocs > 1 && force->newton_pair)
+    error->fix_error(FLERR, this,
+                     "needs newton off with more than one MPI rank (each rank sees every pair "
+                     "of its own atoms)");
+  if (comm->nprocs > 1 && !comm->ghost_velocity)
+    error->fix_error(FLERR, this, "needs communicate single vel yes with more than one MPI rank");
+  if (ghosts_ && atom->map_style == 0)
+    error->fix_error(FLERR, this,
+                     "needs atom_modify map array with MPI or periodic boundaries");
+  comm->maxexchange_fix = std::max(comm->maxexchange_fix, width_);
   // the candidates are built again for each run (walls, group or skin may have changed)
   margin_used_ = margin_ >= 0 ? margin_ : 0.25 * neighbor->skin;
-  built_ = false;
+  need_build_ = true;
 }
 
 void FixRoughCharge::setup(int) { detect(false); }
+
+// the contact states go with the atoms: written from the entries before atoms migrate
+void FixRoughCharge::setup_pre_exchange() { pre_exchange(); }
+
+void FixRoughCharge::pre_exchange() {
+  if (built_) save_history();
+  built_ = false;
+}
+
+bool FixRoughCharge::has_partner(int i, int t) const {
+  const double *h = hist_[i];
+  const double tt = (double)t;
+  for (int k = 0; k < (int)h[1]; ++k)
+    if (h[2 + k] == tt) return true;
+  return false;
+}
+
+void FixRoughCharge::add_partner(int i, int t) {
+  double *h = hist_[i];
+  const int n = (int)h[1];
+  if (n >= maxcontacts_)
+    error->one(FLERR, "fix roughcharge: an atom touches more than maxcontacts partners "
+                      "(raise maxcontacts)");
+  h[2 + n] = (double)t;
+  h[1] = n + 1;
+}
+
+void FixRoughCharge::save_history() {
+  // the entries' states (those of the last step tested) into the per-atom arrays
+  const int nlocal = std::min(atom->nlocal, built_nlocal_);
+  for (int i = 0; i < atom->nlocal; ++i) hist_[i][0] = hist_[i][1] = 0.0;
+  for (size_t e = 0; e < wall_entries_.size(); ++e) {
+    const WallEntry &w = wall_entries_[e];
+    if (w.i < nlocal && (w.cand >= 0 ? wall_cands_[w.cand].touching : w.state))
+      hist_[w.i][0] = (double)((unsigned)hist_[w.i][0] | 1u << w.wall);
+  }
+  for (size_t e = 0; e < pairs_.size(); ++e) {
+    const PairEntry &p = pairs_[e];
+    if (!(p.cand >= 0 ? pair_cands_[p.cand].touching : p.state)) continue;
+    if (p.oa >= 0 && p.oa < nlocal) add_partner(p.oa, p.tag_b);
+    if (p.ob >= 0 && p.ob < nlocal) add_partner(p.ob, p.tag_a);
+  }
+}
+
+// the local atom holding atom i's state and charge on this rank (i itself if local, the
+// owner of a periodic image owned here), or -1 (owned by another rank)
+int FixRoughCharge::local_owner(int i) {
+  if (i < atom->nlocal) return i;
+  const int o = atom->map(atom->tag[i]);
+  return o >= 0 && o < atom->nlocal ? o : -1;
+}
 
 void FixRoughCharge::post_force(int) {
   // the time spent here: the fix's cost, robust against other load (a few microseconds a
@@ -222,30 +301,9 @@ void FixRoughCharge::build_all() {
   const int nlocal = atom->nlocal, nall = nlocal + atom->nghost;
   n_builds_ += 1;
 
-  // the states of the previous step, by tag
-  int max_tag = 0;
-  for (int i = 0; i < nall; ++i) max_tag = tag[i] > max_tag ? tag[i] : max_tag;
-  for (size_t e = 0; e < wall_entries_.size(); ++e)
-    max_tag = wall_entries_[e].tag > max_tag ? wall_entries_[e].tag : max_tag;
-  wall_by_tag_.assign((size_t)max_tag + 1, 0u);
-  for (size_t e = 0; e < wall_entries_.size(); ++e) {
-    const WallEntry &w = wall_entries_[e];
-    if (w.cand >= 0 ? wall_cands_[w.cand].touching : w.state)
-      wall_by_tag_[w.tag] |= 1u << w.wall;
-  }
-  // touching pairs: a chain of the partners' tags per tag_a
-  for (size_t e = 0; e < pairs_.size(); ++e)
-    max_tag = pairs_[e].tag_a > max_tag ? pairs_[e].tag_a : max_tag;
-  touch_head_.assign((size_t)max_tag + 1, -1);
-  touch_next_.clear();
-  touch_partner_.clear();
-  for (size_t e = 0; e < pairs_.size(); ++e) {
-    const PairEntry &p = pairs_[e];
-    if (!(p.cand >= 0 ? pair_cands_[p.cand].touching : p.state)) continue;
-    touch_next_.push_back(touch_head_[p.tag_a]);
-    touch_partner_.push_back(p.tag_b);
-    touch_head_[p.tag_a] = (int)touch_partner_.size() - 1;
-  }
+  // the states of the previous step: the per-atom arrays (kept up to date across exchanges)
+  if (built_) save_history();
+  built_ = false;
 
   if (nall > 0 && atom->x[nall - 1] != atom->x[0] + 3 * (nall - 1))
     error->one(FLERR, "fix roughcharge: atom->x is not one contiguous block");
@@ -266,24 +324,21 @@ void FixRoughCharge::build_all() {
     for (int k = 0; k < n_near; ++k) {
       const int i = near[k];
       if (i >= nlocal || !(mask[i] & groupbit)) continue;
-      const WallEntry c = {i, tag[i], w, -1, (int)(wall_by_tag_[tag[i]] >> w & 1u)};
+      const WallEntry c = {i, tag[i], w, -1, (int)((unsigned)hist_[i][0] >> w & 1u)};
       wall_entries_.push_back(c);
     }
   }
   pairs_.clear();
   NeighList *list = force->pair->list;
-  // Periodic images: in a serial run the partner j of a pair that touches across a periodic
-  // boundary is a ghost (j >= nlocal, the image of a local atom). With newton off (in.box;
-  // pair gran with tangential history requires it) the half list holds such a pair both
-  // ways, local i with the image of j and local j with the image of i, so each physical pair
-  // is taken once: from the entry whose local atom has the lower tag. With newton on the
-  // half list already holds it once (LAMMPS keeps a local-ghost pair on one side by
-  // coordinates; taking it from the lower tag's side instead would drop the pairs kept on
-  // the higher tag's side), so every entry is kept. A ghost that is the image of the local
-  // atom itself (equal tags) is no contact. The pair's positions are the entry's (a ghost's
-  // are its image's); its charges, radii and velocities are the local owners' (found by tag
-  // through atom->map, see owner()). Without ghosts (fixed boundaries, one rank) every entry
-  // is kept as before: the same entries, order and log.
+  // Each physical pair once per rank. With newton off the half list holds a pair of two
+  // local atoms once, and a pair of a local atom i with a ghost j on both sides: on two
+  // ranks when j is owned by another rank (each rank evaluates it from the same bits and
+  // changes only its own atom), or twice on this rank when j is the periodic image of a
+  // local atom (then only the entry whose local atom has the lower tag is kept, and it
+  // charges both owners). With newton on (serial only) the half list already holds such a
+  // pair once and every entry is kept. A ghost that is the image of the local atom itself
+  // (equal tags) is no contact. The pair's positions, velocities, radii and charges are
+  // the entry's (a ghost's are its owner's bits, the position shifted for an image).
   const bool both_ways = force->newton_pair == 0;
   if (list != NULL) {
     for (int ii = 0; ii < list->inum; ++ii) {
@@ -293,16 +348,20 @@ void FixRoughCharge::build_all() {
       for (int jj = 0; jj < list->numneigh[i]; ++jj) {
         const int j = jlist[jj] & NEIGHMASK;
         if (!(mask[j] & groupbit)) continue;
+        int oi = i, oj = j;
         if (j >= nlocal || i >= nlocal) {
-          if (tag[i] == tag[j] || (both_ways && tag[i] > tag[j])) continue;
+          if (tag[i] == tag[j]) continue;
           if (atom->map_style == 0)
-            error->one(FLERR, "fix roughcharge: periodic images need atom_modify map array");
+            error->one(FLERR, "fix roughcharge: ghost atoms need atom_modify map array");
+          oi = local_owner(i);
+          oj = local_owner(j);
+          if (oi >= 0 && oj >= 0 && both_ways && tag[i] > tag[j]) continue;
         }
-        const int a = tag[i] < tag[j] ? i : j, b = tag[i] < tag[j] ? j : i;
-        int before = 0;
-        for (int t = touch_head_[tag[a]]; t >= 0 && !before; t = touch_next_[t])
-          before = touch_partner_[t] == tag[b];
-        const PairEntry p = {a, b, tag[a], tag[b], -1, before};
+        const bool i_low = tag[i] < tag[j];
+        const int a = i_low ? i : j, b = i_low ? j : i;
+        const int oa = i_low ? oi : oj, ob = i_low ? oj : oi;
+        const int before = oa >= 0 ? has_partner(oa, tag[b]) : has_partner(ob, tag[a]);
+        const PairEntry p = {a, b, tag[a], tag[b], oa, ob, -1, before};
         pairs_.push_back(p);
       }
     }
@@ -338,13 +397,16 @@ void FixRoughCharge::build_all() {
   built_nlocal_ = nlocal;
   built_nall_ = nall;
   built_ = true;
+  need_build_ = false;
 }
 
 void FixRoughCharge::detect(bool charge) {
   double **x = atom->x, **v = atom->v, *radius = atom->radius;
   const int nlocal = atom->nlocal, nall = nlocal + atom->nghost;
   record_ = charge;
-  bool rebuild = !built_ || neighbor->ncalls != built_ncalls_ || nlocal != built_nlocal_ ||
+  // the ghosts' charges are their owners' (of the previous step)
+  if (ghosts_) comm->forward_comm_fix(this);
+  bool rebuild = !built_ || need_build_ || neighbor->ncalls != built_ncalls_ || nlocal != built_nlocal_ ||
                  nall != built_nall_;
   int n_moved = 0;  // atoms moved by M/2 from their reference: moved_[0, n_moved)
   if (!rebuild) {
@@ -405,7 +467,19 @@ void FixRoughCharge::detect(bool charge) {
   }
   new_pairs_.insert(new_pairs_.end(), found, found + n_found);
 
-  // charge in the order of the neighbour lists: walls (in the fix's order) first
+  if (charge) charge_new_contacts();
+  new_walls_.clear();
+  new_pairs_.clear();
+}
+
+void FixRoughCharge::charge_new_contacts() {
+  double **x = atom->x, **v = atom->v, *radius = atom->radius;
+  double *q = property_->vector_atom;
+  int *tag = atom->tag;
+  changes_.clear();
+  records_.clear();
+  // every contact that starts at this step with the charges of the previous step (q is
+  // changed only below), one evaluator call each
   std::sort(new_walls_.begin(), new_walls_.end());
   for (size_t k = 0; k < new_walls_.size(); ++k) {
     const WallEntry &c = wall_entries_[new_walls_[k]];
@@ -414,97 +488,166 @@ void FixRoughCharge::detect(bool charge) {
     walls_[c.wall]->resolveContact(x[i], radius[i], delta);
     // delta points from the centre to the wall: u_n = v . delta/|delta|
     const double d = std::sqrt(delta[0] * delta[0] + delta[1] * delta[1] + delta[2] * delta[2]);
-    const double un = (v[i][0] * delta[0] + v[i][1] * delta[1] + v[i][2] * delta[2]) / d;
-    charge_wall(i, c.wall, un);
+    double un = (v[i][0] * delta[0] + v[i][1] * delta[1] + v[i][2] * delta[2]) / d;
+    if (!(un > 0)) {
+      n_skipped_ += 1;
+      continue;
+    }
+    double r = radius[i], qb = q[i], dq, area, qa;
+    if (rc_table_charge(table_, 1, &un, &r, &qb, &dq, &area, &qa) != 0)
+      error->one(FLERR, rc_table_error(table_));
+    const Change ch = {i, 0, (double)c.wall, dq};
+    changes_.push_back(ch);
+    wall_charge_ -= dq;
+    n_wall_ += 1;
+    if (record_log_) {
+      const double rec[10] = {0, (double)tag[i], (double)c.wall, un, r, qb, dq, area, qa, 0};
+      records_.insert(records_.end(), rec, rec + 10);
+    }
   }
-  new_walls_.clear();
   std::sort(new_pairs_.begin(), new_pairs_.end());
   for (size_t k = 0; k < new_pairs_.size(); ++k) {
-    const int a = pairs_[new_pairs_[k]].a, b = pairs_[new_pairs_[k]].b;
-    // approach speed along the line of centres (the entry's positions: a ghost's are its
-    // image's), a towards b, with the owners' velocities
-    const int oa = owner(a), ob = owner(b);
-    const double dx = x[a][0] - x[b][0], dy = x[a][1] - x[b][1], dz = x[a][2] - x[b][2];
-    const double r = std::sqrt(dx * dx + dy * dy + dz * dz);
+    const PairEntry &p = pairs_[new_pairs_[k]];
+    const int a = p.a, b = p.b;
+    // approach speed along the line of centres, a (the lower tag) towards b, in the same
+    // operations on every rank that sees the pair
     const double sx = x[b][0] - x[a][0], sy = x[b][1] - x[a][1], sz = x[b][2] - x[a][2];
-    const double un =
-        ((v[oa][0] - v[ob][0]) * sx + (v[oa][1] - v[ob][1]) * sy + (v[oa][2] - v[ob][2]) * sz) /
-        r;
-    charge_pair(oa, ob, un);
+    const double r = std::sqrt(sx * sx + sy * sy + sz * sz);
+    double un =
+        ((v[a][0] - v[b][0]) * sx + (v[a][1] - v[b][1]) * sy + (v[a][2] - v[b][2]) * sz) / r;
+    const bool mine = p.oa >= 0;  // the lower tag's owner counts and logs the pair
+    if (!(un > 0)) {
+      if (mine) n_skipped_ += 1;
+      continue;
+    }
+    double ra = radius[a], rb = radius[b], qa = q[a], qb = q[b], dq_a = 0.0, dq_b = 0.0;
+    if (pair_table_ != NULL) {
+      double area, qa_after, qb_after;
+      if (rc_table_charge_pp(pair_table_, 1, &un, &ra, &rb, &qa, &qb, &dq_a, &dq_b, &area,
+                             &qa_after, &qb_after) != 0)
+        error->one(FLERR, rc_table_error(pair_table_));
+    }
+    // without a particle-particle table: one material, no exchange (dq = 0 for both)
+    if (p.oa >= 0) {
+      const Change ch = {p.oa, 1, (double)p.tag_b, dq_a};
+      changes_.push_back(ch);
+    }
+    if (p.ob >= 0) {
+      const Change ch = {p.ob, 1, (double)p.tag_a, dq_b};
+      changes_.push_back(ch);
+    }
+    if (mine) {
+      n_pair_ += 1;
+      if (record_log_) {
+        const double rec[10] = {1, (double)p.tag_a, (double)p.tag_b, un, ra, rb, qa, qb, dq_a, dq_b};
+        records_.insert(records_.end(), rec, rec + 10);
+      }
+    }
   }
-  new_pairs_.clear();
+  // apply: per atom, walls by index then partners by tag, each added to the charge in turn
+  if (!changes_.empty()) {
+    std::sort(changes_.begin(), changes_.end(), [](const Change &l, const Change &r) {
+      if (l.i != r.i) return l.i < r.i;
+      if (l.kind != r.kind) return l.kind < r.kind;
+      return l.key < r.key;
+    });
+    for (size_t k = 0; k < changes_.size(); ++k)
+      q[changes_[k].i] = q[changes_[k].i] + changes_[k].dq;
+  }
+  if (record_log_) write_log();
 }
 
-int FixRoughCharge::owner(int i) {
-  if (i < atom->nlocal) return i;
-  const int o = atom->map(atom->tag[i]);
-  if (o < 0 || o >= atom->nlocal)
-    error->one(FLERR, "fix roughcharge: a ghost atom without a local owner (one MPI rank only)");
-  return o;
-}
-
-void FixRoughCharge::charge_wall(int i, int wall, double un) {
-  if (!(un > 0)) {
-    n_skipped_ += 1;
-    return;
+void FixRoughCharge::write_log() {
+  // every rank's records of this step on rank 0, sorted (W by tag, wall; P by tags)
+  const int W = 10;
+  int n_local = (int)records_.size();
+  const double *all = records_.data();
+  if (comm->nprocs > 1) {
+    std::vector<int> counts(comm->nprocs), displs(comm->nprocs);
+    MPI_Gather(&n_local, 1, MPI_INT, counts.data(), 1, MPI_INT, 0, world);
+    int total = 0;
+    for (int p = 0; p < comm->nprocs; ++p) {
+      displs[p] = total;
+      total += counts[p];
+    }
+    if (comm->me == 0) gathered_.resize((size_t)total + 1);
+    MPI_Gatherv(records_.data(), n_local, MPI_DOUBLE, gathered_.data(), counts.data(),
+                displs.data(), MPI_DOUBLE, 0, world);
+    all = gathered_.data();
+    n_local = total;
   }
-  double *q = property_->vector_atom;
-  double r = atom->radius[i], qb = q[i], dq, area, qa;
-  if (rc_table_charge(table_, 1, &un, &r, &qb, &dq, &area, &qa) != 0)
-    error->one(FLERR, rc_table_error(table_));
-  q[i] = qa;
-  wall_charge_ -= dq;
-  n_wall_ += 1;
-  if (log_)
-    fprintf(log_, "W " BIGINT_FORMAT " %d %d %.17g %.17g %.17g %.17g %.17g %.17g\n",
-            update->ntimestep, atom->tag[i], wall, un, r, qb, dq, area, qa);
-}
-
-void FixRoughCharge::charge_pair(int a, int b, double un) {
-  if (!(un > 0)) {
-    n_skipped_ += 1;
-    return;
+  if (comm->me != 0 || n_local == 0 || log_ == NULL) return;
+  const int n = n_local / W;
+  std::vector<int> order(n);
+  for (int k = 0; k < n; ++k) order[k] = k;
+  std::sort(order.begin(), order.end(), [all](int l, int r) {
+    const double *a = all + (size_t)l * W, *b = all + (size_t)r * W;
+    if (a[0] != b[0]) return a[0] < b[0];
+    if (a[1] != b[1]) return a[1] < b[1];
+    return a[2] < b[2];
+  });
+  const bigint step = update->ntimestep;
+  for (int k = 0; k < n; ++k) {
+    const double *r = all + (size_t)order[k] * W;
+    if (r[0] == 0)
+      fprintf(log_, "W " BIGINT_FORMAT " %d %d %.17g %.17g %.17g %.17g %.17g %.17g\n", step,
+              (int)r[1], (int)r[2], r[3], r[4], r[5], r[6], r[7], r[8]);
+    else
+      fprintf(log_, "P " BIGINT_FORMAT " %d %d %.17g %.17g %.17g %.17g %.17g %.17g %.17g\n",
+              step, (int)r[1], (int)r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9]);
   }
-  double *q = property_->vector_atom;
-  const double qa = q[a], qb = q[b];
-  if (pair_table_ != NULL) {
-    double ra = atom->radius[a], rb = atom->radius[b], dq_a, dq_b, area, qa_after, qb_after;
-    if (rc_table_charge_pp(pair_table_, 1, &un, &ra, &rb, &qa, &qb, &dq_a, &dq_b, &area,
-                           &qa_after, &qb_after) != 0)
-      error->one(FLERR, rc_table_error(pair_table_));
-    q[a] = qa_after;
-    q[b] = qb_after;
-    log_pair(a, b, un, qa, qb, dq_a, dq_b);
-    return;
-  }
-  // Without a particle-particle table: particles of one material exchange no charge.
-  const double dq_a = 0.0, dq_b = -dq_a;
-  q[a] = qa + dq_a;
-  q[b] = qb + dq_b;
-  log_pair(a, b, un, qa, qb, dq_a, dq_b);
-}
-
-void FixRoughCharge::log_pair(int a, int b, double un, double qa, double qb, double dq_a,
-                              double dq_b) {
-  n_pair_ += 1;
-  if (log_)
-    fprintf(log_, "P " BIGINT_FORMAT " %d %d %.17g %.17g %.17g %.17g %.17g %.17g %.17g\n",
-            update->ntimestep, atom->tag[a], atom->tag[b], un, atom->radius[a], atom->radius[b],
-            qa, qb, dq_a, dq_b);
 }
 
 double FixRoughCharge::compute_vector(int k) {
-  if (k == 0) return n_wall_;
-  if (k == 1) return n_pair_;
-  if (k == 3) return wall_charge_;
-  if (k == 4) return n_skipped_;
-  if (k == 5) return n_builds_;
-  if (k == 6) return n_refresh_;
-  if (k == 7) return time_s_;
   double local = 0, total = 0;
-  const double *q = property_ ? property_->vector_atom : NULL;
-  for (int i = 0; q && i < atom->nlocal; ++i)
-    if (atom->mask[i] & groupbit) local += q[i];
-  MPI_Allreduce(&local, &total, 1, MPI_DOUBLE, MPI_SUM, world);
+  if (k == 2) {
+    const double *q = property_ ? property_->vector_atom : NULL;
+    for (int i = 0; q && i < atom->nlocal; ++i)
+      if (atom->mask[i] & groupbit) local += q[i];
+  } else {
+    const double values[8] = {n_wall_, n_pair_, 0.0, wall_charge_,
+                              n_skipped_, n_builds_, n_refresh_, time_s_};
+    local = values[k];
+  }
+  MPI_Allreduce(&local, &total, 1, MPI_DOUBLE, k == 5 || k == 7 ? MPI_MAX : MPI_SUM, world);
   return total;
+}
+
+/* per-atom contact states */
+
+double FixRoughCharge::memory_usage() { return (double)atom->nmax * width_ * sizeof(double); }
+
+void FixRoughCharge::grow_arrays(int nmax) { memory->grow(hist_, nmax, width_, "roughcharge:hist"); }
+
+void FixRoughCharge::copy_arrays(int i, int j, int) {
+  for (int k = 0; k < width_; ++k) hist_[j][k] = hist_[i][k];
+}
+
+void FixRoughCharge::set_arrays(int i) {
+  for (int k = 0; k < width_; ++k) hist_[i][k] = 0.0;
+}
+
+// exchange buffer: wall bits, number of partners, their tags
+int FixRoughCharge::pack_exchange(int i, double *buf) {
+  const int n = 2 + (int)hist_[i][1];
+  for (int k = 0; k < n; ++k) buf[k] = hist_[i][k];
+  return n;
+}
+
+int FixRoughCharge::unpack_exchange(int i, double *buf) {
+  const int n = 2 + (int)buf[1];
+  for (int k = 0; k < n; ++k) hist_[i][k] = buf[k];
+  for (int k = n; k < width_; ++k) hist_[i][k] = 0.0;
+  return n;
+}
+
+int FixRoughCharge::pack_comm(int n, int *list, double *buf, int, int *) {
+  const double *q = property_->vector_atom;
+  for (int k = 0; k < n; ++k) buf[k] = q[list[k]];
+  return n;
+}
+
+void FixRoughCharge::unpack_comm(int n, int first, double *buf) {
+  double *q = property_->vector_atom;
+  for (int k = 0; k < n; ++k) q[first + k] = buf[k];
 }

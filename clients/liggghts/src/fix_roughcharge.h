@@ -2,7 +2,7 @@
    roughcharge LIGGGHTS client: triboelectric charging at impacts.
 
    fix ID group roughcharge table FILE.rctable property NAME wall WFIX [WFIX ...] &
-       [pair PP.rctable|none] [log FILE|none] [margin M]
+       [pair PP.rctable|none] [log FILE|none] [margin M] [maxcontacts N]
 
    Each time step (post_force: positions of the new step, forces computed but
    velocities not yet changed by them, i.e. the half-step velocity before the
@@ -40,15 +40,35 @@
    periodic image: the entry of the lower tag's local atom is kept), its charge
    going to the two local atoms.
 
-   Global vector (thermo f_ID[k]): 1 wall impacts charged, 2 particle-particle
-   contacts, 3 total particle charge (C), 4 wall charge (C), 5 contacts not
-   charged (u_n <= 0), 6 builds of the contact candidates (at each re-neighbouring),
-   7 atoms re-classified (moved by M/2 from their reference position), 8 wall-clock
-   time spent in the fix's post_force (s: finding and charging the new contacts).
-   log FILE (or none): one line per new contact:
+   Same-step rule (independent of the order of the neighbour lists and of the number of
+   MPI ranks): every contact that starts at step n is evaluated with the charges of step
+   n - 1; an atom's charge after step n is its charge before plus its contacts' dq, added in
+   the order walls (by wall index) then partners (by tag). Each contact is one call of the
+   evaluator, so its charge has the same bits on any rank count.
+
+   MPI (and periodic boundaries): newton off for pairs (each rank's half list holds every
+   pair of its own atoms; a pair across two ranks is in both ranks' lists), communicate
+   single vel yes, atom_modify map array. A pair across ranks is evaluated on both from the
+   same bits (ghost positions, velocities, radii and charges are the owners'; the charges
+   forward-communicated by the fix each step) and each rank changes only its own atom; it
+   is logged and counted by the rank owning the lower tag. A pair with both atoms on one
+   rank (one may be a periodic image) is evaluated once, from the lower tag's entry. The
+   contact states (walls touched, the tags of the touching partners, at most N =
+   maxcontacts, default 16) are per-atom and migrate with the atoms, so an enduring contact
+   is charged once on any rank.
+
+   Global vector (thermo f_ID[k], summed over ranks): 1 wall impacts charged, 2
+   particle-particle contacts, 3 total particle charge (C), 4 wall charge (C), 5 contacts not
+   charged (u_n <= 0), 6 builds of the contact candidates (at each re-neighbouring; the
+   maximum over ranks), 7 atoms re-classified (moved by M/2 from their reference position),
+   8 wall-clock time spent in the fix's post_force (s, the maximum over ranks: finding and
+   charging the new contacts).
+   log FILE (or none): one line per new contact, written by rank 0, each step's lines in
+   the order W by (tag, wall) then P by (tag_a, tag_b), the same bytes on any rank count:
      W step tag wall u_n_m_s radius_m q_before_C dq_C area_m2 q_after_C
      P step tag_a tag_b u_n_m_s radius_a_m radius_b_m q_a_C q_b_C dq_a_C dq_b_C
-   Serial runs only (one MPI rank). Units: SI (LIGGGHTS units si).
+   (q_before, q_a, q_b: the charges of step n - 1; q_after = q_before + dq.)
+   Units: SI (LIGGGHTS units si).
 ------------------------------------------------------------------------- */
 
 #ifdef FIX_CLASS
@@ -63,7 +83,6 @@ FixStyle(roughcharge,FixRoughCharge)
 #include "fix.h"
 
 #include <cstdio>
-#include <stdint.h>
 #include <string>
 #include <vector>
 
@@ -79,7 +98,18 @@ class FixRoughCharge : public Fix {
   void init();
   void setup(int);
   void post_force(int);
+  void setup_pre_exchange();
+  void pre_exchange();
   double compute_vector(int);
+
+  double memory_usage();
+  void grow_arrays(int);
+  void copy_arrays(int, int, int);
+  void set_arrays(int);
+  int pack_exchange(int, double *);
+  int unpack_exchange(int, double *);
+  int pack_comm(int, int *, double *, int, int *);
+  void unpack_comm(int, int, double *);
 
  private:
   void detect(bool charge);
@@ -87,10 +117,12 @@ class FixRoughCharge : public Fix {
   void refresh(int i);
   void classify_pair(int e);
   void classify_wall(int e);
-  void charge_wall(int i, int wall, double un);
-  int owner(int i);
-  void charge_pair(int a, int b, double un);
-  void log_pair(int a, int b, double un, double qa, double qb, double dq_a, double dq_b);
+  void charge_new_contacts();
+  int local_owner(int i);
+  void save_history();
+  bool has_partner(int i, int t) const;
+  void add_partner(int i, int t);
+  void write_log();
 
   rc_table *table_, *pair_table_;
   std::string table_path_, pair_path_, property_name_;
@@ -105,8 +137,9 @@ class FixRoughCharge : public Fix {
   // periodic image of a local atom); cand: the entry's place in pair_cands_ / wall_cands_, or
   // -1 while it provably touches or is apart (state: 1 or 0). A candidate holds its atoms, its
   // entry and its contact state at the last step it was tested.
+  // oa, ob: the local atoms a pair's charge goes to (a's, b's owner on this rank, or -1)
   struct PairEntry {
-    int a, b, tag_a, tag_b, cand, state;
+    int a, b, tag_a, tag_b, oa, ob, cand, state;
   };
   struct WallEntry {
     int i, tag, wall, cand, state;
@@ -130,13 +163,23 @@ class FixRoughCharge : public Fix {
   std::vector<double> x0_, r0_;
   bigint built_ncalls_;
   int built_nlocal_, built_nall_;
-  bool built_, record_;
+  bool built_, need_build_, record_, record_log_;
   double margin_;       // keyword margin (m); < 0: not given (a quarter of the skin)
   double margin_used_;  // m
   // scratch
   std::vector<int> moved_, new_pairs_, new_walls_, found_;
-  std::vector<uint32_t> wall_by_tag_;
-  std::vector<int> touch_head_, touch_next_, touch_partner_;
+  // per-atom contact states (migrate with the atom; written from the entries before each
+  // exchange): [0] the bits of the walls touched, [1] the number of touching partners,
+  // [2, 2 + maxcontacts) their tags
+  double **hist_;
+  int maxcontacts_, width_;
+  bool ghosts_;  // ghost atoms may exist (MPI or periodic): forward-communicate the charges
+  struct Change {
+    int i, kind;
+    double key, dq;
+  };
+  std::vector<Change> changes_;
+  std::vector<double> records_, gathered_;
 
   double n_wall_, n_pair_, n_skipped_, wall_charge_, n_refresh_, n_builds_, time_s_;
 };
