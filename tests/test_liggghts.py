@@ -35,6 +35,7 @@ import pytest
 from roughcharge.core.interpolation import charge_collisions, charge_pair_collisions
 from roughcharge.service.cli import main
 from roughcharge.service.pipeline.rctable import read_rctable
+from scipy.stats import ks_2samp
 
 from tests.helpers import load_script
 
@@ -51,6 +52,14 @@ def _skip_without_liggghts() -> None:
         if os.environ.get("CI"):
             pytest.fail(f"CI: {why}")
         pytest.skip(why)
+
+
+def _skip_without_mpirun() -> None:
+    _skip_without_liggghts()
+    if not rc.mpi_available():
+        if os.environ.get("CI"):
+            pytest.fail("CI: mpirun missing (openmpi-bin, .ci/install-liggghts.sh)")
+        pytest.skip("mpirun missing")
 
 
 def _export(spec: Path, d: Path) -> Path:
@@ -77,7 +86,7 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     return {
         "summary": summary,
         "table": table,
-        "arrays": read_rctable(table.read_bytes()).arrays,
+        "table_data": read_rctable(table.read_bytes()),
         "log": rc.read_impacts(Path(summary["impacts_file"])),
         "steps": steps,
         "atoms": atoms,
@@ -153,31 +162,12 @@ def test_every_new_contact_is_charged(run: dict[str, Any]) -> None:
 
 
 def test_charges_equal_python(run: dict[str, Any]) -> None:
-    """Replaying the log in order from uncharged beads with charge_collisions gives the
-    logged q_before, Δq, area and q_after; the final dumped charges are the replayed ones."""
-    log, arrays, atoms = run["log"], run["arrays"], run["atoms"]
-    q: dict[int, float] = {int(t): 0.0 for t in atoms[0, :, 0]}
-    for kind, k in zip(log["order_kind"], log["order_index"], strict=True):
-        if kind == "P":
-            a, b = int(log["P_tag_a"][k]), int(log["P_tag_b"][k])
-            assert (log["P_q_a"][k], log["P_q_b"][k]) == (q[a], q[b])
-            # particle-wall table, beads of one material: charge conserved, nothing exchanged
-            assert log["P_dq_a"][k] + log["P_dq_b"][k] == 0.0
-            q[a] += log["P_dq_a"][k]
-            q[b] += log["P_dq_b"][k]
-            continue
-        tag = int(log["W_tag"][k])
-        assert log["W_q_before"][k] == q[tag]
-        ref = charge_collisions(
-            arrays,
-            normal_velocity_m_s=log["W_u_n"][k],
-            radius_m=log["W_radius"][k],
-            charge_C=q[tag],
-        )
-        np.testing.assert_allclose(log["W_dq"][k], ref["delta_charge_C"], rtol=1e-12, atol=0)
-        np.testing.assert_allclose(log["W_area"][k], ref["real_contact_area_m2"], rtol=1e-12)
-        np.testing.assert_allclose(log["W_q_after"][k], ref["charge_after_C"], rtol=1e-12)
-        q[tag] = float(log["W_q_after"][k])
+    """Replaying the log from uncharged beads (same-step rule) with charge_collisions gives
+    the logged q_before, Δq, area and q_after; the final dumped charges are the replayed
+    ones."""
+    log, atoms = run["log"], run["atoms"]
+    q, exchanged = _replay_with_pair_table(log, run["table_data"], None, atoms[0, :, 0])
+    assert exchanged == 0
     final = {int(t): qq for t, qq in zip(atoms[-1, :, 0], atoms[-1, :, 5], strict=True)}
     assert final == q
     assert sum(v < 0 for v in q.values()) >= 20  # PE charges negatively on steel
@@ -258,15 +248,31 @@ def pair_run(tmp_path_factory: pytest.TempPathFactory, tables: tuple[Path, Path]
 
 
 def _replay_with_pair_table(
-    log: dict[str, np.ndarray], wall: Any, pair: Any, tags: np.ndarray
+    log: dict[str, np.ndarray], wall: Any, pair: Any | None, tags: np.ndarray
 ) -> tuple[dict[int, float], int]:
-    """Replay the log in order from uncharged beads (``tags``): each logged q_before (q_a,
-    q_b) is the replayed charge, each wall Δq equals charge_collisions and each bead–bead
-    Δq_a charge_pair_collisions (1e-12 relative), Δq_b = −Δq_a exactly. Returns the replayed
-    charges (C) by tag and the number of bead–bead contacts with Δq_a ≠ 0."""
+    """Replay the log from uncharged beads (``tags``) by the fix's same-step rule: every
+    contact that starts at step n sees the charges of step n − 1 (each logged q_before, q_a,
+    q_b is the replayed charge), and a bead's changes of step n are added in the order walls
+    (by index), then partners (by tag). Each wall Δq equals charge_collisions and each
+    bead–bead Δq_a charge_pair_collisions (1e-12 relative; ``pair=None``: no exchange,
+    Δq = 0), Δq_b = −Δq_a exactly. Returns the replayed charges (C) by tag and the number of
+    bead–bead contacts with Δq_a ≠ 0."""
     q: dict[int, float] = {int(t): 0.0 for t in tags}
     exchanged = 0
+    changes: dict[int, list[tuple[int, int, float]]] = {}
+    step = None
+
+    def apply() -> None:
+        for tag, ch in changes.items():
+            for _, _, dq in sorted(ch, key=lambda c: (c[0], c[1])):
+                q[tag] = q[tag] + dq
+        changes.clear()
+
     for kind, k in zip(log["order_kind"], log["order_index"], strict=True):
+        s = int(log[f"{kind}_step"][k])
+        if s != step:
+            apply()
+            step = s
         if kind == "W":
             tag = int(log["W_tag"][k])
             assert log["W_q_before"][k] == q[tag]
@@ -277,23 +283,31 @@ def _replay_with_pair_table(
                 charge_C=q[tag],
             )
             np.testing.assert_allclose(log["W_dq"][k], ref["delta_charge_C"], rtol=1e-12, atol=0)
-            q[tag] = float(log["W_q_after"][k])
+            np.testing.assert_allclose(log["W_q_after"][k], ref["charge_after_C"], rtol=1e-12)
+            np.testing.assert_allclose(log["W_area"][k], ref["real_contact_area_m2"], rtol=1e-12)
+            assert log["W_q_after"][k] == q[tag] + log["W_dq"][k]
+            changes.setdefault(tag, []).append((0, int(log["W_wall"][k]), float(log["W_dq"][k])))
             continue
         a, b = int(log["P_tag_a"][k]), int(log["P_tag_b"][k])
         assert (log["P_q_a"][k], log["P_q_b"][k]) == (q[a], q[b])
-        ref = charge_pair_collisions(
-            pair.arrays,
-            normal_velocity_m_s=log["P_u_n"][k],
-            radius_m=log["P_radius_a"][k],
-            radius_b_m=log["P_radius_b"][k],
-            charge_C=q[a],
-            charge_b_C=q[b],
-        )
-        dq_a, dq_b = log["P_dq_a"][k], log["P_dq_b"][k]
-        np.testing.assert_allclose(dq_a, ref["delta_charge_C"], rtol=1e-12, atol=0)
+        dq_a, dq_b = float(log["P_dq_a"][k]), float(log["P_dq_b"][k])
+        if pair is None:
+            assert dq_a == 0.0 and dq_b == 0.0
+        else:
+            ref = charge_pair_collisions(
+                pair.arrays,
+                normal_velocity_m_s=log["P_u_n"][k],
+                radius_m=log["P_radius_a"][k],
+                radius_b_m=log["P_radius_b"][k],
+                charge_C=q[a],
+                charge_b_C=q[b],
+            )
+            np.testing.assert_allclose(dq_a, ref["delta_charge_C"], rtol=1e-12, atol=0)
         assert dq_b == -dq_a
         exchanged += dq_a != 0.0
-        q[a], q[b] = q[a] + dq_a, q[b] - dq_a  # as rc_table_charge_pp (and the fix) do
+        changes.setdefault(a, []).append((1, b, dq_a))
+        changes.setdefault(b, []).append((1, a, dq_b))
+    apply()
     return q, exchanged
 
 
@@ -388,3 +402,90 @@ def test_periodic_contacts_are_charged_once(periodic_run: dict[str, Any]) -> Non
     np.testing.assert_allclose(summary["particle_charge_C"], total, rtol=1e-12)
     assert abs(summary["particle_charge_C"] + summary["wall_charge_C"]) <= 1e-12 * abs(total)
     assert total < 0
+
+
+# MPI. LIGGGHTS sums forces in another order on another number of ranks, so trajectories part
+# after a while (100 beads on the lattice: the first contact whose u_n differs is at step
+# ~2600 on 2 ranks, ~2450 on 4); before that every contact and charge is the same to the
+# bit, after it the charges agree in distribution.
+MPI_BEADS = 100
+SHORT_STEPS = 2000
+
+
+@pytest.fixture(scope="module")
+def mpi_runs(tmp_path_factory: pytest.TempPathFactory, tables: tuple[Path, Path]) -> dict[int, Any]:
+    """The lattice case (the same beads on any rank count), both tables, on 1 and 2 ranks:
+    a short run (before the trajectories part) and a long one (past it)."""
+    _skip_without_mpirun()
+    d = tmp_path_factory.mktemp("liggghts-mpi")
+    wall, pair = tables
+    out: dict[int, Any] = {}
+    for n in (1, 2):
+        runs = {}
+        for name, steps in (("short", SHORT_STEPS), ("long", 10_000)):
+            summary = rc.run_case(
+                d / f"{name}{n}",
+                table=wall,
+                pair_table=pair,
+                steps=steps,
+                beads=MPI_BEADS,
+                dump_every=steps,
+                ranks=n,
+                lattice=True,
+            )
+            _, atoms = rc.read_dump(Path(summary["dump_file"]))
+            runs[name] = {
+                "summary": summary,
+                "log_bytes": Path(summary["impacts_file"]).read_bytes(),
+                "log": rc.read_impacts(Path(summary["impacts_file"])),
+                "final": atoms[-1],
+            }
+        out[n] = runs
+    return out
+
+
+def test_short_mpi_run_gives_the_serial_log_and_charges(mpi_runs: dict[int, Any]) -> None:
+    """Before the trajectories part, 1 and 2 ranks write the same contact log byte for byte
+    (rank 0 writes each step's lines sorted) and end with the same per-bead charges."""
+    one, two = mpi_runs[1]["short"], mpi_runs[2]["short"]
+    assert one["log_bytes"].count(b"\nW ") > 50 and one["log_bytes"].count(b"\nP ") > 50
+    assert two["log_bytes"] == one["log_bytes"]
+    assert two["final"].tobytes() == one["final"].tobytes()
+    for key in ("n_wall_impacts", "n_pair_contacts", "n_not_charged"):
+        assert two["summary"][key] == one["summary"][key]
+
+
+def test_mpi_contact_log_replays_to_its_charges(
+    mpi_runs: dict[int, Any], tables: tuple[Path, Path]
+) -> None:
+    """Each rank count's long-run log (past the parting) replayed in Python by the same-step
+    rule gives every logged charge (charge_collisions / charge_pair_collisions, 1e-12) and
+    the final dumped charges exactly; contacts with the same step, beads and u_n on 1 and 2
+    ranks carry the same charges to the bit (one evaluator call per contact)."""
+    wall, pair = (read_rctable(t.read_bytes()) for t in tables)
+    for n in (1, 2):
+        run = mpi_runs[n]["long"]
+        q, exchanged = _replay_with_pair_table(run["log"], wall, pair, run["final"][:, 0])
+        assert exchanged >= 100
+        final = {int(t): v for t, v in zip(run["final"][:, 0], run["final"][:, 5], strict=True)}
+        assert final == q
+        total = float(np.sum(run["final"][:, 5]))
+        s = run["summary"]
+        assert abs(s["particle_charge_C"] + s["wall_charge_C"]) <= 1e-12 * abs(total)
+    lines = {n: mpi_runs[n]["long"]["log_bytes"].splitlines() for n in (1, 2)}
+    first = next(k for k, (a, b) in enumerate(zip(lines[1], lines[2], strict=False)) if a != b)
+    assert first > 500  # the short run's contacts and more are identical
+    assert lines[1][:first] == lines[2][:first]
+
+
+def test_long_mpi_run_charges_agree_statistically(mpi_runs: dict[int, Any]) -> None:
+    """Past the parting (10⁴ steps), the per-bead final charges of 1 and 2 ranks come from
+    one distribution: two-sample Kolmogorov–Smirnov test, p ≥ 0.01 (asymptotic)."""
+    one, two = (mpi_runs[n]["long"] for n in (1, 2))
+    assert one["log_bytes"] != two["log_bytes"]  # the trajectories did part
+    a, b = one["final"][:, 5], two["final"][:, 5]
+    assert np.all(a < 0) or np.mean(a) < 0
+    test = ks_2samp(a, b, method="asymp")
+    assert test.pvalue >= 0.01, test
+    n1, n2 = one["summary"]["n_wall_impacts"], two["summary"]["n_wall_impacts"]
+    assert abs(n1 - n2) <= 0.1 * n1

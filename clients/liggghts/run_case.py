@@ -8,13 +8,14 @@ evaluator of ``clients/c`` on an ``rctable`` file (``roughcharge table export TA
 
     python3 clients/liggghts/run_case.py --table T.rctable --workdir RUN [--steps N]
         [--beads N] [--dump-every N] [--no-charge] [--pair-table PP.rctable] [--periodic]
+        [--ranks N]
 
 With ``--pair-table`` (a particle–particle ``rctable``, e.g. ``case/roughchargePairSpec.json``:
 PE against PE) bead–bead contacts are charged too; without it they exchange nothing.
 
 Prints one JSON object: CPU (loop) time, impacts charged, charges. Needs
 ``clients/liggghts/build/liggghts-roughcharge`` (``.ci/install-liggghts.sh``) or
-``$ROUGHCHARGE_LIGGGHTS``. The module is also the test helper of ``tests/test_liggghts.py``
+``$ROUGHCHARGE_LIGGGHTS``; ``--ranks N > 1`` runs it under ``mpirun``. The module is also the test helper of ``tests/test_liggghts.py``
 (:func:`run_case`, :func:`read_impacts`, :func:`read_dump`).
 """
 
@@ -76,6 +77,19 @@ def available() -> bool:
     return os.access(binary(), os.X_OK)
 
 
+def mpirun_prefix(ranks: int) -> list[str]:
+    """``mpirun -np N`` with the options a container needs (more ranks than cores; root)."""
+    cmd = ["mpirun", "-np", str(ranks), "--oversubscribe"]
+    if hasattr(os, "geteuid") and os.geteuid() == 0:
+        cmd.append("--allow-run-as-root")
+    return cmd
+
+
+def mpi_available() -> bool:
+    """True if ``mpirun`` is on the PATH."""
+    return shutil.which("mpirun") is not None
+
+
 def run_case(
     workdir: Path,
     *,
@@ -87,6 +101,8 @@ def run_case(
     impacts: bool = True,
     margin_m: float | None = None,
     periodic: bool = False,
+    ranks: int = 1,
+    lattice: bool = False,
     timeout_s: float = 600.0,
 ) -> dict[str, Any]:
     """Run the case in ``workdir`` (replaced); ``table=None`` runs it without the fix.
@@ -97,6 +113,10 @@ def run_case(
     0 tests every neighbour-list entry each step).
     ``periodic``: the box periodic in x, without its walls at x = 0 and ``BOX_X_M``
     (the fix's walls, in the log's order: :data:`PERIODIC_WALL_PLANES`).
+    ``ranks``: MPI ranks (``mpirun`` for more than one; the box split along x).
+    ``lattice``: the beads created on a lattice, each with its own velocity (the same beads
+    on any number of ranks; at most 432) instead of ``fix insert/pack`` (whose positions
+    depend on the number of ranks).
 
     Returns LIGGGHTS' loop (wall) time and the process's CPU time (user + system, s), the
     last thermo values (with the fix: ``fix_time_s``, the wall-clock time spent in its
@@ -121,10 +141,13 @@ def run_case(
         "nbeads": str(beads),
         "out": str(workdir),
         "periodic": "1" if periodic else "0",
+        "lattice": "1" if lattice else "0",
     }
     cmd = [str(binary()), "-in", "in.box", "-log", "log.liggghts"]  # "-screen none" crashes dump
     for key, value in variables.items():
         cmd += ["-var", key, value]
+    if ranks > 1:
+        cmd = mpirun_prefix(ranks) + cmd
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     try:
         proc = subprocess.run(
@@ -145,6 +168,7 @@ def run_case(
         "cpu_time_s": cpu_s,
         "steps": steps,
         "beads": beads,
+        "ranks": ranks,
     }
     rows = [line.split() for line in text.splitlines() if re.match(rf"^\s*{steps}\s", line)]
     if table is not None and rows:
@@ -219,7 +243,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--dump-every", type=int, default=0)
     p.add_argument("--no-charge", action="store_true", help="the case without the fix")
     p.add_argument("--periodic", action="store_true", help="the box periodic in x (no x walls)")
+    p.add_argument("--lattice", action="store_true", help="beads on a lattice (any rank count)")
+    p.add_argument("--ranks", type=int, default=1, help="MPI ranks (mpirun for more than one)")
     args = p.parse_args(argv)
+    if args.ranks < 1:
+        print("run_case: error: --ranks must be >= 1", file=sys.stderr)
+        return 2
     if not args.no_charge and args.table is None:
         print("run_case: error: --table is required (or --no-charge)", file=sys.stderr)
         return 2
@@ -232,6 +261,8 @@ def main(argv: list[str] | None = None) -> int:
             beads=args.beads,
             dump_every=args.dump_every,
             periodic=args.periodic,
+            ranks=args.ranks,
+            lattice=args.lattice,
         )
     except (CaseError, OSError) as exc:
         print(f"run_case: error: {str(exc).splitlines()[0]}", file=sys.stderr)

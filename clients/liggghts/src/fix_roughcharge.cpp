@@ -401,7 +401,7 @@ void FixRoughCharge::build_all() {
 }
 
 void FixRoughCharge::detect(bool charge) {
-  double **x = atom->x, **v = atom->v, *radius = atom->radius;
+  double **x = atom->x, *radius = atom->radius;
   const int nlocal = atom->nlocal, nall = nlocal + atom->nghost;
   record_ = charge;
   // the ghosts' charges are their owners' (of the previous step)
@@ -644,7 +644,7 @@ int FixRoughCharge::unpack_exchange(int i, double *buf) {
 int FixRoughCharge::pack_comm(int n, int *list, double *buf, int, int *) {
   const double *q = property_->vector_atom;
   for (int k = 0; k < n; ++k) buf[k] = q[list[k]];
-  return n;
+  return 1;  // datums per atom (LIGGGHTS' Comm::forward_comm_fix)
 }
 
 void FixRoughCharge::unpack_comm(int n, int first, double *buf) {
