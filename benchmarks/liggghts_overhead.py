@@ -1,0 +1,195 @@
+"""Charging overhead of ``fix roughcharge`` on the LIGGGHTS box case, and rank equality.
+
+One command::
+
+    .venv/bin/python benchmarks/liggghts_overhead.py [--beads 400] [--steps 20000]
+        [--repeats 5] [--ranks 1] [--lattice] [--margin M] [--equality-ranks 1 2 4]
+        [--equality-steps 2000] [--equality-beads 100]
+
+Builds the case's two tables with the CLI (``clients/liggghts/case/roughchargeSpec.json``: PE
+on stainless steel; ``roughchargePairSpec.json``: PE against PE) and exports them as
+``rctable``, then runs ``clients/liggghts/case/in.box`` (liggghts-roughcharge, built by
+``.ci/install-liggghts.sh``) side by side, interleaved, ``--repeats`` times per mode:
+
+- ``none``: the same case without the fix (baseline),
+- ``fix``: with ``fix roughcharge`` on both tables (no contact log: the benchmark measures
+  charging, not text output).
+
+It prints, per mode, the median and the minimum LIGGGHTS loop (wall) time and the median
+CPU time (user + system of the process tree), the overhead of ``fix`` relative to ``none``
+in the same run, and the wall time spent inside the fix's ``post_force`` (its own clock,
+the maximum over ranks, robust against load from other processes) as a share of the loop
+time of the run without the fix; goal <= 5 %.
+
+``--equality-ranks``: a logged run of ``--equality-steps`` steps of the lattice case
+(``--equality-beads`` beads: the same beads on any rank count) on each rank count, compared
+byte for byte with the first (the contact log and the final per-bead charges), and where
+the logs first differ (LIGGGHTS' trajectories part on different rank counts).
+
+Timings on a shared machine are noisy: compare the ratios of one run, not numbers across runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import runpy
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _tables(tmp: Path) -> tuple[Path, Path]:
+    from roughcharge.service.cli import main
+
+    out = []
+    for name in ("roughchargeSpec", "roughchargePairSpec"):
+        spec = ROOT / "clients" / "liggghts" / "case" / f"{name}.json"
+        npz, table = tmp / f"{name}.npz", tmp / f"{name}.rctable"
+        if main(["build-table", str(spec), "-o", str(npz), "--workers", "1", "--quiet"]) != 0:
+            raise SystemExit(f"build-table {spec} failed")
+        if main(["table", "export", str(npz), "--format", "rctable", "-o", str(table)]) != 0:
+            raise SystemExit(f"table export {npz} failed")
+        out.append(table)
+    return out[0], out[1]
+
+
+def _overhead(
+    lig: SimpleNamespace, tables: tuple[Path, Path], tmp: Path, args: argparse.Namespace
+) -> dict[str, Any]:
+    wall, pair = tables
+    runs: dict[str, list[dict[str, Any]]] = {"none": [], "fix": []}
+    for k in range(args.repeats):
+        for mode in ("none", "fix"):
+            runs[mode].append(
+                lig.run_case(
+                    tmp / f"{mode}{k}",
+                    table=wall if mode == "fix" else None,
+                    pair_table=pair if mode == "fix" else None,
+                    steps=args.steps,
+                    beads=args.beads,
+                    impacts=False,
+                    margin_m=args.margin,
+                    ranks=args.ranks,
+                    lattice=args.lattice,
+                )
+            )
+    out: dict[str, Any] = {
+        "beads": args.beads,
+        "steps": args.steps,
+        "ranks": args.ranks,
+        "lattice": args.lattice,
+    }
+    for mode, rs in runs.items():
+        out[mode] = {
+            "loop_s_median": statistics.median(r["loop_time_s"] for r in rs),
+            "loop_s_min": min(r["loop_time_s"] for r in rs),
+            "cpu_s_median": statistics.median(r["cpu_time_s"] for r in rs),
+        }
+    fix = runs["fix"]
+    out["fix"]["fix_time_s_median"] = statistics.median(r["fix_time_s"] for r in fix)
+    out["fix"]["fix_time_s_all"] = [round(r["fix_time_s"], 5) for r in fix]
+    out["fix"]["fix_share_of_loop_pct"] = 100 * statistics.median(
+        r["fix_time_s"] / r["loop_time_s"] for r in fix
+    )
+    out["fix"]["fix_share_of_baseline_loop_pct"] = (
+        100 * out["fix"]["fix_time_s_median"] / out["none"]["loop_s_median"]
+    )
+    out["fix"]["n_wall_impacts"] = fix[0]["n_wall_impacts"]
+    out["fix"]["n_pair_contacts"] = fix[0]["n_pair_contacts"]
+    for key in ("loop_s_median", "loop_s_min", "cpu_s_median"):
+        out[f"overhead_{key}_pct"] = 100 * (out["fix"][key] / out["none"][key] - 1)
+    return out
+
+
+def _equality(
+    lig: SimpleNamespace, tables: tuple[Path, Path], tmp: Path, args: argparse.Namespace
+) -> dict[str, Any]:
+    wall, pair = tables
+    logs, charges, counts = {}, {}, {}
+    for n in args.equality_ranks:
+        r = lig.run_case(
+            tmp / f"eq{n}",
+            table=wall,
+            pair_table=pair,
+            steps=args.equality_steps,
+            beads=args.equality_beads,
+            dump_every=args.equality_steps,
+            ranks=n,
+            lattice=True,
+        )
+        logs[n] = Path(r["impacts_file"]).read_bytes()
+        _, atoms = lig.read_dump(Path(r["dump_file"]))
+        charges[n] = atoms[-1, :, 5].tobytes()
+        counts[n] = (r["n_wall_impacts"], r["n_pair_contacts"])
+    first = args.equality_ranks[0]
+    return {
+        "steps": args.equality_steps,
+        "beads": args.equality_beads,
+        "contacts (wall, pair)": {str(n): counts[n] for n in counts},
+        f"log identical to {first} rank(s)": {str(n): logs[n] == logs[first] for n in logs},
+        "final q identical": {str(n): charges[n] == charges[first] for n in charges},
+        "first difference": {str(n): _first_difference(logs[first], logs[n]) for n in logs},
+    }
+
+
+def _first_difference(a: bytes, b: bytes) -> str:
+    """Where two contact logs first differ: the step, and whether the contact itself (step,
+    IDs, u_n, radii: the trajectory) or only its charges differ; "none" if identical."""
+    for la, lb in zip(a.splitlines(), b.splitlines(), strict=False):
+        if la == lb:
+            continue
+        fa, fb = la.split(), lb.split()
+        kinematic = 7 if fa[0] == b"P" else 6  # kind, step, IDs or wall, u_n, radii
+        what = "trajectory (u_n)" if fa[:kinematic] != fb[:kinematic] else "charge"
+        return f"step {fa[1].decode()}: {what}"
+    return "none" if len(a) == len(b) else "length"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line (module docstring)."""
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    p.add_argument("--beads", type=int, default=400)
+    p.add_argument("--steps", type=int, default=20_000)
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--ranks", type=int, default=1, help="MPI ranks of the overhead runs")
+    p.add_argument("--lattice", action="store_true", help="overhead runs: beads on a lattice")
+    p.add_argument("--margin", type=float, default=None, help="the fix's margin (m)")
+    p.add_argument("--equality-ranks", type=int, nargs="*", default=[1, 2, 4])
+    p.add_argument("--equality-steps", type=int, default=2000)
+    p.add_argument("--equality-beads", type=int, default=100)
+    args = p.parse_args(argv)
+    if args.beads < 1 or args.steps < 1 or args.repeats < 1 or args.ranks < 1:
+        print("liggghts_overhead: error: --beads, --steps, --repeats and --ranks must be >= 1")
+        return 2
+    lig = SimpleNamespace(**runpy.run_path(str(ROOT / "clients" / "liggghts" / "run_case.py")))
+    if not lig.available():
+        print(f"liggghts_overhead: error: {lig.binary()} missing (run .ci/install-liggghts.sh)")
+        return 2
+    with tempfile.TemporaryDirectory(prefix="rc-liggghts-bench-") as d:
+        tmp = Path(d)
+        tables = _tables(tmp)
+        result = {"overhead": _overhead(lig, tables, tmp, args)}
+        if args.equality_ranks:
+            result["rank_equality"] = _equality(lig, tables, tmp, args)
+    print(json.dumps(result, indent=2))
+    o = result["overhead"]
+    print(
+        f"LIGGGHTS box ({o['beads']} beads, {o['steps']} steps, {o['ranks']} rank(s)): "
+        f"loop median {o['none']['loop_s_median']:.3f} s without, "
+        f"{o['fix']['loop_s_median']:.3f} s with fix roughcharge "
+        f"({o['overhead_loop_s_median_pct']:+.1f} %; min {o['overhead_loop_s_min_pct']:+.1f} %, "
+        f"CPU {o['overhead_cpu_s_median_pct']:+.1f} %); in the fix "
+        f"{o['fix']['fix_share_of_baseline_loop_pct']:.1f} % of the loop without it "
+        f"(goal <= 5 %)"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
