@@ -194,7 +194,8 @@ def test_candidate_margins_find_the_contacts_of_the_full_pass(
     """The fix tests each step only the entries within its margin of contact (re-classified
     when an atom moves by half the margin); margin 0 tests every neighbour-list entry each
     step (the full pass). From 0 to 10x the default (1e-4 m), through a margin below the
-    overlaps (entries classified as touching), the impact logs are byte-identical."""
+    overlaps (entries classified as touching), and with ``pairs history`` (pair contacts
+    seen through the pair style's contact flags), the impact logs are byte-identical."""
     logs, summaries = {}, {}
     for margin in (0.0, 2e-6, None, 1e-3):
         out = rc.run_case(
@@ -205,6 +206,11 @@ def test_candidate_margins_find_the_contacts_of_the_full_pass(
     full = logs[0.0]
     assert full.count(b"\nW ") > 80 and full.count(b"\nP ") > 10
     assert all(log == full for log in logs.values())
+    # pairs history: the pair style's own contact flags instead of the margins, same log
+    flags = rc.run_case(
+        tmp_path / "history", table=run["table"], steps=10_000, beads=30, pairs="history"
+    )
+    assert Path(flags["impacts_file"]).read_bytes() == full
     assert logs[None] == Path(run["summary"]["impacts_file"]).read_bytes()
     # margin 0 re-classifies every atom each step; the default far fewer; 1e-3 m (more than
     # the skin, 4e-4 m) none between re-neighbourings
@@ -414,15 +420,17 @@ SHORT_STEPS = 2000
 
 @pytest.fixture(scope="module")
 def mpi_runs(tmp_path_factory: pytest.TempPathFactory, tables: tuple[Path, Path]) -> dict[int, Any]:
-    """The lattice case (the same beads on any rank count), both tables, on 1 and 2 ranks:
-    a short run (before the trajectories part) and a long one (past it)."""
+    """The lattice case (the same beads on any rank count), both tables: a short run (before
+    the trajectories part) on 1, 2 and 4 ranks and a long one (past it) on 1 and 2."""
     _skip_without_mpirun()
     d = tmp_path_factory.mktemp("liggghts-mpi")
     wall, pair = tables
     out: dict[int, Any] = {}
-    for n in (1, 2):
+    for n in (1, 2, 4):
         runs = {}
         for name, steps in (("short", SHORT_STEPS), ("long", 10_000)):
+            if n == 4 and name == "long":
+                continue
             summary = rc.run_case(
                 d / f"{name}{n}",
                 table=wall,
@@ -445,14 +453,16 @@ def mpi_runs(tmp_path_factory: pytest.TempPathFactory, tables: tuple[Path, Path]
 
 
 def test_short_mpi_run_gives_the_serial_log_and_charges(mpi_runs: dict[int, Any]) -> None:
-    """Before the trajectories part, 1 and 2 ranks write the same contact log byte for byte
-    (rank 0 writes each step's lines sorted) and end with the same per-bead charges."""
-    one, two = mpi_runs[1]["short"], mpi_runs[2]["short"]
+    """Before the trajectories part, 1, 2 and 4 ranks write the same contact log byte for
+    byte (rank 0 writes each step's lines sorted) and end with the same per-bead charges."""
+    one = mpi_runs[1]["short"]
     assert one["log_bytes"].count(b"\nW ") > 50 and one["log_bytes"].count(b"\nP ") > 50
-    assert two["log_bytes"] == one["log_bytes"]
-    assert two["final"].tobytes() == one["final"].tobytes()
-    for key in ("n_wall_impacts", "n_pair_contacts", "n_not_charged"):
-        assert two["summary"][key] == one["summary"][key]
+    for n in (2, 4):
+        other = mpi_runs[n]["short"]
+        assert other["log_bytes"] == one["log_bytes"], n
+        assert other["final"].tobytes() == one["final"].tobytes(), n
+        for key in ("n_wall_impacts", "n_pair_contacts", "n_not_charged"):
+            assert other["summary"][key] == one["summary"][key], (n, key)
 
 
 def test_mpi_contact_log_replays_to_its_charges(

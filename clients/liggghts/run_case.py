@@ -103,6 +103,7 @@ def run_case(
     periodic: bool = False,
     ranks: int = 1,
     lattice: bool = False,
+    pairs: str | None = None,
     timeout_s: float = 600.0,
 ) -> dict[str, Any]:
     """Run the case in ``workdir`` (replaced); ``table=None`` runs it without the fix.
@@ -117,6 +118,8 @@ def run_case(
     ``lattice``: the beads created on a lattice, each with its own velocity (the same beads
     on any number of ranks; at most 432) instead of ``fix insert/pack`` (whose positions
     depend on the number of ranks).
+    ``pairs``: the fix's ``pairs`` keyword (``"history"``: pair contacts through the pair
+    style's contact flags; ``"margin"``; ``None``: its default, margin).
 
     Returns LIGGGHTS' loop (wall) time and the process's CPU time (user + system, s), the
     last thermo values (with the fix: ``fix_time_s``, the wall-clock time spent in its
@@ -134,7 +137,10 @@ def run_case(
         "table": str(table.resolve()) if table else "none",
         "pair": str(pair_table.resolve()) if pair_table else "none",
         "charge": "1" if table else "0",
-        "rcopts": "" if margin_m is None else f"margin {margin_m!r}",
+        "rcopts": " ".join(
+            ([] if margin_m is None else [f"margin {margin_m!r}"])
+            + ([] if pairs is None else [f"pairs {pairs}"])
+        ),
         "impacts": str(log) if impacts else "none",
         "dumpevery": str(dump_every),
         "steps": str(steps),

@@ -32,7 +32,7 @@ using namespace FixConst;
 FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
     : Fix(lmp, narg, arg), table_(NULL), pair_table_(NULL), property_(NULL), log_(NULL),
       built_ncalls_(-1), built_nlocal_(-1), built_nall_(-1), built_(false), need_build_(true), record_(false), record_log_(false), margin_(-1),
-      margin_used_(0), hist_(NULL), maxcontacts_(16), width_(0), ghosts_(false), n_wall_(0),
+      margin_used_(0), hist_(NULL), use_flags_(false), maxcontacts_(16), width_(0), ghosts_(false), n_wall_(0),
       n_pair_(0), n_skipped_(0), wall_charge_(0), n_refresh_(0), n_builds_(0), time_s_(0) {
   std::string log_path;
   for (int k = 3; k < narg; ++k) {
@@ -49,6 +49,11 @@ FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
       margin_ = strtod(arg[++k], &end);
       if (end == arg[k] || *end != '\0' || !(margin_ >= 0))
         error->fix_error(FLERR, this, "margin: expected a length >= 0 (m)");
+    } else if (strcmp(arg[k], "pairs") == 0 && k + 1 < narg) {
+      ++k;
+      if (strcmp(arg[k], "history") != 0 && strcmp(arg[k], "margin") != 0)
+        error->fix_error(FLERR, this, "pairs: expected history or margin");
+      use_flags_ = strcmp(arg[k], "history") == 0;
     } else if (strcmp(arg[k], "maxcontacts") == 0 && k + 1 < narg) {
       char *end = NULL;
       const long n = strtol(arg[++k], &end, 10);
@@ -58,12 +63,13 @@ FixRoughCharge::FixRoughCharge(LAMMPS *lmp, int narg, char **arg)
     } else if (strcmp(arg[k], "wall") == 0 && k + 1 < narg) {
       while (k + 1 < narg && strcmp(arg[k + 1], "table") && strcmp(arg[k + 1], "property") &&
              strcmp(arg[k + 1], "log") && strcmp(arg[k + 1], "pair") &&
-             strcmp(arg[k + 1], "margin") && strcmp(arg[k + 1], "maxcontacts"))
+             strcmp(arg[k + 1], "margin") && strcmp(arg[k + 1], "maxcontacts") &&
+             strcmp(arg[k + 1], "pairs"))
         wall_ids_.push_back(arg[++k]);
     } else {
       error->fix_error(FLERR, this,
                        "expected: table FILE property NAME wall WFIX... [pair FILE] [log FILE] [margin M] "
-                       "[maxcontacts N]");
+                       "[maxcontacts N] [pairs history|margin]");
     }
   }
   if (table_path_.empty()) error->fix_error(FLERR, this, "keyword table FILE.rctable is required");
@@ -340,13 +346,22 @@ void FixRoughCharge::build_all() {
   // (equal tags) is no contact. The pair's positions, velocities, radii and charges are
   // the entry's (a ghost's are its owner's bits, the position shifted for an image).
   const bool both_ways = force->newton_pair == 0;
+  list_entry_.clear();  // per entry of the list, in its order: the pair's entry or -1
+  // (the pair's lists are set after init(), so checked here)
+  if (use_flags_ && list != NULL && force->pair->listgranhistory == NULL)
+    error->all(FLERR, "fix roughcharge: pairs history: the pair style keeps no contact "
+                      "history (use a model with tangential history, or pairs margin)");
   if (list != NULL) {
     for (int ii = 0; ii < list->inum; ++ii) {
       const int i = list->ilist[ii];
-      if (!(mask[i] & groupbit)) continue;
       const int *jlist = list->firstneigh[i];
+      if (!(mask[i] & groupbit)) {
+        list_entry_.insert(list_entry_.end(), (size_t)list->numneigh[i], -1);
+        continue;
+      }
       for (int jj = 0; jj < list->numneigh[i]; ++jj) {
         const int j = jlist[jj] & NEIGHMASK;
+        list_entry_.push_back(-1);
         if (!(mask[j] & groupbit)) continue;
         int oi = i, oj = j;
         if (j >= nlocal || i >= nlocal) {
@@ -357,6 +372,7 @@ void FixRoughCharge::build_all() {
           oj = local_owner(j);
           if (oi >= 0 && oj >= 0 && both_ways && tag[i] > tag[j]) continue;
         }
+        list_entry_.back() = (int)pairs_.size();
         const bool i_low = tag[i] < tag[j];
         const int a = i_low ? i : j, b = i_low ? j : i;
         const int oa = i_low ? oi : oj, ob = i_low ? oj : oi;
@@ -391,7 +407,11 @@ void FixRoughCharge::build_all() {
   pair_cands_.clear();
   wall_cands_.clear();
   for (size_t e = 0; e < wall_entries_.size(); ++e) classify_wall((int)e);
-  for (size_t e = 0; e < pairs_.size(); ++e) classify_pair((int)e);
+  if (!use_flags_)  // pairs history: every entry is seen through the list's flags
+    for (size_t e = 0; e < pairs_.size(); ++e) classify_pair((int)e);
+  list_state_.assign(list_entry_.size(), 0);
+  for (size_t e = 0; e < list_entry_.size(); ++e)
+    if (list_entry_[e] >= 0) list_state_[e] = pairs_[list_entry_[e]].state;
 
   built_ncalls_ = neighbor->ncalls;
   built_nlocal_ = nlocal;
@@ -432,7 +452,8 @@ void FixRoughCharge::detect(bool charge) {
     for (int k = 0; k < n_moved; ++k) refresh(moved[k]);
     for (int k = 0; k < n_moved; ++k) {
       const int i = moved[k];
-      for (int m = pair_start_[i]; m < pair_start_[i + 1]; ++m) classify_pair(pair_of_[m]);
+      if (!use_flags_)
+        for (int m = pair_start_[i]; m < pair_start_[i + 1]; ++m) classify_pair(pair_of_[m]);
       for (int m = wall_start_[i]; m < wall_start_[i + 1]; ++m) classify_wall(wall_of_[m]);
     }
   }
@@ -466,10 +487,53 @@ void FixRoughCharge::detect(bool charge) {
     pc[k].touching = now;
   }
   new_pairs_.insert(new_pairs_.end(), found, found + n_found);
+  if (use_flags_) detect_pairs_by_flags(record);
 
   if (charge) charge_new_contacts();
   new_walls_.clear();
   new_pairs_.clear();
+}
+
+/* pairs history: the granular pair style's own contact flags. Pair gran sets an entry's flag
+   in its force loop of this step when the pair overlaps (|x_i - x_j|^2 < (r_i + r_j)^2,
+   the same operands as the test below) and clears it only when LIGGGHTS re-neighbours,
+   so an entry without the flag does not touch now: only flagged entries and those that
+   touched at the previous step are looked at (the walk reads one int per entry of the
+   list; the overlap test is made for the flagged ones). The contacts found are those of
+   the full pass. */
+void FixRoughCharge::detect_pairs_by_flags(int record) {
+  NeighList *list = force->pair->list;
+  if (list == NULL || pairs_.empty()) return;
+  int **first_flag = force->pair->listgranhistory->firstneigh;
+  const double *xs = atom->x[0];
+  const double *radius = atom->radius;
+  const int *le = list_entry_.data();
+  int *st = list_state_.data();  // per list entry: touching at the previous step
+  PairEntry *pe = pairs_.data();
+  size_t e = 0;
+  for (int ii = 0; ii < list->inum; ++ii) {
+    const int i = list->ilist[ii];
+    const int n = list->numneigh[i];
+    const int *flag = first_flag[i];
+    int *sti = st + e;
+    for (int jj = 0; jj < n; ++jj) {
+      if (!(flag[jj] | sti[jj])) continue;  // apart now and at the previous step: most entries
+      const int k = le[e + jj];
+      if (k < 0) continue;
+      PairEntry &p = pe[k];
+      int now = 0;
+      if (flag[jj]) {
+        const double *xa = xs + 3 * (size_t)p.a, *xb = xs + 3 * (size_t)p.b;
+        const double dx = xa[0] - xb[0], dy = xa[1] - xb[1], dz = xa[2] - xb[2];
+        const double radsum = radius[p.a] + radius[p.b];
+        now = dx * dx + dy * dy + dz * dz < radsum * radsum;
+      }
+      if (now && !p.state && record) new_pairs_.push_back(k);
+      p.state = now;
+      sti[jj] = now;
+    }
+    e += (size_t)n;
+  }
 }
 
 void FixRoughCharge::charge_new_contacts() {

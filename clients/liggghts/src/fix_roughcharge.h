@@ -118,6 +118,7 @@ class FixRoughCharge : public Fix {
   void classify_pair(int e);
   void classify_wall(int e);
   void charge_new_contacts();
+  void detect_pairs_by_flags(int record);
   int local_owner(int i);
   void save_history();
   bool has_partner(int i, int t) const;
@@ -172,6 +173,8 @@ class FixRoughCharge : public Fix {
   // exchange): [0] the bits of the walls touched, [1] the number of touching partners,
   // [2, 2 + maxcontacts) their tags
   double **hist_;
+  bool use_flags_;  // keyword pairs: history (the pair style's contact flags) or margin
+  std::vector<int> list_entry_, list_state_;
   int maxcontacts_, width_;
   bool ghosts_;  // ghost atoms may exist (MPI or periodic): forward-communicate the charges
   struct Change {
