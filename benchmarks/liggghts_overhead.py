@@ -3,7 +3,8 @@
 One command::
 
     .venv/bin/python benchmarks/liggghts_overhead.py [--beads 400] [--steps 20000]
-        [--repeats 5] [--ranks 1] [--lattice] [--margin M] [--equality-ranks 1 2 4]
+        [--repeats 5] [--ranks 1] [--lattice] [--margin M] [--pairs margin|history]
+        [--equality-ranks 1 2 4]
         [--equality-steps 2000] [--equality-beads 100]
 
 Builds the case's two tables with the CLI (``clients/liggghts/case/roughchargeSpec.json``: PE
@@ -75,6 +76,7 @@ def _overhead(
                     beads=args.beads,
                     impacts=False,
                     margin_m=args.margin,
+                    pairs=args.pairs,
                     ranks=args.ranks,
                     lattice=args.lattice,
                 )
@@ -84,6 +86,7 @@ def _overhead(
         "steps": args.steps,
         "ranks": args.ranks,
         "lattice": args.lattice,
+        "pairs": args.pairs or "margin",
     }
     for mode, rs in runs.items():
         out[mode] = {
@@ -160,6 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ranks", type=int, default=1, help="MPI ranks of the overhead runs")
     p.add_argument("--lattice", action="store_true", help="overhead runs: beads on a lattice")
     p.add_argument("--margin", type=float, default=None, help="the fix's margin (m)")
+    p.add_argument("--pairs", choices=("margin", "history"), default=None, help="the fix's pairs")
     p.add_argument("--equality-ranks", type=int, nargs="*", default=[1, 2, 4])
     p.add_argument("--equality-steps", type=int, default=2000)
     p.add_argument("--equality-beads", type=int, default=100)
@@ -180,7 +184,8 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps(result, indent=2))
     o = result["overhead"]
     print(
-        f"LIGGGHTS box ({o['beads']} beads, {o['steps']} steps, {o['ranks']} rank(s)): "
+        f"LIGGGHTS box ({o['beads']} beads, {o['steps']} steps, {o['ranks']} rank(s), "
+        f"pairs {o['pairs']}): "
         f"loop median {o['none']['loop_s_median']:.3f} s without, "
         f"{o['fix']['loop_s_median']:.3f} s with fix roughcharge "
         f"({o['overhead_loop_s_median_pct']:+.1f} %; min {o['overhead_loop_s_min_pct']:+.1f} %, "

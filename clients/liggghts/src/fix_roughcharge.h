@@ -2,7 +2,8 @@
    roughcharge LIGGGHTS client: triboelectric charging at impacts.
 
    fix ID group roughcharge table FILE.rctable property NAME wall WFIX [WFIX ...] &
-       [pair PP.rctable|none] [log FILE|none] [margin M] [maxcontacts N]
+       [pair PP.rctable|none] [log FILE|none] [margin M] [maxcontacts N] &
+       [pairs margin|history]
 
    Each time step (post_force: positions of the new step, forces computed but
    velocities not yet changed by them, i.e. the half-step velocity before the
@@ -18,7 +19,16 @@
    contacts of a test of every neighbour-list entry (see "Finding the new
    contacts" in the .cpp); margin M (m, default a quarter of the neighbour
    skin; 0: test every entry each step) trades fewer tests for more
-   re-classification;
+   re-classification; `pairs history` finds the pair contacts instead through the
+   granular pair style's own contact flags (its history list, as fix
+   heat/gran/conduction reads them: the flag is set in the pair's force loop when the
+   pair overlaps and cleared only at re-neighbouring, so an entry without it does not
+   touch; flagged entries get the overlap test): the same contacts (byte-identical
+   logs), at about the same cost in the box case; needs a pair model with contact
+   history (tangential history). LIGGGHTS 3.8 has no per-contact callback from the
+   pair style's force loop to a fix (its `cpl` interface runs only inside the second
+   pair pass of compute pair/gran/local), so either way the fix looks at the pairs
+   itself;
    takes the pre-contact normal velocity u_n (approach speed, m/s) and charges
    through the roughcharge C evaluator (clients/c, the same numbers as
    roughcharge.core.interpolation.charge_collisions):
