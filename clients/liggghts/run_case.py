@@ -8,15 +8,17 @@ evaluator of ``clients/c`` on an ``rctable`` file (``roughcharge table export TA
 
     python3 clients/liggghts/run_case.py --table T.rctable --workdir RUN [--steps N]
         [--beads N] [--dump-every N] [--no-charge] [--pair-table PP.rctable] [--periodic]
-        [--ranks N]
+        [--ranks N] [--lattice]
 
 With ``--pair-table`` (a particle–particle ``rctable``, e.g. ``case/roughchargePairSpec.json``:
 PE against PE) bead–bead contacts are charged too; without it they exchange nothing.
 
 Prints one JSON object: CPU (loop) time, impacts charged, charges. Needs
 ``clients/liggghts/build/liggghts-roughcharge`` (``.ci/install-liggghts.sh``) or
-``$ROUGHCHARGE_LIGGGHTS``; ``--ranks N > 1`` runs it under ``mpirun``. The module is also the test helper of ``tests/test_liggghts.py``
-(:func:`run_case`, :func:`read_impacts`, :func:`read_dump`).
+``$ROUGHCHARGE_LIGGGHTS``; ``--ranks N > 1`` runs it under ``mpirun``, ``--lattice`` places the
+beads on a lattice (the same beads on any number of ranks). The module is also the test
+helper of ``tests/test_liggghts.py`` (:func:`run_case`, :func:`read_impacts`,
+:func:`read_dump`).
 """
 
 from __future__ import annotations
