@@ -499,3 +499,16 @@ def test_long_mpi_run_charges_agree_statistically(mpi_runs: dict[int, Any]) -> N
     assert test.pvalue >= 0.01, test
     n1, n2 = one["summary"]["n_wall_impacts"], two["summary"]["n_wall_impacts"]
     assert abs(n1 - n2) <= 0.1 * n1
+
+
+def test_clear_errors(tables: tuple[Path, Path], tmp_path: Path) -> None:
+    """A table of the wrong collision kind stops LIGGGHTS with a one-line error naming it
+    (not a crash), on one and on two ranks."""
+    wall, pair = tables
+    with pytest.raises(rc.CaseError, match="not a particle-wall table"):
+        rc.run_case(tmp_path / "kind", table=pair, steps=10, beads=5)
+    with pytest.raises(rc.CaseError, match="pair: not a particle-particle table"):
+        rc.run_case(tmp_path / "pairkind", table=wall, pair_table=wall, steps=10, beads=5)
+    _skip_without_mpirun()
+    with pytest.raises(rc.CaseError, match="not a particle-wall table"):
+        rc.run_case(tmp_path / "kind2", table=pair, steps=10, beads=5, ranks=2, lattice=True)
