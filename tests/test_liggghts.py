@@ -412,10 +412,13 @@ def test_periodic_contacts_are_charged_once(periodic_run: dict[str, Any]) -> Non
 
 # MPI. LIGGGHTS sums forces in another order on another number of ranks, so trajectories part
 # after a while (100 beads on the lattice: the first contact whose u_n differs is at step
-# ~2600 on 2 ranks, ~2450 on 4); before that every contact and charge is the same to the
-# bit, after it the charges agree in distribution.
+# 2600 on 2 ranks, 2458 on 4); before that every contact and charge is the same to the bit.
+# The long runs (200 beads, restitution 0.95 so that they keep bouncing, 4·10⁴ steps; first
+# difference at step 1567) end with genuinely different trajectories, and their charges
+# agree in distribution.
 MPI_BEADS = 100
 SHORT_STEPS = 2000
+LONG = {"beads": 200, "steps": 40_000, "restitution": 0.95}
 
 
 @pytest.fixture(scope="module")
@@ -426,20 +429,23 @@ def mpi_runs(tmp_path_factory: pytest.TempPathFactory, tables: tuple[Path, Path]
     d = tmp_path_factory.mktemp("liggghts-mpi")
     wall, pair = tables
     out: dict[int, Any] = {}
+    cases: dict[str, dict[str, Any]] = {
+        "short": {"beads": MPI_BEADS, "steps": SHORT_STEPS},
+        "long": LONG,
+    }
     for n in (1, 2, 4):
         runs = {}
-        for name, steps in (("short", SHORT_STEPS), ("long", 10_000)):
+        for name, case in cases.items():
             if n == 4 and name == "long":
                 continue
             summary = rc.run_case(
                 d / f"{name}{n}",
                 table=wall,
                 pair_table=pair,
-                steps=steps,
-                beads=MPI_BEADS,
-                dump_every=steps,
+                dump_every=case["steps"],
                 ranks=n,
                 lattice=True,
+                **case,
             )
             _, atoms = rc.read_dump(Path(summary["dump_file"]))
             runs[name] = {
@@ -484,21 +490,24 @@ def test_mpi_contact_log_replays_to_its_charges(
         assert abs(s["particle_charge_C"] + s["wall_charge_C"]) <= 1e-12 * abs(total)
     lines = {n: mpi_runs[n]["long"]["log_bytes"].splitlines() for n in (1, 2)}
     first = next(k for k, (a, b) in enumerate(zip(lines[1], lines[2], strict=False)) if a != b)
-    assert first > 500  # the short run's contacts and more are identical
+    assert first > 400  # the first steps' contacts are identical
     assert lines[1][:first] == lines[2][:first]
 
 
 def test_long_mpi_run_charges_agree_statistically(mpi_runs: dict[int, Any]) -> None:
-    """Past the parting (10⁴ steps), the per-bead final charges of 1 and 2 ranks come from
-    one distribution: two-sample Kolmogorov–Smirnov test, p ≥ 0.01 (asymptotic)."""
+    """Past the parting (4·10⁴ steps, most beads end millimetres apart on 1 and 2 ranks), the
+    per-bead final charges of 1 and 2 ranks come from one distribution: two-sample
+    Kolmogorov–Smirnov test, p ≥ 0.01 (asymptotic); the contact counts agree to 10 %."""
     one, two = (mpi_runs[n]["long"] for n in (1, 2))
-    assert one["log_bytes"] != two["log_bytes"]  # the trajectories did part
+    apart = np.abs(one["final"][:, 1:4] - two["final"][:, 1:4]).max(axis=1)
+    assert np.count_nonzero(apart > 1e-4) >= LONG["beads"] // 2  # the trajectories did part
     a, b = one["final"][:, 5], two["final"][:, 5]
-    assert np.all(a < 0) or np.mean(a) < 0
+    assert np.count_nonzero(np.abs(a - b) > 1e-3 * np.abs(a).max()) >= LONG["beads"] // 2
     test = ks_2samp(a, b, method="asymp")
     assert test.pvalue >= 0.01, test
-    n1, n2 = one["summary"]["n_wall_impacts"], two["summary"]["n_wall_impacts"]
-    assert abs(n1 - n2) <= 0.1 * n1
+    for key in ("n_wall_impacts", "n_pair_contacts"):
+        n1, n2 = one["summary"][key], two["summary"][key]
+        assert abs(n1 - n2) <= 0.1 * n1, key
 
 
 def test_clear_errors(tables: tuple[Path, Path], tmp_path: Path) -> None:

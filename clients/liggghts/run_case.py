@@ -106,6 +106,7 @@ def run_case(
     ranks: int = 1,
     lattice: bool = False,
     pairs: str | None = None,
+    restitution: float = 0.8,
     timeout_s: float = 600.0,
 ) -> dict[str, Any]:
     """Run the case in ``workdir`` (replaced); ``table=None`` runs it without the fix.
@@ -122,6 +123,7 @@ def run_case(
     depend on the number of ranks).
     ``pairs``: the fix's ``pairs`` keyword (``"history"``: pair contacts through the pair
     style's contact flags; ``"margin"``; ``None``: its default, margin).
+    ``restitution``: the beads' coefficient of restitution (bead–bead and bead–wall).
 
     Returns LIGGGHTS' loop (wall) time and the process's CPU time (user + system, s), the
     last thermo values (with the fix: ``fix_time_s``, the wall-clock time spent in its
@@ -150,6 +152,7 @@ def run_case(
         "out": str(workdir),
         "periodic": "1" if periodic else "0",
         "lattice": "1" if lattice else "0",
+        "restitution": repr(float(restitution)),
     }
     cmd = [str(binary()), "-in", "in.box", "-log", "log.liggghts"]  # "-screen none" crashes dump
     for key, value in variables.items():
