@@ -463,7 +463,7 @@ void FixRoughCharge::detect(bool charge) {
   const int record = charge ? 1 : 0;
   const size_t nw = wall_cands_.size(), np = pair_cands_.size();
   if (found_.size() < std::max(nw, np)) found_.resize(std::max(nw, np));
-  int *found = found_.data();
+  int *__restrict found = found_.data();
   size_t n_found = 0;
   WallCand *wc = wall_cands_.data();
   for (size_t k = 0; k < nw; ++k) {
@@ -475,8 +475,8 @@ void FixRoughCharge::detect(bool charge) {
   }
   new_walls_.insert(new_walls_.end(), found, found + n_found);
   n_found = 0;
-  const double *xs = np ? x[0] : NULL;
-  PairCand *pc = pair_cands_.data();
+  const double *__restrict xs = np ? x[0] : NULL;
+  PairCand *__restrict pc = pair_cands_.data();
   for (size_t k = 0; k < np; ++k) {
     const double *xa = xs + 3 * pc[k].a, *xb = xs + 3 * pc[k].b;
     const double dx = xa[0] - xb[0], dy = xa[1] - xb[1], dz = xa[2] - xb[2];
