@@ -236,11 +236,12 @@ void FixRoughCharge::post_force(int) {
    the overlap tests themselves: the full pass. An entry's
    state at the previous step is kept (a candidate's in it, the others' by their class); a
    contact is new when an entry that did not touch then touches now, whether the candidates'
-   test or a new class says so. All entries are built again (x0 = x, the states carried over
-   by tag) when LIGGGHTS has re-neighboured, the atom counts or a radius changed, and at the
-   start of each run. The new contacts are charged in the order of the neighbour lists
-   (walls first), as the full pass did: the tests, the contacts found and the logged values
-   are those of the full pass. */
+   test or a new class says so. All entries are built again (x0 = x, the states of the
+   previous step taken from the per-atom arrays, which are written from the entries before
+   each exchange and migrate with the atoms) when LIGGGHTS has re-neighboured, the atom
+   counts or a radius changed, and at the start of each run. The new contacts are charged
+   by the same-step rule (see the header): the tests, the contacts found and the logged
+   values are those of the full pass. */
 
 namespace {
 
