@@ -195,7 +195,8 @@ def test_candidate_margins_find_the_contacts_of_the_full_pass(
     when an atom moves by half the margin); margin 0 tests every neighbour-list entry each
     step (the full pass). From 0 to 10x the default (1e-4 m), through a margin below the
     overlaps (entries classified as touching), and with ``pairs history`` (pair contacts
-    seen through the pair style's contact flags), the impact logs are byte-identical."""
+    seen through the pair style's contact flags), the impact logs are byte-identical; with
+    ``pairs history`` the positions and radii are the same bits as without the fix."""
     logs, summaries = {}, {}
     for margin in (0.0, 2e-6, None, 1e-3):
         out = rc.run_case(
@@ -206,11 +207,22 @@ def test_candidate_margins_find_the_contacts_of_the_full_pass(
     full = logs[0.0]
     assert full.count(b"\nW ") > 80 and full.count(b"\nP ") > 10
     assert all(log == full for log in logs.values())
-    # pairs history: the pair style's own contact flags instead of the margins, same log
+    # pairs history: the pair style's own contact flags instead of the margins, same log;
+    # the fix clears the flags' normal bit after reading it, and the trajectory is the same
+    # bits as without the fix
     flags = rc.run_case(
-        tmp_path / "history", table=run["table"], steps=10_000, beads=30, pairs="history"
+        tmp_path / "history",
+        table=run["table"],
+        steps=10_000,
+        beads=30,
+        pairs="history",
+        dump_every=500,
     )
     assert Path(flags["impacts_file"]).read_bytes() == full
+    bare = rc.run_case(tmp_path / "bare", table=None, steps=10_000, beads=30, dump_every=500)
+    with_fix = rc.read_dump(Path(flags["dump_file"]))[1][:, :, :5]
+    without = rc.read_dump(Path(bare["dump_file"]))[1][:, :, :5]
+    assert with_fix.shape[0] >= 20 and with_fix.tobytes() == without.tobytes()
     assert logs[None] == Path(run["summary"]["impacts_file"]).read_bytes()
     # margin 0 re-classifies every atom each step; the default far fewer; 1e-3 m (more than
     # the skin, 4e-4 m) none between re-neighbourings
@@ -458,9 +470,12 @@ def mpi_runs(tmp_path_factory: pytest.TempPathFactory, tables: tuple[Path, Path]
     return out
 
 
-def test_short_mpi_run_gives_the_serial_log_and_charges(mpi_runs: dict[int, Any]) -> None:
+def test_short_mpi_run_gives_the_serial_log_and_charges(
+    mpi_runs: dict[int, Any], tables: tuple[Path, Path], tmp_path: Path
+) -> None:
     """Before the trajectories part, 1, 2 and 4 ranks write the same contact log byte for
-    byte (rank 0 writes each step's lines sorted) and end with the same per-bead charges."""
+    byte (rank 0 writes each step's lines sorted) and end with the same per-bead charges;
+    so does 2 ranks with ``pairs history``."""
     one = mpi_runs[1]["short"]
     assert one["log_bytes"].count(b"\nW ") > 50 and one["log_bytes"].count(b"\nP ") > 50
     for n in (2, 4):
@@ -469,6 +484,18 @@ def test_short_mpi_run_gives_the_serial_log_and_charges(mpi_runs: dict[int, Any]
         assert other["final"].tobytes() == one["final"].tobytes(), n
         for key in ("n_wall_impacts", "n_pair_contacts", "n_not_charged"):
             assert other["summary"][key] == one["summary"][key], (n, key)
+    wall, pair = tables
+    flags = rc.run_case(
+        tmp_path / "history2",
+        table=wall,
+        pair_table=pair,
+        steps=SHORT_STEPS,
+        beads=MPI_BEADS,
+        ranks=2,
+        lattice=True,
+        pairs="history",
+    )
+    assert Path(flags["impacts_file"]).read_bytes() == one["log_bytes"]
 
 
 def test_mpi_contact_log_replays_to_its_charges(

@@ -4,6 +4,7 @@
 
 #include "atom.h"
 #include "comm.h"
+#include "contact_model_constants.h"
 #include "error.h"
 #include "fix_property_atom.h"
 #include "domain.h"
@@ -495,16 +496,27 @@ void FixRoughCharge::detect(bool charge) {
   new_pairs_.clear();
 }
 
-/* pairs history: the granular pair style's own contact flags. Pair gran sets an entry's flag
-   in its force loop of this step when the pair overlaps (|x_i - x_j|^2 < (r_i + r_j)^2,
-   the same operands as the test below) and clears it only when LIGGGHTS re-neighbours,
-   so an entry without the flag does not touch now: only flagged entries and those that
-   touched at the previous step are looked at (the walk reads one int per entry of the
-   list; the overlap test is made for the flagged ones). The contacts found are those of
-   the full pass. */
+/* pairs history: the granular pair style's own contact flags (its history list, as fix
+   heat/gran/conduction reads them). In its force loop of each step pair gran sets an
+   entry's CONTACT_NORMAL_MODEL and CONTACT_TANGENTIAL_MODEL bits (contact_model_constants.h;
+   the latter with tangential history) exactly when the pair overlaps (rsq < (r_i + r_j)^2, the same
+   operands as the fix's own test), and clears them only when LIGGGHTS re-neighbours. So an
+   entry without flags does not touch now; and where the tangential bit is set, the fix
+   clears the normal bit after reading it, so that at the next step the normal bit says
+   whether the pair style found the pair overlapping at that step: no geometry. The value
+   stays non-zero (the tangential bit), which is all that LIGGGHTS itself reads of it (fix
+   contact/history at each exchange, compute contact/atom, fix heat/gran/conduction); the
+   flag's meaning for the pair style is unchanged (tests/test_liggghts.py checks that the
+   trajectory is the same bits with and without the fix). Entries without the tangential
+   bit, or with a contact distance factor above 1 (then the normal model also sets the bit
+   for pairs that are close but apart), get the overlap test. The contacts found are those
+   of the full pass. */
 void FixRoughCharge::detect_pairs_by_flags(int record) {
   NeighList *list = force->pair->list;
   if (list == NULL || pairs_.empty()) return;
+  const int NORMAL = LIGGGHTS::ContactModels::CONTACT_NORMAL_MODEL;
+  const int TANGENTIAL = LIGGGHTS::ContactModels::CONTACT_TANGENTIAL_MODEL;
+  const bool bits = neighbor->contactDistanceFactor == 1.0;
   int **first_flag = force->pair->listgranhistory->firstneigh;
   const double *xs = atom->x[0];
   const double *radius = atom->radius;
@@ -515,15 +527,19 @@ void FixRoughCharge::detect_pairs_by_flags(int record) {
   for (int ii = 0; ii < list->inum; ++ii) {
     const int i = list->ilist[ii];
     const int n = list->numneigh[i];
-    const int *flag = first_flag[i];
+    int *flag = first_flag[i];
     int *sti = st + e;
     for (int jj = 0; jj < n; ++jj) {
-      if (!(flag[jj] | sti[jj])) continue;  // apart now and at the previous step: most entries
+      const int f = flag[jj];
+      if (!(f | sti[jj])) continue;  // apart now and at the previous step: most entries
       const int k = le[e + jj];
       if (k < 0) continue;
-      PairEntry &p = pe[k];
       int now = 0;
-      if (flag[jj]) {
+      PairEntry &p = pe[k];
+      if (bits && (f & TANGENTIAL)) {
+        now = f & NORMAL;
+        flag[jj] = f & ~NORMAL;
+      } else if (f) {
         const double *xa = xs + 3 * (size_t)p.a, *xb = xs + 3 * (size_t)p.b;
         const double dx = xa[0] - xb[0], dy = xa[1] - xb[1], dz = xa[2] - xb[2];
         const double radsum = radius[p.a] + radius[p.b];
