@@ -21,14 +21,16 @@
    skin; 0: test every entry each step) trades fewer tests for more
    re-classification; `pairs history` finds the pair contacts instead through the
    granular pair style's own contact flags (its history list, as fix
-   heat/gran/conduction reads them: the flag is set in the pair's force loop when the
-   pair overlaps and cleared only at re-neighbouring, so an entry without it does not
-   touch; flagged entries get the overlap test): the same contacts (byte-identical
-   logs), at about the same cost in the box case; needs a pair model with contact
-   history (tangential history). LIGGGHTS 3.8 has no per-contact callback from the
-   pair style's force loop to a fix (its `cpl` interface runs only inside the second
-   pair pass of compute pair/gran/local), so either way the fix looks at the pairs
-   itself;
+   heat/gran/conduction reads them): pair gran sets an entry's normal and tangential
+   bits in its force loop when the pair overlaps and clears them only at
+   re-neighbouring; the fix reads the normal bit and clears it (the tangential bit keeps
+   the flag non-zero, all LIGGGHTS reads of it), so at the next step it says whether the
+   pair style found the pair touching: no geometry (see detect_pairs_by_flags in the
+   .cpp). The same contacts (byte-identical logs) and the same trajectory as without the
+   fix; needs a pair model with tangential history. LIGGGHTS 3.8 has no per-contact
+   callback from the pair style's force loop to a fix (its `cpl` interface runs only
+   inside the second pair pass of compute pair/gran/local), so the fix still walks the
+   flags of the neighbour list once a step;
    takes the pre-contact normal velocity u_n (approach speed, m/s) and charges
    through the roughcharge C evaluator (clients/c, the same numbers as
    roughcharge.core.interpolation.charge_collisions):
