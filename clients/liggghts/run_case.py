@@ -161,8 +161,15 @@ def run_case(
         cmd = mpirun_prefix(ranks) + cmd
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     try:
+        # errors="replace": LIGGGHTS' fix_error may print stray bytes after its message
         proc = subprocess.run(
-            cmd, cwd=workdir, capture_output=True, text=True, timeout=timeout_s, check=False
+            cmd,
+            cwd=workdir,
+            capture_output=True,
+            text=True,
+            errors="replace",
+            timeout=timeout_s,
+            check=False,
         )
     except subprocess.TimeoutExpired as exc:
         raise CaseError(f"liggghts-roughcharge ran longer than {timeout_s} s") from exc
