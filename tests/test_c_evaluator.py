@@ -688,3 +688,95 @@ def test_fortran_binding_pp(tmp_path: Path) -> None:
     assert (
         "error: rc_table_charge: a particle-particle table; use rc_table_charge_pp" in proc.stdout
     )
+
+
+def test_c_pp_screened_law_equals_python(kernel_driver: Path, tmp_path: Path) -> None:
+    """A PP table with ``screening_ratio_mean`` (g = A_app/A_r, docs/model.md §14): the C
+    evaluator applies g as Python does (to 1e-12 relative), and g changes the answer."""
+    plain = _pp_table(*PP_TABLES["uniform"])
+    arrays = dict(plain.arrays)
+    rng = np.random.default_rng(3)
+    arrays["screening_ratio_mean"] = 4.0 + 20.0 * rng.random(
+        arrays["real_contact_area_m2_mean"].shape
+    )
+    table = make_table(arrays, "{}", identity_hash("{}", "test"), {"model_version": "test"})
+    f = _write(tmp_path / "t.rctable", table, "clamp")
+    b = _pp_queries(table, 20_000, seed=9)
+    want = charge_pair_collisions(table.arrays, out_of_range="clamp", **b)
+    got = _charge_pp_c(kernel_driver, f, tmp_path, b)
+    scale = np.abs(b["charge_C"]) + np.abs(want["delta_charge_C"])
+    assert np.all(np.abs(got["delta_charge_C"] - want["delta_charge_C"]) <= 1e-12 * scale)
+    np.testing.assert_array_equal(got["delta_charge_b_C"], -got["delta_charge_C"])
+    old = charge_pair_collisions(plain.arrays, out_of_range="clamp", **b)
+    assert np.mean(np.abs(old["delta_charge_C"] - want["delta_charge_C"]) > 1e-3 * scale) > 0.5
+
+
+def test_equal_log_axes_and_duplicated_quantities_are_refused_like_python(
+    driver: Path, tmp_path: Path
+) -> None:
+    """Files Python refuses, the C evaluator refuses too (status 2, a message): an axis with
+    two nodes of the same logarithm, and a quantity named twice (no first-or-last wins)."""
+    radius, velocity, _ = TABLES["uniform"]
+    equal_log = _table(radius, np.array([0.1, 0.10000000000000002, 4.0]))
+    good = _table(radius, velocity)
+    data = export_rctable(good)
+    at = data.find(b"flattened_asperities_mean\0")
+    assert at > 0
+    body = bytearray(data[:-8])
+    body[at : at + 64] = b"real_contact_area_m2_mean".ljust(64, b"\0")
+    twice = bytes(body) + struct.pack("<II", zlib.crc32(bytes(body)), 0)
+    u, r, q = _queries(good, 16, seed=3)
+    bad = tmp_path / "bad.rctable"
+    for blob, message in ((export_rctable(equal_log), "same logarithm"), (twice, "appears twice")):
+        with pytest.raises(TableCorruptError):
+            read_rctable(blob)
+        bad.write_bytes(blob)
+        proc = _run(driver, bad, tmp_path, u, r, q)
+        assert proc.returncode == 2, proc.stderr
+        assert proc.stderr.startswith("rc_charge: ") and message in proc.stderr, proc.stderr
+
+
+def test_non_finite_answers_are_an_error_in_c_and_python(
+    kernel_driver: Path, tmp_path: Path
+) -> None:
+    """A query so far outside the grid that the answer is inf or NaN (extrapolated areas, or
+    4πR² underflowing) is an error naming the query, never a silent inf/NaN with status 0."""
+    pp = _pp_table(*PP_TABLES["uniform"])
+    wall = _table(*TABLES["uniform"])
+    n = 20_000
+    rng = np.random.default_rng(5)
+    base = {
+        "normal_velocity_m_s": np.exp(rng.uniform(np.log(0.1), np.log(5.0), n)),
+        "radius_m": np.exp(rng.uniform(np.log(1e-4), np.log(1e-3), n)),
+        "radius_b_m": np.exp(rng.uniform(np.log(1e-4), np.log(2e-3), n)),
+        "charge_C": np.zeros(n),
+        "charge_b_C": np.zeros(n),
+    }
+    for policy in ("extrapolate", "clamp"):
+        f = _write(tmp_path / f"pp-{policy}.rctable", pp, policy)
+        for key, k, value in (("radius_m", 17_000, 1e-300), ("radius_b_m", 3, 1e-300)):
+            b = {name: v.copy() for name, v in base.items()}
+            b[key][k] = value
+            proc = _run_pp(kernel_driver, f, tmp_path, b)
+            assert proc.returncode == 3, (policy, key, proc.stderr)
+            assert "not finite" in proc.stderr, proc.stderr
+            with pytest.raises(InterpolationInputError, match="not finite") as info:
+                charge_pair_collisions(pp.arrays, out_of_range=policy, **b)
+            assert f"{info.value.field}[{info.value.index}]" == f"{key}[{k}]"
+            assert f"{key}[{k}]" in proc.stderr, proc.stderr
+    f = _write(tmp_path / "w.rctable", wall, "extrapolate")
+    u, r = base["normal_velocity_m_s"].copy(), base["radius_m"].copy()
+    r[12_345] = 1e300
+    for q in (None, np.zeros(n)):
+        proc = _run(kernel_driver, f, tmp_path, u, r, q)
+        assert proc.returncode == 3 and "not finite" in proc.stderr, proc.stderr
+        with pytest.raises(InterpolationInputError, match="not finite") as info:
+            charge_collisions(
+                wall.arrays,
+                normal_velocity_m_s=u,
+                radius_m=r,
+                charge_C=q,
+                out_of_range="extrapolate",
+            )
+        assert f"{info.value.field}[{info.value.index}]" == "radius_m[12345]"
+        assert "radius_m[12345]" in proc.stderr, proc.stderr

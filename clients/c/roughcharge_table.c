@@ -91,6 +91,8 @@ struct rc_table {
     size_t n_b_cells;  /* cells along radius_b (particle-particle) */
     rc_field area, saturation;
     rc_field3 area3; /* particle-particle */
+    rc_field3 screen3; /* g = A_app/A_r of the pp-condenser law (optional) */
+    int has_screen;
     int has_saturation;
     int policy;
     double sigma;
@@ -194,6 +196,13 @@ static int axis_init(rc_axis *a, const char *name, const char *file_name, const 
         }
         a->nodes[k] = v;
         a->log_nodes[k] = log(v);
+        if (k > 0 && !(a->log_nodes[k] > a->log_nodes[k - 1])) {
+            set_err(err, errlen,
+                    "%s[%zu]: nodes %.17g and %.17g have the same logarithm (log-spaced cells "
+                    "need distinct log nodes)",
+                    file_name, k, a->nodes[k - 1], v);
+            return -1;
+        }
     }
     a->lo = a->log_nodes[0];
     a->hi = a->log_nodes[n - 1];
@@ -597,9 +606,9 @@ RC_KERNEL static void block_area3(const rc_field3 *f, size_t m, double stride_a,
 /* _pair_transfer_into (pp-condenser law with the breakdown clip) in its operation order
  * (qa, qb: never NULL) */
 RC_KERNEL static void block_rule_pp(size_t m, double sigma, const double *restrict area,
-                                    const double *ra, const double *rb, const double *qa,
-                                    const double *qb, double *dq, double *dq_b, double *after,
-                                    double *after_b) {
+                                    const double *restrict g, const double *ra,
+                                    const double *rb, const double *qa, const double *qb,
+                                    double *dq, double *dq_b, double *after, double *after_b) {
     const double four_pi = 4.0 * 3.141592653589793; /* 4.0 * np.pi */
     const double e_b = 8.8541878128e-12 * 3.0e6;   /* VACUUM_PERMITTIVITY * AIR_BREAKDOWN */
     RC_IVDEP
@@ -611,6 +620,7 @@ RC_KERNEL static void block_rule_pp(size_t m, double sigma, const double *restri
         area_b *= four_pi;
         double d = q_a / area_a;
         d -= q_b / area_b; /* eta_a - eta_b */
+        if (g != NULL) d *= g[k]; /* g (eta_a - eta_b), docs/model.md section 14 */
         d = sigma - d;
         d *= area[k];
         area_a *= e_b; /* cap_a */
@@ -689,7 +699,11 @@ static int charge_block_pp(const rc_table *t, size_t m, const double *u, const d
     qa = qa ? qa : zero;
     qb = qb ? qb : zero;
     bad |= any_bad_finite(qa, 0, m) | any_bad_finite(qb, 0, m);
-    block_rule_pp(m, t->sigma, area, ra, rb, qa, qb, dq, dq_b, after, after_b);
+    double g[RC_BLOCK];
+    if (t->has_screen)
+        block_area3(&t->screen3, m, stride_a, stride_b, ia, ib, iu, s, tt, w, g);
+    block_rule_pp(m, t->sigma, area, t->has_screen ? g : NULL, ra, rb, qa, qb, dq, dq_b, after,
+                  after_b);
     return bad != 0;
 }
 
@@ -738,6 +752,10 @@ static int read_file(const char *path, unsigned char **data, size_t *size, char 
     *data = buf;
     *size = len;
     return 0;
+}
+
+static int compare_names(const void *a, const void *b) {
+    return strcmp(*(const char *const *)a, *(const char *const *)b);
 }
 
 static int parse(rc_table *t, const unsigned char *data, size_t size, const char *path, char *err,
@@ -840,20 +858,40 @@ static int parse(rc_table *t, const unsigned char *data, size_t size, const char
         return -1;
     }
     int have_area = 0;
+    /* every quantity takes at least a name: more than fit in the file is a malformed file */
+    if (n_fields > (c.size - c.pos) / RC_FIELD_NAME) {
+        free(values);
+        goto truncated;
+    }
+    const char **seen = malloc((n_fields ? n_fields : 1) * sizeof *seen);
+    if (seen == NULL) {
+        free(values);
+        set_err(err, errlen, "%s: out of memory", path);
+        return -1;
+    }
     for (uint32_t q = 0; q < n_fields; ++q) {
         const unsigned char *name = take(&c, RC_FIELD_NAME);
         if (name == NULL || count > (c.size - c.pos) / 8) {
             free(values);
+            free(seen);
             goto truncated;
         }
         const unsigned char *raw = take(&c, count * 8);
         if (memchr(name, '\0', RC_FIELD_NAME) == NULL) {
             free(values);
+            free(seen);
             set_err(err, errlen, "%s: quantity %u has an unterminated name", path, (unsigned)q);
             return -1;
         }
+        seen[q] = (const char *)name;
         rc_field *target = NULL;
-        if (strcmp((const char *)name, "real_contact_area_m2_mean") == 0 && !have_area) {
+        rc_field3 *target3 = &t->area3;
+        if (kind == 1 && strcmp((const char *)name, "screening_ratio_mean") == 0 &&
+            !t->has_screen) {
+            target3 = &t->screen3;
+            t->has_screen = 1;
+            target = &t->area; /* marks "read this quantity"; the values go to screen3 */
+        } else if (strcmp((const char *)name, "real_contact_area_m2_mean") == 0 && !have_area) {
             target = &t->area;
             have_area = 1;
         } else if (kind == 0 && strcmp((const char *)name, "saturation_charge_C_mean") == 0 &&
@@ -868,16 +906,28 @@ static int parse(rc_table *t, const unsigned char *data, size_t size, const char
                 set_err(err, errlen, "%s: %s[%zu]: table values must be finite", path,
                         (const char *)name, k);
                 free(values);
+                free(seen);
                 return -1;
             }
         }
-        if (kind == 1 ? field3_init(&t->area3, values, nr, nb, nv, err, errlen)
+        if (kind == 1 ? field3_init(target3, values, nr, nb, nv, err, errlen)
                       : field_init(target, values, nr, nv, err, errlen)) {
             free(values);
+            free(seen);
             return -1;
         }
     }
     free(values);
+    /* a quantity named twice is refused (as the Python reader does), not first-or-last wins */
+    qsort(seen, n_fields, sizeof *seen, compare_names);
+    for (uint32_t q = 1; q < n_fields; ++q) {
+        if (strcmp(seen[q - 1], seen[q]) == 0) {
+            set_err(err, errlen, "%s: quantity '%s' appears twice", path, seen[q]);
+            free(seen);
+            return -1;
+        }
+    }
+    free(seen);
     if (c.pos != c.size) {
         set_err(err, errlen, "%s: sections do not fill the file", path);
         return -1;
@@ -922,6 +972,7 @@ void rc_table_close(rc_table *t) {
     axis_free(&t->velocity);
     axis_free(&t->radius_b);
     field3_free(&t->area3);
+    field3_free(&t->screen3);
     field_free(&t->area);
     field_free(&t->saturation);
     free(t);
@@ -1004,6 +1055,31 @@ static void prefetch_ahead(size_t n, size_t k, const double *const *in, int n_in
 #endif
 }
 
+/* _check_finite_answers: fail at the first collision whose answer (any of the n_answers
+ * arrays) is not finite, naming the first query outside its axis there, else charge_C */
+static int check_answers(const rc_table *t, size_t n, const double *const *answers,
+                         int n_answers, const double *const *queries,
+                         const rc_axis *const *axes, int n_axes) {
+    int any = 0;
+    for (int i = 0; i < n_answers; ++i) any |= any_bad_finite(answers[i], 0, n) != 0;
+    if (!any) return 0;
+    for (size_t k = 0; k < n; ++k) {
+        int bad = 0;
+        for (int i = 0; i < n_answers; ++i) bad |= !isfinite(answers[i][k]);
+        if (!bad) continue;
+        for (int d = 0; d < n_axes; ++d) {
+            const double x = queries[d][k];
+            if (!(axes[d]->nodes[0] <= x && x <= axes[d]->nodes[axes[d]->n - 1]))
+                return fail(t,
+                            "%s[%zu]: %.17g is too far outside the table: the charge rule's "
+                            "answer is not finite (inf or NaN)",
+                            axes[d]->name, k, x);
+        }
+        return fail(t, "charge_C[%zu]: the charge rule's answer is not finite (inf or NaN)", k);
+    }
+    return 0;
+}
+
 /* charge_collisions' checks of the chunk [a, b), in its order */
 static int check_chunk(const rc_table *t, const double *u, const double *r, size_t a, size_t b) {
     return check_positive(t, "radius_m", r, a, b) ||
@@ -1046,11 +1122,17 @@ int rc_table_charge(const rc_table *t, size_t n, const double *normal_velocity_m
         }
         if (bad == 0) continue;
         if (check_finite(t, "charge_C", q, n) || check_chunk(t, u, r, a, b)) return 1;
-        for (size_t k = a; k < b; ++k)
-            if (!isfinite(charge_after_C[k]))
+        for (size_t k = a; k < b; ++k) /* a non-finite area: check_answers names the query */
+            if (!isfinite(charge_after_C[k]) && isfinite(real_contact_area_m2[k]))
                 return fail(t, "charge_C[%zu]: %.17g C overflows the charge rule "
                                "(|q/q_inf| too large)",
                             k, q[k]);
+    }
+    if (t->policy == POLICY_EXTRAPOLATE) { /* within the grid the answers stay finite */
+        const double *const answers[2] = {real_contact_area_m2, charge_after_C};
+        const double *const queries[2] = {r, u};
+        const rc_axis *const axes[2] = {&t->radius, &t->velocity};
+        return check_answers(t, n, answers, 2, queries, axes, 2);
     }
     return 0;
 }
@@ -1108,5 +1190,8 @@ int rc_table_charge_pp(const rc_table *t, size_t n, const double *normal_velocit
              check_chunk_pp(t, u, ra, rb, a, b)))
             return 1;
     }
-    return 0;
+    const double *const answers[3] = {real_contact_area_m2, charge_after_C, charge_b_after_C};
+    const double *const queries[3] = {ra, rb, u};
+    const rc_axis *const axes[3] = {&t->radius, &t->radius_b, &t->velocity};
+    return check_answers(t, n, answers, 3, queries, axes, 3);
 }

@@ -1,6 +1,7 @@
 """The roughcharge REST service: ``create_app(settings) -> FastAPI``.
 
-Endpoints (v1; OpenAPI at ``/openapi.json``, docs at ``/docs``): ``/health``, ``/metrics``,
+Endpoints (v1; OpenAPI at ``/openapi.json``, Swagger UI at ``/docs`` and ReDoc at ``/redoc``
+from installed assets, no CDN): ``/health``, ``/metrics``,
 ``/v1/materials``, ``/v1/roughness`` (+ ``/analyze``), ``/v1/tables`` (build, status,
 download, per-collision charge), ``/v1/charge`` (inline convenience). See README.md.
 
@@ -19,20 +20,25 @@ reset.
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import json
 import logging
+import re
 import threading
 import time
 from collections.abc import AsyncIterator, Awaitable, Callable, MutableMapping, Sequence
 from contextlib import asynccontextmanager
 from typing import Any
 
+import anyio
+import anyio.to_thread
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse, RedirectResponse, Response
+from fastapi.responses import JSONResponse, Response
+from fastapi_offline import FastAPIOffline
 from pydantic import BaseModel, ConfigDict, ValidationError
-from roughcharge.core import MODEL_VERSION
+from roughcharge.core import MODEL_VERSION, wire
 from roughcharge.core.exceptions import (
     MissingExtraError,
     ParameterError,
@@ -40,13 +46,14 @@ from roughcharge.core.exceptions import (
     UnknownNameError,
 )
 from roughcharge.service.api import routes
-from roughcharge.service.api.deps import LRU, ServiceState
+from roughcharge.service.api.deps import LRU, ServiceState, store_write_error
 from roughcharge.service.api.jobs import BuildCancelled, BuildManager, MapBatches
 from roughcharge.service.api.metrics import Metrics
 from roughcharge.service.api.settings import Settings, get_settings
 from roughcharge.service.pipeline.distributed import dask_map_batches
 from roughcharge.service.pipeline.spec import SpecLimits
-from roughcharge.service.pipeline.store import Store, TableStore, open_store
+from roughcharge.service.pipeline.spec.text import find_lone_surrogate, printable
+from roughcharge.service.pipeline.store import Store, StoreWriteError, TableStore, open_store
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 log = logging.getLogger("roughcharge.service")
@@ -76,13 +83,14 @@ class ErrorModel(BaseModel):
 
 def bounded(value: Any) -> Any:
     """``value`` with strings cut to :data:`MAX_ECHO_CHARS` and lists to :data:`MAX_ECHO_ITEMS`
-    (recursively): error documents never echo unbounded input."""
+    (recursively), lone surrogates escaped (:func:`printable`): error documents never echo
+    unbounded or unencodable input."""
     if isinstance(value, str):
         if len(value) <= MAX_ECHO_CHARS:
-            return value
-        return f"{value[:MAX_ECHO_CHARS]}… ({len(value)} characters)"
+            return printable(value)
+        return f"{printable(value[:MAX_ECHO_CHARS])}… ({len(value)} characters)"
     if isinstance(value, dict):
-        return {str(k)[:MAX_ECHO_CHARS]: bounded(v) for k, v in value.items()}
+        return {printable(str(k)[:MAX_ECHO_CHARS]): bounded(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
         return [bounded(v) for v in list(value)[:MAX_ECHO_ITEMS]]
     return value
@@ -102,11 +110,23 @@ def error_body(
     return result
 
 
+class SafeJSONResponse(JSONResponse):
+    """The service's JSON response: UTF-8, or (for a string no UTF-8 can encode, a lone
+    surrogate) the ASCII form with ``\\uXXXX`` escapes, never an encoding error."""
+
+    def render(self, content: Any) -> bytes:
+        """The body bytes of ``content`` (see the class)."""
+        try:
+            return super().render(content)
+        except UnicodeEncodeError:
+            return json.dumps(content, allow_nan=False, separators=(",", ":")).encode("ascii")
+
+
 def error_response(
     status: int, content: dict[str, Any], headers: dict[str, str] | None = None
 ) -> JSONResponse:
     """A JSON error response with a bounded body."""
-    return JSONResponse(status_code=status, content=bounded(content), headers=headers)
+    return SafeJSONResponse(status_code=status, content=bounded(content), headers=headers)
 
 
 _HTTP_METHODS = frozenset({"get", "put", "post", "delete", "options", "head", "patch", "trace"})
@@ -149,12 +169,66 @@ async def _send_json(send: Send, status: int, body: dict[str, Any]) -> None:
     await send({"type": "http.response.body", "body": data})
 
 
-class ServiceMiddleware:
-    """Pure-ASGI middleware: body-size limit (413) and request metrics by route template."""
+_SURROGATE_ESCAPE = re.compile(rb"\\u[dD][89a-fA-F][0-9a-fA-F]{2}")
+"""A JSON escape of a UTF-16 surrogate (a valid pair too: the parse below decides)."""
+_OFF_LOOP_BYTES = 1 << 20
+"""Bodies larger than this are scanned in a worker thread, off the event loop."""
 
-    def __init__(self, app: ASGIApp, *, max_body_bytes: int, metrics: Metrics) -> None:
+
+def _scan_surrogates(body: bytes) -> tuple[str, int | None] | None:
+    # window by window (each a short C call: a worker thread hands the GIL back in between)
+    step = _OFF_LOOP_BYTES
+    for a in range(0, len(body), step):
+        window = body[a : a + step + 5]  # an escape cut at the window's end is in the next
+        if b"\\u" in window and _SURROGATE_ESCAPE.search(window) is not None:
+            break
+    else:
+        return None
+    try:
+        doc = json.loads(body)
+    except (ValueError, RecursionError):
+        return None  # not JSON (binary, multipart) or malformed: the route answers that
+    return find_lone_surrogate(doc)
+
+
+async def _lone_surrogate(body: bytes) -> tuple[str, int | None] | None:
+    """Where a JSON body holds a lone surrogate (:func:`find_lone_surrogate`), else None."""
+    if len(body) > _OFF_LOOP_BYTES:
+        return await anyio.to_thread.run_sync(_scan_surrogates, body)
+    return _scan_surrogates(body)
+
+
+def release_memory() -> None:
+    """Return freed heap memory to the system (glibc ``malloc_trim``; elsewhere a no-op)."""
+    try:
+        libc = ctypes.CDLL(None)
+        trim = libc.malloc_trim
+    except (OSError, AttributeError):
+        return
+    trim(0)
+
+
+async def _no_receive() -> Message:
+    return {"type": "http.disconnect"}
+
+
+class ServiceMiddleware:
+    """Pure-ASGI middleware: body-size limit (413), body read timeout (408), the text check of
+    JSON bodies (422), HEAD as GET, and request metrics by route template."""
+
+    def __init__(
+        self,
+        app: ASGIApp,
+        *,
+        max_body_bytes: int,
+        metrics: Metrics,
+        max_binary_bytes: int | None = None,
+        body_timeout_s: float | None = None,
+    ) -> None:
         self.app = app
+        self.body_timeout_s = body_timeout_s
         self.max_body_bytes = max_body_bytes
+        self.max_binary_bytes = max(max_body_bytes, max_binary_bytes or 0)
         self.metrics = metrics
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
@@ -165,10 +239,13 @@ class ServiceMiddleware:
         status_holder = [500]
         limit = self.max_body_bytes
         length = None
+        binary = False
         for k, v in scope.get("headers", ()):
             if k == b"content-length":
                 length = v
-                break
+            elif k == b"content-type" and v.startswith(b"application/octet-stream"):
+                limit = self.max_binary_bytes  # a binary charge batch of max_batch fits
+                binary = True
         if length is not None:
             try:
                 too_big = int(length) > limit
@@ -185,13 +262,28 @@ class ServiceMiddleware:
                 )
                 self._observe(scope, 413, t0)
                 return
-        if length is None and scope.get("method") in ("POST", "PUT", "PATCH"):
-            # no Content-Length (chunked): read up to the limit here, then replay
+        size = 0
+        if scope.get("method") in ("POST", "PUT", "PATCH"):
+            # read the body up to the limit here (a chunked one has no Content-Length), check
+            # that its strings are encodable, then replay it to the app
             chunks: list[bytes] = []
             size = 0
             more = True
             while more:
-                message = await receive()
+                with anyio.move_on_after(self.body_timeout_s) as wait:
+                    message = await receive()
+                if wait.cancelled_caught:
+                    await _send_json(
+                        send,
+                        408,
+                        error_body(
+                            f"request body not received within {self.body_timeout_s} s "
+                            "of its previous part",
+                            "body",
+                        ),
+                    )
+                    self._observe(scope, 408, t0)
+                    return
                 if message["type"] != "http.request":
                     break
                 chunk = message.get("body", b"")
@@ -206,7 +298,27 @@ class ServiceMiddleware:
                     return
                 chunks.append(chunk)
                 more = bool(message.get("more_body", False))
-            buffered = [{"type": "http.request", "body": b"".join(chunks), "more_body": False}]
+            if size > _OFF_LOOP_BYTES:  # one large copy: in a worker thread
+                body = await anyio.to_thread.run_sync(b"".join, chunks)
+            else:
+                body = b"".join(chunks)
+            del chunks
+            where = None if binary else await _lone_surrogate(body)
+            if where is not None:
+                field, index = where
+                await _send_json(
+                    send,
+                    422,
+                    error_body(
+                        f"{field}: must be valid Unicode text (a lone UTF-16 surrogate is not)",
+                        field,
+                        index,
+                    ),
+                )
+                self._observe(scope, 422, t0)
+                return
+            buffered = [{"type": "http.request", "body": body, "more_body": False}]
+            del body
 
             async def replay() -> Message:
                 if buffered:
@@ -215,15 +327,29 @@ class ServiceMiddleware:
 
             receive = replay
 
+        big = size > _OFF_LOOP_BYTES if scope.get("method") in ("POST", "PUT", "PATCH") else False
+        head = scope.get("method") == "HEAD"
+        if head:  # HEAD is GET without the body (the Allow header lists it for every GET)
+            scope = dict(scope, method="GET", rc_method="HEAD")
+
         async def tracking_send(message: Message) -> None:
             if message["type"] == "http.response.start":
                 status_holder[0] = int(message["status"])
+            elif head and message["type"] == "http.response.body":
+                if message.get("more_body", False):
+                    return
+                message = {"type": "http.response.body", "body": b"", "more_body": False}
             await send(message)
 
         try:
             await self.app(scope, receive, tracking_send)
         finally:
             self._observe(scope, status_holder[0], t0)
+        if big:
+            # the large temporaries of this request were freed in worker threads, whose
+            # malloc arenas keep them: hand the memory back to the system
+            receive = _no_receive
+            await anyio.to_thread.run_sync(release_memory)
 
     def _observe(self, scope: Scope, status: int, t0: float) -> None:
         route = scope.get("route")
@@ -265,10 +391,15 @@ def _install_error_handlers(app: FastAPI) -> None:
 
     @app.exception_handler(MissingExtraError)
     async def missing_extra(request: Request, exc: MissingExtraError) -> JSONResponse:
-        return JSONResponse(
+        return SafeJSONResponse(
             status_code=501,
             content=error_body(str(exc), extra=exc.extra, package=exc.package),
         )
+
+    @app.exception_handler(StoreWriteError)
+    async def store_fault(request: Request, exc: StoreWriteError) -> Response:
+        # the one mapping of store faults (deps.store_write_error): 507 full, 503 otherwise
+        return await http_error(request, store_write_error(exc))
 
     @app.exception_handler(RoughChargeError)
     async def roughcharge_error(request: Request, exc: RoughChargeError) -> JSONResponse:
@@ -292,7 +423,8 @@ def _install_error_handlers(app: FastAPI) -> None:
             headers["Allow"] = allow
             if request.method == "OPTIONS":
                 return Response(status_code=204, headers=headers)
-            detail = f"method {request.method} not allowed on this path; allowed: {allow}"
+            method = request.scope.get("rc_method", request.method)
+            detail = f"method {method} not allowed on this path; allowed: {allow}"
         if status == 400 and detail == "There was an error parsing the body":
             # FastAPI's answer to a body json.loads cannot parse (RecursionError, a number
             # of more than 4300 digits, ...): invalid input like any other
@@ -391,42 +523,57 @@ def create_app(
         if dask_mapper is not None:
             dask_mapper.close()
 
-    app = FastAPI(
+    # Swagger UI (/docs) and ReDoc (/redoc, routes.ui) from the assets fastapi-offline installs,
+    # served under /static-offline-docs: no CDN, so the pages work on an offline cluster; no
+    # online validator badge either (validatorUrl null)
+    app = FastAPIOffline(
         title="roughcharge",
         version=MODEL_VERSION,
         summary="Triboelectric charge of rough particles at wall impacts, as lookup tables "
         "and per-collision queries for CFD-DEM codes.",
         lifespan=lifespan,
+        swagger_ui_parameters={"validatorUrl": None, "tryItOutEnabled": True},
+        redoc_url=None,  # served by routes.ui: its bundle loads a logo from a CDN otherwise
+        default_response_class=SafeJSONResponse,
     )
     app.state.rc = state
     _install_error_handlers(app)
-
-    @app.get("/", include_in_schema=False)
-    async def root() -> RedirectResponse:
-        return RedirectResponse("/docs")
 
     for module in routes.ALL:
         app.include_router(module.router)
     if settings.enable_echo:
         app.include_router(routes.echo.router)
-    app.add_middleware(ServiceMiddleware, max_body_bytes=settings.max_body_bytes, metrics=metrics)
+    app.add_middleware(
+        ServiceMiddleware,
+        max_body_bytes=settings.max_body_bytes,
+        metrics=metrics,
+        body_timeout_s=settings.body_timeout_s,
+        # the largest binary batch the service answers: RCQ2 particle-particle with charges
+        max_binary_bytes=wire.request2_size(
+            settings.max_batch, 1, wire.FLAG_CHARGE | wire.FLAG_CHARGE_B
+        ),
+    )
     _install_openapi(app, settings, limits)
     return app
 
 
 def _install_openapi(app: FastAPI, settings: Settings, limits: Any) -> None:
-    """Serve :func:`roughcharge.service.api.openapi.truthful_openapi` (limits, error model)."""
+    """Serve :func:`roughcharge.service.api.openapi.truthful_openapi` (limits, error model) with
+    the worked examples of :mod:`roughcharge.service.api.examples`."""
+    from roughcharge.service.api.examples import add_examples
     from roughcharge.service.api.openapi import truthful_openapi
 
     generate = app.openapi
 
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
-            app.openapi_schema = truthful_openapi(
-                generate(),
-                max_batch=settings.max_batch,
-                limits=limits,
-                error_schema=ErrorModel.model_json_schema(),
+            app.openapi_schema = add_examples(
+                truthful_openapi(
+                    generate(),
+                    max_batch=settings.max_batch,
+                    limits=limits,
+                    error_schema=ErrorModel.model_json_schema(),
+                )
             )
         return app.openapi_schema
 

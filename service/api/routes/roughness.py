@@ -27,6 +27,7 @@ from roughcharge.core.roughness import (
 from roughcharge.service.api.deps import NAME_PATTERN, StateDep, WriteAuth, write_json
 from roughcharge.service.pipeline import topography_io
 from roughcharge.service.pipeline.spec import Registry
+from roughcharge.service.pipeline.spec.schema import MAX_ASPERITIES
 
 router = APIRouter(prefix="/v1/roughness", tags=["roughness"])
 
@@ -58,10 +59,10 @@ class AsperitiesIn(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, allow_inf_nan=False)
 
     widths_m: list[Size] = Field(
-        min_length=2, max_length=100_000, description="base widths of the excursions (m)"
+        min_length=2, max_length=MAX_ASPERITIES, description="base widths of the excursions (m)"
     )
     heights_m: list[Size] | None = Field(
-        default=None, max_length=100_000, description="heights above the mean line (m)"
+        default=None, max_length=MAX_ASPERITIES, description="heights above the mean line (m)"
     )
     number_density_m2: float | None = Field(
         default=None,
@@ -279,7 +280,7 @@ async def analyze(
                 spacing_m,
                 memory_bytes=settings.analyze_memory_bytes,
                 timeout_s=settings.analyze_timeout_s,
-                name=name or "",
+                name=name or topography_io.preset_name(filename),
                 full=name is not None,
                 options=options,
             )
@@ -297,12 +298,7 @@ async def analyze(
                 "cannot make a roughness preset from this topography: "
                 + str(source.get("roughness_error", "unknown reason")),
             )
-        preset = {k: rough.get(k) for k in ("ra_m", "rq_m", "shape", "rms_slope", "psd")}
-        preset["asperities"] = {
-            "widths_m": source["asperities"]["widths_m"],
-            "heights_m": source["asperities"]["heights_m"],
-            "number_density_m2": source["asperities"].get("number_density_m2"),
-        }
+        preset = {k: v for k, v in rough.items() if k != "name"}  # the spec's inline form
         for block in (result, result.get("profiles")):
             if block is None:
                 continue
