@@ -59,7 +59,7 @@ def _skip_without_mpirun() -> None:
     if not rc.mpi_available():
         if os.environ.get("CI"):
             pytest.fail("CI: mpirun missing (openmpi-bin, .ci/install-liggghts.sh)")
-        pytest.skip("mpirun missing")
+        pytest.skip("mpirun missing: apt-get install openmpi-bin (.ci/install-liggghts.sh)")
 
 
 def _export(spec: Path, d: Path) -> Path:
