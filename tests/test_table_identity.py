@@ -151,3 +151,34 @@ def test_log_nodes_refuses_what_has_no_log_axis() -> None:
     with pytest.raises(ValueError, match="n must be"):
         log_nodes(1.0, 2.0, 0)
     assert log_nodes(3.0, 3.0, 1).tolist() == [3.0]
+
+
+PAPER_ARRAYS_DIGEST = "6da1bd5df1875d69"
+"""sha256 (first 16 hex digits) of the paper table's numeric arrays (sorted by name, raw bytes),
+built on an AVX2 machine (AMD EPYC, numpy 2.4) before and after range grids got their own
+canonical form and node rule: the same bits. Only the metadata (spec JSON, id, checksum)
+changed. A model change that moves these numbers must change this pin knowingly."""
+
+
+def _has_avx512() -> bool:
+    try:
+        from numpy._core import _multiarray_umath as mu
+    except ImportError:  # pragma: no cover - numpy 1.x
+        from numpy.core import _multiarray_umath as mu
+    return bool(mu.__cpu_features__.get("AVX512F", False))
+
+
+@pytest.mark.slow
+def test_the_paper_tables_arrays_keep_their_bits() -> None:
+    if _has_avx512():
+        pytest.skip(
+            "CPU with AVX-512: numpy's SIMD exp/log take other paths there (last bits differ); "
+            "the pin is for x86-64 AVX2 machines"
+        )
+    from roughcharge.service.pipeline.builder import build_table
+
+    table = build_table(copy.deepcopy(PAPER_CASE_SPEC), workers=1)
+    numeric = sorted(k for k, v in table.arrays.items() if np.asarray(v).dtype.kind in "fiu")
+    assert len(numeric) == 26
+    blob = b"".join(np.ascontiguousarray(table.arrays[k]).tobytes() for k in numeric)
+    assert hashlib.sha256(blob).hexdigest()[:16] == PAPER_ARRAYS_DIGEST
