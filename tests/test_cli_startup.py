@@ -11,9 +11,11 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from roughcharge.service import cli
+from roughcharge.service.pipeline.spec import PAPER_CASE_SPEC
 
 HEAVY = ("scipy", "pydantic", "pydantic_settings", "fastapi", "uvicorn", "matplotlib", "numba")
 
@@ -74,3 +76,14 @@ def test_python_dash_m_runs_the_cli() -> None:
         check=False,
     )
     assert out.returncode == 0 and "build-table" in out.stdout, out.stderr
+
+
+def test_a_bad_kernel_selection_is_one_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    spec = tmp_path / "spec.json"
+    spec.write_text(json.dumps(PAPER_CASE_SPEC), encoding="utf-8")
+    monkeypatch.setenv("ROUGHCHARGE_KERNELS", "bogus")
+    assert cli.main(["build-table", str(spec), "-o", str(tmp_path / "t.npz"), "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "ROUGHCHARGE_KERNELS" in err[0], err

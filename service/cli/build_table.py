@@ -119,6 +119,12 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError("give -o OUT.npz or --store DIR")
     if args.workers is not None and args.workers < 1:
         raise UsageError(f"--workers: must be >= 1, got {args.workers}")
+    from roughcharge.core import kernels
+
+    try:
+        kernels.mode()  # a bad ROUGHCHARGE_KERNELS: one line now, not a worker's traceback
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
     dask = args.dask_scheduler is not None or bool(os.environ.get("ROUGHCHARGE_DASK_SCHEDULER"))
     if args.workers != 1 and not dask:
         from roughcharge.service.pipeline.pool import start_server
