@@ -2,8 +2,9 @@
 
 The numpy code they replace is :mod:`.interpolation`'s.
 
-Used where numba is installed (a default dependency where it has wheels): selected by :func:`roughcharge.core.interp_kernels.get` and passed
-as ``kernels=`` to :func:`roughcharge.core.interpolation.charge_collisions` and
+Used where numba is installed (a default dependency where it has wheels): selected by
+:func:`roughcharge.core.interp_kernels.get` and passed as ``kernels=`` to
+:func:`roughcharge.core.interpolation.charge_collisions` and
 :func:`~roughcharge.core.interpolation.charge_pair_collisions` (which import
 nothing themselves, so that a copy next to a client stays numpy-only).
 
