@@ -238,7 +238,15 @@ def roughness_charge(rs: RoughnessStudy, path: Path) -> Path:
             (ax2, rs.radius_m * 1e6, rs.charge_vs_radius_C[k], rs.charge_vs_radius_std_C[k]),
         ):
             mean = np.abs(q) * 1e12
-            ax.loglog(x, mean, color=c, marker=".", label=lab)
+            ax.loglog(
+                x,
+                mean,
+                color=c,
+                marker="os^Dv"[k % 5],
+                ms=4,
+                ls=("-", "--", "-.", ":")[k % 4],
+                label=lab,
+            )
             ax.fill_between(
                 x, np.maximum(mean - s * 1e12, mean * 1e-3), mean + s * 1e12, color=c, alpha=0.15
             )
