@@ -7,6 +7,7 @@ the comment above each names the numpy code it must match.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any, TypeVar, cast
 
@@ -619,3 +620,225 @@ def pair_candidates_column(
             out_j[n] = j
             n += 1
     return n
+
+
+@_jit
+def _pos0(x: float) -> float:
+    # np.maximum(x, 0.0) as numpy 2 evaluates it: 0.0 for x <= 0 (also -0.0), NaN kept
+    return x if (x > 0.0 or x != x) else 0.0
+
+
+@_jit
+def hypot_array(x: Any, y: Any, out: Any) -> None:
+    """math.hypot (the C library's) elementwise, to compare with np.hypot (kernels.py)."""
+    for i in range(x.shape[0]):
+        out[i] = math.hypot(x[i], y[i])
+
+
+@_jit
+def _spheroid_peak_one(d: float, a1: float, b1: float, a2: float, b2: float) -> Any:
+    # pair_contact._spheroid_peak for one pair: the same golden-section steps
+    lo = d - b2
+    lo = lo if (lo > 0.0 or lo != lo) else 0.0
+    hi = b1 if b1 <= d else d
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    for _ in range(60):
+        m1 = hi - g * (hi - lo)
+        m2 = lo + g * (hi - lo)
+        q1 = m1 / b1
+        r1 = (d - m1) / b2
+        h1 = a1 * np.sqrt(_pos0(1.0 - q1 * q1)) + a2 * np.sqrt(_pos0(1.0 - r1 * r1))
+        q2 = m2 / b1
+        r2 = (d - m2) / b2
+        h2 = a1 * np.sqrt(_pos0(1.0 - q2 * q2)) + a2 * np.sqrt(_pos0(1.0 - r2 * r2))
+        if h1 >= h2:
+            hi = m2
+        else:
+            lo = m1
+    u = 0.5 * (lo + hi)
+    q = u / b1
+    r = (d - u) / b2
+    return a1 * np.sqrt(_pos0(1.0 - q * q)) + a2 * np.sqrt(_pos0(1.0 - r * r)), u
+
+
+#: Fields of the contacts the cell kernel writes, in the order of its output's first axis.
+PAIR_FIELDS = (
+    "lowest_m", "tip_radius_m", "height_m", "base_radius_m", "x_m", "y_m", "arc_rho_m",
+    "law_radius_m", "law_aspect", "law_radius2_m", "law_aspect2",
+)  # fmt: skip
+
+
+@_jit
+def pair_cell_contacts(
+    xa: Any, ya: Any, za: Any, sa: Any, oka: Any, ba: Any, aa: Any, pra: Any, arca: Any,
+    txa: Any, tya: Any,
+    xb: Any, yb: Any, zb: Any, sb: Any, okb: Any, bb: Any, ab: Any, prb: Any, arcb: Any,
+    txb: Any, tyb: Any,
+    core_a: Any, core_b: Any, ci: Any, cj: Any, ptr: Any, limit: float, hemi: bool,
+) -> Any:  # fmt: skip
+    """The contacts of one cell (``pair_contact.pair_contacts`` with candidates), sorted.
+
+    Per column k: the asperity pairs among the candidates ``ci, cj`` of the column
+    (``ptr[k]:ptr[k+1]``, (i, j) order) whose footprints overlap, then the asperity–core
+    contacts of a and of b not covered by the other body's footprints; the entries with a
+    finite lowest point below ``limit`` are stable-sorted by it in the numpy code's row order
+    (a's rows, b's rows, the pairs). The same operations as the numpy code, element by
+    element. Returns (11, n_keep, S) in the order of :data:`PAIR_FIELDS`, padding ``inf``
+    (lowest point) and 0.
+    """
+    n_a, n_b, n_s = xa.shape[0], xb.shape[0], core_a.shape[0]
+    cap = 16
+    store = np.zeros((11, cap, n_s))
+    store[0, :, :] = np.inf
+    n_keep = 0
+    cov_a = np.zeros(n_a, dtype=np.bool_)
+    cov_b = np.zeros(n_b, dtype=np.bool_)
+    n_pair_max = 0
+    for k in range(n_s):
+        c = ptr[k + 1] - ptr[k]
+        if c > n_pair_max:
+            n_pair_max = c
+    work = np.empty((11, n_a + n_b + n_pair_max))
+    pairs = np.empty((11, n_pair_max))
+    key = np.empty(n_a + n_b + n_pair_max)
+    for k in range(n_s):
+        cov_a[:] = False
+        cov_b[:] = False
+        m_p = 0
+        if n_a and n_b:
+            for c in range(ptr[k], ptr[k + 1]):
+                i = ci[c]
+                j = cj[c]
+                if i >= n_a or j >= n_b:
+                    continue
+                if not (oka[i, k] and okb[j, k]):
+                    continue
+                d = math.hypot(xa[i, k] - xb[j, k], ya[i, k] - yb[j, k])
+                b1 = ba[i, k]
+                b2 = bb[j, k]
+                if d < b2:
+                    cov_a[i] = True
+                if d < b1:
+                    cov_b[j] = True
+                if not d < b1 + b2:
+                    continue
+                a1 = aa[i, k]
+                a2 = ab[j, k]
+                if hemi:
+                    sb12 = b1 + b2
+                    top = np.sqrt(_pos0(sb12 * sb12 - d * d))
+                    u = d * b1 / sb12
+                    cos_a = top / sb12
+                    t1 = b1
+                    t2 = b2
+                else:
+                    top, u = _spheroid_peak_one(d, a1, b1, a2, b2)
+                    cos_a = top / (a1 + a2)
+                    t1 = b1 * b1 / (a1 if a1 > 0.0 else 1.0)
+                    t2 = b2 * b2 / (a2 if a2 > 0.0 else 1.0)
+                low = za[i, k] + zb[j, k] - top
+                if not (low < limit and math.isfinite(low)):
+                    continue
+                fac = cos_a * cos_a
+                tip = fac * t1 * t2 / (t1 + t2)
+                frac = u / d if d > 0.0 else 0.0
+                pairs[0, m_p] = low
+                pairs[1, m_p] = tip
+                pairs[2, m_p] = top
+                pairs[3, m_p] = np.sqrt(tip * top)
+                pairs[4, m_p] = xa[i, k] + (xb[j, k] - xa[i, k]) * frac
+                pairs[5, m_p] = ya[i, k] + (yb[j, k] - ya[i, k]) * frac
+                tax = txa[i, k]
+                tay = tya[i, k]
+                pairs[6, m_p] = math.hypot(
+                    tax + (txb[j, k] - tax) * frac, tay + (tyb[j, k] - tay) * frac
+                )
+                pairs[7, m_p] = b1 * fac
+                pairs[8, m_p] = a1 / b1
+                pairs[9, m_p] = b2 * fac
+                pairs[10, m_p] = a2 / b2
+                m_p += 1
+        m = 0
+        for body in range(2):
+            if body == 0:
+                n_r, x_, y_, z_, s_, ok_, b_, a_, pr_, arc_, cov_ = (
+                    n_a,
+                    xa,
+                    ya,
+                    za,
+                    sa,
+                    oka,
+                    ba,
+                    aa,
+                    pra,
+                    arca,
+                    cov_a,
+                )
+                oth = core_b[k]
+            else:
+                n_r, x_, y_, z_, s_, ok_, b_, a_, pr_, arc_, cov_ = (
+                    n_b,
+                    xb,
+                    yb,
+                    zb,
+                    sb,
+                    okb,
+                    bb,
+                    ab,
+                    prb,
+                    arcb,
+                    cov_b,
+                )
+                oth = core_a[k]
+            for i in range(n_r):
+                if not ok_[i, k] or cov_[i]:
+                    continue
+                # _core_height(hypot(X, Y), other)
+                if math.isinf(oth):
+                    g = 0.0
+                else:
+                    x1 = pr_[i, k]
+                    x2 = x1 * x1
+                    root = np.sqrt(_pos0(oth * oth - x2))
+                    g = x2 / (oth + root)
+                low = z_[i, k] - s_[i, k] + g
+                if not (low < limit and math.isfinite(low)):
+                    continue
+                b = b_[i, k]
+                a = a_[i, k]
+                t = b if hemi else b * b / (a if a > 0.0 else 1.0)
+                work[0, m] = low
+                work[1, m] = t / (1.0 + t / oth)
+                work[2, m] = a
+                work[3, m] = b
+                work[4, m] = x_[i, k]
+                work[5, m] = y_[i, k]
+                work[6, m] = arc_[i, k]
+                work[7, m] = b
+                work[8, m] = a / (b if b > 0.0 else 1.0)
+                work[9, m] = oth
+                work[10, m] = 1.0
+                m += 1
+        for p in range(m_p):
+            for q in range(11):
+                work[q, m] = pairs[q, p]
+            m += 1
+        if m > cap:
+            new_cap = cap
+            while new_cap < m:
+                new_cap *= 2
+            grown = np.zeros((11, new_cap, n_s))
+            grown[0, :, :] = np.inf
+            grown[:, :cap, :] = store
+            store = grown
+            cap = new_cap
+        for p in range(m):
+            key[p] = work[0, p]
+        order = np.argsort(key[:m], kind="mergesort")
+        for p in range(m):
+            src = order[p]
+            for q in range(11):
+                store[q, p, k] = work[q, src]
+        if m > n_keep:
+            n_keep = m
+    return store[:, :n_keep, :].copy()

@@ -88,10 +88,30 @@ def _compiled() -> dict[str, Callable[..., Any]] | None:
         "newton_update": nk.newton_update,
         "contact_time": nk.contact_time,
         "pair_candidates_column": nk.pair_candidates_column,
+        "pair_cell_contacts": nk.pair_cell_contacts,
     }
     if not trig_matches(nk.cos_sin):
         del found["place"]
+    if not hypot_matches(nk.hypot_array):
+        del found["pair_cell_contacts"]
     return found
+
+
+def hypot_matches(hypot: Callable[..., Any], n: int = 65536) -> bool:
+    """Whether the compiled ``hypot`` (the C library's, as numba calls it) gives np.hypot's bits.
+
+    Compared on seeded pairs spanning the magnitudes of cap coordinates (1e-9 to 1e-2 m),
+    signs and exact zeros; the PP cell kernel runs only where they agree.
+    """
+    import numpy as np
+
+    rng = np.random.default_rng(20261222)
+    x = rng.choice([-1.0, 1.0], n) * 10.0 ** rng.uniform(-9, -2, n)
+    y = rng.choice([-1.0, 1.0], n) * 10.0 ** rng.uniform(-9, -2, n)
+    x[:64] = 0.0
+    out = np.empty(n)
+    hypot(x, y, out)
+    return bool(np.array_equal(out, np.hypot(x, y)))
 
 
 def dart_angles(stride: int = 1) -> Any:

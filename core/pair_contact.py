@@ -197,6 +197,36 @@ def _place(
     return caps.x_m * scale, caps.y_m * scale, z, support, st, reach
 
 
+class PlacementCache:
+    """Placements of a chunk's caps on their cores, reused by every cell of the chunk.
+
+    The placement of a body (:func:`_place`) depends on its caps and its own core only, and
+    is elementwise, so the cells that share a body's radius share it (their reachable rows
+    are a leading slice of it: the same bits as placing those rows alone). Speed only.
+    """
+
+    def __init__(self) -> None:
+        self._placed: dict[tuple[int, float], tuple[BodyCaps, tuple[FloatArray, ...]]] = {}
+        self._rho: dict[int, tuple[BodyCaps, FloatArray]] = {}
+
+    def rho(self, caps: BodyCaps) -> FloatArray:
+        """ρ = hypot(x, y) of every asperity of ``caps`` (m)."""
+        hit = self._rho.get(id(caps))
+        if hit is None or hit[0] is not caps:
+            hit = self._rho[id(caps)] = (caps, np.hypot(caps.x_m, caps.y_m))
+        return hit[1]
+
+    def place(self, caps: BodyCaps, radius_m: float, core_m: FloatArray) -> tuple[FloatArray, ...]:
+        """(X, Y, z, s, reach, hypot(X, Y)) of every row of ``caps`` on the core ``core_m``
+        (R - h̄ of the DEM radius ``radius_m``)."""
+        key = (id(caps), float(radius_m))
+        hit = self._placed.get(key)
+        if hit is None or hit[0] is not caps:
+            X, Y, z, s, _, ok = _place(caps, core_m)
+            hit = self._placed[key] = (caps, (X, Y, z, s, ok, np.hypot(X, Y)))
+        return hit[1]
+
+
 def _spheroid_peak(
     d: FloatArray, a1: FloatArray, b1: FloatArray, a2: FloatArray, b2: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
@@ -245,8 +275,9 @@ def pair_candidates(
     The placement on a core r_c ≥ ``min_core_m`` keeps an asperity's azimuth and moves its
     radius from ρ to R = ρ - ε with 0 ≤ ε ≤ :func:`_shift_bound`, so the wall-plane distance
     of two asperities is bounded below from ρ, Δφ and the two bounds; every pair that
-    :func:`pair_contacts` finds overlapping is in the list (in the order (i, j, k) of its
-    dense search). Computed once per chunk of members for all cells of a table.
+    :func:`pair_contacts` finds overlapping is in the list, column after column (k) and in
+    the order (i, j) of its dense search within a column. Computed once per chunk of members
+    for all cells of a table.
     """
     na, nb = first.base_radius_m.shape[0], second.base_radius_m.shape[0]
     empty = np.zeros(0, dtype=np.intp)
@@ -298,8 +329,26 @@ def pair_candidates(
         out_j.append(j)
         out_k.append(np.full(i.size, k, dtype=np.intp))
     ii, jj, kk = (np.concatenate(v).astype(np.intp) for v in (out_i, out_j, out_k))
-    order = np.lexsort((kk, jj, ii))
-    return ii[order], jj[order], kk[order]
+    return ii, jj, kk
+
+
+_CELL_FIELDS = (
+    "lowest_m", "tip_radius_m", "height_m", "base_radius_m", "x_m", "y_m", "arc_rho_m",
+    "law_radius_m", "law_aspect", "law_radius2_m", "law_aspect2",
+)  # fmt: skip
+"""Fields of the compiled cell's output, in its order."""
+
+
+def _by_column(
+    candidates: tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]], n_s: int
+) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
+    """(i, j) grouped by column (the list's order within each) and the column offsets."""
+    ci, cj, ck = (np.asarray(v, dtype=np.intp) for v in candidates)
+    if ck.size > 1 and np.any(ck[1:] < ck[:-1]):
+        order = np.argsort(ck, kind="stable")
+        ci, cj, ck = ci[order], cj[order], ck[order]
+    ptr = np.searchsorted(ck, np.arange(n_s + 1), side="left").astype(np.intp)
+    return np.ascontiguousarray(ci), np.ascontiguousarray(cj), ptr
 
 
 @dataclass(frozen=True)
@@ -364,6 +413,7 @@ def pair_contacts(
     *,
     max_plane_m: float | None = None,
     candidates: tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]] | None = None,
+    cache: PlacementCache | None = None,
 ) -> PairContacts:
     """Contacts of the summed gap of two caps (module docstring), per surface.
 
@@ -377,8 +427,10 @@ def pair_contacts(
         Largest approach of interest (m); contacts lower than it are kept (speed only).
     candidates : tuple of int arrays, optional
         (i, j, k) of the asperity pairs that can overlap (:func:`pair_candidates` for every
-        core at least as large as these); None tests every pair. The same answer bit for bit
-        (speed only).
+        core at least as large as these), in any order within a column; None tests every
+        pair. The same answer bit for bit (speed only).
+    cache : PlacementCache, optional
+        Placements shared by the cells of a chunk (the same caps objects); speed only.
     """
     if first.shape != second.shape and second.base_radius_m.shape[0]:
         raise ParameterError(
@@ -395,10 +447,16 @@ def pair_contacts(
     limit = math.inf if max_plane_m is None else float(max_plane_m)
     # reachable rows (rows are sorted by distance from the pole)
     placed = []
-    for caps, own, other in ((first, ca, cb), (second, cb, ca)):
+    hypots = []
+    for caps, own, other, radius in (
+        (first, ca, cb, first_radius_m),
+        (second, cb, ca, second_radius_m),
+    ):
         n = caps.base_radius_m.shape[0]
+        whole = caps
+        arc = np.hypot(caps.x_m, caps.y_m) if cache is None else cache.rho(caps)
         if n:
-            rho = np.where(caps.valid, np.hypot(caps.x_m, caps.y_m), np.inf)
+            rho = np.where(caps.valid, arc, np.inf)
             need = limit + float(np.max(caps.height_m)) if math.isfinite(limit) else math.inf
             cmin = float(np.min(own))
             reach = (
@@ -408,12 +466,60 @@ def pair_contacts(
             )
             n = int(np.max(np.sum(rho <= min(reach, _REACH_THETA * float(np.max(own))), axis=0)))
             caps = caps.rows(n)
-        X, Y, z, s, _, ok = _place(caps, own)
+        if cache is None or not n:
+            X, Y, z, s, _, ok = _place(caps, own)
+            pr = None
+        else:
+            X, Y, z, s, ok, pr = (v[:n] for v in cache.place(whole, radius, own))
         placed.append((caps, X, Y, z, s, ok, other))
+        hypots.append((pr, arc[:n]))
     (ca_caps, xa, ya, za, sa, oka, _), (cb_caps, xb, yb, zb, sb, okb, _) = placed
     ba, aa = ca_caps.base_radius_m, ca_caps.height_m
     bb, ab = cb_caps.base_radius_m, cb_caps.height_m
     hemi = shape == "hemisphere"
+
+    dem_radius = (
+        float(first_radius_m)
+        if math.isinf(second_radius_m)
+        else float(first_radius_m * second_radius_m / (first_radius_m + second_radius_m))
+    )
+    compiled = kernels.get("pair_cell_contacts")
+    if compiled is not None and (candidates is not None or not (oka.shape[0] and okb.shape[0])):
+        # the compiled cell: the same contacts, values and order as the numpy code below
+        if candidates is None:
+            ci = cj = np.zeros(0, dtype=np.intp)
+            ptr = np.zeros(n_s + 1, dtype=np.intp)
+        else:
+            ci, cj, ptr = _by_column(candidates, n_s)
+        args = []
+        for (cp, X, Y, z, s, ok, _), (pr, arc) in zip(placed, hypots, strict=True):
+            args += [
+                X, Y, z, s, ok, cp.base_radius_m, cp.height_m,
+                np.hypot(X, Y) if pr is None else pr, arc, cp.x_m, cp.y_m,
+            ]  # fmt: skip
+        res = compiled(
+            *(np.ascontiguousarray(a) for a in args),
+            np.ascontiguousarray(ca, dtype=np.float64),
+            np.ascontiguousarray(cb, dtype=np.float64),
+            ci, cj, ptr, float(limit), hemi,
+        )  # fmt: skip
+        got = dict(zip(_CELL_FIELDS, res, strict=True))
+        return PairContacts(
+            lowest_m=got["lowest_m"],
+            tip_radius_m=got["tip_radius_m"],
+            base_radius_m=got["base_radius_m"],
+            height_m=got["height_m"],
+            rho_m=got["arc_rho_m"],
+            x_m=got["x_m"],
+            y_m=got["y_m"],
+            law_radius_m=got["law_radius_m"],
+            law_aspect=got["law_aspect"],
+            law_radius2_m=got["law_radius2_m"],
+            law_aspect2=got["law_aspect2"],
+            core_radius_m=np.asarray(core, dtype=float),
+            dem_radius_m=dem_radius,
+            shape=shape,
+        )
 
     def tip_of(b: FloatArray, a: FloatArray) -> FloatArray:
         return b if hemi else b * b / np.where(a > 0, a, 1.0)
@@ -556,8 +662,6 @@ def pair_contacts(
         law_radius2_m=out["law_radius2_m"],
         law_aspect2=out["law_aspect2"],
         core_radius_m=np.asarray(core, dtype=float),
-        dem_radius_m=float(first_radius_m)
-        if math.isinf(second_radius_m)
-        else float(first_radius_m * second_radius_m / (first_radius_m + second_radius_m)),
+        dem_radius_m=dem_radius,
         shape=shape,
     )

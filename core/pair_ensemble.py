@@ -22,7 +22,7 @@ Charging: the ``pp-condenser`` law (:class:`roughcharge.core.charging.PairConden
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -45,6 +45,7 @@ from .pair import reduced_mass_kg, reduced_radius_m
 from .pair_contact import (
     SECOND_STREAM,
     BodyCaps,
+    PlacementCache,
     body_key,
     caps_from_surfaces,
     pair_candidates,
@@ -271,6 +272,10 @@ class _Patterns:
     second: SurfaceSet | None
     angle: FloatArray
     candidates: tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]] | None = None
+    caps: tuple[BodyCaps, BodyCaps] | None = None
+    """The two bodies' caps (the second in the first's frame), built once per chunk."""
+    placements: PlacementCache = field(default_factory=PlacementCache)
+    """Placements on each radius's cores, shared by the chunk's cells (speed only)."""
 
 
 def _reconstruct_chunk(spec: PairEnsembleSpec, cap: float, c0: int, c1: int) -> _Patterns:
@@ -296,6 +301,8 @@ def _reconstruct_chunk(spec: PairEnsembleSpec, cap: float, c0: int, c1: int) -> 
     )
     angle = relative_angles(spec.seed, c0, n)
     cand = None
+    first = BodyCaps.smooth(n) if s0 is None else caps_from_surfaces(s0)
+    second = BodyCaps.smooth(n, first.shape) if s1 is None else caps_from_surfaces(s1, angle)
     if s0 is not None and s1 is not None:
         # the asperity pairs that can overlap on any cell's cores (one search per chunk)
         c = spec.charging
@@ -303,23 +310,24 @@ def _reconstruct_chunk(spec: PairEnsembleSpec, cap: float, c0: int, c1: int) -> 
         if c.is_reference:
             radii += [float(c.reference_radius_m), float(c.reference_radius_b_m)]  # type: ignore[arg-type]
         h_max = max(float(np.max(s0.mean_height_m)), float(np.max(s1.mean_height_m)))
-        cand = pair_candidates(
-            caps_from_surfaces(s0), caps_from_surfaces(s1, angle), min(radii) - h_max
-        )
-    return _Patterns(s0, s1, angle, cand)
+        cand = pair_candidates(first, second, min(radii) - h_max)
+    return _Patterns(s0, s1, angle, cand, (first, second))
 
 
 def _caps(
     spec: PairEnsembleSpec, pat: _Patterns, radius_m: float, radius_b_m: float
 ) -> tuple[BodyCaps, float, BodyCaps, float]:
     """(first caps, first radius, second caps, second radius) of one cell."""
-    n = pat.angle.size
-    first = BodyCaps.smooth(n) if pat.first is None else caps_from_surfaces(pat.first)
-    second = (
-        BodyCaps.smooth(n, first.shape)
-        if pat.second is None
-        else caps_from_surfaces(pat.second, pat.angle)
-    )
+    if pat.caps is not None:
+        first, second = pat.caps
+    else:
+        n = pat.angle.size
+        first = BodyCaps.smooth(n) if pat.first is None else caps_from_surfaces(pat.first)
+        second = (
+            BodyCaps.smooth(n, first.shape)
+            if pat.second is None
+            else caps_from_surfaces(pat.second, pat.angle)
+        )
     if spec.a_first(radius_m, radius_b_m):
         return first, radius_m, second, radius_b_m
     return first, radius_b_m, second, radius_m
@@ -348,7 +356,10 @@ def _solve_cell(
     first, r1, second, r2 = _caps(spec, pat, radius_m, radius_b_m)
     bound = _plane_bound(a_sum, r_star, m_star, float(vels[-1]), e_star)
     micro = spec.micro
-    contacts = pair_contacts(first, r1, second, r2, max_plane_m=bound, candidates=pat.candidates)
+    contacts = pair_contacts(
+        first, r1, second, r2, max_plane_m=bound, candidates=pat.candidates,
+        cache=pat.placements,
+    )  # fmt: skip
     if not spec.model.endswith("-coupled"):
         return impact_state(contacts.geometry(), m_star, vels, e_star, micro, with_time=with_time)
     names = {
