@@ -596,12 +596,42 @@ def pair_candidates_column(
     to the reach only (the result is a superset: every pair :func:`pair_contacts` tests
     exactly is listed, so the contacts do not depend on which path made the list). Writes the
     pairs in (i, j) order into ``out_i``/``out_j`` and returns their number.
+
+    Only the j whose ρ_b lies within W of ρ_a are tested: W exceeds the largest reach plus the
+    largest shift by 0.1 %, so every pair outside fails the radial test below anyway (the
+    list is the same). The window comes from a running maximum and minimum of ρ_b over the
+    valid rows, which are monotone whatever the rows' order.
     """
+    nb = xb.shape[0]
+    pm = np.empty(nb)
+    sm = np.empty(nb)
+    run = -np.inf
+    b_max_b = 0.0
+    e_max = 0.0
+    for j in range(nb):
+        if vb[j]:
+            run = max(run, rho_b[j])
+            b_max_b = max(b_max_b, bb[j])
+            e_max = max(e_max, eb[j])
+        pm[j] = run
+    run = np.inf
+    for j in range(nb - 1, -1, -1):
+        if vb[j]:
+            run = min(run, rho_b[j])
+        sm[j] = run
+    b_max_a = 0.0
+    for i in range(xa.shape[0]):
+        if va[i]:
+            b_max_a = max(b_max_a, ba[i])
+            e_max = max(e_max, ea[i])
+    width = ((b_max_a + b_max_b) * (1.0 + slack) + 1e-12 + e_max) * 1.001 + 1e-12
     n = 0
     for i in range(xa.shape[0]):
         if not va[i]:
             continue
-        for j in range(xb.shape[0]):
+        j0 = np.searchsorted(pm, rho_a[i] - width, side="left")
+        j1 = np.searchsorted(sm, rho_a[i] + width, side="right")
+        for j in range(j0, j1):
             if not vb[j]:
                 continue
             reach = (ba[i] + bb[j]) * (1.0 + slack) + 1e-12
@@ -674,7 +704,8 @@ def pair_cell_contacts(
     txa: Any, tya: Any,
     xb: Any, yb: Any, zb: Any, sb: Any, okb: Any, bb: Any, ab: Any, prb: Any, arcb: Any,
     txb: Any, tyb: Any,
-    core_a: Any, core_b: Any, ci: Any, cj: Any, ptr: Any, limit: float, hemi: bool,
+    n_a: int, n_b: int, core_a: Any, core_b: Any, ci: Any, cj: Any, ptr: Any, limit: float,
+    hemi: bool,
 ) -> Any:  # fmt: skip
     """The contacts of one cell (``pair_contact.pair_contacts`` with candidates), sorted.
 
@@ -683,13 +714,14 @@ def pair_cell_contacts(
     contacts of a and of b not covered by the other body's footprints; the entries with a
     finite lowest point below ``limit`` are stable-sorted by it in the numpy code's row order
     (a's rows, b's rows, the pairs). The same operations as the numpy code, element by
-    element. Returns (11, n_keep, S) in the order of :data:`PAIR_FIELDS`, padding ``inf``
-    (lowest point) and 0.
+    element. The per-asperity inputs are transposed, (S, rows) (a column's asperities
+    contiguous); the cell uses the first ``n_a``/``n_b`` rows. Returns (11, n_keep, S) in the
+    order of :data:`PAIR_FIELDS`, padding ``inf`` (lowest point) and 0.
     """
-    n_a, n_b, n_s = xa.shape[0], xb.shape[0], core_a.shape[0]
+    n_s = core_a.shape[0]
     cap = 16
-    store = np.zeros((11, cap, n_s))
-    store[0, :, :] = np.inf
+    store = np.empty((11, n_s, cap))
+    count = np.zeros(n_s, dtype=np.int64)
     n_keep = 0
     cov_a = np.zeros(n_a, dtype=np.bool_)
     cov_b = np.zeros(n_b, dtype=np.bool_)
@@ -711,19 +743,19 @@ def pair_cell_contacts(
                 j = cj[c]
                 if i >= n_a or j >= n_b:
                     continue
-                if not (oka[i, k] and okb[j, k]):
+                if not (oka[k, i] and okb[k, j]):
                     continue
-                d = math.hypot(xa[i, k] - xb[j, k], ya[i, k] - yb[j, k])
-                b1 = ba[i, k]
-                b2 = bb[j, k]
+                d = math.hypot(xa[k, i] - xb[k, j], ya[k, i] - yb[k, j])
+                b1 = ba[k, i]
+                b2 = bb[k, j]
                 if d < b2:
                     cov_a[i] = True
                 if d < b1:
                     cov_b[j] = True
                 if not d < b1 + b2:
                     continue
-                a1 = aa[i, k]
-                a2 = ab[j, k]
+                a1 = aa[k, i]
+                a2 = ab[k, j]
                 if hemi:
                     sb12 = b1 + b2
                     top = np.sqrt(_pos0(sb12 * sb12 - d * d))
@@ -736,7 +768,7 @@ def pair_cell_contacts(
                     cos_a = top / (a1 + a2)
                     t1 = b1 * b1 / (a1 if a1 > 0.0 else 1.0)
                     t2 = b2 * b2 / (a2 if a2 > 0.0 else 1.0)
-                low = za[i, k] + zb[j, k] - top
+                low = za[k, i] + zb[k, j] - top
                 if not (low < limit and math.isfinite(low)):
                     continue
                 fac = cos_a * cos_a
@@ -746,12 +778,12 @@ def pair_cell_contacts(
                 pairs[1, m_p] = tip
                 pairs[2, m_p] = top
                 pairs[3, m_p] = np.sqrt(tip * top)
-                pairs[4, m_p] = xa[i, k] + (xb[j, k] - xa[i, k]) * frac
-                pairs[5, m_p] = ya[i, k] + (yb[j, k] - ya[i, k]) * frac
-                tax = txa[i, k]
-                tay = tya[i, k]
+                pairs[4, m_p] = xa[k, i] + (xb[k, j] - xa[k, i]) * frac
+                pairs[5, m_p] = ya[k, i] + (yb[k, j] - ya[k, i]) * frac
+                tax = txa[k, i]
+                tay = tya[k, i]
                 pairs[6, m_p] = math.hypot(
-                    tax + (txb[j, k] - tax) * frac, tay + (tyb[j, k] - tay) * frac
+                    tax + (txb[k, j] - tax) * frac, tay + (tyb[k, j] - tay) * frac
                 )
                 pairs[7, m_p] = b1 * fac
                 pairs[8, m_p] = a1 / b1
@@ -791,29 +823,29 @@ def pair_cell_contacts(
                 )
                 oth = core_a[k]
             for i in range(n_r):
-                if not ok_[i, k] or cov_[i]:
+                if not ok_[k, i] or cov_[i]:
                     continue
                 # _core_height(hypot(X, Y), other)
                 if math.isinf(oth):
                     g = 0.0
                 else:
-                    x1 = pr_[i, k]
+                    x1 = pr_[k, i]
                     x2 = x1 * x1
                     root = np.sqrt(_pos0(oth * oth - x2))
                     g = x2 / (oth + root)
-                low = z_[i, k] - s_[i, k] + g
+                low = z_[k, i] - s_[k, i] + g
                 if not (low < limit and math.isfinite(low)):
                     continue
-                b = b_[i, k]
-                a = a_[i, k]
+                b = b_[k, i]
+                a = a_[k, i]
                 t = b if hemi else b * b / (a if a > 0.0 else 1.0)
                 work[0, m] = low
                 work[1, m] = t / (1.0 + t / oth)
                 work[2, m] = a
                 work[3, m] = b
-                work[4, m] = x_[i, k]
-                work[5, m] = y_[i, k]
-                work[6, m] = arc_[i, k]
+                work[4, m] = x_[k, i]
+                work[5, m] = y_[k, i]
+                work[6, m] = arc_[k, i]
                 work[7, m] = b
                 work[8, m] = a / (b if b > 0.0 else 1.0)
                 work[9, m] = oth
@@ -827,9 +859,11 @@ def pair_cell_contacts(
             new_cap = cap
             while new_cap < m:
                 new_cap *= 2
-            grown = np.zeros((11, new_cap, n_s))
-            grown[0, :, :] = np.inf
-            grown[:, :cap, :] = store
+            grown = np.empty((11, n_s, new_cap))
+            for q in range(11):
+                for kk in range(k):
+                    for p in range(count[kk]):
+                        grown[q, kk, p] = store[q, kk, p]
             store = grown
             cap = new_cap
         for p in range(m):
@@ -838,7 +872,21 @@ def pair_cell_contacts(
         for p in range(m):
             src = order[p]
             for q in range(11):
-                store[q, p, k] = work[q, src]
+                store[q, k, p] = work[q, src]
+        count[k] = m
         if m > n_keep:
             n_keep = m
-    return store[:, :n_keep, :].copy()
+    # (11, S, rows) -> (11, rows, S) by tiles (a plain loop writes with a stride of S),
+    # padding inf (lowest point) and 0 beyond each column's count
+    out = np.empty((11, n_keep, n_s))
+    tile = 32
+    for q in range(11):
+        pad = np.inf if q == 0 else 0.0
+        for p0 in range(0, n_keep, tile):
+            p1 = min(p0 + tile, n_keep)
+            for k0 in range(0, n_s, tile):
+                k1 = min(k0 + tile, n_s)
+                for p in range(p0, p1):
+                    for k in range(k0, k1):
+                        out[q, p, k] = store[q, k, p] if p < count[k] else pad
+    return out

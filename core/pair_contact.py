@@ -208,6 +208,18 @@ class PlacementCache:
     def __init__(self) -> None:
         self._placed: dict[tuple[int, float], tuple[BodyCaps, tuple[FloatArray, ...]]] = {}
         self._rho: dict[int, tuple[BodyCaps, FloatArray]] = {}
+        self._columns: dict[object, tuple[BodyCaps, tuple[FloatArray, ...]]] = {}
+
+    def columns(
+        self, caps: BodyCaps, radius_m: float | None, arrays: tuple[FloatArray, ...]
+    ) -> tuple[FloatArray, ...]:
+        """``arrays`` (the caps', or their placement on ``radius_m``'s cores) transposed to
+        (S, rows), for the compiled cell; computed once per caps and radius."""
+        key = (id(caps), radius_m)
+        hit = self._columns.get(key)
+        if hit is None or hit[0] is not caps:
+            hit = self._columns[key] = (caps, tuple(np.ascontiguousarray(a.T) for a in arrays))
+        return hit[1]
 
     def rho(self, caps: BodyCaps) -> FloatArray:
         """ρ = hypot(x, y) of every asperity of ``caps`` (m)."""
@@ -491,14 +503,32 @@ def pair_contacts(
             ptr = np.zeros(n_s + 1, dtype=np.intp)
         else:
             ci, cj, ptr = _by_column(candidates, n_s)
-        args = []
-        for (cp, X, Y, z, s, ok, _), (pr, arc) in zip(placed, hypots, strict=True):
-            args += [
-                X, Y, z, s, ok, cp.base_radius_m, cp.height_m,
-                np.hypot(X, Y) if pr is None else pr, arc, cp.x_m, cp.y_m,
-            ]  # fmt: skip
+        args: list[FloatArray] = []
+        counts = []
+        for (cp, X, Y, z, s, ok, _), (pr, arc), whole, radius in zip(
+            placed, hypots, (first, second), (first_radius_m, second_radius_m), strict=True
+        ):
+            n = cp.base_radius_m.shape[0]
+            counts.append(n)
+            if cache is None or pr is None:
+                own = (X, Y, z, s, ok, np.hypot(X, Y) if pr is None else pr)
+                raw = (cp.base_radius_m, cp.height_m, arc, cp.x_m, cp.y_m)
+                args += [np.ascontiguousarray(a.T) for a in own + raw]
+            else:
+                # whole rows, transposed once per chunk; the cell reads the first n
+                full = cache.place(whole, radius, ca if whole is first else cb)
+                own = cache.columns(whole, float(radius), full)
+                raw = cache.columns(
+                    whole, None,
+                    (whole.base_radius_m, whole.height_m, cache.rho(whole), whole.x_m, whole.y_m),
+                )  # fmt: skip
+                args += [*own, *raw]
+        xa_, ya_, za_, sa_, oka_, pra_, ba_, aa_, arca_, txa_, tya_ = args[:11]
+        xb_, yb_, zb_, sb_, okb_, prb_, bb_, ab_, arcb_, txb_, tyb_ = args[11:]
         res = compiled(
-            *(np.ascontiguousarray(a) for a in args),
+            xa_, ya_, za_, sa_, oka_, ba_, aa_, pra_, arca_, txa_, tya_,
+            xb_, yb_, zb_, sb_, okb_, bb_, ab_, prb_, arcb_, txb_, tyb_,
+            counts[0], counts[1],
             np.ascontiguousarray(ca, dtype=np.float64),
             np.ascontiguousarray(cb, dtype=np.float64),
             ci, cj, ptr, float(limit), hemi,
