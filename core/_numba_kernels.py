@@ -710,8 +710,9 @@ def pair_cell_contacts(
     """The contacts of one cell (``pair_contact.pair_contacts`` with candidates), sorted.
 
     Per column k: the asperity pairs among the candidates ``ci, cj`` of the column
-    (``ptr[k]:ptr[k+1]``, (i, j) order) whose footprints overlap, then the asperity–core
-    contacts of a and of b not covered by the other body's footprints; the entries with a
+    (``ptr[k]:ptr[k+1]``, in (i, j) order: i never decreases) whose footprints overlap,
+    then the asperity–core contacts of a and of b not covered by the other body's
+    footprints; the entries with a
     finite lowest point below ``limit`` are stable-sorted by it in the numpy code's row order
     (a's rows, b's rows, the pairs). The same operations as the numpy code, element by
     element. The per-asperity inputs are transposed, (S, rows) (a column's asperities
@@ -741,7 +742,9 @@ def pair_cell_contacts(
             for c in range(ptr[k], ptr[k + 1]):
                 i = ci[c]
                 j = cj[c]
-                if i >= n_a or j >= n_b:
+                if i >= n_a:
+                    break  # a column's candidates come in (i, j) order
+                if j >= n_b:
                     continue
                 if not (oka[k, i] and okb[k, j]):
                     continue

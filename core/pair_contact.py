@@ -209,6 +209,16 @@ class PlacementCache:
         self._placed: dict[tuple[int, float], tuple[BodyCaps, tuple[FloatArray, ...]]] = {}
         self._rho: dict[int, tuple[BodyCaps, FloatArray]] = {}
         self._columns: dict[object, tuple[BodyCaps, tuple[FloatArray, ...]]] = {}
+        self._grouped: dict[int, tuple[object, object]] = {}
+
+    def by_column(
+        self, candidates: tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]], n_s: int
+    ) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]] | None:
+        """:func:`_by_column` of a candidate list, once per list."""
+        hit = self._grouped.get(id(candidates))
+        if hit is None or hit[0] is not candidates:
+            hit = self._grouped[id(candidates)] = (candidates, _by_column(candidates, n_s))
+        return hit[1]  # type: ignore[return-value]
 
     def columns(
         self, caps: BodyCaps, radius_m: float | None, arrays: tuple[FloatArray, ...]
@@ -353,12 +363,14 @@ _CELL_FIELDS = (
 
 def _by_column(
     candidates: tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]], n_s: int
-) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]:
-    """(i, j) grouped by column (the list's order within each) and the column offsets."""
+) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]] | None:
+    """(i, j) and the column offsets of a list in :func:`pair_candidates`'s order (column after
+    column, i never decreasing within one); None for a list in another order."""
     ci, cj, ck = (np.asarray(v, dtype=np.intp) for v in candidates)
-    if ck.size > 1 and np.any(ck[1:] < ck[:-1]):
-        order = np.argsort(ck, kind="stable")
-        ci, cj, ck = ci[order], cj[order], ck[order]
+    if ck.size > 1:
+        dk, di = np.diff(ck), np.diff(ci)
+        if np.any(dk < 0) or np.any((dk == 0) & (di < 0)):
+            return None
     ptr = np.searchsorted(ck, np.arange(n_s + 1), side="left").astype(np.intp)
     return np.ascontiguousarray(ci), np.ascontiguousarray(cj), ptr
 
@@ -439,8 +451,8 @@ def pair_contacts(
         Largest approach of interest (m); contacts lower than it are kept (speed only).
     candidates : tuple of int arrays, optional
         (i, j, k) of the asperity pairs that can overlap (:func:`pair_candidates` for every
-        core at least as large as these), in any order within a column; None tests every
-        pair. The same answer bit for bit (speed only).
+        core at least as large as these; the compiled cell runs for a list in its order);
+        None tests every pair. The same answer bit for bit (speed only).
     cache : PlacementCache, optional
         Placements shared by the cells of a chunk (the same caps objects); speed only.
     """
@@ -496,13 +508,18 @@ def pair_contacts(
         else float(first_radius_m * second_radius_m / (first_radius_m + second_radius_m))
     )
     compiled = kernels.get("pair_cell_contacts")
-    if compiled is not None and (candidates is not None or not (oka.shape[0] and okb.shape[0])):
+    grouped = None
+    if compiled is not None:
+        if not (oka.shape[0] and okb.shape[0]):
+            empty = np.zeros(0, dtype=np.intp)
+            grouped = (empty, empty, np.zeros(n_s + 1, dtype=np.intp))
+        elif candidates is not None:
+            grouped = (
+                _by_column(candidates, n_s) if cache is None else cache.by_column(candidates, n_s)
+            )
+    if compiled is not None and grouped is not None:
         # the compiled cell: the same contacts, values and order as the numpy code below
-        if candidates is None:
-            ci = cj = np.zeros(0, dtype=np.intp)
-            ptr = np.zeros(n_s + 1, dtype=np.intp)
-        else:
-            ci, cj, ptr = _by_column(candidates, n_s)
+        ci, cj, ptr = grouped
         args: list[FloatArray] = []
         counts = []
         for (cp, X, Y, z, s, ok, _), (pr, arc), whole, radius in zip(
