@@ -597,40 +597,38 @@ def pair_candidates_column(
     exactly is listed, so the contacts do not depend on which path made the list). Writes the
     pairs in (i, j) order into ``out_i``/``out_j`` and returns their number.
 
-    Only the j whose ρ_b lies within W of ρ_a are tested: W exceeds the largest reach plus the
-    largest shift by 0.1 %, so every pair outside fails the radial test below anyway (the
-    list is the same). The window comes from a running maximum and minimum of ρ_b over the
-    valid rows, which are monotone whatever the rows' order.
+    Only a window of j is tested: as max(e_a, e_b) ≤ e_a + e_b, the radial test below
+    rejects every pair with ρ_b - e_b > ρ_a + e_a + R or ρ_b + e_b < ρ_a - e_a - R, R the
+    largest reach plus 0.1 %; the window's ends come from a running maximum of ρ_b + e_b and a
+    running minimum of ρ_b - e_b over the valid rows (monotone whatever the rows' order), so
+    the list is the same as testing every j.
     """
     nb = xb.shape[0]
     pm = np.empty(nb)
     sm = np.empty(nb)
     run = -np.inf
     b_max_b = 0.0
-    e_max = 0.0
     for j in range(nb):
         if vb[j]:
-            run = max(run, rho_b[j])
+            run = max(run, rho_b[j] + eb[j])
             b_max_b = max(b_max_b, bb[j])
-            e_max = max(e_max, eb[j])
         pm[j] = run
     run = np.inf
     for j in range(nb - 1, -1, -1):
         if vb[j]:
-            run = min(run, rho_b[j])
+            run = min(run, rho_b[j] - eb[j])
         sm[j] = run
     b_max_a = 0.0
     for i in range(xa.shape[0]):
         if va[i]:
             b_max_a = max(b_max_a, ba[i])
-            e_max = max(e_max, ea[i])
-    width = ((b_max_a + b_max_b) * (1.0 + slack) + 1e-12 + e_max) * 1.001 + 1e-12
+    width = ((b_max_a + b_max_b) * (1.0 + slack) + 1e-12) * 1.001 + 1e-12
     n = 0
     for i in range(xa.shape[0]):
         if not va[i]:
             continue
-        j0 = np.searchsorted(pm, rho_a[i] - width, side="left")
-        j1 = np.searchsorted(sm, rho_a[i] + width, side="right")
+        j0 = np.searchsorted(pm, rho_a[i] - ea[i] - width, side="left")
+        j1 = np.searchsorted(sm, rho_a[i] + ea[i] + width, side="right")
         for j in range(j0, j1):
             if not vb[j]:
                 continue
