@@ -729,8 +729,8 @@ def pair_cell_contacts(
         c = ptr[k + 1] - ptr[k]
         if c > n_pair_max:
             n_pair_max = c
-    work = np.empty((11, n_a + n_b + n_pair_max))
-    pairs = np.empty((11, n_pair_max))
+    work = np.empty((n_a + n_b + n_pair_max, 11))
+    pairs = np.empty((n_pair_max, 11))
     key = np.empty(n_a + n_b + n_pair_max)
     for k in range(n_s):
         cov_a[:] = False
@@ -775,21 +775,21 @@ def pair_cell_contacts(
                 fac = cos_a * cos_a
                 tip = fac * t1 * t2 / (t1 + t2)
                 frac = u / d if d > 0.0 else 0.0
-                pairs[0, m_p] = low
-                pairs[1, m_p] = tip
-                pairs[2, m_p] = top
-                pairs[3, m_p] = np.sqrt(tip * top)
-                pairs[4, m_p] = xa[k, i] + (xb[k, j] - xa[k, i]) * frac
-                pairs[5, m_p] = ya[k, i] + (yb[k, j] - ya[k, i]) * frac
+                pairs[m_p, 0] = low
+                pairs[m_p, 1] = tip
+                pairs[m_p, 2] = top
+                pairs[m_p, 3] = np.sqrt(tip * top)
+                pairs[m_p, 4] = xa[k, i] + (xb[k, j] - xa[k, i]) * frac
+                pairs[m_p, 5] = ya[k, i] + (yb[k, j] - ya[k, i]) * frac
                 tax = txa[k, i]
                 tay = tya[k, i]
-                pairs[6, m_p] = math.hypot(
+                pairs[m_p, 6] = math.hypot(
                     tax + (txb[k, j] - tax) * frac, tay + (tyb[k, j] - tay) * frac
                 )
-                pairs[7, m_p] = b1 * fac
-                pairs[8, m_p] = a1 / b1
-                pairs[9, m_p] = b2 * fac
-                pairs[10, m_p] = a2 / b2
+                pairs[m_p, 7] = b1 * fac
+                pairs[m_p, 8] = a1 / b1
+                pairs[m_p, 9] = b2 * fac
+                pairs[m_p, 10] = a2 / b2
                 m_p += 1
         m = 0
         for body in range(2):
@@ -840,21 +840,21 @@ def pair_cell_contacts(
                 b = b_[k, i]
                 a = a_[k, i]
                 t = b if hemi else b * b / (a if a > 0.0 else 1.0)
-                work[0, m] = low
-                work[1, m] = t / (1.0 + t / oth)
-                work[2, m] = a
-                work[3, m] = b
-                work[4, m] = x_[k, i]
-                work[5, m] = y_[k, i]
-                work[6, m] = arc_[k, i]
-                work[7, m] = b
-                work[8, m] = a / (b if b > 0.0 else 1.0)
-                work[9, m] = oth
-                work[10, m] = 1.0
+                work[m, 0] = low
+                work[m, 1] = t / (1.0 + t / oth)
+                work[m, 2] = a
+                work[m, 3] = b
+                work[m, 4] = x_[k, i]
+                work[m, 5] = y_[k, i]
+                work[m, 6] = arc_[k, i]
+                work[m, 7] = b
+                work[m, 8] = a / (b if b > 0.0 else 1.0)
+                work[m, 9] = oth
+                work[m, 10] = 1.0
                 m += 1
         for p in range(m_p):
             for q in range(11):
-                work[q, m] = pairs[q, p]
+                work[m, q] = pairs[p, q]
             m += 1
         if m > cap:
             new_cap = cap
@@ -868,12 +868,12 @@ def pair_cell_contacts(
             store = grown
             cap = new_cap
         for p in range(m):
-            key[p] = work[0, p]
+            key[p] = work[p, 0]
         order = np.argsort(key[:m], kind="mergesort")
         for p in range(m):
             src = order[p]
             for q in range(11):
-                store[q, k, p] = work[q, src]
+                store[q, k, p] = work[src, q]
         count[k] = m
         if m > n_keep:
             n_keep = m
