@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -206,9 +207,9 @@ class PlacementCache:
     """
 
     def __init__(self) -> None:
-        self._placed: dict[tuple[int, float], tuple[BodyCaps, tuple[FloatArray, ...]]] = {}
+        self._placed: dict[tuple[int, float], tuple[BodyCaps, tuple[NDArray[Any], ...]]] = {}
         self._rho: dict[int, tuple[BodyCaps, FloatArray]] = {}
-        self._columns: dict[object, tuple[BodyCaps, tuple[FloatArray, ...]]] = {}
+        self._columns: dict[object, tuple[BodyCaps, tuple[NDArray[Any], ...]]] = {}
         self._grouped: dict[int, tuple[object, object]] = {}
 
     def by_column(
@@ -221,8 +222,8 @@ class PlacementCache:
         return hit[1]  # type: ignore[return-value]
 
     def columns(
-        self, caps: BodyCaps, radius_m: float | None, arrays: tuple[FloatArray, ...]
-    ) -> tuple[FloatArray, ...]:
+        self, caps: BodyCaps, radius_m: float | None, arrays: tuple[NDArray[Any], ...]
+    ) -> tuple[NDArray[Any], ...]:
         """``arrays`` (the caps', or their placement on ``radius_m``'s cores) transposed to
         (S, rows), for the compiled cell; computed once per caps and radius."""
         key = (id(caps), radius_m)
@@ -238,14 +239,17 @@ class PlacementCache:
             hit = self._rho[id(caps)] = (caps, np.hypot(caps.x_m, caps.y_m))
         return hit[1]
 
-    def place(self, caps: BodyCaps, radius_m: float, core_m: FloatArray) -> tuple[FloatArray, ...]:
+    def place(
+        self, caps: BodyCaps, radius_m: float, core_m: FloatArray
+    ) -> tuple[NDArray[Any], ...]:
         """(X, Y, z, s, reach, hypot(X, Y)) of every row of ``caps`` on the core ``core_m``
         (R - h̄ of the DEM radius ``radius_m``)."""
         key = (id(caps), float(radius_m))
         hit = self._placed.get(key)
         if hit is None or hit[0] is not caps:
             X, Y, z, s, _, ok = _place(caps, core_m)
-            hit = self._placed[key] = (caps, (X, Y, z, s, ok, np.hypot(X, Y)))
+            placed: tuple[NDArray[Any], ...] = (X, Y, z, s, ok, np.hypot(X, Y))
+            hit = self._placed[key] = (caps, placed)
         return hit[1]
 
 
@@ -490,9 +494,9 @@ def pair_contacts(
             )
             n = int(np.max(np.sum(rho <= min(reach, _REACH_THETA * float(np.max(own))), axis=0)))
             caps = caps.rows(n)
+        pr: NDArray[Any] | None = None
         if cache is None or not n:
             X, Y, z, s, _, ok = _place(caps, own)
-            pr = None
         else:
             X, Y, z, s, ok, pr = (v[:n] for v in cache.place(whole, radius, own))
         placed.append((caps, X, Y, z, s, ok, other))
@@ -520,7 +524,7 @@ def pair_contacts(
     if compiled is not None and grouped is not None:
         # the compiled cell: the same contacts, values and order as the numpy code below
         ci, cj, ptr = grouped
-        args: list[FloatArray] = []
+        args: list[NDArray[Any]] = []
         counts = []
         for (cp, X, Y, z, s, ok, _), (pr, arc), whole, radius in zip(
             placed, hypots, (first, second), (first_radius_m, second_radius_m), strict=True
@@ -528,18 +532,19 @@ def pair_contacts(
             n = cp.base_radius_m.shape[0]
             counts.append(n)
             if cache is None or pr is None:
-                own = (X, Y, z, s, ok, np.hypot(X, Y) if pr is None else pr)
-                raw = (cp.base_radius_m, cp.height_m, arc, cp.x_m, cp.y_m)
-                args += [np.ascontiguousarray(a.T) for a in own + raw]
+                own_rows: tuple[NDArray[Any], ...] = (X, Y, z, s, ok, np.hypot(X, Y))
+                raw_rows: tuple[NDArray[Any], ...] = (
+                    cp.base_radius_m, cp.height_m, arc, cp.x_m, cp.y_m,
+                )  # fmt: skip
+                args += [np.ascontiguousarray(a.T) for a in own_rows + raw_rows]
             else:
                 # whole rows, transposed once per chunk; the cell reads the first n
                 full = cache.place(whole, radius, ca if whole is first else cb)
-                own = cache.columns(whole, float(radius), full)
-                raw = cache.columns(
+                args += cache.columns(whole, float(radius), full)
+                args += cache.columns(
                     whole, None,
                     (whole.base_radius_m, whole.height_m, cache.rho(whole), whole.x_m, whole.y_m),
                 )  # fmt: skip
-                args += [*own, *raw]
         xa_, ya_, za_, sa_, oka_, pra_, ba_, aa_, arca_, txa_, tya_ = args[:11]
         xb_, yb_, zb_, sb_, okb_, prb_, bb_, ab_, arcb_, txb_, tyb_ = args[11:]
         res = compiled(
