@@ -371,7 +371,8 @@ def main(argv: list[str] | None = None) -> int:
         n_a, n_b, n_vp = pp_table.arrays["real_contact_area_m2_mean"].shape
         print(
             f"PP case: PE-PE, pe-nascent both, persson, {args.surfaces} surfaces x {n_vp} "
-            f"velocities x {n_a} x {n_b} radii; table id {pp_table.table_id}"
+            f"velocities x {n_a} x {n_b} radii; table id {pp_table.table_id}  checksum "
+            f"{pp_table.checksum}"
         )
         print(
             f"PP build seconds: cold {pp_cold:.2f} s, warm best of {len(pp_warm_all)} "
@@ -384,6 +385,7 @@ def main(argv: list[str] | None = None) -> int:
             "pp_build_seconds_warm": pp_warm_all,
             "pp_cpu_seconds": pp_cpu,
             "pp_table_id": pp_table.table_id,
+            "pp_checksum": pp_table.checksum,
         }
     if args.json:
         Path(args.json).write_text(
