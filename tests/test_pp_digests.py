@@ -35,3 +35,36 @@ def test_pp_table_arrays_keep_their_pinned_digests(case, kernels, monkeypatch):
     assert sorted(got) == sorted(want)
     changed = [k for k in want if got[k] != want[k]]
     assert not changed, changed
+
+
+def test_the_compiled_pp_cell_runs_where_numba_is(monkeypatch):
+    """The ``auto`` digests above exercise the compiled cell: it loads (numba's hypot gives
+    numpy's bits here), and it gives the numpy cell's contacts bit for bit."""
+    pytest.importorskip("numba", reason="pip install -e '.[fast]' (numba) enables this test")
+    from roughcharge.core import kernels
+    from roughcharge.core._numba_kernels import hypot_array
+    from roughcharge.core.pair_contact import PairContacts, pair_contacts
+    from roughcharge.core.pair_ensemble import _caps, _reconstruct_chunk, pair_cap_radius_m
+
+    monkeypatch.setenv("ROUGHCHARGE_KERNELS", "auto")
+    assert kernels.hypot_matches(hypot_array)
+    assert kernels.get("pair_cell_contacts") is not None
+    spec = pp_digest_cases.cases()["spheroid-pastewka"]
+    pat = _reconstruct_chunk(spec, pair_cap_radius_m(spec), 0, 8)
+    for ra in spec.radius_m:
+        for rb in spec.radius_b_m:
+            first, r1, second, r2 = _caps(spec, pat, ra, rb)
+            monkeypatch.setenv("ROUGHCHARGE_KERNELS", "auto")
+            fast = pair_contacts(
+                first, r1, second, r2, max_plane_m=2e-6, candidates=pat.candidates,
+                cache=pat.placements,
+            )  # fmt: skip
+            monkeypatch.setenv("ROUGHCHARGE_KERNELS", "numpy")
+            slow = pair_contacts(first, r1, second, r2, max_plane_m=2e-6)
+            assert np.isfinite(fast.lowest_m).sum() > 0
+            for name in PairContacts.__dataclass_fields__:
+                x, y = getattr(fast, name), getattr(slow, name)
+                if isinstance(x, np.ndarray):
+                    assert x.shape == y.shape and x.tobytes() == y.tobytes(), name
+                else:
+                    assert x == y, name
