@@ -7,6 +7,7 @@ the comment above each names the numpy code it must match.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any, TypeVar, cast
 
@@ -595,12 +596,40 @@ def pair_candidates_column(
     to the reach only (the result is a superset: every pair :func:`pair_contacts` tests
     exactly is listed, so the contacts do not depend on which path made the list). Writes the
     pairs in (i, j) order into ``out_i``/``out_j`` and returns their number.
+
+    Only a window of j is tested: as max(e_a, e_b) ≤ e_a + e_b, the radial test below
+    rejects every pair with ρ_b - e_b > ρ_a + e_a + R or ρ_b + e_b < ρ_a - e_a - R, R the
+    largest reach plus 0.1 %; the window's ends come from a running maximum of ρ_b + e_b and a
+    running minimum of ρ_b - e_b over the valid rows (monotone whatever the rows' order), so
+    the list is the same as testing every j.
     """
+    nb = xb.shape[0]
+    pm = np.empty(nb)
+    sm = np.empty(nb)
+    run = -np.inf
+    b_max_b = 0.0
+    for j in range(nb):
+        if vb[j]:
+            run = max(run, rho_b[j] + eb[j])
+            b_max_b = max(b_max_b, bb[j])
+        pm[j] = run
+    run = np.inf
+    for j in range(nb - 1, -1, -1):
+        if vb[j]:
+            run = min(run, rho_b[j] - eb[j])
+        sm[j] = run
+    b_max_a = 0.0
+    for i in range(xa.shape[0]):
+        if va[i]:
+            b_max_a = max(b_max_a, ba[i])
+    width = ((b_max_a + b_max_b) * (1.0 + slack) + 1e-12) * 1.001 + 1e-12
     n = 0
     for i in range(xa.shape[0]):
         if not va[i]:
             continue
-        for j in range(xb.shape[0]):
+        j0 = np.searchsorted(pm, rho_a[i] - ea[i] - width, side="left")
+        j1 = np.searchsorted(sm, rho_a[i] + ea[i] + width, side="right")
+        for j in range(j0, j1):
             if not vb[j]:
                 continue
             reach = (ba[i] + bb[j]) * (1.0 + slack) + 1e-12
@@ -619,3 +648,246 @@ def pair_candidates_column(
             out_j[n] = j
             n += 1
     return n
+
+
+@_jit
+def _pos0(x: float) -> float:
+    # np.maximum(x, 0.0) as numpy 2 evaluates it: 0.0 for x <= 0 (also -0.0), NaN kept
+    return x if (x > 0.0 or x != x) else 0.0
+
+
+@_jit
+def hypot_array(x: Any, y: Any, out: Any) -> None:
+    """math.hypot (the C library's) elementwise, to compare with np.hypot (kernels.py)."""
+    for i in range(x.shape[0]):
+        out[i] = math.hypot(x[i], y[i])
+
+
+@_jit
+def _spheroid_peak_one(d: float, a1: float, b1: float, a2: float, b2: float) -> Any:
+    # pair_contact._spheroid_peak for one pair: the same golden-section steps
+    lo = d - b2
+    lo = lo if (lo > 0.0 or lo != lo) else 0.0
+    hi = b1 if b1 <= d else d
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    for _ in range(60):
+        m1 = hi - g * (hi - lo)
+        m2 = lo + g * (hi - lo)
+        q1 = m1 / b1
+        r1 = (d - m1) / b2
+        h1 = a1 * np.sqrt(_pos0(1.0 - q1 * q1)) + a2 * np.sqrt(_pos0(1.0 - r1 * r1))
+        q2 = m2 / b1
+        r2 = (d - m2) / b2
+        h2 = a1 * np.sqrt(_pos0(1.0 - q2 * q2)) + a2 * np.sqrt(_pos0(1.0 - r2 * r2))
+        if h1 >= h2:
+            hi = m2
+        else:
+            lo = m1
+    u = 0.5 * (lo + hi)
+    q = u / b1
+    r = (d - u) / b2
+    return a1 * np.sqrt(_pos0(1.0 - q * q)) + a2 * np.sqrt(_pos0(1.0 - r * r)), u
+
+
+#: Fields of the contacts the cell kernel writes, in the order of its output's first axis.
+PAIR_FIELDS = (
+    "lowest_m", "tip_radius_m", "height_m", "base_radius_m", "x_m", "y_m", "arc_rho_m",
+    "law_radius_m", "law_aspect", "law_radius2_m", "law_aspect2",
+)  # fmt: skip
+
+
+@_jit
+def pair_cell_contacts(
+    xa: Any, ya: Any, za: Any, sa: Any, oka: Any, ba: Any, aa: Any, pra: Any, arca: Any,
+    txa: Any, tya: Any,
+    xb: Any, yb: Any, zb: Any, sb: Any, okb: Any, bb: Any, ab: Any, prb: Any, arcb: Any,
+    txb: Any, tyb: Any,
+    n_a: int, n_b: int, core_a: Any, core_b: Any, ci: Any, cj: Any, ptr: Any, limit: float,
+    hemi: bool,
+) -> Any:  # fmt: skip
+    """The contacts of one cell (``pair_contact.pair_contacts`` with candidates), sorted.
+
+    Per column k: the asperity pairs among the candidates ``ci, cj`` of the column
+    (``ptr[k]:ptr[k+1]``, in (i, j) order: i never decreases) whose footprints overlap,
+    then the asperity–core contacts of a and of b not covered by the other body's
+    footprints; the entries with a
+    finite lowest point below ``limit`` are stable-sorted by it in the numpy code's row order
+    (a's rows, b's rows, the pairs). The same operations as the numpy code, element by
+    element. The per-asperity inputs are transposed, (S, rows) (a column's asperities
+    contiguous); the cell uses the first ``n_a``/``n_b`` rows. Returns (11, n_keep, S) in the
+    order of :data:`PAIR_FIELDS`, padding ``inf`` (lowest point) and 0.
+    """
+    n_s = core_a.shape[0]
+    cap = 16
+    store = np.empty((11, n_s, cap))
+    count = np.zeros(n_s, dtype=np.int64)
+    n_keep = 0
+    cov_a = np.zeros(n_a, dtype=np.bool_)
+    cov_b = np.zeros(n_b, dtype=np.bool_)
+    n_pair_max = 0
+    for k in range(n_s):
+        c = ptr[k + 1] - ptr[k]
+        if c > n_pair_max:
+            n_pair_max = c
+    work = np.empty((n_a + n_b + n_pair_max, 11))
+    pairs = np.empty((n_pair_max, 11))
+    key = np.empty(n_a + n_b + n_pair_max)
+    for k in range(n_s):
+        cov_a[:] = False
+        cov_b[:] = False
+        m_p = 0
+        if n_a and n_b:
+            for c in range(ptr[k], ptr[k + 1]):
+                i = ci[c]
+                j = cj[c]
+                if i >= n_a:
+                    break  # a column's candidates come in (i, j) order
+                if j >= n_b:
+                    continue
+                if not (oka[k, i] and okb[k, j]):
+                    continue
+                d = math.hypot(xa[k, i] - xb[k, j], ya[k, i] - yb[k, j])
+                b1 = ba[k, i]
+                b2 = bb[k, j]
+                if d < b2:
+                    cov_a[i] = True
+                if d < b1:
+                    cov_b[j] = True
+                if not d < b1 + b2:
+                    continue
+                a1 = aa[k, i]
+                a2 = ab[k, j]
+                if hemi:
+                    sb12 = b1 + b2
+                    top = np.sqrt(_pos0(sb12 * sb12 - d * d))
+                    u = d * b1 / sb12
+                    cos_a = top / sb12
+                    t1 = b1
+                    t2 = b2
+                else:
+                    top, u = _spheroid_peak_one(d, a1, b1, a2, b2)
+                    cos_a = top / (a1 + a2)
+                    t1 = b1 * b1 / (a1 if a1 > 0.0 else 1.0)
+                    t2 = b2 * b2 / (a2 if a2 > 0.0 else 1.0)
+                low = za[k, i] + zb[k, j] - top
+                if not (low < limit and math.isfinite(low)):
+                    continue
+                fac = cos_a * cos_a
+                tip = fac * t1 * t2 / (t1 + t2)
+                frac = u / d if d > 0.0 else 0.0
+                pairs[m_p, 0] = low
+                pairs[m_p, 1] = tip
+                pairs[m_p, 2] = top
+                pairs[m_p, 3] = np.sqrt(tip * top)
+                pairs[m_p, 4] = xa[k, i] + (xb[k, j] - xa[k, i]) * frac
+                pairs[m_p, 5] = ya[k, i] + (yb[k, j] - ya[k, i]) * frac
+                tax = txa[k, i]
+                tay = tya[k, i]
+                pairs[m_p, 6] = math.hypot(
+                    tax + (txb[k, j] - tax) * frac, tay + (tyb[k, j] - tay) * frac
+                )
+                pairs[m_p, 7] = b1 * fac
+                pairs[m_p, 8] = a1 / b1
+                pairs[m_p, 9] = b2 * fac
+                pairs[m_p, 10] = a2 / b2
+                m_p += 1
+        m = 0
+        for body in range(2):
+            if body == 0:
+                n_r, x_, y_, z_, s_, ok_, b_, a_, pr_, arc_, cov_ = (
+                    n_a,
+                    xa,
+                    ya,
+                    za,
+                    sa,
+                    oka,
+                    ba,
+                    aa,
+                    pra,
+                    arca,
+                    cov_a,
+                )
+                oth = core_b[k]
+            else:
+                n_r, x_, y_, z_, s_, ok_, b_, a_, pr_, arc_, cov_ = (
+                    n_b,
+                    xb,
+                    yb,
+                    zb,
+                    sb,
+                    okb,
+                    bb,
+                    ab,
+                    prb,
+                    arcb,
+                    cov_b,
+                )
+                oth = core_a[k]
+            for i in range(n_r):
+                if not ok_[k, i] or cov_[i]:
+                    continue
+                # _core_height(hypot(X, Y), other)
+                if math.isinf(oth):
+                    g = 0.0
+                else:
+                    x1 = pr_[k, i]
+                    x2 = x1 * x1
+                    root = np.sqrt(_pos0(oth * oth - x2))
+                    g = x2 / (oth + root)
+                low = z_[k, i] - s_[k, i] + g
+                if not (low < limit and math.isfinite(low)):
+                    continue
+                b = b_[k, i]
+                a = a_[k, i]
+                t = b if hemi else b * b / (a if a > 0.0 else 1.0)
+                work[m, 0] = low
+                work[m, 1] = t / (1.0 + t / oth)
+                work[m, 2] = a
+                work[m, 3] = b
+                work[m, 4] = x_[k, i]
+                work[m, 5] = y_[k, i]
+                work[m, 6] = arc_[k, i]
+                work[m, 7] = b
+                work[m, 8] = a / (b if b > 0.0 else 1.0)
+                work[m, 9] = oth
+                work[m, 10] = 1.0
+                m += 1
+        for p in range(m_p):
+            for q in range(11):
+                work[m, q] = pairs[p, q]
+            m += 1
+        if m > cap:
+            new_cap = cap
+            while new_cap < m:
+                new_cap *= 2
+            grown = np.empty((11, n_s, new_cap))
+            for q in range(11):
+                for kk in range(k):
+                    for p in range(count[kk]):
+                        grown[q, kk, p] = store[q, kk, p]
+            store = grown
+            cap = new_cap
+        for p in range(m):
+            key[p] = work[p, 0]
+        order = np.argsort(key[:m], kind="mergesort")
+        for p in range(m):
+            src = order[p]
+            for q in range(11):
+                store[q, k, p] = work[src, q]
+        count[k] = m
+        if m > n_keep:
+            n_keep = m
+    # (11, S, rows) -> (11, rows, S) by tiles (a plain loop writes with a stride of S),
+    # padding inf (lowest point) and 0 beyond each column's count
+    out = np.empty((11, n_keep, n_s))
+    tile = 32
+    for q in range(11):
+        pad = np.inf if q == 0 else 0.0
+        for p0 in range(0, n_keep, tile):
+            p1 = min(p0 + tile, n_keep)
+            for k0 in range(0, n_s, tile):
+                k1 = min(k0 + tile, n_s)
+                for p in range(p0, p1):
+                    for k in range(k0, k1):
+                        out[q, p, k] = store[q, k, p] if p < count[k] else pad
+    return out
