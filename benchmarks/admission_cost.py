@@ -9,8 +9,8 @@ Builds, in this process (one worker, the kernels compiled and warm first), the w
 particle–particle table of the same surfaces, velocities and radii with 2 and 8 radii of b;
 each the best of ``--repeat`` builds in CPU seconds (``time.process_time``). Prints each PP build
 as a multiple of the wall build next to the multiple the admission rule charges
-(:func:`roughcharge.service.api.tables.spec_cost`: ``radii_b + PP_COST_OFFSET``). The rule is
-right when it is at or slightly above the measured multiple.
+(:func:`roughcharge.service.api.tables.spec_cost`: ``⌈(radii_b + PP_COST_OFFSET) / 2⌉``).
+The rule is right when it is at or slightly above the measured multiple.
 """
 
 from __future__ import annotations
@@ -92,7 +92,7 @@ def main() -> None:
         print(
             f"PP {args.surfaces} x 40 x 8 x {n_b}: {t_pp:.2f} CPU s = {t_pp / t_wall:.2f} x the "
             f"wall build; the rule charges {rule_cost(pp) / c_wall:.2f} x "
-            f"(radii_b + {PP_COST_OFFSET})"
+            f"(ceil((radii_b + {PP_COST_OFFSET}) / 2))"
         )
 
 

@@ -413,13 +413,13 @@ PP_ROUGH: dict[str, Any] = {
 
 
 def test_pp_admission_cost_counts_the_radii_of_b(tmp_path: Path) -> None:
-    """A PP build costs surfaces x velocities x radii x (radii_b + 4) wall surface-cells
-    (measured: benchmarks/admission_cost.py); a wall build's cost is unchanged."""
-    pp_cost = 3 * 2 * 2 * (3 + 4)
+    """A PP build costs surfaces x velocities x radii x ceil((radii_b + 7) / 2) wall
+    surface-cells (measured: benchmarks/admission_cost.py); a wall build's cost is unchanged."""
+    pp_cost = 3 * 2 * 2 * 5
     with gated_client(tmp_path, max_queued_cost=12 + pp_cost - 1) as (c, gate):
         r = c.post("/v1/tables", json=ROUGH)
         assert r.status_code == 202 and r.json()["cost"]["surface_cells"] == 12
-        r = c.post("/v1/tables", json=PP_ROUGH)  # 84 more: one over the limit
+        r = c.post("/v1/tables", json=PP_ROUGH)  # 60 more: one over the limit
         assert "cost" in _error(r, 429)["detail"]
         gate.set()
     with gated_client(tmp_path / "b", max_queued_cost=12 + pp_cost) as (c, gate):

@@ -109,16 +109,17 @@ def table_document(state: ServiceState, table_id: str, table: Any | None = None)
     return doc
 
 
-PP_COST_OFFSET = 4
-"""Particle–particle admission cost: ``surfaces × velocities × radii × (radii_b + 4)``.
+PP_COST_OFFSET = 7
+"""Particle–particle admission cost: ``surfaces × velocities × radii × ⌈(radii_b + 7) / 2⌉``.
 
 In the wall table's unit (one surface-cell = one surface at one velocity and one radius). A
 particle–particle build has a fixed part per (surface, velocity, radius of a), the
-reconstruction and solve set-up of body a, about 4 wall surface-cells, and about one per radius
-of b: ``benchmarks/admission_cost.py`` (one process, warm kernels, CPU seconds, 400 surfaces ×
-40 velocities × 8 radii) measured PP builds with 2 and 8 radii of b at 5.4–5.5 and 10.4–11.1
-times the wall build of the same surfaces, velocities and radii; the rule gives 6 and 12
-(slightly high, never low).
+reconstruction and solve set-up of both bodies, and a part per radius of b (the summed-gap
+contacts and the impact solve of each cell): ``benchmarks/admission_cost.py --surfaces 400``
+(one process, warm kernels, CPU seconds, 400 surfaces × 40 velocities × 8 radii; two runs at
+load 1–1.4, after the compiled PP cell kernel) measured PP builds with 2 and 8 radii of b at
+2.9–3.6 and 4.4–6.0 times the wall build of the same surfaces, velocities and radii, about
+0.4 × (radii_b + 7); the rule charges 5 and 8 (high, never low).
 """
 
 
@@ -127,7 +128,7 @@ def spec_cost(normalized: Any) -> int | None:
     is not one.
 
     A particle–wall table costs ``surfaces × velocities × radii``; a particle–particle table
-    ``surfaces × velocities × radii × (radii_b + PP_COST_OFFSET)`` of the same unit
+    ``surfaces × velocities × radii × ⌈(radii_b + PP_COST_OFFSET) / 2⌉`` of the same unit
     (:data:`PP_COST_OFFSET`: its builds are measured in wall surface-cells).
     """
     try:
@@ -137,7 +138,7 @@ def spec_cost(normalized: Any) -> int | None:
             * _axis_nodes(normalized["radius_m"])
         )
         if normalized.get("collision") == "particle-particle":
-            cost *= _axis_nodes(normalized["radius_b_m"]) + PP_COST_OFFSET
+            cost *= -(-(_axis_nodes(normalized["radius_b_m"]) + PP_COST_OFFSET) // 2)
         return cost
     except (TypeError, KeyError, ValueError, AttributeError):
         return None
