@@ -873,6 +873,44 @@ def coupled_impact(
     """
     ek = 0.5 * mass_kg * velocity_m_s**2
     sys_, st = _system_for(cap, e_star_Pa, ek, "energy")
+    return impact_summary(sys_, st, micro, mass_kg, velocity_m_s, with_time=with_time)
+
+
+def impact_summary(
+    sys_: CoupledSystem,
+    st: CoupledState,
+    micro: MicroModel,
+    mass_kg: float,
+    velocity_m_s: float,
+    *,
+    with_time: bool = True,
+) -> dict[str, float]:
+    """The answer of a coupled impact from its state at p_max (a cap on a wall, or two caps).
+
+    Parameters
+    ----------
+    sys_, st : CoupledSystem, CoupledState
+        The system and its solution at maximum compression (½ m u² = W(p_max)).
+    micro : MicroModel
+        Micro-roughness correction of the contact areas.
+    mass_kg, velocity_m_s : float
+        (Reduced) mass (kg) and normal (relative) impact velocity (m/s).
+    with_time : bool
+        Compute the contact time t_c = 2 ∫ dp / √(u² − 2W(p)/m), by 4-point Gauss–Legendre
+        after p = p_max − (p_max − p_first) s² (docs/model.md §5).
+
+    Returns
+    -------
+    dict
+        :func:`coupled_state_summary` at p_max plus ``max_compression_m``, ``plane_max_m``,
+        ``n_flattened`` (asperities with δ_i > a_i) and ``contact_time_s`` (s; NaN without
+        ``with_time``).
+
+    References
+    ----------
+    Johnson, K. L., *Contact Mechanics*, Cambridge University Press (1985), §11.4 (impact
+    duration from the energy balance).
+    """
     out = coupled_state_summary(sys_, st, micro)
     asp = slice(1, None) if sys_.has_core else slice(None)
     out["n_flattened"] = float(np.sum(st.delta_m[asp] > sys_.height_m[asp]))

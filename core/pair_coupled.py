@@ -17,12 +17,10 @@ from numpy.typing import NDArray
 
 from .contact import MicroModel
 from .coupled import (
-    _TIME_NODES,
-    _TIME_WEIGHTS,
     CoupledState,
     CoupledSystem,
     coupled_state_summary,
-    solve_coupled,
+    impact_summary,
     solve_coupled_for_energy,
     solve_coupled_for_load,
 )
@@ -151,22 +149,4 @@ def pair_coupled_impact(
     """
     ek = 0.5 * mass_kg * velocity_m_s**2
     sys_, st = _solve(contacts, core_radius_m, e_star_Pa, ek, "energy")
-    out = coupled_state_summary(sys_, st, micro)
-    out["n_flattened"] = float(np.sum(st.delta_m[1:] > sys_.height_m[1:]))
-    out["plane_max_m"] = st.plane_m
-    out["max_compression_m"] = out["approach_m"]
-    t_c = math.nan
-    if with_time:
-        first = sys_.first_contact_m
-        span = st.plane_m - first
-        total = 0.0
-        for xg, wg in zip(_TIME_NODES, _TIME_WEIGHTS, strict=True):
-            s = 0.5 * (xg + 1.0)
-            w = solve_coupled(
-                sys_, st.plane_m - span * s * s, start=st.delta_m, with_stiffness=False
-            ).energy_J
-            v = math.sqrt(max(velocity_m_s**2 - 2.0 * w / mass_kg, 1e-300))
-            total += 0.5 * wg * s / v
-        t_c = 4.0 * span * total
-    out["contact_time_s"] = t_c
-    return out
+    return impact_summary(sys_, st, micro, mass_kg, velocity_m_s, with_time=with_time)
