@@ -686,12 +686,45 @@ def uncoupled_hertz_root(cap: CapGeometry, target: float, kind: str, e_star_Pa: 
     if not cap.flat:
         low = np.concatenate([[0.0], low])
         tip = np.concatenate([[cap.core_radius_m], tip])
-    c = e_star_Pa * np.sqrt(tip)
+    return hertz_plane_root(low, tip, target, kind, e_star_Pa)
+
+
+def hertz_plane_root(
+    low_m: FloatArray, tip_m: FloatArray, target: float, kind: str, e_star_Pa: float
+) -> float:
+    """Plane position (m) where the uncoupled Hertz energy or force of a set of contacts
+    reaches ``target``.
+
+    Parameters
+    ----------
+    low_m : ndarray
+        Plane position (m) at which each contact starts.
+    tip_m : ndarray
+        Hertz radius (m) of each contact.
+    target : float
+        Energy (J, ``kind="energy"``) or force (N, ``kind="load"``).
+    kind : {"energy", "load"}
+        Which sum reaches ``target``: W = Σ 8/15 E* √R δ^(5/2) or F = Σ 4/3 E* √R δ^(3/2).
+    e_star_Pa : float
+        Effective modulus E* (Pa).
+
+    Returns
+    -------
+    float
+        The plane position p with δ_i = max(p − low_i, 0): Newton on W^(2/5) or F^(2/3) from
+        the single-term upper bound (convex, monotone).
+
+    References
+    ----------
+    Hertz, H., J. reine angew. Math. 92 (1882) 156–171; Johnson, K. L., *Contact Mechanics*,
+    Cambridge University Press (1985), §4.2.
+    """
+    c = e_star_Pa * np.sqrt(tip_m)
     power, pref = (2.5, 8.0 / 15.0) if kind == "energy" else (1.5, 4.0 / 3.0)
-    p = float(np.min(low + (target / (pref * c)) ** (1.0 / power)))
-    first = float(np.min(low))
+    p = float(np.min(low_m + (target / (pref * c)) ** (1.0 / power)))
+    first = float(np.min(low_m))
     for _ in range(100):
-        d = np.maximum(p - low, 0.0)
+        d = np.maximum(p - low_m, 0.0)
         val = pref * float(np.sum(c * d**power))
         der = pref * power * float(np.sum(c * d ** (power - 1.0)))
         step = val * (1.0 - (target / val) ** (1.0 / power)) * power / der

@@ -20,6 +20,7 @@ from .coupled import (
     CoupledState,
     CoupledSystem,
     coupled_state_summary,
+    hertz_plane_root,
     impact_summary,
     solve_coupled_for_energy,
     solve_coupled_for_load,
@@ -74,28 +75,6 @@ def pair_coupled_system(
     )
 
 
-def _hertz_root(
-    low: FloatArray, tip: FloatArray, target: float, kind: str, e_star_Pa: float
-) -> float:
-    """Plane position where the uncoupled Hertz energy/load of the contacts reaches ``target``.
-
-    A lower bound of the coupled root (:func:`roughcharge.core.coupled.uncoupled_hertz_root`).
-    """
-    c = e_star_Pa * np.sqrt(tip)
-    power, pref = (2.5, 8.0 / 15.0) if kind == "energy" else (1.5, 4.0 / 3.0)
-    p = float(np.min(low + (target / (pref * c)) ** (1.0 / power)))
-    first = float(np.min(low))
-    for _ in range(100):
-        d = np.maximum(p - low, 0.0)
-        val = pref * float(np.sum(c * d**power))
-        der = pref * power * float(np.sum(c * d ** (power - 1.0)))
-        step = val * (1.0 - (target / val) ** (1.0 / power)) * power / der
-        p -= step
-        if abs(step) <= 1e-13 * max(p - first, 1e-300):
-            break
-    return p
-
-
 def _solve(
     contacts: dict[str, FloatArray],
     core_radius_m: float,
@@ -105,7 +84,7 @@ def _solve(
 ) -> tuple[CoupledSystem, CoupledState]:
     low = np.concatenate([[0.0], contacts["lowest_m"]])
     tip = np.concatenate([[core_radius_m], contacts["tip_radius_m"]])
-    p0 = _hertz_root(low, tip, target, kind, e_star_Pa)
+    p0 = hertz_plane_root(low, tip, target, kind, e_star_Pa)
     first = float(np.min(low))
     reach = first + 1.8 * (p0 - first)
     while True:

@@ -7,7 +7,6 @@ import copy
 import errno
 import json
 import os
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +33,7 @@ from roughcharge.service.pipeline.tablefile import (
     table_to_npz_bytes,
 )
 
+import tests.test_service_hardening as _hardening
 from tests.helpers import wait_ready
 from tests.test_service_hardening import SMOOTH, make_client
 
@@ -54,25 +54,10 @@ PP_SMOOTH: dict[str, Any] = {
 }
 
 
-@pytest.fixture(scope="module")
-def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
-    with make_client(tmp_path_factory.mktemp("store"), max_batch=1000) as c:
-        yield c
-
-
-@pytest.fixture(scope="module")
-def smooth_id(client: TestClient) -> str:
-    r = client.post("/v1/tables", json=SMOOTH)
-    assert r.status_code in (200, 202), r.text
-    assert wait_ready(client, r.json()["id"])["status"] == "ready"
-    return str(r.json()["id"])
-
-
-def _error(r: Any, status: int) -> dict[str, Any]:
-    assert r.status_code == status, r.text
-    doc: dict[str, Any] = r.json()
-    assert isinstance(doc.get("detail"), str), doc
-    return doc
+# the module-scoped service of the first hardening suite (a store of this module's own)
+client = _hardening.client
+smooth_id = _hardening.smooth_id
+_error = _hardening._error
 
 
 def _post_raw(client: TestClient, path: str, text: str, **headers: str) -> Any:
